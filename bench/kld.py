@@ -19,8 +19,10 @@ What is measured, all in one process on the same random data:
 
 The box is small and shared (2 vCPUs with neighbours, see /work/shared/RECIPES.md), so the
 GEMM and both of our forms are interleaved inside one repeat loop, so noise hits them alike;
-``fraction_of_gemm`` is the median of the per-repeat ratios GEMM / query (paired samples),
-speed-ups are ratios of median times. Every timing is preceded by one untimed warm-up call.
+``fraction_of_gemm`` is the median of the per-repeat ratios GEMM / query (paired samples).
+The slow forms get ``min(--repeats, 3)`` repeats, each preceded by a query timed right
+before it; the speed-ups are medians of those paired ratios (scaled slow time / query
+time). Every form gets one untimed warm-up call first.
 
 Correctness is checked in the same run: our query (float32) against the naive float64
 reference on the naive row slice; the maximum relative error is taken over entries whose
@@ -35,8 +37,9 @@ empty as in 5 x 6 x 12 = 360-bin shape histograms (the fraction below 1e-4 is pr
                         [--threads T] [--breakdown]
 
 ``--json`` prints exactly one JSON object as the last line of stdout. ``--breakdown`` also
-times the stages of ``KLDIndex.query`` one by one (re-implemented here, step for step) to
-show where the time between our query and the bare GEMM goes.
+times the stages of ``KLDIndex.query`` one by one (re-implemented here, step for step, each
+repeat next to the reference GEMM) to show where the time between our query and the bare
+GEMM goes. ``--threads`` caps the BLAS threads (threadpoolctl) for a 1- vs 2-thread run.
 """
 
 from __future__ import annotations
@@ -79,11 +82,6 @@ def timed(f) -> float:
     return time.perf_counter() - t0
 
 
-def median_time(f, repeats: int) -> float:
-    f()  # warm-up
-    return statistics.median(timed(f) for _ in range(repeats))
-
-
 def blas_info() -> list[dict]:
     if threadpoolctl is not None:
         keep = ("user_api", "internal_api", "version", "num_threads", "threading_layer", "architecture")
@@ -96,8 +94,12 @@ def blas_info() -> list[dict]:
         return []
 
 
-def query_breakdown(index: KLDIndex, A: np.ndarray, repeats: int) -> dict[str, float]:
-    """Median time of each stage of ``KLDIndex.query`` (same steps as distances.py)."""
+def query_breakdown(index: KLDIndex, A: np.ndarray, gemm, repeats: int) -> dict[str, float]:
+    """Median time of each stage of ``KLDIndex.query`` (same steps as distances.py).
+
+    Each repeat runs the reference ``gemm`` and then the stages in order, so the matmul
+    stage and the GEMM see the same noise; ``matmul_vs_gemm`` is their paired median ratio.
+    """
     st: dict[str, np.ndarray] = {}
 
     def smooth():
@@ -114,17 +116,25 @@ def query_breakdown(index: KLDIndex, A: np.ndarray, repeats: int) -> dict[str, f
     def cast():
         st["left32"] = st["left"].astype(index.dtype)
 
-    def gemm():
+    def matmul():
         st["out"] = st["left32"] @ index.right.T
 
     def clamp():
         np.maximum(st["out"], 0.0, out=st["out"])
 
     stages = {"smooth_f64": smooth, "log": log, "concat_entropy": concat,
-              "cast_f32": cast, "matmul": gemm, "clamp": clamp}
-    for f in stages.values():  # populate st and warm up
+              "cast_f32": cast, "matmul": matmul, "clamp": clamp}
+    samples: dict[str, list[float]] = {name: [] for name in ("gemm", *stages)}
+    gemm()
+    for f in stages.values():  # warm-up
         f()
-    return {name: median_time(f, repeats) for name, f in stages.items()}
+    for _ in range(repeats):
+        samples["gemm"].append(timed(gemm))
+        for name, f in stages.items():
+            samples[name].append(timed(f))
+    out = {name: statistics.median(v) for name, v in samples.items() if name != "gemm"}
+    out["matmul_vs_gemm"] = statistics.median(m / g for m, g in zip(samples["matmul"], samples["gemm"]))
+    return out
 
 
 def run(args) -> dict:
@@ -158,24 +168,33 @@ def run(args) -> dict:
     fraction = statistics.median(g / q for g, q in zip(t_gemm, t_query))
     tg, tq, tf = (statistics.median(t) for t in (t_gemm, t_query, t_full))
 
-    # --- naive (slice, scaled) and correctness --------------------------------------------
-    nr = min(args.naive_rows, n)
+    # --- naive and cdist (row slices, scaled linearly), each paired with a query -----------
+    nr, cr = min(args.naive_rows, n), min(args.cdist_rows, n)
     slow_repeats = max(1, min(args.repeats, 3))
-    ref = kld_matrix_naive(A[:nr], B)
-    t_naive_slice = median_time(lambda: kld_matrix_naive(A[:nr], B), slow_repeats)
-    t_naive = t_naive_slice * n / nr
 
+    def f_naive():
+        return kld_matrix_naive(A[:nr], B)
+
+    def f_cdist():
+        return cdist(A[:cr], B, metric=kld)
+
+    ref, cd = f_naive(), f_cdist()  # warm-up, and the references for the checks below
+    naive_s, cdist_s, sp_naive, sp_cdist = [], [], [], []
+    for _ in range(slow_repeats):
+        q = timed(f_query)
+        naive_s.append(timed(f_naive) * n / nr)
+        sp_naive.append(naive_s[-1] / q)
+        q = timed(f_query)
+        cdist_s.append(timed(f_cdist) * n / cr)
+        sp_cdist.append(cdist_s[-1] / q)
+    t_naive, t_cdist = statistics.median(naive_s), statistics.median(cdist_s)
+
+    # --- correctness: ours (float32) vs the float64 reference on the naive slice ------------
     ours = index.query(A[:nr]).astype(np.float64)
     mask = ref >= args.rel_floor
     max_rel = float(np.max(np.abs(ours[mask] - ref[mask]) / ref[mask])) if mask.any() else float("nan")
     max_abs = float(np.max(np.abs(ours - ref)))
-
-    # --- cdist with a Python callable (slice, scaled) ---------------------------------------
-    cr = min(args.cdist_rows, n)
-    cd = cdist(A[:cr], B, metric=kld)
     cdist_err = float(np.max(np.abs(cd - ref[:cr]) / np.maximum(ref[:cr], args.rel_floor)))
-    t_cdist_slice = statistics.median(timed(lambda: cdist(A[:cr], B, metric=kld)) for _ in range(slow_repeats))
-    t_cdist = t_cdist_slice * n / cr
 
     out = {
         "shape": [n, m, d],
@@ -189,20 +208,19 @@ def run(args) -> dict:
             "gemm": tg,
             "naive": t_naive,
             "cdist": t_cdist,
-            "naive_slice": t_naive_slice,
-            "cdist_slice": t_cdist_slice,
         },
         "slices": {"naive_rows": nr, "cdist_rows": cr},
         "gflops": {"gemm": flops / tg / 1e9, "query": flops / tq / 1e9, "build_plus_query": flops / tf / 1e9},
         "fraction_of_gemm": fraction,
         "fraction_of_gemm_ratio_of_medians": tg / tq,
-        "speedup_vs": {"cdist": t_cdist / tq, "naive": t_naive / tq},
+        "speedup_vs": {"cdist": statistics.median(sp_cdist), "naive": statistics.median(sp_naive)},
         "speedup_build_plus_query_vs": {"cdist": t_cdist / tf, "naive": t_naive / tf},
         "max_rel_err": max_rel,
         "max_abs_err": max_abs,
         "rel_floor": args.rel_floor,
         "cdist_max_rel_err_vs_naive": cdist_err,
-        "samples_s": {"gemm": t_gemm, "query": t_query, "build_plus_query": t_full},
+        "samples_s": {"gemm": t_gemm, "query": t_query, "build_plus_query": t_full,
+                      "naive": naive_s, "cdist": cdist_s},
         "nproc": os.cpu_count(),
         "affinity": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
         "blas": blas_info(),
@@ -210,7 +228,7 @@ def run(args) -> dict:
         "versions": {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__},
     }
     if args.breakdown:
-        out["query_breakdown_s"] = query_breakdown(index, A, args.repeats)
+        out["query_breakdown_s"] = query_breakdown(index, A, f_gemm, args.repeats)
     return out
 
 
@@ -228,12 +246,12 @@ def report(r: dict) -> None:
         ("ours: KLDIndex.query", t["query"], f"{g['query']:.1f}", "1", "index prebuilt"),
         ("ours: kld_matrix", t["build_plus_query"], f"{g['build_plus_query']:.1f}",
          f"{t['build_plus_query'] / t['query']:.2f}", "build + query"),
-        ("naive (numpy, f64)", t["naive"], "", f"{t['naive'] / t['query']:.0f}",
+        ("naive (numpy, f64)", t["naive"], "", f"{r['speedup_vs']['naive']:.0f}",
          f"scaled from {sl['naive_rows']} rows"),
-        ("cdist(metric=kld)", t["cdist"], "", f"{t['cdist'] / t['query']:.0f}",
+        ("cdist(metric=kld)", t["cdist"], "", f"{r['speedup_vs']['cdist']:.0f}",
          f"scaled from {sl['cdist_rows']} x {m}"),
     ]
-    print(f"{'method':<24}{'time':>12}{'GFLOP/s':>10}{'x query':>10}  note")
+    print(f"{'method':<24}{'time':>12}{'GFLOP/s':>10}{'x query':>10}  note (x query: paired median for naive, cdist)")
     for name, s, gf, ratio, note in rows:
         print(f"{name:<24}{s * 1e3:>9.2f} ms{gf:>10}{ratio:>10}  {note}")
     print()
@@ -246,12 +264,13 @@ def report(r: dict) -> None:
           f"(entries >= {r['rel_floor']:g} nats) {'OK' if ok else 'ABOVE 1e-5'}, max abs err {r['max_abs_err']:.2e}; "
           f"cdist vs naive {r['cdist_max_rel_err_vs_naive']:.1e}")
     if "query_breakdown_s" in r:
-        bd = r["query_breakdown_s"]
+        bd = dict(r["query_breakdown_s"])
+        ratio = bd.pop("matmul_vs_gemm")
         total = sum(bd.values())
-        print(f"\nKLDIndex.query stages (median, each timed alone; sum {total * 1e3:.2f} ms, "
-              f"GEMM reference {t['gemm'] * 1e3:.2f} ms):")
+        print(f"\nKLDIndex.query stages (median, interleaved with the GEMM; sum {total * 1e3:.2f} ms):")
         for name, s in bd.items():
             print(f"  {name:<16}{s * 1e3:>8.3f} ms  {s / total:>6.1%}")
+        print(f"  matmul stage / reference GEMM (paired median): {ratio:.3f}")
 
 
 def main(argv=None) -> int:

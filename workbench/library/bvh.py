@@ -77,8 +77,8 @@ class BvhData:
     motion : ndarray, shape (F, C)
         Channel values per frame, C the sum of the CHANNELS counts; degrees for rotations,
         file units for positions.
-    first_row_line : int
-        1-based line number of the first motion row (of ``Frame Time:`` + 1 when F is 0).
+    frames_line : int
+        1-based line number of the ``Frames:`` line.
     """
 
     names: tuple
@@ -90,7 +90,7 @@ class BvhData:
     channel_lines: np.ndarray
     frame_time: float
     motion: np.ndarray
-    first_row_line: int = 0
+    frames_line: int = 0
 
     @property
     def n_nodes(self) -> int:
@@ -353,8 +353,6 @@ def _parse_motion(lines: list[str], start: int, n_channels: int, path):
     frame_time = _number(m.group(1), path, i + 1, "Frame Time")
     if frame_time <= 0:
         raise DataError(path, f"line {i + 1}: Frame Time must be positive, got {frame_time}")
-    first_row_line = i + 2
-
     row_lines: list[int] = []
     values: list[str] = []
     for j in range(i + 1, n_lines):
@@ -376,16 +374,13 @@ def _parse_motion(lines: list[str], start: int, n_channels: int, path):
     if len(row_lines) < n_frames:
         raise DataError(path, f"line {n_lines}: the file ends after {len(row_lines)} of the {n_frames} frames "
                               f"that 'Frames:' (line {frames_line}) announces (truncated?)")
-    if row_lines:
-        first_row_line = row_lines[0]
     try:
         flat = np.array(values, dtype=float)
     except ValueError:
-        flat = None
-    if flat is None:
+        flat = np.empty(len(values))
         for idx, v in enumerate(values):
             try:
-                float(v)
+                flat[idx] = float(v)
             except ValueError:
                 k, c = divmod(idx, n_channels)
                 raise DataError(path, f"line {row_lines[k]}: frame {k}, value {c + 1} ({v!r}) is not a number") \
@@ -396,7 +391,7 @@ def _parse_motion(lines: list[str], start: int, n_channels: int, path):
         k, c = divmod(idx, n_channels)
         raise DataError(path, f"line {row_lines[k]}: frame {k}, value {c + 1} is {values[idx]!r}, "
                               f"not a finite number")
-    return frame_time, flat.reshape(n_frames, n_channels), first_row_line
+    return frame_time, flat.reshape(n_frames, n_channels), frames_line
 
 
 def parse_bvh(path: str | Path) -> BvhData:
@@ -445,10 +440,10 @@ def parse_bvh(path: str | Path) -> BvhData:
     if extra:
         raise DataError(path, f"line {motion_at + 1}: unexpected {' '.join(extra)!r} after MOTION")
     n_channels = int(sum(len(c) for c in channels))
-    frame_time, motion, first_row = _parse_motion(lines, motion_at + 1, n_channels, path)
+    frame_time, motion, frames_line = _parse_motion(lines, motion_at + 1, n_channels, path)
     return BvhData(names=names, parents=parents, offsets=offsets, channels=channels, is_end_site=is_end,
                    lines=node_lines, channel_lines=channel_lines, frame_time=frame_time, motion=motion,
-                   first_row_line=first_row)
+                   frames_line=frames_line)
 
 
 # ---------------------------------------------------------------------------------------
@@ -588,7 +583,7 @@ def load_bvh(path: str | Path, scale: float = 1.0, up: str = "y", name: str | No
     data = parse_bvh(path)
     F, N = data.n_frames, data.n_nodes
     if F == 0:
-        raise DataError(path, f"line {data.first_row_line}: the MOTION section has no frames")
+        raise DataError(path, f"line {data.frames_line}: the MOTION section has no frames (Frames: 0)")
 
     # effective offsets: non-root position channels must be constant over the frames
     offsets = data.offsets.copy()

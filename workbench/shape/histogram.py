@@ -109,7 +109,7 @@ def shape_histogram(points: np.ndarray, forward, weights=None, bins=BINS) -> np.
     phi = np.arctan2(q[:, 0], q[:, 2])
     ir = np.minimum((r * nr).astype(int), nr - 1)
     it = np.minimum((theta / np.pi * nt).astype(int), nt - 1)
-    ip = np.minimum(((phi + np.pi) / (2 * np.pi) * nphi).astype(int), nphi - 1)
+    ip = ((phi + np.pi) / (2 * np.pi) * nphi).astype(int) % nphi  # phi = pi is -pi: [-pi, pi)
     flat = (ir * nt + it) * nphi + ip
     w = None if weights is None else np.asarray(weights, dtype=float)
     h = np.bincount(flat, weights=w, minlength=nr * nt * nphi).astype(np.float64)
