@@ -18,7 +18,8 @@ What is measured, all in one process on the same random data:
   ``--cdist-rows`` rows of A against all of B and scaled linearly to n rows.
 
 The box is small and shared (2 vCPUs with neighbours, see /work/shared/RECIPES.md), so the
-GEMM and both of our forms are interleaved inside one repeat loop, so noise hits them alike;
+GEMM and both of our forms are interleaved inside one repeat loop (GEMM and query swap order
+every other repeat), so noise hits them alike;
 ``fraction_of_gemm`` is the median of the per-repeat ratios GEMM / query (paired samples).
 The slow forms get ``min(--repeats, 3)`` repeats, each preceded by a query timed right
 before it; the speed-ups are medians of those paired ratios (scaled slow time / query
@@ -94,11 +95,11 @@ def blas_info() -> list[dict]:
         return []
 
 
-def query_breakdown(index: KLDIndex, A: np.ndarray, gemm, repeats: int) -> dict[str, float]:
+def query_breakdown(index: KLDIndex, A: np.ndarray, gemm, repeats: int) -> tuple[dict[str, float], float]:
     """Median time of each stage of ``KLDIndex.query`` (same steps as distances.py).
 
     Each repeat runs the reference ``gemm`` and then the stages in order, so the matmul
-    stage and the GEMM see the same noise; ``matmul_vs_gemm`` is their paired median ratio.
+    stage and the GEMM see the same noise; also returns their paired median time ratio.
     """
     st: dict[str, np.ndarray] = {}
 
@@ -133,8 +134,7 @@ def query_breakdown(index: KLDIndex, A: np.ndarray, gemm, repeats: int) -> dict[
         for name, f in stages.items():
             samples[name].append(timed(f))
     out = {name: statistics.median(v) for name, v in samples.items() if name != "gemm"}
-    out["matmul_vs_gemm"] = statistics.median(m / g for m, g in zip(samples["matmul"], samples["gemm"]))
-    return out
+    return out, statistics.median(m / g for m, g in zip(samples["matmul"], samples["gemm"]))
 
 
 def run(args) -> dict:
@@ -161,9 +161,10 @@ def run(args) -> dict:
     for f in (f_gemm, f_query, f_full):
         f()
     t_gemm, t_query, t_full = [], [], []
-    for _ in range(args.repeats):
-        t_gemm.append(timed(f_gemm))
-        t_query.append(timed(f_query))
+    for i in range(args.repeats):  # alternate which of GEMM / query goes first
+        pair = ((t_gemm, f_gemm), (t_query, f_query))
+        for times, f in pair if i % 2 == 0 else pair[::-1]:
+            times.append(timed(f))
         t_full.append(timed(f_full))
     fraction = statistics.median(g / q for g, q in zip(t_gemm, t_query))
     tg, tq, tf = (statistics.median(t) for t in (t_gemm, t_query, t_full))
@@ -228,7 +229,7 @@ def run(args) -> dict:
         "versions": {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__},
     }
     if args.breakdown:
-        out["query_breakdown_s"] = query_breakdown(index, A, f_gemm, args.repeats)
+        out["query_breakdown_s"], out["breakdown_matmul_vs_gemm"] = query_breakdown(index, A, f_gemm, args.repeats)
     return out
 
 
@@ -264,13 +265,12 @@ def report(r: dict) -> None:
           f"(entries >= {r['rel_floor']:g} nats) {'OK' if ok else 'ABOVE 1e-5'}, max abs err {r['max_abs_err']:.2e}; "
           f"cdist vs naive {r['cdist_max_rel_err_vs_naive']:.1e}")
     if "query_breakdown_s" in r:
-        bd = dict(r["query_breakdown_s"])
-        ratio = bd.pop("matmul_vs_gemm")
+        bd = r["query_breakdown_s"]
         total = sum(bd.values())
         print(f"\nKLDIndex.query stages (median, interleaved with the GEMM; sum {total * 1e3:.2f} ms):")
         for name, s in bd.items():
             print(f"  {name:<16}{s * 1e3:>8.3f} ms  {s / total:>6.1%}")
-        print(f"  matmul stage / reference GEMM (paired median): {ratio:.3f}")
+        print(f"  time of matmul stage / reference GEMM (paired median): {r['breakdown_matmul_vs_gemm']:.3f}")
 
 
 def main(argv=None) -> int:

@@ -219,16 +219,21 @@ ROOT Hips
   {
     OFFSET -1 0 0
   }
+  JOINT Hips_end_3
+  {
+    OFFSET 0 0 1
+    CHANNELS 3 Zrotation Xrotation Yrotation
+  }
 }
 MOTION
 Frames: 1
 Frame Time: 0.01
-0 0 0 0 0 0 0 0 0
+0 0 0 0 0 0 0 0 0 0 0 0
 """
     p = tmp_path / "ends.bvh"
     p.write_text(text)
     names = load_bvh(p).skeleton.names
-    assert names == ("Hips", "Hips_end", "Hips_end_end", "Hips_end_2", "Hips_end_3")
+    assert names == ("Hips", "Hips_end", "Hips_end_end", "Hips_end_2", "Hips_end_4", "Hips_end_3")
 
 
 def test_y_up_becomes_z_up(tmp_path):
@@ -440,8 +445,10 @@ def test_other_header_errors(tmp_path):
     raises(tmp_path, t.replace("HIERARCHY", "HIERARCHX"), r"line 1: expected HIERARCHY, found 'HIERARCHX'")
     raises(tmp_path, t.replace("Xrotation Yrotation Zrotation", "Xrotation Yrotation Wrotation", 1),
            r"line \d+: unknown channel 'Wrotation'")
-    raises(tmp_path, t.replace("OFFSET 0.0 -40.0 0.0", "OFFSET 0.0 -40.0", 1), r"line \d+: OFFSET needs 3 numbers, got 2")
-    raises(tmp_path, t.replace("JOINT RightLeg", "JOINT LeftLeg"), r"joint name 'LeftLeg' is used twice \(first at line")
+    raises(tmp_path, t.replace("OFFSET 0.0 -40.0 0.0", "OFFSET 0.0 -40.0", 1),
+           r"line \d+: OFFSET needs 3 numbers, got 2")
+    raises(tmp_path, t.replace("JOINT RightLeg", "JOINT LeftLeg"),
+           r"joint name 'LeftLeg' is used twice \(first at line")
     raises(tmp_path, t.replace("Frames: 5", "Frames: 4"), r"a row beyond the 4 frames")
     with pytest.raises(DataError, match="cannot read BVH file"):
         load_bvh(tmp_path / "missing.bvh")

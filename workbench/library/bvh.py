@@ -267,12 +267,7 @@ def _parse_hierarchy(tok: _Tokens, path, stop: str):
                 extra = tok.rest_of_line(line)
                 if extra:
                     raise DataError(path, f"line {line}: unexpected {' '.join(extra)!r} after 'End Site'")
-                base = f"{names[node]}_end"
-                ename, k = base, 2
-                while ename in first_seen:
-                    ename, k = f"{base}_{k}", k + 1
-                first_seen[ename] = line
-                child = new_node(ename, node, True, line)
+                child = new_node(None, node, True, line)  # named once all joint names are known
                 expect_open("End Site of", names[node], line)
                 parse_block(child, "end")
             elif word == "{":
@@ -316,6 +311,15 @@ def _parse_hierarchy(tok: _Tokens, path, stop: str):
         if t[1] == "}":
             raise DataError(path, f"line {t[0]}: unmatched '}}' after the ROOT block closed")
         raise DataError(path, f"line {t[0]}: unknown keyword {t[1]!r} after the hierarchy (expected MOTION)")
+    taken = set(first_seen)
+    for j, n in enumerate(names):
+        if n is None:
+            base = f"{names[parents[j]]}_end"
+            n, k = base, 2
+            while n in taken:
+                n, k = f"{base}_{k}", k + 1
+            names[j] = n
+            taken.add(n)
     return (tuple(names), np.array(parents, dtype=int), np.array(offsets, dtype=float).reshape(-1, 3),
             tuple(channels), np.array(is_end, dtype=bool), np.array(lines, dtype=int),
             np.array(channel_lines, dtype=int))
