@@ -252,24 +252,36 @@ class KLDIndex:
     @classmethod
     def build(cls, B, eps: float = EPS, dtype=np.float32) -> "KLDIndex":
         B = _smooth(_stack(B).astype(np.float64), eps)
+        m, d = B.shape
         logB = np.log(B)
-        ones = np.ones((len(B), 1))
-        right = 0.5 * np.concatenate([-logB, -B, ones, (B * logB).sum(1, keepdims=True)], axis=1)
-        return cls(right=np.ascontiguousarray(right.astype(dtype)), dtype=np.dtype(dtype))
+        right = np.empty((m, 2 * d + 2), dtype=dtype)  # filled in place: no large temporaries
+        np.multiply(logB, -0.5, out=right[:, :d], casting="same_kind")
+        np.multiply(B, -0.5, out=right[:, d:2 * d], casting="same_kind")
+        right[:, 2 * d] = 0.5
+        right[:, 2 * d + 1] = 0.5 * np.einsum("ij,ij->i", B, logB)
+        return cls(right=right, dtype=np.dtype(dtype))
 
     def __len__(self) -> int:
         return len(self.right)
 
-    def query(self, A, eps: float = EPS) -> np.ndarray:
+    def query(self, A, eps: float = EPS, clamp: bool = True) -> np.ndarray:
         """Symmetric KLD from every row of A to every prepared row, shape (n, m).
 
-        float32 unless the index was built in float64; clamped at 0 (rounding can dip below).
+        float32 unless the index was built in float64. Rounding can dip a value of a near
+        identical pair just below 0; ``clamp`` sets those to 0 (callers that only rank,
+        such as ROC sweeps or nearest states, can skip the pass over the output).
         """
         A = _smooth(_stack(A).astype(np.float64), eps)
+        n, d = A.shape
         logA = np.log(A)
-        left = np.concatenate([A, logA, (A * logA).sum(1, keepdims=True), np.ones((len(A), 1))], axis=1)
-        out = left.astype(self.dtype) @ self.right.T
-        np.maximum(out, 0.0, out=out)
+        left = np.empty((n, 2 * d + 2), dtype=self.dtype)
+        left[:, :d] = A
+        left[:, d:2 * d] = logA
+        left[:, 2 * d] = np.einsum("ij,ij->i", A, logA)
+        left[:, 2 * d + 1] = 1.0
+        out = left @ self.right.T
+        if clamp:
+            np.maximum(out, 0.0, out=out)
         return out
 
 
