@@ -397,7 +397,7 @@ class _Simulator:
                         locked[a] = False
                     elif lock_until[a] < 0:
                         aim = d + 0.25 * np.array([-d[1], d[0]]) / max(dist, 1e-9)
-                        turn = 2.0 * dt
+                        turn = 3.0 * dt
                         h[a] = float(_wrap_angle(h[a] + np.clip(_wrap_angle(np.arctan2(aim[1], aim[0]) - h[a]),
                                                                 -turn, turn)))
                 if not locked[a] and seg.action != "kick" and seg.speed > 0:
@@ -522,7 +522,7 @@ def synthesize_scene(params: SceneParams = SceneParams()) -> Scene:
     n_pairs = min(params.close_passes, params.n_players // 2)
     passes, scripted = [], {}
     for k in range(n_pairs):
-        t_start = int(rng.uniform(0.2, 0.4) * T)
+        t_start = int(rng.uniform(0.1, 0.3) * T)
         for j, a in enumerate((2 * k, 2 * k + 1)):
             scripted[a] = [(t_start, ("jog", "run")[(k + j) % 2], T - t_start, np.zeros(2))]
         passes.append((2 * k, 2 * k + 1, t_start))
@@ -538,12 +538,16 @@ def synthesize_scene(params: SceneParams = SceneParams()) -> Scene:
         segs_all.append(sim.actor_segments(actor.role, a in ool and actor.role == ROLE_PLAYER,
                                            scripted=scripted.get(a)))
     for a0, b0, t_start in passes:
-        # a pass pair starts 12-16 m apart and keeps near its start until the pass begins
-        p0s[b0] = np.clip(p0s[a0] + rng.uniform(12, 16) * _unit(rng.normal(size=2)), [-45, -28], [45, 28])
+        # a pass pair starts 8-12 m apart and walks or stands near its start until the pass
+        p0s[b0] = np.clip(p0s[a0] + rng.uniform(8, 12) * _unit(rng.normal(size=2)), [-45, -28], [45, 28])
         for a in (a0, b0):
-            for sg in segs_all[a]:
+            for i, sg in enumerate(segs_all[a]):
+                if sg.stop <= t_start and sg.action not in ("stand", "walk"):
+                    stop = sg.stop
+                    segs_all[a][i] = sim._segment("walk", sg.start, p0s[a])
+                    segs_all[a][i].stop = stop
                 if sg.stop <= t_start:
-                    sg.target = p0s[a]
+                    segs_all[a][i].target = p0s[a]
     pos, head, speed = sim.integrate_all(segs_all, np.array(p0s), np.array(h0s), passes)
     root = np.zeros((T, A, 3))
     for a, actor in enumerate(actors):
