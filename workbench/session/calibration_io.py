@@ -1,0 +1,404 @@
+"""OpenCV-compatible calibration files: read and write them with ``cv2.FileStorage``.
+
+One file per camera, YAML (``.yml``, ``.yaml``), JSON (``.json``) or XML (``.xml``);
+``cv2.FileStorage`` picks the format from the extension. The nodes are those OpenCV's own
+calibration sample (``samples/cpp/calibration.cpp``) writes, plus the extrinsics::
+
+    %YAML:1.0
+    ---
+    image_width: 1920
+    image_height: 1080
+    camera_matrix: !!opencv-matrix            # K, 3x3, pixels
+       rows: 3
+       cols: 3
+       dt: d
+       data: [ 2000., 0., 959.5, 0., 2000., 539.5, 0., 0., 1. ]
+    distortion_coefficients: !!opencv-matrix  # (k1, k2, p1, p2[, k3[, ...]]), 1xN or Nx1
+       rows: 5
+       cols: 1
+       dt: d
+       data: [ -0.1, 0.01, 0., 0., 0. ]
+    R: !!opencv-matrix                        # world-to-camera rotation, 3x3 ...
+       ...
+    T: !!opencv-matrix                        # ... and translation, 3x1, metres
+       ...                                    #     (x_cam = R X + T, DESIGN.md section 3)
+
+Accepted alternatives: ``rvec`` (3x1 Rodrigues vector, as ``cv2.solvePnP`` returns) for
+``R``; ``tvec`` for ``T``; ``K`` / ``cameraMatrix`` for ``camera_matrix``; ``D`` /
+``dist_coeffs`` / ``distCoeffs`` for ``distortion_coefficients``. Distortion vectors of 4,
+5, 8, 12 or 14 coefficients are read; the workbench model is (k1, k2, p1, p2, k3), so
+coefficients beyond k3 must be zero. Optional nodes: ``camera_name`` (default: the file
+name without extension), ``camera_kind`` (``static`` or ``operator``), ``frame_count``
+(a static camera repeated over that many frames).
+
+A moving camera (pan, tilt, zoom) has a ``frames`` sequence with one map per frame, each
+holding any of ``camera_matrix``, ``distortion_coefficients``, ``R``/``rvec`` and
+``T``/``tvec``; a node missing from a frame falls back to the top-level node of that name.
+In OpenCV (C++) this is written as::
+
+    fs << "frames" << "[";
+    for (...) fs << "{" << "camera_matrix" << K << "R" << R << "T" << T << "}";
+    fs << "]";
+
+and in Python with ``fs.startWriteStruct("frames", cv2.FileNode_SEQ)`` and one
+``fs.startWriteStruct("", cv2.FileNode_MAP)`` per frame.
+
+Errors are :class:`~workbench.errors.DataError` naming the file and the node
+(``cam3.yml: node 'frames[12].R': not a rotation matrix``).
+
+Examples
+--------
+>>> import tempfile, os
+>>> from workbench.capture.camera import Camera, CameraSequence
+>>> cam = CameraSequence.from_cameras([Camera.look_at([0, -30, 10], [0, 0, 0], 500, (64, 48), name="c0")] * 3)
+>>> p = write_opencv_calibration(os.path.join(tempfile.mkdtemp(), "c0.yml"), cam)
+>>> back = read_opencv_calibration(p)
+>>> back.name, len(back), bool((back.K == cam.K).all())
+('c0', 3, True)
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from workbench.capture.camera import Camera, CameraSequence
+from workbench.errors import DataError
+
+__all__ = ["read_opencv_calibration", "write_opencv_calibration", "read_opencv_calibrations",
+           "write_opencv_calibrations", "export_session_calibrations", "CALIBRATION_EXTENSIONS"]
+
+CALIBRATION_EXTENSIONS = (".yml", ".yaml", ".json", ".xml")
+
+_ALIASES = {
+    "camera_matrix": ("camera_matrix", "K", "cameraMatrix"),
+    "distortion_coefficients": ("distortion_coefficients", "D", "dist_coeffs", "distCoeffs"),
+    "R": ("R", "rvec"),
+    "T": ("T", "tvec"),
+}
+
+
+def natural_key(text: str):
+    """Sort key that orders ``cam2`` before ``cam10``."""
+    return [int(p) if p.isdigit() else p for p in re.split(r"(\d+)", text)]
+
+
+def _open_read(path: Path):
+    import cv2
+
+    if not path.is_file():
+        raise DataError(path, "calibration file does not exist")
+    try:
+        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    except Exception as e:  # noqa: BLE001 - cv2.error, or SystemError wrapping it
+        err = e.__cause__ or e.__context__ or e
+        text = str(err).strip()
+        found = re.search(r"error: \(-\d+:([^)]*)\)\s*(.*?)(?: in function '[^']*?\((\d+)\)|$)", text, re.S)
+        if found:
+            msg = f"{found.group(1).strip().lower()}" + (f" at line {found.group(3)}" if found.group(3) else "")
+            msg += f": {found.group(2).strip()}" if found.group(2).strip() else ""
+        else:
+            msg = text.splitlines()[-1] if text else "parse error"
+        raise DataError(path, f"not a readable OpenCV FileStorage file ({msg})") from None
+    if not fs.isOpened():
+        raise DataError(path, "not a readable OpenCV FileStorage file")
+    return fs
+
+
+def _find(node, key: str):
+    """The first present alias of ``key`` under a map node: (name used, node) or (None, None)."""
+    for alias in _ALIASES.get(key, (key,)):
+        n = node.getNode(alias)
+        if not n.empty() and not n.isNone():
+            return alias, n
+    return None, None
+
+
+def _matrix(node, path: Path, where: str) -> np.ndarray:
+    m = node.mat()
+    if m is None:
+        if node.isSeq():                      # a plain list of numbers is accepted too
+            try:
+                m = np.array([node.at(i).real() for i in range(node.size())], dtype=float)
+            except Exception:  # noqa: BLE001
+                m = None
+        if m is None:
+            raise DataError(path, f"node '{where}' is not an OpenCV matrix (!!opencv-matrix)")
+    return np.asarray(m, dtype=float)
+
+
+def _number(fs, key: str, path: Path, integer: bool = False, required: bool = True):
+    n = fs.getNode(key)
+    if n.empty() or n.isNone():
+        if required:
+            raise DataError(path, f"node '{key}' is missing")
+        return None
+    if not n.isReal() and not n.isInt():
+        raise DataError(path, f"node '{key}' must be a number")
+    v = n.real()
+    if integer:
+        if v != int(v) or v <= 0:
+            raise DataError(path, f"node '{key}' must be a positive integer, got {v}")
+        return int(v)
+    return v
+
+
+def _string(fs, key: str, path: Path):
+    n = fs.getNode(key)
+    if n.empty() or n.isNone():
+        return None
+    if not n.isString():
+        raise DataError(path, f"node '{key}' must be a string")
+    return n.string()
+
+
+def _read_node(node, key: str, path: Path, prefix: str):
+    """One of camera_matrix, distortion_coefficients, R, T under a map node, converted to the
+    workbench form (K 3x3, dist (5,), R 3x3, t (3,)); returns (value, node name) or (None, None)."""
+    import cv2
+
+    alias, n = _find(node, key)
+    if n is None:
+        return None, None
+    where = prefix + alias
+    m = _matrix(n, path, where)
+    if key == "camera_matrix":
+        if m.shape != (3, 3):
+            raise DataError(path, f"node '{where}' has shape {m.shape}, expected 3x3")
+    elif key == "distortion_coefficients":
+        if m.ndim > 2 or (m.ndim == 2 and 1 not in m.shape) or m.size not in (4, 5, 8, 12, 14):
+            raise DataError(path, f"node '{where}' has shape {m.shape}; expected 1xN or Nx1 with N in "
+                                  f"4, 5, 8, 12, 14")
+        m = m.ravel()
+        if m.size > 5 and np.any(m[5:] != 0):
+            raise DataError(path, f"node '{where}': coefficients beyond k3 (rational, thin prism or tilt "
+                                  f"model) are non-zero; the workbench camera model has (k1, k2, p1, p2, k3)")
+        m = np.concatenate([m, np.zeros(1)]) if m.size == 4 else m[:5]
+    elif alias == "rvec":
+        if m.size != 3:
+            raise DataError(path, f"node '{where}' has {m.size} elements, expected a 3x1 Rodrigues vector")
+        if not np.all(np.isfinite(m)):
+            raise DataError(path, f"node '{where}' holds a NaN or infinite value")
+        m = cv2.Rodrigues(m.reshape(3, 1))[0]
+    elif key == "R":
+        if m.shape != (3, 3):
+            raise DataError(path, f"node '{where}' has shape {m.shape}, expected 3x3 (or give 'rvec')")
+    elif key == "T":
+        if m.size != 3 or (m.ndim == 2 and 1 not in m.shape):
+            raise DataError(path, f"node '{where}' has shape {m.shape}, expected 3x1")
+        m = m.ravel()
+    return m, where
+
+
+def _read_params(node, path: Path, prefix: str, fallback: dict | None = None,
+                 required: bool = True) -> dict:
+    """``{key: (value, node name)}`` for the four nodes under a map node, with fallbacks."""
+    out = {}
+    for key in _ALIASES:
+        v, where = _read_node(node, key, path, prefix)
+        if v is None and fallback and key in fallback:
+            v, where = fallback[key]
+        if v is None:
+            if not required:
+                continue
+            names = " or ".join(f"'{prefix}{a}'" for a in _ALIASES[key][:2])
+            extra = " (the workbench needs each camera's pose: world-to-camera R and T)" if key in "RT" else ""
+            raise DataError(path, f"node {names} is missing{extra}")
+        out[key] = (v, where)
+    return out
+
+
+def read_opencv_calibration(path: str | Path, n_frames: int | None = None, name: str | None = None,
+                            kind: str | None = None) -> CameraSequence:
+    """Read one camera's calibration from an OpenCV FileStorage file (YAML, JSON or XML).
+
+    Parameters
+    ----------
+    path : str or path
+        The file; the layout is described in the module docstring.
+    n_frames : int, optional
+        Frames the camera must cover: a file without a ``frames`` sequence (a static
+        camera) is repeated that many times; a file with one must have that many entries.
+        Default: the ``frames`` length, else ``frame_count``, else 1.
+    name : str, optional
+        Camera name; default the ``camera_name`` node, else the file name without extension.
+    kind : str, optional
+        ``"static"`` or ``"operator"``; default the ``camera_kind`` node, else ``"operator"``
+        for a per-frame file and ``"static"`` otherwise.
+
+    Returns
+    -------
+    CameraSequence
+        K (T, 3, 3) pixels, dist (T, 5), R (T, 3, 3), t (T, 3) metres, size (width, height).
+
+    Raises
+    ------
+    DataError
+        Naming the file and the node: unreadable file, missing node, wrong matrix shape,
+        NaN, a rotation that is not one, a frame count that disagrees with ``n_frames``.
+    """
+    path = Path(path)
+    fs = _open_read(path)
+    try:
+        width = _number(fs, "image_width", path, integer=True)
+        height = _number(fs, "image_height", path, integer=True)
+        name = name or _string(fs, "camera_name", path) or path.stem
+        file_kind = _string(fs, "camera_kind", path)
+        frame_count = _number(fs, "frame_count", path, integer=True, required=False)
+        root = fs.root()
+        frames_node = fs.getNode("frames")
+        per_frame = not frames_node.empty() and not frames_node.isNone()
+        if per_frame:
+            if not frames_node.isSeq():
+                raise DataError(path, "node 'frames' must be a sequence with one map per frame")
+            T = frames_node.size()
+            if T == 0:
+                raise DataError(path, "node 'frames' is empty")
+            if n_frames is not None and T != n_frames:
+                raise DataError(path, f"node 'frames' has {T} entries but {n_frames} frames are expected")
+            if frame_count is not None and frame_count != T:
+                raise DataError(path, f"node 'frame_count' is {frame_count} but node 'frames' has {T} entries")
+            top = _read_params(root, path, "", required=False)
+            params = []
+            for f in range(T):
+                node = frames_node.at(f)
+                if not node.isMap():
+                    raise DataError(path, f"node 'frames[{f}]' must be a map")
+                params.append(_read_params(node, path, f"frames[{f}].", top))
+        else:
+            T = n_frames or frame_count or 1
+            if n_frames is not None and frame_count is not None and frame_count != n_frames:
+                raise DataError(path, f"node 'frame_count' is {frame_count} but {n_frames} frames are expected")
+            params = [_read_params(root, path, "")] * T
+    finally:
+        fs.release()
+    checked = set()
+    for f, p in enumerate(params):
+        if id(p) in checked:
+            continue
+        checked.add(id(p))
+        cam = Camera(p["camera_matrix"][0], p["distortion_coefficients"][0], p["R"][0], p["T"][0],
+                     (width, height), name)
+        try:
+            cam.validate(str(path))
+        except DataError as e:
+            problem = e.problem
+            for fld, key in (("K", "camera_matrix"), ("dist", "distortion_coefficients"), ("R", "R"), ("t", "T")):
+                problem = problem.replace(f"field '{fld}'", f"node '{p[key][1]}'")
+            if per_frame and f"frames[{f}]" not in problem:
+                problem += f" (used by frame {f})"
+            raise DataError(path, problem) from None
+    K, dist, R, t = (np.stack([p[k][0] for p in params]) for k in _ALIASES)
+    kind = kind or file_kind or ("operator" if per_frame else "static")
+    return CameraSequence(name, kind, K, dist, R, t, (width, height), meta={"calibration_file": path.name})
+
+
+def _write_matrix(fs, key: str, m) -> None:
+    fs.write(key, np.ascontiguousarray(np.asarray(m, dtype=np.float64)))
+
+
+def write_opencv_calibration(path: str | Path, camera: CameraSequence, per_frame: bool | None = None) -> Path:
+    """Write one camera's calibration as an OpenCV FileStorage file (format by extension).
+
+    Parameters
+    ----------
+    path : str or path
+        ``.yml``, ``.yaml``, ``.json`` or ``.xml``. Written to a temporary file and renamed.
+    camera : CameraSequence
+    per_frame : bool, optional
+        Write a ``frames`` sequence. Default: only when the parameters change over the
+        sequence; a static camera is written as the top-level nodes plus ``frame_count``.
+
+    Returns
+    -------
+    Path
+    """
+    import cv2
+
+    path = Path(path)
+    if path.suffix.lower() not in CALIBRATION_EXTENSIONS:
+        raise ValueError(f"{path}: extension must be one of {CALIBRATION_EXTENSIONS}")
+    camera.validate(str(path))
+    T = len(camera)
+    if per_frame is None:
+        per_frame = not all(np.array_equal(a, a[:1].repeat(T, axis=0)) for a in (camera.K, camera.dist, camera.R, camera.t))
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
+    if not fs.isOpened():
+        raise OSError(f"{path}: cannot be written")
+    try:
+        fs.write("camera_name", str(camera.name))
+        fs.write("camera_kind", str(camera.kind))
+        fs.write("image_width", int(camera.size[0]))
+        fs.write("image_height", int(camera.size[1]))
+        fs.write("frame_count", int(T))
+        if per_frame:
+            fs.startWriteStruct("frames", cv2.FileNode_SEQ)
+            for f in range(T):
+                fs.startWriteStruct("", cv2.FileNode_MAP)
+                _write_matrix(fs, "camera_matrix", camera.K[f])
+                _write_matrix(fs, "distortion_coefficients", np.asarray(camera.dist[f]).reshape(-1, 1))
+                _write_matrix(fs, "R", camera.R[f])
+                _write_matrix(fs, "T", np.asarray(camera.t[f]).reshape(3, 1))
+                fs.endWriteStruct()
+            fs.endWriteStruct()
+        else:
+            _write_matrix(fs, "camera_matrix", camera.K[0])
+            _write_matrix(fs, "distortion_coefficients", np.asarray(camera.dist[0]).reshape(-1, 1))
+            _write_matrix(fs, "R", camera.R[0])
+            _write_matrix(fs, "T", np.asarray(camera.t[0]).reshape(3, 1))
+    finally:
+        fs.release()
+    tmp.replace(path)
+    return path
+
+
+def calibration_files(folder: str | Path) -> dict[str, Path]:
+    """Calibration files of a folder, ``{camera name (file stem): path}``, naturally sorted."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise DataError(folder, "calibration folder does not exist")
+    found: dict[str, Path] = {}
+    for p in sorted(folder.iterdir(), key=lambda p: natural_key(p.name)):
+        if p.is_file() and p.suffix.lower() in CALIBRATION_EXTENSIONS and not p.name.startswith("."):
+            if p.stem in found:
+                raise DataError(p, f"camera {p.stem!r} has two calibration files ({found[p.stem].name} and {p.name})")
+            found[p.stem] = p
+    if not found:
+        raise DataError(folder, f"no calibration files ({', '.join(CALIBRATION_EXTENSIONS)}) in the folder")
+    return found
+
+
+def read_opencv_calibrations(folder: str | Path, n_frames: int | None = None) -> list[CameraSequence]:
+    """Read every calibration file of a folder, one camera per file, in natural name order.
+
+    Camera names are the file names without extension (a ``camera_name`` node that
+    disagrees is an error, so that matte folders can be matched by name).
+    """
+    cams = []
+    for stem, p in calibration_files(folder).items():
+        cam = read_opencv_calibration(p, n_frames=n_frames)
+        if cam.name != stem:
+            raise DataError(p, f"node 'camera_name' is {cam.name!r} but the file is named for camera {stem!r}")
+        cams.append(cam)
+    return cams
+
+
+def write_opencv_calibrations(folder: str | Path, cameras: list[CameraSequence], ext: str = ".yml") -> list[Path]:
+    """Write one calibration file per camera, ``<folder>/<camera name><ext>``."""
+    folder = Path(folder)
+    for c in cameras:
+        if not c.name or c.name != Path(c.name).name or c.name.startswith("."):
+            raise ValueError(f"camera name {c.name!r} cannot be a file name")
+    folder.mkdir(parents=True, exist_ok=True)
+    return [write_opencv_calibration(folder / f"{c.name}{ext}", c) for c in cameras]
+
+
+def export_session_calibrations(session, folder: str | Path, ext: str = ".yml", true: bool = False) -> list[Path]:
+    """Write a session's calibration (or its true calibration) as OpenCV files."""
+    cams = session.cameras_true if true else session.cameras
+    if cams is None:
+        raise KeyError(f"session {session.name!r} has no true calibration")
+    return write_opencv_calibrations(folder, cams, ext)
