@@ -258,5 +258,14 @@ class CameraSequence:
             if bad.any():
                 raise DataError(where, f"camera {self.name!r}: field '{fname}' holds a NaN or infinite value "
                                        f"at frame {int(np.argmax(bad))}")
-        for f in range(T):
-            self.at(f).validate(f"{where}: camera {self.name!r} frame {f}")
+        eye = np.einsum("tij,tkj->tik", self.R, self.R) - np.eye(3)
+        bad = (np.abs(eye).reshape(T, -1).max(axis=1) > 1e-6) | (np.linalg.det(self.R) < 0)
+        if bad.any():
+            raise DataError(where, f"camera {self.name!r}: field 'R' is not a rotation matrix at frame "
+                                   f"{int(np.argmax(bad))}")
+        bad = (self.K[:, 0, 0] <= 0) | (self.K[:, 1, 1] <= 0)
+        if bad.any():
+            raise DataError(where, f"camera {self.name!r}: field 'K' has a non-positive focal length at frame "
+                                   f"{int(np.argmax(bad))}")
+        if len(self.size) != 2 or min(self.size) <= 0:
+            raise DataError(where, f"camera {self.name!r}: field 'size' must be (width, height) > 0, got {self.size}")
