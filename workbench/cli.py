@@ -62,6 +62,96 @@ def _write_selfsim(clips, out: Path, rate: float, cycles: float, voxel: float) -
     return written
 
 
+def _parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"image size must look like 1920x1080, got {text!r}") from None
+    if w < 32 or h < 32:
+        raise argparse.ArgumentTypeError(f"image size {text!r} is too small")
+    return w, h
+
+
+def _cmd_synth(args) -> int:
+    import resource
+    import time
+
+    from workbench.synth.generate import SynthParams, synthesize_session
+    from workbench.synth.noise import NoiseParams
+    from workbench.synth.preview import contact_sheet, summary
+    from workbench.synth.rig import RigParams
+    from workbench.synth.scene import SceneParams
+
+    size = (640, 360) if args.small else args.size
+    params = SynthParams(
+        scene=SceneParams(n_players=args.players, n_frames=args.frames, rate_hz=args.rate, seed=args.seed,
+                          out_of_library=args.out_of_library),
+        rig=RigParams(n_cameras=args.cameras, image_size=size, seed=args.seed),
+        noise=NoiseParams(seed=args.seed, calib_rms_px=tuple(args.calib_rms)),
+        rgb=not args.no_rgb, workers=args.workers)
+    t0 = time.perf_counter()
+    session, timings = synthesize_session(args.out, params, progress=not args.json, overwrite=args.overwrite)
+    info = summary(session)
+    if args.preview:
+        png = contact_sheet(session, Path(args.preview) / f"{session.name}_contact_sheet.png")
+        info["preview"] = str(png)
+    peak = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
+    info["timings_s"] = {k: round(v, 2) for k, v in timings.items()}
+    info["timings_s"]["wall"] = round(time.perf_counter() - t0, 2)
+    info["peak_rss_mb"] = round(peak / 1024, 1)
+    if args.json:
+        print(json.dumps(info))
+    else:
+        _print_info(info)
+        if args.preview:
+            print(f"contact sheet: {info['preview']}")
+        print(f"synthesised in {info['timings_s']['wall']:.1f} s, peak memory {info['peak_rss_mb']:.0f} MB "
+              "(largest process)")
+    return 0
+
+
+def _print_info(info: dict) -> None:
+    print(f"session {info['name']} at {info['path']}")
+    print(f"  {info['frames']} frames at {info['rate_hz']:g} Hz ({info['duration_s']:.1f} s), "
+          f"{info['cameras']} cameras {info['camera_kinds']}, images {info['image_size']}")
+    if info.get("players") is not None:
+        print(f"  {info['players']} players, {info['referees']} referee(s)")
+    if "reprojection_rms_px" in info:
+        per = ", ".join(f"{x:.2f}" for x in info["reprojection_rms_px_per_camera"])
+        print(f"  calibration given to the pipeline: reprojection RMS {info['reprojection_rms_px']:.2f} px "
+              f"(per camera: {per})")
+    if "actions" in info:
+        acts = ", ".join(f"{k} {v * 100:.0f}%" for k, v in info["actions"].items())
+        print(f"  actions (player-frames): {acts}; in the matching library: {info['in_library_fraction'] * 100:.0f}%")
+    if "views_per_actor" in info:
+        v = info["views_per_actor"]
+        print(f"  cameras seeing each actor: min {v['min']}, mean {v['mean']}")
+    if "noise" in info:
+        n = info["noise"]
+        print(f"  mattes: boundary +-{n['boundary_px']} px, shot noise {n['shot_noise']:g}, "
+              f"{n['clutter_per_image']:g} clutter blobs/image, {n['phantoms']} phantom volumes")
+    if info.get("unusable_windows"):
+        for w in info["unusable_windows"]:
+            print(f"  unusable: camera {w['camera']} frames {w['start']}-{w['stop'] - 1} ({w['kind']})")
+    print(f"  arrays: {', '.join(info['arrays'])}")
+    if info.get("products"):
+        print(f"  products: {', '.join(info['products'])}")
+    if info.get("stages"):
+        print(f"  stages run: {', '.join(info['stages'])}")
+
+
+def _cmd_info(args) -> int:
+    from workbench.session.store import open_session
+    from workbench.synth.preview import summary
+
+    info = summary(open_session(args.session))
+    if args.json:
+        print(json.dumps(info))
+    else:
+        _print_info(info)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="workbench", description="3D action matching workbench "
                                 "(Kilner, Guillemaut & Hilton 2009).")
@@ -76,6 +166,31 @@ def build_parser() -> argparse.ArgumentParser:
     lib.add_argument("--cycles", type=float, default=3.0, help="cycles of a cyclic clip for --selfsim (default 3)")
     lib.add_argument("--voxel", type=float, default=0.02, help="voxel edge, metres (default 0.02)")
     lib.set_defaults(func=_cmd_library)
+
+    sy = sub.add_parser("synth", help="synthesise a broadcast session with ground truth")
+    sy.add_argument("out", help="session folder to create")
+    sy.add_argument("--players", type=int, default=12, help="players (default 12; the paper's rugby scene had 29)")
+    sy.add_argument("--cameras", type=int, default=12, help="cameras (default 12: half static, half operator)")
+    sy.add_argument("--frames", type=int, default=150, help="frames (default 150)")
+    sy.add_argument("--rate", type=float, default=25.0, help="frame rate, Hz (default 25)")
+    sy.add_argument("--seed", type=int, default=0)
+    sy.add_argument("--size", type=_parse_size, default=(1920, 1080), help="image size WxH (default 1920x1080)")
+    sy.add_argument("--small", action="store_true", help="640x360 images, for fast tests")
+    sy.add_argument("--out-of-library", type=float, default=0.25, dest="out_of_library",
+                    help="fraction of players with actions outside the matching library (default 0.25)")
+    sy.add_argument("--calib-rms", type=float, nargs=2, default=(1.0, 2.0), metavar=("LO", "HI"), dest="calib_rms",
+                    help="reprojection RMS range of the given calibration, px (default 1 2)")
+    sy.add_argument("--no-rgb", action="store_true", help="mattes only, no RGB frames")
+    sy.add_argument("--workers", type=int, default=None, help="render processes (default: the cores)")
+    sy.add_argument("--preview", metavar="DIR", help="write a contact sheet PNG into DIR")
+    sy.add_argument("--overwrite", action="store_true", help="replace an existing session")
+    sy.add_argument("--json", action="store_true", help="print the session summary as JSON")
+    sy.set_defaults(func=_cmd_synth)
+
+    inf = sub.add_parser("info", help="summarise a session")
+    inf.add_argument("session")
+    inf.add_argument("--json", action="store_true")
+    inf.set_defaults(func=_cmd_info)
     return p
 
 

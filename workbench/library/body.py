@@ -177,8 +177,36 @@ class Skeleton:
             else:
                 shapes.append(dataclasses.replace(
                     s, centre=s.centre * ls, radius=s.radius * g, length=s.length * ls))
+        if variation.waist and {"root", "chest", "neck"} <= set(self.names):
+            shapes += _trunk_fill(self, offsets, shapes, variation.girth)
         return dataclasses.replace(self, offsets=offsets, shapes=tuple(shapes),
                                    name=f"{self.name} varied {variation}")
+
+
+def _capsule_between(link: int, a: np.ndarray, b: np.ndarray, radius: float) -> Shape:
+    """A capsule on ``link`` with cap centres at a and b (link frame, metres)."""
+    axis = b - a
+    length = float(np.linalg.norm(axis))
+    z = axis / length
+    x = np.cross([1.0, 0.0, 0.0], z) if abs(z[0]) < 0.9 else np.cross([0.0, 1.0, 0.0], z)
+    x /= np.linalg.norm(x)
+    rot = np.stack([x, np.cross(z, x), z], axis=1)  # shape frame -> link frame, Z along the axis
+    return Shape(link, "capsule", 0.5 * (a + b), rot, radius=radius, length=length)
+
+
+def _trunk_fill(sk: "Skeleton", offsets: np.ndarray, shapes: list, girth: float) -> list[Shape]:
+    """An abdomen and a neck, which the URDF's collision shapes lack.
+
+    The humanoid's pelvis and chest spheres leave a gap of about 8 cm at the waist, and
+    the chest and head spheres one of about 6 cm at the neck. The abdomen is a capsule on
+    the root from the pelvis sphere's centre to the chest joint; the neck a capsule on
+    the neck link from its joint to the head sphere's centre.
+    """
+    root, neck = sk.index("root"), sk.index("neck")
+    pelvis = next(s for s in shapes if s.link == root)
+    head = next(s for s in shapes if s.link == neck)
+    return [_capsule_between(root, pelvis.centre, offsets[sk.index("chest")], 0.085 * girth),
+            _capsule_between(neck, np.zeros(3), head.centre, 0.05 * girth)]
 
 
 def _link_groups(sk: Skeleton) -> list[str]:
@@ -206,12 +234,16 @@ class BodyVariation:
     girth : float
         Scale of limb radii and cross-sections (typical range 1.0-1.3: broadcast
         players wear kit and are reconstructed a little fat).
+    waist : bool
+        Add an abdomen and a neck (capsules) that the URDF's collision shapes lack; the
+        library body keeps the URDF's shapes only.
     """
 
     legs: float = 1.0
     arms: float = 1.0
     torso: float = 1.0
     girth: float = 1.0
+    waist: bool = True
 
     def length_scale(self, group: str) -> float:
         return {"leg": self.legs, "arm": self.arms, "torso": self.torso}[group]

@@ -281,9 +281,31 @@ class Session:
         """One matte, shape (H, W): frame ``t``, camera by index or name (reads one chunk)."""
         return self.array("mattes_true" if true else "mattes")[int(t), self.camera_index(camera)]
 
+    def has_video(self) -> bool:
+        """Whether the footage is stored as one video per camera (``video_<camera>`` products)."""
+        from workbench.session.video import video_product
+
+        return bool(self.cameras) and all(video_product(n) in self._products for n in self.camera_names)
+
     def frame(self, t: int, camera: int | str) -> np.ndarray:
-        """One RGB frame, shape (H, W, 3) uint8 (reads one chunk)."""
-        return self.array("frames")[int(t), self.camera_index(camera)]
+        """One RGB frame, shape (H, W, 3) uint8.
+
+        From the ``frames`` array when there is one (reads one chunk), else from the camera's
+        video (:mod:`workbench.session.video`; readers stay open, so reading in order does not seek).
+        """
+        c = self.camera_index(camera)
+        if "frames" in self._arrays or not self.has_video():
+            return self.array("frames")[int(t), c]
+        from workbench.session.video import VideoFrames, video_product
+
+        readers = self.__dict__.setdefault("_videos", {})
+        name = self.camera_names[c]
+        rec = self._products[video_product(name)]
+        key = (name, rec["version"])
+        if key not in readers:
+            readers[key] = VideoFrames(self.file(video_product(name), verify=False), self.n_frames,
+                                       self.cameras[c].size)
+        return readers[key].read(int(t))
 
     def json(self, name: str) -> Any:
         """A JSON product, parsed; its checksum is verified against the manifest.

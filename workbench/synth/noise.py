@@ -281,17 +281,28 @@ def phantom_skeleton(rng: np.random.Generator) -> Skeleton:
                     name="phantom")
 
 
-def phantom_placements(rng: np.random.Generator, n: int, T: int, play_centre: np.ndarray) -> list[np.ndarray]:
-    """Positions (T, 3) of each phantom: still, or drifting slowly, near the play or on the run-off."""
+def phantom_placements(rng: np.random.Generator, n: int, T: int, play_centre: np.ndarray) -> list[dict]:
+    """Where the phantom volumes are, and what they are.
+
+    About half are stewards or photographers on the run-off by a touchline (real people
+    every camera sees and keys as foreground: drawn in the RGB frames too); the others
+    are mis-keyed patches near the play (a shadow, a reflection) that drift slowly and
+    exist in the mattes only.
+
+    Returns
+    -------
+    list of dict
+        ``{"kind": "steward" | "ghost", "positions": ndarray (T, 3)}``.
+    """
     out = []
     for _ in range(n):
-        if rng.random() < 0.5:  # on the run-off by a touchline: a steward or photographer
-            p = np.array([rng.uniform(-45, 45), rng.choice([-1, 1]) * rng.uniform(34.5, 37.0), 0.0])
-            v = np.zeros(3)
-        else:  # near the play: a shadow or a mis-keyed patch that moves a little
+        if rng.random() < 0.5:
+            p = np.array([rng.uniform(-45, 45), rng.choice([-1, 1]) * rng.uniform(34.8, 36.5), 0.0])
+            out.append({"kind": "steward", "positions": np.repeat(p[None], T, 0)})
+        else:
             p = np.array([*(play_centre[T // 2] + rng.uniform(-15, 15, 2)), 0.0])
             v = np.array([*rng.normal(0, 0.3, 2), 0.0])
-        out.append(p + np.arange(T)[:, None] / 25.0 * v)
+            out.append({"kind": "ghost", "positions": p + np.arange(T)[:, None] / 25.0 * v})
     return out
 
 

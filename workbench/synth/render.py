@@ -900,6 +900,18 @@ def _stand_fold_map(camera: Camera, q: np.ndarray, pitch, origin, res: float) ->
     ground = C[:2] + tg[..., None] * d[..., :2]
     use_ground = (tg < best_t) & ~(best_z > -3.0)
     out = np.where(use_ground[..., None], ground, best_xy)
+    # a ray that goes down to the ground on the camera's own side, beyond the texture,
+    # looks into the stand the camera stands in (not drawn): show the crowd band there
+    ex, ey = pitch.extent
+    with np.errstate(invalid="ignore"):
+        near = np.zeros(tg.shape, bool)
+        for k, e in ((0, ex), (1, ey)):
+            if abs(C[k]) > e:
+                near |= np.isfinite(tg) & (np.abs(ground[..., k]) > e) & (np.sign(ground[..., k]) == np.sign(C[k]))
+    if near.any():
+        band = np.array([ex, ey]) - 0.5 * pitch.surround
+        g = ground[near]
+        out[near] = np.where(np.abs(g) > band, np.sign(g) * (band + 0.25 * pitch.surround), g)
     out = (out - origin) / res
     out[~np.isfinite(out)] = 1e6  # no ground, no stand: sky
     return out

@@ -100,7 +100,7 @@ class SceneParams:
     limb_scale: tuple = (0.9, 1.1)
     girth_scale: tuple = (1.0, 1.3)
     blend_s: float = 0.24
-    play_area: tuple = (22.0, 15.0)
+    play_area: tuple = (30.0, 20.0)
     play_drift_mps: float = 1.5
     close_passes: int = 2
     mirror_probability: float = 0.5

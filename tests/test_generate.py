@@ -1,0 +1,98 @@
+"""End to end: `workbench synth` writes a session with truth that reproduces; `info` reads it."""
+
+import json
+
+import numpy as np
+import pytest
+
+from workbench.cli import main
+from workbench.session.store import open_session
+from workbench.synth.generate import SynthParams, synthesize_session
+from workbench.synth.noise import NoiseParams
+from workbench.synth.rig import RigParams
+from workbench.synth.scene import SceneParams
+
+
+def _params(seed=0, rgb=True):
+    return SynthParams(scene=SceneParams(n_players=4, n_frames=4, seed=seed),
+                       rig=RigParams(n_cameras=4, image_size=(1280, 720), seed=seed),
+                       noise=NoiseParams(seed=seed), rgb=rgb, workers=1)
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    out = tmp_path_factory.mktemp("synth") / "s"
+    session, timings = synthesize_session(out, _params(), progress=False)
+    return open_session(out)
+
+
+def test_session_contents(small):
+    s = small
+    assert s.n_frames == 4 and s.n_cameras == 4 and s.cameras_true is not None
+    assert s.mattes.shape == (4, 4, 720, 1280) and s.mattes_true.shape == (4, 4, 720, 1280)
+    assert s.has_video()
+    img = s.frame(3, 1)
+    assert img.shape == (720, 1280, 3) and img.dtype == np.uint8
+    assert s.array("truth_joints").shape == (4, 5, 15, 3)
+    assert len(s.meta["truth"]["actors"]) == 5
+    assert all(1.0 <= r <= 2.05 for r in s.meta["calibration_rms_px"])
+    # the exact mattes hold the players; the degraded ones are close but not equal
+    mt, m = s.array("mattes_true")[:], s.array("mattes")[:]
+    assert mt.sum() > 0
+    # operator cameras (zoomed in): the degraded matte keeps most of the true silhouette
+    op = [c for c in range(4) if s.cameras[c].kind == "operator"]
+    inter = (mt[:, op] & m[:, op]).sum()
+    assert inter / mt[:, op].sum() > 0.6 and not np.array_equal(mt, m)
+    assert "synth" in s.stages
+
+
+def test_same_seed_same_session(small, tmp_path):
+    session, _ = synthesize_session(tmp_path / "again", _params(), progress=False)
+    a = open_session(tmp_path / "again")
+    assert np.array_equal(a.array("mattes")[:], small.array("mattes")[:])
+    assert np.array_equal(a.array("truth_joints")[:], small.array("truth_joints")[:])
+    for c in range(4):
+        assert np.array_equal(a.cameras[c].R, small.cameras[c].R)
+
+
+def test_mattes_follow_the_true_cameras(small):
+    """A true matte contains the projections of the actors' trunk joints (true calibration)."""
+    names = small.meta["truth"]["joint_names"]
+    trunk = [names.index(n) for n in ("root", "chest", "neck")]
+    joints = small.array("truth_joints")[:][:, :, trunk]
+    hits = total = 0
+    for t in range(4):
+        for c in range(4):
+            cam = small.camera(c, t, true=True)
+            uv, z = cam.project(joints[t].reshape(-1, 3))
+            ok = cam.in_image(uv, z, margin=-2)
+            px = np.round(uv[ok]).astype(int)
+            m = small.matte(t, c, true=True)
+            hits += m[px[:, 1], px[:, 0]].sum()
+            total += ok.sum()
+    assert total > 0 and hits / total > 0.97
+
+
+def test_cli_synth_and_info(tmp_path, capsys):
+    out = tmp_path / "cli"
+    rc = main(["synth", str(out), "--players", "3", "--cameras", "4", "--frames", "4", "--size", "256x144",
+               "--seed", "2", "--workers", "1", "--json", "--preview", str(tmp_path / "prev")])
+    assert rc == 0
+    info = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert info["players"] == 3 and info["cameras"] == 4 and info["frames"] == 4
+    assert 1.0 <= info["reprojection_rms_px"] <= 2.05
+    assert (tmp_path / "prev" / "cli_contact_sheet.png").stat().st_size > 10_000
+    rc = main(["info", str(out), "--json"])
+    again = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert rc == 0 and again["players"] == 3 and again["reprojection_rms_px"] == info["reprojection_rms_px"]
+    rc = main(["info", str(out)])
+    text = capsys.readouterr().out
+    assert "3 players" in text and "reprojection RMS" in text
+
+
+def test_info_on_a_damaged_session_is_a_clear_error(tmp_path, capsys):
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "session.json").write_text('{"schema": 1, "name": ')
+    assert main(["info", str(tmp_path / "bad")]) == 2
+    err = capsys.readouterr().err
+    assert "session.json" in err and "line" in err

@@ -1,0 +1,117 @@
+"""Camera footage as one video file per camera (Motion-JPEG in AVI, OpenCV's FFmpeg backend).
+
+Broadcast footage is compressed video, and a session's RGB frames are by far its largest
+data (12 cameras x 150 frames of 1920 x 1080 RGB is 11 GB raw; losslessly compressed
+synthetic frames still take 3 GB). Motion-JPEG keeps every frame independently decodable,
+so a frame seeks exactly, at about 200 KB a frame at quality 92. The videos are session
+file products named ``video_<camera>``; :class:`VideoFrames` reads them a frame at a time.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from workbench.errors import DataError
+
+__all__ = ["VideoFrames", "VideoWriters", "video_product", "QUALITY"]
+
+QUALITY = 92
+"""JPEG quality of the frames (0-100)."""
+
+
+def video_product(camera_name: str) -> str:
+    """Name of the file product that holds a camera's footage."""
+    return f"video_{camera_name}"
+
+
+class VideoFrames:
+    """Random and sequential access to one camera's video, RGB frames (H, W, 3) uint8.
+
+    Parameters
+    ----------
+    path : path-like
+    n_frames : int
+        Frames the session expects (checked on open).
+    size : tuple of int
+        (width, height) the session expects.
+    """
+
+    def __init__(self, path: str | Path, n_frames: int | None = None, size: tuple | None = None):
+        import cv2
+
+        self.path = Path(path)
+        self._cap = cv2.VideoCapture(str(self.path), cv2.CAP_FFMPEG)
+        if not self._cap.isOpened():
+            raise DataError(self.path, "cannot open the video (missing or not a video file)")
+        n = int(self._cap.get(cv2.CAP_PROP_FRAME_COUNT))
+        w = int(self._cap.get(cv2.CAP_PROP_FRAME_WIDTH))
+        h = int(self._cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        if n_frames is not None and n != n_frames:
+            raise DataError(self.path, f"video has {n} frames, the session has {n_frames}")
+        if size is not None and (w, h) != tuple(size):
+            raise DataError(self.path, f"video frames are {w}x{h}, the camera's image size is {size[0]}x{size[1]}")
+        self.n_frames, self.size = n, (w, h)
+        self._next = 0
+
+    def read(self, t: int) -> np.ndarray:
+        """Frame ``t`` as RGB (H, W, 3) uint8 (seeks only when not reading in order)."""
+        import cv2
+
+        if not 0 <= t < self.n_frames:
+            raise IndexError(f"frame {t} outside 0..{self.n_frames - 1}")
+        if t != self._next:
+            self._cap.set(cv2.CAP_PROP_POS_FRAMES, t)
+        ok, bgr = self._cap.read()
+        if not ok:
+            raise DataError(self.path, f"frame {t} cannot be decoded (truncated or damaged video)")
+        self._next = t + 1
+        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+    def close(self) -> None:
+        self._cap.release()
+
+
+class VideoWriters:
+    """One Motion-JPEG writer per camera, fed a frame (all cameras) at a time, in order.
+
+    Parameters
+    ----------
+    folder : path-like
+        Where the videos are written (a temporary folder; the session then takes them in).
+    names : list of str
+        Camera names.
+    size : tuple of int
+        (width, height).
+    rate_hz : float
+    """
+
+    def __init__(self, folder: str | Path, names: list[str], size: tuple, rate_hz: float, quality: int = QUALITY):
+        import cv2
+
+        self.folder = Path(folder)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.paths = [self.folder / f"{n}.avi" for n in names]
+        self._w = []
+        for p in self.paths:
+            w = cv2.VideoWriter(str(p), cv2.CAP_FFMPEG, cv2.VideoWriter_fourcc(*"MJPG"), float(rate_hz),
+                                tuple(int(v) for v in size))
+            if not w.isOpened():
+                raise RuntimeError(f"OpenCV cannot write Motion-JPEG video to {p} (no FFmpeg backend?)")
+            w.set(cv2.VIDEOWRITER_PROP_QUALITY, quality)
+            self._w.append(w)
+        self.frames = 0
+
+    def write(self, images: np.ndarray) -> None:
+        """Append one frame of every camera: RGB (C, H, W, 3) uint8."""
+        import cv2
+
+        for w, img in zip(self._w, images):
+            w.write(cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+        self.frames += 1
+
+    def close(self) -> list[Path]:
+        for w in self._w:
+            w.release()
+        return self.paths

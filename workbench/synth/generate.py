@@ -1,0 +1,285 @@
+"""Synthesise a whole broadcast session: scene, rig, renders, degradation, truth, on disk.
+
+:func:`synthesize_session` is what ``workbench synth`` runs. Frames are rendered in a
+process pool (one task per frame, every camera of it); the main process streams each
+frame's mattes and images into the session's arrays, so memory stays at a few frames.
+
+What a session gets:
+
+- ``cameras`` (degraded calibration, what the pipeline is given) and ``cameras_true``;
+- ``mattes_true`` (T, C, H, W) bool: exact silhouettes of players, referee and ball;
+- ``mattes`` (T, C, H, W) bool: the degraded mattes the pipeline uses (plus phantom
+  foreground, unusable windows);
+- the footage, one Motion-JPEG video per camera (``video_<camera>`` products, read with
+  ``Session.frame``; unless ``rgb=False``), for the keying stage;
+- ``truth_*`` arrays (:class:`~workbench.synth.scene.SceneTruth`) and ``meta["truth"]``
+  (actors, actions, clips), ``meta["scene"]``, ``meta["rig"]``, ``meta["noise"]`` (every
+  parameter), ``meta["calibration_rms_px"]`` per camera, ``meta["unusable"]`` windows,
+  ``meta["phantoms"]``.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from workbench.library.body import forward_kinematics
+from workbench.session.video import VideoWriters, video_product
+from workbench.synth.noise import (
+    NoiseParams, apply_framing_errors, degrade_calibration, degrade_matte, phantom_placements, phantom_skeleton,
+    unusable_windows)
+from workbench.synth.rig import RigParams, broadcast_rig, views_per_actor
+from workbench.synth.scene import ACTIONS, IN_LIBRARY_ACTIONS, ROLE_REFEREE, Scene, SceneParams, synthesize_scene
+
+__all__ = ["SynthParams", "synthesize_session", "frame_bodies", "render_frame"]
+
+TRUTH_PREFIX = "truth_"
+
+
+@dataclass(frozen=True)
+class SynthParams:
+    """Everything ``workbench synth`` takes: scene, rig, noise, and what to render."""
+
+    scene: SceneParams = SceneParams()
+    rig: RigParams = RigParams()
+    noise: NoiseParams = NoiseParams()
+    rgb: bool = True
+    rgb_noise: float = 0.0
+    workers: int | None = None
+
+
+# ---------------------------------------------------------------------------------------
+# Per-frame rendering (runs in worker processes)
+
+_STATE: dict = {}
+
+
+def _init_worker(scene: Scene, cams_true, noise: NoiseParams, unusable, phantoms, rgb: bool, rgb_noise: float):
+    from workbench.synth.pitch import Pitch
+
+    _STATE.update(scene=scene, cams=cams_true, noise=noise, unusable=unusable, phantoms=phantoms, rgb=rgb,
+                  rgb_noise=rgb_noise,
+                  texture=Pitch().texture() if rgb else None, backgrounds={})
+
+
+def frame_bodies(scene: Scene, t: int, phantoms=()) -> tuple[list, list]:
+    """Posed bodies of frame t: (actors and ball, phantoms: stewards and mis-keyed ghosts)."""
+    from workbench.synth.render import AWAY_KIT, HOME_KIT, REFEREE_KIT, Kit, PosedBody
+
+    tr = scene.truth
+    bodies = []
+    for a, actor in enumerate(scene.actors):
+        fr = forward_kinematics(actor.skeleton, tr.root[t:t + 1, a], tr.rotations[t:t + 1, a])
+        kit = REFEREE_KIT if actor.role == ROLE_REFEREE else (HOME_KIT, AWAY_KIT)[actor.team % 2]
+        bodies.append(PosedBody.from_frames(actor.skeleton, fr, 0, kit=kit, name=f"actor{a}"))
+    bodies.append(PosedBody.ball(tr.ball[t]))
+    ghost = []
+    hivis = Kit(shirt=(215, 235, 40), shorts=(30, 30, 35), socks=(30, 30, 35), skin=(205, 160, 125),
+                boots=(25, 25, 25), hair=(40, 30, 20), name="steward")
+    for ph in phantoms:
+        pos = ph["positions"][t]
+        if ph["kind"] == "steward":
+            sk, rot = ph["skeleton"], ph["rotations"]
+            fr = forward_kinematics(sk, (pos + [0.0, 0.0, ph["root_height"]])[None], rot[None])
+            ghost.append(PosedBody.from_frames(sk, fr, 0, kit=hivis, name="steward"))
+        else:
+            ghost.append(PosedBody(ph["skeleton"], pos.reshape(1, 3), np.eye(3)[None], kit=hivis, name="ghost"))
+    return bodies, ghost
+
+
+def render_frame(t: int):
+    """Mattes (true and degraded, packed bits) and RGB images of every camera at frame t."""
+    from workbench.synth.render import render_background, render_matte, render_rgb
+
+    st = _STATE
+    scene, cams, noise = st["scene"], st["cams"], st["noise"]
+    bodies, ghosts = frame_bodies(scene, t, st["phantoms"])
+    true_m, deg_m, rgbs = [], [], []
+    for c, cs in enumerate(cams):
+        cam = cs.at(t)
+        m = render_matte(cam, bodies)
+        g = render_matte(cam, ghosts) if ghosts else np.zeros_like(m)
+        blur = None
+        for w in st["unusable"]:
+            if w["camera"] == c and w["start"] <= t < w["stop"] and w["kind"] == "motion_blur":
+                blur = (w["blur_px"], w["angle_rad"])
+        rng = np.random.default_rng([noise.seed, t, c])
+        d = degrade_matte(m | g, rng, noise, blur=blur)
+        true_m.append(m)
+        deg_m.append(d)
+        if st["rgb"]:
+            if cs.kind == "static":
+                bg = st["backgrounds"].get(c)
+                if bg is None:
+                    bg = st["backgrounds"][c] = render_background(cam, st["texture"], cache=False)
+            else:
+                bg = render_background(cam, st["texture"], cache=False)
+            people = [b for b in ghosts if b.name == "steward"]  # ghosts are matte errors only
+            seen = render_matte(cam, people) if people else np.zeros_like(m)
+            img = render_rgb(cam, bodies + people, bg, matte=m | seen, noise_sigma=st["rgb_noise"],
+                             rng=[noise.seed, t, c, 1])
+            if blur is not None:
+                img = _motion_blur(img, *blur)
+            rgbs.append(img)
+    pack = lambda ms: np.packbits(np.stack(ms), axis=-1)  # noqa: E731
+    return t, pack(true_m), pack(deg_m), (np.stack(rgbs) if rgbs else None)
+
+
+def _phantoms(rng, n: int, T: int, scene: Scene) -> list[dict]:
+    """Phantom bodies: stewards (a varied humanoid standing, facing the pitch) and ghosts."""
+    from workbench.library.body import BodyVariation, humanoid_skeleton
+    from workbench.library.mocap import load_clip
+    from scipy.spatial.transform import Rotation
+
+    out = []
+    stand = load_clip("stand")
+    for ph in phantom_placements(rng, n, T, scene.play_centre):
+        if ph["kind"] == "steward":
+            sk = humanoid_skeleton().varied(BodyVariation.random(rng))
+            rot = stand.rotations[0].copy()
+            yaw = np.arctan2(-ph["positions"][0, 1], 0.0)  # face the pitch
+            rot[0] = (Rotation.from_euler("z", yaw) * Rotation.from_quat(rot[0])).as_quat()
+            ph.update(skeleton=sk, rotations=rot, root_height=float(stand.root_position[0, 2]))
+        else:
+            ph.update(skeleton=phantom_skeleton(rng))
+        out.append(ph)
+    return out
+
+
+def _motion_blur(img: np.ndarray, length: float, angle: float) -> np.ndarray:
+    import cv2
+
+    L = max(3, int(length))
+    k = np.zeros((L, L), np.float32)
+    c = (L - 1) / 2
+    cv2.line(k, (int(c - c * np.cos(angle)), int(c - c * np.sin(angle))),
+             (int(c + c * np.cos(angle)), int(c + c * np.sin(angle))), 1.0, 1)
+    return cv2.filter2D(img, -1, k / k.sum())
+
+
+# ---------------------------------------------------------------------------------------
+# The session
+
+
+def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), progress: bool = True,
+                       overwrite: bool = False):
+    """Synthesise a scene and write it as a session folder.
+
+    Parameters
+    ----------
+    out : path-like
+        The session folder (created).
+    params : SynthParams
+    progress : bool
+        Show a progress bar over frames.
+    overwrite : bool
+        Replace an existing session at ``out``.
+
+    Returns
+    -------
+    session : workbench.session.model.Session
+    timings : dict
+        Seconds spent per step.
+    """
+    from tqdm import tqdm
+
+    from workbench.session.store import create_session
+
+    t0 = time.perf_counter()
+    timings = {}
+    scene = synthesize_scene(params.scene)
+    timings["scene_s"] = time.perf_counter() - t0
+    cams_true = broadcast_rig(scene, params.rig)
+    cams, rms = degrade_calibration(cams_true, scene.truth.joints, params.noise)
+    rng = np.random.default_rng(params.noise.seed + 3)
+    T = scene.n_frames
+    unusable = unusable_windows(rng, cams, T, params.scene.rate_hz, params.noise)
+    cams = apply_framing_errors(cams, unusable)
+    phantoms = _phantoms(rng, params.noise.phantoms, T, scene)
+    views = views_per_actor(cams_true, scene.truth.root)
+    timings["rig_s"] = time.perf_counter() - t0 - timings["scene_s"]
+
+    tr = scene.truth
+    meta = {
+        "synthetic": True,
+        "scene": params.scene.as_dict(), "rig": params.rig.as_dict(), "noise": params.noise.as_dict(),
+        "calibration_rms_px": [round(float(x), 4) for x in rms],
+        "unusable": unusable,
+        "phantoms": [{"kind": ph["kind"], "start": ph["positions"][0].tolist(), "end": ph["positions"][-1].tolist()}
+                     for ph in phantoms],
+        "truth": {"actors": [a.as_dict() for a in scene.actors], "actions": list(ACTIONS),
+                  "in_library_actions": list(IN_LIBRARY_ACTIONS), "clips": tr.clip_names,
+                  "joint_names": list(scene.actors[0].skeleton.names),
+                  "views_min": int(views.min()), "views_mean": round(float(views.mean()), 2)},
+    }
+    session = create_session(out, cams, name=Path(out).name, rate_hz=params.scene.rate_hz, n_frames=T,
+                             cameras_true=cams_true, meta=meta, overwrite=overwrite)
+    for name in tr.ARRAYS:
+        arr = np.asarray(getattr(tr, name))
+        session.put_array(TRUTH_PREFIX + name, arr, layout="frame")
+    session.put_array(TRUTH_PREFIX + "play_centre", scene.play_centre, layout="frame")
+
+    C = len(cams)
+    W, H = params.rig.image_size
+    workers = params.workers or min(os.cpu_count() or 1, 4)
+    init = (scene, cams_true, params.noise, unusable, phantoms, params.rgb, params.rgb_noise)
+    t_render = time.perf_counter()
+    ctx = _pool_context()
+    tmp = Path(tempfile.mkdtemp(prefix=f".{session.path.name}.video-", dir=session.path.parent))
+    videos = VideoWriters(tmp, session.camera_names, (W, H), params.scene.rate_hz) if params.rgb else None
+    try:
+        with session.writer("mattes_true", (T, C, H, W), bool) as w_true, \
+                session.writer("mattes", (T, C, H, W), bool) as w_deg:
+            bar = tqdm(total=T, desc="render", unit="frame", disable=not progress)
+            if workers <= 1:
+                _init_worker(*init)
+                results = map(render_frame, range(T))
+                pool = None
+            else:
+                pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=init)
+                results = pool.map(render_frame, range(T), chunksize=1)
+            try:
+                for t, mt, md, rgb in results:  # in frame order
+                    w_true[t] = np.unpackbits(mt, axis=-1, count=W).astype(bool)
+                    w_deg[t] = np.unpackbits(md, axis=-1, count=W).astype(bool)
+                    if videos is not None:
+                        videos.write(rgb)
+                    bar.update(1)
+            finally:
+                bar.close()
+                if pool is not None:
+                    pool.shutdown(cancel_futures=True)
+        if videos is not None:
+            for name, path in zip(session.camera_names, videos.close()):
+                session.put_file(video_product(name), path, suffix=".avi")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    timings["render_s"] = time.perf_counter() - t_render
+    session.record_stage("synth", {"scene": params.scene.as_dict(), "rig": params.rig.as_dict(),
+                                   "noise": params.noise.as_dict(), "rgb": params.rgb},
+                         outputs=[n for n in session.array_names])
+    session.save()
+    timings["total_s"] = time.perf_counter() - t0
+    return session, timings
+
+
+def _pool_context():
+    import multiprocessing as mp
+
+    # fork shares the scene and textures copy-on-write; spawn elsewhere
+    return mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context("spawn")
+
+
+class _Null:
+    def __enter__(self):
+        return None
+
+    def __exit__(self, *a):
+        return False
