@@ -67,7 +67,7 @@ def look_at_rotation(position, target, up=(0.0, 0.0, 1.0), roll: float = 0.0) ->
 
 def distort_normalised(xy: np.ndarray, dist: np.ndarray) -> np.ndarray:
     """Apply OpenCV's (k1, k2, p1, p2, k3) distortion to normalised coordinates (N, 2)."""
-    k1, k2, p1, p2, k3 = (list(dist) + [0.0] * 5)[:5]
+    k1, k2, p1, p2, k3 = (list(map(float, dist)) + [0.0] * 5)[:5]
     x, y = xy[:, 0], xy[:, 1]
     r2 = x * x + y * y
     radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
@@ -127,7 +127,18 @@ class Camera:
 
     def to_camera(self, X: np.ndarray) -> np.ndarray:
         """World points (N, 3) to camera coordinates (N, 3)."""
-        return np.asarray(X, dtype=float) @ self.R.T + self.t
+        X = np.asarray(X)
+        if X.dtype != np.float32:
+            X = X.astype(np.float64, copy=False)
+        # written out: a (N, 3) @ (3, 3) matmul goes through BLAS with k = 3 and is
+        # several times slower than three fused multiply-adds per row here; Python float
+        # coefficients keep float32 input float32 (the carving's hot path)
+        R, t = self.R.tolist(), self.t.tolist()
+        x, y, z = X[:, 0], X[:, 1], X[:, 2]
+        out = np.empty_like(X)
+        for i in range(3):
+            out[:, i] = R[i][0] * x + R[i][1] * y + R[i][2] * z + t[i]
+        return out
 
     def project(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pixel coordinates and depth of world points.
@@ -135,7 +146,8 @@ class Camera:
         Parameters
         ----------
         X : ndarray, shape (N, 3)
-            World metres.
+            World metres; float32 input is projected in float32 (faster), anything else
+            in float64.
 
         Returns
         -------
@@ -148,10 +160,15 @@ class Camera:
         Xc = self.to_camera(X)
         z = Xc[:, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
-            xy = Xc[:, :2] / np.where(np.abs(z) > 1e-12, z, 1e-12)[:, None]
+            inv = 1.0 / np.where(np.abs(z) > 1e-12, z, 1e-12)
+        xy = Xc[:, :2]
+        xy *= inv[:, None]
         if np.any(self.dist):
             xy = distort_normalised(xy, self.dist)
-        uv = xy @ self.K[:2, :2].T + self.K[:2, 2]
+        K = self.K.tolist()
+        uv = np.empty_like(xy)
+        uv[:, 0] = K[0][0] * xy[:, 0] + K[0][1] * xy[:, 1] + K[0][2]
+        uv[:, 1] = K[1][1] * xy[:, 1] + K[1][2]
         return uv, z
 
     def in_image(self, uv: np.ndarray, depth: np.ndarray, margin: float = 0.0) -> np.ndarray:

@@ -72,7 +72,7 @@ class NoiseParams:
     calib_rms_px: tuple = (1.0, 2.0)
     operator_drift: float = 0.3
     boundary_px: tuple = (1, 2)
-    boundary_scale_px: float = 40.0
+    boundary_scale_px: float = 15.0
     shot_noise: float = 2e-4
     clutter_per_image: float = 2.0
     clutter_px: tuple = (2.0, 12.0)
@@ -235,7 +235,15 @@ def degrade_matte(matte: np.ndarray, rng: np.random.Generator, params: NoisePara
         r = int(rng.integers(params.boundary_px[0], params.boundary_px[1] + 1))
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
         field = _smooth_field(rng, crop.shape, params.boundary_scale_px)
-        out = np.where(field > 0, cv2.dilate(crop, k), cv2.erode(crop, k))
+        # erosion moves thick boundaries in by r; structures thinner than the kernel (a
+        # distant player's limbs, a whole far player) lose one pixel less, so a keyer's
+        # boundary error does not delete them outright
+        eroded = cv2.erode(crop, k)
+        thin = crop & ~cv2.morphologyEx(crop, cv2.MORPH_OPEN, k)
+        if r > 1:
+            k1 = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r - 1, 2 * r - 1))
+            thin = cv2.erode(thin, k1) | (thin & ~cv2.morphologyEx(thin, cv2.MORPH_OPEN, k1))
+        out = np.where(field > 0, cv2.dilate(crop, k), eroded | thin)
         # holes inside the players
         n_comp, labels, stats, cents = cv2.connectedComponentsWithStats(crop, connectivity=8)
         for c in range(1, n_comp):
