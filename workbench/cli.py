@@ -152,6 +152,46 @@ def _cmd_info(args) -> int:
     return 0
 
 
+def _cmd_reconstruct(args) -> int:
+    from workbench.reconstruct.cvh import CVHParams
+    from workbench.reconstruct.run import ReconstructParams, reconstruct_session
+    from workbench.session.store import open_session
+
+    session = open_session(args.session)
+    mattes = "keyed" if args.keying else ("true" if args.true_mattes else "degraded")
+    params = ReconstructParams(
+        cvh=CVHParams(voxel=args.voxel, tolerance_px=args.tolerance, min_views=args.min_views,
+                      max_rejections=args.max_rejections, exclude_cameras=not args.keep_all_cameras),
+        mattes=mattes, eval_every=args.eval_every)
+    report = reconstruct_session(session, params, progress=not args.json, workers=args.workers)
+    if args.json:
+        print(json.dumps(report))
+        return 0
+    print(f"reconstructed {report['frames']} frames of {report['session']} from the {mattes} mattes "
+          f"in {report['timings_s']['total_s']:.1f} s ({report['timings_s']['cvh_per_frame_s']:.2f} s a frame)")
+    for kind in ("conservative", "classic"):
+        if kind in report:
+            r = report[kind]
+            print(f"  {kind:12s} hull: {r['truth_volume_kept'] * 100:5.1f}% of the true body volume kept "
+                  f"(median body {r['truth_volume_kept_median_body'] * 100:.1f}%, worst {r['truth_volume_kept_min_body'] * 100:.1f}%), "
+                  f"excess {r['excess_volume_ratio']:.2f}x the true volume, over {r['frames']} frames")
+    tr = report["tracks"]
+    line = f"  tracks: {tr.get('players', tr.get('n_tracks'))} player tracks"
+    for k, label in (("id_switches", "identity switches"), ("fragmented", "fragmented"),
+                     ("merged_frames", "merged player-frames")):
+        if k in tr:
+            line += f", {tr[k]} {label}"
+    print(line)
+    ce = tr.get("centroid_error_cm")
+    if isinstance(ce, dict) and "all" in ce:
+        a = ce["all"]
+        print(f"  centroid error (track vs true volume centroid): median {a['3d']['median']:.1f} cm 3-D, "
+              f"{a['horizontal']['median']:.1f} cm on the ground; 95th percentile {a['3d']['p95']:.1f} cm")
+    if report.get("excluded_camera_frames"):
+        print(f"  cameras left out as inconsistent: {report['excluded_camera_frames']} camera-frames")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="workbench", description="3D action matching workbench "
                                 "(Kilner, Guillemaut & Hilton 2009).")
@@ -186,6 +226,22 @@ def build_parser() -> argparse.ArgumentParser:
     sy.add_argument("--overwrite", action="store_true", help="replace an existing session")
     sy.add_argument("--json", action="store_true", help="print the session summary as JSON")
     sy.set_defaults(func=_cmd_synth)
+
+    rc = sub.add_parser("reconstruct", help="keying, conservative visual hull, meshes and tracks over a session")
+    rc.add_argument("session")
+    rc.add_argument("--tolerance", type=float, default=3.0, help="CVH tolerance, px (default 3; 0 = classic)")
+    rc.add_argument("--voxel", type=float, default=0.02, help="voxel edge, metres (default 0.02)")
+    rc.add_argument("--min-views", type=int, default=3, dest="min_views", help="cameras that must see a voxel")
+    rc.add_argument("--max-rejections", type=int, default=0, dest="max_rejections",
+                    help="cameras allowed to veto a voxel without removing it (default 0, the paper's rule)")
+    rc.add_argument("--keep-all-cameras", action="store_true", dest="keep_all_cameras",
+                    help="do not leave out inconsistent (wrongly framed) cameras")
+    rc.add_argument("--keying", action="store_true", help="key mattes from the footage first and carve those")
+    rc.add_argument("--true-mattes", action="store_true", dest="true_mattes", help="carve the exact mattes (synthetic)")
+    rc.add_argument("--eval-every", type=int, default=10, dest="eval_every", help="frames between truth evaluations")
+    rc.add_argument("--workers", type=int, default=None)
+    rc.add_argument("--json", action="store_true", help="print the measured figures as one JSON object")
+    rc.set_defaults(func=_cmd_reconstruct)
 
     inf = sub.add_parser("info", help="summarise a session")
     inf.add_argument("session")

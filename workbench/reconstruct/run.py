@@ -1,0 +1,288 @@
+"""Reconstruction over a session: (keying), conservative visual hull, components, tracks.
+
+:func:`reconstruct_session` is what ``workbench reconstruct`` runs: frames are carved in a
+process pool; each frame's hull is split into components (clutter dropped); the components
+are linked into tracks and saved in the session (``tracks`` JSON and ``tracks_voxels``
+array, :func:`~workbench.reconstruct.tracking.save_tracks`), with a per-frame record of the
+hull (``cvh_frames`` JSON: components, excluded cameras, voxels tested).
+
+On a synthetic session it also measures against the truth, on every ``eval_every``-th
+frame: the fraction of each true body's voxels inside the hull and the hull's excess
+volume, for the conservative and the classic hull (paper Figure 2), and the tracks'
+identity switches, fragmentation, merged frames and centroid error.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from workbench.reconstruct.cvh import CVHParams, classic_visual_hull, conservative_visual_hull, distance_to_foreground
+from workbench.reconstruct.hull import Hull
+from workbench.reconstruct.mesh import connected_components
+
+__all__ = ["ReconstructParams", "reconstruct_session", "reconstruct_frame", "truth_volume_kept", "MATTE_SOURCES"]
+
+MATTE_SOURCES = {"degraded": "mattes", "keyed": "mattes_keyed", "true": "mattes_true"}
+
+
+@dataclass(frozen=True)
+class ReconstructParams:
+    """Parameters of the reconstruction stage.
+
+    Attributes
+    ----------
+    cvh : CVHParams
+    mattes : {'degraded', 'keyed', 'true'}
+        Which mattes to carve: the degraded truth mattes (the paper's noise model), the
+        keyed mattes (``--keying``: keyed from the footage first), or the exact ones.
+    min_volume : float
+        Volume floor of a component, cubic metres.
+    keep_ball : bool
+    eval_every : int
+        Frames between truth evaluations (the classic hull is carved on those only).
+    tracker : dict
+        Keyword arguments of :func:`~workbench.reconstruct.tracking.track_components`.
+    """
+
+    cvh: CVHParams = CVHParams()
+    mattes: str = "degraded"
+    min_volume: float = 0.01
+    keep_ball: bool = True
+    eval_every: int = 10
+    tracker: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["cvh"] = self.cvh.as_dict()
+        return d
+
+
+def _keys(idx: np.ndarray) -> np.ndarray:
+    idx = np.asarray(idx, np.int64)
+    return ((idx[:, 0] + 2 ** 20) << 42) | ((idx[:, 1] + 2 ** 20) << 21) | (idx[:, 2] + 2 ** 20)
+
+
+def truth_volume_kept(hull: Hull, bodies: list[np.ndarray]) -> dict:
+    """How much of the true bodies a hull holds, and how much more it holds.
+
+    Parameters
+    ----------
+    hull : Hull
+    bodies : list of ndarray, each (n_a, 3)
+        Lattice indices (the hull's voxel) of each true body.
+
+    Returns
+    -------
+    dict
+        ``kept`` (fraction of all true voxels inside the hull), ``kept_per_body`` (list),
+        ``kept_min``, ``excess`` (hull voxels outside every body, as a multiple of the
+        true volume), ``hull_m3``, ``truth_m3``.
+    """
+    hk = _keys(hull.indices)
+    per = []
+    tk = []
+    for b in bodies:
+        k = _keys(b)
+        tk.append(k)
+        per.append(float(np.isin(k, hk).mean()) if len(k) else 1.0)
+    allt = np.unique(np.concatenate(tk)) if tk else np.zeros(0, np.int64)
+    inside = np.isin(allt, hk).sum()
+    n_true = len(allt)
+    v3 = hull.voxel ** 3
+    return {"kept": float(inside / n_true) if n_true else 1.0, "kept_per_body": per,
+            "kept_min": float(min(per)) if per else 1.0,
+            "excess": float((len(hk) - inside) / n_true) if n_true else float("nan"),
+            "hull_m3": len(hk) * v3, "truth_m3": n_true * v3}
+
+
+# ---------------------------------------------------------------------------------------
+# One frame (runs in worker processes)
+
+_W: dict = {}
+
+
+def _worker_init(path: str, params: ReconstructParams):
+    from workbench.session.store import open_session
+
+    _W.clear()
+    _W["session"] = open_session(path)
+    _W["params"] = params
+    _W["truth"] = None
+
+
+def _truth():
+    if _W.get("truth") is None:
+        from workbench.synth.generate import SessionTruth
+
+        try:
+            _W["truth"] = SessionTruth(_W["session"])
+        except KeyError:
+            _W["truth"] = False
+    return _W["truth"] or None
+
+
+def reconstruct_frame(t: int, session=None, params: ReconstructParams | None = None) -> dict:
+    """Carve, split and (on evaluation frames) score frame t.
+
+    Returns
+    -------
+    dict
+        ``components`` (list of Component), ``excluded`` (camera indices left out),
+        ``tested`` (voxels tested per level), ``seconds``, and on evaluation frames
+        ``eval`` with the :func:`truth_volume_kept` figures of both hulls.
+    """
+    s = session if session is not None else _W["session"]
+    p = params if params is not None else _W["params"]
+    t0 = time.perf_counter()
+    cams = [s.camera(c, t) for c in range(s.n_cameras)]
+    arr = s.array(MATTE_SOURCES[p.mattes])
+    mattes = [np.asarray(arr[t, c]) != 0 for c in range(s.n_cameras)]
+    dists = [distance_to_foreground(m) for m in mattes]
+    stats: dict = {}
+    hull = conservative_visual_hull(cams, mattes, p.cvh, distances=dists, stats=stats)
+    comps = connected_components(hull, min_volume=p.min_volume, keep_ball=p.keep_ball, frame=t)
+    out = {"t": t, "components": comps, "excluded": [s.camera_names[i] for i in stats.get("excluded_cameras", [])],
+           "tested": stats.get("tested_per_level", []), "hull_voxels": len(hull)}
+    out["seconds"] = time.perf_counter() - t0
+    truth = _truth() if session is None else None
+    if truth is not None and p.eval_every and t % p.eval_every == 0:
+        bodies = [truth.body_voxels(t, a, p.cvh.voxel) for a in range(len(truth.actors))]
+        classic = classic_visual_hull(cams, mattes, p.cvh, distances=dists)
+        out["eval"] = {"conservative": truth_volume_kept(hull, bodies), "classic": truth_volume_kept(classic, bodies)}
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# The session
+
+
+def _summarise_eval(evals: list[dict]) -> dict:
+    out = {}
+    for kind in ("conservative", "classic"):
+        rows = [e[kind] for e in evals]
+        if not rows:
+            continue
+        per = np.concatenate([r["kept_per_body"] for r in rows])
+        out[kind] = {"truth_volume_kept": round(float(np.mean([r["kept"] for r in rows])), 4),
+                     "truth_volume_kept_median_body": round(float(np.median(per)), 4),
+                     "truth_volume_kept_p10_body": round(float(np.percentile(per, 10)), 4),
+                     "truth_volume_kept_min_body": round(float(per.min()), 4),
+                     "excess_volume_ratio": round(float(np.mean([r["excess"] for r in rows])), 3),
+                     "frames": len(rows)}
+    return out
+
+
+def reconstruct_session(session, params: ReconstructParams = ReconstructParams(), progress: bool = True,
+                        workers: int | None = None) -> dict:
+    """Run keying (if asked), the CVH, components and tracking over a session; save them.
+
+    Parameters
+    ----------
+    session : workbench.session.model.Session
+    params : ReconstructParams
+    progress : bool
+        Progress bars over frames.
+    workers : int, optional
+        Processes carving frames (default: the cores).
+
+    Returns
+    -------
+    dict
+        The summary ``workbench reconstruct --json`` prints: ``conservative`` and
+        ``classic`` (``truth_volume_kept``, ``excess_volume_ratio``, ...) on synthetic
+        sessions, ``tracks`` (counts, and ``id_switches``, ``merged_frames``,
+        ``fragmented``, ``centroid_error_cm`` on synthetic sessions), ``timings_s``.
+    """
+    from tqdm import tqdm
+
+    from workbench.reconstruct.tracking import evaluate_tracks, save_tracks, track_components
+
+    t_start = time.perf_counter()
+    timings = {}
+    if params.mattes == "keyed":
+        timings["keying_s"] = _key_into_session(session, progress)
+    src = MATTE_SOURCES[params.mattes]
+    if not session.has(src):
+        raise KeyError(f"session {session.name!r} has no {src!r} array to carve (mattes={params.mattes!r})")
+    T = session.n_frames
+    workers = workers or min(os.cpu_count() or 1, 4)
+    t0 = time.perf_counter()
+    results = [None] * T
+    bar = tqdm(total=T, desc="cvh", unit="frame", disable=not progress)
+    if workers <= 1:
+        _worker_init(str(session.path), params)
+        it = map(reconstruct_frame, range(T))
+        pool = None
+    else:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context("spawn")
+        pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
+                                   initargs=(str(session.path), params))
+        it = pool.map(reconstruct_frame, range(T), chunksize=1)
+    try:
+        for r in it:
+            results[r["t"]] = r
+            bar.update(1)
+    finally:
+        bar.close()
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+    timings["cvh_s"] = time.perf_counter() - t0
+    timings["cvh_per_frame_s"] = float(np.median([r["seconds"] for r in results]))
+
+    t0 = time.perf_counter()
+    frames = [r["components"] for r in results]
+    tracks = track_components(frames, session.rate_hz, **params.tracker)
+    timings["tracking_s"] = time.perf_counter() - t0
+    save_tracks(session, tracks, frames)
+    session.put_json("cvh_frames", [{"t": r["t"], "excluded": r["excluded"], "tested": r["tested"],
+                                     "hull_voxels": r["hull_voxels"],
+                                     "components": [c.as_dict() for c in r["components"]]} for r in results])
+
+    report: dict = {"session": session.name, "frames": T, "mattes": params.mattes,
+                    "params": params.as_dict()}
+    evals = [r["eval"] for r in results if "eval" in r]
+    report.update(_summarise_eval(evals))
+    excluded = [(r["t"], n) for r in results for n in r["excluded"]]
+    report["excluded_camera_frames"] = len(excluded)
+    report["tracks"] = dict(tracks.summary())
+    try:
+        from workbench.synth.generate import SessionTruth
+
+        truth = SessionTruth(session)
+    except KeyError:
+        truth = None
+    if truth is not None:
+        from workbench.reconstruct.tracking import true_volume_centroids
+
+        sub = range(0, T, max(1, params.eval_every // 2))
+        cent = true_volume_centroids(truth, frames=sub)
+        roles = [a.role for a in truth.actors]
+        ev = evaluate_tracks(tracks, truth.truth.root, roles, truth_centroid=cent,
+                             truth_ball=getattr(truth.truth, "ball", None), frames=frames)
+        report["tracks"].update(ev)
+    session.record_stage("reconstruct", params.as_dict(), inputs=[src], outputs=["tracks", "tracks_voxels", "cvh_frames"])
+    session.save()
+    timings["total_s"] = time.perf_counter() - t_start
+    report["timings_s"] = {k: round(v, 3) for k, v in timings.items()}
+    return report
+
+
+def _key_into_session(session, progress: bool) -> float:
+    """Key the session's footage into the ``mattes_keyed`` array (image layout)."""
+    from workbench.capture.matting import iter_keyed
+
+    t0 = time.perf_counter()
+    T, C = session.n_frames, session.n_cameras
+    W, H = session.cameras[0].size
+    with session.writer("mattes_keyed", (T, C, H, W), bool, layout="image") as w:
+        for t, c, m in iter_keyed(session, progress=progress):
+            w[t, c] = m
+    return time.perf_counter() - t0
