@@ -268,6 +268,14 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
         ev = evaluate_tracks(tracks, truth.truth.root, roles, truth_centroid=cent,
                              truth_ball=getattr(truth.truth, "ball", None), frames=frames)
         report["tracks"].update(ev)
+        m = ev.get("merges", {})
+        # frames in which at least two true players share one component, and how many
+        # player-frames the tracker marked as merged
+        report["tracks"]["merged_frames"] = int(m.get("truth_frames", m.get("track_merged_frames", 0)))
+        report["tracks"]["merged_marked_actor_frames"] = m.get("marked_actor_frames")
+        report["tracks"]["fragmented"] = ev.get("n_fragmented")
+    else:
+        report["tracks"]["merged_frames"] = int((tracks.merged).any(axis=1).sum())
     session.record_stage("reconstruct", params.as_dict(), inputs=[src], outputs=["tracks", "tracks_voxels", "cvh_frames"])
     session.save()
     timings["total_s"] = time.perf_counter() - t_start

@@ -1,0 +1,70 @@
+"""`workbench reconstruct` end to end on a small synthetic session."""
+
+import json
+
+import numpy as np
+import pytest
+
+from workbench.cli import main
+from workbench.reconstruct.run import truth_volume_kept
+from workbench.reconstruct.hull import Hull
+from workbench.session.store import open_session
+from workbench.synth.generate import SynthParams, synthesize_session
+from workbench.synth.noise import NoiseParams
+from workbench.synth.rig import RigParams
+from workbench.synth.scene import SceneParams
+
+
+@pytest.fixture(scope="module")
+def session_path(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rec") / "s"
+    params = SynthParams(scene=SceneParams(n_players=4, n_frames=6, seed=1),
+                         rig=RigParams(n_cameras=8, image_size=(960, 540), seed=1),
+                         noise=NoiseParams(seed=1, unusable_rate=0.0), rgb=False, workers=1)
+    synthesize_session(out, params, progress=False)
+    return out
+
+
+def test_truth_volume_kept():
+    body = np.argwhere(np.ones((4, 4, 10), bool))
+    hull = Hull(0.02, np.concatenate([body[:20], body[:20] + [50, 0, 0]]))
+    r = truth_volume_kept(hull, [body])
+    assert r["kept"] == pytest.approx(20 / 160) and r["excess"] == pytest.approx(20 / 160)
+
+
+def test_reconstruct_cli_json(session_path, capsys):
+    rc = main(["reconstruct", str(session_path), "--json", "--workers", "1", "--eval-every", "3",
+               "--true-mattes"])
+    assert rc == 0
+    rep = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert 0.0 <= rep["classic"]["truth_volume_kept"] <= 1.0
+    # exact mattes and the given (1-2 px) calibration: the conservative hull keeps nearly all
+    assert rep["conservative"]["truth_volume_kept"] > 0.95
+    assert rep["conservative"]["truth_volume_kept"] > rep["classic"]["truth_volume_kept"]
+    assert rep["tracks"]["id_switches"] >= 0 and "merged_frames" in rep["tracks"]
+    s = open_session(session_path)
+    doc = s.json("tracks")
+    assert s.has("tracks_voxels") and "reconstruct" in s.stages
+    assert len(s.json("cvh_frames")) == 6
+    assert len(doc["label"]) == 6
+
+
+def test_reconstruct_degraded_and_text(session_path, capsys):
+    rc = main(["reconstruct", str(session_path), "--workers", "1", "--eval-every", "5"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "conservative" in out and "tracks:" in out
+
+
+def test_figure2(session_path, tmp_path):
+    pytest.importorskip("pyvista")
+    from workbench.render.figures import figure2
+    from workbench.render.offscreen import OffscreenUnavailable, check_offscreen
+
+    try:
+        check_offscreen()
+    except OffscreenUnavailable as e:
+        pytest.skip(str(e))
+    r = figure2(open_session(session_path), tmp_path / "fig2.png", t=2, mattes="true")
+    assert (tmp_path / "fig2.png").stat().st_size > 20_000
+    assert r["kept"]["conservative"] >= r["kept"]["classic"]
