@@ -192,6 +192,20 @@ def _cmd_reconstruct(args) -> int:
     return 0
 
 
+def _cmd_measures(args) -> int:
+    from workbench.shape.measures import auc_table, run_measures
+
+    d = run_measures(args.out, seed=args.seed)
+    if args.json:
+        print(json.dumps(d))
+    else:
+        print(auc_table(d))
+        for k in ("figure3", "figure4"):
+            if d.get(k):
+                print(f"wrote {d[k]}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="workbench", description="3D action matching workbench "
                                 "(Kilner, Guillemaut & Hilton 2009).")
@@ -242,6 +256,12 @@ def build_parser() -> argparse.ArgumentParser:
     rc.add_argument("--workers", type=int, default=None)
     rc.add_argument("--json", action="store_true", help="print the measured figures as one JSON object")
     rc.set_defaults(func=_cmd_reconstruct)
+
+    me = sub.add_parser("measures", help="paper section 4.3: the seven measures against the ground truth (ROC, AUC)")
+    me.add_argument("--out", default=None, help="folder for Figure 3 (Psi matrices) and Figure 4 (ROC) PNGs")
+    me.add_argument("--seed", type=int, default=0)
+    me.add_argument("--json", action="store_true", help='print {"auc": {...}, ...} as one JSON object')
+    me.set_defaults(func=_cmd_measures)
 
     inf = sub.add_parser("info", help="summarise a session")
     inf.add_argument("session")
