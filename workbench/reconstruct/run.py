@@ -262,8 +262,7 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     if truth is not None:
         from workbench.reconstruct.tracking import true_volume_centroids
 
-        sub = range(0, T, max(1, params.eval_every // 2))
-        cent = true_volume_centroids(truth, frames=sub)
+        cent = true_volume_centroids(truth)  # every frame: ~3 ms a body
         roles = [a.role for a in truth.actors]
         ev = evaluate_tracks(tracks, truth.truth.root, roles, truth_centroid=cent,
                              truth_ball=getattr(truth.truth, "ball", None), frames=frames)
