@@ -175,7 +175,8 @@ def carve_level(cameras: list[Camera], distances: list[np.ndarray], centres: np.
             # a camera may see part of a coarse voxel whose centre is just off the image:
             # it then counts as seeing it but cannot veto it
             front = z > R
-            r_px = np.where(front, f * R / np.maximum(z, 1e-9), np.inf)
+            # the bounding sphere's image radius, off axis too: f R / (z - R) bounds it
+            r_px = np.where(front, f * R / np.maximum(z - R, 1e-9), np.inf)
             u, v = uv[:, 0], uv[:, 1]
             inside = front & (u >= -0.5 - r_px) & (u < W - 0.5 + r_px) & (v >= -0.5 - r_px) & (v < H - 0.5 + r_px)
             on = inside & (u >= -0.5) & (u < W - 0.5) & (v >= -0.5) & (v < H - 0.5)
@@ -186,13 +187,19 @@ def carve_level(cameras: list[Camera], distances: list[np.ndarray], centres: np.
         iv = np.clip(np.rint(uv[i, 1]).astype(np.intp), 0, H - 1)
         d = D[iv, iu]
         r_i = r_px[i] if np.ndim(r_px) else r_px
-        limit = tolerance_px + r_i + (0.0 if exact else 0.71)  # + rounding to the nearest pixel centre
+        # + rounding to the nearest pixel centre, at this level and at the finest (2 x 0.71)
+        limit = tolerance_px + r_i + (0.0 if exact else 1.42)
         if not exact:
             # sure in this camera: wholly in the image and every point within tolerance
             ok = np.zeros(len(alive), bool)
-            ok[i] = d + r_i + 0.71 <= tolerance_px
+            ok[i] = d + r_i + 1.42 <= tolerance_px
             sure[alive] &= (ok & whole) | ~inside
-        veto = alive[i[d > limit]]
+        bad = d > limit
+        if not exact:
+            # a voxel that sticks out of the image cannot be vetoed: its children outside
+            # the image would abstain
+            bad &= whole[i]
+        veto = alive[i[bad]]
         vetoes[veto] += 1
         if len(veto):
             alive = alive[vetoes[alive] <= max_rejections]
