@@ -147,7 +147,9 @@ def degrade_calibration(cams: list[CameraSequence], points: np.ndarray, params: 
     cams : list of CameraSequence
         The true cameras.
     points : ndarray, shape (T, N, 3)
-        Points whose reprojection error is controlled (the actors' joints), world metres.
+        Points whose reprojection error is controlled (the actors' joints), world metres;
+        a 5 m grid of pitch points at 0 and 1.5 m is added, so a camera that frames no
+        player is degraded too.
     params : NoiseParams
 
     Returns
@@ -159,6 +161,11 @@ def degrade_calibration(cams: list[CameraSequence], points: np.ndarray, params: 
     rng = np.random.default_rng(params.seed + 104729)
     out, rms = [], []
     T = len(cams[0])
+    # a camera framing no player still has to be off by the chosen RMS: points of the
+    # pitch (a 5 m grid at 0 and 1.5 m height) are measured with the joints
+    gx, gy, gz = np.meshgrid(np.arange(-50, 51, 5.0), np.arange(-30, 31, 5.0), [0.0, 1.5], indexing="ij")
+    ground = np.stack([gx.ravel(), gy.ravel(), gz.ravel()], 1)
+    points = np.concatenate([np.asarray(points).reshape(T, -1, 3), np.repeat(ground[None], T, 0)], axis=1)
     for cs in cams:
         target = rng.uniform(*params.calib_rms_px)
         d = _direction(rng)
