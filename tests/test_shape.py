@@ -95,9 +95,15 @@ def hists():
     return rng.dirichlet(np.full(360, 0.2), size=12)
 
 
+_M_INV = {}
+
+
 def _pair(name, a, b, lib):
     if name == "mahalanobis":
-        return D.mahalanobis(a, b, D.mahalanobis_form_matrix(lib))
+        key = id(lib)
+        if key not in _M_INV:  # one pseudo-inverse per library, not per pair
+            _M_INV[key] = D.mahalanobis_form_matrix(lib)
+        return D.mahalanobis(a, b, _M_INV[key])
     return getattr(D, name)(a, b)
 
 

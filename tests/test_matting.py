@@ -1,0 +1,284 @@
+"""Keying (workbench.capture.matting): chroma key + difference keying against the synthetic truth.
+
+Thresholds were set from measured values (small 960 x 540 session, 6 frames at 5 Hz,
+seeds 0-2): operator cameras keyed IoU 0.59-0.67 (motion-blurred frames skipped), static
+wide shots 0.40-0.41 (players there are 10-16 px tall, so one pixel of boundary error
+costs a lot), the degraded truth mattes 0.11-0.32. At 1920 x 1080 the keyed figures are
+much higher; see the issue note.
+"""
+
+import cv2
+import numpy as np
+import pytest
+
+from workbench.capture import matting as M
+from workbench.errors import DataError
+from workbench.session.store import open_session
+from workbench.synth.generate import SynthParams, synthesize_session
+from workbench.synth.rig import RigParams
+from workbench.synth.scene import SceneParams
+
+GRASS_LIGHT = (82, 146, 62)
+GRASS_DARK = (66, 124, 50)
+LINE = (238, 240, 232)
+KIT = {"red": (200, 30, 40), "white": (235, 235, 240), "navy": (25, 35, 90), "black": (22, 22, 22),
+       "yellow": (240, 205, 30), "skin": (205, 160, 125), "hivis": (215, 235, 40)}
+
+
+def _pitch_frame(h=240, w=320, seed=0):
+    """Striped grass with grain, a white line, a shadow band; RGB uint8."""
+    rng = np.random.default_rng(seed)
+    img = np.empty((h, w, 3), np.int16)
+    img[:] = GRASS_LIGHT
+    for x0 in range(0, w, 40):
+        img[:, x0:x0 + 20] = GRASS_DARK
+    img += rng.normal(0, 3, size=(h, w, 1)).astype(np.int16)          # grain, all channels
+    img[:, 150:154] = LINE                                              # a touchline, 4 px
+    img = np.clip(img, 0, 255).astype(np.uint8)
+    return img
+
+
+def _shade(img, y0, y1, x0, x1, factor):
+    sub = img[y0:y1, x0:x1].astype(np.float32) * factor
+    img[y0:y1, x0:x1] = np.clip(sub + 0.5, 0, 255).astype(np.uint8)
+
+
+def _jpeg(img, q=92):
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(img, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, q])
+    return cv2.cvtColor(cv2.imdecode(buf, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+
+
+# ---------------------------------------------------------------------------------------
+# Colour model and chroma key on synthetic arrays
+
+
+def test_grass_model_keeps_stripes_and_shadows_and_keys_every_kit():
+    img = _pitch_frame()
+    _shade(img, 20, 60, 0, 320, 1 - 0.42)                               # sun shadow
+    _shade(img, 40, 50, 0, 320, 1 - 0.35)                               # + contact shadow: 0.38
+    patches = {}
+    for i, (name, col) in enumerate(KIT.items()):
+        y, x = 100 + 60 * (i // 4), 20 + 75 * (i % 4)
+        img[y:y + 30, x:x + 12] = col
+        patches[name] = (slice(y + 2, y + 28), slice(x + 2, x + 10))
+    img = _jpeg(img)
+    model = M.fit_pitch_colour_model(img)
+    fg = M.chroma_key(img, model)
+    code = model.classify(img)
+    # lit and shadowed grass, both stripes, are grass (JPEG noise included)
+    assert fg[20:60, 160:320].mean() < 0.005
+    assert fg[0:20, :140].mean() < 0.005 and fg[62:95, :140].mean() < 0.005
+    for name, (ys, xs) in patches.items():
+        assert fg[ys, xs].mean() > 0.95, name
+    # the line is not grass but paint (which the plate or the markings then remove)
+    assert (code[100:200, 151:153] == M.PAINT).mean() > 0.9
+    assert (code[patches["red"]] == M.PAINT).mean() == 0.0
+    assert (code[patches["black"]] == M.PAINT).mean() == 0.0          # black is not paint
+    # the model is a function of colour: mahalanobis agrees with the table
+    d = model.mahalanobis(np.array([GRASS_DARK, KIT["red"]], np.uint8))
+    assert d[0] < 2.0 < model.sigma < d[1]
+
+
+def test_key_frame_with_plate_removes_lines_and_shadows():
+    plate_img = _pitch_frame(seed=1)
+    frames = []
+    for k in range(7):                        # a red player walking across, a line under him
+        f = plate_img.copy()
+        x = 40 + 35 * k
+        f[100:140, x:x + 10] = KIT["red"]
+        _shade(f, 140, 150, x - 5, x + 25, 0.45)                      # his shadow, over the line too
+        frames.append(_jpeg(f))
+    model = M.fit_pitch_colour_model(frames[0])
+    plate = M.background_plate(frames, model)
+    # the plate has no player: every pixel the player covered in some frame is grass or line
+    covered = np.zeros(plate_img.shape[:2], bool)
+    for k in range(7):
+        covered[100:140, 40 + 35 * k:50 + 35 * k] = True
+    assert (model.classify(plate.image)[covered] == M.GRASS).mean() > 0.9
+    assert not (model.classify(plate.image)[covered] == 0).any()
+    t = 3                                      # x = 145..155: on the line
+    m = M.key_frame(frames[t], model, plate=plate)
+    truth = np.zeros_like(m)
+    truth[100:140, 145:155] = True
+    # JPEG's 4:2:0 chroma bleeds about a pixel round the hard-edged block: within 2 px
+    assert M.matte_iou(m, truth) > 0.7 and m[truth].all()
+    near = cv2.dilate(truth.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    assert not (m & ~near).any()               # neither the line nor the shadow keys
+
+
+def test_chroma_only_uses_markings_and_grass_area():
+    img = _pitch_frame(seed=2)
+    img[60:90, 200:210] = KIT["navy"]
+    img[0:20] = (30, 40, 120)                                           # "stands" across the top
+    model = M.fit_pitch_colour_model(img[30:])
+    marks = np.zeros(img.shape[:2], bool)
+    marks[:, 148:156] = True
+    m = M.key_frame(img, model, markings=marks)
+    assert m[62:88, 202:208].all()
+    assert not m[0:20].any()                   # the stands touch the border: not enclosed by grass
+    assert not m[:, 150:154].any()             # paint on (trusted) markings
+
+
+def test_bad_input_gives_data_errors():
+    img = _pitch_frame()
+    model = M.fit_pitch_colour_model(img)
+    with pytest.raises(DataError, match="uint8"):
+        M.key_frame(img.astype(np.float32), model)
+    with pytest.raises(DataError, match="shape"):
+        M.key_frame(img[..., 0], model)
+    with pytest.raises(DataError, match="all black"):
+        M.key_frame(np.zeros_like(img), model)
+    with pytest.raises(DataError, match="expected 640x480"):
+        M.check_frame(img, "cam00 frame 3", size=(640, 480))
+    plate = M.background_plate([img, img, img], model)
+    with pytest.raises(DataError, match="plate is 320x240"):
+        M.key_frame(cv2.resize(img, (160, 120)), model, plate=plate)
+    with pytest.raises(DataError, match="region"):
+        M.key_frame(img, model, region=np.ones((10, 10), bool))
+    with pytest.raises(DataError, match="no pitch"):
+        M.fit_pitch_colour_model(np.full((100, 100, 3), (120, 40, 40), np.uint8))
+    with pytest.raises(DataError, match="frame 1"):
+        M.background_plate([img, img[:100]], model)
+    with pytest.raises(DataError, match="all black"):
+        M.background_plate([img, np.zeros_like(img)], model)
+
+
+def test_difference_key_tolerates_shadows_not_players():
+    line = np.array([LINE] * 4, np.uint8)
+    cur = np.array([(np.array(LINE) * 0.45).astype(np.uint8),          # shadow on the line
+                    LINE, KIT["black"], KIT["red"]], np.uint8)
+    assert M.difference_key(cur, line).tolist() == [False, False, True, True]
+
+
+def test_register_homography_recovers_a_zoom_and_pan():
+    rng = np.random.default_rng(0)
+    big = cv2.resize(rng.integers(0, 255, (30, 40, 3), dtype=np.uint8), (800, 600), interpolation=cv2.INTER_CUBIC)
+    big = cv2.GaussianBlur(big, (0, 0), 2)
+    Ht = np.array([[1.03, 0.002, 6.0], [-0.001, 1.03, -4.0], [0.0, 0.0, 1.0]])
+    T = np.array([[1.0, 0.0, 80.0], [0.0, 1.0, 60.0], [0.0, 0.0, 1.0]])
+    base = big[60:540, 80:720]                 # crops of one view: no borders
+    moved = cv2.warpPerspective(big, T @ Ht @ np.linalg.inv(T), (800, 600))[60:540, 80:720]
+    Hm, cc = M.register_homography(base, moved)
+    pts = np.array([[[100.0, 100.0]], [[500.0, 380.0]], [[320.0, 240.0]]])
+    err = cv2.perspectiveTransform(pts, Hm) - cv2.perspectiveTransform(pts, Ht)
+    assert cc > 0.95 and np.abs(err).max() < 0.5
+
+
+def test_metrics_on_disks():
+    a = np.zeros((100, 100), np.uint8)
+    b = np.zeros((100, 100), np.uint8)
+    cv2.circle(a, (50, 50), 20, 1, -1)
+    cv2.circle(b, (50, 50), 22, 1, -1)
+    a, b = a.astype(bool), b.astype(bool)
+    assert M.matte_iou(a, b) == pytest.approx(a.sum() / b.sum())
+    assert M.boundary_error_px(a, b) == pytest.approx(2.0, abs=0.4)
+    assert M.boundary_error_px(a, a) == 0.0 and M.matte_iou(a, a) == 1.0
+    assert M.boundary_error_px(a, np.zeros_like(a)) == float("inf")
+    empty = np.zeros_like(a)
+    assert M.matte_iou(empty, empty) == 1.0 and M.boundary_error_px(empty, empty) == 0.0
+
+
+def test_clean_matte_removes_specks_and_fills_holes():
+    m = np.zeros((200, 300), bool)
+    m[50:90, 50:70] = True
+    m[60:62, 58:60] = False                    # a 4 px hole
+    m[150, 250] = True                         # a speck
+    m[0:30, 0:30] = True
+    m[0:5, 10:12] = False                      # a notch at the image border: not a hole
+    out = M.clean_matte(m, min_area_px=10, max_hole_px=10)
+    assert out[60:62, 58:60].all() and not out[150, 250] and not out[0:5, 10:12].any()
+    assert out.sum() == m.sum() + 4 - 1
+
+
+# ---------------------------------------------------------------------------------------
+# A synthetic session
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    out = tmp_path_factory.mktemp("keying") / "s"
+    params = SynthParams(scene=SceneParams(n_players=4, n_frames=6, rate_hz=5.0),
+                         rig=RigParams(n_cameras=4, image_size=(960, 540)), workers=1)
+    synthesize_session(out, params, progress=False)
+    return open_session(out)
+
+
+@pytest.fixture(scope="module")
+def keyed(session):
+    timings = {}
+    arr = M.key_session(session, store="mattes_keyed", timings=timings)
+    return arr, timings
+
+
+def test_key_session_beats_degraded_truth(session, keyed):
+    arr, timings = keyed
+    assert arr.shape == (6, 4, 540, 960) and session.version("mattes_keyed") == 1
+    assert "matting" in session.stages and session.stages["matting"]["outputs"] == {"mattes_keyed": 1}
+    assert timings["frames"] == 24
+    ev = M.evaluate_keying(session, "mattes_keyed")
+    deg = M.evaluate_keying(session, "mattes")
+    s, d = ev["summary"], deg["summary"]
+    assert s["operator"]["no_stewards"]["iou"] >= 0.5
+    assert s["static"]["no_stewards"]["iou"] >= 0.3
+    for kind in ("static", "operator"):
+        assert s[kind]["iou"] > d[kind]["iou"] + 0.1
+        assert s[kind]["no_stewards"]["boundary_px"] < d[kind]["no_stewards"]["boundary_px"]
+    for name, r in ev["cameras"].items():
+        assert r["kind"] in ("static", "operator")
+        if r["frames"]:
+            assert 0.0 <= r["precision"] <= 1.0 and r["recall"] > 0.4, name
+
+
+def test_keyed_session_has_no_lines_or_shadows(session, keyed):
+    """Keyed pixels away from the players, on the painted lines or in the players' shadows."""
+    arr, _ = keyed
+    far_on_lines, lines, shadow_fp, shadow = 0, 0, 0, 0
+    for c in range(session.n_cameras):
+        bad = M.unusable_frames(session, c)
+        for t in range(session.n_frames):
+            if t in bad:
+                continue
+            truth = session.matte(t, c, true=True).astype(np.uint8)
+            away = cv2.dilate(truth, np.ones((9, 9), np.uint8)) == 0
+            cam = session.camera(c, t, true=True)
+            marks = M.marking_mask(cam, tolerance_px=0.5)
+            k = np.asarray(arr[t, c])
+            far_on_lines += int((k & marks & away).sum())
+            lines += int((marks & away).sum())
+            # shadows: grass darker than the plate-free frame average, near the players' feet
+            f = session.frame(t, c).astype(np.float32)
+            near = (cv2.dilate(truth, np.ones((25, 25), np.uint8)) > 0) & away
+            dark = near & (f.sum(axis=2) < 0.8 * np.median(f[near].sum(axis=1))) if near.any() else near
+            shadow_fp += int((k & dark).sum())
+            shadow += int(dark.sum())
+    assert lines > 1000 and far_on_lines / lines < 0.01
+    assert shadow > 100 and shadow_fp / shadow < 0.05
+
+
+def test_static_plate_has_no_players(session):
+    c = 1
+    frames = [session.frame(t, c) for t in range(session.n_frames)]
+    region = M.ground_region(session.cameras[c].at(0))
+    model = M.fit_pitch_colour_model(frames, region=region)
+    plate = M.background_plate(frames, model)
+    players = np.zeros(frames[0].shape[:2], bool)
+    for t in range(session.n_frames):
+        players |= session.matte(t, c, true=True)
+    code = model.classify(plate.image)
+    # where players were, the plate shows grass or line paint, rarely a player
+    assert (code[players] == 0).mean() < 0.25
+    # and the median is the footage without them: away from players (and their shadows)
+    # it equals a frame (frame 3: the first frame of a Motion-JPEG video is compressed a
+    # little differently from the others)
+    away = cv2.dilate(players.astype(np.uint8), np.ones((15, 15), np.uint8)) == 0
+    diff = np.abs(plate.image.astype(int) - frames[3].astype(int)).max(axis=2)
+    assert np.percentile(diff[away], 99.9) <= 4
+
+
+def test_ground_region_covers_players_and_not_the_sky(session):
+    for c in range(session.n_cameras):
+        cam = session.cameras[c].at(2)
+        region = M.ground_region(cam, margin_px=10)
+        truth = session.matte(2, c, true=True)
+        assert region[truth].mean() > 0.98
+        assert not region[:5].all()
