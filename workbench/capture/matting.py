@@ -761,13 +761,19 @@ def marking_mask(camera, pitch=None, tolerance_px: float = 3.0, step_m: float = 
             continue
         uv = distort_normalised(xy, camera.dist) @ camera.K[:2, :2].T + camera.K[:2, 2]
         width = pitch.line_width * fx / np.maximum(z, 0.5)
-        for i in range(len(uv) - 1):
-            if ok[i] and ok[i + 1]:
-                th = int(np.ceil(0.5 * (width[i] + width[i + 1]) + 2 * tolerance_px))
-                p0 = np.round(uv[i] * 16).astype(np.int64)
-                p1 = np.round(uv[i + 1] * 16).astype(np.int64)
-                cv2.line(out, (int(p0[0]), int(p0[1])), (int(p1[0]), int(p1[1])), 1, max(th, 1),
-                         lineType=cv2.LINE_8, shift=4)
+        q = np.round(uv * 16).astype(np.int32)
+        # runs of visible points, drawn in pieces of 8 segments, each with its own width
+        i, n = 0, len(uv)
+        while i < n - 1:
+            if not (ok[i] and ok[i + 1]):
+                i += 1
+                continue
+            j = i + 1
+            while j < n - 1 and j - i < 8 and ok[j + 1]:
+                j += 1
+            th = int(np.ceil(width[i:j + 1].max() + 2 * tolerance_px))
+            cv2.polylines(out, [q[i:j + 1].reshape(-1, 1, 2)], False, 1, max(th, 1), lineType=cv2.LINE_8, shift=4)
+            i = j
     return out.astype(bool)
 
 
