@@ -83,14 +83,8 @@ def read_matte(path: str | Path, size: tuple[int, int] | None = None) -> np.ndar
         Naming the file: missing, not a PNG, damaged or truncated, or of the wrong size.
     """
     path = Path(path)
-    im = _open_image(path, png_only=True)
+    im = _load_checked(path, size, "matte", png_only=True)
     with im:
-        if size is not None and tuple(im.size) != tuple(size):
-            raise DataError(path, f"matte is {im.size[0]}x{im.size[1]} pixels, expected {size[0]}x{size[1]}")
-        try:
-            im.load()
-        except Exception as e:  # noqa: BLE001
-            raise DataError(path, f"damaged or truncated PNG ({e})") from None
         mode = im.mode
         if mode == "1":
             return np.asarray(im, dtype=bool).astype(np.uint8) * 255
@@ -114,15 +108,22 @@ def read_matte(path: str | Path, size: tuple[int, int] | None = None) -> np.ndar
 def read_frame(path: str | Path, size: tuple[int, int] | None = None) -> np.ndarray:
     """Read one RGB frame (PNG or JPEG) as uint8 (H, W, 3); errors name the file."""
     path = Path(path)
-    im = _open_image(path, png_only=False)
-    with im:
-        if size is not None and tuple(im.size) != tuple(size):
-            raise DataError(path, f"frame is {im.size[0]}x{im.size[1]} pixels, expected {size[0]}x{size[1]}")
-        try:
-            im.load()
-        except Exception as e:  # noqa: BLE001
-            raise DataError(path, f"damaged or truncated image ({e})") from None
+    with _load_checked(path, size, "frame", png_only=False) as im:
         return np.asarray(im.convert("RGB"))
+
+
+def _load_checked(path: Path, size, what: str, png_only: bool):
+    """Open and decode an image, checking its size; errors name the file."""
+    im = _open_image(path, png_only=png_only)
+    if size is not None and tuple(im.size) != tuple(size):
+        im.close()
+        raise DataError(path, f"{what} is {im.size[0]}x{im.size[1]} pixels, expected {size[0]}x{size[1]}")
+    try:
+        im.load()
+    except Exception as e:  # noqa: BLE001
+        im.close()
+        raise DataError(path, f"damaged or truncated {'PNG' if png_only else 'image'} ({e})") from None
+    return im
 
 
 def _numbered(folder: Path, exts: tuple, what: str) -> dict[int, Path]:
