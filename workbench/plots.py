@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["figure", "save_matrix_png"]
+__all__ = ["figure", "save_figure", "save_matrix_png"]
 
 
 def figure(*args, **kwargs):
@@ -17,6 +17,17 @@ def figure(*args, **kwargs):
     import matplotlib.pyplot as plt
 
     return plt.figure(*args, **kwargs)
+
+
+def save_figure(fig, path: str | Path) -> Path:
+    """Write a figure to ``path`` (folders made) and release it."""
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
 
 
 def save_matrix_png(path: str | Path, M: np.ndarray, title: str, xlabel: str, ylabel: str,
@@ -48,8 +59,4 @@ def save_matrix_png(path: str | Path, M: np.ndarray, title: str, xlabel: str, yl
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     fig.tight_layout()
-    fig.savefig(path)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.plots import figure
+from workbench.plots import figure, save_figure
 
 __all__ = ["figure2", "pick_player"]
 
@@ -100,8 +100,5 @@ def figure2(session, out: str | Path, t: int | None = None, actor: int | None = 
     fig.suptitle(f"Figure 2: player {a} at frame {t}, {params.voxel * 100:g} cm voxels, {mattes} mattes and the "
                  "given (degraded) calibration; the true body in red", fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.93))
-    fig.savefig(out)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
+    save_figure(fig, out)
     return {"png": str(out), "frame": t, "actor": a, "kept": kept}

@@ -543,7 +543,7 @@ def write_figure3(report: MeasureReport, path) -> Path:
     -------
     Path
     """
-    from workbench.plots import figure
+    from workbench.plots import figure, save_figure
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -559,10 +559,7 @@ def write_figure3(report: MeasureReport, path) -> Path:
                  f"{100 * p.offset_m:g} cm along normals, shot noise on {100 * p.shot_fraction:g} % of voxels, "
                  f"seed {report.seed})", fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.96))
-    fig.savefig(path)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
+    save_figure(fig, path)
     return path
 
 
@@ -581,7 +578,7 @@ def write_figure4(report: MeasureReport, path) -> Path:
     -------
     Path
     """
-    from workbench.plots import figure
+    from workbench.plots import figure, save_figure
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -607,10 +604,7 @@ def write_figure4(report: MeasureReport, path) -> Path:
                  f"{int(report.truth.sum())} true matches)", fontsize=9)
     ax.legend(loc="lower right", fontsize=8, framealpha=0.9)
     fig.tight_layout()
-    fig.savefig(path)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
+    save_figure(fig, path)
     return path
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.plots import figure
+from workbench.plots import figure, save_figure
 
 __all__ = ["contact_sheet", "summary"]
 
@@ -51,7 +51,6 @@ def contact_sheet(session, out: str | Path, frame: int | None = None, n_cameras:
     Path
     """
     import cv2
-    import matplotlib.pyplot as plt
 
     from workbench.synth.pitch import Pitch
 
@@ -118,8 +117,7 @@ def contact_sheet(session, out: str | Path, frame: int | None = None, n_cameras:
     fig.suptitle(f"session {session.name}: {len(actors)} actors, {session.n_cameras} cameras, {T} frames "
                  f"at {session.rate_hz:g} Hz", fontsize=12)
     fig.tight_layout()
-    fig.savefig(out)
-    plt.close(fig)
+    save_figure(fig, out)
     return out
 
 
