@@ -31,7 +31,7 @@ import numpy as np
 
 from workbench.errors import DataError
 from workbench.library.body import voxelize_body
-from workbench.library.mocap import Clip, library_scissors, load_clip, mirror, resample
+from workbench.library.mocap import Clip, library_scissors
 from workbench.shape.histogram import BINS, sequence_histograms
 
 __all__ = ["LibraryParams", "ShapeLibrary", "build_library", "clip_histograms", "cache_dir",
@@ -224,12 +224,9 @@ def build_library(params: LibraryParams = LibraryParams(), cache: bool = True, p
             return ShapeLibrary.load(path)
         except DataError:
             path.unlink(missing_ok=True)  # a stale or damaged cache entry: rebuild it
-    clips: list[Clip] = []
-    for name in params.clips:
-        c = resample(load_clip(name), params.rate_hz)
-        clips.append(c)
-        if params.mirrored and not name.endswith("~m"):
-            clips.append(mirror(c))
+    from workbench.library.poses import library_clips
+
+    clips = library_clips(params)
     Hs, labels, loops, sclip, sframe, sside = [], [], [], [], [], []
     for ci, c in enumerate(clips):
         H = clip_histograms(c, params.voxel, params.window_s, params.min_speed, params.bins)

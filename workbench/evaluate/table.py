@@ -1,0 +1,83 @@
+"""Table 1 of the paper from judged rows: exact, near, mirror, hits, misses per method.
+
+Beyond the paper's columns: the hit rate over all judged player-frames and over the
+in-library ones, the pose error (median, cm) and the synchronisation error at the truth's
+scissor poses (median and mean, frames; the share within 2 frames).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from workbench.evaluate.judge import LABELS
+
+__all__ = ["table_one", "format_table_one", "TABLE_METHODS"]
+
+TABLE_METHODS = ("shape", "action", "action+pose", "action+pose+smooth")
+
+
+def _counts(rows: list) -> dict:
+    c = {k: sum(r["label"] == k for r in rows) for k in LABELS}
+    hits = c["exact"] + c["near"] + c["mirror"]
+    n = len(rows)
+    return {"exact": c["exact"], "near": c["near"], "mirror": c["mirror"], "hits": hits, "misses": c["miss"],
+            "hit_rate": round(hits / n, 4) if n else None}
+
+
+def table_one(judged: dict) -> dict:
+    """Table 1 rows from :func:`~workbench.evaluate.judge.judge_session` output.
+
+    Parameters
+    ----------
+    judged : dict
+        ``{"methods": {method: rows}, "sync": {method: [frames]}}``.
+
+    Returns
+    -------
+    dict
+        ``{"methods": {method: {"exact", "near", "mirror", "hits", "misses", "hit_rate",
+        "in_library_hit_rate", "in_library": {...counts}, "judged", "pose_error_cm_median",
+        "sync_error_frames_median", "sync_error_frames_mean", "sync_within_2", "scissor_events"}},
+        "every": int}``
+    """
+    out = {"every": judged.get("every"), "methods": {}}
+    for m, rows in judged["methods"].items():
+        row = _counts(rows)
+        inl = [r for r in rows if r["in_library"]]
+        ci = _counts(inl)
+        row["in_library_hit_rate"] = ci["hit_rate"]
+        row["in_library"] = {k: ci[k] for k in ("exact", "near", "mirror", "hits", "misses")}
+        row["judged"] = len(rows)
+        row["judged_in_library"] = len(inl)
+        pe = [r["pose_error_cm"] for r in inl if r.get("pose_error_cm") is not None]
+        row["pose_error_cm_median"] = round(float(np.median(pe)), 2) if pe else None
+        sync = judged.get("sync", {}).get(m, [])
+        row["scissor_events"] = len(sync)
+        row["sync_error_frames_median"] = float(np.median(sync)) if sync else None
+        row["sync_error_frames_mean"] = round(float(np.mean(sync)), 2) if sync else None
+        row["sync_within_2"] = round(float(np.mean(np.asarray(sync) <= 2)), 4) if sync else None
+        out["methods"][m] = row
+    return out
+
+
+def format_table_one(table: dict) -> str:
+    """Table 1 as aligned text (the paper's columns, then ours)."""
+    head = ["method", "exact", "near", "mirror", "hits", "misses", "hit %", "in-lib hit %", "pose cm", "sync fr"]
+    lines = []
+    for m in [m for m in TABLE_METHODS if m in table["methods"]] + [m for m in table["methods"] if m not in TABLE_METHODS]:
+        r = table["methods"][m]
+
+        def pct(x):
+            return "-" if x is None else f"{100 * x:.1f}"
+
+        lines.append([m, str(r["exact"]), str(r["near"]), str(r["mirror"]), str(r["hits"]), str(r["misses"]),
+                      pct(r["hit_rate"]), pct(r["in_library_hit_rate"]),
+                      "-" if r["pose_error_cm_median"] is None else f"{r['pose_error_cm_median']:.1f}",
+                      "-" if r["sync_error_frames_median"] is None else f"{r['sync_error_frames_median']:.1f}"])
+    w = [max(len(head[i]), *(len(l[i]) for l in lines)) if lines else len(head[i]) for i in range(len(head))]
+    fmt = lambda cells: "  ".join(c.ljust(w[0]) if i == 0 else c.rjust(w[i]) for i, c in enumerate(cells))  # noqa: E731
+    out = [fmt(head), fmt(["-" * x for x in w])] + [fmt(l) for l in lines]
+    n = next(iter(table["methods"].values()), {}).get("judged", 0)
+    out.append(f"judged: every {table.get('every')}th frame, {n} player-frames; hits = exact + near + mirror; "
+               "pose cm = median over in-library frames; sync fr = median frames to the matched scissor")
+    return "\n".join(out)
