@@ -15,9 +15,7 @@ identity switches, fragmentation, merged frames and centroid error.
 from __future__ import annotations
 
 import dataclasses
-import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -179,7 +177,7 @@ def _summarise_eval(evals: list[dict]) -> dict:
 
 
 def reconstruct_session(session, params: ReconstructParams = ReconstructParams(), progress: bool = True,
-                        workers: int | None = None) -> dict:
+                        workers: int | None = None, executor=None, key: bool = True) -> dict:
     """Run keying (if asked), the CVH, components and tracking over a session; save them.
 
     Parameters
@@ -189,7 +187,12 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     progress : bool
         Progress bars over frames.
     workers : int, optional
-        Processes carving frames (default: the cores).
+        Processes carving frames (default: the cores), when no ``executor`` is given.
+    executor : workbench.executor.Executor, optional
+        Maps the frames (default: a local process pool).
+    key : bool
+        With ``params.mattes == 'keyed'``: key the footage first (False: use the keyed
+        mattes already stored, as the pipeline does when its keying stage is current).
 
     Returns
     -------
@@ -199,41 +202,25 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
         sessions, ``tracks`` (counts, and ``id_switches``, ``merged_frames``,
         ``fragmented``, ``centroid_error_cm`` on synthetic sessions), ``timings_s``.
     """
-    from tqdm import tqdm
-
     from workbench.reconstruct.tracking import evaluate_tracks, save_tracks, track_components
 
     t_start = time.perf_counter()
     timings = {}
-    if params.mattes == "keyed":
+    if params.mattes == "keyed" and (key or not session.has("mattes_keyed")):
         timings["keying_s"] = _key_into_session(session, progress)
     src = MATTE_SOURCES[params.mattes]
     if not session.has(src):
         raise KeyError(f"session {session.name!r} has no {src!r} array to carve (mattes={params.mattes!r})")
     T = session.n_frames
-    workers = workers or min(os.cpu_count() or 1, 4)
+    if executor is None:
+        from workbench.executor import get_executor
+
+        executor = get_executor("local", workers)
     t0 = time.perf_counter()
     results = [None] * T
-    bar = tqdm(total=T, desc="cvh", unit="frame", disable=not progress)
-    if workers <= 1:
-        _worker_init(str(session.path), params)
-        it = map(reconstruct_frame, range(T))
-        pool = None
-    else:
-        import multiprocessing as mp
-
-        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context("spawn")
-        pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
-                                   initargs=(str(session.path), params))
-        it = pool.map(reconstruct_frame, range(T), chunksize=1)
-    try:
-        for r in it:
-            results[r["t"]] = r
-            bar.update(1)
-    finally:
-        bar.close()
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
+    for r in executor.map(reconstruct_frame, range(T), initializer=_worker_init,
+                          initargs=(str(session.path), params), desc="cvh", unit="frame", progress=progress):
+        results[r["t"]] = r
     timings["cvh_s"] = time.perf_counter() - t0
     timings["cvh_per_frame_s"] = float(np.median([r["seconds"] for r in results]))
 
