@@ -206,6 +206,121 @@ def _cmd_measures(args) -> int:
     return 0
 
 
+def _match_params(args):
+    from workbench.matching.match import MatchParams
+    from workbench.matching.viterbi import METHODS
+
+    methods = METHODS if args.method == "all" else tuple(dict.fromkeys(("shape", "action", "action+pose", args.method)))
+    return MatchParams(methods=methods)
+
+
+def _cmd_match(args) -> int:
+    from workbench.matching.match import match_session
+    from workbench.session.store import open_session
+
+    session = open_session(args.session)
+    r = match_session(session, _match_params(args), progress=not args.json)
+    if args.json:
+        print(json.dumps(r))
+        return 0
+    hits = sum(r["hits"].values())
+    print(f"matched {r['tracks']} player tracks of {session.name} against {r['states']} library states "
+          f"in {r['seconds']:.1f} s; {hits} key-pose hits; saved as 'matches'")
+    return 0
+
+
+def _cmd_evaluate(args) -> int:
+    from workbench.evaluate.judge import JudgeParams, judge_session
+    from workbench.evaluate.table import format_table_one, table_one
+    from workbench.session.store import open_session
+
+    session = open_session(args.session)
+    if not session.has("matches") or args.rematch:
+        from workbench.matching.match import match_session
+
+        match_session(session, _match_params(args), progress=not args.json)
+    judged = judge_session(session, params=JudgeParams(every=args.every))
+    table = table_one(judged)
+    written = []
+    if args.out:
+        from workbench.evaluate.figures import write_match_figures
+
+        written = [str(p) for p in write_match_figures(session, args.out)]
+        table["figures"] = written
+    if args.json:
+        print(json.dumps(table))
+        return 0
+    print(f"Table 1 on {session.name} (automatic judge against the synthetic truth)")
+    print(format_table_one(table))
+    if written:
+        print(f"wrote {len(written)} PNGs into {args.out}")
+    return 0
+
+
+def _cmd_serve(args) -> int:
+    from workbench.dashboard.server import serve
+
+    return serve(args.session, port=args.port, address=args.address, root=args.root, password=args.password,
+                 show=args.show, allow_origin=args.allow_origin)
+
+
+def _cmd_run(args) -> int:
+    from workbench.executor import get_executor
+    from workbench.pipeline import load_params, run_pipeline
+    from workbench.session.store import open_session
+
+    session = open_session(args.session)
+    over = {}
+    if args.keying:
+        over.setdefault("reconstruct", {})["mattes"] = "keyed"
+    if args.tolerance is not None:
+        over.setdefault("reconstruct", {}).setdefault("cvh", {})["tolerance_px"] = args.tolerance
+    params = load_params(args.params, over)
+    log = None if args.json else print
+    report = run_pipeline(session, params, from_stage=args.from_stage, out=args.out,
+                          executor=get_executor(args.executor, args.workers), progress=not args.json, log=log)
+    if args.json:
+        print(json.dumps(report.get("table") or {"stages": report["stages"]}))
+        return 0
+    _print_run_summary(report)
+    return 0
+
+
+def _print_run_summary(report: dict) -> None:
+    from workbench.evaluate.table import format_table_one
+
+    ran = [k for k, v in report["stages"].items() if v == "ran"]
+    skipped = [k for k, v in report["stages"].items() if v.startswith("skipped")]
+    print(f"stages run: {', '.join(ran) or 'none'}" + (f"; current, skipped: {', '.join(skipped)}" if skipped else ""))
+    rec = report.get("reconstruct")
+    if rec and "conservative" in rec:
+        c, k = rec["conservative"], rec.get("classic", {})
+        print(f"CVH keeps {c['truth_volume_kept'] * 100:.1f}% of the true body volume (classic hull "
+              f"{k.get('truth_volume_kept', float('nan')) * 100:.1f}%); tracks: {rec['tracks'].get('id_switches')} "
+              f"identity switches, {rec['tracks'].get('merged_frames')} merged frames")
+    if report.get("table"):
+        print("Table 1 (automatic judge against the synthetic truth):")
+        print(format_table_one(report["table"]))
+    figs = report.get("figures")
+    if figs:
+        print(f"figures: {figs.get('index')}")
+
+
+def _cmd_demo(args) -> int:
+    from workbench.demo import demo_synth_params, run_demo
+
+    params = demo_synth_params(players=args.players, frames=args.frames, size=args.size, cameras=args.cameras)
+    report = run_demo(args.out, params, progress=not args.json, log=None if args.json else print, workers=args.workers)
+    if args.json:
+        print(json.dumps(report.get("table") or {}))
+        return 0
+    _print_run_summary(report)
+    sec = report["seconds"]
+    print(f"demo finished in {sec['total']:.0f} s (" + ", ".join(f"{k} {v:.0f} s" for k, v in sec.items() if k != "total")
+          + f"); peak memory {report['peak_rss_mb']:.0f} MB (largest process)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="workbench", description="3D action matching workbench "
                                 "(Kilner, Guillemaut & Hilton 2009).")
@@ -263,10 +378,67 @@ def build_parser() -> argparse.ArgumentParser:
     me.add_argument("--json", action="store_true", help='print {"auc": {...}, ...} as one JSON object')
     me.set_defaults(func=_cmd_measures)
 
+    ma = sub.add_parser("match", help="action matching of every player track (shape / action / action+pose)")
+    ma.add_argument("session")
+    ma.add_argument("--method", default="all", choices=("shape", "action", "action+pose", "action+pose+smooth", "all"),
+                    help="method to run beside the three of Table 1 (default all four)")
+    ma.add_argument("--json", action="store_true")
+    ma.set_defaults(func=_cmd_match)
+
+    ev = sub.add_parser("evaluate", help="Table 1: judge the matches against the synthetic truth")
+    ev.add_argument("session")
+    ev.add_argument("--method", default="all", choices=("shape", "action", "action+pose", "action+pose+smooth", "all"),
+                    help="methods to match if the session has no matches yet")
+    ev.add_argument("--rematch", action="store_true", help="match again first")
+    ev.add_argument("--every", type=int, default=10, help="judge every N-th frame (default 10, the paper's)")
+    ev.add_argument("--out", default=None, help="folder for per-track lambda(t) and emission/path PNGs")
+    ev.add_argument("--json", action="store_true", help='print {"methods": {...}} as one JSON object')
+    ev.set_defaults(func=_cmd_evaluate)
+
+    sv = sub.add_parser("serve", help="the analyst dashboard in the browser (Panel)")
+    sv.add_argument("session", help="the session shown first; the browser may open the others under --root")
+    sv.add_argument("--port", type=int, default=5006)
+    sv.add_argument("--address", default="127.0.0.1",
+                    help="listening address (default loopback; any other asks for a password)")
+    sv.add_argument("--root", default=None, help="sessions root (default: the session's parent folder)")
+    sv.add_argument("--password", default=None,
+                    help="login password on a non-loopback address (default $WORKBENCH_DASHBOARD_PASSWORD, else random)")
+    sv.add_argument("--allow-origin", nargs="*", default=None, dest="allow_origin", metavar="HOST:PORT",
+                    help="extra websocket origins (e.g. behind a proxy)")
+    sv.add_argument("--show", action="store_true", help="open a browser")
+    sv.set_defaults(func=_cmd_serve)
+
+    ru = sub.add_parser("run", help="the whole pipeline over a session; current stages are skipped")
+    ru.add_argument("session")
+    ru.add_argument("--from", dest="from_stage", default=None,
+                    choices=("keying", "reconstruct", "match", "evaluate", "render"), help="force a rerun from this stage")
+    ru.add_argument("--params", default=None, help="TOML or YAML file of stage parameters")
+    ru.add_argument("--out", default=None, help="folder for the render stage's figures (no renders without it)")
+    ru.add_argument("--keying", action="store_true", help="key mattes from the footage and carve those")
+    ru.add_argument("--tolerance", type=float, default=None, help="CVH tolerance, px")
+    ru.add_argument("--executor", default="local", help="local (default), serial, dask or dask:ADDRESS")
+    ru.add_argument("--workers", type=int, default=None)
+    ru.add_argument("--json", action="store_true", help="print Table 1 as one JSON object")
+    ru.set_defaults(func=_cmd_run)
+
+    de = sub.add_parser("demo", help="synthesise the default scene, run everything, print Table 1, write figures")
+    de.add_argument("out", nargs="?", default="out/demo", help="output folder (default out/demo)")
+    de.add_argument("--players", type=int, default=8)
+    de.add_argument("--frames", type=int, default=100)
+    de.add_argument("--cameras", type=int, default=12)
+    de.add_argument("--size", type=_parse_size, default=(1280, 720), help="image size WxH (default 1280x720)")
+    de.add_argument("--workers", type=int, default=None)
+    de.add_argument("--json", action="store_true", help="print, last, the JSON of `workbench evaluate --json`")
+    de.set_defaults(func=_cmd_demo)
+
     inf = sub.add_parser("info", help="summarise a session")
     inf.add_argument("session")
     inf.add_argument("--json", action="store_true")
     inf.set_defaults(func=_cmd_info)
+
+    from workbench.render.cli_render import add_render_commands
+
+    add_render_commands(sub)  # render, export
     return p
 
 

@@ -118,7 +118,7 @@ def plot_emission_paths(log_E: dict, paths: dict, library, title: str, path, fra
     return save_figure(fig, path)
 
 
-def write_match_figures(session, out_dir, matches=None, tracks=None, max_tracks: int | None = None) -> list[Path]:
+def write_match_figures(session, out_dir, matches=None, tracks=None, track_ids=None) -> list[Path]:
     """Per player track: ``lambda_<id>.png`` and ``emission_<id>.png`` into ``out_dir``.
 
     Returns
@@ -139,7 +139,7 @@ def write_match_figures(session, out_dir, matches=None, tracks=None, max_tracks:
         truth = SessionTruth(session)
     except KeyError:
         pass
-    ids = list(m.track_ids)[:max_tracks] if max_tracks else list(m.track_ids)
+    ids = list(m.track_ids) if track_ids is None else [int(i) for i in track_ids]
     for tid in ids:
         ev = None
         if truth is not None:

@@ -102,14 +102,22 @@ def shape_histogram(points: np.ndarray, forward, weights=None, bins=BINS) -> np.
     p = np.asarray(points, dtype=float).reshape(-1, 3)
     if len(p) == 0:
         return np.zeros(bins, dtype=np.float32)
-    q = canonical_coordinates(p, forward, weights)
-    r = np.sqrt((q * q).sum(axis=1))
+    # canonical coordinates, unscaled (the bins need only r / r_max and directions)
+    c = np.average(p, axis=0, weights=weights)
+    d = (p - c).astype(np.float32)
+    A = _canonical_axes(forward).astype(np.float32)
+    # three dot products, not a BLAS call: an (N, 3) x (3, 3) GEMM is slow under thread contention
+    q = np.stack([d[:, 0] * A[k, 0] + d[:, 1] * A[k, 1] + d[:, 2] * A[k, 2] for k in range(3)], axis=1)
+    r = np.sqrt(np.einsum("ij,ij->i", q, q))
+    rmax = r.max()
+    ir = np.minimum((r * (nr / rmax if rmax > 0 else 0.0)).astype(np.intp), nr - 1)
+    # theta = arccos(y / r) in nt equal bins: compare y / r with the bin edges' cosines
     with np.errstate(invalid="ignore", divide="ignore"):
-        theta = np.arccos(np.clip(np.where(r > 0, q[:, 1] / r, 1.0), -1.0, 1.0))
+        cos_t = np.where(r > 0, q[:, 1] / np.where(r > 0, r, 1.0), 1.0)
+    edges = np.cos(np.arange(1, nt) * np.pi / nt).astype(np.float32)  # decreasing
+    it = np.searchsorted(-edges, -cos_t, side="right")
     phi = np.arctan2(q[:, 0], q[:, 2])
-    ir = np.minimum((r * nr).astype(int), nr - 1)
-    it = np.minimum((theta / np.pi * nt).astype(int), nt - 1)
-    ip = ((phi + np.pi) / (2 * np.pi) * nphi).astype(int) % nphi  # phi = pi is -pi: [-pi, pi)
+    ip = ((phi + np.pi) * (nphi / (2 * np.pi))).astype(np.intp) % nphi  # phi = pi is -pi: [-pi, pi)
     flat = (ir * nt + it) * nphi + ip
     w = None if weights is None else np.asarray(weights, dtype=float)
     h = np.bincount(flat, weights=w, minlength=nr * nt * nphi).astype(np.float64)

@@ -1,0 +1,219 @@
+"""``workbench demo``: synthesise the default scene, run the whole pipeline, write the figures.
+
+What a new user runs first. The demo scene (:data:`DEMO_SYNTH`) is the default broadcast
+scene made small enough to go end to end in a few minutes on two cores; everything else
+(calibration and matte noise, phantoms, unusable windows, out-of-library players) is as in
+``workbench synth``. The output folder gets the session (``OUT/session``), the figures and
+an ``index.md`` that says what each figure is; rerunning reuses what is current.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+
+from workbench.synth.generate import SynthParams
+from workbench.synth.noise import NoiseParams
+from workbench.synth.rig import RigParams
+from workbench.synth.scene import SceneParams
+
+__all__ = ["DEMO_SYNTH", "demo_synth_params", "write_figures", "run_demo"]
+
+
+def demo_synth_params(players: int = 8, frames: int = 100, size=(1280, 720), cameras: int = 12,
+                      seed: int = 0) -> SynthParams:
+    """The demo scene: the default rig and noise, fewer players and frames, 720p images."""
+    return SynthParams(scene=SceneParams(n_players=players, n_frames=frames, seed=seed),
+                       rig=RigParams(n_cameras=cameras, image_size=tuple(size), seed=seed),
+                       noise=NoiseParams(seed=seed))
+
+
+DEMO_SYNTH = demo_synth_params()
+
+
+def _measures(out: Path) -> dict:
+    """Section 4.3 figures, cached by parameters (they depend on the library only)."""
+    from workbench.library.build import LibraryParams, cache_dir
+    from workbench.shape.measures import MeasureParams, run_measures
+
+    key = f"{LibraryParams().key()}-{abs(hash(repr(MeasureParams()))) % 10 ** 10}"
+    cdir = cache_dir() / "measures" / key
+    if not (cdir / "measures.json").exists():
+        tmp = cdir.with_name(cdir.name + ".tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
+        d = run_measures(tmp)
+        for k in ("figure3", "figure4"):
+            if d.get(k):
+                d[k] = Path(d[k]).name
+        (tmp / "measures.json").write_text(json.dumps(d))
+        shutil.rmtree(cdir, ignore_errors=True)
+        tmp.rename(cdir)
+    d = json.loads((cdir / "measures.json").read_text())
+    for k in ("figure3", "figure4"):
+        if d.get(k):
+            shutil.copy(cdir / d[k], out / d[k])
+            d[k] = str(out / d[k])
+    return d
+
+
+def _best_tracks(session, n: int) -> list[int]:
+    """Track ids to show: long-observed player tracks, most scissor hits first."""
+    from workbench.matching.match import load_matches
+
+    m = load_matches(session)
+    score = [(m.observed(t).mean() > 0.8, len(m.hits(t)), -int(t)) for t in m.track_ids]
+    order = np.argsort([-(a * 100 + b) for a, b, _ in score], kind="stable")
+    return [int(m.track_ids[i]) for i in order[:n]]
+
+
+def write_figures(session, out, camera: str | None = None, frame: int | None = None, tracks: int = 3,
+                  animation_frames: int | None = None) -> dict:
+    """Write the demo's figures into ``out`` and an ``index.md`` describing them.
+
+    Parameters
+    ----------
+    session : Session
+        Matched (and, for Figure 2 and the judge, synthetic).
+    out : path-like
+    camera : str, optional
+        Camera of the split comparison image (default: the first operator camera).
+    frame : int, optional
+        Frame of the split image and of Figure 2 (default: the middle).
+    tracks : int
+        Tracks that get Figure 6 (emission + paths) and lambda(t) plots.
+    animation_frames : int, optional
+        Frames in the proxy animation (default all).
+
+    Returns
+    -------
+    dict
+        figure name -> path (and a few figures' numbers).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t = session.n_frames // 2 if frame is None else int(frame)
+    written: dict = {}
+    entries: list[tuple[str, str]] = []
+    synthetic = session.has("truth_root")
+    if synthetic:
+        from workbench.render.figures import figure2
+
+        f2 = figure2(session, out / "figure2_cvh.png", t=t)
+        written["figure2"] = f2["png"]
+        entries.append(("figure2_cvh.png", f"Figure 2: one player at frame {t}, the classic visual hull beside the "
+                        f"conservative one over the true body (red); kept {f2['kept']['classic'] * 100:.0f}% vs "
+                        f"{f2['kept']['conservative'] * 100:.0f}% of the body."))
+    ms = _measures(out)
+    written["figure3"], written["figure4"] = ms.get("figure3"), ms.get("figure4")
+    auc = ", ".join(f"{k} {v:.3f}" for k, v in ms["auc"].items())
+    entries.append((Path(ms["figure3"]).name, "Figure 3: Psi similarity matrices of the seven measures for a noisy "
+                    "library sequence against the library, beside the ground truth (section 4.3)."))
+    entries.append((Path(ms["figure4"]).name, f"Figure 4: ROC curves of the seven measures; AUC {auc}."))
+    from workbench.evaluate.figures import write_match_figures
+    from workbench.matching.match import load_matches
+
+    m = load_matches(session)
+    ids = _best_tracks(session, tracks)
+    sub = [p for p in write_match_figures(session, out, matches=m, track_ids=ids)]
+    for p in sub:
+        p = Path(p)
+        tid = p.stem.split("_")[1]
+        if p.name.startswith("emission"):
+            entries.append((p.name, f"Figure 6: track {tid}, crop of the emission matrix (clips the paths visit) "
+                            "with the Viterbi paths without (left) and with (right) the key-pose boost; cyan "
+                            "marks library scissor states."))
+        else:
+            entries.append((p.name, f"Figure 5: track {tid}, the key-pose score lambda(t) with the detector's "
+                            "left / right hits; dotted lines are the truth's scissor poses."))
+    written["figure6"] = [str(p) for p in sub]
+    written.update(_renders(session, out, camera, t, entries, animation_frames))
+    index = ["# Demo figures", "", f"Session `{session.name}` ({session.n_frames} frames, {session.n_cameras} "
+             f"cameras). Each file and what it shows:", ""]
+    index += [f"- `{name}`: {text}" for name, text in entries]
+    (out / "index.md").write_text("\n".join(index) + "\n")
+    written["index"] = str(out / "index.md")
+    return written
+
+
+def _renders(session, out: Path, camera, t: int, entries: list, animation_frames) -> dict:
+    """Split comparison image, proxy animation and GLB (workbench.render)."""
+    written = {}
+    try:
+        from workbench.render import split as split_mod
+    except ImportError:
+        return written
+    cam = camera or _default_camera(session)
+    png = out / "split.png"
+    split_mod.write_view(session, cam, t, "split", png)
+    written["split"] = str(png)
+    entries.append(("split.png", f"Figure 1 style split comparison, camera {cam}, frame {t}: original image, "
+                    "matte, conservative visual hull and the matched proxies (action + pose), labelled by track."))
+    return written
+
+
+def _default_camera(session) -> str:
+    meta = session.meta.get("rig", {})
+    kinds = meta.get("kinds") or []
+    for name, kind in zip(session.camera_names, kinds):
+        if kind == "operator":
+            return name
+    return session.camera_names[0]
+
+
+def run_demo(out, params: SynthParams = DEMO_SYNTH, progress: bool = True, log=print, workers: int | None = None) -> dict:
+    """Synthesise (or reuse) the demo session under ``out/session``, run the pipeline, write figures.
+
+    Returns
+    -------
+    dict
+        The pipeline report plus ``table`` (Table 1), ``seconds`` (per step and total) and
+        ``peak_rss_mb``.
+    """
+    import resource
+
+    from workbench.executor import get_executor
+    from workbench.pipeline import PipelineParams, run_pipeline
+    from workbench.session.store import open_session
+    from workbench.synth.generate import synthesize_session
+
+    t0 = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    spath = out / "session"
+    want = json.loads(json.dumps(_synth_doc(params)))
+    session = None
+    if (spath / "session.json").exists():
+        try:
+            s = open_session(spath)
+            if s.meta.get("demo_params") == want:
+                session = s
+                log(f"[synth] reusing {spath}")
+        except Exception as e:  # noqa: BLE001 - a damaged old demo session is re-made, and said so
+            log(f"[synth] {spath} cannot be reused ({e}); synthesising again")
+    seconds = {}
+    if session is None:
+        log(f"[synth] {params.scene.n_players} players, {params.rig.n_cameras} cameras "
+            f"{params.rig.image_size[0]}x{params.rig.image_size[1]}, {params.scene.n_frames} frames")
+        ts = time.perf_counter()
+        session, _ = synthesize_session(spath, params, progress=progress, overwrite=True)
+        session.meta["demo_params"] = want
+        session.save()
+        seconds["synth"] = round(time.perf_counter() - ts, 2)
+    report = run_pipeline(session, PipelineParams(), out=out, executor=get_executor("local", workers),
+                          progress=progress, log=log)
+    seconds.update(report["seconds"])
+    seconds["total"] = round(time.perf_counter() - t0, 2)
+    report["seconds"] = seconds
+    peak = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
+    report["peak_rss_mb"] = round(peak / 1024, 1)
+    return report
+
+
+def _synth_doc(params: SynthParams) -> dict:
+    import dataclasses
+
+    return dataclasses.asdict(params)
