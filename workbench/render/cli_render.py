@@ -1,0 +1,161 @@
+"""The ``workbench render`` and ``workbench export`` commands (registered by :mod:`workbench.cli`).
+
+::
+
+    workbench render SESSION --camera C --frame T --out PNG [--kind split|cvh|proxies|overlay|virtual|original|matte]
+                     [--method action+pose] [--layout diagonal|quadrants] [--crop players] [--size WxH]
+                     [--azimuth DEG --elevation DEG --distance M] [--true-camera] [--json]
+    workbench export SESSION --out DIR [--glb] [--ply] [--method action+pose] [--frames A:B]
+
+``--camera`` takes a camera name or index, or ``best`` (the camera showing the players
+best at that frame, :func:`workbench.render.split.pick_camera`); ``--kind virtual``
+needs no camera. Errors (no such camera, a camera with a NaN, no matches, no GL library)
+print one line naming what is wrong and exit with status 2 (bad input) or 3 (off-screen
+rendering unavailable).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+__all__ = ["add_render_commands"]
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"image size must look like 960x540, got {text!r}") from None
+    if w < 32 or h < 32:
+        raise argparse.ArgumentTypeError(f"image size {text!r} is too small")
+    return w, h
+
+
+def _frames(text: str) -> tuple[int, int]:
+    try:
+        a, b = text.split(":")
+        return int(a), int(b)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"frames must look like 0:60 (start:stop), got {text!r}") from None
+
+
+def _offscreen_error(e) -> int:
+    print(f"workbench: error: {e}", file=sys.stderr)
+    return 3
+
+
+def _cmd_render(args) -> int:
+    from workbench.render.offscreen import OffscreenUnavailable
+    from workbench.render.split import pick_camera, render_view
+    from workbench.session.store import open_session
+
+    session = open_session(args.session)
+    t0 = time.perf_counter()
+    camera = args.camera
+    if args.kind == "virtual":
+        camera = None
+    elif camera is None:
+        print("workbench: error: --camera is needed for --kind " + args.kind, file=sys.stderr)
+        return 2
+    elif camera == "best":
+        camera = pick_camera(session, args.frame, args.method)
+    elif camera.isdigit() and camera not in session.camera_names:
+        camera = int(camera)
+    virtual = {k: v for k, v in (("azimuth_deg", args.azimuth), ("elevation_deg", args.elevation),
+                                 ("distance", args.distance)) if v is not None}
+    try:
+        img = render_view(session, camera, args.frame, args.kind, method=args.method, size=args.size,
+                          layout=args.layout, true_camera=args.true_camera, crop=args.crop, path=args.out,
+                          **virtual)
+    except OffscreenUnavailable as e:
+        return _offscreen_error(e)
+    sec = time.perf_counter() - t0
+    info = {"png": str(args.out), "kind": args.kind, "frame": args.frame,
+            "camera": session.camera_names[camera] if isinstance(camera, int) else camera,
+            "size": [int(img.shape[1]), int(img.shape[0])], "seconds": round(sec, 2)}
+    if args.json:
+        print(json.dumps(info))
+    else:
+        cam = f" camera {info['camera']}" if info["camera"] is not None else ""
+        print(f"wrote {args.out} ({args.kind},{cam} frame {args.frame}, {img.shape[1]}x{img.shape[0]}) "
+              f"in {sec:.1f} s")
+    return 0
+
+
+def _cmd_export(args) -> int:
+    from workbench.render.proxies import export_glb, export_ply, glb_animation_summary, session_proxies
+    from workbench.session.store import open_session
+
+    session = open_session(args.session)
+    glb, ply = args.glb, args.ply
+    if not glb and not ply:
+        glb = ply = True
+    frames = None
+    if args.frames is not None:
+        a, b = args.frames
+        frames = range(max(a, 0), min(b, session.n_frames))
+    t0 = time.perf_counter()
+    prox = session_proxies(session, args.method, frames=frames)
+    out = Path(args.out)
+    info = {"session": session.name, "method": args.method, "players": [int(i) for i in prox.track_ids],
+            "frames": int(prox.n_frames)}
+    if glb:
+        path = export_glb(prox, out / f"{session.name}_proxies.glb", name=f"{session.name} {args.method}")
+        summ = glb_animation_summary(path)
+        info["glb"] = {"path": str(path), "bytes": path.stat().st_size, "duration_s": round(summ["duration_s"], 4),
+                       "channels": summ["channels"], "nodes": summ["nodes"]}
+    if ply:
+        paths = export_ply(prox, out / "ply")
+        info["ply"] = {"folder": str(out / "ply"), "files": len(paths) - 1, "index": str(paths[-1])}
+    info["seconds"] = round(time.perf_counter() - t0, 2)
+    if args.json:
+        print(json.dumps(info))
+        return 0
+    print(f"proxies of {len(prox.track_ids)} players over {prox.n_frames} frames ({args.method})")
+    if "glb" in info:
+        g = info["glb"]
+        print(f"  wrote {g['path']} ({g['bytes'] / 1e6:.1f} MB, {g['duration_s']:.2f} s animation, "
+              f"{g['channels']} channels): File > Import > glTF 2.0 in Blender, or any glTF viewer")
+    if "ply" in info:
+        print(f"  wrote {info['ply']['files']} PLY meshes (one per frame, all players) in {info['ply']['folder']}, "
+              f"index {info['ply']['index']}")
+    print(f"  in {info['seconds']:.1f} s")
+    return 0
+
+
+def add_render_commands(sub) -> None:
+    """Add ``render`` and ``export`` to the ``workbench`` sub-command parser ``sub``."""
+    from workbench.render.split import KINDS, LAYOUTS
+
+    rn = sub.add_parser("render", help="render a view of a frame off screen: split image, CVH, proxies, overlay, "
+                                       "virtual view")
+    rn.add_argument("session")
+    rn.add_argument("--camera", default=None, help="camera name or index, or 'best' (not needed for --kind virtual)")
+    rn.add_argument("--frame", type=int, required=True)
+    rn.add_argument("--out", required=True, help="PNG to write")
+    rn.add_argument("--kind", choices=KINDS, default="split")
+    rn.add_argument("--method", default="action+pose", help="matching method of the proxies (default action+pose)")
+    rn.add_argument("--layout", choices=LAYOUTS, default="diagonal", help="split layout (default diagonal)")
+    rn.add_argument("--crop", choices=["players"], default=None, help="zoom on the players in view")
+    rn.add_argument("--size", type=_size, default=None, help="output WxH (default the camera's image size)")
+    rn.add_argument("--azimuth", type=float, default=None, help="virtual view: degrees about +Z from +X")
+    rn.add_argument("--elevation", type=float, default=None, help="virtual view: degrees above the pitch")
+    rn.add_argument("--distance", type=float, default=None, help="virtual view: metres (default: fit the players)")
+    rn.add_argument("--true-camera", action="store_true", dest="true_camera",
+                    help="render through the true calibration (synthetic sessions)")
+    rn.add_argument("--json", action="store_true")
+    rn.set_defaults(func=_cmd_render)
+
+    ex = sub.add_parser("export", help="export the proxies: one animated glTF (GLB) and per-frame PLY meshes")
+    ex.add_argument("session")
+    ex.add_argument("--out", required=True, help="folder")
+    ex.add_argument("--glb", action="store_true", help="write <session>_proxies.glb")
+    ex.add_argument("--ply", action="store_true", help="write ply/proxies_NNNN.ply and ply/proxies.json")
+    ex.add_argument("--method", default="action+pose")
+    ex.add_argument("--frames", type=_frames, default=None, help="start:stop (default all)")
+    ex.add_argument("--json", action="store_true")
+    ex.set_defaults(func=_cmd_export)

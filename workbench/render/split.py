@@ -1,0 +1,999 @@
+"""Views of a session frame: CVH and proxies in a broadcast camera, the split image, a virtual view.
+
+Kinds (:func:`render_view`):
+
+``'original'``, ``'matte'``
+    The camera's frame, and the matte the hull was carved from, as stored.
+``'cvh'``
+    The frame's conservative-visual-hull components (the tracked ones, meshed from their
+    voxels) seen from the camera, each in its track's colour, over the frame dimmed.
+``'proxies'``
+    The proxies (matched library poses placed on the tracks) from the camera, over the
+    frame dimmed.
+``'overlay'``
+    The proxies blended over the full-colour frame (65 % opacity): how well they sit on
+    the players.
+``'split'``
+    The paper's Figure 1: original, matte, CVH and proxies as four regions of one image,
+    ``layout='diagonal'`` (four diagonal bands of equal area, top-left to bottom-right) or
+    ``'quadrants'``; players labelled by track id, each region captioned.
+``'virtual'``
+    Proxies on a drawn pitch from a free camera (default: a high orbit view framing every
+    player, :func:`workbench.render.camera_view.fit_orbit_camera`).
+
+Every camera view is rendered through the session camera's exact model
+(:mod:`workbench.render.camera_view`: explicit projection from K, distortion by
+remapping an undistorted render), so a render overlays the frame to the pixel. The camera
+is the session's *given* calibration (the one the hull was carved with) unless
+``true_camera=True`` (synthetic sessions).
+
+Examples
+--------
+>>> from workbench.session.store import open_session          # doctest: +SKIP
+>>> img = render_view(open_session("sessions/small"), "cam03", 30, "split")  # doctest: +SKIP
+>>> write_png("split.png", img)                                 # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from workbench.capture.camera import Camera
+from workbench.errors import DataError
+from workbench.render.camera_view import (
+    check_camera, composite, fit_orbit_camera, render_in_camera, scaled_camera)
+from workbench.render.style import dim_frame, draw_caption, draw_labels, track_colour
+
+__all__ = ["KINDS", "LAYOUTS", "SplitImage", "render_view", "split_view", "split_regions", "compose_split",
+           "cvh_meshes", "voxel_surface", "crop_camera", "players_crop", "pick_camera", "player_cuts", "pitch_items", "virtual_view", "write_png", "matte_source", "resolve_camera"]
+
+KINDS = ("split", "cvh", "proxies", "overlay", "virtual", "original", "matte")
+LAYOUTS = ("diagonal", "quadrants")
+REGION_NAMES = ("original", "matte", "cvh", "proxies")
+_DIAGONAL_CUTS = (math.sqrt(0.5), 1.0, 2.0 - math.sqrt(0.5))
+"""Cuts of ``s = x / W + y / H`` that split the image into four bands of equal area."""
+
+
+# ---------------------------------------------------------------------------------------
+# Session glue
+
+
+def matte_source(session) -> str:
+    """The matte array the hull was carved from (the ``reconstruct`` stage's), else ``mattes``."""
+    from workbench.reconstruct.run import MATTE_SOURCES
+
+    rec = session.stages.get("reconstruct", {})
+    name = MATTE_SOURCES.get(rec.get("params", {}).get("mattes", "degraded"), "mattes")
+    return name if session.has(name) else "mattes"
+
+
+def resolve_camera(session, camera, frame: int, true_camera: bool = False) -> tuple[Camera, str, int | None]:
+    """The camera to render: a session camera (index or name) at ``frame``, or a free Camera.
+
+    Returns
+    -------
+    camera : Camera
+    where : str
+        What it is, for error messages.
+    index : int or None
+        The session camera's index (None for a free camera).
+    """
+    if isinstance(camera, Camera):
+        where = f"free camera {camera.name!r}"
+        return check_camera(camera, where), where, None
+    try:
+        c = session.camera_index(camera)
+    except (KeyError, IndexError, ValueError):
+        raise KeyError(f"session {session.name!r} has no camera {camera!r} (cameras: {session.camera_names})") \
+            from None
+    t = int(frame)
+    if not 0 <= t < session.n_frames:
+        raise KeyError(f"session {session.name!r}: frame {t} outside 0..{session.n_frames - 1}")
+    cam = session.camera(c, t, true=true_camera)
+    where = f"session {session.name!r} camera {session.camera_names[c]!r} frame {t}"
+    return check_camera(cam, where), where, c
+
+
+def _tracks_doc(session):
+    return session.json("tracks") if session.has("tracks") else None
+
+
+_FACE_CORNERS = (  # (direction, the unit cube's corners on that face, counter-clockwise from outside)
+    ((1, 0, 0), ((1, 0, 0), (1, 1, 0), (1, 1, 1), (1, 0, 1))),
+    ((-1, 0, 0), ((0, 0, 0), (0, 0, 1), (0, 1, 1), (0, 1, 0))),
+    ((0, 1, 0), ((0, 1, 0), (0, 1, 1), (1, 1, 1), (1, 1, 0))),
+    ((0, -1, 0), ((0, 0, 0), (1, 0, 0), (1, 0, 1), (0, 0, 1))),
+    ((0, 0, 1), ((0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1))),
+    ((0, 0, -1), ((0, 0, 0), (0, 1, 0), (1, 1, 0), (1, 0, 0))),
+)
+
+
+def voxel_surface(indices: np.ndarray, voxel: float):
+    """The exposed faces of a voxel set as a quad mesh: the hull exactly as carved.
+
+    A face is kept where the neighbouring voxel is empty. Faster to build than marching
+    cubes (no field, no vertex merging; about 0.3 us a voxel) and exact to the voxel:
+    what the CVH holds, blocky as it is.
+
+    Parameters
+    ----------
+    indices : ndarray of int, shape (n, 3)
+        Lattice indices; voxel ``(i, j, k)`` spans ``[i, i + 1) * voxel`` on each axis.
+    voxel : float
+        Edge, metres.
+
+    Returns
+    -------
+    pyvista.PolyData
+        Quads, world metres, outward orientation (vertices not shared between faces).
+    """
+    import pyvista as pv
+
+    ind = np.asarray(indices, np.int64).reshape(-1, 3)
+    if not len(ind):
+        return pv.PolyData()
+    lo = ind.min(0) - 1
+    q = ind - lo
+    dims = q.max(0) + 2
+    key = (q[:, 0] * dims[1] + q[:, 1]) * dims[2] + q[:, 2]
+    occ = np.zeros(int(dims.prod()), bool)
+    occ[key] = True
+    quads = []
+    for d, corners in _FACE_CORNERS:
+        exposed = ~occ[key + (d[0] * dims[1] + d[1]) * dims[2] + d[2]]
+        quads.append(q[exposed][:, None, :] + np.array(corners)[None])
+    Q = np.concatenate(quads)
+    n = len(Q)
+    pts = ((Q.reshape(-1, 3) + lo) * float(voxel)).astype(np.float64)
+    faces = np.c_[np.full(n, 4), np.arange(4 * n).reshape(n, 4)].ravel()
+    return pv.PolyData(pts, faces)
+
+
+def cvh_meshes(session, t: int, smooth: float = 0.0, doc=None, meshes: bool = True) -> list[dict]:
+    """Meshes of the frame's tracked hull components, one per component.
+
+    A component shared by merged tracks is meshed once and given to the lowest track id.
+
+    Parameters
+    ----------
+    session : Session
+    t : int
+        Frame.
+    smooth : float
+        0 (default): the exposed voxel faces (:func:`voxel_surface`), as carved; > 0:
+        marching cubes of the occupancy smoothed by a Gaussian of that many voxels
+        (:func:`~workbench.reconstruct.mesh.component_mesh`; slower).
+    doc : dict, optional
+        The ``tracks`` JSON, if already read.
+    meshes : bool
+        False: only ids, kinds and tops (``mesh`` None), no meshing.
+
+    Returns
+    -------
+    list of dict
+        ``track_id``, ``kind`` ('player' / 'ball'), ``tracks`` (ids sharing it), ``mesh``
+        (pyvista.PolyData or trimesh, world metres), ``top`` (3,) the highest point above
+        its centroid.
+    """
+    from workbench.reconstruct.mesh import Component
+
+    doc = doc if doc is not None else _tracks_doc(session)
+    if doc is None or "voxels" not in doc:
+        return []
+    vox = doc["voxels"]
+    labels = doc["label"][int(t)]
+    kinds = doc["kinds"]
+    ids = doc["ids"]
+    where = {(ft, fl): (s, e) for ft, fl, s, e in vox["index"] if ft == int(t)}
+    arr = session.array(vox["array"])
+    out, seen = [], {}
+    for p, lab in enumerate(labels):
+        if lab < 0:
+            continue
+        if lab in seen:
+            out[seen[lab]]["tracks"].append(int(ids[p]))
+            continue
+        se = where.get((int(t), lab))
+        if se is None:
+            continue
+        ind = np.asarray(arr[se[0]:se[1]], np.int64)
+        if not len(ind):
+            continue
+        v = float(vox["voxel"])
+        if not meshes:
+            mesh = None
+        elif smooth > 0:
+            mesh = Component.from_indices(ind, v, frame=int(t), label=int(lab)).mesh(smooth)
+        else:
+            mesh = voxel_surface(ind, v)
+        cen = (ind.mean(0) + 0.5) * v
+        top = np.array([cen[0], cen[1], (ind[:, 2].max() + 1) * v])
+        seen[lab] = len(out)
+        out.append({"track_id": int(ids[p]), "kind": kinds[p], "tracks": [int(ids[p])], "mesh": mesh, "top": top})
+    for d in out:
+        d["track_id"] = min(d["tracks"])
+    return out
+
+
+def _proxies_for(session, t: int, method: str, proxies):
+    if proxies is not None:
+        return proxies
+    from workbench.render.proxies import session_proxies
+
+    return session_proxies(session, method, frames=[int(t)])
+
+
+def _frame_image(session, c: int, t: int) -> np.ndarray | None:
+    """The camera's RGB frame (H, W, 3) uint8, or None when the session has no footage."""
+    try:
+        img = session.frame(t, c)
+    except KeyError:
+        return None
+    return np.ascontiguousarray(np.asarray(img)[..., :3], np.uint8)
+
+
+def _matte_image(session, c: int, t: int) -> np.ndarray:
+    """The matte as an RGB image: foreground light grey (240), background near black (18)."""
+    m = np.asarray(session.array(matte_source(session))[int(t), c]) > 0
+    g = np.where(m, 240, 18).astype(np.uint8)
+    return np.repeat(g[..., None], 3, axis=2)
+
+
+def _placeholder(size, text: str) -> np.ndarray:
+    img = np.full((size[1], size[0], 3), 48, np.uint8)
+    out, _ = draw_caption(img, text, (size[0] // 2 - 6 * len(text), size[1] // 2))
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# Labels
+
+
+def _label_points(session, t: int, proxies, cvh: list, doc) -> list[tuple]:
+    """(track_id, kind, top (3,)) of every labelled track: matched players at their proxy's
+    head, other player tracks at their component's top."""
+    pts, done = [], set()
+    if proxies is not None and proxies.n_players:
+        r = proxies.row(t)
+        for p, tid in enumerate(proxies.track_ids):
+            top = proxies.top(r, p)
+            top[2] += 0.12
+            pts.append((int(tid), "player", top))
+            done.add(int(tid))
+    for d in cvh:
+        for tid in d["tracks"]:
+            if tid in done or d["kind"] != "player":
+                continue
+            top = d["top"].copy()
+            top[2] += 0.12
+            pts.append((tid, "player", top))
+            done.add(tid)
+    if doc is not None:  # bridged player tracks (no component this frame) at their interpolated position
+        for p, tid in enumerate(doc["ids"]):
+            if int(tid) in done or doc["kinds"][p] != "player":
+                continue
+            cen = np.asarray(doc["centroid"][int(t)][p], float)
+            if np.all(np.isfinite(cen)):
+                pts.append((int(tid), "player", np.array([cen[0], cen[1], 2.0])))
+    return pts
+
+
+def _project_labels(camera: Camera, points) -> tuple[list, list, list]:
+    if not points:
+        return [], [], []
+    P = np.array([p[2] for p in points])
+    uv, z = camera.project(P)
+    uv[z <= 0] = np.nan
+    return [tuple(u) for u in uv], [str(p[0]) for p in points], [track_colour(p[0], p[1]) for p in points]
+
+
+# ---------------------------------------------------------------------------------------
+# The split image
+
+
+def split_regions(size, layout: str = "diagonal", cuts=None) -> np.ndarray:
+    """Which part of the split image each pixel shows.
+
+    Parameters
+    ----------
+    size : (int, int)
+        (width, height), pixels.
+    layout : {'diagonal', 'quadrants'}
+        ``'diagonal'``: four bands across the image along the anti-diagonal, of equal area
+        (cuts of ``s = (x + 0.5) / W + (y + 0.5) / H`` at ``sqrt(1/2)``, 1, ``2 - sqrt(1/2)``),
+        region 0 at the top-left corner, 3 at the bottom-right. ``'quadrants'``: 0 top
+        left, 1 top right, 2 bottom left, 3 bottom right.
+    cuts : (float, float, float), optional
+        Diagonal layout: the three increasing values of ``s`` where the bands meet
+        (default: equal areas).
+
+    Returns
+    -------
+    ndarray of int8, shape (H, W)
+        0 original, 1 matte, 2 CVH, 3 proxies.
+    """
+    W, H = int(size[0]), int(size[1])
+    x = (np.arange(W) + 0.5) / W
+    y = (np.arange(H) + 0.5) / H
+    if layout == "diagonal":
+        s = y[:, None] + x[None, :]
+        c = np.array(_DIAGONAL_CUTS if cuts is None else cuts, float)
+        return np.searchsorted(c, s, side="right").astype(np.int8)
+    if layout == "quadrants":
+        return ((x[None, :] >= 0.5).astype(np.int8) + 2 * (y[:, None] >= 0.5).astype(np.int8)).astype(np.int8)
+    raise ValueError(f"layout must be one of {LAYOUTS}, not {layout!r}")
+
+
+def player_cuts(camera: Camera, points, n_regions: int = 4, min_band: float = 0.06):
+    """Diagonal cuts that fall between players, so each band shows whole players.
+
+    Players wholly in view are sorted along ``s = x / W + y / H`` (the bands' coordinate)
+    by their projected centres. A cut between sorted players ``i - 1`` and ``i`` has the
+    clearance ``min lo(right) - max hi(left)`` of the two groups' extents along s
+    (negative when they overlap) and sits in the middle of it. Of all choices of three
+    such cuts (every band gets at least one player), the one with the largest summed
+    clearance (each capped at 0.05) wins, ties going to the most even split.
+
+    Parameters
+    ----------
+    camera : Camera
+        Of the output image.
+    points : list of ndarray, shape (n_i, 3)
+        Per player, world points of its box.
+    min_band : float
+        Bands keep at least this width in s.
+
+    Returns
+    -------
+    tuple of 3 float or None
+        None when fewer than ``n_regions`` players are wholly in view.
+    """
+    from itertools import combinations
+
+    W, H = camera.size
+    iv = []
+    for P in points:
+        uv, z = camera.project(np.asarray(P, float))
+        if np.all(z > 0) and np.all(camera.in_image(uv, z)):
+            s = (uv[:, 0] + 0.5) / W + (uv[:, 1] + 0.5) / H
+            iv.append((float(s.min()), float(s.max()), float(np.median(s))))
+    n = len(iv)
+    if n < n_regions:
+        return None
+    iv.sort(key=lambda r: r[2])
+    lo = np.array([r[0] for r in iv])
+    hi = np.array([r[1] for r in iv])
+    med = np.array([r[2] for r in iv])
+    left_hi = np.maximum.accumulate(hi)                  # max hi of players 0..i-1 -> index i-1
+    right_lo = np.minimum.accumulate(lo[::-1])[::-1]     # min lo of players i..n-1 -> index i
+    clear = right_lo[1:] - left_hi[:-1]                  # cut i (1..n-1) -> index i-1
+    where = np.where(clear > 0, 0.5 * (right_lo[1:] + left_hi[:-1]), 0.5 * (med[1:] + med[:-1]))
+    best, best_key = None, None
+    ideal = np.arange(1, n_regions) * n / n_regions
+    for combo in combinations(range(1, n), n_regions - 1):
+        c = np.array(combo)
+        key = (float(np.minimum(clear[c - 1], 0.05).sum()), -float(np.abs(c - ideal).sum()))
+        if best_key is None or key > best_key:
+            best, best_key = c, key
+        if n > 40:  # too many players for the exhaustive search: equal counts
+            best = np.round(ideal).astype(int)
+            break
+    cuts = []
+    for k, i in enumerate(best):
+        v = float(where[i - 1])
+        lo_k = (cuts[-1] if cuts else 0.0) + min_band
+        cuts.append(float(min(max(v, lo_k), 2.0 - min_band * (n_regions - 1 - k))))
+    return tuple(cuts)
+
+
+def _separators(size, layout: str, width: float, cuts=None) -> np.ndarray:
+    W, H = int(size[0]), int(size[1])
+    xs = np.arange(W) + 0.5
+    ys = np.arange(H) + 0.5
+    if layout == "diagonal":
+        s = ys[:, None] / H + xs[None, :] / W
+        norm = math.sqrt(1 / W ** 2 + 1 / H ** 2)
+        d = np.min([np.abs(s - c) / norm for c in (_DIAGONAL_CUTS if cuts is None else cuts)], axis=0)
+    else:
+        d = np.minimum(np.abs(xs[None, :] - W / 2) + 0 * ys[:, None], np.abs(ys[:, None] - H / 2) + 0 * xs[None, :])
+    return d < width / 2
+
+
+def compose_split(parts, regions: np.ndarray, separator_px: float = 2.0, layout: str = "diagonal",
+                  cuts=None) -> np.ndarray:
+    """Four same-size images into one, each shown in its region, with thin white separators.
+
+    Parameters
+    ----------
+    parts : sequence of 4 ndarray of uint8, shape (H, W, 3)
+        Original, matte, CVH, proxies.
+    regions : ndarray of int, shape (H, W)
+        :func:`split_regions`.
+    separator_px : float
+        Width of the separating lines (0: none).
+    layout, cuts
+        As given to :func:`split_regions` (for the separators).
+
+    Returns
+    -------
+    ndarray of uint8, shape (H, W, 3)
+    """
+    out = np.empty_like(parts[0])
+    for k, img in enumerate(parts):
+        m = regions == k
+        out[m] = img[m]
+    if separator_px > 0:
+        sep = _separators((out.shape[1], out.shape[0]), layout, separator_px, cuts)
+        out[sep] = (245, 245, 245)
+    return out
+
+
+def _caption_spot(regions: np.ndarray, k: int, box_wh, corner: str, margin: int) -> tuple[int, int] | None:
+    """Top-left corner of a ``box_wh`` box lying inside region ``k`` (with ``margin``), nearest ``corner``."""
+    H, W = regions.shape
+    bw, bh = int(box_wh[0]) + 2 * margin, int(box_wh[1]) + 2 * margin
+    if bw >= W or bh >= H:
+        return None
+    inside = (regions == k).astype(np.int32)
+    ii = np.zeros((H + 1, W + 1), np.int64)
+    ii[1:, 1:] = inside.cumsum(0).cumsum(1)
+    s = ii[bh:, bw:] - ii[:-bh, bw:] - ii[bh:, :-bw] + ii[:-bh, :-bw]  # (H - bh + 1, W - bw + 1)
+    ok = np.argwhere(s == bw * bh)
+    if not len(ok):
+        return None
+    cy = 0 if corner[0] == "t" else H - bh
+    cx = 0 if corner[1] == "l" else W - bw
+    best = ok[np.argmin((ok[:, 0] - cy) ** 2 + (ok[:, 1] - cx) ** 2)]
+    return int(best[1]) + margin, int(best[0]) + margin
+
+
+@dataclass
+class SplitImage:
+    """A split comparison image and what it is made of.
+
+    Attributes
+    ----------
+    image : ndarray of uint8, shape (H, W, 3)
+    regions : ndarray of int8, shape (H, W)
+        0 original, 1 matte, 2 CVH, 3 proxies (:func:`split_regions`).
+    parts : dict of str -> ndarray of uint8, shape (H, W, 3)
+        The four full-size images the regions are cut from.
+    annotated : ndarray of bool, shape (H, W)
+        Pixels covered by separators, captions and labels.
+    labels : list of (int, tuple)
+        Track id and tag box (x0, y0, x1, y1) of every labelled player.
+    camera : Camera
+    timings_s : dict
+    """
+
+    image: np.ndarray
+    regions: np.ndarray
+    parts: dict
+    annotated: np.ndarray
+    labels: list = field(default_factory=list)
+    camera: Camera | None = None
+    timings_s: dict = field(default_factory=dict)
+
+
+def crop_camera(camera: Camera, box, size) -> tuple[Camera, np.ndarray]:
+    """The camera of a crop of ``camera``'s image, resampled to ``size``.
+
+    The crop keeps the camera model exact: pixel edges map affinely,
+    ``u' + 0.5 = s_x (u + 0.5 - x0)``, so ``K' = A K`` with the distortion, R and t
+    unchanged (distortion acts before K).
+
+    Parameters
+    ----------
+    camera : Camera
+    box : (x0, y0, x1, y1)
+        The crop in the camera image, in pixel-edge coordinates (the full image is
+        ``(0, 0, W, H)``).
+    size : (int, int)
+        Output (width, height), pixels.
+
+    Returns
+    -------
+    camera : Camera
+        Of the output image.
+    A : ndarray, shape (2, 3)
+        Affine map from camera pixels to output pixels (``cv2.warpAffine`` of the frame).
+    """
+    from dataclasses import replace
+
+    x0, y0, x1, y1 = (float(v) for v in box)
+    w, h = int(size[0]), int(size[1])
+    sx, sy = w / (x1 - x0), h / (y1 - y0)
+    A = np.array([[sx, 0.0, sx * (0.5 - x0) - 0.5], [0.0, sy, sy * (0.5 - y0) - 0.5], [0.0, 0.0, 1.0]])
+    return replace(camera, K=A @ np.asarray(camera.K, float), size=(w, h)), A[:2]
+
+
+def players_crop(camera: Camera, points, aspect: float, margin: float = 0.12, max_zoom: float = 3.0):
+    """A crop of the camera image holding every player in view whole, at ``aspect``.
+
+    Parameters
+    ----------
+    camera : Camera
+    points : list of ndarray, shape (n_i, 3)
+        Per player, world points that must be in the crop (its box corners, its label).
+        Players whose points are not all in the image are left out (they are cut by the
+        camera itself).
+    aspect : float
+        Width / height of the crop.
+    margin : float
+        Extra border, as a fraction of the players' extent.
+    max_zoom : float
+        The crop is at least ``1 / max_zoom`` of the image on each side.
+
+    Returns
+    -------
+    (x0, y0, x1, y1) or None
+        Pixel-edge coordinates; None when no player is wholly in view or the crop would
+        be the whole image.
+    """
+    W, H = camera.size
+    boxes = []
+    for P in points:
+        uv, z = camera.project(np.asarray(P, float).reshape(-1, 3))
+        if np.all(z > 0) and np.all(camera.in_image(uv, z)):
+            boxes.append(np.r_[uv.min(0), uv.max(0)])
+    if not boxes:
+        return None
+    b = np.array(boxes)
+    x0, y0 = b[:, 0].min() + 0.5, b[:, 1].min() + 0.5
+    x1, y1 = b[:, 2].max() + 0.5, b[:, 3].max() + 0.5
+    mx, my = margin * max(x1 - x0, 20), margin * max(y1 - y0, 20)
+    x0, x1, y0, y1 = x0 - mx, x1 + mx, y0 - my, y1 + my
+    w, h = x1 - x0, y1 - y0
+    w, h = max(w, h * aspect, W / max_zoom), max(h, w / aspect, H / max_zoom)
+    w, h = max(w, h * aspect), max(h, w / aspect)
+    if w >= W or h >= H:
+        return None
+    cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+    cx = min(max(cx, w / 2), W - w / 2)
+    cy = min(max(cy, h / 2), H - h / 2)
+    return (cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2)
+
+
+def _player_points(label_points) -> list[np.ndarray]:
+    out = []
+    for _, kind, top in label_points:
+        x, y, z = top
+        pts = [[x + dx, y + dy, zz] for dx in (-0.5, 0.5) for dy in (-0.5, 0.5) for zz in (0.0, z + 0.5)]
+        out.append(np.array(pts))
+    return out
+
+
+def pick_camera(session, frame: int, method: str = "action+pose", proxies=None) -> int:
+    """The session camera that shows the players best at ``frame`` (for a split image).
+
+    Each player wholly in view scores ``min(h / (H / 4), 1)`` with ``h`` its projected
+    height (pixels) and ``H`` the image height; the camera with the highest sum wins.
+
+    Returns
+    -------
+    int
+        Camera index.
+    """
+    t = int(frame)
+    doc = _tracks_doc(session)
+    try:
+        prox = _proxies_for(session, t, method, proxies)
+    except KeyError:
+        prox = None
+    pts = _player_points(_label_points(session, t, prox, cvh_meshes(session, t, doc=doc, meshes=False) if doc else [],
+                                       doc))
+    best, best_score = 0, -1.0
+    for c in range(session.n_cameras):
+        cam = session.camera(c, t)
+        H = cam.size[1]
+        score = 0.0
+        for P in pts:
+            uv, z = cam.project(P)
+            if np.all(z > 0) and np.all(cam.in_image(uv, z)):
+                score += min((uv[:, 1].max() - uv[:, 1].min()) / (H / 4), 1.0)
+        if score > best_score:
+            best, best_score = c, score
+    return best
+
+
+def _resample(image: np.ndarray, native_size, box, A, size) -> np.ndarray:
+    import cv2
+
+    W, H = native_size
+    if box is None or tuple(box) == (0, 0, W, H):
+        if tuple(size) == (W, H):
+            return image
+        return cv2.resize(image, tuple(size), interpolation=cv2.INTER_AREA)
+    return cv2.warpAffine(image, A, tuple(size), flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE)
+
+
+def _camera_parts(session, camera, t: int, method: str, size, proxies, true_camera: bool, kinds, smooth: float,
+                  crop=None):
+    """Render what ``kinds`` need in one session camera: frame, matte, cvh, proxies, overlay."""
+    cam0, where, c = resolve_camera(session, camera, t, true_camera)
+    kinds = set(kinds)
+    timings = {}
+    doc = _tracks_doc(session)
+    t0 = time.perf_counter()
+    cvh = cvh_meshes(session, t, smooth=smooth, doc=doc, meshes="cvh" in kinds) if doc is not None else []
+    timings["cvh_mesh_s"] = time.perf_counter() - t0
+    prox = None
+    t0 = time.perf_counter()
+    try:
+        prox = _proxies_for(session, t, method, proxies)
+    except KeyError:
+        if {"proxies", "overlay"} & kinds:
+            raise
+    timings["proxies_s"] = time.perf_counter() - t0
+    points = _label_points(session, t, prox, cvh, doc)
+    size = tuple(size or cam0.size)
+    box = None
+    if isinstance(crop, str):
+        if crop != "players":
+            raise ValueError(f"crop must be 'players', a box (x0, y0, x1, y1) or None, not {crop!r}")
+        box = players_crop(cam0, _player_points(points), size[0] / size[1])
+    elif crop is not None:
+        box = tuple(float(v) for v in crop)
+    cam, A = crop_camera(cam0, box or (0, 0, *cam0.size), size)
+    frame = None
+    if {"original", "cvh", "proxies", "overlay"} & kinds:
+        if c is None:
+            raise DataError(where, "a free camera has no footage; use kind 'virtual' (or a session camera)")
+        t0 = time.perf_counter()
+        frame = _frame_image(session, c, t)
+        if frame is not None:
+            frame = _resample(frame, cam0.size, box, A, size)
+        timings["frame_s"] = time.perf_counter() - t0
+    background = dim_frame(frame) if frame is not None else np.full((size[1], size[0], 3), 30, np.uint8)
+    out = {}
+    if "original" in kinds:
+        out["original"] = frame if frame is not None else _placeholder(size, "no footage in this session")
+    if "matte" in kinds:
+        if c is None:
+            raise DataError(where, "a free camera has no matte")
+        m = _matte_image(session, c, t)
+        out["matte"] = _resample(m, cam0.size, box, A, size)
+    if "cvh" in kinds:
+        t0 = time.perf_counter()
+        items = [{"mesh": d["mesh"], "color": track_colour(d["track_id"], d["kind"]), "smooth": smooth > 0}
+                 for d in cvh]
+        out["cvh"] = render_in_camera(items, cam, background=background, where=where) if items else background
+        timings["cvh_render_s"] = time.perf_counter() - t0
+    if {"proxies", "overlay"} & kinds:
+        t0 = time.perf_counter()
+        r = prox.row(t)
+        items = [{"mesh": prox.mesh(r, p), "color": track_colour(tid), "smooth": True}
+                 for p, tid in enumerate(prox.track_ids)]
+        rgba = render_in_camera(items, cam, where=where) if items else np.zeros((size[1], size[0], 4), np.uint8)
+        timings["proxies_render_s"] = time.perf_counter() - t0
+        if "proxies" in kinds:
+            out["proxies"] = composite(rgba, background)
+        if "overlay" in kinds:
+            base = frame if frame is not None else background
+            out["overlay"] = composite(rgba, base, opacity=0.65)
+    labels = _project_labels(cam, points)
+    return out, cam, where, labels, timings, points
+
+
+def split_view(session, camera, frame: int, method: str = "action+pose", size=None, proxies=None,
+               layout: str = "diagonal", labels: bool = True, captions: bool = True, true_camera: bool = False,
+               smooth: float = 0.0, crop=None, cuts="players") -> SplitImage:
+    """The split comparison image of Figure 1 for one camera and frame, with its parts.
+
+    Parameters
+    ----------
+    session : Session
+    camera : int or str
+        Session camera (index or name).
+    frame : int
+    method : str
+        Matching method of the proxies.
+    size : (int, int), optional
+        Output (width, height); default the camera's image size.
+    proxies : Proxies, optional
+        Proxies to show instead of the session's matches (e.g. for tests).
+    layout : {'diagonal', 'quadrants'}
+    labels, captions : bool
+        Draw the track tags and the region names.
+    true_camera : bool
+        Render through the true calibration (synthetic sessions) instead of the given one.
+    smooth : float
+        CVH mesh smoothing, voxels.
+    crop : None, 'players' or (x0, y0, x1, y1)
+        Show a crop of the camera image (resampled to ``size``): ``'players'`` zooms on the
+        players wholly in view (:func:`players_crop`); the renders stay exact in the crop.
+    cuts : 'players', 'equal' or (float, float, float)
+        Where the diagonal bands meet: ``'players'`` (default) between the players, so
+        that each band holds whole players (:func:`player_cuts`; equal areas when fewer
+        than four players are in view), ``'equal'`` four bands of equal area, or explicit
+        values of ``s = x / W + y / H``.
+
+    Returns
+    -------
+    SplitImage
+    """
+    from workbench.render.style import text_size
+
+    t0 = time.perf_counter()
+    parts, cam, where, (anchors, texts, colours), timings, points = _camera_parts(
+        session, camera, frame, method, size, proxies, true_camera, REGION_NAMES, smooth, crop)
+    size = tuple(cam.size)
+    if cuts == "players" and layout == "diagonal":
+        cut_values = player_cuts(cam, _player_points(points))
+    elif cuts in ("players", "equal"):
+        cut_values = None
+    else:
+        cut_values = tuple(float(c) for c in cuts)
+    regions = split_regions(size, layout, cut_values)
+    sep = 2.0 if min(size) >= 300 else 1.0
+    image = compose_split([parts[k] for k in REGION_NAMES], regions, sep, layout, cut_values)
+    annotated = _separators(size, layout, sep + 2, cut_values)
+    if captions:
+        prox_name = proxies.method if proxies is not None and proxies.method else method
+        name = cam.name
+        texts_c = {0: [f"original  {name}  frame {int(frame)}", f"{name}  frame {int(frame)}", "original"],
+                   1: [f"matte ({matte_source(session)})", "matte"],
+                   2: ["conservative visual hull", "CVH"],
+                   3: [f"proxies ({prox_name})", "proxies"]}
+        corners = {0: "tl", 1: "tr", 2: "bl", 3: "br"}
+        px0 = max(11, round(size[1] / 34))
+        for k in range(4):
+            spot = None
+            for px, margin in ((px0, 6), (max(10, round(px0 * 0.8)), 4), (max(10, round(px0 * 0.65)), 2)):
+                for text in texts_c[k]:
+                    w, h = text_size(text, px)
+                    pad = max(3, px // 3)
+                    spot = _caption_spot(regions, k, (w + 2 * pad + 2, h + 2 * pad + 2), corners[k], margin=margin)
+                    if spot is not None:
+                        break
+                if spot is not None:
+                    break
+            if spot is None:
+                continue
+            before = image
+            image, _ = draw_caption(image, text, spot, px)
+            annotated |= np.any(image != before, axis=2)
+    drawn = []
+    if labels and anchors:
+        before = image
+        image, boxes = draw_labels(image, anchors, texts, colours)
+        annotated |= np.any(image != before, axis=2)
+        drawn = [(int(texts[i]), b) for i, b in boxes]
+    timings["total_s"] = time.perf_counter() - t0
+    return SplitImage(image, regions, parts, annotated, drawn, cam, timings)
+
+
+# ---------------------------------------------------------------------------------------
+# The virtual view
+
+
+def pitch_items(extent_margin: float = 0.0) -> list[dict]:
+    """The pitch to draw in a virtual view: mown grass bands to the boards, and the markings.
+
+    Returns
+    -------
+    list of dict
+        Items for :func:`workbench.render.camera_view.render_in_camera` (grass with face
+        colours, markings as 12 cm ribbons 1 cm above the grass).
+    """
+    import trimesh
+
+    from workbench.synth.pitch import Pitch
+
+    pitch = Pitch()
+    bx, by = pitch.boards
+    bx, by = bx + extent_margin, by + extent_margin
+    a = pitch.length / 2
+    edges = np.r_[-bx, np.arange(-a, a + 1e-6, pitch.stripe_width), bx]
+    vs, fs, cols = [], [], []
+    light, dark, runoff = (74, 140, 62), (62, 124, 52), (58, 112, 50)
+    for k in range(len(edges) - 1):
+        x0, x1 = edges[k], edges[k + 1]
+        n = len(vs) * 4
+        vs.append([[x0, -by, 0], [x1, -by, 0], [x1, by, 0], [x0, by, 0]])
+        fs += [[n, n + 1, n + 2], [n, n + 2, n + 3]]
+        inside = -a - 1e-6 <= x0 and x1 <= a + 1e-6
+        c = (light if (k % 2) else dark) if inside else runoff
+        cols += [c, c]
+    grass = trimesh.Trimesh(np.concatenate(vs).astype(float), np.array(fs), process=False)
+    lv, lf, n = [], [], 0
+    hw = pitch.line_width / 2
+    for line in pitch.markings():
+        pts = np.asarray(line, float)
+        d = np.diff(pts, axis=0)
+        nrm = np.c_[-d[:, 1], d[:, 0]]
+        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+        quads = np.stack([pts[:-1] - hw * nrm, pts[1:] - hw * nrm, pts[1:] + hw * nrm, pts[:-1] + hw * nrm], 1)
+        m = len(quads)
+        lv.append(np.c_[quads.reshape(-1, 2), np.full(4 * m, 0.01)])
+        base = n + 4 * np.arange(m)[:, None]
+        lf.append(np.concatenate([base + [0, 1, 2], base + [0, 2, 3]]))
+        n += 4 * m
+    lines = trimesh.Trimesh(np.concatenate(lv), np.concatenate(lf), process=False)
+    return [{"mesh": grass, "face_colors": np.array(cols, np.uint8), "ambient": 0.55, "diffuse": 0.5,
+             "specular": 0.0},
+            {"mesh": lines, "color": (236, 240, 236), "ambient": 0.7, "diffuse": 0.35, "specular": 0.0}]
+
+
+def _shadow_disc(xy, radius: float = 0.45, n: int = 24):
+    import trimesh
+
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    v = np.c_[np.r_[xy[0], xy[0] + radius * np.cos(a)], np.r_[xy[1], xy[1] + radius * 0.8 * np.sin(a)],
+              np.full(n + 1, 0.02)]
+    f = np.c_[np.zeros(n, int), 1 + np.arange(n), 1 + (np.arange(n) + 1) % n]
+    return trimesh.Trimesh(v, f, process=False)
+
+
+def virtual_view(session, frame: int, camera: Camera | None = None, method: str = "action+pose", size=None,
+                 proxies=None, azimuth_deg: float = -70.0, elevation_deg: float = 32.0,
+                 distance: float | None = None, show_cvh: bool = False, labels: bool = True,
+                 caption: bool = True) -> tuple[np.ndarray, Camera]:
+    """Proxies on the pitch from a free camera.
+
+    Parameters
+    ----------
+    session : Session
+    frame : int
+    camera : Camera, optional
+        The free camera; default an orbit camera at ``azimuth_deg`` / ``elevation_deg``
+        about the players, at ``distance`` metres or else the nearest that frames all of
+        them (:func:`~workbench.render.camera_view.fit_orbit_camera`).
+    size : (int, int), optional
+        Image (width, height); default 1280 x 720 (or the given camera's).
+    show_cvh : bool
+        Also draw the CVH components, translucent.
+
+    Returns
+    -------
+    image : ndarray of uint8, shape (H, W, 3)
+    camera : Camera
+        The camera used.
+    """
+    from workbench.render.camera_view import orbit_camera
+
+    t = int(frame)
+    if not 0 <= t < session.n_frames:
+        raise KeyError(f"session {session.name!r}: frame {t} outside 0..{session.n_frames - 1}")
+    prox = _proxies_for(session, t, method, proxies)
+    r = prox.row(t)
+    doc = _tracks_doc(session)
+    cvh = cvh_meshes(session, t, doc=doc, meshes=show_cvh) if doc is not None else []
+    tops = [prox.top(r, p) for p in range(prox.n_players)]
+    if camera is None:
+        size = tuple(size or (1280, 720))
+        pts = []
+        for p in range(prox.n_players):
+            x, y, z = tops[p]
+            for dx in (-0.7, 0.7):
+                for dy in (-0.7, 0.7):
+                    pts += [[x + dx, y + dy, 0.0], [x + dx, y + dy, z + 0.5]]
+        if not pts:
+            pts = [[-5, -5, 0], [5, 5, 2]]
+        pts = np.array(pts)
+        if distance is None:
+            camera = fit_orbit_camera(pts, azimuth_deg, elevation_deg, size)
+        else:
+            camera = orbit_camera(0.5 * (pts.min(0) + pts.max(0)), distance, azimuth_deg, elevation_deg, size)
+    else:
+        check_camera(camera, f"free camera {camera.name!r}")
+        if size is not None:
+            camera = scaled_camera(camera, size)
+    items = pitch_items()
+    for p, tid in enumerate(prox.track_ids):
+        items.append({"mesh": _shadow_disc(prox.positions[r, p, 0, :2]), "color": (30, 60, 28), "opacity": 0.55,
+                      "lighting": False})
+        items.append({"mesh": prox.mesh(r, p), "color": track_colour(tid), "smooth": True})
+    if show_cvh:
+        for d in cvh:
+            items.append({"mesh": d["mesh"], "color": track_colour(d["track_id"], d["kind"]), "opacity": 0.35})
+    W, H = camera.size
+    sky = _sky(W, H)
+    player_meshes = [it["mesh"] for it in items[2:]]
+    from workbench.render.camera_view import clip_range
+
+    near, far = clip_range(camera, player_meshes)
+    far = max(far, 400.0)
+    img = render_in_camera(items, camera, background=sky, near_far=(near, far), where=f"virtual camera {camera.name!r}")
+    if labels:
+        anchors, texts, colours = _project_labels(camera, _label_points(session, t, prox, cvh, doc))
+        img, _ = draw_labels(img, anchors, texts, colours)
+    if caption:
+        img, _ = draw_caption(img, f"virtual view  frame {t}  proxies ({prox.method or method})", (8, 8))
+    return img, camera
+
+
+def _sky(W: int, H: int) -> np.ndarray:
+    top, bottom = np.array([96, 120, 150], float), np.array([168, 186, 204], float)
+    a = np.linspace(0, 1, H)[:, None]
+    col = top * (1 - a) + bottom * a
+    return np.repeat(col[:, None, :], W, axis=1).astype(np.uint8)
+
+
+# ---------------------------------------------------------------------------------------
+# The entry point
+
+
+def render_view(session, camera, frame: int, kind: str = "split", method: str = "action+pose", size=None,
+                proxies=None, layout: str = "diagonal", true_camera: bool = False, crop=None, path=None,
+                **virtual) -> np.ndarray:
+    """Render one view of a session frame off screen.
+
+    Parameters
+    ----------
+    session : Session
+    camera : int, str, Camera or None
+        A session camera (index or name) for the camera kinds; for ``'virtual'`` a free
+        :class:`Camera` or None (a fitted orbit view).
+    frame : int
+    kind : {'split', 'cvh', 'proxies', 'overlay', 'virtual', 'original', 'matte'}
+        See the module notes.
+    method : str
+        Matching method whose proxies are shown.
+    size : (int, int), optional
+        Output (width, height), pixels; default the camera's image size (1280 x 720 for a
+        fitted virtual view).
+    proxies : Proxies, optional
+        Proxies to show instead of the session's matches.
+    layout : {'diagonal', 'quadrants'}
+        Split layout.
+    true_camera : bool
+        Use the true calibration (synthetic sessions).
+    crop : None, 'players' or (x0, y0, x1, y1)
+        Camera kinds: show a crop of the camera image (``'players'``: zoomed on the players
+        in view, :func:`players_crop`), rendered exactly in the crop.
+    path : path-like, optional
+        Also write the image as PNG.
+    **virtual
+        ``azimuth_deg``, ``elevation_deg``, ``distance``, ``show_cvh`` for ``'virtual'``.
+
+    Returns
+    -------
+    ndarray of uint8, shape (H, W, 3)
+
+    Raises
+    ------
+    DataError
+        The camera cannot be rendered (a NaN or bad field, named).
+    KeyError
+        No such camera, frame or method, or the session lacks tracks / matches.
+    workbench.render.offscreen.OffscreenUnavailable
+        Off-screen rendering does not work on this machine (a missing GL / EGL library).
+    """
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {KINDS}, not {kind!r}")
+    if kind == "virtual":
+        img, _ = virtual_view(session, frame, camera if isinstance(camera, Camera) else None, method, size,
+                              proxies, **virtual)
+    elif kind == "split":
+        img = split_view(session, camera, frame, method, size, proxies, layout, true_camera=true_camera,
+                         crop=crop).image
+    else:
+        parts, cam, where, (anchors, texts, colours), _, _ = _camera_parts(
+            session, camera, frame, method, size, proxies, true_camera, (kind,), 0.0, crop)
+        img = parts[kind]
+        if kind in ("cvh", "proxies", "overlay") and anchors:
+            img, _ = draw_labels(img, anchors, texts, colours)
+    if path is not None:
+        write_png(path, img)
+    return img
+
+
+def write_png(path, image: np.ndarray) -> Path:
+    """Write an RGB uint8 image as PNG (folders made, written atomically)."""
+    import cv2
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(image[..., :3]), cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise OSError(f"{path}: PNG encoding failed")
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_bytes(buf.tobytes())
+    tmp.replace(path)
+    return path
