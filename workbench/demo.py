@@ -146,6 +146,8 @@ def _renders(session, out: Path, camera, t: int, entries: list, animation_frames
         from workbench.render import split as split_mod
     except ImportError:
         return written
+    if not hasattr(split_mod, "write_view"):
+        return written
     cam = camera or _default_camera(session)
     png = out / "split.png"
     split_mod.write_view(session, cam, t, "split", png)

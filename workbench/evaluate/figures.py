@@ -15,10 +15,10 @@ from workbench.plots import figure, save_figure
 
 __all__ = ["plot_keypose_score", "plot_emission_paths", "write_match_figures", "PATH_STYLE"]
 
-PATH_STYLE = {"shape": dict(color="#bbbbbb", lw=0, marker=".", ms=3),
+PATH_STYLE = {"shape": dict(color="#9be7ff", lw=0, marker=".", ms=2.5, alpha=0.8),
               "action": dict(color="#ff7f0e", lw=1.4),
               "action+pose": dict(color="#e6194b", lw=1.6),
-              "action+pose+smooth": dict(color="#ffffff", lw=1.0, ls="--")}
+              "action+pose+smooth": dict(color="#39ff14", lw=1.0, ls="--")}
 
 
 def plot_keypose_score(lam, hits, title: str, path, truth_events=None, observed=None) -> Path:
@@ -35,7 +35,7 @@ def plot_keypose_score(lam, hits, title: str, path, truth_events=None, observed=
     observed : ndarray of bool, shape (T,), optional
         Frames with a reconstructed volume (gaps shaded).
     """
-    fig = figure(figsize=(8.0, 3.0), dpi=110)
+    fig = figure(figsize=(8.0, 3.4), dpi=110)
     ax = fig.add_subplot(111)
     t = np.arange(len(lam))
     ax.plot(t, lam, color="#333333", lw=1.2, label="λ(t) smoothed")
@@ -58,7 +58,7 @@ def plot_keypose_score(lam, hits, title: str, path, truth_events=None, observed=
     ax.set_xlabel("frame")
     ax.set_ylabel("λ (nats)")
     ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=7, ncol=3, loc="upper right", framealpha=0.7)
+    ax.legend(fontsize=7, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.2), frameon=False)
     fig.tight_layout()
     return save_figure(fig, path)
 
@@ -87,7 +87,7 @@ def plot_emission_paths(log_E: dict, paths: dict, library, title: str, path, fra
     states = _crop_states(paths, library)
     pos = {s: i for i, s in enumerate(states)}
     keys = [k for k in ("action", "action+pose") if k in log_E]
-    fig = figure(figsize=(6.0 * len(keys), 5.2), dpi=110)
+    fig = figure(figsize=(6.0 * len(keys), 5.6), dpi=110)
     t = np.arange(frames.start, frames.stop)
     for n, key in enumerate(keys):
         ax = fig.add_subplot(1, len(keys), n + 1)
@@ -102,17 +102,16 @@ def plot_emission_paths(log_E: dict, paths: dict, library, title: str, path, fra
             ax.text(t[0] + 1, y0 + 1, library.clip_labels[c], color="white", fontsize=7, va="bottom")
         sc = [pos[s] for s in states if library.state_side[s]]
         ax.plot(np.full(len(sc), t[-1] + 0.2), sc, "<", color="#00e5ff", ms=4, clip_on=False, label="scissor states")
-        for m, st in paths.items():
-            if m == "action+pose" and key == "action":
+        shown = ("shape", "action") if key == "action" else ("shape", "action+pose", "action+pose+smooth")
+        for m in shown:
+            if m not in paths:
                 continue
-            if m == "action" and key == "action+pose":
-                continue
-            y = [pos.get(int(s), np.nan) for s in np.asarray(st)[frames]]
-            ax.plot(t, y, label=m, **PATH_STYLE.get(m, {}))
+            y = [pos.get(int(s), np.nan) for s in np.asarray(paths[m])[frames]]
+            ax.plot(t, y, label=f"{m} path", **PATH_STYLE.get(m, {}))
         ax.set_title(f"{title}: log emission, {'with' if '+pose' in key else 'without'} key-pose boost", fontsize=9)
         ax.set_xlabel("track frame")
         ax.set_ylabel("library state (clips stacked)")
-        ax.legend(fontsize=7, loc="upper right", framealpha=0.6)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=4, frameon=False)
         fig.colorbar(im, ax=ax, fraction=0.04, pad=0.02).set_label("log e (nats)")
     fig.tight_layout()
     return save_figure(fig, path)
@@ -143,9 +142,9 @@ def write_match_figures(session, out_dir, matches=None, tracks=None, track_ids=N
     for tid in ids:
         ev = None
         if truth is not None:
-            # the truth actor nearest the track most of the time
+            # the true actor (player or referee) nearest the track most of the time
             col = m.tracks.index(tid)
-            players = [a.index for a in truth.actors if a.role == "player"]
+            players = [a.index for a in truth.actors]
             votes = []
             for t in range(m.n_frames):
                 r = associate(m.tracks.centroid[t, [col], :2], truth.truth.root[t, players, :2], 0.75)

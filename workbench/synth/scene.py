@@ -304,8 +304,8 @@ class _Simulator:
         tgt = c + self.rng.uniform([-ax, -ay], [ax, ay])
         return np.clip(tgt, [-50, -31], [50, 31])
 
-    def _pick_action(self, role: str, out_of_library: bool = False) -> str:
-        if role == ROLE_PLAYER and out_of_library and self.rng.random() < 0.5:
+    def _pick_action(self, role: str, out_of_library: bool = False, force: bool = False) -> str:
+        if role == ROLE_PLAYER and out_of_library and (force or self.rng.random() < 0.5):
             return str(self.rng.choice(self.p.out_of_library_actions))
         w = dict(self.p.action_weights)
         if role == ROLE_REFEREE:
@@ -339,18 +339,23 @@ class _Simulator:
         """Segments covering all frames.
 
         ``out_of_library``: this player performs actions outside the matching library, in
-        about half of its segments. ``scripted``: (frame, action, n_frames, target) segments
+        about half of its segments and in at least one (the first free one, when none of
+        the earlier ones was). ``scripted``: (frame, action, n_frames, target) segments
         that must start at those frames (close passes).
         """
         segs: list[_Segment] = []
         t = 0
+        had_ool = False
         scripted = sorted(scripted or [], key=lambda x: x[0])
         while t < self.T:
             if scripted and scripted[0][0] <= t:
                 f, action, n, tgt = scripted.pop(0)
                 seg = self._segment(action, t, tgt, forced_len=n, mirrored=False)
             else:
-                action = self._pick_action(role, out_of_library)
+                # the last free segment before the end forces an out-of-library action if none yet
+                last_chance = t >= self.T - int(round(self.p.segment_s[1] * self.rate))
+                action = self._pick_action(role, out_of_library, force=out_of_library and not had_ool and last_chance)
+                had_ool |= action not in IN_LIBRARY_ACTIONS
                 seg = self._segment(action, t, self._target(t))
                 if scripted and seg.stop > scripted[0][0]:
                     seg.stop = max(seg.start + 2, scripted[0][0])
@@ -518,8 +523,12 @@ def synthesize_scene(params: SceneParams = SceneParams()) -> Scene:
 
     # who performs out-of-library actions, and which pairs pass close to each other
     n_ool = int(round(params.out_of_library * params.n_players))
-    ool = set(rng.choice(params.n_players, size=n_ool, replace=False).tolist()) if n_ool else set()
     n_pairs = min(params.close_passes, params.n_players // 2)
+    # out-of-library players come from those without a scripted close pass where possible
+    # (a pass overrides their actions from its start on)
+    free = np.arange(2 * n_pairs, params.n_players)
+    pool = free if len(free) >= n_ool else np.arange(params.n_players)
+    ool = set(rng.choice(pool, size=n_ool, replace=False).tolist()) if n_ool else set()
     passes, scripted = [], {}
     for k in range(n_pairs):
         t_start = int(rng.uniform(0.1, 0.3) * T)
