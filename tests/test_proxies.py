@@ -66,7 +66,7 @@ def test_place_proxy_turns_and_moves(poses):
     from workbench.library.body import voxelize_body
 
     for t in range(3):
-        g = voxelize_body(poses.skeleton, fc.frame(t), 0.03)
+        g = voxelize_body(poses.skeleton, fc.frame(t), 0.01)
         np.testing.assert_allclose(g.points().mean(0)[:2], pos[t, :2], atol=0.02)
     assert np.linalg.norm(state_centroid_offsets(poses, states[:1])[0, :2]) > 0.01  # it matters
 

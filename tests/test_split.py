@@ -196,19 +196,17 @@ def test_missing_gl_library_is_a_clear_error(session, scene, monkeypatch, tmp_pa
     from workbench.cli import main
     from workbench.render.split import render_view
 
-    off.check_offscreen.cache_clear()
+    # the real probe (a subprocess) with a renderer that segfaults, as a missing EGL library does;
+    # uncached, so that the machine's cached (working) probe comes back with monkeypatch.undo
     monkeypatch.setattr(off, "_PROBE", "import os, signal; os.kill(os.getpid(), signal.SIGSEGV)")
-    try:
-        with pytest.raises(off.OffscreenUnavailable, match="signal 11.*apt-get install libegl1"):
-            render_view(session, "c0", 0, "cvh")
-        rc = main(["render", str(scene["path"]), "--camera", "c0", "--frame", "0", "--out", str(tmp_path / "x.png"),
-                   "--kind", "cvh"])
-        assert rc == 3
-        assert "off-screen rendering failed" in capsys.readouterr().err
-        assert not (tmp_path / "x.png").exists()
-    finally:
-        monkeypatch.undo()
-        off.check_offscreen.cache_clear()
+    monkeypatch.setattr(off, "check_offscreen", off.check_offscreen.__wrapped__)
+    with pytest.raises(off.OffscreenUnavailable, match="signal 11.*apt-get install libegl1"):
+        render_view(session, "c0", 0, "cvh")
+    rc = main(["render", str(scene["path"]), "--camera", "c0", "--frame", "0", "--out", str(tmp_path / "x.png"),
+               "--kind", "cvh"])
+    assert rc == 3
+    assert "off-screen rendering failed (killed by signal 11)" in capsys.readouterr().err
+    assert not (tmp_path / "x.png").exists()
 
 
 def test_camera_with_nan_names_camera_and_field(session, scene):

@@ -8,6 +8,14 @@ extrinsics as position / focal point / view-up (``R``, ``t``). Without anti-alia
 rendered silhouette equals the pixel-centre rasterisation of the projected geometry
 exactly (tested against :func:`workbench.synth.render.rasterize_polygons`).
 
+Why PyVista / VTK (and not Open3D) for every render here
+    It takes a full 4 x 4 projection matrix (so skew, off-centre principal points and
+    crops are exact), renders on EGL + llvmpipe with no Vulkan, and once its shaders are
+    compiled a 960 x 540 frame of a dozen proxies takes ~0.1-0.2 s; the plotter is kept
+    per process (:func:`_plotter`) because creating one and compiling its shaders costs
+    0.3-3 s. Open3D's Filament renderer needs Vulkan (lavapipe) and took seconds a
+    frame here with anti-aliasing on (RECIPES.md); its legacy visualiser ~2 s a capture.
+
 Lens distortion
     OpenGL draws straight lines straight, so a distorted view is drawn in two steps: the
     scene is rendered through the *undistorted* pinhole ``K`` onto a canvas grown by the

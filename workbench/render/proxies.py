@@ -72,38 +72,43 @@ def _rot_z(angle: np.ndarray) -> np.ndarray:
 _CENTROID_CACHE: dict = {}
 
 
-def state_centroid_offsets(poses, states, voxel: float = 0.03) -> np.ndarray:
+def state_centroid_offsets(poses, states) -> np.ndarray:
     """Volume centroid minus root of library states, in the clip's world, metres.
 
-    The body of each (distinct) state is voxelised at ``voxel`` (about 3 ms a state at 3
-    cm; cached per library and state), the same volume rule as the library's histograms.
+    The centroid of the body's shapes weighted by their volumes (spheres, capsules and
+    boxes of the library body, :attr:`LibraryPoses.skeleton`); the overlaps at the
+    joints are counted twice, which moves the centroid by well under a centimetre
+    against a 1 cm voxelisation of the union (tested to 2 cm). Computed for every state
+    of the library at once on first use (a few milliseconds) and cached per library.
 
     Parameters
     ----------
     poses : LibraryPoses
     states : array-like of int, shape (N,)
-    voxel : float
-        Metres.
 
     Returns
     -------
     ndarray, shape (N, 3)
     """
-    from workbench.library.body import voxelize_body
-
     states = np.asarray(states, int).reshape(-1)
-    cache = _CENTROID_CACHE.setdefault((id(poses), float(voxel)), {})
-    out = np.empty((len(states), 3))
-    for s in np.unique(states):
-        if s not in cache:
-            fr = forward_kinematics(poses.skeleton, poses.root[s:s + 1], poses.rotations[s:s + 1])
-            g = voxelize_body(poses.skeleton, fr, voxel)
-            cache[int(s)] = g.points().mean(0) - poses.root[s]
-        out[states == s] = cache[int(s)]
-    return out
+    key = id(poses)
+    hit = _CENTROID_CACHE.get(key)
+    if hit is None or hit[0] is not poses:
+        sk = poses.skeleton
+        fr = forward_kinematics(sk, poses.root, poses.rotations)
+        link = np.array([sh.link for sh in sk.shapes])
+        centre = np.array([sh.centre for sh in sk.shapes], float)
+        vol = np.array([4 / 3 * np.pi * sh.radius ** 3 if sh.kind == "sphere" else
+                        np.pi * sh.radius ** 2 * sh.length + 4 / 3 * np.pi * sh.radius ** 3 if sh.kind == "capsule"
+                        else 8.0 * float(np.prod(sh.half_extents)) for sh in sk.shapes])
+        c = fr.positions[:, link] + np.einsum("sjab,jb->sja", fr.rotations[:, link], centre)  # (S, shapes, 3)
+        offsets = (c * vol[None, :, None]).sum(1) / vol.sum() - poses.root
+        hit = (poses, offsets)
+        _CENTROID_CACHE[key] = hit
+    return hit[1][states]
 
 
-def place_proxy(poses, states, positions, yaw, anchor: str = "root", centroid_voxel: float = 0.03) -> LinkFrames:
+def place_proxy(poses, states, positions, yaw, anchor: str = "root") -> LinkFrames:
     """World link frames of a proxy: library states turned to ``yaw`` and moved to ``positions``.
 
     ``p_j(t) = R_z(d) (q_j - r) + (x, y, r_z)`` and ``R_j(t) = R_z(d) Q_j`` with
@@ -122,9 +127,8 @@ def place_proxy(poses, states, positions, yaw, anchor: str = "root", centroid_vo
     yaw : array-like, shape (T,)
         Heading, radians about +Z from +X: where the proxy's facing should point.
     anchor : {'root', 'centroid'}
-        Which point of the pose goes to ``positions`` (see the module notes).
-    centroid_voxel : float
-        Voxel edge for the centroid offsets, metres.
+        Which point of the pose goes to ``positions`` (see the module notes;
+        :func:`state_centroid_offsets`).
 
     Returns
     -------
@@ -159,7 +163,7 @@ def place_proxy(poses, states, positions, yaw, anchor: str = "root", centroid_vo
     Rz = _rot_z(yaw - poses.facing[states])
     target = np.c_[positions[:, :2], root[:, 2]]
     if anchor == "centroid":
-        off = state_centroid_offsets(poses, states, centroid_voxel)
+        off = state_centroid_offsets(poses, states).copy()
         off[:, 2] = 0.0
         target -= np.einsum("tij,tj->ti", Rz, off)
     rel = fr.positions - root[:, None, :]

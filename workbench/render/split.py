@@ -778,8 +778,9 @@ def pitch_items(extent_margin: float = 0.0) -> list[dict]:
     Returns
     -------
     list of dict
-        Items for :func:`workbench.render.camera_view.render_in_camera` (grass with face
-        colours, markings as 12 cm ribbons 1 cm above the grass).
+        Items for :func:`workbench.render.camera_view.render_in_camera`: the surround
+        beyond the boards (dark), grass with face colours, the markings as 12 cm ribbons
+        1 cm above the grass.
     """
     import trimesh
 
@@ -815,7 +816,13 @@ def pitch_items(extent_margin: float = 0.0) -> list[dict]:
         lf.append(np.concatenate([base + [0, 1, 2], base + [0, 2, 3]]))
         n += 4 * m
     lines = trimesh.Trimesh(np.concatenate(lv), np.concatenate(lf), process=False)
-    return [{"mesh": grass, "face_colors": np.array(cols, np.uint8), "ambient": 0.55, "diffuse": 0.5,
+    sx, sy = bx + 60.0, by + 60.0  # the stadium's surround, beyond the boards, a little below the grass
+    ring = np.array([[-sx, -sy], [sx, -sy], [sx, sy], [-sx, sy], [-bx, -by], [bx, -by], [bx, by], [-bx, by]])
+    surround = trimesh.Trimesh(np.c_[ring, np.full(8, -0.02)],
+                               np.array([[0, 1, 5], [0, 5, 4], [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6],
+                                         [3, 0, 4], [3, 4, 7]]), process=False)
+    return [{"mesh": surround, "color": (44, 48, 56), "ambient": 0.6, "diffuse": 0.4, "specular": 0.0},
+            {"mesh": grass, "face_colors": np.array(cols, np.uint8), "ambient": 0.55, "diffuse": 0.5,
              "specular": 0.0},
             {"mesh": lines, "color": (236, 240, 236), "ambient": 0.7, "diffuse": 0.35, "specular": 0.0}]
 
@@ -831,7 +838,7 @@ def _shadow_disc(xy, radius: float = 0.45, n: int = 24):
 
 
 def virtual_view(session, frame: int, camera: Camera | None = None, method: str = "action+pose", size=None,
-                 proxies=None, azimuth_deg: float = -70.0, elevation_deg: float = 32.0,
+                 proxies=None, azimuth_deg: float = -90.0, elevation_deg: float = 25.0,
                  distance: float | None = None, show_cvh: bool = False, labels: bool = True,
                  caption: bool = True) -> tuple[np.ndarray, Camera]:
     """Proxies on the pitch from a free camera.
@@ -842,7 +849,7 @@ def virtual_view(session, frame: int, camera: Camera | None = None, method: str 
     frame : int
     camera : Camera, optional
         The free camera; default an orbit camera at ``azimuth_deg`` / ``elevation_deg``
-        about the players, at ``distance`` metres or else the nearest that frames all of
+        about the players (-90 / 25: from the main stand, like a high broadcast camera), at ``distance`` metres or else the nearest that frames all of
         them (:func:`~workbench.render.camera_view.fit_orbit_camera`).
     size : (int, int), optional
         Image (width, height); default 1280 x 720 (or the given camera's).
@@ -894,7 +901,7 @@ def virtual_view(session, frame: int, camera: Camera | None = None, method: str 
             items.append({"mesh": d["mesh"], "color": track_colour(d["track_id"], d["kind"]), "opacity": 0.35})
     W, H = camera.size
     sky = _sky(W, H)
-    player_meshes = [it["mesh"] for it in items[2:]]
+    player_meshes = [it["mesh"] for it in items[3:]]
     from workbench.render.camera_view import clip_range
 
     near, far = clip_range(camera, player_meshes)
@@ -909,7 +916,7 @@ def virtual_view(session, frame: int, camera: Camera | None = None, method: str 
 
 
 def _sky(W: int, H: int) -> np.ndarray:
-    top, bottom = np.array([96, 120, 150], float), np.array([168, 186, 204], float)
+    top, bottom = np.array([28, 34, 46], float), np.array([70, 80, 96], float)
     a = np.linspace(0, 1, H)[:, None]
     col = top * (1 - a) + bottom * a
     return np.repeat(col[:, None, :], W, axis=1).astype(np.uint8)
