@@ -126,6 +126,12 @@ def load_params(path: str | Path | None = None, overrides: dict | None = None) -
         rec = _build(ReconstructParams, {**r, "cvh": cvh}, "[reconstruct]")
         m = dict(doc.get("match", {}))
         lib_d = m.pop("library", None)
+        if m:
+            _build(MatchParams, m, "[match]")  # to name every unknown key
+        if lib_d:
+            from workbench.library.build import LibraryParams
+
+            _build(LibraryParams, lib_d, "[match.library]")
         match = MatchParams.from_dict({**m, "library": lib_d or {}}) if (m or lib_d) else MatchParams()
         judge = _build(JudgeParams, doc.get("judge", {}), "[judge]")
     except (TypeError, ValueError) as e:
