@@ -166,3 +166,38 @@ def test_load_params_toml_and_errors(tmp_path):
         load_params(broken)
     with pytest.raises(DataError, match="missing.toml"):
         load_params(tmp_path / "missing.toml")
+
+
+KILLED_RUN = """
+import os, signal, sys
+import workbench.evaluate.judge as judge
+from workbench.executor import get_executor
+from workbench.pipeline import PipelineParams, run_pipeline
+from workbench.session.store import open_session
+
+def killed(*a, **k):
+    os.kill(os.getpid(), signal.SIGKILL)   # as a kill -9 in the middle of the evaluate stage
+
+judge.judge_session = killed
+run_pipeline(open_session(sys.argv[1]), PipelineParams(), from_stage="match", executor=get_executor("serial"),
+             progress=False, log=None)
+"""
+
+
+def test_killed_pipeline_resumes_at_the_last_finished_stage(session_path, tmp_path):
+    import shutil
+    import subprocess
+    import sys
+
+    path = tmp_path / "s"
+    shutil.copytree(session_path, path)
+    _truth_reconstruction(open_session(path))  # the tracks of an earlier test may have been edited
+    v0 = open_session(path).version("tracks")
+    r = subprocess.run([sys.executable, "-c", KILLED_RUN, str(path)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == -9, r.stderr[-2000:]
+    s = open_session(path)  # loadable
+    st = stage_status(s, PipelineParams())
+    assert st["reconstruct"] == "current" and st["match"] == "current" and st["evaluate"] == "due"
+    assert s.version("tracks") == v0
+    rep = run_pipeline(s, PipelineParams(), progress=False, log=None)
+    assert rep["stages"]["match"].startswith("skipped") and rep["stages"]["evaluate"] == "ran"

@@ -140,30 +140,46 @@ def write_figures(session, out, camera: str | None = None, frame: int | None = N
 
 
 def _renders(session, out: Path, camera, t: int, entries: list, animation_frames) -> dict:
-    """Split comparison image, proxy animation and GLB (workbench.render)."""
+    """Split comparison image, a proxy animation (GIF) from a virtual view, the animated GLB."""
+    from PIL import Image
+
+    from workbench.render.proxies import export_glb, session_proxies
+    from workbench.render.split import pick_camera, render_view, virtual_view
+
     written = {}
-    try:
-        from workbench.render import split as split_mod
-    except ImportError:
-        return written
-    if not hasattr(split_mod, "write_view"):
-        return written
-    cam = camera or _default_camera(session)
+    proxies = session_proxies(session, "action+pose")
+    cam = camera if camera is not None else pick_camera(session, t, proxies=proxies)
+    name = session.camera_names[cam] if isinstance(cam, (int, np.integer)) else str(cam)
     png = out / "split.png"
-    split_mod.write_view(session, cam, t, "split", png)
+    render_view(session, cam, t, "split", proxies=proxies, path=png)
     written["split"] = str(png)
-    entries.append(("split.png", f"Figure 1 style split comparison, camera {cam}, frame {t}: original image, "
+    entries.append(("split.png", f"Figure 1 style split comparison, camera {name}, frame {t}: original image, "
                     "matte, conservative visual hull and the matched proxies (action + pose), labelled by track."))
+    ov = out / "overlay.png"
+    render_view(session, cam, t, "overlay", proxies=proxies, crop="players", path=ov)
+    written["overlay"] = str(ov)
+    entries.append(("overlay.png", f"The proxies drawn over camera {name}'s frame {t} in its exact view "
+                    "(given calibration), zoomed on the players."))
+    T = session.n_frames
+    n = min(T, animation_frames or T)
+    step = max(1, T // n)
+    frames = list(range(0, T, step))[:n]
+    fixed = None
+    images = []
+    for f in frames:
+        img, fixed = virtual_view(session, f, camera=fixed, proxies=proxies, size=(960, 540))
+        images.append(Image.fromarray(img))
+    gif = out / "proxies.gif"
+    images[0].save(gif, save_all=True, append_images=images[1:], duration=int(1000 * step / session.rate_hz), loop=0,
+                   optimize=True)
+    written["animation"] = str(gif)
+    entries.append(("proxies.gif", f"The matched proxies (action + pose) of every player over {len(frames)} frames "
+                    "from a virtual camera above the main stand, in time with the footage."))
+    glb = export_glb(proxies, out / "proxies.glb")
+    written["glb"] = str(glb)
+    entries.append(("proxies.glb", "The same proxies as one animated glTF 2.0 binary: open it in Blender or a "
+                    "browser glTF viewer (one node per player and link, TRS channels per frame)."))
     return written
-
-
-def _default_camera(session) -> str:
-    meta = session.meta.get("rig", {})
-    kinds = meta.get("kinds") or []
-    for name, kind in zip(session.camera_names, kinds):
-        if kind == "operator":
-            return name
-    return session.camera_names[0]
 
 
 def run_demo(out, params: SynthParams = DEMO_SYNTH, progress: bool = True, log=print, workers: int | None = None) -> dict:
