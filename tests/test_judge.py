@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from workbench.evaluate.judge import (JudgeParams, _label, associate, pose_errors, scissor_events, sync_errors)
+from workbench.evaluate.judge import (JudgeParams, _label, action_steps, associate, exact_margin, pose_errors,
+                                      scissor_events, sync_errors)
 from workbench.evaluate.table import format_table_one, table_one
 from workbench.library.build import LibraryParams, build_library
 from workbench.library.poses import library_poses
@@ -52,11 +53,15 @@ def test_labels_exact_mirror_near_miss(lib):
     s = w0 + 5
     j, root, facing = _placed(poses, s, -0.4, np.zeros(3))
     e, em = pose_errors(j, root, facing, poses)
-    assert _label(s, e, em, "walk", True, act, p)[0] == "exact"
-    assert _label(wm + 5, e, em, "walk", True, act, p)[0] == "mirror"
+    steps = action_steps(poses, act)
+    assert 1.0 < steps["walk"] < steps["run"] and steps["stand"] < 0.5
+    assert exact_margin("stand", steps, p) == p.exact_floor_cm
+    assert _label(s, e, em, "walk", True, act, p, steps)[0] == "exact"
+    assert _label(s + 1, e, em, "walk", True, act, p, steps)[0] == "exact"   # one frame off
+    assert _label(wm + 5, e, em, "walk", True, act, p, steps)[0] == "mirror"
     quarter = w0 + (5 + n // 4) % n   # a quarter cycle off: right action, wrong pose
-    lab, best = _label(quarter, e, em, "walk", True, act, p)
-    assert lab == "near" and e[quarter] > best + p.exact_margin_cm
+    lab, best = _label(quarter, e, em, "walk", True, act, p, steps)
+    assert lab == "near" and e[quarter] > best + exact_margin("walk", steps, p)
     r0 = library.clip_start[library.clip_labels.index("run")]
     assert _label(r0 + 3, e, em, "walk", True, act, p)[0] == "miss"
     # out of library: walking sideways can be near (walking poses), a kick cannot

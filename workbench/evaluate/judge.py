@@ -17,10 +17,14 @@ has an error ``e*``; it is the floor the judge measures against.
 - *in-library* truth (stand, walk, jog, run), ``e*_a`` = the least error over the states
   of the truth's action (mirrored clips included):
 
-  - **exact**: the matched clip has the truth's action and
-    ``e(s) <= e*_a + exact_margin_cm`` (5 cm);
-  - **mirror**: the action is right, not exact, and
-    ``e_m(s) <= e*_a + exact_margin_cm``: the pose of the other side;
+  - **exact**: the matched clip has the truth's action and ``e(s) <= e*_a + m_a``, the
+    margin ``m_a = max(exact_floor_cm, exact_frames * step_a)`` with ``step_a`` the median
+    pose change from one library frame to the next in that action (at 25 Hz: walk 1.8 cm,
+    jog 3.0 cm, run 5.3 cm, stand 0.02 cm), so with the defaults 1.5 frames and 2 cm the
+    margin is 2.7 cm walking, 4.5 cm jogging, 8.0 cm running, 2 cm standing: a match is
+    exact when it is as close as a state within about a frame and a half of the best one;
+  - **mirror**: the action is right, not exact, and ``e_m(s) <= e*_a + m_a``: the pose of
+    the other side;
   - **near**: the action is right, neither of the above;
   - **miss**: the action is wrong;
 
@@ -48,7 +52,8 @@ from scipy.optimize import linear_sum_assignment
 
 from workbench.library.poses import aligned_joints, library_poses
 
-__all__ = ["JudgeParams", "CLOSE_ACTIONS", "LABELS", "associate", "pose_errors", "judge_method",
+__all__ = ["JudgeParams", "CLOSE_ACTIONS", "LABELS", "associate", "pose_errors", "action_steps", "exact_margin",
+           "judge_method",
            "scissor_events", "truth_scissor_events", "sync_errors", "judge_session"]
 
 LABELS = ("exact", "near", "mirror", "miss")
@@ -66,15 +71,19 @@ class JudgeParams:
         Judge every ``every``-th frame (10: the paper's).
     gate_m : float
         Largest ground-plane distance from the player's root to its track, metres.
-    exact_margin_cm, near_margin_cm : float
-        Margins above the library's best pose error, centimetres.
+    exact_frames, exact_floor_cm : float
+        The exact margin: this many library frames of the action's pose change, at least
+        ``exact_floor_cm`` centimetres.
+    near_margin_cm : float
+        Margin above the close action's best pose error for out-of-library truth, cm.
     sync_cap : int
         Cap of the synchronisation error, frames.
     """
 
     every: int = 10
     gate_m: float = 0.75
-    exact_margin_cm: float = 5.0
+    exact_frames: float = 1.5
+    exact_floor_cm: float = 2.0
     near_margin_cm: float = 10.0
     sync_cap: int = 12
 
@@ -137,16 +146,35 @@ def pose_errors(truth_joints, truth_root, truth_facing, poses, aligned_library=N
     return e, em
 
 
+def action_steps(poses, state_action: np.ndarray, aligned_library=None) -> dict:
+    """Median pose change between consecutive library frames, per action, centimetres."""
+    L = _library_aligned(poses) if aligned_library is None else aligned_library
+    out = {}
+    for c, lab in enumerate(poses.labels):
+        if lab.endswith("~m"):
+            continue
+        X = L[poses.clip_start[c]:poses.clip_start[c + 1]]
+        if len(X) > 1:
+            out[lab] = float(np.median(np.linalg.norm(X[1:] - X[:-1], axis=-1).mean(axis=1)) * 100.0)
+    return out
+
+
+def exact_margin(action: str, steps: dict, p: JudgeParams) -> float:
+    """The exact margin of an action, centimetres (module notes)."""
+    return max(p.exact_floor_cm, p.exact_frames * steps.get(action, 0.0))
+
+
 def _label(state: int, e: np.ndarray, em: np.ndarray, truth_action: str, in_library: bool,
-           state_action: np.ndarray, p: JudgeParams) -> tuple[str, float]:
+           state_action: np.ndarray, p: JudgeParams, steps: dict | None = None) -> tuple[str, float]:
     act = state_action[state]
     if in_library:
         best = float(np.min(e[state_action == truth_action])) if (state_action == truth_action).any() else np.inf
         if act != truth_action:
             return "miss", best
-        if e[state] <= best + p.exact_margin_cm:
+        margin = exact_margin(truth_action, steps or {}, p)
+        if e[state] <= best + margin:
             return "exact", best
-        if em[state] <= best + p.exact_margin_cm:
+        if em[state] <= best + margin:
             return "mirror", best
         return "near", best
     close = CLOSE_ACTIONS.get(truth_action, ())
@@ -262,6 +290,7 @@ def judge_method(session, matches, method: str, truth=None, params: JudgeParams 
     poses = library_poses(matches.library_params)
     L = _library_aligned(poses)
     state_action = np.array([lab.removesuffix("~m") for lab in lib.clip_labels])[lib.state_clip]
+    steps = action_steps(poses, state_action, L)
     tracks = matches.tracks
     cols = np.array([tracks.index(i) for i in matches.track_ids], int)
     players = [a.index for a in truth.actors if a.role == "player"]
@@ -286,7 +315,7 @@ def judge_method(session, matches, method: str, truth=None, params: JudgeParams 
             tid = int(matches.track_ids[r])
             s = int(states[tid][t])
             e, em = pose_errors(tr.joints[t, a], tr.root[t, a], tr.facing[t, a], poses, L)
-            label, best = _label(s, e, em, act, inl, state_action, params)
+            label, best = _label(s, e, em, act, inl, state_action, params, steps)
             rows.append({**row, "track_id": tid, "label": label, "pose_error_cm": round(float(e[s]), 2),
                          "best_cm": round(best, 2) if np.isfinite(best) else None,
                          "matched": lib.state_label(s)})
