@@ -237,3 +237,25 @@ def test_cli_render(scene, tmp_path, capsys, offscreen):
     assert cv2.imread(str(out)).shape == (SIZE[1], SIZE[0], 3)
     rc = main(["render", str(scene["path"]), "--camera", "c1", "--frame", "2", "--out", str(out), "--kind", "overlay"])
     assert rc == 2 and "has no matches" in capsys.readouterr().err
+
+
+def _render_in_child(path):
+    from workbench.render.split import render_view
+    from workbench.session.store import open_session
+
+    try:
+        render_view(open_session(path), "c1", 0, "cvh")
+    except RuntimeError as e:
+        return str(e)
+    return "rendered"
+
+
+def test_render_in_a_fork_after_rendering_is_an_error_not_a_hang(scene, session, offscreen):
+    import multiprocessing as mp
+
+    from workbench.render.split import render_view
+
+    render_view(session, "c1", 0, "cvh")  # this process now holds a GL context
+    with mp.get_context("fork").Pool(1) as pool:
+        msg = pool.apply_async(_render_in_child, (str(scene["path"]),)).get(timeout=60)
+    assert "does not survive fork" in msg and "spawn" in msg

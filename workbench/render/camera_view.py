@@ -22,15 +22,14 @@ Lens distortion
     margin the distortion needs (:func:`pinhole_canvas`), then warped into the distorted
     image with ``cv2.remap`` through :func:`cv2.initInverseRectificationMap`, which gives
     for every pixel of the distorted image where its ray meets the canvas. Colours are
-    resampled bilinearly, label images by nearest neighbour. The frames stay as the camera
+    resampled bilinearly, label images by nearest neighbour from a canvas twice as fine. The frames stay as the camera
     recorded them, so a render overlays its frame.
 
 Examples
 --------
 >>> import trimesh
 >>> cam = Camera.look_at([0, -20, 5], [0, 0, 1], focal_px=800, size=(320, 180))
->>> box = trimesh.creation.box(extents=[0.5, 0.5, 2.0])
->>> box.apply_translation([0, 0, 1])
+>>> box = trimesh.creation.box(extents=[0.5, 0.5, 2.0]).apply_translation([0, 0, 1])
 >>> labels = render_labels([box], cam)   # doctest: +SKIP
 >>> labels.shape, int(labels.max())      # doctest: +SKIP
 ((180, 320), 0)
@@ -242,14 +241,21 @@ def clip_range(camera: Camera, meshes, default=(0.5, 500.0)) -> tuple[float, flo
 
 
 _PLOTTERS: dict = {}
+_GL_PID: list = []
+"""The process that created this module's GL contexts (a forked child inherits the list)."""
 
 
 def _plotter(size, lighting: str = "light kit", antialias: int = 4):
     """An off-screen plotter sized ``size``, reused within a process.
 
     Creating one and compiling its shaders costs 0.3-3 s on llvmpipe; a reused one is
-    resized instead. Keyed by process id too: a forked worker never touches its parent's
-    GL context.
+    resized instead.
+
+    Raises
+    ------
+    RuntimeError
+        In a process forked from one that had already rendered (Mesa hangs there): workers
+        that render must be forked before the parent's first render, or spawned.
     """
     import os
 
@@ -259,10 +265,14 @@ def _plotter(size, lighting: str = "light kit", antialias: int = 4):
     import pyvista as pv
 
     key = (os.getpid(), lighting, int(antialias))
+    if _GL_PID and _GL_PID[0] != key[0]:
+        raise RuntimeError(
+            f"off-screen rendering in process {key[0]}, forked from process {_GL_PID[0]} that had already rendered: "
+            "Mesa's GL state does not survive fork (the render would hang). Render in the parent only, fork the "
+            "workers before the parent's first render, or start them with the 'spawn' context")
     pl = _PLOTTERS.get(key)
     if pl is None or getattr(pl, "_closed", False) or pl.ren_win is None:
-        for k in [k for k in _PLOTTERS if k[0] != key[0]]:
-            _PLOTTERS.pop(k)  # inherited from a parent process: drop, never close
+        _GL_PID[:] = [key[0]]
         pl = pv.Plotter(off_screen=True, window_size=(int(size[0]), int(size[1])), lighting=lighting)
         pl.ren_win.SetMultiSamples(int(antialias))
         pl.set_background("black")

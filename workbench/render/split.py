@@ -154,7 +154,20 @@ def voxel_surface(indices: np.ndarray, voxel: float):
     return pv.PolyData(pts, faces)
 
 
-def cvh_meshes(session, t: int, smooth: float = 0.0, doc=None, meshes: bool = True) -> list[dict]:
+def _in_view(camera: Camera, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """Whether a world box may be seen by ``camera`` (its corners' projected box meets the image)."""
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    uv, z = camera.project(corners)
+    if np.all(z <= 0):
+        return False
+    if np.any(z <= 0):
+        return True  # straddles the camera plane: keep
+    W, H = camera.size
+    return bool(uv[:, 0].max() >= -0.5 and uv[:, 0].min() < W - 0.5 and uv[:, 1].max() >= -0.5
+                and uv[:, 1].min() < H - 0.5)
+
+
+def cvh_meshes(session, t: int, smooth: float = 0.0, doc=None, meshes: bool = True, camera=None) -> list[dict]:
     """Meshes of the frame's tracked hull components, one per component.
 
     A component shared by merged tracks is meshed once and given to the lowest track id.
@@ -172,6 +185,8 @@ def cvh_meshes(session, t: int, smooth: float = 0.0, doc=None, meshes: bool = Tr
         The ``tracks`` JSON, if already read.
     meshes : bool
         False: only ids, kinds and tops (``mesh`` None), no meshing.
+    camera : Camera, optional
+        Mesh only the components this camera may see (the others get ``mesh`` None).
 
     Returns
     -------
@@ -205,7 +220,7 @@ def cvh_meshes(session, t: int, smooth: float = 0.0, doc=None, meshes: bool = Tr
         if not len(ind):
             continue
         v = float(vox["voxel"])
-        if not meshes:
+        if not meshes or (camera is not None and not _in_view(camera, ind.min(0) * v, (ind.max(0) + 1) * v)):
             mesh = None
         elif smooth > 0:
             mesh = Component.from_indices(ind, v, frame=int(t), label=int(lab)).mesh(smooth)
@@ -620,7 +635,8 @@ def _camera_parts(session, camera, t: int, method: str, size, proxies, true_came
     timings = {}
     doc = _tracks_doc(session)
     t0 = time.perf_counter()
-    cvh = cvh_meshes(session, t, smooth=smooth, doc=doc, meshes="cvh" in kinds) if doc is not None else []
+    cvh = cvh_meshes(session, t, smooth=smooth, doc=doc, meshes="cvh" in kinds,
+                     camera=cam0) if doc is not None else []
     timings["cvh_mesh_s"] = time.perf_counter() - t0
     prox = None
     t0 = time.perf_counter()
@@ -661,7 +677,7 @@ def _camera_parts(session, camera, t: int, method: str, size, proxies, true_came
     if "cvh" in kinds:
         t0 = time.perf_counter()
         items = [{"mesh": d["mesh"], "color": track_colour(d["track_id"], d["kind"]), "smooth": smooth > 0}
-                 for d in cvh]
+                 for d in cvh if d["mesh"] is not None]
         out["cvh"] = render_in_camera(items, cam, background=background, where=where) if items else background
         timings["cvh_render_s"] = time.perf_counter() - t0
     if {"proxies", "overlay"} & kinds:

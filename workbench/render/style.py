@@ -35,16 +35,18 @@ PALETTE = (
     (240, 50, 230),   # magenta
     (154, 99, 36),    # brown
     (250, 190, 212),  # pink
-    (0, 0, 117),      # navy
+    (255, 250, 200),  # beige
     (220, 190, 255),  # lavender
-    (128, 0, 0),      # maroon
+    (255, 120, 170),  # rose
     (70, 153, 144),   # teal
     (255, 216, 177),  # apricot
     (128, 128, 0),    # olive
     (170, 255, 195),  # mint
 )
 """Track colours (RGB 0-255): Sasha Trubetskoy's distinct colours without the greens and
-greys that vanish on a pitch; track id ``i`` takes ``PALETTE[i % 16]``."""
+greys that vanish on a pitch, and with navy and maroon swapped for beige and rose (too
+dark over the dimmed frames of the CVH and proxy views); track id ``i`` takes
+``PALETTE[i % 16]``."""
 
 BALL_COLOUR = (250, 250, 250)
 """Colour of ball tracks."""
