@@ -195,7 +195,9 @@ def _cmd_reconstruct(args) -> int:
 def _cmd_measures(args) -> int:
     from workbench.shape.measures import auc_table, run_measures
 
-    d = run_measures(args.out, seed=args.seed)
+    from workbench.executor import get_executor
+
+    d = run_measures(args.out, seed=args.seed, executor=get_executor("local"))
     if args.json:
         print(json.dumps(d))
     else:
@@ -426,7 +428,7 @@ def build_parser() -> argparse.ArgumentParser:
     de.add_argument("--players", type=int, default=8)
     de.add_argument("--frames", type=int, default=100)
     de.add_argument("--cameras", type=int, default=12)
-    de.add_argument("--size", type=_parse_size, default=(1280, 720), help="image size WxH (default 1280x720)")
+    de.add_argument("--size", type=_parse_size, default=(1920, 1080), help="image size WxH (default 1920x1080)")
     de.add_argument("--workers", type=int, default=None)
     de.add_argument("--json", action="store_true", help="print, last, the JSON of `workbench evaluate --json`")
     de.set_defaults(func=_cmd_demo)

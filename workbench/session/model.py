@@ -281,11 +281,18 @@ class Session:
         """One matte, shape (H, W): frame ``t``, camera by index or name (reads one chunk)."""
         return self.array("mattes_true" if true else "mattes")[int(t), self.camera_index(camera)]
 
-    def has_video(self) -> bool:
-        """Whether the footage is stored as one video per camera (``video_<camera>`` products)."""
+    def has_video(self, camera: int | str | None = None) -> bool:
+        """Whether footage is stored as videos (``video_<camera>`` products): for every
+        camera, or with ``camera`` for that one."""
         from workbench.session.video import video_product
 
+        if camera is not None:
+            return video_product(self.camera_names[self.camera_index(camera)]) in self._products
         return bool(self.cameras) and all(video_product(n) in self._products for n in self.camera_names)
+
+    def has_footage(self, camera: int | str) -> bool:
+        """Whether RGB frames of that camera exist (a ``frames`` array or its video)."""
+        return "frames" in self._arrays or self.has_video(camera)
 
     def frame(self, t: int, camera: int | str) -> np.ndarray:
         """One RGB frame, shape (H, W, 3) uint8.
@@ -294,8 +301,11 @@ class Session:
         video (:mod:`workbench.session.video`; readers stay open, so reading in order does not seek).
         """
         c = self.camera_index(camera)
-        if "frames" in self._arrays or not self.has_video():
+        if "frames" in self._arrays:
             return self.array("frames")[int(t), c]
+        if not self.has_video(c):
+            raise KeyError(f"session {self.name!r}: camera {self.camera_names[c]!r} has no footage (no 'frames' "
+                           f"array, no {self.camera_names[c]!r} video)")
         from workbench.session.video import VideoFrames, video_product
 
         readers = self.__dict__.setdefault("_videos", {})

@@ -427,8 +427,16 @@ def sequence_volumes(clip: Clip, voxel: float, offset_m: float, shot_fraction: f
     return out
 
 
+def _noisy_points(task) -> np.ndarray:
+    """One noisy frame of N (runs in a worker): ``(label, rate_hz, t, seed, voxel, offset_m,
+    shot_fraction, mesh_resolution)`` -> voxel centres."""
+    label, rate, t, seed, voxel, offset, shot, res = task
+    clip = _library_clip(label, rate)
+    return sequence_volumes(clip, voxel, offset, shot, {t: seed}, res, frames=[t])[0]
+
+
 def measure_evaluation(params: MeasureParams = MeasureParams(), seed: int = 0,
-                       library: ShapeLibrary | None = None, progress=None) -> MeasureReport:
+                       library: ShapeLibrary | None = None, progress=None, executor=None) -> MeasureReport:
     """Run the evaluation of paper section 4.3 (Figures 3 and 4).
 
     Parameters
@@ -441,6 +449,9 @@ def measure_evaluation(params: MeasureParams = MeasureParams(), seed: int = 0,
         given).
     progress : callable, optional
         ``progress(done, total, label)`` after each clip of S.
+    executor : workbench.executor.Executor, optional
+        Maps the noisy frames (each a mesh, an offset surface and a voxelisation, about
+        0.6 s); default serial.
 
     Returns
     -------
@@ -459,14 +470,22 @@ def measure_evaluation(params: MeasureParams = MeasureParams(), seed: int = 0,
     states = np.asarray(states, dtype=np.int64)
     S = L[states]
 
+    from workbench.executor import SerialExecutor
+
     children = np.random.SeedSequence(seed).spawn(len(states))
-    noisy = []
-    for k, (label, a, b) in enumerate(bounds):
+    tasks = []
+    for label, a, b in bounds:
         clip = _library_clip(label, lp.rate_hz)
         if clip.n_frames != b - a:
             raise RuntimeError(f"clip {label!r} has {clip.n_frames} frames, the library {b - a}")
-        pts = sequence_volumes(clip, lp.voxel, params.offset_m, params.shot_fraction, children[a:b],
-                               params.mesh_resolution)
+        tasks += [(label, lp.rate_hz, t, children[a + t], lp.voxel, params.offset_m, params.shot_fraction,
+                   params.mesh_resolution) for t in range(b - a)]
+    ex = executor or SerialExecutor()
+    all_pts = list(ex.map(_noisy_points, tasks, desc="noisy frames", unit="frame", progress=False))
+    noisy = []
+    for k, (label, a, b) in enumerate(bounds):
+        clip = _library_clip(label, lp.rate_hz)
+        pts = all_pts[a:b]
         facing = clip.link_frames().rotations[:, 0, :, 0]   # the root's forward, as build.py
         disp = clip.cycle_displacement if clip.loop == "wrap" else None
         H, _, _ = sequence_histograms(pts, lp.rate_hz, lp.window_s, lp.min_speed, fallback=facing,
@@ -629,7 +648,7 @@ def auc_table(report) -> str:
 
 
 def run_measures(out_dir=None, params: MeasureParams = MeasureParams(), seed: int = 0,
-                 progress=None) -> dict:
+                 progress=None, executor=None) -> dict:
     """The section 4.3 evaluation on the bundled library, for ``workbench measures``.
 
     Parameters
@@ -650,7 +669,7 @@ def run_measures(out_dir=None, params: MeasureParams = MeasureParams(), seed: in
         shot_fraction, seed), ``seconds``, and ``figure3`` / ``figure4`` (paths) with
         ``out_dir``. Print :func:`auc_table` of it for people.
     """
-    rep = measure_evaluation(params, seed=seed, progress=progress)
+    rep = measure_evaluation(params, seed=seed, progress=progress, executor=executor)
     out = {
         "auc": {X: round(float(rep.auc[X]), 4) for X in rep.measures},
         "best": rep.best,

@@ -52,6 +52,7 @@ class SynthParams:
     noise: NoiseParams = NoiseParams()
     rgb: bool = True
     rgb_noise: float = 0.0
+    rgb_cameras: tuple | None = None   # camera indices that get footage (None: all)
     workers: int | None = None
 
 
@@ -61,9 +62,11 @@ class SynthParams:
 _STATE: dict = {}
 
 
-def _init_worker(scene: Scene, cams_true, noise: NoiseParams, unusable, phantoms, rgb: bool, rgb_noise: float):
+def _init_worker(scene: Scene, cams_true, noise: NoiseParams, unusable, phantoms, rgb, rgb_noise: float):
+    """``rgb``: the set of camera indices that get footage (empty: none)."""
     from workbench.synth.pitch import Pitch
 
+    rgb = set(rgb or ())
     _STATE.update(scene=scene, cams=cams_true, noise=noise, unusable=unusable, phantoms=phantoms, rgb=rgb,
                   rgb_noise=rgb_noise,
                   texture=Pitch().texture() if rgb else None, backgrounds={})
@@ -114,7 +117,7 @@ def render_frame(t: int):
         d = degrade_matte(m | g, rng, noise, blur=blur)
         true_m.append(m)
         deg_m.append(d)
-        if st["rgb"]:
+        if c in st["rgb"]:
             if cs.kind == "static":
                 bg = st["backgrounds"].get(c)
                 if bg is None:
@@ -229,11 +232,16 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
     C = len(cams)
     W, H = params.rig.image_size
     workers = params.workers or min(os.cpu_count() or 1, 4)
-    init = (scene, cams_true, params.noise, unusable, phantoms, params.rgb, params.rgb_noise)
+    rgb_cams = (tuple(range(C)) if params.rgb_cameras is None else tuple(sorted({int(c) for c in params.rgb_cameras}))) \
+        if params.rgb else ()
+    if any(not 0 <= c < C for c in rgb_cams):
+        raise ValueError(f"rgb_cameras {params.rgb_cameras} outside the {C} cameras")
+    init = (scene, cams_true, params.noise, unusable, phantoms, rgb_cams, params.rgb_noise)
     t_render = time.perf_counter()
     ctx = _pool_context()
     tmp = Path(tempfile.mkdtemp(prefix=f".{session.path.name}.video-", dir=session.path.parent))
-    videos = VideoWriters(tmp, session.camera_names, (W, H), params.scene.rate_hz) if params.rgb else None
+    video_names = [session.camera_names[c] for c in rgb_cams]
+    videos = VideoWriters(tmp, video_names, (W, H), params.scene.rate_hz) if rgb_cams else None
     try:
         with session.writer("mattes_true", (T, C, H, W), bool) as w_true, \
                 session.writer("mattes", (T, C, H, W), bool) as w_deg:
@@ -257,13 +265,14 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
                 if pool is not None:
                     pool.shutdown(cancel_futures=True)
         if videos is not None:
-            for name, path in zip(session.camera_names, videos.close()):
+            for name, path in zip(video_names, videos.close()):
                 session.put_file(video_product(name), path, suffix=".avi")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     timings["render_s"] = time.perf_counter() - t_render
     session.record_stage("synth", {"scene": params.scene.as_dict(), "rig": params.rig.as_dict(),
-                                   "noise": params.noise.as_dict(), "rgb": params.rgb},
+                                   "noise": params.noise.as_dict(), "rgb": params.rgb,
+                                   "rgb_cameras": list(rgb_cams)},
                          outputs=[n for n in session.array_names])
     session.save()
     timings["total_s"] = time.perf_counter() - t0
