@@ -14,6 +14,9 @@ extras=""
 # 1. System packages (RECIPES.md): EGL/Mesa for VTK, libusb for open3d, Vulkan (lavapipe)
 #    for Open3D's Filament renderer, OSMesa as VTK's fallback.
 pkgs="libegl1 libegl-mesa0 libgl1-mesa-dri libusb-1.0-0 libvulkan1 mesa-vulkan-drivers libosmesa6"
+#    With --test also Debian's Chromium, for the dashboard's browser tests (Playwright drives
+#    /usr/bin/chromium; `playwright install` would download a browser and cannot work here).
+[ "${1:-}" = "--test" ] && pkgs="$pkgs chromium"
 missing=""
 for p in $pkgs; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"

@@ -107,8 +107,11 @@ def test_next_unannotated_pass_order():
     done = {(4, 0), (4, 10)}
     assert next_unannotated(done, ids, 35, track_id=4, t=0) == (4, 20)
     assert next_unannotated(done, ids, 35, track_id=4, t=25) == (4, 30)
-    assert next_unannotated(done, ids, 35, track_id=4, t=30) == (7, 0)       # next player
-    assert next_unannotated(done, ids, 35, track_id=7, t=30) == (4, 20)      # wraps around
+    assert next_unannotated(done, ids, 35, track_id=4, t=30) == (4, 20)      # the player's earlier frames first
+    done4 = done | {(4, 20), (4, 30)}
+    assert next_unannotated(done4, ids, 35, track_id=4, t=30) == (7, 0)      # then the next player
+    assert next_unannotated(done4 | {(7, f) for f in (0, 10, 20, 30)}, ids + [9], 35, track_id=9, t=0) == (9, 10)
+    assert next_unannotated(done, ids, 35, track_id=7, t=30) == (7, 0)      # wraps within the player
     assert next_unannotated(done, ids, 35) == (4, 20)
     full = {(i, f) for i in ids for f in due_frames(35)}
     assert next_unannotated(full, ids, 35, 4, 0) is None

@@ -304,9 +304,10 @@ def next_unannotated(labelled: set, track_ids: list, n_frames: int, track_id: in
                      every: int = 10) -> tuple[int, int] | None:
     """The next (track_id, frame) without a label, in the order of a full pass.
 
-    The pass goes through one player's due frames (:func:`due_frames`) before the next
-    player's, so the analyst keeps following one player. It starts after frame ``t`` of
-    ``track_id`` (or at the first track), and wraps around.
+    The pass finishes one player's due frames (:func:`due_frames`) before going to the next
+    player, so the analyst keeps following one player: first the current player's due
+    frames after ``t``, then its earlier ones, then the next players' in display order
+    (wrapping around the list).
 
     Parameters
     ----------
@@ -316,7 +317,7 @@ def next_unannotated(labelled: set, track_ids: list, n_frames: int, track_id: in
         The tracks in display order.
     n_frames, every : int
     track_id : int, optional
-        Where the analyst is now.
+        Where the analyst is now (default: before the first track).
     t : int
         The current frame.
 
@@ -328,6 +329,19 @@ def next_unannotated(labelled: set, track_ids: list, n_frames: int, track_id: in
     ids = [int(i) for i in track_ids]
     if not ids:
         return None
+    frames = due_frames(n_frames, every)
+    if track_id is not None and int(track_id) in ids:
+        k = ids.index(int(track_id))
+        cur = ids[k]
+        order = [(cur, f) for f in frames if f > t] + [(cur, f) for f in frames if f <= t]
+        rest = ids[k + 1:] + ids[:k]
+    else:
+        order, rest = [], ids
+    order += [(i, f) for i in rest for f in frames]
+    for cand in order:
+        if cand not in labelled:
+            return cand
+    return None
     frames = due_frames(n_frames, every)
     order = [(i, f) for i in ids for f in frames]
     start = 0

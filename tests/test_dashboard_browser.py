@@ -1,0 +1,264 @@
+"""The dashboard in Debian's headless Chromium, driven by Playwright (RECIPES.md).
+
+One demo session (:mod:`workbench.dashboard.demo`, with the real matching) under a
+temporary sessions root, one ``workbench serve`` for the module. Skipped, with the
+reason, only when Chromium or Playwright is not installed (``scripts/setup.sh --test``
+installs both).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import statistics
+import time
+from pathlib import Path
+
+import pytest
+
+from workbench.dashboard.measure import CHROMIUM, FIND_ALL_JS, launch_args, server, step_latency_ms, wait_frame
+
+if not Path(CHROMIUM).exists():
+    pytest.skip(f"Debian's Chromium is not installed at {CHROMIUM} (scripts/setup.sh --test installs it)",
+                allow_module_level=True)
+pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install -e .[test])")
+
+OUT = Path(__file__).resolve().parents[1] / "out" / "dashboard"
+
+
+@pytest.fixture(scope="module")
+def root(tmp_path_factory):
+    from workbench.dashboard.demo import make_demo_session
+
+    base = tmp_path_factory.mktemp("dashroot")
+    r = base / "sessions"
+    r.mkdir()
+    s = make_demo_session(r / "demo", n_frames=30)
+    if s.meta["demo"]["match"] != "matched":
+        pytest.skip(f"matching is not available: {s.meta['demo']['match']}")
+    broken = r / "broken"
+    shutil.copytree(r / "demo", broken)
+    text = (broken / "session.json").read_text()
+    (broken / "session.json").write_text(text.replace('"rate_hz": 25.0', '"rate_hz": -1', 1))
+    outside = base / "outside"
+    shutil.copytree(r / "demo", outside)
+    os.symlink(outside, r / "escape")
+    return r
+
+
+@pytest.fixture(scope="module")
+def url(root):
+    OUT.mkdir(parents=True, exist_ok=True)
+    with server(root / "demo", log=OUT / "server.log") as (u, _):
+        yield u
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        b = pw.chromium.launch(**launch_args())
+        yield b
+        b.close()
+
+
+@pytest.fixture
+def page(browser):
+    ctx = browser.new_context(viewport={"width": 1700, "height": 1150})
+    p = ctx.new_page()
+    p.errors = []
+    p.on("pageerror", lambda e: p.errors.append(str(e)))
+    yield p
+    ctx.close()
+
+
+def _open(page, url, query="", frame=0):
+    page.goto(url + query)
+    wait_frame(page, frame, timeout_ms=60000)
+
+
+def _text(page, css):
+    return page.locator(css).first.inner_text()
+
+
+def _select_player(page, tid):
+    page.locator(".wb-player-select select").select_option(label=f"track {tid}")
+    page.wait_for_function(
+        "([f, id]) => eval(f)('.wb-pose-caption').some(e => e.textContent.includes('track ' + id + ' '))",
+        arg=[FIND_ALL_JS, tid], timeout=20000)
+
+
+def _wait_job_done(page, timeout_s=120):
+    t0 = time.time()
+    while time.time() - t0 < timeout_s:
+        st = page.locator(".wb-job-state").get_attribute("data-state")
+        if st in ("done", "failed"):
+            text = page.locator(".wb-job-state").inner_text()
+            assert st == "done", text
+            return text
+        page.wait_for_timeout(250)
+    raise AssertionError(f"re-matching still {st} after {timeout_s} s: {page.locator('.wb-job-state').inner_text()}")
+
+
+def _label_at(page):
+    return page.locator(".wb-current-label").first.get_attribute("data-label")
+
+
+def test_step_select_annotate_reload(page, url):
+    _open(page, url)
+    assert page.locator(".wb-session-name").inner_text() == "demo"
+    page.keyboard.press("ArrowRight")
+    page.keyboard.press("ArrowRight")
+    wait_frame(page, 2)
+    page.keyboard.press("ArrowLeft")
+    wait_frame(page, 1)
+    assert page.locator(".wb-frame-number").get_attribute("data-frame") == "1"
+    _select_player(page, 2)
+    page.keyboard.press("n")                       # the player's next due frame
+    wait_frame(page, 10)
+    page.keyboard.press("1")
+    page.wait_for_function("(f) => eval(f)('.wb-current-label').some(e => e.dataset.label === 'exact')",
+                           arg=FIND_ALL_JS, timeout=10000)
+    page.keyboard.press("ArrowRight")
+    wait_frame(page, 11)
+    page.locator(".wb-label-miss button").click()  # the button does what the key does
+    page.wait_for_function("(f) => eval(f)('.wb-current-label').some(e => e.dataset.label === 'miss')",
+                           arg=FIND_ALL_JS, timeout=10000)
+    page.reload()
+    wait_frame(page, 0, timeout_ms=60000)
+    row = page.locator("table.wb-table-one tr", has_text="action+pose").first.inner_text().split()
+    assert row[:7] == ["action+pose", "1", "0", "0", "1", "1", "2"], row   # exact, near, mirror, hit, miss, n
+    _select_player(page, 2)
+    for _ in range(10):
+        page.keyboard.press("ArrowRight")
+    wait_frame(page, 10)
+    assert _label_at(page) == "exact"
+    assert not page.errors
+
+
+def test_two_tabs_annotate_at_once(browser, url, root):
+    ctx = browser.new_context(viewport={"width": 1700, "height": 1150})
+    a, b = ctx.new_page(), ctx.new_page()
+    for p in (a, b):
+        _open(p, url)
+    _select_player(a, 1)
+    _select_player(b, 3)
+    for k in range(3):                             # interleaved labels from two tabs
+        for p, key in ((a, "2"), (b, "3")):
+            p.keyboard.press(key)
+        for p in (a, b):
+            p.keyboard.press("ArrowRight")
+    for p in (a, b):
+        wait_frame(p, 3)
+    from workbench.session.annotations import AnnotationStore
+
+    st = AnnotationStore(root / "demo" / "annotations.sqlite")
+    deadline = time.time() + 10
+    while time.time() < deadline:
+        got = {(r["track_id"], r["t"], r["label"]) for r in st.rows("action+pose")}
+        want = {(1, t, "near") for t in range(3)} | {(3, t, "mirror") for t in range(3)}
+        if want <= got:
+            break
+        time.sleep(0.2)
+    assert want <= got
+    ctx.close()
+
+
+def test_merge_updates_track_list_and_matching(page, url, root):
+    _open(page, url)
+    n0 = int(page.locator("table.wb-tracks").get_attribute("data-count"))
+    _select_player(page, 0)
+    page.locator(".wb-other-select select").select_option(label="track 5")      # the demo's broken-off half
+    page.locator(".wb-merge button").click()
+    page.wait_for_function(
+        "([f, n]) => eval(f)('table.wb-tracks').some(e => e.dataset.count === String(n))",
+        arg=[FIND_ALL_JS, n0 - 1], timeout=20000)
+    status = _text(page, ".wb-status-line")
+    assert "merged track 5 into track 0" in status
+    # the re-match runs in the background, then the matching panels and the list update
+    job = _wait_job_done(page)
+    assert "re-matched 1 track" in job
+    row = page.locator("tr.wb-track-row[data-track='0']").inner_text().split()
+    assert row[2] == "30", row                    # observed frames: the two halves together
+    assert not page.locator("tr.wb-track-row[data-track='5']").count()
+    page.wait_for_function(
+        "(f) => eval(f)('.wb-matching-caption').some(e => e.textContent.includes('track 0 matched'))",
+        arg=FIND_ALL_JS, timeout=20000)
+    from workbench.matching.match import load_matches
+    from workbench.session.store import open_session
+
+    s = open_session(root / "demo")
+    m = load_matches(s)
+    assert 5 not in m.track_ids.tolist() and m.doc["tracks_version"] == s.version("tracks")
+    assert m.observed(0).all()                    # matched from the merged track's 30 frames
+    page.locator(".wb-undo button").click()       # and back
+    page.wait_for_function(
+        "([f, n]) => eval(f)('table.wb-tracks').some(e => e.dataset.count === String(n))",
+        arg=[FIND_ALL_JS, n0], timeout=20000)
+    _wait_job_done(page)
+    assert not page.errors
+
+
+def test_malformed_session_gives_error_page(page, url):
+    page.goto(url + "?session=broken")
+    page.wait_for_selector(".wb-error-title", timeout=30000)
+    assert page.locator(".wb-error-title").inner_text() == "This session cannot be opened"
+    msg = page.locator(".wb-error-message").inner_text()
+    assert "session.json" in msg and "rate_hz" in msg
+    body = page.locator(".wb-error").inner_text()
+    assert "Traceback" not in body and "demo" in body            # lists the sessions that do open
+
+
+@pytest.mark.parametrize("name", ["../outside", "/etc", "escape", "demo/../../outside"])
+def test_path_outside_root_refused(page, url, name):
+    from urllib.parse import quote
+
+    page.goto(url + "?session=" + quote(name))
+    page.wait_for_selector(".wb-error-title", timeout=30000)
+    assert page.locator(".wb-error-title").inner_text() == "Refused"
+    assert "outside the sessions root" in page.locator(".wb-error-message").inner_text()
+
+
+def test_screenshot_and_step_latency(page, url):
+    _open(page, url)
+    _select_player(page, 1)
+    step_latency_ms(page)                          # warm-up
+    samples = []
+    for _ in range(6):
+        samples.append(step_latency_ms(page))
+        time.sleep(0.2)
+    med = statistics.median(samples)
+    (OUT / "latency_demo.json").write_text(json.dumps({"median_ms": med, "samples_ms": samples}))
+    print(f"step to all panels updated (demo session): median {med:.0f} ms, samples {[round(s) for s in samples]}")
+    assert med < 5000
+    page.wait_for_timeout(300)
+    page.screenshot(path=str(OUT / "dashboard.png"), full_page=True)
+    assert (OUT / "dashboard.png").stat().st_size > 50_000
+
+
+def test_killing_the_server_loses_no_saved_label(browser, root):
+    from workbench.session.annotations import AnnotationStore
+
+    ctx = browser.new_context(viewport={"width": 1700, "height": 1150})
+    page = ctx.new_page()
+    shutil.copytree(root / "demo", root / "kill", symlinks=True,
+                    ignore=shutil.ignore_patterns("annotations.sqlite*"))
+    with server(root / "kill", log=OUT / "server_kill.log") as (u, proc):
+        _open(page, u)
+        saved = []
+        for t, key in zip(range(4), "1230"):
+            page.keyboard.press(key)
+            page.wait_for_function("([f, t]) => eval(f)('.wb-status-line').some(e => e.textContent.includes("
+                                   "'frame ' + t + ','))", arg=[FIND_ALL_JS, t], timeout=10000)
+            saved.append(t)
+            page.keyboard.press("ArrowRight")
+            wait_frame(page, t + 1)
+        os.kill(proc.pid, signal.SIGKILL)         # no shutdown, mid-session
+        proc.wait()
+    st = AnnotationStore(root / "kill" / "annotations.sqlite")
+    got = {r["t"]: r["label"] for r in st.rows("action+pose")}
+    assert got == {0: "exact", 1: "near", 2: "mirror", 3: "miss"}
+    ctx.close()

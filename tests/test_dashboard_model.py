@@ -1,0 +1,375 @@
+"""The dashboard's models without a browser: timeline, sessions root, tab model, corrections."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from workbench.dashboard.roots import NotASession, Refused, SessionRoot
+from workbench.dashboard.timeline import Timeline
+
+# ---------------------------------------------------------------------------------- timeline
+
+
+def test_timeline_steps_clamps_and_emits():
+    tl = Timeline(5, 25.0)
+    seen = []
+    tl.connect("frame", lambda frame, previous: seen.append((previous, frame)))
+    assert tl.step(-1) is False and tl.frame == 0            # clamped at the start, no event
+    tl.step(); tl.step(3); tl.step()
+    assert tl.frame == 4 and seen == [(0, 1), (1, 4)]
+    assert tl.set_frame(99) is False                         # already at the end
+    tl.set_frame(2)
+    assert tl.time_s == pytest.approx(0.08)
+
+
+def test_timeline_play_stops_at_end_or_loops():
+    tl = Timeline(4)
+    tl.set_frame(2)
+    tl.play()
+    assert tl.playing
+    assert tl.tick() is False and tl.frame == 3 and not tl.playing   # end: playback stops
+    tl.play()                                                        # play again from the start
+    assert tl.frame == 0 and tl.playing
+    tl.set_loop(1, 2, enabled=True)
+    assert tl.frame == 1
+    frames = []
+    for _ in range(5):
+        assert tl.tick() is True
+        frames.append(tl.frame)
+    assert frames == [2, 1, 2, 1, 2]
+    tl.step(1)
+    assert tl.frame == 1                                     # stepping wraps in the loop too
+    tl.toggle()
+    assert not tl.playing
+    tl.set_loop(3, 0)                                        # reversed range is sorted
+    assert (tl.loop_start, tl.loop_stop) == (0, 3)
+
+
+def test_timeline_needs_frames():
+    with pytest.raises(ValueError):
+        Timeline(0)
+
+
+# ---------------------------------------------------------------------------------- sessions root
+
+
+def test_sessions_root_refuses_escapes(tmp_path):
+    root = tmp_path / "sessions"
+    (root / "a").mkdir(parents=True)
+    (root / "a" / "session.json").write_text("{}")
+    (root / "nested" / "b").mkdir(parents=True)
+    (root / "nested" / "b" / "session.json").write_text("{}")
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    (outside / "session.json").write_text("{}")
+    os.symlink(outside, root / "link")
+    r = SessionRoot(root)
+    assert r.resolve("a") == (root / "a").resolve()
+    assert r.resolve("nested/b").name == "b"
+    assert r.sessions() == ["a", "nested/b"]
+    for bad in ("../outside", "/etc", str(outside), "a/../../outside", "link", "~/x", "", "a\x00"):
+        with pytest.raises(Refused):
+            r.resolve(bad)
+    with pytest.raises(NotASession):
+        r.resolve("nested")
+    with pytest.raises(Refused):
+        r.name_of(outside)
+    assert r.name_of(root / "nested" / "b") == "nested/b"
+
+
+# ---------------------------------------------------------------------------------- a tab's model
+
+
+class FakeMatches:
+    """The interface of workbench.matching.match.Matches, with made-up paths (a walk library)."""
+
+    def __init__(self, tracks, library):
+        self.library_params = library.params
+        self.methods = ("shape", "action", "action+pose", "action+pose+smooth")
+        self.track_ids = np.array([int(tracks.ids[p]) for p in tracks.players()])
+        self.n_frames = tracks.n_frames
+        self.S = library.n_states
+        self._lib = library
+
+    def _path(self, method, tid):
+        base = (np.arange(self.n_frames) + 3 * tid) % self._lib.clip_start[1]
+        return base if method != "shape" else (base + 1) % self.S
+
+    def state(self, method, tid):
+        return self._path(method, tid)
+
+    def frame(self, method, tid):
+        return self._lib.state_frame[self._path(method, tid)].astype(float)
+
+    def kld(self, tid):
+        rng = np.random.default_rng(tid)
+        return rng.random((self.n_frames, self.S)).astype(np.float32)
+
+    def log_emission(self, method, tid):
+        return -self.kld(tid) * 5
+
+    def keypose_score(self, tid):
+        return np.sin(np.arange(self.n_frames) / 3.0).astype(np.float32)
+
+    def hits(self, tid):
+        return [{"frame": 4, "side": "left", "score": 0.9}, {"frame": 11, "side": "right", "score": 0.8}]
+
+    def yaw(self, tid):
+        return np.zeros(self.n_frames)
+
+    def observed(self, tid):
+        return np.ones(self.n_frames, bool)
+
+
+@pytest.fixture(scope="module")
+def demo_path(tmp_path_factory):
+    from workbench.dashboard.demo import make_demo_session
+
+    p = tmp_path_factory.mktemp("dash") / "demo"
+    make_demo_session(p, n_frames=20, match=False)
+    return p
+
+
+@pytest.fixture
+def model(demo_path, tmp_path, monkeypatch):
+    import shutil
+
+    from workbench.dashboard.model import DashboardModel
+    from workbench.dashboard.shared import SharedSession
+    from workbench.library.build import LibraryParams, build_library
+
+    path = tmp_path / "demo"
+    shutil.copytree(demo_path, path)
+    sh = SharedSession(path)
+    lib = build_library(LibraryParams(clips=("walk",), rate_hz=25.0))
+    fake = FakeMatches(sh.tracks(), lib)
+    monkeypatch.setattr(sh, "matches_entry", lambda: (("fake", sh.session.version("tracks")), fake, ""))
+    started = []
+    monkeypatch.setattr(sh.job, "start", lambda ids: started.append(list(ids)))
+    m = DashboardModel(sh, author="test")
+    m.started = started
+    return m
+
+
+def test_model_selection_methods_and_keys(model):
+    m = model
+    assert m.selected == m.player_ids[0]
+    assert m.methods == ["shape", "action", "action+pose", "action+pose+smooth"] and m.method == "action+pose"
+    seen = []
+    m.connect("selected", lambda track_id: seen.append(track_id))
+    m.select(m.player_ids[1])
+    assert seen == [m.player_ids[1]]
+    with pytest.raises(KeyError):
+        m.select(999)
+    assert m.key("ArrowRight") == "step+1" and m.frame == 1
+    assert m.key("ArrowLeft") == "step-1" and m.frame == 0
+    assert m.key(" ") == "toggle" and m.timeline.playing
+    assert m.key("ArrowRight") == "step+1" and not m.timeline.playing      # a step pauses
+    assert m.key("q") is None
+    m.set_method("shape")
+    assert m.method == "shape"
+    with pytest.raises(KeyError):
+        m.set_method("nope")
+
+
+def test_camera_overlay_projects_labels_and_proxies(model):
+    m = model
+    m.timeline.set_frame(5)
+    ov = m.camera_overlay()
+    W, H = ov["size"]
+    assert ov["frame"].shape == (H, W, 3) and ov["matte"].shape == (H, W) and ov["matte"].any()
+    assert [lab["id"] for lab in ov["labels"]] == m.track_ids
+    sel = [lab for lab in ov["labels"] if lab["selected"]]
+    assert len(sel) == 1 and sel[0]["id"] == m.selected
+    vis = [lab for lab in ov["labels"] if lab["visible"] and lab["observed"]]
+    assert vis
+    for lab in vis:                        # the label sits above the player, on the matte's column
+        x, y = np.rint(lab["foot"]).astype(int)
+        col = ov["matte"][:, max(0, x - 3):x + 4]
+        assert col.any()
+        assert lab["uv"][1] < lab["foot"][1]
+    assert ov["skeletons"], "matched players get a projected proxy"
+    sk = ov["skeletons"][0]
+    assert sk["uv"].shape[1] == 2 and sk["bones"].shape[1] == 2
+    from workbench.dashboard.render import compose_camera_image
+
+    img = compose_camera_image(ov, 300)
+    assert img.shape == (round(H * 300 / W), 300, 3)
+
+
+def test_scene_pose_and_matching_content(model):
+    m = model
+    m.timeline.set_frame(3)
+    items = m.scene_items()
+    tr = m.tracks
+    n_comp = len({int(v) for v in tr.label[3] if v >= 0})
+    assert len(items["meshes"]) == n_comp
+    assert sum(it["selected"] for it in items["meshes"]) <= 1
+    assert all(it["points"].shape[1] == 3 and it["faces"].shape[1] == 3 for it in items["meshes"])
+    assert len(items["proxies"]) >= 1
+    pose = m.pose_items()
+    assert pose["track_id"] == m.selected and pose["joints"].shape[1] == 3
+    assert pose["label"].startswith("walk")
+    psi = m.psi()
+    assert psi["kld"].shape == (m.timeline.n_frames, len(psi["state_labels"]))
+    assert psi["state_labels"][0] == "walk:0"
+    cr = m.emission_crop(half_window=4)
+    assert (cr["t0"], cr["t1"]) == (0, 7)
+    assert cr["log_e"].shape == (8, cr["s1"] - cr["s0"] + 1)
+    for meth, p in cr["paths"].items():
+        assert len(p) == 8 and (p >= cr["s0"]).all() and (p <= cr["s1"]).all()
+    lib_sides = {s for s, _ in cr["scissors"]}
+    assert all(cr["s0"] <= s <= cr["s1"] for s in lib_sides)
+    kp = m.keypose()
+    assert [h["frame"] for h in kp["hits"]] == [4, 11] and len(kp["lambda"]) == m.timeline.n_frames
+    rows = m.track_rows()
+    assert [r["id"] for r in rows] == m.track_ids
+    assert sum(r["selected"] for r in rows) == 1
+    assert rows[0]["matched"].startswith("walk:")
+
+
+def test_annotate_table_and_next(model):
+    m = model
+    tid = m.selected
+    m.timeline.set_frame(10)
+    m.annotate("exact")
+    assert m.current_label() == "exact"
+    assert m.shared.annotations.get("action+pose", tid, 10) == "exact"
+    assert m.key("3") == "mirror" and m.current_label() == "mirror"
+    tab = m.table()
+    assert tab["action+pose"]["mirror"] == 1 and tab["action+pose"]["n"] == 1
+    st = m.annotation_status()
+    assert st["done"] == 1 and st["due"] == 2 * len(m.player_ids) and st["is_due"]
+    assert m.next_unannotated() == (tid, 0)
+    assert m.frame == 0
+    m.annotate("miss")
+    nxt = m.next_unannotated()
+    assert nxt == (m.player_ids[1], 0) and m.selected == m.player_ids[1]
+    # another tab sees the labels at its next poll
+    from workbench.dashboard.model import DashboardModel
+
+    other = DashboardModel(m.shared, author="other")
+    other.shared.annotations.set("action+pose", m.player_ids[1], 0, "near")
+    assert "annotations" in m.poll()
+    assert m.current_label() == "near"
+
+
+def test_corrections_saved_at_once_undo_and_rematch_requested(model):
+    from workbench.reconstruct.tracking import load_tracks
+    from workbench.session.store import open_session
+
+    m = model
+    before = list(m.track_ids)
+    a, b = before[0], before[-1]           # the demo's track broken in two: the first and the last
+    m.correct("merge", a, b)
+    assert b not in m.track_ids and len(m.track_ids) == len(before) - 1
+    assert m.started[-1] == [a]                               # only the merged track is re-matched
+    on_disk = load_tracks(open_session(m.shared.path))        # saved at once
+    assert [int(i) for i in on_disk.ids] == m.track_ids
+    assert on_disk.observed[:, on_disk.index(a)].sum() == m.timeline.n_frames
+    doc = open_session(m.shared.path).json("tracks")
+    assert doc["voxels"]["index"] and doc["corrections"][-1]["kind"] == "merge"
+    assert m.can_undo.startswith("merged")
+    m.undo()
+    assert m.track_ids == before
+    assert sorted(m.started[-1]) == sorted([a, b])
+    m.timeline.set_frame(12)
+    with pytest.raises(ValueError, match="nothing to split"):
+        m.correct("split", a)                                 # track a ends at frame 9
+    c = before[1]
+    m.correct("split", c)                                     # at the current frame
+    new = m.track_ids[-1]
+    assert new not in before and m.started[-1] == sorted([c, new])
+    m.correct("swap", a, c, 5)
+    assert m.started[-1] == sorted([a, c])
+    m.correct("delete", new)
+    assert new not in m.track_ids
+    with pytest.raises(ValueError):
+        m.correct("swap", a, a)
+    with pytest.raises(ValueError):
+        m.shared.correct("nope", a)
+    while m.can_undo:
+        m.undo()
+    assert m.track_ids == before
+    with pytest.raises(ValueError, match="nothing to undo"):
+        m.undo()
+
+
+def test_shared_session_picks_up_outside_writes(model):
+    from workbench.session.store import open_session
+
+    m = model
+    rev = m.shared.revision
+    other = open_session(m.shared.path)                   # another process, in effect
+    other.put_json("judge", {"every": 10, "methods": {"action+pose": [
+        {"t": 0, "actor": 0, "track_id": m.player_ids[0], "label": "exact"}]}})
+    assert "data" in m.poll() and m.shared.revision > rev
+    m.annotate("exact", m.player_ids[0], 0)
+    ag = m.agreement()
+    assert ag["action+pose"]["n"] == 1 and ag["action+pose"]["agree"] == 1
+
+
+def test_malformed_session_raises_data_error(tmp_path, demo_path):
+    import shutil
+
+    from workbench.dashboard.shared import SharedSession
+    from workbench.errors import DataError
+
+    p = tmp_path / "broken"
+    shutil.copytree(demo_path, p)
+    text = (p / "session.json").read_text()
+    (p / "session.json").write_text(text.replace('"n_frames": 20', '"n_frames": "twenty"', 1))
+    with pytest.raises(DataError, match="session.json"):
+        SharedSession(p)
+
+
+# ---------------------------------------------------------------------------------- the server
+
+
+def test_loopback_detection():
+    from workbench.dashboard.server import is_loopback
+
+    assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost") and is_loopback("127.1.2.3")
+    assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.4") and not is_loopback("example.org")
+
+
+def test_serve_refuses_a_session_outside_its_root(tmp_path, demo_path):
+    from workbench.cli import main
+
+    (tmp_path / "root").mkdir()
+    assert main(["serve", str(demo_path), "--root", str(tmp_path / "root")]) == 2
+
+
+def test_serve_on_a_public_address_asks_for_a_login(demo_path, tmp_path):
+    import subprocess
+    import sys
+    import time
+    import urllib.request
+
+    from workbench.dashboard.measure import free_port
+
+    port = free_port()
+    p = subprocess.Popen([sys.executable, "-m", "workbench.cli", "serve", str(demo_path), "--port", str(port),
+                          "--address", "0.0.0.0", "--password", "s3cret"],
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    try:
+        first = p.stdout.readline() + p.stdout.readline()
+        assert "NOT loopback: login required" in first and "s3cret" not in first
+        t0 = time.time()
+        while True:
+            try:
+                r = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=5)
+                break
+            except Exception:
+                assert time.time() - t0 < 60, "server did not start"
+                time.sleep(0.3)
+        assert "/login" in r.geturl()                       # the dashboard itself is not served
+        body = r.read().decode()
+        assert "password" in body.lower() and "wb-dashboard" not in body
+    finally:
+        p.terminate()
+        p.wait(10)

@@ -1,0 +1,73 @@
+"""The camera view: one camera's frame with its matte, the track labels and the projected proxies."""
+
+from __future__ import annotations
+
+import numpy as np
+import panel as pn
+
+from workbench.dashboard.render import compose_camera_image, encode_jpeg
+from workbench.dashboard.timeline_view import caption
+from workbench.dashboard.widgets import FrameImage
+
+__all__ = ["CameraView"]
+
+
+class CameraView:
+    def __init__(self, model, width: int = 720):
+        self.model = model
+        self.width = width
+        s = model.session
+        opts = {f"{n} ({c.kind})": i for i, (n, c) in enumerate(zip(s.camera_names, s.cameras))}
+        self.select = pn.widgets.Select(name="camera", options=opts, value=model.camera, width=170)
+        self.show_matte = pn.widgets.Checkbox(name="matte", value=True, width=70)
+        self.show_labels = pn.widgets.Checkbox(name="labels", value=True, width=70)
+        self.show_proxies = pn.widgets.Checkbox(name="proxies", value=True, width=80)
+        self.image = FrameImage(css_name="wb-camera", clickable=True, width=width,
+                                height=int(round(width * (s.cameras[0].size[1] / s.cameras[0].size[0]))))
+        self.cap = pn.pane.HTML("", width=width)
+        self.select.param.watch(lambda e: model.set_camera(e.new), "value")
+        for w in (self.show_matte, self.show_labels, self.show_proxies):
+            w.param.watch(lambda e: self.update(), "value")
+        self.image.on_click(self._click)
+        self._last = None
+        self.panel = pn.Column(
+            pn.Row(pn.pane.HTML("<b>Camera view</b>", width=100), self.select, self.show_matte, self.show_labels,
+                   self.show_proxies),
+            self.image, self.cap, width=width + 10)
+
+    def update(self) -> None:
+        m = self.model
+        t = m.frame
+        ov = m.camera_overlay(t, proxies=self.show_proxies.value)
+        self._last = ov
+        img = compose_camera_image(ov, self.width, matte=self.show_matte.value, labels=self.show_labels.value,
+                                   proxies=self.show_proxies.value)
+        self.image.show(encode_jpeg(img, 85), t, alt=f"{ov['camera']} frame {t}")
+        n_vis = sum(1 for lab in ov["labels"] if lab["visible"])
+        sel = "" if m.selected is None else f" · selected <b>track {m.selected}</b>"
+        what = "frame" if ov["frame"] is not None else "no footage"
+        self.cap.object = caption(
+            f"{ov['camera']} ({ov['kind']}) · frame {t} · {what}, matte in magenta, {n_vis} tracks in view, "
+            f"{len(ov['skeletons'])} proxies ({m.method}){sel} · click a player to select", t, "wb-camera-caption")
+        if self.select.value != m.camera:
+            self.select.value = m.camera
+
+    def _click(self, x: float, y: float) -> None:
+        ov = self._last
+        if ov is None:
+            return
+        W, H = ov["size"]
+        px = np.array([x * W, y * H])
+        best, dist = None, 1e9
+        for lab in ov["labels"]:
+            if not lab["visible"]:
+                continue
+            # distance to the segment from the label (above the head) to the feet
+            a, b = np.asarray(lab["uv"]), np.asarray(lab["foot"])
+            ab = b - a
+            u = np.clip(np.dot(px - a, ab) / max(np.dot(ab, ab), 1e-9), 0, 1)
+            d = float(np.linalg.norm(px - (a + u * ab)))
+            if d < dist:
+                best, dist = lab["id"], d
+        if best is not None and dist < 0.06 * W:
+            self.model.select(best)

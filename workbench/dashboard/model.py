@@ -1,0 +1,571 @@
+"""The model of one dashboard tab: timeline, selection, and what each panel shows.
+
+A :class:`DashboardModel` is plain Python over a
+:class:`~workbench.dashboard.shared.SharedSession`. It holds the tab's state (the
+:class:`~workbench.dashboard.timeline.Timeline`, the selected player, camera and method),
+computes the content of every panel as arrays and dicts (:meth:`camera_overlay`,
+:meth:`scene_items`, :meth:`psi`, :meth:`emission_crop`, :meth:`keypose`,
+:meth:`pose_items`, :meth:`track_rows`, :meth:`annotation_status`, :meth:`table`), and
+takes the analyst's edits (:meth:`annotate`, :meth:`next_unannotated`, :meth:`correct`,
+:meth:`undo`). Views draw what it returns and call its methods; tests drive it without a
+browser.
+
+Events (``connect(name, callback)``): ``selected(track_id)``, ``camera(index)``,
+``method(name)``, ``data()`` (tracks or matches changed), ``annotations()``, ``job(info)``,
+``status(text, level)``; the timeline has its own (``frame``, ``playing``, ``loop``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from workbench.dashboard.events import Observable
+from workbench.dashboard.scene import bones, project, proxy_joints, track_colour
+from workbench.dashboard.timeline import Timeline
+from workbench.session.annotations import KEYS, LABELS, agreement, due_frames, next_unannotated, table_one
+
+__all__ = ["DashboardModel", "METHOD_ORDER"]
+
+METHOD_ORDER = ("shape", "action", "action+pose", "action+pose+smooth")
+DEFAULT_METHOD = "action+pose"
+POSE_OFFSET_M = 1.1
+
+
+class DashboardModel(Observable):
+    """One tab's state over a shared session.
+
+    Parameters
+    ----------
+    shared : SharedSession
+    author : str
+        Written with every label (which tab or analyst made it).
+    """
+
+    def __init__(self, shared, author: str = ""):
+        super().__init__()
+        self.shared = shared
+        s = shared.session
+        self.session_name = s.name
+        self.timeline = Timeline(s.n_frames, s.rate_hz)
+        self.camera = 0
+        self.author = author
+        self.selected: int | None = None
+        self.method = DEFAULT_METHOD
+        self._seen = (shared.revision, shared.annotations.revision(), shared.job.counter)
+        tr = shared.tracks()
+        if tr is not None and tr.n_tracks:
+            self.selected = int(tr.ids[tr.players()[0]]) if len(tr.players()) else int(tr.ids[0])
+        ms = self.methods
+        if ms and self.method not in ms:
+            self.method = ms[0]
+
+    # ------------------------------------------------------------------ basics
+
+    @property
+    def session(self):
+        return self.shared.session
+
+    @property
+    def frame(self) -> int:
+        return self.timeline.frame
+
+    @property
+    def tracks(self):
+        return self.shared.tracks()
+
+    @property
+    def matches(self):
+        return self.shared.matches()
+
+    @property
+    def methods(self) -> list[str]:
+        m = self.matches
+        if m is None:
+            return []
+        return [x for x in METHOD_ORDER if x in m.methods] + [x for x in m.methods if x not in METHOD_ORDER]
+
+    @property
+    def track_ids(self) -> list[int]:
+        tr = self.tracks
+        return [] if tr is None else [int(i) for i in tr.ids]
+
+    @property
+    def player_ids(self) -> list[int]:
+        tr = self.tracks
+        return [] if tr is None else [int(tr.ids[p]) for p in tr.players()]
+
+    @property
+    def every(self) -> int:
+        j = self.shared.judge()
+        try:
+            return int(j.get("every", 10)) if j else 10
+        except (TypeError, ValueError, AttributeError):
+            return 10
+
+    def status(self, text: str, level: str = "info") -> None:
+        self._emit("status", text=text, level=level)
+
+    # ------------------------------------------------------------------ selection
+
+    def select(self, track_id: int | None) -> None:
+        """Select a player (None: nobody)."""
+        if track_id is not None:
+            track_id = int(track_id)
+            if track_id not in self.track_ids:
+                raise KeyError(f"no track {track_id}; tracks: {self.track_ids}")
+        if track_id != self.selected:
+            self.selected = track_id
+            self._emit("selected", track_id=track_id)
+
+    def set_camera(self, camera: int | str) -> None:
+        c = self.session.camera_index(camera)
+        if c != self.camera:
+            self.camera = c
+            self._emit("camera", index=c)
+
+    def set_method(self, method: str) -> None:
+        if method not in self.methods:
+            raise KeyError(f"no method {method!r}; matched: {self.methods}")
+        if method != self.method:
+            self.method = method
+            self._emit("method", name=method)
+
+    def key(self, key: str) -> str | None:
+        """Handle a key press: arrows step, space plays / pauses, 1 / 2 / 3 / 0 label.
+
+        Returns what was done (for tests), or None for an unbound key.
+        """
+        if key == "ArrowRight":
+            self.timeline.pause()
+            self.timeline.step(1)
+            return "step+1"
+        if key == "ArrowLeft":
+            self.timeline.pause()
+            self.timeline.step(-1)
+            return "step-1"
+        if key in (" ", "Space", "Spacebar"):
+            self.timeline.toggle()
+            return "toggle"
+        if key in KEYS:
+            self.annotate(KEYS[key])
+            return KEYS[key]
+        if key in ("n", "N"):
+            self.next_unannotated()
+            return "next"
+        return None
+
+    # ------------------------------------------------------------------ polling
+
+    def pending(self) -> bool:
+        """Whether :meth:`poll` has something to pick up (cheap: a stat and two counters)."""
+        sh = self.shared
+        sh.refresh()
+        return (sh.revision, sh.annotations.revision(), sh.job.counter) != self._seen
+
+    def poll(self) -> set[str]:
+        """Pick up changes made elsewhere (other tabs, the re-match thread, other processes).
+
+        Emits ``data``, ``annotations`` and ``job`` as needed and returns their names.
+        """
+        sh = self.shared
+        sh.refresh()
+        rev, arev, jc = sh.revision, sh.annotations.revision(), sh.job.counter
+        changed = set()
+        if rev != self._seen[0]:
+            changed.add("data")
+        if arev != self._seen[1]:
+            changed.add("annotations")
+        if jc != self._seen[2]:
+            changed.add("job")
+        self._seen = (rev, arev, jc)
+        if "data" in changed:
+            if self.selected is not None and self.selected not in self.track_ids:
+                self.selected = self.player_ids[0] if self.player_ids else None
+                self._emit("selected", track_id=self.selected)
+            if self.methods and self.method not in self.methods:
+                self.method = self.methods[0]
+            self._emit("data")
+        if "annotations" in changed:
+            self._emit("annotations")
+        if "job" in changed:
+            self._emit("job", info=sh.job.snapshot())
+        return changed
+
+    # ------------------------------------------------------------------ panel content: tracks
+
+    def matched_state(self, track_id: int, t: int, method: str | None = None) -> int | None:
+        """The library state matched to a track at a frame, or None."""
+        mats = self.shared.track_matrices(track_id)
+        if mats is None:
+            return None
+        path = mats["paths"].get(method or self.method)
+        if path is None or not 0 <= t < len(path):
+            return None
+        return int(path[t])
+
+    def state_label(self, state: int | None) -> str:
+        if state is None:
+            return "-"
+        m = self.matches
+        lib = self.shared.library(m.library_params)
+        return lib.state_label(int(state))
+
+    def track_rows(self, t: int | None = None) -> list[dict]:
+        """The track list at frame ``t``: one dict per track (id, kind, colour, frame flags, counts,
+        the state matched by the current method, the label given)."""
+        from workbench.reconstruct.tracking import BRIDGED, HELD, MERGED
+
+        t = self.frame if t is None else int(t)
+        tr = self.tracks
+        if tr is None:
+            return []
+        m = self.matches
+        matched = set() if m is None else {int(i) for i in m.track_ids}
+        labels = {(r["track_id"], r["t"]): r["label"] for r in self.shared.annotations.rows(self.method)}
+        rows = []
+        summ = {d["id"]: d for d in tr.summary()["tracks"]}
+        for p, tid in enumerate(tr.ids):
+            tid = int(tid)
+            f = int(tr.flags[t, p])
+            state = "observed" if tr.label[t, p] >= 0 else ("bridged" if f & BRIDGED else ("held" if f & HELD else "-"))
+            if f & MERGED:
+                state = "merged"
+            st = self.matched_state(tid, t) if tid in matched else None
+            rows.append({"id": tid, "kind": tr.kinds[p], "colour": track_colour(tid), "at_frame": state,
+                         "observed": summ[tid]["observed"], "merged": summ[tid]["merged"],
+                         "matched": self.state_label(st) if st is not None else ("-" if m is None else "not matched"),
+                         "label": labels.get((tid, t)), "selected": tid == self.selected,
+                         "position": tr.centroid[t, p].tolist()})
+        return rows
+
+    # ------------------------------------------------------------------ panel content: camera view
+
+    def proxy(self, track_id: int, t: int, method: str | None = None) -> np.ndarray | None:
+        """World joints (J, 3) of the track's matched library pose at frame ``t``, or None."""
+        st = self.matched_state(track_id, t, method)
+        if st is None:
+            return None
+        m = self.matches
+        poses = self.shared.poses(m.library_params)
+        tr = self.tracks
+        p = tr.index(track_id)
+        yaw = self.shared.track_matrices(track_id)["yaw"][t]
+        return proxy_joints(poses.joints[st], poses.root[st], poses.facing[st], tr.centroid[t, p], yaw)
+
+    def _proxy_ids(self, t: int) -> list[int]:
+        """Player tracks that get a proxy at frame ``t``: not before their first or after their
+        last observation (a held position is no player)."""
+        from workbench.reconstruct.tracking import HELD
+
+        tr = self.tracks
+        return [int(tr.ids[p]) for p in tr.players() if not tr.flags[t, p] & HELD]
+
+    def skeleton_bones(self) -> np.ndarray:
+        m = self.matches
+        if m is None:
+            return np.zeros((0, 2), int)
+        return bones(self.shared.poses(m.library_params).skeleton.parents)
+
+    def camera_overlay(self, t: int | None = None, camera: int | None = None, proxies: bool = True) -> dict:
+        """What the camera view draws at frame ``t``.
+
+        Returns
+        -------
+        dict
+            ``frame`` (H, W, 3) uint8 or None, ``matte`` (H, W) bool or None, ``size``
+            (W, H), ``camera`` name and ``kind``, ``labels``: list of ``{"id", "uv",
+            "colour", "selected", "visible"}`` (the label sits above the track's
+            position), ``skeletons``: list of ``{"id", "uv" (J, 2), "bones" (K, 2),
+            "colour", "selected"}`` (the projected proxies).
+        """
+        t = self.frame if t is None else int(t)
+        c = self.camera if camera is None else int(camera)
+        s = self.session
+        with self.shared.lock:
+            frame = None
+            try:
+                if s.frames is not None or s.has_video():
+                    frame = s.frame(t, c)
+            except Exception as e:
+                self.status(f"frame {t} of camera {s.camera_names[c]} cannot be read: {e}", "warning")
+            matte = None
+            if s.mattes is not None:
+                matte = np.asarray(s.matte(t, c)) > (0 if s.mattes.dtype == bool else 127)
+        cam = s.camera(c, t)
+        out = {"frame": frame, "matte": matte, "size": tuple(cam.size), "camera": s.camera_names[c],
+               "kind": s.cameras[c].kind, "labels": [], "skeletons": [], "t": t}
+        tr = self.tracks
+        if tr is None:
+            return out
+        heads = tr.centroid[t] + [0.0, 0.0, 1.05]
+        uv, vis = project(cam, heads, margin=-4)
+        feet = tr.centroid[t] * [1, 1, 0]
+        uvf, _ = project(cam, feet)
+        for p, tid in enumerate(tr.ids):
+            tid = int(tid)
+            out["labels"].append({"id": tid, "uv": uv[p].tolist(), "foot": uvf[p].tolist(), "colour": track_colour(tid),
+                                  "selected": tid == self.selected, "visible": bool(vis[p]),
+                                  "observed": bool(tr.label[t, p] >= 0)})
+        if proxies and self.matches is not None:
+            B = self.skeleton_bones()
+            for tid in self._proxy_ids(t):
+                J = self.proxy(tid, t)
+                if J is None:
+                    continue
+                juv, jvis = project(cam, J)
+                if not jvis.any():
+                    continue
+                out["skeletons"].append({"id": tid, "uv": juv, "visible": jvis, "bones": B,
+                                         "colour": track_colour(tid), "selected": tid == self.selected})
+        return out
+
+    # ------------------------------------------------------------------ panel content: 3-D
+
+    def scene_items(self, t: int | None = None, step: int = 2, proxies: bool = True) -> dict:
+        """The 3-D view at frame ``t``: hull meshes per track and the proxies.
+
+        Returns
+        -------
+        dict
+            ``meshes``: list of ``{"id", "points", "faces", "colour", "selected"}`` (a merged
+            component once, with the first track's id), ``proxies``: list of ``{"id",
+            "joints", "bones", "colour", "selected"}``, ``positions`` (T, P, 3) of all
+            tracks (for a fixed viewpoint).
+        """
+        t = self.frame if t is None else int(t)
+        tr = self.tracks
+        out = {"meshes": [], "proxies": [], "t": t, "positions": None}
+        if tr is None:
+            return out
+        out["positions"] = tr.centroid
+        seen = {}
+        for p, tid in enumerate(tr.ids):
+            lab = int(tr.label[t, p])
+            tid = int(tid)
+            if lab < 0:
+                continue
+            if lab in seen:
+                if tid == self.selected:
+                    seen[lab]["selected"] = True
+                continue
+            pts, faces = self.shared.mesh(t, lab, step)
+            if len(faces) == 0:
+                continue
+            seen[lab] = {"id": tid, "points": pts, "faces": faces, "colour": track_colour(tid),
+                         "selected": tid == self.selected}
+            out["meshes"].append(seen[lab])
+        if proxies and self.matches is not None:
+            B = self.skeleton_bones()
+            for tid in self._proxy_ids(t):
+                J = self.proxy(tid, t)
+                if J is not None:
+                    out["proxies"].append({"id": tid, "joints": J, "bones": B, "colour": track_colour(tid),
+                                           "selected": tid == self.selected})
+        return out
+
+    def prefetch(self, t: int, ahead: int = 4, step: int = 2) -> None:
+        """Warm the mesh cache for the next frames (background)."""
+        T = self.timeline.n_frames
+        frames = [(t + k) % T for k in range(1, ahead + 1)] + [(t - 1) % T]
+        self.shared.prefetch_meshes(frames, step)
+
+    # ------------------------------------------------------------------ panel content: matching
+
+    def psi(self, track_id: int | None = None) -> dict | None:
+        """Psi of a matched track: ``kld`` (T, S), the state labels, clip bounds and paths."""
+        tid = self.selected if track_id is None else track_id
+        if tid is None:
+            return None
+        mats = self.shared.track_matrices(tid)
+        if mats is None:
+            return None
+        m = self.matches
+        lib = self.shared.library(m.library_params)
+        return {"track_id": int(tid), "kld": mats["kld"], "state_labels": [lib.state_label(s) for s in range(lib.n_states)],
+                "clip_labels": list(lib.clip_labels), "clip_start": np.asarray(lib.clip_start, int),
+                "paths": mats["paths"], "observed": mats["observed"], "state_side": np.asarray(lib.state_side, int)}
+
+    def emission_crop(self, track_id: int | None = None, t: int | None = None, half_window: int = 12,
+                      margin: int = 6) -> dict | None:
+        """A crop of the emission matrix around frame ``t`` with each method's Viterbi path (Figure 6).
+
+        The crop spans ``t - half_window .. t + half_window`` frames and the states every
+        method's path visits there, plus ``margin``; library scissor states inside it are
+        listed by side.
+
+        Returns
+        -------
+        dict
+            ``t0``, ``t1`` (frames, inclusive), ``s0``, ``s1`` (states, inclusive),
+            ``log_e`` (t1 - t0 + 1, s1 - s0 + 1) float32, ``emission_method``,
+            ``paths`` {method: (t1 - t0 + 1,) states}, ``scissors``: list of ``(state,
+            "left" | "right")``, ``state_labels`` of the crop's states.
+        """
+        from workbench.library.build import SIDE_LEFT, SIDE_RIGHT
+
+        tid = self.selected if track_id is None else track_id
+        t = self.frame if t is None else int(t)
+        if tid is None:
+            return None
+        mats = self.shared.track_matrices(tid)
+        if mats is None or not mats["emission"]:
+            return None
+        ekey = "action+pose" if "action+pose" in mats["emission"] else next(iter(mats["emission"]))
+        if "+pose" not in self.method and "action" in mats["emission"] and self.method != "shape":
+            ekey = "action"
+        E = mats["emission"][ekey]
+        T, S = E.shape
+        t0, t1 = max(0, t - half_window), min(T - 1, t + half_window)
+        visited = np.concatenate([p[t0:t1 + 1] for p in mats["paths"].values()])
+        s0, s1 = max(0, int(visited.min()) - margin), min(S - 1, int(visited.max()) + margin)
+        lib = self.shared.library(self.matches.library_params)
+        side = np.asarray(lib.state_side)
+        sc = [(int(s), "left" if side[s] == SIDE_LEFT else "right") for s in range(s0, s1 + 1)
+              if side[s] in (SIDE_LEFT, SIDE_RIGHT)]
+        return {"track_id": int(tid), "t": t, "t0": t0, "t1": t1, "s0": s0, "s1": s1,
+                "log_e": E[t0:t1 + 1, s0:s1 + 1], "emission_method": ekey,
+                "paths": {k: v[t0:t1 + 1] for k, v in mats["paths"].items()}, "scissors": sc,
+                "state_labels": [lib.state_label(s) for s in range(s0, s1 + 1)],
+                "clip_start": [int(c) for c in lib.clip_start if s0 <= c <= s1 + 1]}
+
+    def keypose(self, track_id: int | None = None) -> dict | None:
+        """lambda(t) (T,) and the detector hits (``frame``, ``side``, ``score``) of a matched track."""
+        tid = self.selected if track_id is None else track_id
+        if tid is None:
+            return None
+        mats = self.shared.track_matrices(tid)
+        if mats is None:
+            return None
+        hits = [{"frame": int(h.get("frame", h.get("t", 0))), "side": str(h.get("side", "")),
+                 "score": float(h.get("score", np.nan))} for h in mats["hits"]]
+        return {"track_id": int(tid), "lambda": mats["lambda"], "hits": hits, "observed": mats["observed"]}
+
+    def pose_items(self, track_id: int | None = None, t: int | None = None) -> dict | None:
+        """The selected player's hull (full resolution) and the matched library pose beside it.
+
+        Both are moved to the origin, the pose :data:`POSE_OFFSET_M` ahead of the hull along
+        the track's heading (seen from the side, it stands beside the hull); with the
+        state's label.
+        """
+        tid = self.selected if track_id is None else track_id
+        t = self.frame if t is None else int(t)
+        tr = self.tracks
+        if tid is None or tr is None or tid not in self.track_ids:
+            return None
+        p = tr.index(tid)
+        lab = int(tr.label[t, p])
+        c = tr.centroid[t, p].copy()
+        out = {"track_id": int(tid), "t": t, "hull": None, "joints": None, "bones": self.skeleton_bones(),
+               "label": "-", "yaw": 0.0, "observed": lab >= 0, "method": self.method}
+        mats = self.shared.track_matrices(tid)
+        yaw = float(mats["yaw"][t]) if mats is not None else 0.0
+        out["yaw"] = yaw
+        if lab >= 0:
+            pts, faces = self.shared.mesh(t, lab, 1)
+            if len(faces):
+                out["hull"] = (pts - np.array([c[0], c[1], 0.0], np.float32), faces)
+        J = self.proxy(tid, t)
+        if J is not None:
+            st = self.matched_state(tid, t)
+            ahead = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+            out["joints"] = J - [c[0], c[1], 0.0] + POSE_OFFSET_M * ahead
+            out["label"] = self.state_label(st)
+        return out
+
+    # ------------------------------------------------------------------ annotation
+
+    def annotate(self, label: str, track_id: int | None = None, t: int | None = None) -> None:
+        """Label the current method's match of the selected player at the current frame (saved at once)."""
+        if label not in LABELS:
+            raise ValueError(f"label {label!r} is not one of {LABELS}")
+        tid = self.selected if track_id is None else int(track_id)
+        t = self.frame if t is None else int(t)
+        if tid is None:
+            self.status("select a player first", "warning")
+            return
+        self.shared.annotations.set(self.method, tid, t, label, author=self.author)
+        self._seen = (self._seen[0], self.shared.annotations.revision(), self._seen[2])
+        self.status(f"saved: track {tid}, frame {t}, {self.method}: {label}", "success")
+        self._emit("annotations")
+
+    def clear_annotation(self) -> None:
+        if self.selected is None:
+            return
+        self.shared.annotations.clear(self.method, self.selected, self.frame, author=self.author)
+        self.status(f"cleared: track {self.selected}, frame {self.frame}, {self.method}")
+        self._emit("annotations")
+
+    def current_label(self) -> str | None:
+        if self.selected is None:
+            return None
+        return self.shared.annotations.get(self.method, self.selected, self.frame)
+
+    def annotation_status(self) -> dict:
+        """Progress of the pass: due frames labelled of all, for the current method."""
+        ids = self.player_ids
+        due = due_frames(self.timeline.n_frames, self.every)
+        done = self.shared.annotations.labelled(self.method)
+        n_done = sum((i, f) in done for i in ids for f in due)
+        mine = sum((self.selected, f) in done for f in due) if self.selected is not None else 0
+        auto = None
+        j = self.shared.judge()
+        if j and self.selected is not None:
+            for r in (j.get("methods") or {}).get(self.method, []):
+                if r.get("track_id") == self.selected and int(r.get("t", -1)) == self.frame:
+                    auto = r.get("label")
+                    break
+        return {"method": self.method, "every": self.every, "due": len(due) * len(ids), "done": n_done,
+                "selected_due": len(due), "selected_done": mine, "label": self.current_label(),
+                "judge": auto, "is_due": self.frame % self.every == 0}
+
+    def next_unannotated(self) -> tuple[int, int] | None:
+        """Go to the next (player, due frame) without a label for the current method."""
+        nxt = next_unannotated(self.shared.annotations.labelled(self.method), self.player_ids,
+                               self.timeline.n_frames, self.selected, self.frame, self.every)
+        if nxt is None:
+            self.status(f"every {self.every}th frame of every player has a label for {self.method}", "success")
+            return None
+        tid, t = nxt
+        self.timeline.pause()
+        self.select(tid)
+        self.timeline.set_frame(t)
+        return nxt
+
+    def table(self) -> dict:
+        """Table 1 of the manual labels (current tracks only), methods in the paper's order."""
+        return table_one(self.shared.annotations.rows(), self.methods, track_ids=self.track_ids)
+
+    def agreement(self) -> dict:
+        """Agreement of the manual labels with the automatic judge, per method ({} without a judge)."""
+        return agreement(self.shared.annotations.rows(), self.shared.judge())
+
+    # ------------------------------------------------------------------ track corrections
+
+    def correct(self, kind: str, a: int | None = None, b: int | None = None, t: int | None = None) -> str:
+        """Apply a correction (see :meth:`SharedSession.correct`); a defaults to the selected
+        player and t to the current frame. Saved at once; re-matching starts in the background."""
+        a = self.selected if a is None else int(a)
+        if a is None:
+            raise ValueError("select a track first")
+        t = self.frame if t is None and kind in ("split", "swap") else t
+        what = self.shared.correct(kind, a, b, t)
+        self.poll()
+        if kind == "split":
+            self.select(a)
+        self.status(what + self._job_note(), "success")
+        return what
+
+    def undo(self) -> str:
+        what = self.shared.undo()
+        self.poll()
+        self.status(what + self._job_note(), "success")
+        return what
+
+    def _job_note(self) -> str:
+        j = self.shared.job.snapshot()
+        return "; re-matching in the background" if j["state"] == "running" else ""
+
+    @property
+    def can_undo(self) -> str | None:
+        st = self.shared.undo_stack
+        return st[-1]["description"] if st else None

@@ -1,0 +1,125 @@
+"""The track list, player selection and track corrections (merge, split, swap, delete, undo)."""
+
+from __future__ import annotations
+
+import html
+
+import panel as pn
+
+__all__ = ["TracksView"]
+
+
+def _hex(rgb) -> str:
+    return "#%02x%02x%02x" % tuple(int(c) for c in rgb)
+
+
+class TracksView:
+    def __init__(self, model, width: int = 380):
+        self.model = model
+        self.width = width
+        self.players = pn.widgets.Select(name="selected player", options={}, width=170,
+                                         css_classes=["wb-player-select"])
+        self.other = pn.widgets.Select(name="other track (B)", options={}, width=170, css_classes=["wb-other-select"])
+        self.merge = pn.widgets.Button(name="merge B into selected", width=180, css_classes=["wb-merge"])
+        self.split = pn.widgets.Button(name="split at this frame", width=180, css_classes=["wb-split"])
+        self.swap = pn.widgets.Button(name="swap with B from here", width=180, css_classes=["wb-swap"])
+        self.delete = pn.widgets.Button(name="delete selected", width=180, button_type="danger",
+                                        css_classes=["wb-delete"])
+        self.undo = pn.widgets.Button(name="undo", width=180, css_classes=["wb-undo"], disabled=True)
+        self.progress = pn.indicators.Progress(value=-1, active=False, width=width - 20, height=12, visible=False,
+                                               css_classes=["wb-progress"])
+        self.job = pn.pane.HTML("", width=width, css_classes=["wb-job"])
+        self.table = pn.pane.HTML("", width=width, css_classes=["wb-track-table"])
+        self._lock = False
+        self.players.param.watch(self._pick, "value")
+        self.merge.on_click(lambda e: self._do("merge"))
+        self.split.on_click(lambda e: self._do("split"))
+        self.swap.on_click(lambda e: self._do("swap"))
+        self.delete.on_click(lambda e: self._do("delete"))
+        self.undo.on_click(lambda e: self._undo())
+        self.panel = pn.Column(
+            pn.pane.HTML("<b>Tracks</b> <span style='color:#666;font-size:12px'>(bold: selected; ? = no hull "
+                         "this frame)</span>"),
+            pn.Row(self.players, self.other), self.table,
+            pn.Row(self.merge, self.split), pn.Row(self.swap, self.delete), pn.Row(self.undo),
+            self.progress, self.job, width=width + 10)
+
+    def _pick(self, e) -> None:
+        if self._lock or e.new is None:
+            return
+        self.model.select(int(e.new))
+
+    def _do(self, kind: str) -> None:
+        m = self.model
+        b = self.other.value
+        try:
+            m.correct(kind, None, None if b is None else int(b))
+        except (ValueError, KeyError, IndexError) as err:
+            m.status(f"{kind}: {err}", "danger")
+
+    def _undo(self) -> None:
+        try:
+            self.model.undo()
+        except ValueError as err:
+            self.model.status(str(err), "warning")
+
+    def update_list(self) -> None:
+        """The track list at the current frame and the selectors (after a step, a correction, a re-match)."""
+        m = self.model
+        rows = m.track_rows()
+        self._lock = True
+        try:
+            opts = {f"track {r['id']}" + ("" if r["kind"] == "player" else f" ({r['kind']})"): r["id"] for r in rows}
+            if self.players.options != opts:
+                self.players.options = opts
+            if self.players.value != m.selected:
+                self.players.value = m.selected
+            others = {k: v for k, v in opts.items() if v != m.selected}
+            if self.other.options != others:
+                keep = self.other.value if self.other.value in others.values() else None
+                self.other.options = others
+                self.other.value = keep if keep is not None else (next(iter(others.values())) if others else None)
+        finally:
+            self._lock = False
+        head = ("<tr style='background:#eef'><th></th><th>id</th><th>this frame</th><th>obs.</th><th>merged</th>"
+                f"<th>matched ({html.escape(m.method)})</th><th>label</th></tr>")
+        body = []
+        for r in rows:
+            style = "font-weight:bold;background:#fff6cc" if r["selected"] else ""
+            body.append(
+                f"<tr class='wb-track-row' data-track='{r['id']}' style='{style}'>"
+                f"<td><span style='display:inline-block;width:11px;height:11px;background:{_hex(r['colour'])};"
+                f"border-radius:2px'></span></td><td>{r['id']}</td><td>{r['at_frame']}</td><td>{r['observed']}</td>"
+                f"<td>{r['merged']}</td><td>{html.escape(str(r['matched']))}</td><td>{r['label'] or ''}</td></tr>")
+        n = len(rows)
+        self.table.object = (f"<div style='max-height:230px;overflow-y:auto'><table class='wb-tracks' data-count='{n}' "
+                             "style='font-size:12px;border-collapse:collapse;width:100%'>"
+                             f"{head}{''.join(body)}</table></div>"
+                             f"<div style='font-size:11px;color:#666'>{n} tracks · frame {m.frame}</div>")
+        self.split.name = f"split at frame {m.frame}"
+        self.swap.name = f"swap with B from {m.frame}"
+        u = m.can_undo
+        self.undo.disabled = u is None
+        self.undo.name = "undo" if u is None else f"undo: {u[:40]}"
+        self.undo.description = u or "nothing to undo"
+
+    def update_job(self, info: dict | None = None) -> None:
+        info = info or self.model.shared.job.snapshot()
+        st = info["state"]
+        if st == "running":
+            self.progress.visible = True
+            self.progress.active = True
+            if info["total"] > 1:
+                self.progress.value = int(100 * info["done"] / max(info["total"], 1))
+            else:
+                self.progress.value = -1
+            self.job.object = (f"<div class='wb-job-state' data-state='running' style='font-size:12px;color:#1f5fbf'>"
+                               f"{html.escape(info['message'])} · {info['done']} of {info['total']} · "
+                               f"{info['elapsed_s']:.0f} s</div>")
+        else:
+            self.progress.visible = False
+            self.progress.active = False
+            colour = "#b00020" if st == "failed" else "#2e7d32"
+            self.job.object = (f"<div class='wb-job-state' data-state='{st}' style='font-size:12px;color:{colour}'>"
+                               f"{html.escape(info['message'])}</div>") if info["message"] else \
+                f"<div class='wb-job-state' data-state='{st}'></div>"

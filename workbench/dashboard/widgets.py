@@ -1,0 +1,118 @@
+"""Two small browser components the dashboard needs and Panel does not have.
+
+- :class:`KeyListener`: document-wide keys (arrows, space, 1 / 2 / 3 / 0, n) sent to
+  Python, ignored while the analyst types in an input;
+- :class:`FrameImage`: an image whose ``<img>`` carries ``data-frame`` once the frame's
+  picture has loaded in the browser (what the latency measurement waits for), and that
+  reports clicks (normalised x, y) to Python.
+
+Both are :class:`panel.custom.JSComponent` with inline ES modules and no imports: nothing
+is fetched from outside the server.
+"""
+
+from __future__ import annotations
+
+import base64
+
+import panel as pn
+import param
+
+__all__ = ["KeyListener", "FrameImage", "data_url"]
+
+BOUND_KEYS = ["ArrowLeft", "ArrowRight", " ", "1", "2", "3", "0", "n"]
+
+
+def data_url(data: bytes, mime: str = "image/jpeg") -> str:
+    return f"data:{mime};base64," + base64.b64encode(data).decode("ascii")
+
+
+class KeyListener(pn.custom.JSComponent):
+    """Sends bound key presses anywhere on the page to Python (``on_key(callback)``)."""
+
+    keys = param.List(default=BOUND_KEYS)
+
+    _esm = """
+    export function render({ model, el }) {
+      const handler = (e) => {
+        if (e.ctrlKey || e.metaKey || e.altKey) return;
+        const path = e.composedPath ? e.composedPath() : [e.target];
+        for (const n of path) {
+          const tag = (n && n.tagName) ? n.tagName.toUpperCase() : '';
+          if (tag === 'INPUT' || tag === 'TEXTAREA' || tag === 'SELECT' || (n && n.isContentEditable)) return;
+        }
+        if (!model.keys.includes(e.key)) return;
+        e.preventDefault();
+        e.stopPropagation();
+        model.send_msg({key: e.key, t: performance.now()});
+      };
+      document.addEventListener('keydown', handler, true);
+      model.on('remove', () => document.removeEventListener('keydown', handler, true));
+      const mark = document.createElement('span');
+      mark.className = 'wb-keys-ready';
+      return mark;
+    }
+    """
+
+    def __init__(self, **params):
+        super().__init__(**params)
+        self._callbacks = []
+
+    def on_key(self, callback) -> None:
+        self._callbacks.append(callback)
+
+    def _handle_msg(self, msg):
+        for cb in self._callbacks:
+            cb(str(msg.get("key", "")))
+
+
+class FrameImage(pn.custom.JSComponent):
+    """An image for one frame: ``image = {"src": data URL, "frame": int, "alt": str}``.
+
+    The ``<img>`` (class ``wb-image``, plus ``css_name``) gets ``data-frame`` when the picture
+    of that frame has loaded. Clicks call ``on_click(callback)`` with (x, y) in 0..1.
+    """
+
+    image = param.Dict(default={})
+    css_name = param.String(default="")
+    clickable = param.Boolean(default=False)
+
+    _esm = """
+    export function render({ model, el }) {
+      const img = document.createElement('img');
+      img.className = 'wb-image ' + model.css_name;
+      img.style.width = '100%';
+      img.style.display = 'block';
+      img.style.borderRadius = '3px';
+      if (model.clickable) img.style.cursor = 'crosshair';
+      const show = () => {
+        const d = model.image || {};
+        if (!d.src) return;
+        const f = String(d.frame);
+        img.alt = d.alt || '';
+        img.onload = () => { img.dataset.frame = f; };
+        if (img.src === d.src && img.complete) { img.dataset.frame = f; } else { img.src = d.src; }
+      };
+      show();
+      model.on('image', show);
+      img.addEventListener('click', (e) => {
+        if (!model.clickable) return;
+        const r = img.getBoundingClientRect();
+        model.send_msg({x: (e.clientX - r.left) / r.width, y: (e.clientY - r.top) / r.height});
+      });
+      return img;
+    }
+    """
+
+    def __init__(self, **params):
+        super().__init__(**params)
+        self._callbacks = []
+
+    def on_click(self, callback) -> None:
+        self._callbacks.append(callback)
+
+    def _handle_msg(self, msg):
+        for cb in self._callbacks:
+            cb(float(msg.get("x", 0)), float(msg.get("y", 0)))
+
+    def show(self, data: bytes, frame: int, alt: str = "", mime: str = "image/jpeg") -> None:
+        self.image = {"src": data_url(data, mime), "frame": int(frame), "alt": alt}
