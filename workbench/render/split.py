@@ -100,7 +100,18 @@ def resolve_camera(session, camera, frame: int, true_camera: bool = False) -> tu
 
 
 def _tracks_doc(session):
-    return session.json("tracks") if session.has("tracks") else None
+    """The ``tracks`` JSON (None without tracks), parsed once per stored version of it."""
+    if not session.has("tracks"):
+        return None
+    try:
+        key = ("tracks", session.version("tracks"))
+    except (KeyError, AttributeError):
+        return session.json("tracks")
+    cache = session.__dict__.setdefault("_render_cache", {})
+    if key not in cache:
+        cache.clear()
+        cache[key] = session.json("tracks")
+    return cache[key]
 
 
 _FACE_CORNERS = (  # (direction, the unit cube's corners on that face, counter-clockwise from outside)
@@ -167,7 +178,8 @@ def _in_view(camera: Camera, lo: np.ndarray, hi: np.ndarray) -> bool:
                 and uv[:, 1].min() < H - 0.5)
 
 
-def cvh_meshes(session, t: int, smooth: float = 0.0, doc=None, meshes: bool = True, camera=None) -> list[dict]:
+def cvh_meshes(session, t: int, smooth: float = 0.0, doc=None, meshes: bool = True, camera=None,
+               only=None) -> list[dict]:
     """Meshes of the frame's tracked hull components, one per component.
 
     A component shared by merged tracks is meshed once and given to the lowest track id.
@@ -187,6 +199,8 @@ def cvh_meshes(session, t: int, smooth: float = 0.0, doc=None, meshes: bool = Tr
         False: only ids, kinds and tops (``mesh`` None), no meshing.
     camera : Camera, optional
         Mesh only the components this camera may see (the others get ``mesh`` None).
+    only : set of int, optional
+        Only the components of these track ids (no voxels are read for the others).
 
     Returns
     -------
@@ -213,6 +227,8 @@ def cvh_meshes(session, t: int, smooth: float = 0.0, doc=None, meshes: bool = Tr
         if lab in seen:
             out[seen[lab]]["tracks"].append(int(ids[p]))
             continue
+        if only is not None and not any(int(ids[q]) in only for q, lq in enumerate(labels) if lq == lab):
+            continue
         se = where.get((int(t), lab))
         if se is None:
             continue
@@ -233,6 +249,12 @@ def cvh_meshes(session, t: int, smooth: float = 0.0, doc=None, meshes: bool = Tr
     for d in out:
         d["track_id"] = min(d["tracks"])
     return out
+
+
+def _unmatched(doc, proxies) -> set:
+    """Player tracks without a proxy (their labels go on their hull component)."""
+    have = set() if proxies is None else {int(i) for i in proxies.track_ids}
+    return {int(i) for i, k in zip(doc["ids"], doc["kinds"]) if k == "player" and int(i) not in have}
 
 
 def _proxies_for(session, t: int, method: str, proxies):
@@ -600,8 +622,8 @@ def pick_camera(session, frame: int, method: str = "action+pose", proxies=None) 
         prox = _proxies_for(session, t, method, proxies)
     except KeyError:
         prox = None
-    pts = _player_points(_label_points(session, t, prox, cvh_meshes(session, t, doc=doc, meshes=False) if doc else [],
-                                       doc))
+    cvh = cvh_meshes(session, t, doc=doc, meshes=False, only=_unmatched(doc, prox)) if doc else []
+    pts = _player_points(_label_points(session, t, prox, cvh, doc))
     best, best_score = 0, -1.0
     for c in range(session.n_cameras):
         cam = session.camera(c, t)
@@ -635,17 +657,17 @@ def _camera_parts(session, camera, t: int, method: str, size, proxies, true_came
     timings = {}
     doc = _tracks_doc(session)
     t0 = time.perf_counter()
-    cvh = cvh_meshes(session, t, smooth=smooth, doc=doc, meshes="cvh" in kinds,
-                     camera=cam0) if doc is not None else []
-    timings["cvh_mesh_s"] = time.perf_counter() - t0
     prox = None
-    t0 = time.perf_counter()
     try:
         prox = _proxies_for(session, t, method, proxies)
     except KeyError:
         if {"proxies", "overlay"} & kinds:
             raise
     timings["proxies_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    cvh = cvh_meshes(session, t, smooth=smooth, doc=doc, meshes="cvh" in kinds, camera=cam0,
+                     only=None if "cvh" in kinds else _unmatched(doc, prox)) if doc is not None else []
+    timings["cvh_mesh_s"] = time.perf_counter() - t0
     points = _label_points(session, t, prox, cvh, doc)
     size = tuple(size or cam0.size)
     box = None
@@ -886,7 +908,8 @@ def virtual_view(session, frame: int, camera: Camera | None = None, method: str 
     prox = _proxies_for(session, t, method, proxies)
     r = prox.row(t)
     doc = _tracks_doc(session)
-    cvh = cvh_meshes(session, t, doc=doc, meshes=show_cvh) if doc is not None else []
+    cvh = cvh_meshes(session, t, doc=doc, meshes=show_cvh, only=None if show_cvh else _unmatched(doc, prox)) \
+        if doc is not None else []
     tops = [prox.top(r, p) for p in range(prox.n_players)]
     if camera is None:
         size = tuple(size or (1280, 720))
