@@ -109,21 +109,22 @@ def write_figures(session, out, camera: str | None = None, frame: int | None = N
     t = session.n_frames // 2 if frame is None else int(frame)
     written: dict = {}
     entries: list[tuple[str, str]] = []
-    synthetic = session.has("truth_root")
-    if synthetic:
-        from workbench.render.figures import figure2
-
-        f2 = figure2(session, out / "figure2_cvh.png", t=t)
-        written["figure2"] = f2["png"]
-        entries.append(("figure2_cvh.png", f"Figure 2: one player at frame {t}, the classic visual hull beside the "
-                        f"conservative one over the true body (red); kept {f2['kept']['classic'] * 100:.0f}% vs "
-                        f"{f2['kept']['conservative'] * 100:.0f}% of the body."))
+    # the section 4.3 evaluation maps over processes: before this process renders anything
     ms = _measures(out)
     written["figure3"], written["figure4"] = ms.get("figure3"), ms.get("figure4")
     auc = ", ".join(f"{k} {v:.3f}" for k, v in ms["auc"].items())
     entries.append((Path(ms["figure3"]).name, "Figure 3: Psi similarity matrices of the seven measures for a noisy "
                     "library sequence against the library, beside the ground truth (section 4.3)."))
     entries.append((Path(ms["figure4"]).name, f"Figure 4: ROC curves of the seven measures; AUC {auc}."))
+    synthetic = session.has("truth_root")
+    if synthetic:
+        from workbench.render.figures import figure2
+
+        f2 = figure2(session, out / "figure2_cvh.png", t=t)
+        written["figure2"] = f2["png"]
+        entries.insert(0, ("figure2_cvh.png", f"Figure 2: one player at frame {t}, the classic visual hull beside the "
+                        f"conservative one over the true body (red); kept {f2['kept']['classic'] * 100:.0f}% vs "
+                        f"{f2['kept']['conservative'] * 100:.0f}% of the body."))
     from workbench.evaluate.figures import write_match_figures
     from workbench.matching.match import load_matches
 

@@ -7,7 +7,9 @@ worker by ``initializer(*initargs)`` (e.g. opening the session), which is what k
 frame's task small: only its index travels.
 
 - :class:`SerialExecutor`: in this process (tests, debugging, ``--workers 1``).
-- :class:`ProcessExecutor`: a local process pool (fork where available), the default.
+- :class:`ProcessExecutor`: a local process pool, the default: forked where the platform
+  can, spawned once this process has rendered off screen (Mesa's GL state does not survive
+  a fork).
 - :class:`DaskExecutor`: a ``dask.distributed`` client (``--executor dask[:ADDRESS]``); the
   initializer runs on every worker first (``Client.run``). Dask is optional: without it
   this executor says how to install it.
@@ -27,6 +29,15 @@ from concurrent.futures import ProcessPoolExecutor
 from typing import Callable, Iterable, Iterator, Protocol
 
 __all__ = ["Executor", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "get_executor", "default_workers"]
+
+
+def _rendered() -> bool:
+    """Whether this process has made GL contexts (then workers are spawned, not forked:
+    Mesa's state does not survive a fork)."""
+    import sys
+
+    off = sys.modules.get("workbench.render.offscreen")
+    return bool(off is not None and off.gl_used())
 
 
 def default_workers() -> int:
@@ -87,7 +98,7 @@ class ProcessExecutor:
             yield from SerialExecutor().map(fn, items, initializer=initializer, initargs=initargs, desc=desc,
                                             unit=unit, progress=progress)
             return
-        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context("spawn")
+        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() and not _rendered() else "spawn")
         pool = ProcessPoolExecutor(min(self.workers, len(items)), mp_context=ctx, initializer=initializer,
                                    initargs=initargs)
         try:

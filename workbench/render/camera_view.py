@@ -273,6 +273,9 @@ def _plotter(size, lighting: str = "light kit", antialias: int = 4):
     pl = _PLOTTERS.get(key)
     if pl is None or getattr(pl, "_closed", False) or pl.ren_win is None:
         _GL_PID[:] = [key[0]]
+        from workbench.render.offscreen import mark_gl_used
+
+        mark_gl_used()
         pl = pv.Plotter(off_screen=True, window_size=(int(size[0]), int(size[1])), lighting=lighting)
         pl.ren_win.SetMultiSamples(int(antialias))
         pl.set_background("black")

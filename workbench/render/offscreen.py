@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["OffscreenUnavailable", "check_offscreen", "render_meshes"]
+__all__ = ["OffscreenUnavailable", "check_offscreen", "render_meshes", "gl_used", "mark_gl_used"]
 
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 
@@ -34,6 +34,20 @@ img = pl.screenshot(return_img=True)
 assert img.shape[:2] == (24, 32)
 print("ok")
 """
+
+
+_GL_USED: list = []
+
+
+def mark_gl_used() -> None:
+    """Note that this process has created GL contexts (see :func:`gl_used`)."""
+    _GL_USED[:] = [os.getpid()]
+
+
+def gl_used() -> bool:
+    """Whether this process has rendered: a child forked from it must not (Mesa hangs),
+    so :class:`~workbench.executor.ProcessExecutor` spawns its workers instead."""
+    return bool(_GL_USED) and _GL_USED[0] == os.getpid()
 
 
 class OffscreenUnavailable(RuntimeError):
@@ -81,6 +95,7 @@ def render_meshes(items, size=(800, 600), camera=None, background="white", path:
     check_offscreen()
     import pyvista as pv
 
+    mark_gl_used()
     pl = pv.Plotter(off_screen=True, window_size=tuple(int(v) for v in size), lighting=lighting)
     pl.set_background(background)
     for it in items:
