@@ -160,13 +160,7 @@ def _renders(session, out: Path, camera, t: int, entries: list, animation_frames
 
     written = {}
     proxies = session_proxies(session, "action+pose")
-    if camera is None:
-        cam = pick_camera(session, t, proxies=proxies)
-        if not session.has_footage(cam):
-            with_footage = [c for c in range(session.n_cameras) if session.has_footage(c)]
-            cam = with_footage[0] if with_footage else cam
-    else:
-        cam = camera
+    cam = pick_camera(session, t, proxies=proxies) if camera is None else camera
     name = session.camera_names[cam] if isinstance(cam, (int, np.integer)) else str(cam)
     png = out / "split.png"
     render_view(session, cam, t, "split", proxies=proxies, path=png)

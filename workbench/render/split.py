@@ -609,7 +609,8 @@ def pick_camera(session, frame: int, method: str = "action+pose", proxies=None) 
     """The session camera that shows the players best at ``frame`` (for a split image).
 
     Each player wholly in view scores ``min(h / (H / 4), 1)`` with ``h`` its projected
-    height (pixels) and ``H`` the image height; the camera with the highest sum wins.
+    height (pixels) and ``H`` the image height; the camera with the highest sum wins. Only
+    cameras with footage compete when some have it.
 
     Returns
     -------
@@ -625,7 +626,9 @@ def pick_camera(session, frame: int, method: str = "action+pose", proxies=None) 
     cvh = cvh_meshes(session, t, doc=doc, meshes=False, only=_unmatched(doc, prox)) if doc else []
     pts = _player_points(_label_points(session, t, prox, cvh, doc))
     best, best_score = 0, -1.0
-    for c in range(session.n_cameras):
+    cams = list(range(session.n_cameras))
+    footage = [c for c in cams if session.has_footage(c)]
+    for c in footage or cams:  # a split image wants the original frame: cameras with footage first
         cam = session.camera(c, t)
         H = cam.size[1]
         score = 0.0
