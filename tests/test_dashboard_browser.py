@@ -116,6 +116,21 @@ def test_step_select_annotate_reload(page, url):
     page.keyboard.press("ArrowLeft")
     wait_frame(page, 1)
     assert page.locator(".wb-frame-number").get_attribute("data-frame") == "1"
+    frame_now = lambda: int(page.locator(".wb-frame-number").get_attribute("data-frame"))  # noqa: E731
+    page.keyboard.press(" ")                       # play ...
+    t0 = time.time()
+    while frame_now() < 4 and time.time() - t0 < 20:
+        page.wait_for_timeout(100)
+    page.keyboard.press(" ")                       # ... and pause
+    page.wait_for_timeout(500)
+    t_paused = frame_now()
+    assert t_paused >= 4
+    page.wait_for_timeout(600)
+    assert frame_now() == t_paused
+    page.get_by_role("button", name="|◀◀").click()
+    wait_frame(page, 0)
+    page.keyboard.press("ArrowRight")
+    wait_frame(page, 1)
     _select_player(page, 2)
     page.keyboard.press("n")                       # the player's next due frame
     wait_frame(page, 10)

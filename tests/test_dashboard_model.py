@@ -198,6 +198,10 @@ def test_camera_overlay_projects_labels_and_proxies(model):
 
     img = compose_camera_image(ov, 300)
     assert img.shape == (round(H * 300 / W), 300, 3)
+    seen = []
+    m.connect("camera", lambda index: seen.append(index))
+    m.set_camera("cam02")                                 # switch camera, by name or index
+    assert seen == [2] and m.camera_overlay()["camera"] == "cam02"
 
 
 def test_scene_pose_and_matching_content(model):

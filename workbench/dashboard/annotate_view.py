@@ -79,8 +79,8 @@ class AnnotateView:
             judge = f" · judge: <b>{st['judge']}</b>" if st["judge"] else ""
             due = "" if st["is_due"] else f" <span style='color:#999'>(labels are due every {st['every']}th frame)</span>"
             text = f"track {m.selected} · frame {t} · {html.escape(st['method'])}: {shown}{judge}{due}"
-        prog = (f"<div style='font-size:11px;color:#555'>pass: {st['done']} of {st['due']} due labels "
-                f"(track {m.selected}: {st['selected_done']} of {st['selected_due']})</div>")
+        mine = f" (track {m.selected}: {st['selected_done']} of {st['selected_due']})" if m.selected is not None else ""
+        prog = f"<div style='font-size:11px;color:#555'>pass: {st['done']} of {st['due']} due labels{mine}</div>"
         self.state.object = caption(text, t, "wb-annotation-caption") + prog
         for k, b in self.buttons.items():
             b.button_style = "solid" if k == lab else "outline"

@@ -142,6 +142,7 @@ class Dashboard:
             self._guard("annotation", self.annotate.update_state)
         self.server_ms.append(1000 * (time.perf_counter() - t0))
         del self.server_ms[:-200]
+        self._guard("prefetch", lambda: self.model.prefetch(self.model.frame))
 
     def on_selection(self, tables: bool = False) -> None:
         with hold():
@@ -155,6 +156,7 @@ class Dashboard:
             self._guard("annotation", self.annotate.update_state)
             if tables:
                 self._guard("annotation", self.annotate.update_tables)
+        self._guard("prefetch", lambda: self.model.prefetch(self.model.frame))
 
     def on_data(self) -> None:
         with hold():

@@ -135,7 +135,9 @@ class MatchingView:
             p.visible = have
         if not have:
             note = self.model.shared.matches_entry()[2]
-            if m.selected is None:
+            if m.tracks is None:
+                note = "no tracks in this session yet (run `workbench reconstruct`)"
+            elif m.selected is None:
                 note = "select a player"
             elif m.matches is not None and not note:
                 note = f"track {m.selected} has no match yet" + (

@@ -137,8 +137,13 @@ def step_latency_ms(page, key: str = "ArrowRight", target: int | None = None, ti
     return float(ms)
 
 
-def measure(session: str | Path, steps: int = 10, start: int = 0, viewport=(1700, 1150), log=None) -> dict:
-    """Serve ``session`` and time ``steps`` frame steps in Chromium; returns the samples (ms)."""
+def measure(session: str | Path, steps: int = 10, start: int = 0, viewport=(1700, 1150), log=None,
+            warm_s: float = 0.0) -> dict:
+    """Serve ``session`` and time ``steps`` frame steps in Chromium; returns the samples (ms).
+
+    ``warm_s``: seconds to wait after the page has loaded before stepping (the mesh cache
+    fills in the background meanwhile, as it does while an analyst looks at the first frame).
+    """
     from playwright.sync_api import sync_playwright
 
     samples = []
@@ -149,6 +154,7 @@ def measure(session: str | Path, steps: int = 10, start: int = 0, viewport=(1700
         page.goto(url)
         wait_frame(page, 0, timeout_ms=300000)
         load_s = time.time() - t0
+        time.sleep(warm_s)
         for _ in range(start):
             step_latency_ms(page)
         step_latency_ms(page)            # warm-up (first render of a panel, mesh caches)
@@ -156,7 +162,7 @@ def measure(session: str | Path, steps: int = 10, start: int = 0, viewport=(1700
             samples.append(step_latency_ms(page))
             time.sleep(0.25)             # an analyst's pace: leaves the prefetch time to work
         browser.close()
-    return {"session": str(session), "steps": steps, "load_s": round(load_s, 2),
+    return {"session": str(session), "steps": steps, "load_s": round(load_s, 2), "warm_s": warm_s,
             "median_ms": round(statistics.median(samples), 1), "min_ms": round(min(samples), 1),
             "max_ms": round(max(samples), 1), "samples_ms": [round(s, 1) for s in samples]}
 
@@ -167,9 +173,10 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=int, default=10)
     p.add_argument("--start", type=int, default=0, help="frames to step before measuring")
     p.add_argument("--log", default=None, help="server log file")
+    p.add_argument("--warm", type=float, default=0.0, help="seconds to wait after loading before stepping")
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
-    r = measure(a.session, a.steps, a.start, log=a.log)
+    r = measure(a.session, a.steps, a.start, log=a.log, warm_s=a.warm)
     if a.json:
         print(json.dumps(r))
     else:

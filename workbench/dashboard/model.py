@@ -241,7 +241,12 @@ class DashboardModel(Observable):
     # ------------------------------------------------------------------ panel content: camera view
 
     def proxy(self, track_id: int, t: int, method: str | None = None) -> np.ndarray | None:
-        """World joints (J, 3) of the track's matched library pose at frame ``t``, or None."""
+        """World joints (J, 3) of the track's matched library pose at frame ``t``, or None.
+
+        Placed as the workbench's proxies are (:func:`workbench.render.proxies.place_proxy`,
+        ``anchor="centroid"``: the pose's volume centroid on the track's hull centroid,
+        facing the track's heading).
+        """
         st = self.matched_state(track_id, t, method)
         if st is None:
             return None
@@ -250,7 +255,12 @@ class DashboardModel(Observable):
         tr = self.tracks
         p = tr.index(track_id)
         yaw = self.shared.track_matrices(track_id)["yaw"][t]
-        return proxy_joints(poses.joints[st], poses.root[st], poses.facing[st], tr.centroid[t, p], yaw)
+        try:
+            from workbench.render.proxies import place_proxy
+        except ImportError:
+            return proxy_joints(poses.joints[st], poses.root[st], poses.facing[st], tr.centroid[t, p], yaw)
+        fr = place_proxy(poses, [st], tr.centroid[t:t + 1, p], [yaw], anchor="centroid")
+        return np.asarray(fr.positions[0], float)
 
     def _proxy_ids(self, t: int) -> list[int]:
         """Player tracks that get a proxy at frame ``t``: not before their first or after their
@@ -321,7 +331,7 @@ class DashboardModel(Observable):
 
     # ------------------------------------------------------------------ panel content: 3-D
 
-    def scene_items(self, t: int | None = None, step: int = 2, proxies: bool = True) -> dict:
+    def scene_items(self, t: int | None = None, proxies: bool = True) -> dict:
         """The 3-D view at frame ``t``: hull meshes per track and the proxies.
 
         Returns
@@ -348,7 +358,7 @@ class DashboardModel(Observable):
                 if tid == self.selected:
                     seen[lab]["selected"] = True
                 continue
-            pts, faces = self.shared.mesh(t, lab, step)
+            pts, faces = self.shared.mesh(t, lab, "overview")
             if len(faces) == 0:
                 continue
             seen[lab] = {"id": tid, "points": pts, "faces": faces, "colour": track_colour(tid),
@@ -363,11 +373,24 @@ class DashboardModel(Observable):
                                            "selected": tid == self.selected})
         return out
 
-    def prefetch(self, t: int, ahead: int = 4, step: int = 2) -> None:
-        """Warm the mesh cache for the next frames (background)."""
+    def prefetch(self, t: int, ahead: int = 3) -> None:
+        """Warm the mesh cache in the background: for the next frames and the one before,
+        the overview meshes of every component and the selected player's detailed one;
+        then the overview meshes of every other frame, outward from ``t``."""
+        tr = self.tracks
+        if tr is None:
+            return
         T = self.timeline.n_frames
-        frames = [(t + k) % T for k in range(1, ahead + 1)] + [(t - 1) % T]
-        self.shared.prefetch_meshes(frames, step)
+        sel = tr.index(self.selected) if self.selected in self.track_ids else None
+        tasks = []
+        for f in [(t + k) % T for k in range(1, ahead + 1)] + [(t - 1) % T]:
+            if sel is not None and tr.label[f, sel] >= 0:
+                tasks.append((f, int(tr.label[f, sel]), "detail"))
+            tasks += [(f, int(lab), "overview") for lab in sorted({int(v) for v in tr.label[f] if v >= 0})]
+        for k in range(ahead + 1, T):
+            for f in ((t + k) % T, (t - k + 1) % T):
+                tasks += [(f, int(lab), "overview") for lab in sorted({int(v) for v in tr.label[f] if v >= 0})]
+        self.shared.prefetch_meshes(tasks)
 
     # ------------------------------------------------------------------ panel content: matching
 
@@ -461,7 +484,7 @@ class DashboardModel(Observable):
         yaw = float(mats["yaw"][t]) if mats is not None else 0.0
         out["yaw"] = yaw
         if lab >= 0:
-            pts, faces = self.shared.mesh(t, lab, 1)
+            pts, faces = self.shared.mesh(t, lab, "detail")
             if len(faces):
                 out["hull"] = (pts - np.array([c[0], c[1], 0.0], np.float32), faces)
         J = self.proxy(tid, t)

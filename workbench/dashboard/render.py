@@ -97,7 +97,7 @@ def compose_camera_image(ov: dict, width: int = 800, matte: bool = True, labels:
             uv = np.asarray(sk["uv"]) * sc
             vis = np.asarray(sk["visible"])
             col = SELECTED if sk["selected"] else sk["colour"]
-            th = 2 if sk["selected"] else 1
+            th = 3 if sk["selected"] else 1
             for j, p in sk["bones"]:
                 if vis[j] and vis[p]:
                     cv2.line(img, tuple(np.rint(uv[j]).astype(int)), tuple(np.rint(uv[p]).astype(int)),
@@ -123,6 +123,7 @@ def compose_camera_image(ov: dict, width: int = 800, matte: bool = True, labels:
                 cv2.rectangle(img, (x0, y0), (x0 + tw + 2 * pad, y), col, 1)
                 tc = col
             if lab["selected"]:
+                cv2.rectangle(img, (x0 - 4, y0 - 4), (x0 + tw + 2 * pad + 4, y + 4), (0, 0, 0), 1)
                 cv2.rectangle(img, (x0 - 2, y0 - 2), (x0 + tw + 2 * pad + 2, y + 2), SELECTED, 2)
             cv2.putText(img, text, (x0 + pad, y - pad), font, fs, tc, 1, cv2.LINE_AA)
     return img
@@ -171,7 +172,8 @@ class Renderer3D:
                                       i_size=x1 - x0, j_size=y1 - y0, i_resolution=1, j_resolution=1)
                 pl.add_mesh(plane, color=(0.55, 0.72, 0.5), lighting=False, render=False)
             for m in meshes:
-                col = SELECTED if m["selected"] else tuple(int(0.45 * c + 0.55 * 200) for c in m["colour"])
+                # the selected player in its own colour, the others pale
+                col = m["colour"] if m["selected"] else tuple(int(0.35 * c + 0.65 * 205) for c in m["colour"])
                 self._add(m["points"], m["faces"], col, 1.0 if m["selected"] else mesh_opacity)
             for p in proxies:
                 lines = self._lines(p["joints"], p["bones"])

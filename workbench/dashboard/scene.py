@@ -9,8 +9,8 @@ Pure functions on arrays (no session, no screen), so the panels' content is test
 - :func:`voxel_mesh`: a hull component's surface from its lattice voxels (VTK flying
   edges), optionally on a coarser lattice for the overview;
 - :func:`overview_camera`: a fixed 3-D viewpoint that frames every track of a sequence;
-- :data:`PALETTE` / :func:`track_colour`: one colour per track identity, the same in every
-  panel.
+- :func:`track_colour`: one colour per track identity, the same in every panel and in
+  the workbench's other renders.
 """
 
 from __future__ import annotations
@@ -20,19 +20,18 @@ import numpy as np
 __all__ = ["PALETTE", "track_colour", "proxy_joints", "bones", "project", "voxel_mesh", "overview_camera",
            "side_camera", "rot_z"]
 
-PALETTE = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
-           (227, 119, 194), (23, 190, 207), (188, 189, 34), (127, 127, 127), (174, 199, 232), (255, 187, 120),
-           (152, 223, 138), (255, 152, 150), (197, 176, 213), (196, 156, 148), (247, 182, 210), (158, 218, 229),
-           (219, 219, 141), (199, 199, 199)]
-"""Track colours (RGB 0-255), tab20 in an order that keeps neighbours apart."""
+from workbench.render.style import PALETTE  # noqa: E402  (the project's track colours)
 
-SELECTED = (255, 215, 0)
-"""The selected player's highlight (gold)."""
+SELECTED = (255, 255, 255)
+"""Outline of the selected player's label and proxy (white, over a black edge)."""
 
 
 def track_colour(track_id: int) -> tuple[int, int, int]:
-    """The colour of a track identity (RGB 0-255), stable under corrections."""
-    return PALETTE[int(track_id) % len(PALETTE)]
+    """The colour of a track identity (RGB 0-255), stable under corrections: the same as
+    every other render of the workbench (:func:`workbench.render.style.track_colour`)."""
+    from workbench.render.style import track_colour as _tc
+
+    return tuple(int(c) for c in _tc(int(track_id)))
 
 
 def rot_z(yaw: float) -> np.ndarray:

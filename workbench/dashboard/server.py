@@ -78,6 +78,12 @@ def serve(session: str | Path, port: int = 5006, address: str = "127.0.0.1", roo
     if not (spath / "session.json").is_file():
         print(f"workbench serve: error: {spath} is not a session (no session.json)", file=sys.stderr)
         return 2
+    try:                                # say it now; the browser gets the error page too
+        from workbench.session.store import open_session
+
+        open_session(spath)
+    except Exception as e:
+        print(f"workbench serve: warning: {name} does not open: {e}", file=sys.stderr)
     kwargs = {}
     loopback = is_loopback(address)
     if loopback:

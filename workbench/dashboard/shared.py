@@ -209,6 +209,7 @@ class SharedSession:
     """
 
     mesh_cache_size = 4096
+    _by_frame: dict = {}
 
     def __init__(self, path: str | Path):
         from workbench.session.store import open_session
@@ -226,6 +227,7 @@ class SharedSession:
         self._matches = None
         self._psi: OrderedDict = OrderedDict()
         self._meshes: OrderedDict = OrderedDict()
+        self._voxels: OrderedDict = OrderedDict()
         self._judge = None
         self._library = {}
         self._prefetch: threading.Thread | None = None
@@ -304,7 +306,11 @@ class SharedSession:
             tr = Tracks.from_json(doc)
             vox = doc.get("voxels")
             index = {(int(t), int(lab)): (int(a), int(b)) for t, lab, a, b in vox["index"]} if vox else {}
+            by_t: dict = {}
+            for (t, lab), (a, b) in index.items():
+                by_t.setdefault(t, []).append((lab, a, b))
             self._tracks = (v, tr, vox, index)
+            self._by_frame = by_t
             return self._tracks
 
     def tracks(self):
@@ -313,59 +319,88 @@ class SharedSession:
         return None if e is None else e[1]
 
     def component_voxels(self, t: int, label: int) -> np.ndarray:
-        """Lattice voxels (n, 3) of component ``label`` of frame ``t`` (empty if not stored)."""
+        """Lattice voxels (n, 3) of component ``label`` of frame ``t`` (empty if not stored).
+
+        The first request of a frame reads all its components in one go (they are stored
+        one after the other) and keeps them for the meshes that follow.
+        """
         e = self.tracks_entry()
         if e is None or e[2] is None or label < 0:
             return np.zeros((0, 3), np.int32)
-        rng = e[3].get((int(t), int(label)))
-        if rng is None:
+        key = (e[0], int(t), int(label))
+        with self.lock:
+            hit = self._voxels.get(key)
+            if hit is not None:
+                self._voxels.move_to_end(key)
+                return hit
+        if (int(t), int(label)) not in e[3]:
             return np.zeros((0, 3), np.int32)
-        return np.asarray(self.session.array(e[2]["array"])[rng[0]:rng[1]], np.int32)
+        rows = sorted(self._by_frame.get(int(t), []), key=lambda r: r[1])
+        lo, hi = rows[0][1], rows[-1][2]
+        if hi - lo == sum(b - a for _, a, b in rows):        # contiguous: one read
+            block = np.asarray(self.session.array(e[2]["array"])[lo:hi], np.int32)
+            parts = {lab: block[a - lo:b - lo] for lab, a, b in rows}
+        else:
+            a, b = e[3][(int(t), int(label))]
+            parts = {int(label): np.asarray(self.session.array(e[2]["array"])[a:b], np.int32)}
+        with self.lock:
+            for lab, vox in parts.items():
+                self._voxels[(e[0], int(t), int(lab))] = vox
+            while len(self._voxels) > 256:
+                self._voxels.popitem(last=False)
+        return parts[int(label)]
 
     @property
     def voxel(self) -> float:
         e = self.tracks_entry()
         return float(e[2]["voxel"]) if e is not None and e[2] else 0.02
 
-    def mesh(self, t: int, label: int, step: int = 1):
-        """(points, faces) of a component's surface, cached (see :func:`~workbench.dashboard.scene.voxel_mesh`)."""
+    #: lattice steps of the two mesh levels, for components up to / above LARGE voxels
+    #: (a hull of several players merged, or a phantom, needs no 2 cm surface)
+    LEVELS = {"overview": (3, 4), "detail": (1, 2)}
+    LARGE = 120_000
+
+    def mesh(self, t: int, label: int, level: str = "overview"):
+        """(points, faces) of a component's surface at a level of detail, cached
+        (:func:`~workbench.dashboard.scene.voxel_mesh`; ``overview``: 3 or 4 voxels a
+        step, ``detail``: 1 or 2, the coarser for components over :attr:`LARGE` voxels)."""
         from workbench.dashboard.scene import voxel_mesh
 
         e = self.tracks_entry()
-        key = (e[0] if e else 0, int(t), int(label), int(step))
+        key = (e[0] if e else 0, int(t), int(label), level)
         with self.lock:
             hit = self._meshes.get(key)
             if hit is not None:
                 self._meshes.move_to_end(key)
                 return hit
-        m = voxel_mesh(self.component_voxels(t, label), self.voxel, step)
+        vox = self.component_voxels(t, label)
+        small, large = self.LEVELS[level]
+        pts, faces = voxel_mesh(vox, self.voxel, small if len(vox) <= self.LARGE else large)
+        m = (pts, faces.astype(np.int32))
         with self.lock:
             self._meshes[key] = m
             while len(self._meshes) > self.mesh_cache_size:
                 self._meshes.popitem(last=False)
         return m
 
-    def prefetch_meshes(self, frames, step: int) -> None:
-        """Compute the coarse meshes of ``frames`` in a background thread (the next steps)."""
+    def prefetch_meshes(self, tasks) -> None:
+        """Compute meshes ahead in a background thread: ``tasks`` is a list of
+        (frame, label, level), replacing any not yet done."""
         with self.lock:
-            self._prefetch_want = [int(t) for t in frames]
+            self._prefetch_want = [(int(t), int(lab), str(lev)) for t, lab, lev in tasks]
             if self._prefetch is not None and self._prefetch.is_alive():
                 return
-            self._prefetch = threading.Thread(target=self._prefetch_run, args=(step,), name="meshes", daemon=True)
+            self._prefetch = threading.Thread(target=self._prefetch_run, name="meshes", daemon=True)
             self._prefetch.start()
 
-    def _prefetch_run(self, step: int) -> None:
+    def _prefetch_run(self) -> None:
         while True:
             with self.lock:
                 if not self._prefetch_want:
                     return
-                t = self._prefetch_want.pop(0)
+                t, lab, level = self._prefetch_want.pop(0)
             try:
-                tr = self.tracks()
-                if tr is None or not 0 <= t < tr.n_frames:
-                    continue
-                for lab in sorted({int(v) for v in tr.label[t] if v >= 0}):
-                    self.mesh(t, lab, step)
+                self.mesh(t, lab, level)
             except Exception:
                 return
 

@@ -32,8 +32,7 @@ class SceneView:
         img = render_overview(items, self.size, follow=follow)
         self.image.show(encode_jpeg(img, 88), t, alt=f"3-D frame {t}")
         self.cap.object = caption(f"frame {t} · {len(items['meshes'])} hulls (coarse), {len(items['proxies'])} "
-                                  f"proxies · selected in gold", t, "wb-3d-caption")
-        m.prefetch(t)
+                                  f"proxies · selected: full colour, black proxy", t, "wb-3d-caption")
 
 
 class PoseView:
