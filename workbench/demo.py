@@ -28,9 +28,10 @@ def demo_synth_params(players: int = 8, frames: int = 100, size=(1920, 1080), ca
                       seed: int = 0) -> SynthParams:
     """The demo scene: the default rig (1080p) and noise, fewer players and frames.
 
-    Footage (RGB) is rendered for the operator cameras only: the demo carves the degraded
-    mattes, and the split image and overlay need one camera's frames. Rendering RGB for
-    every camera would double the synthesis time. 720p images are not a cheaper choice:
+    Footage (RGB) is rendered for three of the operator cameras only: the demo carves the
+    degraded mattes, and the split image and overlay need one camera's frames; shaded RGB
+    for every camera would more than double the synthesis time (``workbench synth`` renders
+    it for all, for keying). 720p images are not a cheaper choice:
     the calibration and matte errors are 1-2 px at any resolution, so coarser pixels carve a
     fatter hull (median single-player component 0.58 m3 at 720p against 0.30 m3 at 1080p,
     measured) and a slower one.
@@ -38,7 +39,7 @@ def demo_synth_params(players: int = 8, frames: int = 100, size=(1920, 1080), ca
     n_static = cameras // 2
     return SynthParams(scene=SceneParams(n_players=players, n_frames=frames, seed=seed),
                        rig=RigParams(n_cameras=cameras, image_size=tuple(size), seed=seed),
-                       noise=NoiseParams(seed=seed), rgb_cameras=tuple(range(n_static, cameras)))
+                       noise=NoiseParams(seed=seed), rgb_cameras=tuple(range(n_static, min(cameras, n_static + 3))))
 
 
 DEMO_SYNTH = demo_synth_params()
@@ -82,7 +83,7 @@ def _best_tracks(session, n: int) -> list[int]:
 
 
 def write_figures(session, out, camera: str | None = None, frame: int | None = None, tracks: int = 3,
-                  animation_frames: int | None = None) -> dict:
+                  animation_frames: int | None = 50) -> dict:
     """Write the demo's figures into ``out`` and an ``index.md`` describing them.
 
     Parameters
@@ -97,7 +98,7 @@ def write_figures(session, out, camera: str | None = None, frame: int | None = N
     tracks : int
         Tracks that get Figure 6 (emission + paths) and lambda(t) plots.
     animation_frames : int, optional
-        Frames in the proxy animation (default all).
+        Frames in the proxy animation, spread over the sequence (default 50; None: all).
 
     Returns
     -------
@@ -146,6 +147,11 @@ def write_figures(session, out, camera: str | None = None, frame: int | None = N
     index = ["# Demo figures", "", f"Session `{session.name}` ({session.n_frames} frames, {session.n_cameras} "
              f"cameras). Each file and what it shows:", ""]
     index += [f"- `{name}`: {text}" for name, text in entries]
+    if session.has("table1"):
+        from workbench.evaluate.table import format_table_one
+
+        index += ["", "## Table 1 (automatic judge against the synthetic truth)", "", "```",
+                  format_table_one(session.json("table1")), "```"]
     (out / "index.md").write_text("\n".join(index) + "\n")
     written["index"] = str(out / "index.md")
     return written
