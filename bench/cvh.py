@@ -7,9 +7,11 @@ pipeline uses. In one run:
 
 **Full frame: the "under 2 s" target figure.** ``conservative_visual_hull`` with the
 default ``CVHParams`` (2 cm, 3 px, min 3 views, 6 levels, region = pitch + run-off
-115 x 78 x 2.56 m, inconsistent-camera exclusion on) on all cameras, timed with the
-distance transforms inside the call (``distances=None``: the target figure) and with them
-precomputed; the distance transforms and ``inconsistent_cameras`` are timed alone too.
+115 x 78 x 2.56 m, inconsistent-camera exclusion and per-region consensus on) on all
+cameras, timed with the distance transforms inside the call (``distances=None``: the
+target figure) and with them precomputed, and with the consensus off (``consensus=False``,
+distance transforms inside: the rule measured before the consensus existed); the distance
+transforms and ``inconsistent_cameras`` are timed alone too.
 
 **One dense grid, three methods.** A dense pitch-wide 2 cm grid is ~1e9 voxels, beyond the
 peers, so all methods carve one box: the ``--box`` (x, y metres, 0-2.56 m high) holding the
@@ -18,7 +20,8 @@ coarse-to-fine at the largest ``--voxel``, so our carving tests exactly that box
 dense grid (printed in voxels) at each ``--voxel`` size, the same cameras, the same mattes:
 
 * **ours**: ``conservative_visual_hull(..., CVHParams(voxel, region=box,
-  exclude_cameras=False), distances=D)`` (coarse to fine, distance-transform lookups), and
+  exclude_cameras=False, consensus=False), distances=D)`` (coarse to fine,
+  distance-transform lookups; the paper's rule, as the peers apply it), and
   the classic rule ``CVHParams.classic()`` (tolerance 0, centre test). ``ours_with_dt``:
   the same call with ``distances=None`` (the transforms inside).
 * **numpy dense**: every voxel centre of the grid projected into every camera
@@ -53,7 +56,8 @@ Cameras of the dense comparison (``--camera-set``): ``usable`` (default) leaves 
 cameras the session's meta marks unusable at this frame (wrongly framed, motion blurred),
 for every method, since a wrongly framed camera carves players away from all of them;
 ``kept``: those our full-frame exclusion keeps; ``all``. Ours runs with
-``exclude_cameras=False`` on that set, so its result must equal numpy dense's.
+``exclude_cameras=False, consensus=False`` on that set, so its result must equal numpy
+dense's.
 
 Correctness, in the run: ours classic / conservative against numpy dense classic /
 conservative voxel for voxel (voxels kept by one only, each way); ours on the default
@@ -294,25 +298,34 @@ def run(args) -> dict:
     dts = lambda: [distance_to_foreground(m) for m in mattes_all]  # noqa: E731
     D_all = dts()
     full_params = CVHParams(voxel=v0)
+    plain_params = dataclasses.replace(full_params, consensus=False)
     st: dict = {}
     hull_full = conservative_visual_hull(cams_all, mattes_all, full_params, stats=st)  # warm-up
+    st_plain: dict = {}
+    hull_plain = conservative_visual_hull(cams_all, mattes_all, plain_params, stats=st_plain)
     excluded = list(st["excluded_cameras"])
     inconsistent_cameras(cams_all, D_all, full_params)
-    s_full, s_full_nodt, s_dt, s_excl = [], [], [], []
+    s_full, s_full_nodt, s_plain, s_dt, s_excl = [], [], [], [], []
     for r in range(repeats):
-        pair = [(s_full, lambda: conservative_visual_hull(cams_all, mattes_all, full_params)),
-                (s_full_nodt, lambda: conservative_visual_hull(cams_all, mattes_all, full_params, distances=D_all))]
-        for samples_, f in pair if r % 2 == 0 else pair[::-1]:
+        trio = [(s_full, lambda: conservative_visual_hull(cams_all, mattes_all, full_params)),
+                (s_full_nodt, lambda: conservative_visual_hull(cams_all, mattes_all, full_params, distances=D_all)),
+                (s_plain, lambda: conservative_visual_hull(cams_all, mattes_all, plain_params))]
+        for samples_, f in trio[r % 3:] + trio[:r % 3]:
             samples_.append(timed(f)[0])
         s_dt.append(timed(dts)[0])
         s_excl.append(timed(lambda: inconsistent_cameras(cams_all, D_all, full_params))[0])
     full = {"voxel": v0, "region": [list(b) for b in DEFAULT_REGION], "with_dt_s": med(s_full),
             "without_dt_s": med(s_full_nodt), "distance_transforms_s": med(s_dt),
             "inconsistent_cameras_s": med(s_excl), "tested_per_level": st["tested_per_level"],
+            "projections_per_level": st["projections_per_level"],
             "kept": st["kept"], "volume_m3": hull_full.volume(), "excluded_cameras": excluded,
-            "samples_s": {"with_dt": s_full, "without_dt": s_full_nodt, "distance_transforms": s_dt,
-                          "inconsistent_cameras": s_excl}}
-    del hull_full
+            "consensus": st["consensus"],
+            "no_consensus": {"with_dt_s": med(s_plain), "kept": st_plain["kept"], "volume_m3": hull_plain.volume(),
+                             "tested_per_level": st_plain["tested_per_level"],
+                             "projections_per_level": st_plain["projections_per_level"]},
+            "samples_s": {"with_dt": s_full, "without_dt": s_full_nodt, "no_consensus_with_dt": s_plain,
+                          "distance_transforms": s_dt, "inconsistent_cameras": s_excl}}
+    del hull_full, hull_plain
 
     # --- the comparison set: cameras, mattes, box ------------------------------------------
     unusable = unusable_cameras(session, t)
@@ -338,7 +351,7 @@ def run(args) -> dict:
         lo_idx = np.round(np.array([b[0] for b in box]) / v).astype(np.int64)
         shape = tuple(int(round((b[1] - b[0]) / v)) for b in box)
         origin = lo_idx * v
-        pc = CVHParams(voxel=v, region=region, exclude_cameras=False)
+        pc = CVHParams(voxel=v, region=region, exclude_cameras=False, consensus=False)
         pk = pc.classic()
         D = [distance_to_foreground(m) for m in mattes]
 
@@ -399,7 +412,8 @@ def run(args) -> dict:
             "projection_max_px_vs_cv2": projection_check(cams, lo_idx, shape, v),
         }
         if v == v0:  # our default region, same cameras, restricted to the box, against the box run
-            whole = conservative_visual_hull(cams, mattes, CVHParams(voxel=v, exclude_cameras=False), distances=D)
+            whole = conservative_visual_hull(cams, mattes, CVHParams(voxel=v, exclude_cameras=False, consensus=False),
+                                             distances=D)
             check["default_region_in_box_vs_box_run"] = diff(hull_occupancy(whole, lo_idx, shape)[0], occ_ours)
             del whole
         kept = {"ours": int(occ_ours.sum()), "ours_classic": int(occ_cls.sum()), "numpy_dense": int(occ_np.sum()),
@@ -429,6 +443,7 @@ def run(args) -> dict:
         "full_frame_s": full["with_dt_s"],
         "full_frame_includes_distance_transforms": True,
         "full_frame_without_dt_s": full["without_dt_s"],
+        "full_frame_no_consensus_s": full["no_consensus"]["with_dt_s"],
         "full_frame": full,
         "grids": grids,
         "players": _players(session),
@@ -488,8 +503,15 @@ def report(r: dict) -> None:
     print(f"  distances precomputed          {f['without_dt_s']:8.3f} s")
     print(f"  the {n_dt} distance transforms   {f['distance_transforms_s']:8.3f} s")
     print(f"  inconsistent_cameras           {f['inconsistent_cameras_s']:8.3f} s   (part of both figures above)")
-    print(f"  voxels tested per level {f['tested_per_level']}, kept {f['kept']:,} ({f['volume_m3']:.3f} m^3), "
-          f"excluded cameras {f['excluded_cameras']}\n")
+    nc = f["no_consensus"]
+    print(f"  consensus off, DTs inside      {nc['with_dt_s']:8.3f} s   (the rule before the per-region consensus)")
+    print(f"  voxels tested per level {f['tested_per_level']}, voxel-camera projections {f['projections_per_level']}")
+    print(f"  kept {f['kept']:,} ({f['volume_m3']:.3f} m^3; consensus off: {nc['kept']:,}, {nc['volume_m3']:.3f} m^3), "
+          f"excluded cameras {f['excluded_cameras']}")
+    ov = (f["consensus"] or {}).get("overruled", [])
+    cams_ov = sorted({o["camera"] for o in ov})
+    print(f"  consensus: {len(ov)} camera-region overrules (cameras {cams_ov}) of "
+          f"{(f['consensus'] or {}).get('regions', 0)} regions\n")
     why = {"usable": f"cameras not in an unusable window at this frame (session meta: unusable {r['unusable_cameras']})",
            "kept": "cameras our full-frame exclusion keeps", "all": "all cameras"}[r["camera_set"]]
     print(f"dense-grid comparison on cameras {r['comparison_cameras']}: {why}; ours with exclude_cameras=False")

@@ -10,7 +10,8 @@ from workbench.capture.camera import Camera
 from workbench.errors import DataError
 from workbench.library.body import Shape, Skeleton
 from workbench.reconstruct.cvh import (
-    CVHParams, classic_visual_hull, conservative_visual_hull, distance_to_foreground, inconsistent_cameras)
+    CVHParams, classic_visual_hull, conservative_visual_hull, distance_to_foreground, inconsistent_cameras,
+    project_soa)
 from workbench.synth.noise import _perturbed, reprojection_rms
 from workbench.synth.render import PosedBody, render_matte
 
@@ -123,3 +124,127 @@ def test_bad_input(scene):
         conservative_visual_hull([nan] + cams[1:], mattes, PARAMS)
     with pytest.raises(DataError, match="8 cameras but 7 mattes"):
         conservative_visual_hull(cams, mattes[:7], PARAMS)
+
+
+def test_project_soa_is_camera_project_bit_for_bit():
+    rng = np.random.default_rng(0)
+    X = (rng.uniform(-30, 30, (20_000, 3)) + [0, 0, 1]).astype(np.float32)
+    for dist in ([-0.05, 0.01, 0.001, -0.0005, 0.002], [-0.05, 0.01, 0, 0, 0], [0, 0, 0, 0, 0]):
+        cam = Camera.look_at([5, -60, 20], [0, 0, 1], focal_px=2500, size=(1920, 1080), dist=dist)
+        uv, z = cam.project(X)
+        u, v, d = project_soa(cam, X[:, 0].copy(), X[:, 1].copy(), X[:, 2].copy())
+        assert u.dtype == np.float32
+        np.testing.assert_array_equal(u, uv[:, 0])
+        np.testing.assert_array_equal(v, uv[:, 1])
+        np.testing.assert_array_equal(d, z)
+
+
+def _dense_rule(cams, mattes, params, lo, shape):
+    """The finest rule on every voxel of a box (lattice indices lo .. lo + shape): bool occupancy."""
+    ijk = np.stack(np.meshgrid(*[np.arange(n) for n in shape], indexing="ij"), -1).reshape(-1, 3) + lo
+    X = ((ijk + 0.5) * params.voxel).astype(np.float32)
+    seen = np.zeros(len(X), int)
+    veto = np.zeros(len(X), bool)
+    R = params.voxel / 2 * np.sqrt(3)
+    for cam, m in zip(cams, mattes):
+        D = distance_to_foreground(m)
+        uv, z = cam.project(X)
+        inside = cam.in_image(uv, z)
+        iu = np.clip(np.rint(uv[:, 0]).astype(int), 0, cam.width - 1)
+        iv = np.clip(np.rint(uv[:, 1]).astype(int), 0, cam.height - 1)
+        r = max(cam.K[0, 0], cam.K[1, 1]) * R / np.maximum(z, 1e-9) if params.radius else 0.0
+        seen += inside
+        veto |= inside & (D[iv, iu] > params.tolerance_px + r)
+    return ijk[(seen >= params.min_views) & ~veto]
+
+
+@pytest.mark.parametrize("skip", [True, False])
+def test_decided_cameras_keep_the_dense_rule(scene, skip):
+    # per-voxel camera decisions (interior skipping, pruning) change the work, not the hull
+    cams, mattes = scene
+    rng = np.random.default_rng(7)
+    bad = [dataclasses.replace(c, K=c.K + np.diag([rng.normal(0, 9), rng.normal(0, 9), 0])) for c in cams]
+    for params in (dataclasses.replace(PARAMS, skip_interior=skip, exclude_cameras=False, consensus=False),
+                   dataclasses.replace(PARAMS, skip_interior=skip, exclude_cameras=False).classic()):
+        hull = conservative_visual_hull(bad, mattes, params)
+        lo = np.floor((CENTRE - 0.7) / params.voxel).astype(int)
+        shape = (70, 70, 70)
+        assert np.all((hull.indices >= lo) & (hull.indices < lo + shape))
+        dense = _dense_rule(bad, mattes, params, lo, shape)
+        key = lambda i: (i[:, 0].astype(np.int64) * 100003 + i[:, 1]) * 100019 + i[:, 2]  # noqa: E731
+        assert len(hull) == len(dense) > 1000
+        assert np.isin(key(hull.indices), key(dense)).all()
+
+
+# ---------------------------------------------------------------------------------------
+# Per-region consensus: one camera rolled by 2 degrees
+
+OFFSET = np.array([1.2, 0.9, 0.0])
+
+
+def _ball(centre, radius=0.2):
+    sk = Skeleton(("ball",), np.array([-1]), np.zeros((1, 3)), ("root",), np.zeros((1, 3)),
+                  (Shape(0, "sphere", np.zeros(3), np.eye(3), radius=radius),), name="sphere")
+    return PosedBody(sk, np.asarray(centre, float)[None], np.eye(3)[None])
+
+
+def _ball_voxels(centre, radius=0.2, voxel=0.02):
+    axes = [np.arange(np.floor((centre[k] - radius) / voxel), np.ceil((centre[k] + radius) / voxel)) for k in range(3)]
+    g = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3).astype(int)
+    return g[np.linalg.norm((g + 0.5) * voxel - centre, axis=1) <= radius]
+
+
+@pytest.fixture(scope="module")
+def two_balls():
+    """Two 20 cm balls seen by 8 exact cameras; camera 0 frames them near its left edge."""
+    centres = [CENTRE, CENTRE + OFFSET]
+    cams = []
+    for k in range(8):
+        a = 2 * np.pi * k / 8
+        pos = CENTRE + np.array([12 * np.cos(a), 12 * np.sin(a), 4.0 + 2.0 * (k % 2)])
+        cams.append(Camera.look_at(pos, CENTRE + OFFSET / 2, focal_px=900, size=(640, 480),
+                                   dist=[-0.05, 0.01, 0, 0, 0], name=f"c{k}"))
+    c0 = cams[0]
+    cams[0] = Camera.look_at(c0.centre, centres[1] + 3.6 * c0.R[0], focal_px=900, size=(640, 480),
+                             dist=[-0.05, 0.01, 0, 0, 0], name="c0")
+    uv, _ = cams[0].project(np.array([centres[1]]))
+    assert uv[0, 0] < 60  # the second ball near the left edge of camera 0, 270 px off axis
+    mattes = [render_matte(c, [_ball(x) for x in centres]) for c in cams]
+    return cams, mattes, centres
+
+
+def _rolled(cam, degrees):
+    R = Rotation.from_euler("z", degrees, degrees=True).as_matrix() @ cam.R
+    return dataclasses.replace(cam, R=R, t=-R @ cam.centre)
+
+
+BALLS = CVHParams(voxel=0.02, region=((-1.5, 3.0), (-2.0, 2.0), (0.0, 2.56)))
+
+
+def test_consensus_overrules_a_rolled_camera_where_it_cuts(two_balls):
+    cams, mattes, centres = two_balls
+    bad = [_rolled(cams[0], 2.0)] + cams[1:]
+    truth = [_ball_voxels(c) for c in centres]
+    plain = conservative_visual_hull(bad, mattes, dataclasses.replace(BALLS, consensus=False))
+    stats = {}
+    hull = conservative_visual_hull(bad, mattes, BALLS, stats=stats)
+    # the rolled camera vetoes too little of the frame to be left out ...
+    assert stats["excluded_cameras"] == []
+    # ... and cuts the ball far from its image centre without the consensus
+    assert _kept(plain, truth[1]) < 0.95
+    assert _kept(plain, truth[0]) > 0.99
+    # with it, that camera is overruled in that ball's region only, and both balls are whole
+    assert [o["camera"] for o in stats["consensus"]["overruled"]] == [0]
+    assert _kept(hull, truth[0]) >= 0.99 and _kept(hull, truth[1]) >= 0.99
+    assert _kept(hull, plain.indices) == 1.0  # the consensus only adds voxels
+    exact = conservative_visual_hull(cams, mattes, BALLS)
+    assert len(hull) < 1.1 * len(exact)  # and not much: the camera still carves, a little wider
+
+
+def test_consensus_leaves_agreeing_cameras_alone(two_balls):
+    cams, mattes, _ = two_balls
+    stats = {}
+    hull = conservative_visual_hull(cams, mattes, BALLS, stats=stats)
+    plain = conservative_visual_hull(cams, mattes, dataclasses.replace(BALLS, consensus=False))
+    assert stats["consensus"]["overruled"] == [] and stats["consensus"]["regions"] == 2
+    assert len(hull) == len(plain) and _kept(hull, plain.indices) == 1.0

@@ -45,7 +45,12 @@ def test_reconstruct_cli_json(session_path, capsys):
     s = open_session(session_path)
     doc = s.json("tracks")
     assert s.has("tracks_voxels") and "reconstruct" in s.stages
-    assert len(s.json("cvh_frames")) == 6
+    frames = s.json("cvh_frames")
+    assert len(frames) == 6
+    # the per-region consensus's overrules, per frame (camera by name) and summed
+    assert rep["consensus_overrules"] == sum(len(f["overruled"]) for f in frames)
+    assert rep["consensus_frames"] == sum(bool(f["overruled"]) for f in frames)
+    assert all(o["camera"] in s.camera_names and 0 < o["share"] <= 1 for f in frames for o in f["overruled"])
     assert len(doc["label"]) == 6
 
 

@@ -20,7 +20,22 @@ honoured by :meth:`Camera.project`.
 
 Beyond the paper, ``max_rejections`` lets a voxel survive that many vetoes: a camera that
 is wrongly framed or motion blurred for a while (as broadcast cameras now and then are)
-then no longer cuts players apart; 0 is the paper's rule.
+then no longer cuts players apart; 0 is the paper's rule. Two consensus checks (both on
+by default, both measured against the truth in ``workbench reconstruct``) handle such
+cameras more selectively: a camera that vetoes most of a frame's consensus hull is left
+out for the frame (:func:`inconsistent_cameras`), and one that alone cuts into a region
+that every other camera keeps gets a wider tolerance in that region
+(:func:`region_consensus`).
+
+Speed: each voxel carries the cameras still undecided for it. A coarse level decides a
+camera for a voxel when the voxel's projected disc misses the image, lies within the
+tolerance everywhere or wholly on foreground (a summed-area table of the background,
+:func:`background_integral`), or nowhere within it; descendants test only the
+undecided cameras, and a voxel every camera has decided is kept whole. The decisions are
+bounds (chamfer distances are 1.02-Lipschitz, lens distortion is bounded), so the hull
+equals the one that tests every camera at the finest level (tested, and checked against
+a dense projection in ``bench/cvh.py``). :func:`project_soa` is
+:meth:`Camera.project`'s arithmetic on coordinate arrays.
 
 Examples
 --------
@@ -40,8 +55,9 @@ from workbench.capture.camera import Camera
 from workbench.errors import DataError
 from workbench.reconstruct.hull import Hull
 
-__all__ = ["CVHParams", "distance_to_foreground", "carve_level", "conservative_visual_hull",
-           "classic_visual_hull", "inconsistent_cameras", "DEFAULT_REGION"]
+__all__ = ["CVHParams", "distance_to_foreground", "background_integral", "project_soa", "carve_level",
+           "conservative_visual_hull", "classic_visual_hull", "inconsistent_cameras", "consensus_probe",
+           "ConsensusProbe", "region_consensus", "DEFAULT_REGION"]
 
 DEFAULT_REGION = ((-57.5, 57.5), (-39.0, 39.0), (0.0, 2.56))
 """x, y, z ranges (m) carved by default: the pitch, its run-off, 2.56 m of height."""
@@ -79,6 +95,40 @@ class CVHParams:
     exclude_veto_fraction : float
         A camera is left out when it vetoes more than this fraction of the consensus hull
         it sees.
+    skip_interior : bool
+        Let coarse levels decide a camera for voxels whose grown projected disc is wholly
+        foreground in it (:func:`background_integral`), so their descendants skip that
+        camera. The hull is the same either way (tested); False only costs time.
+    consensus : bool
+        Per-region camera consensus (:func:`region_consensus`): in a connected region of
+        the consensus hull (a player, or players touching), a camera that alone vetoes a
+        good share of the voxels that all other seeing cameras keep is taken to be wrong
+        there (a camera rolled by a degree or two cuts into the players far from its
+        image centre, yet vetoes too little of the frame to be left out) and its
+        tolerance there is widened by how far off it is. Only with
+        ``max_rejections == 0``; the hull with the consensus holds the hull without it
+        (tested). Off in :meth:`classic`.
+    consensus_fraction : float
+        Share of a region's voxels one camera must veto alone to be overruled there
+        (0.15: a good camera alone trims up to about a fifth of a region's excess, and
+        must also be out-vetoed, see ``consensus_dominance``).
+    consensus_max_fraction : float
+        Above this share the region is left to the camera: a region one camera refutes
+        entirely is more likely a ghost of the other cameras' cones than a body.
+    consensus_dominance : float
+        The camera must veto alone at least this many times as many of the region's
+        voxels as any other camera does ("one camera alone", not one of several
+        trimming excess).
+    consensus_min_views : int
+        Other cameras (at least ``min_views``) that must see a voxel, and keep it, for
+        its lone veto to count: where few cameras look, the one that refutes a ghost is
+        as likely right as wrong.
+    consensus_cell : float
+        Voxel edge of the consensus hull whose components are the regions, metres (the
+        finest voxel times a power of two; 8 cm: touching limbs join their body).
+    consensus_min_volume : float
+        Smallest region, cubic metres, the consensus considers (a player's consensus
+        hull is 0.4-1.2 m^3 at the default tolerance).
     """
 
     voxel: float = 0.02
@@ -90,10 +140,18 @@ class CVHParams:
     region: tuple = DEFAULT_REGION
     exclude_cameras: bool = True
     exclude_veto_fraction: float = 0.6
+    skip_interior: bool = True
+    consensus: bool = True
+    consensus_fraction: float = 0.15
+    consensus_max_fraction: float = 0.95
+    consensus_dominance: float = 2.0
+    consensus_min_views: int = 5
+    consensus_cell: float = 0.08
+    consensus_min_volume: float = 0.1
 
     def classic(self) -> "CVHParams":
-        """The classic visual hull with the same grid: tolerance 0, centre test."""
-        return dataclasses.replace(self, tolerance_px=0.0, radius=False)
+        """The classic visual hull with the same grid: tolerance 0, centre test, no consensus."""
+        return dataclasses.replace(self, tolerance_px=0.0, radius=False, consensus=False)
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -124,18 +182,155 @@ def distance_to_foreground(matte: np.ndarray) -> np.ndarray:
     return cv2.distanceTransform((~fg).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5)
 
 
-def carve_level(cameras: list[Camera], distances: list[np.ndarray], centres: np.ndarray, half_edge: float,
+def background_integral(distance: np.ndarray) -> np.ndarray:
+    """Summed-area table of a camera's background pixels, for the interior test.
+
+    Parameters
+    ----------
+    distance : ndarray of float32, shape (H, W)
+        :func:`distance_to_foreground` of the matte (0 on foreground).
+
+    Returns
+    -------
+    ndarray of int32, shape (H + 1, W + 1)
+        ``cv2.integral`` of ``distance > 0``: the background pixels of any axis-aligned box
+        in four lookups. A coarse voxel whose projected disc, grown by the rounding
+        allowance, holds none is wholly foreground in that camera: every descendant
+        passes there whatever the tolerance, so that camera need not test them.
+    """
+    return cv2.integral((np.asarray(distance) > 0).view(np.uint8))
+
+
+def _magnification(cam: Camera) -> float:
+    """Bound (>= 1) on how much the lens distortion enlarges small image discs.
+
+    The largest singular value of the distortion's Jacobian (normalised coordinates) over
+    a 33 x 19 grid covering 1.25 times the image's pinhole extent, grown by 1 %: coarse
+    levels multiply their projected bounding-sphere radius by it, so pincushion
+    distortion cannot make the pruning or the interior skipping drop a voxel the finest
+    rule keeps. 1 without distortion or with barrel distortion (which shrinks discs).
+    """
+    if not np.any(cam.dist):
+        return 1.0
+    from workbench.capture.camera import distort_normalised
+
+    w, h = cam.size
+    fx, fy, cx, cy = cam.K[0, 0], cam.K[1, 1], cam.K[0, 2], cam.K[1, 2]
+    gx = np.linspace(-0.5 - cx, w - 0.5 - cx, 33) * 1.25 / fx
+    gy = np.linspace(-0.5 - cy, h - 0.5 - cy, 19) * 1.25 / fy
+    xy = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2)
+    e = 1e-6
+    dx = (distort_normalised(xy + [e, 0], cam.dist) - distort_normalised(xy - [e, 0], cam.dist)) / (2 * e)
+    dy = (distort_normalised(xy + [0, e], cam.dist) - distort_normalised(xy - [0, e], cam.dist)) / (2 * e)
+    s = np.linalg.norm(np.stack([dx, dy], axis=2), ord=2, axis=(1, 2))
+    return float(max(1.0, s.max() * 1.01))
+
+
+def project_soa(cam: Camera, x: np.ndarray, y: np.ndarray, z: np.ndarray):
+    """:meth:`Camera.project` on separate coordinate arrays, fewer temporaries.
+
+    Bit for bit :meth:`Camera.project`'s arithmetic (the same float32 operations in the
+    same order; terms with a zero coefficient, which add exactly 0, are skipped), so the
+    hull equals the one carved with :meth:`Camera.project` (tested).
+
+    Parameters
+    ----------
+    cam : Camera
+    x, y, z : ndarray of float32, shape (N,)
+        World metres.
+
+    Returns
+    -------
+    u, v, depth : ndarray of float32, shape (N,)
+        Pixels and camera z; ``u``, ``v`` are meaningless where ``depth <= 0``.
+    """
+    R, t = cam.R.tolist(), cam.t.tolist()
+    out = []
+    for i in range(3):
+        a = R[i][0] * x
+        a += R[i][1] * y
+        a += R[i][2] * z
+        a += t[i]
+        out.append(a)
+    xn, yn, depth = out
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        inv = np.divide(1.0, depth, dtype=depth.dtype)
+        bad = np.abs(depth) <= 1e-12
+        if bad.any():
+            inv[bad] = np.float32(1e12) if depth.dtype == np.float32 else 1e12
+        xn *= inv
+        yn *= inv
+        if np.any(cam.dist):
+            k1, k2, p1, p2, k3 = (list(map(float, cam.dist)) + [0.0] * 5)[:5]
+            r2 = xn * xn
+            r2 += yn * yn
+            # radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+            if k3:
+                q = r2 * k3
+                q += k2
+                q *= r2
+            else:
+                q = r2 * k2
+            q += k1
+            q *= r2
+            q += 1
+            # x_d = x radial + 2 p1 x y + p2 (r2 + 2 x x); y_d = y radial + p1 (r2 + 2 y y) + 2 p2 x y
+            xd = xn * q
+            yd = yn * q
+            if p1 or p2:
+                xy1 = (2 * p1) * xn
+                xy1 *= yn
+                xd += xy1
+                s = 2 * xn
+                s *= xn
+                s += r2
+                s *= p2
+                xd += s
+                s = 2 * yn
+                s *= yn
+                s += r2
+                s *= p1
+                yd += s
+                xy2 = (2 * p2) * xn
+                xy2 *= yn
+                yd += xy2
+            xn, yn = xd, yd
+        K = cam.K.tolist()
+        u = K[0][0] * xn
+        if K[0][1]:
+            u += K[0][1] * yn
+        u += K[0][2]
+        v = K[1][1] * yn
+        v += K[1][2]
+    return u, v, depth
+
+
+# chamfer 5x5 distances exceed the Euclidean by at most ~2 % + 0.2 px along some directions
+_LIPSCHITZ = 1.02
+_LIPSCHITZ_PX = 0.2
+_ROUNDING = 1.42  # rounding to the nearest pixel centre, at this level and at the finest (2 x 0.71)
+
+
+def carve_level(cameras: list[Camera], distances: list[np.ndarray], centres, half_edge: float,
                 tolerance_px: float, min_views: int, radius: bool, exact: bool,
-                max_rejections: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Which voxels of one level survive, and which surely hold only surviving children.
+                max_rejections: int = 0, pending: np.ndarray | None = None, seen: np.ndarray | None = None,
+                vetoes: np.ndarray | None = None, backgrounds: list[np.ndarray] | None = None,
+                fine_half_edge: float | None = None, magnification: list[float] | None = None,
+                widen: dict | None = None, widen_exact: bool = False) -> dict:
+    """Which voxels of one level survive, and which cameras their descendants still need.
+
+    Each voxel carries, from its parent, the cameras still undecided for it
+    (``pending``), the cameras already known to see and pass all of it (counted in
+    ``seen``) and the vetoes already known for all of it (``vetoes``); only undecided
+    cameras project it.
 
     Parameters
     ----------
     cameras : list of Camera
     distances : list of ndarray, each (H, W) float32
         :func:`distance_to_foreground` of each camera's matte.
-    centres : ndarray, shape (N, 3)
-        Voxel centres, world metres.
+    centres : ndarray (N, 3) or tuple of three ndarray (N,)
+        Voxel centres, world metres (float32: the carving's precision).
     half_edge : float
         Half the voxel edge, metres.
     tolerance_px : float
@@ -145,66 +340,131 @@ def carve_level(cameras: list[Camera], distances: list[np.ndarray], centres: np.
     exact : bool
         The finest level's rule (True) or the conservative pruning of coarser ones.
     max_rejections : int
+    pending : ndarray of bool, shape (C, N), optional
+        Cameras still undecided per voxel (default: all).
+    seen, vetoes : ndarray of int16, shape (N,), optional
+        Decided seeing (passing) cameras and decided vetoes inherited (default: 0).
+    backgrounds : list of ndarray, optional
+        :func:`background_integral` per camera: coarse levels then decide cameras in whose
+        image the voxel is wholly foreground.
+    fine_half_edge : float, optional
+        Half the finest voxel edge (the radius credit of the finest rule when deciding a
+        camera at a coarse level; default: no credit).
+    magnification : list of float, optional
+        :func:`_magnification` per camera (default 1).
+    widen : dict, optional
+        Camera position -> float32 (N,): pixels added to that camera's tolerance per
+        voxel (the consensus, :func:`region_consensus`: 0 outside the regions where it
+        is overruled).
+    widen_exact : bool
+        ``widen`` holds every descendant's own widening (voxels no larger than the
+        regions' cells). Otherwise it holds the largest over the voxel's cells: coarse
+        vetoes use it, deciding a camera passes everything uses none.
 
     Returns
     -------
-    keep : ndarray of bool, shape (N,)
-    sure : ndarray of bool, shape (N,)
-        Coarse levels: voxels whose every point passes in every camera that could see
-        them (the distance is 1-Lipschitz: ``D(centre) + r <= tolerance`` bounds it over
-        the voxel's projection) and that every such camera sees whole; their descendants
-        need no test. Always False at the finest level.
+    dict
+        ``keep`` (bool (N,)); at coarse levels also ``pending`` (bool (C, N): cameras the
+        descendants must still test), ``seen`` and ``vetoes`` (int16 (N,): decided ones,
+        for the descendants), ``projections`` (voxel-camera projections made). A camera is
+        decided for a coarse voxel when its bounding disc misses the image (it sees none
+        of the descendants), lies wholly in the image and every point of it is within the
+        tolerance (the distance is Lipschitz: ``D(centre) + r`` bounds it over the disc) or
+        wholly on foreground (``backgrounds``) (every descendant passes), or lies wholly in
+        the image and no point of it is within the tolerance (every descendant is vetoed).
     """
-    N = len(centres)
-    seen = np.zeros(N, np.int16)
-    vetoes = np.zeros(N, np.int16)
-    sure = np.full(N, not exact)
-    alive = np.arange(N)  # voxels not yet vetoed out: later cameras only test these
+    if isinstance(centres, tuple):
+        cx, cy, cz = centres
+    else:
+        c = np.asarray(centres, np.float32)
+        cx, cy, cz = (np.ascontiguousarray(c[:, k]) for k in range(3))
+    N = len(cx)
+    C = len(cameras)
+    seen_now = np.zeros(N, np.int16) if seen is None else seen.copy()  # this level's seeing cameras
+    seen_dec = None if exact else seen_now.copy()  # decided seeing (and passing) cameras
+    vetoes = np.zeros(N, np.int16) if vetoes is None else vetoes.copy()
+    alive = vetoes <= max_rejections
+    pend_out = None
+    if not exact:
+        pend_out = np.ones((C, N), bool) if pending is None else pending.copy()
     R = half_edge * np.sqrt(3.0)
-    for cam, D in zip(cameras, distances):
-        if len(alive) == 0:
-            break
-        uv, z = cam.project(centres[alive])
+    Rf = (fine_half_edge if fine_half_edge is not None else 0.0) * np.sqrt(3.0)
+    n_proj = 0
+    for ci, (cam, D) in enumerate(zip(cameras, distances)):
+        sel = alive if pending is None else alive & pending[ci]
+        i = np.flatnonzero(sel)
+        if len(i) == 0:
+            continue
+        n_proj += len(i)
+        u, v, z = project_soa(cam, cx[i], cy[i], cz[i])
         H, W = D.shape
         f = max(cam.K[0, 0], cam.K[1, 1])
+        Dflat = D.reshape(-1)
+        wid = widen.get(ci) if widen else None
         if exact:
-            inside = cam.in_image(uv, z)
-            r_px = f * R / np.maximum(z, 1e-9) if radius else 0.0
-            on = inside
+            inside = (z > 0) & (u >= -0.5) & (u < W - 0.5) & (v >= -0.5) & (v < H - 0.5)
+            seen_now[i] += inside
+            k = np.flatnonzero(inside)
+            iu = np.rint(u[k]).astype(np.intp)
+            iv = np.rint(v[k]).astype(np.intp)
+            d = Dflat[iv * W + iu]
+            limit = tolerance_px + f * R / z[k] if radius else tolerance_px
+            if wid is not None:
+                limit = limit + wid[i[k]]
+            veto = i[k[d > limit]]
         else:
+            mag = magnification[ci] if magnification is not None else 1.0
             # a camera may see part of a coarse voxel whose centre is just off the image:
             # it then counts as seeing it but cannot veto it
             front = z > R
             # the bounding sphere's image radius, off axis too: f R / (z - R) bounds it
-            r_px = np.where(front, f * R / np.maximum(z - R, 1e-9), np.inf)
-            u, v = uv[:, 0], uv[:, 1]
+            r_px = np.where(front, (mag * f * R) / np.maximum(z - R, 1e-9), np.inf)
             inside = front & (u >= -0.5 - r_px) & (u < W - 0.5 + r_px) & (v >= -0.5 - r_px) & (v < H - 0.5 + r_px)
-            on = inside & (u >= -0.5) & (u < W - 0.5) & (v >= -0.5) & (v < H - 0.5)
+            seen_now[i] += inside
+            # seen by no descendant: decided (abstains)
+            pend_out[ci, i[front & ~inside]] = False
             whole = front & (u >= r_px) & (u < W - 1 - r_px) & (v >= r_px) & (v < H - 1 - r_px)
-        seen[alive] += inside
-        i = np.flatnonzero(on)
-        iu = np.clip(np.rint(uv[i, 0]).astype(np.intp), 0, W - 1)
-        iv = np.clip(np.rint(uv[i, 1]).astype(np.intp), 0, H - 1)
-        d = D[iv, iu]
-        r_i = r_px[i] if np.ndim(r_px) else r_px
-        # + rounding to the nearest pixel centre, at this level and at the finest (2 x 0.71)
-        limit = tolerance_px + r_i + (0.0 if exact else 1.42)
-        if not exact:
-            # sure in this camera: wholly in the image and every point within tolerance
-            ok = np.zeros(len(alive), bool)
-            ok[i] = d + r_i + 1.42 <= tolerance_px
-            sure[alive] &= (ok & whole) | ~inside
-        bad = d > limit
-        if not exact:
-            # a voxel that sticks out of the image cannot be vetoed: its children outside
-            # the image would abstain
-            bad &= whole[i]
-        veto = alive[i[bad]]
-        vetoes[veto] += 1
+            # only voxels wholly in the image can be decided by their pixels: a voxel that
+            # sticks out of the image cannot be vetoed (its children outside would abstain)
+            k = np.flatnonzero(whole)
+            uk, vk, rk = u[k], v[k], r_px[k]
+            iu = np.rint(uk).astype(np.intp)
+            iv = np.rint(vk).astype(np.intp)
+            d = Dflat[iv * W + iu]
+            # every descendant is vetoed: no point of the disc is within the tolerance
+            tol_k = tolerance_px if wid is None else tolerance_px + wid[i[k]]
+            bad = d > tol_k + _LIPSCHITZ * (rk + _ROUNDING) + _LIPSCHITZ_PX
+            veto = i[k[bad]]
+            pend_out[ci, veto] = False
+            seen_dec[veto] += 1  # a vetoing camera sees every descendant too
+            # every descendant passes: within the tolerance everywhere ...
+            credit = (f * Rf) / (z[k] + R) if (radius and Rf > 0) else 0.0
+            sure = d + _LIPSCHITZ * (rk + _ROUNDING) + _LIPSCHITZ_PX <= (tol_k if widen_exact else tolerance_px) + credit
+            if backgrounds is not None:
+                # ... or wholly on foreground (the box around the grown disc holds no background)
+                m = np.flatnonzero(~sure & (d == 0))
+                if len(m):
+                    S = backgrounds[ci]
+                    SW = W + 1
+                    g = np.ceil(rk[m] + _ROUNDING).astype(np.intp)
+                    top = np.clip(iv[m] - g, 0, H)
+                    bot = np.clip(iv[m] + g + 1, 0, H)
+                    lef = np.clip(iu[m] - g, 0, W)
+                    rig = np.clip(iu[m] + g + 1, 0, W)
+                    Sf = S.reshape(-1)
+                    n_bg = Sf[bot * SW + rig] - Sf[top * SW + rig] - Sf[bot * SW + lef] + Sf[top * SW + lef]
+                    sure[m[n_bg == 0]] = True
+            ks = i[k[sure]]
+            pend_out[ci, ks] = False
+            seen_dec[ks] += 1
         if len(veto):
-            alive = alive[vetoes[alive] <= max_rejections]
-    keep = (seen >= min_views) & (vetoes <= max_rejections)
-    return keep, sure & keep & (vetoes == 0)
+            vetoes[veto] += 1
+            alive[veto] = vetoes[veto] <= max_rejections
+    keep = (seen_now >= min_views) & (vetoes <= max_rejections)
+    out = {"keep": keep, "projections": n_proj}
+    if not exact:
+        out.update(pending=pend_out, seen=seen_dec, vetoes=vetoes)
+    return out
 
 
 def _top_level(region, edge: float) -> np.ndarray:
@@ -215,8 +475,14 @@ def _top_level(region, edge: float) -> np.ndarray:
     return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3).astype(np.int32)
 
 
+def _centres(idx: np.ndarray, edge: float) -> tuple:
+    """Voxel centres as three contiguous float32 arrays (4 um at 60 m, twice as fast as float64)."""
+    return tuple(((idx[:, k] + 0.5) * edge).astype(np.float32) for k in range(3))
+
+
 def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = CVHParams(),
-                             distances: list[np.ndarray] | None = None, stats: dict | None = None) -> Hull:
+                             distances: list[np.ndarray] | None = None, stats: dict | None = None,
+                             backgrounds: list[np.ndarray] | None = None) -> Hull:
     """Carve the (conservative) visual hull of one frame.
 
     Parameters
@@ -230,7 +496,13 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
         Precomputed :func:`distance_to_foreground` maps (the conservative and the classic
         hull share them).
     stats : dict, optional
-        Filled with the number of voxels tested per level.
+        Filled with the number of voxels tested per level (``tested_per_level``), the
+        voxel-camera projections per level (``projections_per_level``), the cameras left
+        out (``excluded_cameras``), the voxels kept and what the consensus overruled
+        (``consensus``: :func:`region_consensus`'s summary; None when it is off).
+    backgrounds : list of ndarray, optional
+        Precomputed :func:`background_integral` tables (computed from ``distances``
+        otherwise).
 
     Returns
     -------
@@ -251,54 +523,308 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
         cam.validate(f"cvh: camera {cam.name!r}")
     if distances is None:
         distances = [distance_to_foreground(m) for m in mattes]
-    excluded = inconsistent_cameras(cameras, distances, params) if params.exclude_cameras else []
-    if excluded:
-        use = [i for i in range(len(cameras)) if i not in excluded]
-        cameras = [cameras[i] for i in use]
-        distances = [distances[i] for i in use]
+    if backgrounds is None and params.skip_interior:
+        backgrounds = [background_integral(D) for D in distances]
+    n_cameras = len(cameras)
+    consensus = bool(params.consensus) and params.max_rejections == 0
+    probe = None
+    excluded = []
+    if params.exclude_cameras and n_cameras > params.min_views:
+        probe = consensus_probe(cameras, distances, params, backgrounds=backgrounds)
+        excluded = inconsistent_cameras(cameras, distances, params, probe=probe)
+    use = [i for i in range(n_cameras) if i not in excluded]
+    # the consensus: cameras overruled, region by region, on the cameras in use
+    flags, cinfo, cell_edge = [], None, params.consensus_cell
+    if consensus and len(use) > params.min_views:
+        if probe is None or excluded or not np.isclose(probe.voxel, params.consensus_cell):
+            sub = [cameras[i] for i in use]
+            probe = consensus_probe(sub, [distances[i] for i in use], params, level_voxel=params.consensus_cell,
+                                    backgrounds=None if backgrounds is None else [backgrounds[i] for i in use])
+            ids = use
+        else:
+            ids = list(range(n_cameras))
+        flags, cinfo = region_consensus(probe, params)
+        cell_edge = probe.voxel
+        flags = [(ids[c], cells, delta) for c, cells, delta in flags]
+        for o in cinfo["overruled"]:
+            o["camera"] = ids[o["camera"]]
+    elif consensus:
+        cinfo = {"regions": 0, "overruled": []}
     if stats is not None:
         stats["excluded_cameras"] = excluded
+        stats["consensus"] = cinfo
     # the most selective cameras first (longest focal length: the finest pixels), so the
     # voxels they veto are never projected into the others
-    order = np.argsort([-max(c.K[0, 0], c.K[1, 1]) for c in cameras], kind="stable")
+    order = sorted(use, key=lambda i: -max(cameras[i].K[0, 0], cameras[i].K[1, 1]))
     cameras = [cameras[i] for i in order]
     distances = [distances[i] for i in order]
+    backgrounds = [backgrounds[i] for i in order] if (backgrounds is not None and params.skip_interior) else None
+    flags = {order.index(c): (cells, delta) for c, cells, delta in flags}
+    mags = [_magnification(c) for c in cameras]
     levels = max(1, int(params.levels))
     edge = params.voxel * 2 ** (levels - 1)
     idx = _top_level(params.region, edge)
-    accepted = np.zeros((0, 3), np.int32)  # descendants of sure voxels: kept without tests
-    tested = []
+    accepted = np.zeros((0, 3), np.int32)  # descendants of decided voxels: kept without tests
+    tested, projections = [], []
+    pending = seen = vetoes = widen = None
     for level in range(levels):
         exact = level == levels - 1
-        centres = ((idx + 0.5) * edge).astype(np.float32)  # float32: 4 um at 60 m, twice as fast
         tested.append(len(idx))
-        keep, sure = carve_level(cameras, distances, centres, edge / 2, params.tolerance_px, params.min_views,
-                                 params.radius, exact, params.max_rejections)
+        # the consensus: overruled cameras' tolerance widened in their regions; looked up
+        # down to the regions' cell, then handed down to the children
+        fine = edge <= cell_edge * (1 + 1e-9)
+        if flags and widen is None:
+            looked = {ci: _widening(idx, edge, cells, delta, cell_edge) for ci, (cells, delta) in flags.items()}
+            if fine:
+                widen = looked
+        r = carve_level(cameras, distances, _centres(idx, edge), edge / 2, params.tolerance_px, params.min_views,
+                        params.radius, exact, params.max_rejections, pending=pending, seen=seen, vetoes=vetoes,
+                        backgrounds=backgrounds, fine_half_edge=params.voxel / 2, magnification=mags,
+                        widen=widen if widen is not None else (looked if flags else None), widen_exact=fine)
+        projections.append(r["projections"])
+        keep = r["keep"]
         if exact:
             idx = np.concatenate([idx[keep], accepted])
             break
-        accepted = np.concatenate([accepted, idx[sure]])
-        idx = idx[keep & ~sure]
-        idx = (idx[:, None, :] * 2 + _CHILDREN[None]).reshape(-1, 3)
+        done = keep & ~r["pending"].any(axis=0)  # every camera decided: all descendants kept
+        go = keep & ~done
+        accepted = np.concatenate([accepted, idx[done]])
+        idx = (idx[go][:, None, :] * 2 + _CHILDREN[None]).reshape(-1, 3)
+        pending = np.repeat(r["pending"][:, go], 8, axis=1)
+        seen = np.repeat(r["seen"][go], 8)
+        vetoes = np.repeat(r["vetoes"][go], 8)
+        if widen is not None:
+            widen = {ci: np.repeat(w[go], 8) for ci, w in widen.items()}
         accepted = (accepted[:, None, :] * 2 + _CHILDREN[None]).reshape(-1, 3)
         edge /= 2
     if stats is not None:
         stats["tested_per_level"] = tested
+        stats["projections_per_level"] = projections
         stats["kept"] = int(len(idx))
     return Hull(params.voxel, idx)
 
 
+def _cell_keys(idx: np.ndarray) -> np.ndarray:
+    idx = np.asarray(idx, np.int64)
+    return ((idx[:, 0] + 2 ** 20) << 42) | ((idx[:, 1] + 2 ** 20) << 21) | (idx[:, 2] + 2 ** 20)
+
+
+def _cell_indices(keys: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`_cell_keys`: (N, 3) int64 lattice indices."""
+    keys = np.asarray(keys, np.int64)
+    m = (1 << 21) - 1
+    return np.stack([(keys >> 42) & m, (keys >> 21) & m, keys & m], axis=1) - 2 ** 20
+
+
+def _widening(idx: np.ndarray, edge: float, cells: np.ndarray, delta: np.ndarray, cell_edge: float) -> np.ndarray:
+    """Per voxel (lattice ``edge``), the widening (px) of the cells (lattice ``cell_edge``) it overlaps.
+
+    The largest over the cells a voxel covers when voxels are larger than cells; 0 where
+    it overlaps none. Both edges are the finest voxel times powers of two, so one
+    lattice nests in the other.
+
+    Returns
+    -------
+    ndarray of float32, shape (N,)
+    """
+    out = np.zeros(len(idx), np.float32)
+    if len(idx) == 0 or len(cells) == 0:
+        return out
+    ratio = cell_edge / edge
+    if ratio >= 1:  # a voxel lies in one cell
+        keys = _cell_keys(np.floor_divide(idx, int(round(ratio))))
+        ck, cd = _cell_keys(cells), np.asarray(delta, np.float32)
+    else:  # a voxel covers g^3 cells: the largest of theirs
+        ck, inv = np.unique(_cell_keys(np.floor_divide(cells, int(round(1 / ratio)))), return_inverse=True)
+        cd = np.zeros(len(ck), np.float32)
+        np.maximum.at(cd, inv.reshape(-1), np.asarray(delta, np.float32))
+        keys = _cell_keys(idx)
+    o = np.argsort(ck)
+    ck, cd = ck[o], cd[o]
+    pos = np.clip(np.searchsorted(ck, keys), 0, len(ck) - 1)
+    hit = ck[pos] == keys
+    out[hit] = cd[pos[hit]]
+    return out
+
+
+@dataclass
+class ConsensusProbe:
+    """A frame's consensus hull at a coarse voxel and every camera's verdict on it.
+
+    Attributes
+    ----------
+    voxel : float
+        Edge, metres.
+    indices : ndarray of int32, shape (M, 3)
+        Lattice indices of the consensus voxels (one veto forgiven).
+    seen, veto : ndarray of bool, shape (C, M)
+        Per camera: whether the voxel centre projects into its image, and whether it
+        vetoes the voxel (the conservative rule at this voxel).
+    distance : ndarray of float32, shape (C, M)
+        The camera's distance to foreground (px) at the voxel centre; NaN where unseen.
+    """
+
+    voxel: float
+    indices: np.ndarray
+    seen: np.ndarray
+    veto: np.ndarray
+    distance: np.ndarray
+
+
+def consensus_probe(cameras: list[Camera], distances: list[np.ndarray], params: CVHParams = CVHParams(),
+                    level_voxel: float = 0.08, backgrounds: list[np.ndarray] | None = None) -> ConsensusProbe:
+    """Carve the consensus hull at ``level_voxel`` (one veto forgiven) and ask every camera.
+
+    A single bad camera cannot empty the consensus hull; :func:`inconsistent_cameras`
+    (the whole frame) and :func:`region_consensus` (region by region) read each camera's
+    vetoes over it.
+
+    Parameters
+    ----------
+    cameras : list of Camera
+    distances : list of ndarray
+        :func:`distance_to_foreground` per camera.
+    params : CVHParams
+        Tolerance, ``min_views``, region and finest voxel; the probe's levels are the
+        coarsest ones of ``params``.
+    level_voxel : float
+        Probe voxel edge, metres: the finest voxel times a power of two.
+    backgrounds : list of ndarray, optional
+
+    Returns
+    -------
+    ConsensusProbe
+    """
+    levels = max(1, int(round(np.log2(level_voxel / params.voxel))) + 1)
+    probe = dataclasses.replace(params, voxel=params.voxel * 2 ** (levels - 1), levels=max(1, params.levels - levels + 1),
+                                max_rejections=1, exclude_cameras=False, consensus=False)
+    hull = conservative_visual_hull(cameras, [np.zeros((c.height, c.width), bool) for c in cameras], probe,
+                                    distances=distances, backgrounds=backgrounds)
+    C, M = len(cameras), len(hull)
+    seen = np.zeros((C, M), bool)
+    veto = np.zeros((C, M), bool)
+    dist = np.full((C, M), np.nan, np.float32)
+    if M:
+        centres = hull.points()
+        half = hull.voxel / 2
+        for c, (cam, D) in enumerate(zip(cameras, distances)):
+            uv, z = cam.project(centres)
+            s = cam.in_image(uv, z)
+            iu = np.rint(uv[s, 0]).astype(np.intp)
+            iv = np.rint(uv[s, 1]).astype(np.intp)
+            r = max(cam.K[0, 0], cam.K[1, 1]) * half * np.sqrt(3) / z[s]
+            seen[c] = s
+            dist[c, s] = D[iv, iu]
+            veto[c, s] = dist[c, s] > params.tolerance_px + r
+    return ConsensusProbe(hull.voxel, hull.indices, seen, veto, dist)
+
+
+def region_consensus(probe: ConsensusProbe, params: CVHParams = CVHParams()) -> tuple[list, dict]:
+    """Per-region camera consensus: which cameras to overrule, where, and by how much.
+
+    The regions are the 26-connected components of the consensus hull (a player, or
+    players touching). In a region of at least ``params.consensus_min_volume`` cubic
+    metres, a camera that alone vetoes more than ``params.consensus_fraction`` (and at
+    most ``params.consensus_max_fraction``) of the region's voxels, where at least
+    ``min_views`` other cameras see and keep those voxels, disagrees with every other
+    camera there about a good part of it: it is taken to be wrong in that region (a
+    camera rolled by a degree or two is right near its image centre and cuts the
+    players far from it apart). Its tolerance there is widened by how far off it is: the
+    90th percentile, over the voxels it alone vetoes, of their distance to its
+    foreground beyond the tolerance, plus a pixel. A good camera alone vetoes only a
+    slice of excess the others cannot see, a smaller share; a region one camera
+    refutes entirely is more likely a ghost of the other cameras' cones (players
+    crossing in their views) than a body, and is left to that camera.
+
+    Parameters
+    ----------
+    probe : ConsensusProbe
+        :func:`consensus_probe` of the frame (its voxel is the cell of the regions).
+    params : CVHParams
+
+    Returns
+    -------
+    flags : list of (int, ndarray, ndarray)
+        (camera, cells, widening): the probe-lattice cells (K, 3) where that camera is
+        overruled (its regions grown by one cell) and the pixels (K,) added to its
+        tolerance there.
+    info : dict
+        ``regions`` (count) and ``overruled`` (one ``{"camera", "region_m3",
+        "vetoed_alone_m3", "share", "widen_px"}`` per overruled camera and region).
+    """
+    from workbench.reconstruct.mesh import label_voxels
+
+    info = {"regions": 0, "overruled": []}
+    M = len(probe.indices)
+    if M == 0:
+        return [], info
+    nveto = probe.veto.sum(axis=0)
+    others = probe.seen.sum(axis=0) - 1
+    alone = probe.veto & ((nveto == 1) & (others >= max(params.min_views, params.consensus_min_views)))[None]
+    lab, n = label_voxels(probe.indices, 26)
+    size = np.bincount(lab, minlength=n)
+    v3 = probe.voxel ** 3
+    info["regions"] = int(n)
+    flags = []
+    ind = np.asarray(probe.indices, np.int64)
+    order = np.argsort(lab, kind="stable")
+    starts = np.searchsorted(lab[order], np.arange(n + 1))
+    counts = np.stack([np.bincount(lab[a], minlength=n) for a in alone])  # (C, n)
+    for c in range(len(probe.veto)):
+        cnt = counts[c]
+        share = cnt / np.maximum(size, 1)
+        rival = np.delete(counts, c, axis=0).max(axis=0) if len(counts) > 1 else np.zeros(n, np.int64)
+        hit = np.flatnonzero((share > params.consensus_fraction) & (share <= params.consensus_max_fraction)
+                             & (cnt >= params.consensus_dominance * rival) & (size * v3 >= params.consensus_min_volume))
+        if len(hit) == 0:
+            continue
+        keys, deltas = [], []
+        for h in hit:
+            members = order[starts[h]:starts[h + 1]]
+            off = probe.distance[c, members[alone[c, members]]] - params.tolerance_px
+            delta = float(np.percentile(off, 90)) + 1.0
+            keys.append(_cell_keys(_grow_cells(ind[members])))
+            deltas.append(np.full(len(keys[-1]), delta, np.float32))
+            info["overruled"].append({"camera": int(c), "region_m3": round(float(size[h] * v3), 4),
+                                      "vetoed_alone_m3": round(float(cnt[h] * v3), 4),
+                                      "share": round(float(share[h]), 3), "widen_px": round(delta, 2)})
+        keys, deltas = np.concatenate(keys), np.concatenate(deltas)
+        uk, inv = np.unique(keys, return_inverse=True)
+        ud = np.zeros(len(uk), np.float32)
+        np.maximum.at(ud, inv.reshape(-1), deltas)
+        flags.append((c, _cell_indices(uk), ud))
+    return flags, info
+
+
+def _grow_cells(cells: np.ndarray) -> np.ndarray:
+    """Cells (N, 3) and their 26 neighbours, unique (separable: three 1-D growths)."""
+    out = np.asarray(cells, np.int64)
+    for axis in range(3):
+        step = np.zeros(3, np.int64)
+        step[axis] = 1
+        out = _cell_indices(np.unique(_cell_keys(np.concatenate([out - step, out, out + step]))))
+    return out
+
+
 def inconsistent_cameras(cameras: list[Camera], distances: list[np.ndarray], params: CVHParams = CVHParams(),
-                         level_voxel: float = 0.08) -> list[int]:
+                         level_voxel: float = 0.08, backgrounds: list[np.ndarray] | None = None,
+                         probe: ConsensusProbe | None = None) -> list[int]:
     """Cameras that disagree with the others in this frame (wrongly framed, badly blurred).
 
     A consensus hull is carved at ``level_voxel`` with one veto allowed (so a single bad
-    camera cannot empty it); each camera's share of vetoes over the consensus voxels it
-    sees is then measured with the conservative rule. A good camera vetoes only the
-    consensus hull's excess (thin limbs it saw eroded, the blur of the others), a camera
-    whose matte and calibration disagree vetoes most of it. Cameras above
-    ``params.exclude_veto_fraction`` are returned, the worst first, keeping at least
-    ``min_views`` cameras.
+    camera cannot empty it, :func:`consensus_probe`); each camera's share of vetoes over
+    the consensus voxels it sees is then measured with the conservative rule. A good
+    camera vetoes only the consensus hull's excess (thin limbs it saw eroded, the blur of
+    the others), a camera whose matte and calibration disagree vetoes most of it.
+    Cameras above ``params.exclude_veto_fraction`` are returned, the worst first, keeping
+    at least ``min_views`` cameras.
+
+    Parameters
+    ----------
+    cameras, distances, params, level_voxel, backgrounds
+        As :func:`consensus_probe`.
+    probe : ConsensusProbe, optional
+        The probe of these cameras, if already carved.
 
     Returns
     -------
@@ -307,26 +833,14 @@ def inconsistent_cameras(cameras: list[Camera], distances: list[np.ndarray], par
     """
     if len(cameras) <= params.min_views:
         return []
-    levels = max(1, int(round(np.log2(level_voxel / params.voxel))) + 1)
-    probe = dataclasses.replace(params, voxel=params.voxel * 2 ** (levels - 1), levels=max(1, params.levels - levels + 1),
-                                max_rejections=1, exclude_cameras=False)
-    hull = conservative_visual_hull(cameras, [np.zeros((c.height, c.width), bool) for c in cameras], probe,
-                                    distances=distances)
-    if len(hull) == 0:
+    if probe is None:
+        probe = consensus_probe(cameras, distances, params, level_voxel, backgrounds)
+    if len(probe.indices) == 0:
         return []
-    centres = hull.points()
-    half = hull.voxel / 2
     share = []
-    for cam, D in zip(cameras, distances):
-        uv, z = cam.project(centres)
-        seen = cam.in_image(uv, z)
-        if seen.sum() < 10:
-            share.append(0.0)
-            continue
-        iu = np.rint(uv[seen, 0]).astype(np.intp)
-        iv = np.rint(uv[seen, 1]).astype(np.intp)
-        r = max(cam.K[0, 0], cam.K[1, 1]) * half * np.sqrt(3) / z[seen]
-        share.append(float((D[iv, iu] > params.tolerance_px + r).mean()))
+    for c in range(len(cameras)):
+        n = int(probe.seen[c].sum())
+        share.append(float(probe.veto[c].sum() / n) if n >= 10 else 0.0)
     order = np.argsort(share)[::-1]
     bad = [int(i) for i in order if share[i] > params.exclude_veto_fraction]
     return bad[:max(0, len(cameras) - params.min_views)]
@@ -334,5 +848,5 @@ def inconsistent_cameras(cameras: list[Camera], distances: list[np.ndarray], par
 
 def classic_visual_hull(cameras: list[Camera], mattes, params: CVHParams = CVHParams(),
                         distances: list[np.ndarray] | None = None) -> Hull:
-    """The classic visual hull on the same grid (tolerance 0, centre test): Figure 2, left."""
+    """The classic visual hull on the same grid (tolerance 0, centre test, no consensus): Figure 2, left."""
     return conservative_visual_hull(cameras, mattes, params.classic(), distances)

@@ -4,7 +4,8 @@
 process pool; each frame's hull is split into components (clutter dropped); the components
 are linked into tracks and saved in the session (``tracks`` JSON and ``tracks_voxels``
 array, :func:`~workbench.reconstruct.tracking.save_tracks`), with a per-frame record of the
-hull (``cvh_frames`` JSON: components, excluded cameras, voxels tested).
+hull (``cvh_frames`` JSON: components, excluded cameras, the per-region consensus's
+overrules, voxels tested).
 
 On a synthetic session it also measures against the truth, on every ``eval_every``-th
 frame: the fraction of each true body's voxels inside the hull and the hull's excess
@@ -131,7 +132,8 @@ def reconstruct_frame(t: int, session=None, params: ReconstructParams | None = N
     Returns
     -------
     dict
-        ``components`` (list of Component), ``excluded`` (camera indices left out),
+        ``components`` (list of Component), ``excluded`` (names of the cameras left
+        out), ``overruled`` (the per-region consensus's overrules, camera by name),
         ``tested`` (voxels tested per level), ``seconds``, and on evaluation frames
         ``eval`` with the :func:`truth_volume_kept` figures of both hulls.
     """
@@ -145,7 +147,9 @@ def reconstruct_frame(t: int, session=None, params: ReconstructParams | None = N
     stats: dict = {}
     hull = conservative_visual_hull(cams, mattes, p.cvh, distances=dists, stats=stats)
     comps = connected_components(hull, min_volume=p.min_volume, keep_ball=p.keep_ball, frame=t)
+    cons = stats.get("consensus") or {}
     out = {"t": t, "components": comps, "excluded": [s.camera_names[i] for i in stats.get("excluded_cameras", [])],
+           "overruled": [dict(o, camera=s.camera_names[o["camera"]]) for o in cons.get("overruled", [])],
            "tested": stats.get("tested_per_level", []), "hull_voxels": len(hull)}
     out["seconds"] = time.perf_counter() - t0
     truth = _truth() if session is None else None
@@ -199,7 +203,9 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     dict
         The summary ``workbench reconstruct --json`` prints: ``conservative`` and
         ``classic`` (``truth_volume_kept``, ``excess_volume_ratio``, ...) on synthetic
-        sessions, ``tracks`` (counts, and ``id_switches``, ``merged_frames``,
+        sessions, ``excluded_camera_frames``, ``consensus_overrules`` and
+        ``consensus_frames`` (cameras overruled region by region, and the frames where
+        one was), ``tracks`` (counts, and ``id_switches``, ``merged_frames``,
         ``fragmented``, ``centroid_error_cm`` on synthetic sessions), ``timings_s``.
     """
     from workbench.reconstruct.tracking import evaluate_tracks, save_tracks, track_components
@@ -229,7 +235,8 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     tracks = track_components(frames, session.rate_hz, **params.tracker)
     timings["tracking_s"] = time.perf_counter() - t0
     save_tracks(session, tracks, frames)
-    session.put_json("cvh_frames", [{"t": r["t"], "excluded": r["excluded"], "tested": r["tested"],
+    session.put_json("cvh_frames", [{"t": r["t"], "excluded": r["excluded"], "overruled": r["overruled"],
+                                     "tested": r["tested"],
                                      "hull_voxels": r["hull_voxels"],
                                      "components": [c.as_dict() for c in r["components"]]} for r in results])
 
@@ -239,6 +246,9 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     report.update(_summarise_eval(evals))
     excluded = [(r["t"], n) for r in results for n in r["excluded"]]
     report["excluded_camera_frames"] = len(excluded)
+    # per-region consensus: (camera, region) overrules, and the frames with any
+    report["consensus_overrules"] = int(sum(len(r["overruled"]) for r in results))
+    report["consensus_frames"] = int(sum(bool(r["overruled"]) for r in results))
     report["tracks"] = dict(tracks.summary())
     try:
         from workbench.synth.generate import SessionTruth
