@@ -162,6 +162,10 @@ def test_register_homography_recovers_a_zoom_and_pan():
     pts = np.array([[[100.0, 100.0]], [[500.0, 380.0]], [[320.0, 240.0]]])
     err = cv2.perspectiveTransform(pts, Hm) - cv2.perspectiveTransform(pts, Ht)
     assert cc > 0.95 and np.abs(err).max() < 0.5
+    # the keying's looser ECC stop (fewer iterations) lands within a few hundredths of a pixel
+    Hl, ccl = M.register_homography(base, moved, eps=M.KeyingParams().register_eps)
+    assert ccl > 0.95
+    assert np.abs(cv2.perspectiveTransform(pts, Hl) - cv2.perspectiveTransform(pts, Hm)).max() < 0.05
 
 
 def test_metrics_on_disks():

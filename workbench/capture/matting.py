@@ -192,6 +192,10 @@ class KeyingParams:
         (a player has not moved off his own pixels yet), seconds (at least one frame).
     register_scale : float
         Image scale for the ECC registration of operator frames.
+    register_eps : float
+        ECC stops when its correlation changes by less than this (1e-4: the homography
+        then moves the image corners by at most ~0.03 px more than at 1e-6, with a third
+        to a half fewer iterations).
     min_ecc : float
         Registrations whose ECC correlation is below this are discarded.
     region_height_m : float
@@ -243,6 +247,7 @@ class KeyingParams:
     plate_stride_s: float = 0.2
     plate_min_gap_s: float = 0.12
     register_scale: float = 0.25
+    register_eps: float = 1e-4
     min_ecc: float = 0.8
     region_height_m: float = 2.5
     region_margin: float = 0.02
@@ -1697,11 +1702,12 @@ def _calib_homography(seq, t_from: int, t_to: int) -> np.ndarray:
     return Hm / Hm[2, 2]
 
 
-def _register_pair(a: np.ndarray, b: np.ndarray, init: np.ndarray, scale: float) -> tuple[np.ndarray, float]:
+def _register_pair(a: np.ndarray, b: np.ndarray, init: np.ndarray, scale: float,
+                   eps: float = 1e-6) -> tuple[np.ndarray, float]:
     """ECC registration of two reduced grey frames: from the calibration's guess, else from identity."""
-    Hm, cc = register_homography(a, b, init=init, scale=scale, pre_scaled=True)
+    Hm, cc = register_homography(a, b, init=init, scale=scale, pre_scaled=True, eps=eps)
     if cc < 0.95:                 # a wrong framing makes the guess poor: try from identity too
-        H2, cc2 = register_homography(a, b, init=None, scale=scale, pre_scaled=True)
+        H2, cc2 = register_homography(a, b, init=None, scale=scale, pre_scaled=True, eps=eps)
         if cc2 > cc:
             Hm, cc = H2, cc2
     return Hm, cc
@@ -1746,12 +1752,13 @@ def _key_operator(session, c, sel, params, plate_mode, tm):
             return np.eye(3), 1.0
         step = stride if b > a else -stride
         if abs(b - a) <= stride:
-            Hm, cc = _register_pair(small[a], small[b], _calib_homography(seq, a, b), scale)
+            Hm, cc = _register_pair(small[a], small[b], _calib_homography(seq, a, b), scale, params.register_eps)
         else:
             Hp, ccp = hub_link(a, b - step)
             Hs, ccs = hub_link(b - step, b)
             init = Hs @ Hp
-            Hm, cc = register_homography(small[a], small[b], init=init, scale=scale, pre_scaled=True)
+            Hm, cc = register_homography(small[a], small[b], init=init, scale=scale, pre_scaled=True,
+                                         eps=params.register_eps)
             if cc < min(ccp, ccs) - 0.05:
                 Hm, cc = init / init[2, 2], min(ccp, ccs)
         links[(a, b)] = (Hm, cc)
@@ -1776,7 +1783,8 @@ def _key_operator(session, c, sel, params, plate_mode, tm):
             t0 = time.perf_counter()
             h0 = nearest_hub(t)
             H_t, cc_t = (np.eye(3), 1.0) if h0 == t else _register_pair(small[t], small[h0],
-                                                                         _calib_homography(seq, t, h0), scale)
+                                                                         _calib_homography(seq, t, h0), scale,
+                                                                         params.register_eps)
             frames_, homs = [], []
             if cc_t >= params.min_ecc:
                 for h in hs:
