@@ -31,6 +31,29 @@ def is_loopback(address: str) -> bool:
         return False
 
 
+def _warm_up(spath: Path, name: str) -> None:
+    """Before the first tab: open the session with its tracks, matches and library, import
+    the panels and start the off-screen renderers (a first page then takes seconds less).
+    A session that does not open is reported here; the browser gets the error page."""
+    try:
+        import workbench.dashboard.app  # noqa: F401  (the panels' imports)
+        from workbench.dashboard.model import DashboardModel
+        from workbench.dashboard.shared import shared_session
+
+        DashboardModel(shared_session(spath))
+    except Exception as e:
+        print(f"workbench serve: warning: {name} does not open: {e}", file=sys.stderr)
+        return
+    try:
+        from workbench.dashboard.render import renderer
+        from workbench.dashboard.view3d import POSE_SIZE, SCENE_SIZE
+
+        renderer(SCENE_SIZE)
+        renderer(POSE_SIZE)
+    except Exception as e:
+        print(f"workbench serve: warning: off-screen rendering unavailable: {e}", file=sys.stderr)
+
+
 def serve(session: str | Path, port: int = 5006, address: str = "127.0.0.1", root: str | Path | None = None,
           password: str | None = None, show: bool = False, allow_origin: list[str] | None = None,
           out=sys.stdout) -> int:
@@ -78,12 +101,7 @@ def serve(session: str | Path, port: int = 5006, address: str = "127.0.0.1", roo
     if not (spath / "session.json").is_file():
         print(f"workbench serve: error: {spath} is not a session (no session.json)", file=sys.stderr)
         return 2
-    try:                                # say it now; the browser gets the error page too
-        from workbench.session.store import open_session
-
-        open_session(spath)
-    except Exception as e:
-        print(f"workbench serve: warning: {name} does not open: {e}", file=sys.stderr)
+    _warm_up(spath, name)
     kwargs = {}
     loopback = is_loopback(address)
     if loopback:

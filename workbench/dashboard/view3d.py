@@ -8,11 +8,14 @@ from workbench.dashboard.render import encode_jpeg, render_overview, render_pose
 from workbench.dashboard.timeline_view import caption
 from workbench.dashboard.widgets import FrameImage
 
-__all__ = ["SceneView", "PoseView"]
+__all__ = ["SceneView", "PoseView", "SCENE_SIZE", "POSE_SIZE"]
+
+SCENE_SIZE = (440, 300)
+POSE_SIZE = (270, 300)
 
 
 class SceneView:
-    def __init__(self, model, size=(440, 300)):
+    def __init__(self, model, size=SCENE_SIZE):
         self.model = model
         self.size = size
         self.follow = pn.widgets.Checkbox(name="follow selected", value=False, width=130)
@@ -36,7 +39,7 @@ class SceneView:
 
 
 class PoseView:
-    def __init__(self, model, size=(270, 300)):
+    def __init__(self, model, size=POSE_SIZE):
         self.model = model
         self.size = size
         self.image = FrameImage(css_name="wb-pose", width=size[0], height=size[1])
