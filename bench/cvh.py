@@ -7,11 +7,12 @@ pipeline uses. In one run:
 
 **Full frame: the "under 2 s" target figure.** ``conservative_visual_hull`` with the
 default ``CVHParams`` (2 cm, 3 px, min 3 views, 6 levels, region = pitch + run-off
-115 x 78 x 2.56 m, inconsistent-camera exclusion and per-region consensus on) on all
+115 x 78 x 2.56 m, inconsistent-camera exclusion on, per-region consensus off) on all
 cameras, timed with the distance transforms inside the call (``distances=None``: the
-target figure) and with them precomputed, and with the consensus off (``consensus=False``,
-distance transforms inside: the rule measured before the consensus existed); the distance
-transforms and ``inconsistent_cameras`` are timed alone too.
+target figure) and with them precomputed, and with the per-region consensus on
+(``consensus=True``, distance transforms inside); the distance transforms and
+``inconsistent_cameras`` are timed alone too. On a synthetic session both hulls are
+scored against the true bodies (``truth_volume_kept``: fraction kept, excess).
 
 **One dense grid, three methods.** A dense pitch-wide 2 cm grid is ~1e9 voxels, beyond the
 peers, so all methods carve one box: the ``--box`` (x, y metres, 0-2.56 m high) holding the
@@ -298,7 +299,7 @@ def run(args) -> dict:
     dts = lambda: [distance_to_foreground(m) for m in mattes_all]  # noqa: E731
     D_all = dts()
     full_params = CVHParams(voxel=v0)
-    plain_params = dataclasses.replace(full_params, consensus=False)
+    plain_params = dataclasses.replace(full_params, consensus=True)  # the alternative
     st: dict = {}
     hull_full = conservative_visual_hull(cams_all, mattes_all, full_params, stats=st)  # warm-up
     st_plain: dict = {}
@@ -320,10 +321,12 @@ def run(args) -> dict:
             "projections_per_level": st["projections_per_level"],
             "kept": st["kept"], "volume_m3": hull_full.volume(), "excluded_cameras": excluded,
             "consensus": st["consensus"],
-            "no_consensus": {"with_dt_s": med(s_plain), "kept": st_plain["kept"], "volume_m3": hull_plain.volume(),
+            "consensus_on": {"with_dt_s": med(s_plain), "kept": st_plain["kept"], "volume_m3": hull_plain.volume(),
                              "tested_per_level": st_plain["tested_per_level"],
-                             "projections_per_level": st_plain["projections_per_level"]},
-            "samples_s": {"with_dt": s_full, "without_dt": s_full_nodt, "no_consensus_with_dt": s_plain,
+                             "projections_per_level": st_plain["projections_per_level"],
+                             "consensus": st_plain["consensus"]},
+            "truth": _truth_scores(session, t, v0, {"default": hull_full, "consensus_on": hull_plain}),
+            "samples_s": {"with_dt": s_full, "without_dt": s_full_nodt, "consensus_on_with_dt": s_plain,
                           "distance_transforms": s_dt, "inconsistent_cameras": s_excl}}
     del hull_full, hull_plain
 
@@ -443,7 +446,7 @@ def run(args) -> dict:
         "full_frame_s": full["with_dt_s"],
         "full_frame_includes_distance_transforms": True,
         "full_frame_without_dt_s": full["without_dt_s"],
-        "full_frame_no_consensus_s": full["no_consensus"]["with_dt_s"],
+        "full_frame_consensus_on_s": full["consensus_on"]["with_dt_s"],
         "full_frame": full,
         "grids": grids,
         "players": _players(session),
@@ -469,6 +472,24 @@ def run(args) -> dict:
     }
     if tmp is not None:
         tmp.cleanup()
+    return out
+
+
+def _truth_scores(session, t, voxel, hulls) -> dict | None:
+    """``truth_volume_kept`` (kept, kept_min, excess) of each hull against the true bodies; None if not synthetic."""
+    from workbench.reconstruct.run import truth_volume_kept
+
+    try:
+        from workbench.synth.generate import SessionTruth
+
+        truth = SessionTruth(session)
+    except KeyError:
+        return None
+    bodies = [truth.body_voxels(t, a, voxel) for a in range(len(truth.actors))]
+    out = {}
+    for k, h in hulls.items():
+        sc = truth_volume_kept(h, bodies)
+        out[k] = {"kept": sc["kept"], "kept_min": sc["kept_min"], "excess": sc["excess"]}
     return out
 
 
@@ -503,15 +524,19 @@ def report(r: dict) -> None:
     print(f"  distances precomputed          {f['without_dt_s']:8.3f} s")
     print(f"  the {n_dt} distance transforms   {f['distance_transforms_s']:8.3f} s")
     print(f"  inconsistent_cameras           {f['inconsistent_cameras_s']:8.3f} s   (part of both figures above)")
-    nc = f["no_consensus"]
-    print(f"  consensus off, DTs inside      {nc['with_dt_s']:8.3f} s   (the rule before the per-region consensus)")
+    nc = f["consensus_on"]
+    print(f"  per-region consensus on, DTs   {nc['with_dt_s']:8.3f} s   (CVHParams(consensus=True))")
     print(f"  voxels tested per level {f['tested_per_level']}, voxel-camera projections {f['projections_per_level']}")
-    print(f"  kept {f['kept']:,} ({f['volume_m3']:.3f} m^3; consensus off: {nc['kept']:,}, {nc['volume_m3']:.3f} m^3), "
+    print(f"  kept {f['kept']:,} ({f['volume_m3']:.3f} m^3; consensus on: {nc['kept']:,}, {nc['volume_m3']:.3f} m^3), "
           f"excluded cameras {f['excluded_cameras']}")
-    ov = (f["consensus"] or {}).get("overruled", [])
+    ov = (nc["consensus"] or {}).get("overruled", [])
     cams_ov = sorted({o["camera"] for o in ov})
-    print(f"  consensus: {len(ov)} camera-region overrules (cameras {cams_ov}) of "
-          f"{(f['consensus'] or {}).get('regions', 0)} regions\n")
+    print(f"  consensus on: {len(ov)} camera-region overrules (cameras {cams_ov}) of "
+          f"{(nc['consensus'] or {}).get('regions', 0)} regions")
+    for k, sc in (f.get("truth") or {}).items():
+        print(f"  truth, {k:13s} true volume kept {sc['kept']:.4f} (min body {sc['kept_min']:.3f}), "
+              f"excess {sc['excess']:.3f} true volumes")
+    print()
     why = {"usable": f"cameras not in an unusable window at this frame (session meta: unusable {r['unusable_cameras']})",
            "kept": "cameras our full-frame exclusion keeps", "all": "all cameras"}[r["camera_set"]]
     print(f"dense-grid comparison on cameras {r['comparison_cameras']}: {why}; ours with exclude_cameras=False")

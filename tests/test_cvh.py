@@ -218,7 +218,7 @@ def _rolled(cam, degrees):
     return dataclasses.replace(cam, R=R, t=-R @ cam.centre)
 
 
-BALLS = CVHParams(voxel=0.02, region=((-1.5, 3.0), (-2.0, 2.0), (0.0, 2.56)))
+BALLS = CVHParams(voxel=0.02, region=((-1.5, 3.0), (-2.0, 2.0), (0.0, 2.56)), consensus=True)
 
 
 def test_consensus_overrules_a_rolled_camera_where_it_cuts(two_balls):

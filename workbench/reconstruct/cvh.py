@@ -20,12 +20,11 @@ honoured by :meth:`Camera.project`.
 
 Beyond the paper, ``max_rejections`` lets a voxel survive that many vetoes: a camera that
 is wrongly framed or motion blurred for a while (as broadcast cameras now and then are)
-then no longer cuts players apart; 0 is the paper's rule. Two consensus checks (both on
-by default, both measured against the truth in ``workbench reconstruct``) handle such
+then no longer cuts players apart; 0 is the paper's rule. Two consensus checks handle such
 cameras more selectively: a camera that vetoes most of a frame's consensus hull is left
-out for the frame (:func:`inconsistent_cameras`), and one that alone cuts into a region
-that every other camera keeps gets a wider tolerance in that region
-(:func:`region_consensus`).
+out for the frame (:func:`inconsistent_cameras`, on by default), and one that alone cuts
+into a region that every other camera keeps gets a wider tolerance in that region
+(:func:`region_consensus`, ``CVHParams.consensus``, off by default: see there).
 
 Speed: each voxel carries the cameras still undecided for it. A coarse level decides a
 camera for a voxel when the voxel's projected disc misses the image, lies within the
@@ -46,6 +45,7 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -107,7 +107,12 @@ class CVHParams:
         image centre, yet vetoes too little of the frame to be left out) and its
         tolerance there is widened by how far off it is. Only with
         ``max_rejections == 0``; the hull with the consensus holds the hull without it
-        (tested). Off in :meth:`classic`.
+        (tested). Off by default: on a 29-player frame with a camera rolled 1.9 deg it
+        raises the true volume kept from 0.58 to 0.92 (excess 3.5 -> 5.7 true volumes),
+        but on the default session, whose wrongly framed cameras the frame exclusion
+        already leaves out, it overrules good tele cameras now and then, keeps 0.9812
+        instead of 0.9805 of the true volume for 5 % more excess, and the extra volume
+        costs the tracker identity switches (1 -> 11).
     consensus_fraction : float
         Share of a region's voxels one camera must veto alone to be overruled there
         (0.15: a good camera alone trims up to about a fifth of a region's excess, and
@@ -141,7 +146,7 @@ class CVHParams:
     exclude_cameras: bool = True
     exclude_veto_fraction: float = 0.6
     skip_interior: bool = True
-    consensus: bool = True
+    consensus: bool = False
     consensus_fraction: float = 0.15
     consensus_max_fraction: float = 0.95
     consensus_dominance: float = 2.0
@@ -212,16 +217,25 @@ def _magnification(cam: Camera) -> float:
     """
     if not np.any(cam.dist):
         return 1.0
+    key = (tuple(np.asarray(cam.K, float).ravel()), tuple(np.asarray(cam.dist, float).ravel()), tuple(cam.size))
+    return _magnification_cached(key)
+
+
+@functools.lru_cache(maxsize=256)
+def _magnification_cached(key: tuple) -> float:
+    """:func:`_magnification` of ``(K, dist, size)`` as tuples (a frame's static cameras repeat)."""
     from workbench.capture.camera import distort_normalised
 
-    w, h = cam.size
-    fx, fy, cx, cy = cam.K[0, 0], cam.K[1, 1], cam.K[0, 2], cam.K[1, 2]
+    K = np.array(key[0]).reshape(3, 3)
+    dist = np.array(key[1])
+    w, h = key[2]
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     gx = np.linspace(-0.5 - cx, w - 0.5 - cx, 33) * 1.25 / fx
     gy = np.linspace(-0.5 - cy, h - 0.5 - cy, 19) * 1.25 / fy
     xy = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2)
     e = 1e-6
-    dx = (distort_normalised(xy + [e, 0], cam.dist) - distort_normalised(xy - [e, 0], cam.dist)) / (2 * e)
-    dy = (distort_normalised(xy + [0, e], cam.dist) - distort_normalised(xy - [0, e], cam.dist)) / (2 * e)
+    dx = (distort_normalised(xy + [e, 0], dist) - distort_normalised(xy - [e, 0], dist)) / (2 * e)
+    dy = (distort_normalised(xy + [0, e], dist) - distort_normalised(xy - [0, e], dist)) / (2 * e)
     s = np.linalg.norm(np.stack([dx, dy], axis=2), ord=2, axis=(1, 2))
     return float(max(1.0, s.max() * 1.01))
 
