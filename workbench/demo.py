@@ -217,6 +217,7 @@ def run_demo(out, params: SynthParams = DEMO_SYNTH, progress: bool = True, log=p
     from workbench.synth.generate import synthesize_session
 
     t0 = time.perf_counter()
+    log = log or (lambda *a, **k: None)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     spath = out / "session"

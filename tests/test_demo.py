@@ -1,0 +1,33 @@
+"""The main job end to end on a tiny scene: `workbench demo OUT --json`."""
+
+import json
+import re
+from pathlib import Path
+
+from workbench.cli import main
+
+
+def test_demo_end_to_end_then_resumes(tmp_path, capsys):
+    out = tmp_path / "demo"
+    args = ["demo", str(out), "--players", "3", "--frames", "24", "--cameras", "8", "--size", "640x360", "--json"]
+    assert main(args) == 0
+    d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for m in ("shape", "action", "action+pose"):
+        assert {"exact", "near", "mirror", "hits", "misses", "hit_rate", "in_library_hit_rate"} <= set(d["methods"][m])
+    index = (out / "index.md").read_text()
+    named = re.findall(r"^- `([^`]+)`", index, flags=re.M)
+    for name in ("figure2_cvh.png", "figure3_psi.png", "figure4_roc.png", "split.png", "overlay.png", "proxies.gif",
+                 "proxies.glb"):
+        assert name in named, name
+    assert any(n.startswith("emission_") for n in named) and any(n.startswith("lambda_") for n in named)
+    for name in named:
+        assert (out / name).stat().st_size > 0, name
+    assert "Table 1" in index
+    # a second run reuses the session and skips every current stage
+    from workbench.demo import demo_synth_params, run_demo
+
+    rep = run_demo(out, demo_synth_params(players=3, frames=24, cameras=8, size=(640, 360)), progress=False, log=None)
+    assert all(v.startswith("skipped") or v == "not applicable" for v in rep["stages"].values()), rep["stages"]
+    assert "synth" not in rep["seconds"]
+    assert rep["table"]["methods"]["action+pose"] == d["methods"]["action+pose"]
+    assert Path(out / "session" / "session.json").exists()
