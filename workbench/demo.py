@@ -159,10 +159,8 @@ def write_figures(session, out, camera: str | None = None, frame: int | None = N
 
 def _renders(session, out: Path, camera, t: int, entries: list, animation_frames) -> dict:
     """Split comparison image, a proxy animation (GIF) from a virtual view, the animated GLB."""
-    from PIL import Image
-
     from workbench.render.proxies import export_glb, session_proxies
-    from workbench.render.split import pick_camera, render_view, virtual_view
+    from workbench.render.split import pick_camera, render_view
 
     written = {}
     proxies = session_proxies(session, "action+pose")
@@ -178,26 +176,48 @@ def _renders(session, out: Path, camera, t: int, entries: list, animation_frames
     written["overlay"] = str(ov)
     entries.append(("overlay.png", f"The proxies drawn over camera {name}'s frame {t} in its exact view "
                     "(given calibration), zoomed on the players."))
-    T = session.n_frames
-    n = min(T, animation_frames or T)
-    step = max(1, T // n)
-    frames = list(range(0, T, step))[:n]
-    fixed = None
-    images = []
-    for f in frames:
-        img, fixed = virtual_view(session, f, camera=fixed, proxies=proxies, size=(960, 540))
-        images.append(Image.fromarray(img))
-    gif = out / "proxies.gif"
-    images[0].save(gif, save_all=True, append_images=images[1:], duration=int(1000 * step / session.rate_hz), loop=0,
-                   optimize=True)
+    gif, tid, n = _follow_animation(session, out / "proxies.gif", proxies, animation_frames)
     written["animation"] = str(gif)
-    entries.append(("proxies.gif", f"The matched proxies (action + pose) of every player over {len(frames)} frames "
-                    "from a virtual camera above the main stand, in time with the footage."))
+    entries.append(("proxies.gif", f"Track {tid} followed over {n} frames by a virtual camera at 9 m: its matched "
+                    "proxy (action + pose) inside its conservative visual hull (translucent), neighbours as they "
+                    "pass; in time with the footage."))
     glb = export_glb(proxies, out / "proxies.glb")
     written["glb"] = str(glb)
     entries.append(("proxies.glb", "The same proxies as one animated glTF 2.0 binary: open it in Blender or a "
                     "browser glTF viewer (one node per player and link, TRS channels per frame)."))
     return written
+
+
+def _follow_animation(session, path: Path, proxies, n_frames: int | None, track_id: int | None = None,
+                      size=(960, 540), distance_m: float = 9.0) -> tuple[Path, int, int]:
+    """A GIF of one track followed by a virtual camera, its proxy inside its CVH.
+
+    Returns
+    -------
+    (path, track id, frames)
+    """
+    from PIL import Image
+    from scipy.ndimage import gaussian_filter1d
+
+    from workbench.matching.match import load_matches
+    from workbench.render.camera_view import orbit_camera
+    from workbench.render.split import virtual_view
+
+    m = load_matches(session)
+    tid = _best_tracks(session, 1)[0] if track_id is None else int(track_id)
+    pos = gaussian_filter1d(m.position(tid), 3.0, axis=0, mode="nearest")  # a steady camera
+    T = session.n_frames
+    n = min(T, n_frames or T)
+    frames = np.unique(np.linspace(0, T - 1, n).round().astype(int))
+    images = []
+    for f in frames:
+        cam = orbit_camera([pos[f, 0], pos[f, 1], 0.9], distance_m, -90.0, 12.0, size=size, fov_deg=35.0)
+        img, _ = virtual_view(session, int(f), camera=cam, proxies=proxies, show_cvh=True)
+        images.append(Image.fromarray(img))
+    step = (T - 1) / max(len(frames) - 1, 1)
+    images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 * step / session.rate_hz),
+                   loop=0, optimize=True)
+    return path, tid, len(frames)
 
 
 def run_demo(out, params: SynthParams = DEMO_SYNTH, progress: bool = True, log=print, workers: int | None = None) -> dict:
