@@ -1,12 +1,14 @@
 """`workbench reconstruct` end to end on a small synthetic session."""
 
+import dataclasses
 import json
 
 import numpy as np
 import pytest
 
 from workbench.cli import main
-from workbench.reconstruct.run import truth_volume_kept
+from workbench.reconstruct.cvh import CVHParams
+from workbench.reconstruct.run import ReconstructParams, reconstruct_session, truth_volume_kept
 from workbench.reconstruct.hull import Hull
 from workbench.session.store import open_session
 from workbench.synth.generate import SynthParams, synthesize_session
@@ -47,11 +49,27 @@ def test_reconstruct_cli_json(session_path, capsys):
     assert s.has("tracks_voxels") and "reconstruct" in s.stages
     frames = s.json("cvh_frames")
     assert len(frames) == 6
-    # the per-region consensus's overrules, per frame (camera by name) and summed
-    assert rep["consensus_overrules"] == sum(len(f["overruled"]) for f in frames)
-    assert rep["consensus_frames"] == sum(bool(f["overruled"]) for f in frames)
-    assert all(o["camera"] in s.camera_names and 0 < o["share"] <= 1 for f in frames for o in f["overruled"])
+    # the per-region consensus is off by default: nothing overruled
+    assert rep["consensus_overrules"] == 0 and all(f["overruled"] == [] for f in frames)
     assert len(doc["label"]) == 6
+
+
+def test_reconstruct_with_the_consensus(session_path):
+    # the per-region consensus only adds voxels: never less of the truth, never less excess
+    base = ReconstructParams(mattes="degraded", eval_every=2)
+    off = reconstruct_session(open_session(session_path), base, progress=False, workers=1)
+    on = reconstruct_session(open_session(session_path), dataclasses.replace(base, cvh=CVHParams(consensus=True)),
+                             progress=False, workers=1)
+    s = open_session(session_path)
+    frames = s.json("cvh_frames")  # of the last run, the one with the consensus
+    assert on["conservative"]["truth_volume_kept"] >= off["conservative"]["truth_volume_kept"]
+    assert on["conservative"]["excess_volume_ratio"] >= off["conservative"]["excess_volume_ratio"]
+    assert on["classic"] == off["classic"]  # the classic hull has no consensus
+    assert on["consensus_overrules"] == sum(len(f["overruled"]) for f in frames)
+    assert on["consensus_frames"] == sum(bool(f["overruled"]) for f in frames)
+    assert all(o["camera"] in s.camera_names and 0 < o["share"] <= 1 and o["widen_px"] > 0
+               for f in frames for o in f["overruled"])
+    assert off["consensus_overrules"] == 0
 
 
 def test_reconstruct_degraded_and_text(session_path, capsys):
