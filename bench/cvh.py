@@ -539,7 +539,8 @@ def report(r: dict) -> None:
     print()
     why = {"usable": f"cameras not in an unusable window at this frame (session meta: unusable {r['unusable_cameras']})",
            "kept": "cameras our full-frame exclusion keeps", "all": "all cameras"}[r["camera_set"]]
-    print(f"dense-grid comparison on cameras {r['comparison_cameras']}: {why}; ours with exclude_cameras=False, consensus=False")
+    print(f"dense-grid comparison on cameras {r['comparison_cameras']}: {why}; "
+          f"ours with exclude_cameras=False, consensus=False")
     print("  distortion: " + ("ours and numpy with the calibrated distortion, Open3D on undistorted masks "
                               "(same K, nearest-neighbour remap)" if r["distortion"] == "undistort"
                               else "dist = 0 for all three methods, raw mattes")

@@ -453,7 +453,8 @@ def carve_level(cameras: list[Camera], distances: list[np.ndarray], centres, hal
             seen_dec[veto] += 1  # a vetoing camera sees every descendant too
             # every descendant passes: within the tolerance everywhere ...
             credit = (f * Rf) / (z[k] + R) if (radius and Rf > 0) else 0.0
-            sure = d + _LIPSCHITZ * (rk + _ROUNDING) + _LIPSCHITZ_PX <= (tol_k if widen_exact else tolerance_px) + credit
+            tol_sure = tol_k if widen_exact else tolerance_px
+            sure = d + _LIPSCHITZ * (rk + _ROUNDING) + _LIPSCHITZ_PX <= tol_sure + credit
             if backgrounds is not None:
                 # ... or wholly on foreground (the box around the grown disc holds no background)
                 m = np.flatnonzero(~sure & (d == 0))
