@@ -47,7 +47,8 @@ class DashboardModel(Observable):
         s = shared.session
         self.session_name = s.name
         self.timeline = Timeline(s.n_frames, s.rate_hz)
-        self.camera = 0
+        # the first camera with footage (a matte alone on black tells an analyst little)
+        self.camera = next((c for c in range(s.n_cameras) if s.has_footage(c)), 0)
         self.author = author
         self.selected: int | None = None
         self.method = DEFAULT_METHOD
