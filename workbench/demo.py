@@ -189,7 +189,7 @@ def _renders(session, out: Path, camera, t: int, entries: list, animation_frames
 
 
 def _follow_animation(session, path: Path, proxies, n_frames: int | None, track_id: int | None = None,
-                      size=(960, 540), distance_m: float = 9.0) -> tuple[Path, int, int]:
+                      size=(960, 540), distance_m: float = 9.0, progress: bool = True) -> tuple[Path, int, int]:
     """A GIF of one track followed by a virtual camera, its proxy inside its CVH.
 
     Returns
@@ -209,8 +209,10 @@ def _follow_animation(session, path: Path, proxies, n_frames: int | None, track_
     T = session.n_frames
     n = min(T, n_frames or T)
     frames = np.unique(np.linspace(0, T - 1, n).round().astype(int))
+    from tqdm import tqdm
+
     images = []
-    for f in frames:
+    for f in tqdm(frames, desc="animation", unit="frame", disable=not progress):
         cam = orbit_camera([pos[f, 0], pos[f, 1], 0.9], distance_m, -90.0, 12.0, size=size, fov_deg=35.0)
         img, _ = virtual_view(session, int(f), camera=cam, proxies=proxies, show_cvh=True)
         images.append(Image.fromarray(img))
