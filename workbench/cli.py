@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from workbench.cli_args import parse_size
 from workbench.errors import DataError
 
 __all__ = ["main"]
@@ -60,16 +61,6 @@ def _write_selfsim(clips, out: Path, rate: float, cycles: float, voxel: float) -
         written.append({"clip": name, "png": str(png), "frames": seq.n_frames, "rate_hz": rate,
                         "period_frames": period})
     return written
-
-
-def _parse_size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"image size must look like 1920x1080, got {text!r}") from None
-    if w < 32 or h < 32:
-        raise argparse.ArgumentTypeError(f"image size {text!r} is too small")
-    return w, h
 
 
 def _cmd_synth(args) -> int:
@@ -345,7 +336,7 @@ def build_parser() -> argparse.ArgumentParser:
     sy.add_argument("--frames", type=int, default=150, help="frames (default 150)")
     sy.add_argument("--rate", type=float, default=25.0, help="frame rate, Hz (default 25)")
     sy.add_argument("--seed", type=int, default=0)
-    sy.add_argument("--size", type=_parse_size, default=(1920, 1080), help="image size WxH (default 1920x1080)")
+    sy.add_argument("--size", type=parse_size, default=(1920, 1080), help="image size WxH (default 1920x1080)")
     sy.add_argument("--small", action="store_true", help="640x360 images, for fast tests")
     sy.add_argument("--out-of-library", type=float, default=0.25, dest="out_of_library",
                     help="fraction of players with actions outside the matching library (default 0.25)")
@@ -428,7 +419,7 @@ def build_parser() -> argparse.ArgumentParser:
     de.add_argument("--players", type=int, default=8)
     de.add_argument("--frames", type=int, default=100)
     de.add_argument("--cameras", type=int, default=12)
-    de.add_argument("--size", type=_parse_size, default=(1920, 1080), help="image size WxH (default 1920x1080)")
+    de.add_argument("--size", type=parse_size, default=(1920, 1080), help="image size WxH (default 1920x1080)")
     de.add_argument("--workers", type=int, default=None)
     de.add_argument("--json", action="store_true", help="print, last, the JSON of `workbench evaluate --json`")
     de.set_defaults(func=_cmd_demo)

@@ -22,17 +22,9 @@ import sys
 import time
 from pathlib import Path
 
+from workbench.cli_args import parse_size
+
 __all__ = ["add_render_commands"]
-
-
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"image size must look like 960x540, got {text!r}") from None
-    if w < 32 or h < 32:
-        raise argparse.ArgumentTypeError(f"image size {text!r} is too small")
-    return w, h
 
 
 def _frames(text: str) -> tuple[int, int]:
@@ -141,7 +133,7 @@ def add_render_commands(sub) -> None:
     rn.add_argument("--method", default="action+pose", help="matching method of the proxies (default action+pose)")
     rn.add_argument("--layout", choices=LAYOUTS, default="diagonal", help="split layout (default diagonal)")
     rn.add_argument("--crop", choices=["players"], default=None, help="zoom on the players in view")
-    rn.add_argument("--size", type=_size, default=None, help="output WxH (default the camera's image size)")
+    rn.add_argument("--size", type=parse_size, default=None, help="output WxH (default the camera's image size)")
     rn.add_argument("--azimuth", type=float, default=None, help="virtual view: direction to the camera, degrees about +Z from +X (default -90)")
     rn.add_argument("--elevation", type=float, default=None, help="virtual view: degrees above the pitch (default 25)")
     rn.add_argument("--distance", type=float, default=None, help="virtual view: metres (default: fit the players)")

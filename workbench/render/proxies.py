@@ -546,20 +546,7 @@ def _pitch_meshes():
     ax, ay = pitch.boards
     grass_v = np.array([[-ax, -ay, 0], [ax, -ay, 0], [ax, ay, 0], [-ax, ay, 0]], float)
     grass_f = np.array([[0, 1, 2], [0, 2, 3]])
-    vs, fs, n = [], [], 0
-    hw = pitch.line_width / 2
-    for line in pitch.markings():
-        pts = np.asarray(line, float)
-        d = np.diff(pts, axis=0)
-        nrm = np.c_[-d[:, 1], d[:, 0]]
-        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
-        for k in range(len(d)):
-            a, b = pts[k], pts[k + 1]
-            quad = np.array([a - hw * nrm[k], b - hw * nrm[k], b + hw * nrm[k], a + hw * nrm[k]])
-            vs.append(np.c_[quad, np.full(4, 0.01)])
-            fs.append(np.array([[0, 1, 2], [0, 2, 3]]) + n)
-            n += 4
-    return (grass_v, grass_f), (np.concatenate(vs), np.concatenate(fs))
+    return (grass_v, grass_f), pitch.marking_mesh(0.01)
 
 
 def export_glb(proxies: Proxies, path, segments: int = 12, pitch: bool = True, name: str = "proxies") -> Path:

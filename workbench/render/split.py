@@ -843,20 +843,7 @@ def pitch_items(extent_margin: float = 0.0) -> list[dict]:
         c = (light if (k % 2) else dark) if inside else runoff
         cols += [c, c]
     grass = trimesh.Trimesh(np.concatenate(vs).astype(float), np.array(fs), process=False)
-    lv, lf, n = [], [], 0
-    hw = pitch.line_width / 2
-    for line in pitch.markings():
-        pts = np.asarray(line, float)
-        d = np.diff(pts, axis=0)
-        nrm = np.c_[-d[:, 1], d[:, 0]]
-        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
-        quads = np.stack([pts[:-1] - hw * nrm, pts[1:] - hw * nrm, pts[1:] + hw * nrm, pts[:-1] + hw * nrm], 1)
-        m = len(quads)
-        lv.append(np.c_[quads.reshape(-1, 2), np.full(4 * m, 0.01)])
-        base = n + 4 * np.arange(m)[:, None]
-        lf.append(np.concatenate([base + [0, 1, 2], base + [0, 2, 3]]))
-        n += 4 * m
-    lines = trimesh.Trimesh(np.concatenate(lv), np.concatenate(lf), process=False)
+    lines = trimesh.Trimesh(*pitch.marking_mesh(0.01), process=False)
     sx, sy = bx + 60.0, by + 60.0  # the stadium's surround, beyond the boards, a little below the grass
     ring = np.array([[-sx, -sy], [sx, -sy], [sx, sy], [-sx, sy], [-bx, -by], [bx, -by], [bx, by], [-bx, by]])
     surround = trimesh.Trimesh(np.c_[ring, np.full(8, -0.02)],

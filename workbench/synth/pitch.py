@@ -153,6 +153,29 @@ class Pitch:
         """The markings as a list of polylines (N, 2), metres (see :meth:`named_markings`)."""
         return list(self.named_markings(arc_step).values())
 
+    def marking_mesh(self, z: float = 0.01, arc_step: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+        """The markings as flat triangles ``line_width`` wide, ``z`` metres above the grass.
+
+        Returns
+        -------
+        vertices : ndarray, shape (V, 3), metres
+        faces : ndarray of int, shape (F, 3)
+        """
+        lv, lf, n = [], [], 0
+        hw = self.line_width / 2
+        for line in self.markings(arc_step):
+            pts = np.asarray(line, float)
+            d = np.diff(pts, axis=0)
+            nrm = np.c_[-d[:, 1], d[:, 0]]
+            nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+            quads = np.stack([pts[:-1] - hw * nrm, pts[1:] - hw * nrm, pts[1:] + hw * nrm, pts[:-1] + hw * nrm], 1)
+            m = len(quads)
+            lv.append(np.c_[quads.reshape(-1, 2), np.full(4 * m, float(z))])
+            base = n + 4 * np.arange(m)[:, None]
+            lf.append(np.concatenate([base + [0, 1, 2], base + [0, 2, 3]]))
+            n += 4 * m
+        return np.concatenate(lv), np.concatenate(lf)
+
     def spots(self) -> dict:
         """Named points of the pitch (x, y), metres: centre spot, penalty spots, corners."""
         a, b = self.length / 2, self.width / 2
