@@ -154,6 +154,10 @@ def test_load_params_toml_and_errors(tmp_path):
     f.write_text("[reconstruct.cvh]\ntolerance_px = 2.0\n[match]\nboost = 1.5\n[judge]\nevery = 5\n")
     p = load_params(f)
     assert p.reconstruct.cvh.tolerance_px == 2.0 and p.match.boost == 1.5 and p.judge.every == 5
+    y = tmp_path / "p.yaml"
+    y.write_text("reconstruct:\n  cvh:\n    tolerance_px: 2.5\njudge:\n  every: 20\n")
+    py = load_params(y)
+    assert py.reconstruct.cvh.tolerance_px == 2.5 and py.judge.every == 20
     bad = tmp_path / "bad.toml"
     bad.write_text("[match]\nbost = 1.5\n")
     from workbench.errors import DataError
