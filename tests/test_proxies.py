@@ -26,16 +26,6 @@ def poses():
     return library_poses(LibraryParams(clips=("walk", "run")))
 
 
-@pytest.fixture(scope="module")
-def offscreen():
-    from workbench.render.offscreen import OffscreenUnavailable, check_offscreen
-
-    try:
-        check_offscreen()
-    except OffscreenUnavailable as e:
-        pytest.skip(str(e))
-
-
 def truth_frames(poses, skeleton, state: int, position, yaw: float):
     """The truth pose, built independently of place_proxy: the clip's root quaternion
     premultiplied by a yaw quaternion, root moved, through forward kinematics."""

@@ -79,15 +79,10 @@ def test_reconstruct_degraded_and_text(session_path, capsys):
     assert "conservative" in out and "tracks:" in out
 
 
-def test_figure2(session_path, tmp_path):
+def test_figure2(session_path, tmp_path, offscreen):
     pytest.importorskip("pyvista")
     from workbench.render.figures import figure2
-    from workbench.render.offscreen import OffscreenUnavailable, check_offscreen
 
-    try:
-        check_offscreen()
-    except OffscreenUnavailable as e:
-        pytest.skip(str(e))
     r = figure2(open_session(session_path), tmp_path / "fig2.png", t=2, mattes="true")
     assert (tmp_path / "fig2.png").stat().st_size > 20_000
     assert r["kept"]["conservative"] >= r["kept"]["classic"]

@@ -16,16 +16,6 @@ T, SIZE, IDS = 3, (320, 180), [2, 5, 9, 14]
 
 
 @pytest.fixture(scope="module")
-def offscreen():
-    from workbench.render.offscreen import OffscreenUnavailable, check_offscreen
-
-    try:
-        check_offscreen()
-    except OffscreenUnavailable as e:
-        pytest.skip(str(e))
-
-
-@pytest.fixture(scope="module")
 def scene(tmp_path_factory):
     """Four walkers/runners, two cameras (one with lens distortion), exact mattes, tracks with voxels."""
     from workbench.library.body import voxelize_body

@@ -395,12 +395,15 @@ class DashboardModel(Observable):
 
     # ------------------------------------------------------------------ panel content: matching
 
+    def _track_matrices(self, track_id: int | None) -> tuple:
+        """(track id, its stored matching matrices) for ``track_id`` or the selected
+        player; the matrices are None when no track is selected or it is not matched."""
+        tid = self.selected if track_id is None else track_id
+        return tid, (None if tid is None else self.shared.track_matrices(tid))
+
     def psi(self, track_id: int | None = None) -> dict | None:
         """Psi of a matched track: ``kld`` (T, S), the state labels, clip bounds and paths."""
-        tid = self.selected if track_id is None else track_id
-        if tid is None:
-            return None
-        mats = self.shared.track_matrices(tid)
+        tid, mats = self._track_matrices(track_id)
         if mats is None:
             return None
         m = self.matches
@@ -427,11 +430,8 @@ class DashboardModel(Observable):
         """
         from workbench.library.build import SIDE_LEFT, SIDE_RIGHT
 
-        tid = self.selected if track_id is None else track_id
+        tid, mats = self._track_matrices(track_id)
         t = self.frame if t is None else int(t)
-        if tid is None:
-            return None
-        mats = self.shared.track_matrices(tid)
         if mats is None or not mats["emission"]:
             return None
         ekey = "action+pose" if "action+pose" in mats["emission"] else next(iter(mats["emission"]))
@@ -454,10 +454,7 @@ class DashboardModel(Observable):
 
     def keypose(self, track_id: int | None = None) -> dict | None:
         """lambda(t) (T,) and the detector hits (``frame``, ``side``, ``score``) of a matched track."""
-        tid = self.selected if track_id is None else track_id
-        if tid is None:
-            return None
-        mats = self.shared.track_matrices(tid)
+        tid, mats = self._track_matrices(track_id)
         if mats is None:
             return None
         hits = [{"frame": int(h.get("frame", h.get("t", 0))), "side": str(h.get("side", "")),
