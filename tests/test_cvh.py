@@ -218,7 +218,7 @@ def _rolled(cam, degrees):
     return dataclasses.replace(cam, R=R, t=-R @ cam.centre)
 
 
-BALLS = CVHParams(voxel=0.02, region=((-1.5, 3.0), (-2.0, 2.0), (0.0, 2.56)), consensus=True)
+BALLS = CVHParams(voxel=0.02, region=((-1.5, 3.0), (-2.0, 2.0), (0.0, 2.56)), consensus=True, exclude_cameras=False)
 
 
 def test_consensus_overrules_a_rolled_camera_where_it_cuts(two_balls):
@@ -228,7 +228,9 @@ def test_consensus_overrules_a_rolled_camera_where_it_cuts(two_balls):
     plain = conservative_visual_hull(bad, mattes, dataclasses.replace(BALLS, consensus=False))
     stats = {}
     hull = conservative_visual_hull(bad, mattes, BALLS, stats=stats)
-    # the rolled camera vetoes too little of the frame to be left out ...
+    # the camera check finds the rolled camera (shifting its image back helps it a lot) ...
+    assert inconsistent_cameras(bad, [distance_to_foreground(m) for m in mattes], BALLS) == [0]
+    # ... and without the check (as here), the consensus handles it region by region:
     assert stats["excluded_cameras"] == []
     # ... and cuts the ball far from its image centre without the consensus
     assert _kept(plain, truth[1]) < 0.95
@@ -248,3 +250,139 @@ def test_consensus_leaves_agreeing_cameras_alone(two_balls):
     plain = conservative_visual_hull(cams, mattes, dataclasses.replace(BALLS, consensus=False))
     assert stats["consensus"]["overruled"] == [] and stats["consensus"]["regions"] == 2
     assert len(hull) == len(plain) and _kept(hull, plain.indices) == 1.0
+
+
+# ---------------------------------------------------------------------------------------
+# Camera faults in a crowd: 25 close players, one camera framed 1.5 degrees off for 20 frames
+
+CROWD_T, CROWD_BAD, CROWD_WINDOW = 26, 3, (3, 23)
+CROWD = CVHParams(voxel=0.04, region=((-3.0, 5.0), (-3.0, 3.0), (0.0, 2.56)))
+
+
+def _capsule(centre, radius=0.2, height=1.8):
+    length = height - 2 * radius
+    shape = Shape(0, "capsule", np.array([0.0, 0.0, radius + length / 2]), np.eye(3), radius=radius, length=length)
+    sk = Skeleton(("body",), np.array([-1]), np.zeros((1, 3)), ("root",), np.zeros((1, 3)), (shape,), name="capsule")
+    return PosedBody(sk, np.asarray(centre, float)[None], np.eye(3)[None])
+
+
+def _capsule_voxels(centre, voxel, radius=0.2, height=1.8):
+    lo = np.floor((np.asarray(centre) - [radius, radius, 0]) / voxel).astype(int)
+    hi = np.ceil((np.asarray(centre) + [radius, radius, height]) / voxel).astype(int)
+    g = np.stack(np.meshgrid(*[np.arange(a, b) for a, b in zip(lo, hi)], indexing="ij"), -1).reshape(-1, 3)
+    p = (g + 0.5) * voxel - centre
+    z = np.clip(p[:, 2], radius, height - radius)
+    return g[np.linalg.norm(np.stack([p[:, 0], p[:, 1], p[:, 2] - z], 1), axis=1) <= radius]
+
+
+def _crowd(t):
+    """25 players 0.75 m apart (a 3 m square), walking 3 cm a frame."""
+    gx, gy = np.meshgrid(np.arange(5) * 0.75 - 1.5, np.arange(5) * 0.75 - 1.5)
+    return [np.array([x + 0.03 * t, y + 0.1 * np.sin(0.2 * t + x), 0.0]) for x, y in zip(gx.ravel(), gy.ravel())]
+
+
+def _crowd_cameras():
+    cams = []
+    for k in range(10):
+        a = 2 * np.pi * k / 10 + 0.3
+        pos = np.array([24 * np.cos(a), 24 * np.sin(a), 6.0 + 3.0 * (k % 3)])
+        cams.append(Camera.look_at(pos, np.array([0.4, 0.0, 0.9]), focal_px=700 + 60 * k, size=(480, 270), name=f"c{k}"))
+    return cams
+
+
+def _wrongly_framed(cam, degrees):
+    """The calibration of a camera reframed by ``degrees`` that the calibration did not follow."""
+    axis = np.array([0.3, 1.0, 0.4]) / np.linalg.norm([0.3, 1.0, 0.4])  # camera frame: mostly a pan
+    R = Rotation.from_rotvec(np.deg2rad(degrees) * axis).as_matrix() @ cam.R
+    return dataclasses.replace(cam, R=R, t=-R @ cam.centre)
+
+
+def _motion_blur(matte, length=14, angle=0.6):
+    import cv2
+
+    kern = np.zeros((length, length), np.float32)
+    c = (length - 1) / 2
+    cv2.line(kern, (int(c - c * np.cos(angle)), int(c - c * np.sin(angle))),
+             (int(c + c * np.cos(angle)), int(c + c * np.sin(angle))), 1.0, 1)
+    kern /= kern.sum()
+    return cv2.filter2D(matte.astype(np.float32), -1, kern) > 0.3
+
+
+@pytest.fixture(scope="module")
+def crowd():
+    cams = _crowd_cameras()
+    frames = []
+    for t in range(CROWD_T):
+        bodies = [_capsule(p) for p in _crowd(t)]
+        frames.append([render_matte(c, bodies) for c in cams])
+    return cams, frames
+
+
+def _crowd_run(cams, frames, bad_cams):
+    """Each camera's score per frame (T, C) from the frame's camera check."""
+    from workbench.reconstruct.cvh import camera_agreement
+
+    return np.array([camera_agreement(bad_cams(t), [distance_to_foreground(m) for m in frames[t]], CROWD)[1]
+                     for t in range(CROWD_T)])
+
+
+def test_a_wrongly_framed_camera_in_a_crowd_is_found_on_its_frames_only(crowd):
+    from workbench.reconstruct.cvh import fault_windows
+    from workbench.reconstruct.run import truth_volume_kept
+
+    cams, frames = crowd
+    a, b = CROWD_WINDOW
+    bad = lambda t: [_wrongly_framed(c, 1.5) if (i == CROWD_BAD and a <= t < b) else c  # noqa: E731
+                     for i, c in enumerate(cams)]
+    shares = _crowd_run(cams, frames, bad)
+    faulty = fault_windows(shares, CROWD)
+    expected = np.zeros_like(faulty)
+    expected[a:b, CROWD_BAD] = True
+    assert (faulty == expected).all(), np.argwhere(faulty != expected)
+    # with it left out, the hull keeps the crowd in those frames (and it cut it apart before)
+    for t in (a, b - 1):
+        truth = [_capsule_voxels(p, CROWD.voxel) for p in _crowd(t)]
+        kept = truth_volume_kept(conservative_visual_hull(bad(t), frames[t], CROWD,
+                                                          exclude=list(np.flatnonzero(faulty[t])), detect=False), truth)
+        assert kept["kept"] >= 0.97
+        plain = conservative_visual_hull(bad(t), frames[t], dataclasses.replace(CROWD, exclude_cameras=False))
+        assert truth_volume_kept(plain, truth)["kept"] < 0.97
+
+
+def test_a_blurred_camera_whose_mattes_cover_the_players_is_kept(crowd):
+    from workbench.reconstruct.cvh import fault_windows
+
+    cams, frames = crowd
+    blurred = [[_motion_blur(m) if c == CROWD_BAD else m for c, m in enumerate(f)] for f in frames]
+    # the blurred mattes still cover the players: every true pixel is still foreground
+    assert all((blurred[t][CROWD_BAD] | ~frames[t][CROWD_BAD]).mean() > 0.999 for t in range(CROWD_T))
+    shares = _crowd_run(cams, blurred, lambda t: cams)
+    assert not fault_windows(shares, CROWD).any()
+    assert np.nanmax(shares[:, CROWD_BAD]) < 1.0
+
+
+def test_fault_windows_need_a_window_not_a_frame():
+    from workbench.reconstruct.cvh import fault_windows
+
+    s = np.full((20, 2), 0.05)
+    s[7, 0] = 3.0  # one frame: ignored
+    s[10:16, 1] = 2.0
+    s[13, 1] = np.nan  # not measured: left out of the median
+    f = fault_windows(s, CVHParams())
+    assert not f[:, 0].any()
+    assert f[:, 1].tolist() == [10 <= t < 16 for t in range(20)]
+
+
+def test_parse_exclusion():
+    from workbench.reconstruct.cvh import parse_exclusion
+
+    assert parse_exclusion("cam03:10:40") == ("cam03", 10, 40)
+    assert parse_exclusion("cam03") == ("cam03", 0, None)
+    assert parse_exclusion("cam03:5", ["cam03"], 10) == ("cam03", 5, None)
+    for bad in ("", "cam03:a:4", "cam03:9:4", "cam03:1:2:3", ":1:2"):
+        with pytest.raises(DataError, match="reconstruct.exclude"):
+            parse_exclusion(bad)
+    with pytest.raises(DataError, match="no camera 'cam99'"):
+        parse_exclusion("cam99:1:2", ["cam00", "cam01"], 10)
+    with pytest.raises(DataError, match="past the last frame"):
+        parse_exclusion("cam00:12:20", ["cam00"], 10)

@@ -63,6 +63,17 @@ def _write_selfsim(clips, out: Path, rate: float, cycles: float, voxel: float) -
     return written
 
 
+def _unit_interval(text: str) -> float:
+    """A probability in [0, 1] for argparse (``--unusable-rate``)."""
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0.0 <= x <= 1.0:
+        raise argparse.ArgumentTypeError(f"must lie in [0, 1], got {x:g}")
+    return x
+
+
 def _cmd_synth(args) -> int:
     import resource
     import time
@@ -78,7 +89,7 @@ def _cmd_synth(args) -> int:
         scene=SceneParams(n_players=args.players, n_frames=args.frames, rate_hz=args.rate, seed=args.seed,
                           out_of_library=args.out_of_library),
         rig=RigParams(n_cameras=args.cameras, image_size=size, seed=args.seed),
-        noise=NoiseParams(seed=args.seed, calib_rms_px=tuple(args.calib_rms)),
+        noise=NoiseParams(seed=args.seed, calib_rms_px=tuple(args.calib_rms), unusable_rate=args.unusable_rate),
         rgb=not args.no_rgb, workers=args.workers)
     t0 = time.perf_counter()
     session, timings = synthesize_session(args.out, params, progress=not args.json, overwrite=args.overwrite)
@@ -153,7 +164,7 @@ def _cmd_reconstruct(args) -> int:
     params = ReconstructParams(
         cvh=CVHParams(voxel=args.voxel, tolerance_px=args.tolerance, min_views=args.min_views,
                       max_rejections=args.max_rejections, exclude_cameras=not args.keep_all_cameras),
-        mattes=mattes, eval_every=args.eval_every)
+        mattes=mattes, eval_every=args.eval_every, exclude=tuple(args.exclude or ()))
     report = reconstruct_session(session, params, progress=not args.json, workers=args.workers)
     if args.json:
         print(json.dumps(report))
@@ -179,7 +190,14 @@ def _cmd_reconstruct(args) -> int:
         print(f"  centroid error (track vs true volume centroid): median {a['3d']['median']:.1f} cm 3-D, "
               f"{a['horizontal']['median']:.1f} cm on the ground; 95th percentile {a['3d']['p95']:.1f} cm")
     if report.get("excluded_camera_frames"):
-        print(f"  cameras left out as inconsistent: {report['excluded_camera_frames']} camera-frames")
+        print(f"  cameras left out: {report['excluded_camera_frames']} camera-frames")
+    cf = report.get("camera_faults") or {}
+    for w in cf.get("detected", []):
+        print(f"  camera fault found: {w['camera']} frames {w['start']}-{w['stop'] - 1}")
+    if cf.get("precision") is not None or cf.get("recall") is not None:
+        f = lambda x: "-" if x is None else f"{x:.3f}"  # noqa: E731
+        print(f"  against the truth's wrong-framing windows: precision {f(cf['precision'])}, recall {f(cf['recall'])} "
+              "per camera-frame")
     return 0
 
 
@@ -342,6 +360,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="fraction of players with actions outside the matching library (default 0.25)")
     sy.add_argument("--calib-rms", type=float, nargs=2, default=(1.0, 2.0), metavar=("LO", "HI"), dest="calib_rms",
                     help="reprojection RMS range of the given calibration, px (default 1 2)")
+    sy.add_argument("--unusable-rate", type=_unit_interval, default=0.15, dest="unusable_rate",
+                    help="probability that a camera has one unusable window (motion blur or wrong framing; "
+                         "default 0.15)")
     sy.add_argument("--no-rgb", action="store_true", help="mattes only, no RGB frames")
     sy.add_argument("--workers", type=int, default=None, help="render processes (default: the cores)")
     sy.add_argument("--preview", metavar="DIR", help="write a contact sheet PNG into DIR")
@@ -358,6 +379,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="cameras allowed to veto a voxel without removing it (default 0, the paper's rule)")
     rc.add_argument("--keep-all-cameras", action="store_true", dest="keep_all_cameras",
                     help="do not leave out inconsistent (wrongly framed) cameras")
+    rc.add_argument("--exclude", action="append", metavar="CAMERA[:START[:STOP]]",
+                    help="leave a camera out of frames START..STOP-1 (e.g. cam03:10:40; repeatable)")
     rc.add_argument("--keying", action="store_true", help="key mattes from the footage first and carve those")
     rc.add_argument("--true-mattes", action="store_true", dest="true_mattes", help="carve the exact mattes (synthetic)")
     rc.add_argument("--eval-every", type=int, default=10, dest="eval_every", help="frames between truth evaluations")

@@ -56,7 +56,8 @@ from workbench.errors import DataError
 from workbench.reconstruct.hull import Hull
 
 __all__ = ["CVHParams", "distance_to_foreground", "background_integral", "project_soa", "carve_level",
-           "conservative_visual_hull", "classic_visual_hull", "inconsistent_cameras", "consensus_probe",
+           "conservative_visual_hull", "classic_visual_hull", "inconsistent_cameras", "camera_agreement",
+           "fault_windows", "parse_exclusion", "consensus_probe",
            "ConsensusProbe", "region_consensus", "DEFAULT_REGION"]
 
 DEFAULT_REGION = ((-57.5, 57.5), (-39.0, 39.0), (0.0, 2.56))
@@ -89,12 +90,26 @@ class CVHParams:
     region : tuple
         ((x0, x1), (y0, y1), (z0, z1)) carved, metres.
     exclude_cameras : bool
-        Leave out, frame by frame, a camera that disagrees with the others
-        (:func:`inconsistent_cameras`): a wrongly framed or badly blurred broadcast camera
-        would otherwise carve every player away.
+        Leave out, frame by frame, a camera that disagrees with the hull of the others
+        (:func:`camera_agreement`): a wrongly framed or badly blurred broadcast camera
+        would otherwise carve players away.
     exclude_veto_fraction : float
-        A camera is left out when it vetoes more than this fraction of the consensus hull
-        it sees.
+        A camera is left out when it vetoes more than this share of the voxels of the
+        others' consensus hull that it sees and that no other camera in use vetoes
+        (0.25: a good camera vetoes 2-16 % of them in a 29-player frame, trimming what
+        only it can see; one framed 1-2 degrees off, 40-90 %).
+    fault_shift_gain : float
+        A camera is also left out when shifting its image would lower that share by
+        more than this (:func:`_alignment_gain`: 0.077-0.083 for a camera framed 1.5
+        degrees off among 25 players 0.75 m apart, at most 0.03 for good cameras of a
+        29-player frame). A camera's score is the larger of the two measures, each over
+        its threshold (1 = at a threshold).
+    fault_release : float
+        Hysteresis of the temporal filter (:func:`fault_windows`): a camera found faulty
+        stays out while its (median-filtered) score stays above this (1 starts a fault).
+    fault_median_frames : int
+        Width of the running median over frames of each camera's share, frames (faults
+        last for windows of a second or two; single-frame spikes are ignored).
     skip_interior : bool
         Let coarse levels decide a camera for voxels whose grown projected disc is wholly
         foreground in it (:func:`background_integral`), so their descendants skip that
@@ -144,7 +159,10 @@ class CVHParams:
     levels: int = 6
     region: tuple = DEFAULT_REGION
     exclude_cameras: bool = True
-    exclude_veto_fraction: float = 0.6
+    exclude_veto_fraction: float = 0.25
+    fault_shift_gain: float = 0.045
+    fault_release: float = 0.6
+    fault_median_frames: int = 5
     skip_interior: bool = True
     consensus: bool = False
     consensus_fraction: float = 0.15
@@ -497,7 +515,8 @@ def _centres(idx: np.ndarray, edge: float) -> tuple:
 
 def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = CVHParams(),
                              distances: list[np.ndarray] | None = None, stats: dict | None = None,
-                             backgrounds: list[np.ndarray] | None = None) -> Hull:
+                             backgrounds: list[np.ndarray] | None = None, exclude=(),
+                             detect: bool | None = None) -> Hull:
     """Carve the (conservative) visual hull of one frame.
 
     Parameters
@@ -513,11 +532,19 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
     stats : dict, optional
         Filled with the number of voxels tested per level (``tested_per_level``), the
         voxel-camera projections per level (``projections_per_level``), the cameras left
-        out (``excluded_cameras``), the voxels kept and what the consensus overruled
+        out (``excluded_cameras``: given and detected; ``detected_cameras``: found by
+        :func:`camera_agreement`), each camera's disagreement share (``camera_scores``,
+        None where not measured), the voxels kept and what the consensus overruled
         (``consensus``: :func:`region_consensus`'s summary; None when it is off).
     backgrounds : list of ndarray, optional
         Precomputed :func:`background_integral` tables (computed from ``distances``
         otherwise).
+    exclude : sequence of int
+        Cameras left out whatever they show (the analyst's exclusions, or the temporal
+        filter's decisions, :func:`fault_windows`).
+    detect : bool, optional
+        Look for further cameras to leave out (:func:`camera_agreement`); default
+        ``params.exclude_cameras``.
 
     Returns
     -------
@@ -543,21 +570,26 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
     n_cameras = len(cameras)
     consensus = bool(params.consensus) and params.max_rejections == 0
     probe = None
-    excluded = []
-    if params.exclude_cameras and n_cameras > params.min_views:
-        probe = consensus_probe(cameras, distances, params, backgrounds=backgrounds)
-        excluded = inconsistent_cameras(cameras, distances, params, probe=probe)
+    excluded = sorted({int(i) for i in exclude})
+    if any(not 0 <= i < n_cameras for i in excluded):
+        raise DataError("cvh", f"exclude: camera indices {excluded} outside 0..{n_cameras - 1}")
+    scores = [float("nan")] * n_cameras
+    if (params.exclude_cameras if detect is None else detect) and n_cameras - len(excluded) > params.min_views:
+        found, scores, probe = camera_agreement(cameras, distances, params, backgrounds=backgrounds, exclude=excluded)
+        excluded = sorted(set(excluded) | set(found))
+        if stats is not None:
+            stats["detected_cameras"] = found
     use = [i for i in range(n_cameras) if i not in excluded]
+    if probe is not None and len(probe.seen) != len(use):
+        probe = None
     # the consensus: cameras overruled, region by region, on the cameras in use
     flags, cinfo, cell_edge = [], None, params.consensus_cell
     if consensus and len(use) > params.min_views:
-        if probe is None or excluded or not np.isclose(probe.voxel, params.consensus_cell):
+        if probe is None or not np.isclose(probe.voxel, params.consensus_cell):
             sub = [cameras[i] for i in use]
             probe = consensus_probe(sub, [distances[i] for i in use], params, level_voxel=params.consensus_cell,
                                     backgrounds=None if backgrounds is None else [backgrounds[i] for i in use])
-            ids = use
-        else:
-            ids = list(range(n_cameras))
+        ids = use
         flags, cinfo = region_consensus(probe, params)
         cell_edge = probe.voxel
         flags = [(ids[c], cells, delta) for c, cells, delta in flags]
@@ -567,6 +599,7 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
         cinfo = {"regions": 0, "overruled": []}
     if stats is not None:
         stats["excluded_cameras"] = excluded
+        stats["camera_scores"] = [None if not np.isfinite(x) else round(float(x), 4) for x in scores]
         stats["consensus"] = cinfo
     # the most selective cameras first (longest focal length: the finest pixels), so the
     # voxels they veto are never projected into the others
@@ -821,44 +854,277 @@ def _grow_cells(cells: np.ndarray) -> np.ndarray:
     return out
 
 
-def inconsistent_cameras(cameras: list[Camera], distances: list[np.ndarray], params: CVHParams = CVHParams(),
-                         level_voxel: float = 0.08, backgrounds: list[np.ndarray] | None = None,
-                         probe: ConsensusProbe | None = None) -> list[int]:
-    """Cameras that disagree with the others in this frame (wrongly framed, badly blurred).
+def _alignment_gain(cam: Camera, D: np.ndarray, centres: np.ndarray, voxel: float, params: CVHParams,
+                    reach_px: float = 48.0, max_points: int = 1500) -> float:
+    """How much a camera's vetoes of the others' agreed hull drop when its image is shifted.
 
-    A consensus hull is carved at ``level_voxel`` with one veto allowed (so a single bad
-    camera cannot empty it, :func:`consensus_probe`); each camera's share of vetoes over
-    the consensus voxels it sees is then measured with the conservative rule. A good
-    camera vetoes only the consensus hull's excess (thin limbs it saw eroded, the blur of
-    the others), a camera whose matte and calibration disagree vetoes most of it.
-    Cameras above ``params.exclude_veto_fraction`` are returned, the worst first, keeping
-    at least ``min_views`` cameras.
+    The voxels (centres (N, 3), edge ``voxel``) are looked up in the camera's distance
+    map ``D`` shifted by every offset of a grid (``reach_px`` each way, 6 px steps,
+    then 1 px steps around the best): a camera whose calibration is right vetoes fewest
+    of them unshifted; one framed a degree or two off vetoes far fewer once shifted
+    back (in a crowd its shifted silhouettes overlap other players, so its share alone
+    can stay small: 0.08 among 25 players 0.75 m apart). At most ``max_points`` voxels
+    (a fixed random subset).
+
+    Returns
+    -------
+    float
+        share(0) - min over shifts of share(shift), a fraction of the voxels; NaN with
+        fewer than 10 voxels.
+    """
+    if len(centres) < 10:
+        return float("nan")
+    if len(centres) > max_points:
+        centres = centres[np.sort(np.random.default_rng(0).choice(len(centres), max_points, replace=False))]
+    uv, z = cam.project(centres)
+    lim = params.tolerance_px + max(cam.K[0, 0], cam.K[1, 1]) * voxel / 2 * np.sqrt(3) / np.maximum(z, 1e-9)
+    H, W = D.shape
+
+    def share(dx, dy):
+        iu = np.rint(uv[:, 0] + dx).astype(np.intp)
+        iv = np.rint(uv[:, 1] + dy).astype(np.intp)
+        ok = (iu >= 0) & (iu < W) & (iv >= 0) & (iv < H)
+        if ok.mean() < 0.8:  # shifted mostly off the image: no evidence
+            return 1.0
+        return float((D[iv[ok], iu[ok]] > lim[ok]).mean())
+
+    s0 = share(0, 0)
+    steps = np.arange(-reach_px, reach_px + 1, 6.0)
+    best, arg = s0, (0.0, 0.0)
+    for dx in steps:
+        for dy in steps:
+            v = share(dx, dy)
+            if v < best:
+                best, arg = v, (dx, dy)
+    for dx in np.arange(-4, 5) + arg[0]:
+        for dy in np.arange(-4, 5) + arg[1]:
+            best = min(best, share(dx, dy))
+    return s0 - best
+
+
+def _scores(cameras, distances, probe: ConsensusProbe, params: CVHParams, use: list[int]) -> np.ndarray:
+    """Each camera's disagreement with the hull of the cameras in use, 1 = the threshold.
+
+    ``max(share / exclude_veto_fraction, gain / fault_shift_gain)``: the share of the
+    voxels the others agree on (seen, and vetoed by no other camera in use) that it
+    vetoes, and how much shifting its image would lower that share
+    (:func:`_alignment_gain`). Cameras not in use are judged on the voxels every camera
+    in use keeps. NaN where a camera sees fewer than 10 such voxels.
+    """
+    from workbench.reconstruct.hull import Hull as _Hull
+
+    C = len(cameras)
+    out = np.full(C, np.nan)
+    if len(probe.indices) == 0:
+        return out
+    centres = _Hull(probe.voxel, probe.indices).points()
+    nveto = probe.veto.sum(axis=0)
+    out_cams = [i for i in range(C) if i not in use]
+    if out_cams:
+        _, seen_o, veto_o = _verdicts([cameras[i] for i in out_cams], [distances[i] for i in out_cams], probe, params)
+    for c in range(C):
+        if c in use:
+            j = use.index(c)
+            conf = probe.seen[j] & (nveto - probe.veto[j] == 0)
+            vetoed = probe.veto[j, conf]
+        else:
+            j = out_cams.index(c)
+            conf = seen_o[j] & (nveto == 0)
+            vetoed = veto_o[j, conf]
+        if conf.sum() < 10:
+            continue
+        share = float(vetoed.mean())
+        gain = _alignment_gain(cameras[c], distances[c], centres[conf], probe.voxel, params)
+        out[c] = max(share / params.exclude_veto_fraction, (gain if np.isfinite(gain) else 0.0) / params.fault_shift_gain)
+    return out
+
+
+def camera_agreement(cameras: list[Camera], distances: list[np.ndarray], params: CVHParams = CVHParams(),
+                     level_voxel: float = 0.08, backgrounds: list[np.ndarray] | None = None,
+                     exclude=()) -> tuple[list[int], np.ndarray, ConsensusProbe | None]:
+    """Each camera's agreement with the hull of the others; the cameras that disagree.
+
+    The consensus hull of the cameras in use is carved at ``level_voxel`` with one veto
+    forgiven (:func:`consensus_probe`). A camera's *share* is the fraction of the probe
+    voxels it sees, and that no other camera in use vetoes, which it vetoes: those
+    voxels are the others' hull where the others agree, so a good camera vetoes only
+    the excess that it alone can see (2-16 % in a 29-player frame), while a camera
+    whose calibration is a degree or two off (a reframe the calibration has not
+    followed) cuts the players it sees apart (40-90 %), even when, in a crowd, its
+    shifted silhouettes still overlap other players (the test against the whole
+    consensus hull that this replaces caught only the worst of three such cameras).
+    In a crowd, a wrongly framed camera's shifted silhouettes still overlap other
+    players, so its share can stay small; then shifting its image lowers the share a
+    lot (:func:`_alignment_gain`), which a good camera's does not. The worst camera
+    whose score (:func:`_scores`) is above 1 is left out and the hull of
+    the others is carved again, until none is above it or only ``min_views`` cameras
+    are left: with several faulty cameras at once, each is judged against a hull its
+    fellows no longer cut.
 
     Parameters
     ----------
     cameras, distances, params, level_voxel, backgrounds
         As :func:`consensus_probe`.
-    probe : ConsensusProbe, optional
-        The probe of these cameras, if already carved.
+    exclude : sequence of int
+        Cameras already left out (by the analyst): never in the hull, still scored.
+
+    Returns
+    -------
+    excluded : list of int
+        The cameras found to disagree, in the order they were left out (``exclude`` not
+        repeated).
+    shares : ndarray of float, shape (C,)
+        Each camera's score against the final hull of the others (:func:`_scores`: 1 at
+        the thresholds; NaN where it sees too few voxels of it).
+    probe : ConsensusProbe or None
+        The final probe, of the cameras in use (in index order); None when none was
+        carved.
+    """
+    C = len(cameras)
+    use = [i for i in range(C) if i not in set(exclude)]
+    found: list[int] = []
+    shares = np.full(C, np.nan)
+    probe = None
+    while len(use) > params.min_views:
+        sub_b = None if backgrounds is None else [backgrounds[i] for i in use]
+        probe = consensus_probe([cameras[i] for i in use], [distances[i] for i in use], params, level_voxel, sub_b)
+        if len(probe.indices) == 0:
+            shares = np.full(C, np.nan)
+            break
+        shares = _scores(cameras, distances, probe, params, use)
+        s = np.where(np.isfinite(shares[use]), shares[use], -1.0)
+        worst = int(np.argmax(s))
+        if s[worst] <= 1.0:
+            break
+        found.append(use.pop(worst))
+        probe = None
+    return found, shares, probe
+
+
+def _verdicts(cameras, distances, probe: ConsensusProbe, params: CVHParams):
+    """Distance, seen and veto of further cameras on a probe's voxels ((C, M) each)."""
+    from workbench.reconstruct.hull import Hull as _Hull
+
+    centres = _Hull(probe.voxel, probe.indices).points()
+    C, M = len(cameras), len(probe.indices)
+    seen = np.zeros((C, M), bool)
+    veto = np.zeros((C, M), bool)
+    dist = np.full((C, M), np.nan, np.float32)
+    half = probe.voxel / 2
+    for c, (cam, D) in enumerate(zip(cameras, distances)):
+        uv, z = cam.project(centres)
+        s = cam.in_image(uv, z)
+        iu = np.rint(uv[s, 0]).astype(np.intp)
+        iv = np.rint(uv[s, 1]).astype(np.intp)
+        r = max(cam.K[0, 0], cam.K[1, 1]) * half * np.sqrt(3) / z[s]
+        seen[c] = s
+        dist[c, s] = D[iv, iu]
+        veto[c, s] = dist[c, s] > params.tolerance_px + r
+    return dist, seen, veto
+
+
+def inconsistent_cameras(cameras: list[Camera], distances: list[np.ndarray], params: CVHParams = CVHParams(),
+                         level_voxel: float = 0.08, backgrounds: list[np.ndarray] | None = None,
+                         exclude=()) -> list[int]:
+    """Cameras that disagree with the hull of the others in this frame (:func:`camera_agreement`).
 
     Returns
     -------
     list of int
-        Indices into ``cameras``.
+        Indices into ``cameras``, in the order they were left out (the worst first),
+        keeping at least ``min_views`` cameras.
     """
     if len(cameras) <= params.min_views:
         return []
-    if probe is None:
-        probe = consensus_probe(cameras, distances, params, level_voxel, backgrounds)
-    if len(probe.indices) == 0:
-        return []
-    share = []
-    for c in range(len(cameras)):
-        n = int(probe.seen[c].sum())
-        share.append(float(probe.veto[c].sum() / n) if n >= 10 else 0.0)
-    order = np.argsort(share)[::-1]
-    bad = [int(i) for i in order if share[i] > params.exclude_veto_fraction]
-    return bad[:max(0, len(cameras) - params.min_views)]
+    return camera_agreement(cameras, distances, params, level_voxel, backgrounds, exclude)[0]
+
+
+def fault_windows(shares: np.ndarray, params: CVHParams = CVHParams()) -> np.ndarray:
+    """Camera faults over time: a running median of each camera's share, with hysteresis.
+
+    Faults of broadcast cameras last for windows (a reframe the calibration lags, a whip
+    pan), not single frames. Each camera's per-frame score (:func:`camera_agreement`, 1
+    at the thresholds) is median-filtered over ``params.fault_median_frames`` frames
+    (frames where it was not measured left out of the median); a fault starts where the
+    filtered score exceeds 1 and lasts while it stays above ``params.fault_release``.
+
+    Parameters
+    ----------
+    shares : ndarray of float, shape (T, C)
+        Scores; NaN where not measured.
+    params : CVHParams
+
+    Returns
+    -------
+    ndarray of bool, shape (T, C)
+        True where the camera is faulty.
+    """
+    x = np.asarray(shares, float)
+    T, C = x.shape
+    h = max(0, int(params.fault_median_frames) // 2)
+    med = np.full((T, C), np.nan)
+    for t in range(T):
+        w = x[max(0, t - h):t + h + 1]
+        ok = np.isfinite(w)
+        for c in range(C):
+            if ok[:, c].any():
+                med[t, c] = float(np.median(w[ok[:, c], c]))
+    out = np.zeros((T, C), bool)
+    for c in range(C):
+        on = False
+        for t in range(T):
+            m = med[t, c]
+            if np.isfinite(m):
+                on = m > 1.0 if not on else m > params.fault_release
+            out[t, c] = on
+    return out
+
+
+def parse_exclusion(spec: str, camera_names: list[str] | None = None, n_frames: int | None = None,
+                    where: str = "reconstruct.exclude") -> tuple[str, int, int | None]:
+    """An analyst's camera exclusion ``CAMERA[:START[:STOP]]``: that camera left out of frames START..STOP-1.
+
+    ``cam03`` leaves the camera out of every frame, ``cam03:10`` from frame 10 on,
+    ``cam03:10:40`` in frames 10 to 39 (Python's slice convention; an empty START is 0).
+
+    Parameters
+    ----------
+    spec : str
+    camera_names : list of str, optional
+        When given, the camera must be one of them.
+    n_frames : int, optional
+        When given, START must be a frame of the session.
+    where : str
+        The file or field named in errors.
+
+    Returns
+    -------
+    (camera, start, stop)
+        ``stop`` None: to the end.
+
+    Raises
+    ------
+    DataError
+        Naming ``where`` and the bad part of the spec.
+    """
+    if not isinstance(spec, str) or not spec.strip():
+        raise DataError(where, f"a camera exclusion is CAMERA[:START[:STOP]], got {spec!r}")
+    parts = spec.strip().split(":")
+    if len(parts) > 3 or not parts[0]:
+        raise DataError(where, f"a camera exclusion is CAMERA[:START[:STOP]], got {spec!r}")
+    name = parts[0]
+    try:
+        start = int(parts[1]) if len(parts) > 1 and parts[1] != "" else 0
+        stop = int(parts[2]) if len(parts) > 2 and parts[2] != "" else None
+    except ValueError:
+        raise DataError(where, f"{spec!r}: START and STOP must be frame numbers") from None
+    if start < 0 or (stop is not None and stop <= start):
+        raise DataError(where, f"{spec!r}: needs 0 <= START < STOP")
+    if camera_names is not None and name not in camera_names:
+        raise DataError(where, f"{spec!r}: no camera {name!r}; cameras: {', '.join(camera_names)}")
+    if n_frames is not None and start >= n_frames:
+        raise DataError(where, f"{spec!r}: START {start} is past the last frame ({n_frames - 1})")
+    return name, start, stop
 
 
 def classic_visual_hull(cameras: list[Camera], mattes, params: CVHParams = CVHParams(),

@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.reconstruct.cvh import CVHParams, classic_visual_hull, conservative_visual_hull, distance_to_foreground
+from workbench.reconstruct.cvh import (CVHParams, classic_visual_hull, conservative_visual_hull, distance_to_foreground,
+                                       fault_windows, parse_exclusion)
 from workbench.reconstruct.hull import Hull
 from workbench.reconstruct.mesh import connected_components
 
@@ -47,6 +48,11 @@ class ReconstructParams:
         Frames between truth evaluations (the classic hull is carved on those only).
     tracker : dict
         Keyword arguments of :func:`~workbench.reconstruct.tracking.track_components`.
+    exclude : tuple of str
+        The analyst's camera exclusions, ``CAMERA[:START[:STOP]]`` each
+        (:func:`~workbench.reconstruct.cvh.parse_exclusion`: ``cam03:10:40`` leaves cam03
+        out of frames 10 to 39); ``reconstruct --exclude``, or ``exclude = [...]`` under
+        ``[reconstruct]`` in a parameter file.
     """
 
     cvh: CVHParams = CVHParams()
@@ -55,11 +61,36 @@ class ReconstructParams:
     keep_ball: bool = True
     eval_every: int = 10
     tracker: dict = field(default_factory=dict)
+    exclude: tuple = ()
+
+    def __post_init__(self):
+        if isinstance(self.exclude, str):
+            object.__setattr__(self, "exclude", (self.exclude,))
+        object.__setattr__(self, "exclude", tuple(self.exclude))
+        for spec in self.exclude:
+            parse_exclusion(spec)
 
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["cvh"] = self.cvh.as_dict()
+        d["exclude"] = list(self.exclude)
         return d
+
+
+def analyst_exclusions(params: ReconstructParams, camera_names: list[str], n_frames: int) -> np.ndarray:
+    """The analyst's exclusions as a (T, C) bool mask (True: camera left out of the frame).
+
+    Raises
+    ------
+    DataError
+        Naming ``reconstruct.exclude`` when a spec names no camera of the session or a
+        frame past its end.
+    """
+    out = np.zeros((n_frames, len(camera_names)), bool)
+    for spec in params.exclude:
+        name, start, stop = parse_exclusion(spec, list(camera_names), n_frames)
+        out[start:stop, list(camera_names).index(name)] = True
+    return out
 
 
 def _keys(idx: np.ndarray) -> np.ndarray:
@@ -126,17 +157,33 @@ def _truth():
     return _W["truth"] or None
 
 
-def reconstruct_frame(t: int, session=None, params: ReconstructParams | None = None) -> dict:
+def reconstruct_frame(t: int, session=None, params: ReconstructParams | None = None,
+                      exclude: list[int] | None = None) -> dict:
     """Carve, split and (on evaluation frames) score frame t.
+
+    Parameters
+    ----------
+    t : int
+    session, params
+        Default: the worker's (:func:`_worker_init`).
+    exclude : list of int, optional
+        The cameras to leave out, decided already (the temporal filter's second pass):
+        no detection then. Default: the analyst's exclusions of the frame, and
+        detection (:func:`~workbench.reconstruct.cvh.camera_agreement`) among the rest.
 
     Returns
     -------
     dict
         ``components`` (list of Component), ``excluded`` (names of the cameras left
-        out), ``overruled`` (the per-region consensus's overrules, camera by name),
-        ``tested`` (voxels tested per level), ``seconds``, and on evaluation frames
-        ``eval`` with the :func:`truth_volume_kept` figures of both hulls.
+        out), ``excluded_idx``, ``analyst`` and ``detected`` (indices left out by the
+        analyst, and found by the frame's check), ``scores`` (each camera's
+        disagreement share, None where not measured), ``overruled`` (the per-region
+        consensus's overrules, camera by name), ``tested`` (voxels tested per level),
+        ``seconds``, and on evaluation frames ``eval`` with the
+        :func:`truth_volume_kept` figures of both hulls.
     """
+    if isinstance(t, tuple):  # (t, exclude) from the second pass
+        t, exclude = t
     s = session if session is not None else _W["session"]
     p = params if params is not None else _W["params"]
     t0 = time.perf_counter()
@@ -145,10 +192,17 @@ def reconstruct_frame(t: int, session=None, params: ReconstructParams | None = N
     mattes = [np.asarray(arr[t, c]) != 0 for c in range(s.n_cameras)]
     dists = [distance_to_foreground(m) for m in mattes]
     stats: dict = {}
-    hull = conservative_visual_hull(cams, mattes, p.cvh, distances=dists, stats=stats)
+    analyst = [int(i) for i in np.flatnonzero(analyst_exclusions(p, s.camera_names, s.n_frames)[t])]
+    if exclude is None:
+        hull = conservative_visual_hull(cams, mattes, p.cvh, distances=dists, stats=stats, exclude=analyst)
+    else:
+        hull = conservative_visual_hull(cams, mattes, p.cvh, distances=dists, stats=stats, exclude=list(exclude),
+                                        detect=False)
     comps = connected_components(hull, min_volume=p.min_volume, keep_ball=p.keep_ball, frame=t)
     cons = stats.get("consensus") or {}
     out = {"t": t, "components": comps, "excluded": [s.camera_names[i] for i in stats.get("excluded_cameras", [])],
+           "excluded_idx": list(stats.get("excluded_cameras", [])), "analyst": analyst,
+           "detected": list(stats.get("detected_cameras", [])), "scores": stats.get("camera_scores"),
            "overruled": [dict(o, camera=s.camera_names[o["camera"]]) for o in cons.get("overruled", [])],
            "tested": stats.get("tested_per_level", []), "hull_voxels": len(hull)}
     out["seconds"] = time.perf_counter() - t0
@@ -218,6 +272,7 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     if not session.has(src):
         raise KeyError(f"session {session.name!r} has no {src!r} array to carve (mattes={params.mattes!r})")
     T = session.n_frames
+    analyst = analyst_exclusions(params, session.camera_names, T)  # bad specs fail before any carving
     if executor is None:
         from workbench.executor import get_executor
 
@@ -227,8 +282,30 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     for r in executor.map(reconstruct_frame, range(T), initializer=_worker_init,
                           initargs=(str(session.path), params), desc="cvh", unit="frame", progress=progress):
         results[r["t"]] = r
-    timings["cvh_s"] = time.perf_counter() - t0
     timings["cvh_per_frame_s"] = float(np.median([r["seconds"] for r in results]))
+    # faults last for windows: the per-frame shares filtered over time, and the frames
+    # whose filtered decision differs from the frame's own carved again
+    C = session.n_cameras
+    detected = np.zeros((T, C), bool)
+    shares = np.full((T, C), np.nan)
+    for r in results:
+        if r["scores"] is not None:
+            shares[r["t"]] = [np.nan if x is None else x for x in r["scores"]]
+    if params.cvh.exclude_cameras:
+        detected = fault_windows(shares, params.cvh) & ~analyst
+    redo = [(t, [int(i) for i in np.flatnonzero(analyst[t] | detected[t])]) for t in range(T)
+            if set(np.flatnonzero(analyst[t] | detected[t])) != set(results[t]["excluded_idx"])]
+    if redo:
+        for r in executor.map(reconstruct_frame, redo, initializer=_worker_init,
+                              initargs=(str(session.path), params), desc="cvh (temporal)", unit="frame",
+                              progress=progress):
+            r["scores"], r["detected_frame"] = results[r["t"]]["scores"], results[r["t"]]["detected"]
+            results[r["t"]] = r
+    timings["cvh_s"] = time.perf_counter() - t0
+    for r in results:
+        t = r["t"]
+        r["faults"] = _fault_records(session.camera_names, analyst[t], detected[t], shares[t], r["overruled"],
+                                     params.cvh)
 
     t0 = time.perf_counter()
     frames = [r["components"] for r in results]
@@ -236,7 +313,7 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     timings["tracking_s"] = time.perf_counter() - t0
     save_tracks(session, tracks, frames)
     session.put_json("cvh_frames", [{"t": r["t"], "excluded": r["excluded"], "overruled": r["overruled"],
-                                     "tested": r["tested"],
+                                     "cameras": r["faults"], "tested": r["tested"],
                                      "hull_voxels": r["hull_voxels"],
                                      "components": [c.as_dict() for c in r["components"]]} for r in results])
 
@@ -246,6 +323,7 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     report.update(_summarise_eval(evals))
     excluded = [(r["t"], n) for r in results for n in r["excluded"]]
     report["excluded_camera_frames"] = len(excluded)
+    report["camera_faults"] = camera_fault_report(session, detected, analyst)
     # per-region consensus: (camera, region) overrules, and the frames with any
     report["consensus_overrules"] = int(sum(len(r["overruled"]) for r in results))
     report["consensus_frames"] = int(sum(bool(r["overruled"]) for r in results))
@@ -277,6 +355,75 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     timings["total_s"] = time.perf_counter() - t_start
     report["timings_s"] = {k: round(v, 3) for k, v in timings.items()}
     return report
+
+
+def _fault_records(names, analyst, detected, shares, overruled, cvh: CVHParams) -> list[dict]:
+    """One frame's camera records for ``cvh_frames``: who was left out or down-weighted, and why."""
+    out = []
+    for c, name in enumerate(names):
+        share = None if not np.isfinite(shares[c]) else round(float(shares[c]), 4)
+        if analyst[c]:
+            out.append({"camera": name, "action": "excluded", "reason": "analyst", "score": share})
+        elif detected[c]:
+            out.append({"camera": name, "action": "excluded", "score": share,
+                        "reason": f"disagrees with the others' hull (score above 1 over {cvh.fault_median_frames} "
+                                  f"frames, median: vetoes more than {cvh.exclude_veto_fraction:g} of the voxels they "
+                                  f"agree on, or {cvh.fault_shift_gain:g} fewer once its image is shifted)"})
+    for o in overruled:
+        out.append({"camera": o["camera"], "action": "down-weighted", "score": None,
+                    "reason": f"region consensus: alone vetoes {o['share']:.0%} of a {o['region_m3']:g} m^3 region "
+                              f"the others keep; tolerance widened {o['widen_px']:g} px there"})
+    return out
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) of the True runs of a 1-D bool array."""
+    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+
+
+def camera_fault_report(session, detected: np.ndarray, analyst: np.ndarray) -> dict:
+    """``reconstruct --json``'s ``camera_faults``: windows found, and how right they are.
+
+    Parameters
+    ----------
+    session : Session
+    detected, analyst : ndarray of bool, shape (T, C)
+        Cameras left out by the check (after the temporal filter) and by the analyst.
+
+    Returns
+    -------
+    dict
+        ``detected`` (``{"camera", "start", "stop"}`` windows, frames start..stop-1),
+        ``analyst`` (the same for the analyst's exclusions), ``camera_frames`` (detected
+        camera-frames); on a synthetic session ``precision`` and ``recall`` per
+        camera-frame against the truth's ``wrong_framing`` windows (a wrongly framed
+        camera must be left out), ``unusable_recall`` against every unusable window
+        (motion blur too, which may rightly be kept) and ``truth_camera_frames``; these
+        are None without truth.
+    """
+    names = session.camera_names
+    T, C = detected.shape
+    rep = {"detected": [{"camera": names[c], "start": a, "stop": b} for c in range(C) for a, b in _runs(detected[:, c])],
+           "analyst": [{"camera": names[c], "start": a, "stop": b} for c in range(C) for a, b in _runs(analyst[:, c])],
+           "camera_frames": int(detected.sum()), "precision": None, "recall": None, "unusable_recall": None,
+           "truth_camera_frames": None}
+    windows = (getattr(session, "meta", None) or {}).get("unusable")
+    if windows is None:
+        return rep
+    wrong = np.zeros((T, C), bool)
+    unusable = np.zeros((T, C), bool)
+    for w in windows:
+        c = int(w["camera"])
+        unusable[w["start"]:w["stop"], c] = True
+        if w.get("kind") == "wrong_framing":
+            wrong[w["start"]:w["stop"], c] = True
+    tp = int((detected & wrong).sum())
+    rep["precision"] = round(tp / int(detected.sum()), 4) if detected.any() else None
+    rep["recall"] = round(tp / int(wrong.sum()), 4) if wrong.any() else None
+    rep["unusable_recall"] = round(int((detected & unusable).sum()) / int(unusable.sum()), 4) if unusable.any() else None
+    rep["truth_camera_frames"] = {"wrong_framing": int(wrong.sum()), "unusable": int(unusable.sum())}
+    return rep
 
 
 def _key_into_session(session, progress: bool) -> float:
