@@ -38,9 +38,13 @@ def _pitch_frame(h=240, w=320, seed=0):
     return img
 
 
-def _shade(img, y0, y1, x0, x1, factor):
-    sub = img[y0:y1, x0:x1].astype(np.float32) * factor
-    img[y0:y1, x0:x1] = np.clip(sub + 0.5, 0, 255).astype(np.uint8)
+def _shade(img, y0, y1, x0, x1, factor, soft=0.0):
+    """Darken a box by ``factor``; ``soft``: a penumbra (Gaussian sigma, px), as sun shadows have."""
+    f = np.ones(img.shape[:2], np.float32)
+    f[max(y0, 0):y1, max(x0, 0):x1] = factor
+    if soft > 0:
+        f = cv2.GaussianBlur(f, (0, 0), soft)
+    img[:] = np.clip(img.astype(np.float32) * f[..., None] + 0.5, 0, 255).astype(np.uint8)
 
 
 def _jpeg(img, q=92):
@@ -86,7 +90,7 @@ def test_key_frame_with_plate_removes_lines_and_shadows():
         f = plate_img.copy()
         x = 40 + 35 * k
         f[100:140, x:x + 10] = KIT["red"]
-        _shade(f, 140, 150, x - 5, x + 25, 0.45)                      # his shadow, over the line too
+        _shade(f, 140, 150, x - 5, x + 25, 0.45, soft=1.0)            # his shadow, over the line too
         frames.append(_jpeg(f))
     model = M.fit_pitch_colour_model(frames[0])
     plate = M.background_plate(frames, model)
@@ -136,7 +140,9 @@ def test_bad_input_gives_data_errors():
     with pytest.raises(DataError, match="region"):
         M.key_frame(img, model, region=np.ones((10, 10), bool))
     with pytest.raises(DataError, match="no pitch"):
-        M.fit_pitch_colour_model(np.full((100, 100, 3), (120, 40, 40), np.uint8))
+        M.fit_pitch_colour_model(np.full((100, 100, 3), (120, 40, 40), np.uint8), floor="grass")
+    with pytest.raises(DataError, match="floor must be one of"):
+        M.fit_pitch_colour_model(img, floor="carpet")
     with pytest.raises(DataError, match="frame 1"):
         M.background_plate([img, img[:100]], model)
     with pytest.raises(DataError, match="all black"):
@@ -286,3 +292,123 @@ def test_ground_region_covers_players_and_not_the_sky(session):
         truth = session.matte(2, c, true=True)
         assert region[truth].mean() > 0.98
         assert not region[:5].all()
+
+
+# ---------------------------------------------------------------------------------------
+# A floor that is not grass, players who stand still, parameters
+
+
+def _floor_frame(h=200, w=280, seed=0):
+    """An indoor floor: orange-brown boards with grain, a white and a blue line; RGB uint8."""
+    rng = np.random.default_rng(seed)
+    img = np.empty((h, w, 3), np.int16)
+    img[:] = (178, 118, 70)
+    for y0 in range(0, h, 24):                                          # boards, a shade apart
+        img[y0:y0 + 12] = (168, 110, 64)
+    img += rng.normal(0, 3, size=(h, w, 1)).astype(np.int16)
+    img[:, 60:63] = (236, 236, 230)
+    img[120:123, :] = (40, 70, 170)
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def _figure(img, x, y, kit, soft=0.6):
+    """A 36 x 10 px figure (shirt, shorts, legs) at (x, y), edges mixed over ``soft`` px; its matte."""
+    m = np.zeros(img.shape[:2], np.float32)
+    m[y:y + 16, x:x + 10] = 1
+    m[y + 16:y + 24, x + 1:x + 9] = 1
+    m[y + 24:y + 36, x + 1:x + 4] = 1
+    m[y + 24:y + 36, x + 6:x + 9] = 1
+    layer = np.empty_like(img)
+    layer[:] = kit
+    layer[y + 16:y + 24] = KIT["navy"]
+    layer[y + 24:y + 36] = KIT["skin"]
+    a = cv2.GaussianBlur(m, (0, 0), soft)[..., None]
+    img[:] = np.clip(img * (1 - a) + layer * a + 0.5, 0, 255).astype(np.uint8)
+    return m > 0.5
+
+
+def test_no_grass_floor_keys_from_the_plate():
+    """A wooden floor (no green anywhere): the colour model is the floor's dominant colour, the
+    plate's difference does the rest; lines and a soft shadow do not key."""
+    plate = _jpeg(_floor_frame())
+    with pytest.raises(DataError, match="no pitch"):
+        M.fit_pitch_colour_model(plate, floor="grass")
+    model = M.fit_pitch_colour_model(plate)                            # floor="auto" -> dominant
+    code = model.classify(plate)
+    assert (code == M.GRASS).mean() > 0.9                              # the boards are the floor
+    assert (code[5:115, 61] != M.GRASS).all()                          # the white line is not
+    bp = M.background_plate([], model, image=plate, repair_area_px=400)
+    assert not bp.stood.any()
+    ious = []
+    for k, x in enumerate((30, 56, 120, 200)):                         # over the white line at x = 56
+        f = _floor_frame()
+        _shade(f, 128, 134, x - 4, x + 22, 0.5, soft=1.5)              # his shadow (a penumbra)
+        truth = _figure(f, x, 94, KIT["red"] if k % 2 else KIT["white"])
+        m = M.key_frame(_jpeg(f), model, plate=bp)
+        ious.append(M.matte_iou(m, truth))
+        # JPEG's half-resolution chroma smears his colours a few pixels into his shadow
+        near = cv2.dilate(truth.astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
+        assert not (m & ~near).any(), x                                # no line, no shadow
+    assert min(ious) > 0.85, ious
+
+
+def test_plate_paints_over_a_player_who_stood_still():
+    """A player who stands on the same pixels in every frame is in the median; the plate
+    repair paints him over from the floor around, and he keys."""
+    frames, truths = [], []
+    for k in range(9):
+        f = _pitch_frame(seed=3)
+        t_still = _figure(f, 200, 60, KIT["red"])                      # never moves
+        t_walk = _figure(f, 20 + 20 * k, 150, KIT["yellow"])
+        frames.append(_jpeg(f))
+        truths.append(t_still | t_walk)
+    model = M.fit_pitch_colour_model(frames[0])
+    raw = M.temporal_median(frames)
+    assert (model.classify(raw)[truths[0] & (np.arange(320) >= 190)] == 0).mean() > 0.9   # he is in the median
+    bp = M.background_plate(frames, model, repair_area_px=1000)
+    assert bp.stood[60:96, 200:210].mean() > 0.9 and not bp.stood[:, :150].any()
+    assert (model.classify(bp.image)[60:96, 200:210] == M.GRASS).mean() > 0.9
+    for k in (0, 4, 8):
+        m = M.key_frame(frames[k], model, plate=bp)
+        assert M.matte_iou(m, truths[k]) > 0.8, k                      # measured 0.88-0.91
+
+
+def test_keying_params_are_checked():
+    for bad, match in [(dict(floor="carpet"), "floor must be one of"), (dict(alpha_threshold=1.5), "alpha_threshold"),
+                       (dict(roi_scale=0), "roi_scale"), (dict(core_diff=-1), "core_diff"),
+                       (dict(unmix_chroma=float("nan")), "unmix_chroma"), (dict(plate_frames=0), "plate_frames"),
+                       (dict(stood_area=-2), "stood_area")]:
+        with pytest.raises(DataError, match=match):
+            M.KeyingParams(**bad)
+    assert M.temporal_median([np.full((4, 4, 3), v, np.uint8) for v in range(9)])[0, 0, 0] == 4
+    assert M.temporal_median([np.full((4, 4, 3), v, np.uint8) for v in (5, 1, 9, 7)])[0, 0, 0] == 6
+
+
+@pytest.fixture(scope="module")
+def standing(tmp_path_factory):
+    """Four players who stand still for the whole (9-frame) sequence; one static camera with footage."""
+    out = tmp_path_factory.mktemp("standing") / "s"
+    params = SynthParams(scene=SceneParams(n_players=4, n_frames=9, rate_hz=5.0, seed=0, action_weights={"stand": 1.0},
+                                           out_of_library=0.0, close_passes=0),
+                         rig=RigParams(n_cameras=2, image_size=(960, 540), seed=0), rgb_cameras=(0,), workers=1)
+    synthesize_session(out, params, progress=False)
+    return open_session(out)
+
+
+def test_static_camera_keys_players_who_stand_still(standing):
+    """Players standing still all through the sequence (the temporal median holds them) key.
+
+    Measured (960 x 540, players about 16 px tall, 9 frames at 5 Hz): seed 0 IoU 0.72 with
+    the stewards left out and recall 0.85 of the pixels a player covers in every frame
+    (seed 1: 0.63 and 0.80); the keyer before the plate repair and the unmixing had 0.52
+    and 0.82 (seed 1: 0.50, 0.70). Floors: 0.65 and 0.78.
+    """
+    s = standing
+    tm = {}
+    k = M.key_session(s, cameras=[0], timings=tm)
+    assert tm["stood_px"]["cam00"] > 100                               # the plate held them, and was repaired
+    ev = M.evaluate_keying(s, k, cameras=[0])
+    assert ev["cameras"]["cam00"]["no_stewards"]["iou"] >= 0.65
+    always = np.all([s.matte(t, 0, true=True) for t in range(s.n_frames)], axis=0)
+    assert always.sum() > 50
+    assert k[:, 0][:, always].mean() >= 0.78

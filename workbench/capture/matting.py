@@ -16,8 +16,10 @@ technique". This module is that stage, on plain arrays, with OpenCV throughout:
 2. **Chroma key** (:func:`chroma_key`): foreground = not grass, inside the ground region
    (:func:`ground_region`: the image of the grass rectangle and 2.5 m above it, from the
    given calibration, with a margin).
-3. **Background plate**. A static camera: the per-channel median of frames spread over the
-   sequence (:func:`background_plate`). An operator (pan / tilt / zoom) camera turns about a
+3. **Background plate**. A static camera: a given plate (``plate_<camera>``, e.g. from
+   ``workbench import``) or the per-channel median of frames spread over the sequence
+   (:func:`temporal_median`), the players who stood still while it was taken painted over
+   from the floor around (:func:`repair_plate`; :func:`background_plate`). An operator (pan / tilt / zoom) camera turns about a
    fixed centre, so its other frames map onto the current one by homographies; these are
    measured from the images (:func:`register_homography`, ECC on quarter-size grey frames:
    the given calibration, with its errors and wrong-framing windows, does not enter), and
@@ -26,7 +28,13 @@ technique". This module is that stage, on plain arrays, with OpenCV throughout:
    the plate (brightness ratio and chromatic residual, after Horprasert et al.), plus a
    match test against the plate's 3 x 3 local range, so neither a shadow over a line nor a
    sub-pixel registration error at an edge keys.
-5. **Combination** (:func:`key_frame`). Per pixel of the ground region that is not grass
+5. **Combination** (:func:`key_frame`). A static camera's plate is exact but for the
+   footage's compression, so the difference decides alone (:func:`plate_difference_key`):
+   only blocks that changed are looked at, a pixel far from the plate colour that is not
+   its shadow is foreground, and a boundary pixel is unmixed between its nearest
+   foreground colour and the plate (:func:`unmix_key`), which puts the boundary where half
+   the pixel is covered. The colour model then serves the plate repair, and any floor
+   colour works (``KeyingParams.floor``). Operator cameras, per pixel of the ground region that is not grass
    (grass, lit, striped or shadowed, is background)::
 
        foreground = (plate is grass and [static: differs from the plate])
@@ -89,6 +97,11 @@ __all__ = [
     "marking_agreement",
     "BackgroundPlate",
     "background_plate",
+    "temporal_median",
+    "repair_plate",
+    "unmix_key",
+    "plate_difference_key",
+    "FLOORS",
     "difference_key",
     "register_homography",
     "WarpedPlate",
@@ -109,6 +122,9 @@ __all__ = [
 
 # ---------------------------------------------------------------------------------------
 # Parameters
+
+#: Sources of the floor colour model (``KeyingParams.floor``).
+FLOORS = ("auto", "grass", "dominant")
 
 
 @dataclass(frozen=True)
@@ -180,7 +196,9 @@ class KeyingParams:
         not grass and would key. The bodies of players standing in front of the far
         boards are inside; their heads above the boards are lost.
     plate_frames : int
-        Frames sampled (evenly over the sequence) for a static camera's plate.
+        Frames sampled (evenly over the sequence) for a static camera's plate (9 or 27:
+        a median of medians of 3 by OpenCV min / max, interleaved in time; otherwise the
+        exact median).
     plate_window_s : float
         Operator cameras: the plate is made of the frames up to this long either side of
         the keyed frame, seconds.
@@ -222,6 +240,39 @@ class KeyingParams:
         1920 x 1080).
     max_hole_px : int or None
         Holes up to this area are filled; None: the same as ``min_area_px``.
+    floor : {"auto", "grass", "dominant"}
+        Where the colour model comes from (:func:`fit_pitch_colour_model`): ``"grass"``
+        the dominant green mode, ``"dominant"`` the dominant colour of the floor (an indoor
+        floor of any colour), ``"auto"`` grass if there is enough of it, else the dominant
+        colour.
+    unmix_chroma : float
+        Weight of the chroma channels (Cr, Cb) against luma in the unmixing of a static
+        plate's difference key (:func:`plate_difference_key`): compressed footage keeps
+        chroma at half resolution, so boundary pixels are decided mostly by luma.
+    core_diff : float
+        Weighted YCrCb distance from the plate (grey levels) above which a pixel that is
+        not a shadow of the plate is foreground outright (the *core*).
+    alpha_threshold : float
+        A pixel next to the core is foreground when its unmixed foreground fraction
+        (``F = alpha Fg + beta P``, Fg the colour of the nearest core pixel) exceeds this.
+    min_diff : float
+        ... and when it differs from the plate by at least this (grey levels).
+    shadow_residual, shadow_chroma : float
+        A pixel whose colour ``c`` is the plate's ``p`` scaled by ``a`` in 0.3..1.05 within
+        a chromatic residual of ``sqrt(shadow_residual^2 + shadow_chroma^2 |p|^2 (1 - a)^2)``
+        (grey levels, RGB) is a shadow, never core (compressed footage averages chroma
+        over 2 x 2 pixels, so at a shadow's edge the error grows with the light lost).
+    roi_diff : float
+        Static plates: a block of the frame reduced by ``roi_scale`` whose colour differs
+        from the reduced plate by more than this (grey levels, any channel) holds
+        foreground candidates; only those blocks are keyed at full size.
+    roi_scale : int
+        Reduction of the candidate search, >= 1.
+    stood_area : float
+        A static plate that shows a player who stood still (neither floor nor paint, inside
+        the area the floor encloses) is repaired by inpainting from the floor around, for
+        components up to this many squared player heights (bigger ones are painted
+        markings or logos and stay).
     """
 
     chroma_sigma: float = 5.0
@@ -242,7 +293,7 @@ class KeyingParams:
     marking_trust: float = 0.75
     off_marks: float = 0.004
     chroma_area_px: float = 60.0
-    plate_frames: int = 25
+    plate_frames: int = 9
     plate_window_s: float = 1.0
     plate_stride_s: float = 0.2
     plate_min_gap_s: float = 0.12
@@ -257,6 +308,34 @@ class KeyingParams:
     close_px: int = 0
     min_area_px: int | None = None
     max_hole_px: int | None = None
+    floor: str = "auto"
+    unmix_chroma: float = 0.3
+    core_diff: float = 30.0
+    alpha_threshold: float = 0.45
+    min_diff: float = 10.0
+    shadow_residual: float = 6.0
+    shadow_chroma: float = 0.15
+    roi_diff: float = 4.0
+    roi_scale: int = 4
+    stood_area: float = 0.5
+
+    def __post_init__(self):
+        if self.floor not in FLOORS:
+            raise DataError("KeyingParams", f"floor must be one of {', '.join(FLOORS)}, got {self.floor!r}")
+        for name in ("chroma_sigma", "core_diff", "min_diff", "shadow_residual", "shadow_chroma", "roi_diff"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
+                raise DataError("KeyingParams", f"{name} must be a finite number >= 0, got {v!r}")
+        if not (isinstance(self.unmix_chroma, (int, float)) and 0 <= self.unmix_chroma <= 4):
+            raise DataError("KeyingParams", f"unmix_chroma must be in [0, 4], got {self.unmix_chroma!r}")
+        if not (isinstance(self.alpha_threshold, (int, float)) and 0 < self.alpha_threshold < 1):
+            raise DataError("KeyingParams", f"alpha_threshold must be in (0, 1), got {self.alpha_threshold!r}")
+        if not (isinstance(self.roi_scale, (int, np.integer)) and 1 <= self.roi_scale <= 16):
+            raise DataError("KeyingParams", f"roi_scale must be an integer in 1..16, got {self.roi_scale!r}")
+        if not (isinstance(self.plate_frames, (int, np.integer)) and self.plate_frames >= 1):
+            raise DataError("KeyingParams", f"plate_frames must be an integer >= 1, got {self.plate_frames!r}")
+        if not (isinstance(self.stood_area, (int, float)) and self.stood_area >= 0):
+            raise DataError("KeyingParams", f"stood_area must be >= 0, got {self.stood_area!r}")
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -333,6 +412,7 @@ _LOG1P = np.log1p(np.arange(256, dtype=np.float32))
 
 #: Codes of the colour lookup table.
 GRASS, PAINT = 1, 2
+
 
 
 def _rgb_index(rgb: np.ndarray) -> np.ndarray:
@@ -487,36 +567,49 @@ class PitchColourModel:
 
 
 def fit_pitch_colour_model(frames, region=None, params: KeyingParams = KeyingParams(), max_pixels: int = 400_000,
-                           source: str = "frame") -> PitchColourModel:
-    """Learn the grass colour from one frame or a few.
+                           source: str = "frame", floor: str | None = None) -> PitchColourModel:
+    """Learn the floor colour (grass, or an indoor floor of any colour) from one frame or a few.
 
-    Greenish pixels (G above R and B, saturated, not dark) are the candidates; the model
-    starts at their median log-chromaticity with a robust (MAD) spread and is refitted
-    four times on the pixels within 3.5 sigma, which converges on the dominant green mode
-    (both mowing stripes, lit and shadowed) and leaves out lines, players and boards.
+    Grass (``floor="grass"``): greenish pixels (G above R and B, saturated, not dark) are
+    the candidates; the model starts at their median log-chromaticity with a robust (MAD)
+    spread. Any floor (``"dominant"``): every pixel that is not dark is a candidate and
+    the model starts at the peak of their log-chromaticity histogram (bins of 0.02), the
+    floor being the colour most of the region shows (a plate is the best input: no
+    players). Either way it is refitted four times on the pixels within 3.5 sigma, which
+    converges on the dominant mode (both mowing stripes, lit and shadowed) and leaves out
+    lines, players and boards. ``"auto"`` is grass when at least 10 % of the sampled
+    pixels are grass-coloured, else the dominant colour.
 
     Parameters
     ----------
     frames : ndarray, shape (H, W, 3) or (N, H, W, 3), uint8, or a list of such frames
         RGB.
     region : ndarray of bool, shape (H, W) or (N, H, W), optional
-        Where the grass is expected (e.g. :func:`ground_region`); default everywhere.
+        Where the floor is expected (e.g. :func:`ground_region`); default everywhere.
     params : KeyingParams
-        Thresholds stored in the model (``chroma_sigma``, brightness window).
+        Thresholds stored in the model (``chroma_sigma``, brightness window) and
+        ``floor``.
     max_pixels : int
         Candidates are subsampled to at most this many.
     source : str
         Named in errors.
+    floor : {"auto", "grass", "dominant"}, optional
+        Overrides ``params.floor``.
 
     Returns
     -------
     PitchColourModel
+        ``green`` is the median green level of the floor (the brightness reference).
 
     Raises
     ------
     DataError
-        If a frame is not RGB uint8, or fewer than 500 pixels (or 1 %) look like grass.
+        If a frame is not RGB uint8, ``floor`` is unknown, or (grass) fewer than 500
+        pixels (or 1 %) look like grass, or (dominant) fewer than 500 pixels are not dark.
     """
+    floor = params.floor if floor is None else floor
+    if floor not in FLOORS:
+        raise DataError(source, f"floor must be one of {', '.join(FLOORS)}, got {floor!r}")
     if isinstance(frames, np.ndarray) and frames.ndim == 3:
         frames = [frames]
     frames = [check_frame(f, f"{source} {i}" if len(frames) > 1 else source) for i, f in enumerate(frames)]
@@ -527,7 +620,7 @@ def fit_pitch_colour_model(frames, region=None, params: KeyingParams = KeyingPar
         regions = [None] * len(frames)
     rng = np.random.default_rng(0)
     per = max_pixels // len(frames)
-    cand, total = [], 0
+    cand, allc, total = [], [], 0
     for f, r in zip(frames, regions):
         step = max(1, int(np.sqrt(f.shape[0] * f.shape[1] / max(per, 1))))
         sub = f[::step, ::step].reshape(-1, 3).astype(np.int16)
@@ -540,15 +633,44 @@ def fit_pitch_colour_model(frames, region=None, params: KeyingParams = KeyingPar
         if len(c) > per:
             c = c[rng.choice(len(c), per, replace=False)]
         cand.append(c)
+        a = sub[sub.max(axis=1) >= 30]
+        if len(a) > per:
+            a = a[rng.choice(len(a), per, replace=False)]
+        allc.append(a)
     cand = np.concatenate(cand) if cand else np.zeros((0, 3), np.int16)
-    if len(cand) < max(500, 0.01 * total):
-        raise DataError(source, f"no pitch: only {len(cand)} of {total} sampled pixels are grass-coloured "
-                                f"(is this a frame of a grass pitch?)")
+    allc = np.concatenate(allc) if allc else np.zeros((0, 3), np.int16)
+    if floor == "auto":
+        floor = "grass" if len(cand) >= max(500, 0.1 * total) else "dominant"
+    if floor == "grass":
+        if len(cand) < max(500, 0.01 * total):
+            raise DataError(source, f"no pitch: only {len(cand)} of {total} sampled pixels are grass-coloured "
+                                    f"(is this a frame of a grass pitch? KeyingParams(floor='dominant') keys "
+                                    f"any floor colour)")
+    else:
+        if len(allc) < 500:
+            raise DataError(source, f"no floor: only {len(allc)} of {total} sampled pixels are bright enough "
+                                    f"to fit a floor colour")
+        cand = allc
     lg = _LOG1P[cand.astype(np.uint8)]
     uv = np.stack([lg[:, 0] - lg[:, 1], lg[:, 2] - lg[:, 1]], axis=1).astype(np.float64)
-    mean = np.median(uv, axis=0)
-    mad = np.median(np.abs(uv - mean), axis=0) * 1.4826
-    cov = np.diag(np.maximum(mad, 0.01) ** 2)
+    if floor == "grass":
+        mean = np.median(uv, axis=0)
+        mad = np.median(np.abs(uv - mean), axis=0) * 1.4826
+        cov = np.diag(np.maximum(mad, 0.01) ** 2)
+    else:
+        # the peak of the log-chromaticity histogram, smoothed over 3 x 3 bins
+        b = 0.02
+        lo = uv.min(axis=0)
+        idx = np.floor((uv - lo) / b).astype(np.int64)
+        shape = tuple(idx.max(axis=0) + 1)
+        hist = np.zeros(shape, np.float32)
+        np.add.at(hist, (idx[:, 0], idx[:, 1]), 1.0)
+        import cv2
+
+        hist = cv2.blur(hist, (3, 3)) if min(shape) >= 3 else hist
+        pk = np.array(np.unravel_index(int(np.argmax(hist)), shape))
+        mean = lo + (pk + 0.5) * b
+        cov = np.diag([0.03 ** 2, 0.03 ** 2])
     keep = np.ones(len(uv), bool)
     for _ in range(4):
         d = uv - mean
@@ -560,8 +682,8 @@ def fit_pitch_colour_model(frames, region=None, params: KeyingParams = KeyingPar
         # a trimmed Gaussian's covariance is smaller than the full one's: 3.5-sigma
         # trimming in 2-D keeps 99.8 %, the correction is about 1 %
         cov = np.cov(uv[keep].T) * 1.01 + np.eye(2) * 1e-5
-    green = float(np.median(cand[keep, 1]))
-    return PitchColourModel(mean=mean, cov=cov, green=green, sigma=params.chroma_sigma,
+    green = float(np.median(cand[keep, 1])) if keep.any() else float(np.median(cand[:, 1]))
+    return PitchColourModel(mean=mean, cov=cov, green=max(green, 1.0), sigma=params.chroma_sigma,
                             min_brightness=params.min_brightness, max_brightness=params.max_brightness,
                             noise=params.chroma_noise,
                             line_chroma=params.line_chroma, n_pixels=int(keep.sum()))
@@ -793,7 +915,8 @@ class BackgroundPlate:
     Attributes
     ----------
     image : ndarray of uint8, shape (H, W, 3)
-        Per-channel median of the sampled frames, RGB.
+        The background, RGB: the temporal median of the sampled frames (or a given plate),
+        with the players who stood still while it was taken painted over (``stood``).
     grass_fraction : ndarray of float32, shape (H, W)
         Fraction of the sampled frames in which the pixel was grass (0..1).
     paint_fraction : ndarray of float32, shape (H, W)
@@ -804,6 +927,9 @@ class BackgroundPlate:
         board edges) from keying.
     frames : list of int
         The frames sampled (indices into the sequence, when known).
+    stood : ndarray of bool, shape (H, W), optional
+        Pixels where the median showed a player who stood still (neither floor nor paint,
+        inside the area the floor encloses), repaired by inpainting from the floor around.
     """
 
     image: np.ndarray
@@ -812,10 +938,22 @@ class BackgroundPlate:
     low: np.ndarray | None = None
     high: np.ndarray | None = None
     frames: list = field(default_factory=list)
+    stood: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple:
         return self.image.shape
+
+    def small(self, scale: int) -> np.ndarray:
+        """The image reduced by ``scale`` (``cv2.INTER_AREA``), int16 (h, w, 3); cached."""
+        import cv2
+
+        cache = self.__dict__.setdefault("_small_cache", {})
+        if scale not in cache:
+            H, W = self.image.shape[:2]
+            cache.clear()
+            cache[scale] = cv2.resize(self.image, (-(-W // scale), -(-H // scale)), interpolation=cv2.INTER_AREA)
+        return cache[scale]
 
     def paint_mask(self, model: "PitchColourModel", fraction: float) -> np.ndarray:
         """Where the plate shows paint: its median is paint-coloured, or at least ``fraction``
@@ -828,25 +966,134 @@ class BackgroundPlate:
         return cache[key]
 
 
+def temporal_median(frames: Sequence[np.ndarray]) -> np.ndarray:
+    """Per-pixel, per-channel median of frames (H, W, 3) uint8; uint8 (H, W, 3).
+
+    9 or 27 frames: a median of medians of three (``cv2.min`` / ``cv2.max``, multi-threaded),
+    each triple taken a third of the sequence apart, so a player who stays on the same
+    pixels for less than a third of it is in at most one frame of each triple and drops
+    out; any other count: the exact median (``np.partition``, band by band).
+    """
+    import cv2
+
+    n = len(frames)
+    if n in (9, 27):
+        level = list(frames)
+        while len(level) > 1:
+            k = len(level) // 3
+            level = [cv2.max(cv2.min(level[i], level[i + k]),
+                             cv2.min(cv2.max(level[i], level[i + k]), level[i + 2 * k])) for i in range(k)]
+        return level[0]
+    shape = frames[0].shape
+    out = np.empty(shape, np.uint8)
+    rows = 64
+    for r0 in range(0, shape[0], rows):
+        band = np.stack([f[r0:r0 + rows] for f in frames])
+        if n % 2:
+            out[r0:r0 + rows] = np.partition(band, n // 2, axis=0)[n // 2]
+        else:
+            part = np.partition(band, (n // 2 - 1, n // 2), axis=0)
+            out[r0:r0 + rows] = ((part[n // 2 - 1].astype(np.uint16) + part[n // 2] + 1) // 2).astype(np.uint8)
+    return out
+
+
+def repair_plate(image: np.ndarray, model: PitchColourModel, max_area_px: float, close_px: float = 12.0,
+                 pad_px: int = 2, markings: np.ndarray | None = None, off_px: float = 4.0
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Paint over the players a plate shows (they stood still while it was taken).
+
+    A plate pixel that is neither floor nor paint (or, with ``markings``, paint farther
+    than ``off_px`` from them: a white kit), inside the area the floor encloses
+    (:func:`grass_area`), is a player; each such component up to ``max_area_px`` pixels
+    (bigger ones are painted logos and stay), grown by ``pad_px`` (his soft edge), is
+    inpainted from the floor around it (``cv2.inpaint``, Telea), all at once.
+
+    Parameters
+    ----------
+    image : ndarray of uint8, shape (H, W, 3)
+    model : PitchColourModel
+    max_area_px : float
+    close_px : float
+        As for :func:`grass_area`, pixels at 1920 wide (scaled with the image).
+    pad_px : int
+    markings : ndarray of bool, shape (H, W), optional
+        :func:`marking_mask` of a calibration that fits the plate.
+    off_px : float
+        Pixels.
+
+    Returns
+    -------
+    image : ndarray of uint8, shape (H, W, 3)
+        A repaired copy (the input itself when there was nothing to repair).
+    stood : ndarray of bool, shape (H, W)
+        The pixels painted over.
+    """
+    import cv2
+
+    code = model.classify(image)
+    W = image.shape[1]
+    inside = grass_area(code == GRASS, close_px * W / 1920.0)
+    other = code == 0
+    if markings is not None:
+        r = max(1, int(round(off_px)))
+        off = cv2.dilate(_check_mask(markings, code.shape, "repair_plate", "markings").view(np.uint8),
+                         np.ones((2 * r + 1, 2 * r + 1), np.uint8)) == 0
+        other |= (code == PAINT) & off
+    cand = (other & inside).view(np.uint8)
+    stood = np.zeros(image.shape[:2], bool)
+    n, lab, st, _ = cv2.connectedComponentsWithStats(cand, connectivity=8)
+    if n <= 1:
+        return image, stood
+    small = st[:, cv2.CC_STAT_AREA] <= max_area_px
+    small[0] = False
+    if not small.any():
+        return image, stood
+    # every eligible component at once (grown by his soft edge), then one inpainting per
+    # group, so no group is filled from a neighbour that is still unrepaired
+    k = np.ones((2 * pad_px + 1, 2 * pad_px + 1), np.uint8)
+    mask = cv2.dilate(small[lab].view(np.uint8), k)
+    out = image.copy()
+    n, lab, st, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    H = image.shape[0]
+    r = 4
+    for i in range(1, n):
+        x, y, w, h = st[i, :4]
+        x0, y0, x1, y1 = max(x - r, 0), max(y - r, 0), min(x + w + r, W), min(y + h + r, H)
+        m = (lab[y0:y1, x0:x1] == i).view(np.uint8)
+        out[y0:y1, x0:x1] = cv2.inpaint(np.ascontiguousarray(out[y0:y1, x0:x1]), m, 3, cv2.INPAINT_TELEA)
+        stood[y0:y1, x0:x1] |= m.view(bool)
+    return out, stood
+
+
 def background_plate(frames, model: PitchColourModel, frame_ids: Sequence[int] | None = None,
-                     source: str = "plate", band_rows: int = 64) -> BackgroundPlate:
-    """The background plate of a static camera: the per-channel median over frames.
+                     source: str = "plate", band_rows: int = 64, repair_area_px: float | None = None,
+                     image: np.ndarray | None = None, markings: np.ndarray | None = None,
+                     off_px: float = 4.0) -> BackgroundPlate:
+    """The background plate of a static camera: the temporal median, players who stood painted over.
 
     Players move, so each pixel shows the background in most frames and the median is the
-    background (a player who stands on the same pixels for more than half the frames stays
-    in it; :func:`key_frame` then relies on ``grass_fraction`` and the colour).
+    background (:func:`temporal_median`). A player who stands on the same pixels for more
+    than half the frames stays in it; with ``repair_area_px`` those players are painted
+    over from the floor around (:func:`repair_plate`) and marked in ``stood``.
 
     Parameters
     ----------
     frames : sequence of ndarray of uint8, shape (H, W, 3), or ndarray (N, H, W, 3)
-        RGB frames spread over the sequence (e.g. 25 evenly spaced).
+        RGB frames spread over the sequence (e.g. 9 evenly spaced).
     model : PitchColourModel
     frame_ids : sequence of int, optional
         Their frame indices (kept in the result).
     source : str
         Named in errors.
     band_rows : int
-        Rows processed at once (memory).
+        Rows processed at once (memory; the exact median).
+    repair_area_px : float, optional
+        Largest component repaired (pixels); None: no repair.
+    image : ndarray of uint8, shape (H, W, 3), optional
+        A given plate (a picture of the empty scene): used instead of the median (and
+        still repaired).
+    markings, off_px : optional
+        For the repair (:func:`repair_plate`): white kits off the markings are players.
 
     Returns
     -------
@@ -858,31 +1105,188 @@ def background_plate(frames, model: PitchColourModel, frame_ids: Sequence[int] |
         No frames, frames of different sizes, or a frame that is not RGB uint8.
     """
     frames = [check_frame(f, f"{source} frame {i}") for i, f in enumerate(frames)]
-    if not frames:
+    if not frames and image is None:
         raise DataError(source, "no frames to build a plate from")
-    shape = frames[0].shape
+    shape = frames[0].shape if frames else image.shape
     for i, f in enumerate(frames):
         if f.shape != shape:
             raise DataError(source, f"frame {i} is {f.shape[1]}x{f.shape[0]}, frame 0 is {shape[1]}x{shape[0]}")
-    H = shape[0]
-    image = np.empty(shape, np.uint8)
     count = np.zeros(shape[:2], np.uint16)
     paint = np.zeros(shape[:2], np.uint16)
     for f in frames:
         code = model.classify(f)
         count += code == GRASS
         paint += code == PAINT
-    n = len(frames)
-    for r0 in range(0, H, band_rows):
-        band = np.stack([f[r0:r0 + band_rows] for f in frames])
-        if n % 2:
-            image[r0:r0 + band_rows] = np.partition(band, n // 2, axis=0)[n // 2]
-        else:
-            part = np.partition(band, (n // 2 - 1, n // 2), axis=0)
-            image[r0:r0 + band_rows] = ((part[n // 2 - 1].astype(np.uint16) + part[n // 2] + 1) // 2).astype(np.uint8)
+    n = max(len(frames), 1)
+    if image is not None:
+        image = check_frame(image, f"{source} image", size=(shape[1], shape[0]))
+    else:
+        image = temporal_median(frames)
+    stood = None
+    if repair_area_px is not None and repair_area_px > 0:
+        image, stood = repair_plate(image, model, repair_area_px, markings=markings, off_px=off_px)
+    if not frames:
+        code = model.classify(image)
+        count, paint = (code == GRASS).astype(np.uint16), (code == PAINT).astype(np.uint16)
     low, high = local_range(image)
     return BackgroundPlate(image, (count / np.float32(n)).astype(np.float32), (paint / np.float32(n)).astype(np.float32),
-                           low, high, list(frame_ids) if frame_ids is not None else [])
+                           low, high, list(frame_ids) if frame_ids is not None else [], stood)
+
+
+def unmix_key(frame: np.ndarray, plate: np.ndarray, params: KeyingParams = KeyingParams()) -> np.ndarray:
+    """Difference key of an image (or crop) against its plate, boundary pixels by unmixing.
+
+    In YCrCb with the chroma weighted by ``unmix_chroma`` (compressed footage keeps chroma
+    at half resolution), a pixel farther than ``core_diff`` from the plate colour ``P``
+    that is not a shadow (the plate's RGB scaled by 0.3..1.05 within
+    ``shadow_residual``) is *core* foreground. A pixel within 2.5 px of the core is
+    unmixed as ``F = alpha Fg + beta P`` (least squares; ``Fg`` the colour of its nearest
+    core pixel, ``beta`` absorbing a shadow of the plate) and is foreground when
+    ``alpha > alpha_threshold`` and it differs from the plate by ``min_diff``. The
+    renderer (and a lens) mixes a boundary pixel's colour in proportion to how much of
+    it the player covers, so this puts the boundary where half the pixel is covered.
+
+    Parameters
+    ----------
+    frame, plate : ndarray of uint8, shape (h, w, 3)
+        RGB.
+    params : KeyingParams
+
+    Returns
+    -------
+    ndarray of bool, shape (h, w)
+    """
+    import cv2
+
+    frame = np.ascontiguousarray(frame)
+    plate = np.ascontiguousarray(plate)
+    h, w = frame.shape[:2]
+    out = np.zeros((h, w), bool)
+    fy = cv2.cvtColor(frame, cv2.COLOR_RGB2YCrCb)
+    py = cv2.cvtColor(plate, cv2.COLOR_RGB2YCrCb)
+    # weighted YCrCb distance; the chroma offsets cancel in differences
+    wt = np.array([1.0, params.unmix_chroma ** 2, params.unmix_chroma ** 2], np.float32)
+    d = cv2.absdiff(fy, py)
+    dn2 = (d.astype(np.float32) ** 2) @ wt
+    # candidates for the core: differing at all
+    ys, xs = np.nonzero(dn2 > np.float32(params.core_diff ** 2))
+    if len(ys) == 0:
+        return out
+    fr = frame[ys, xs].astype(np.float32)
+    pr = plate[ys, xs].astype(np.float32)
+    pp = np.einsum("nk,nk->n", pr, pr) + np.float32(1.0)
+    a = np.einsum("nk,nk->n", fr, pr) / pp
+    res2 = np.einsum("nk,nk->n", fr, fr) - a * a * pp
+    # compression averages chroma over 2 x 2 pixels: at a shadow's edge a shadowed pixel
+    # takes chroma from its lit neighbours, in proportion to the brightness lost
+    allow = np.float32(params.shadow_residual ** 2) + np.float32(params.shadow_chroma ** 2) * pp * (1 - a) ** 2
+    shadow = (a > 0.3) & (a < 1.05) & (res2 < allow)
+    ys, xs = ys[~shadow], xs[~shadow]
+    if len(ys) == 0:
+        return out
+    out[ys, xs] = True
+    dist, lab = cv2.distanceTransformWithLabels((~out).view(np.uint8), cv2.DIST_L2, 3,
+                                                labelType=cv2.DIST_LABEL_PIXEL)
+    # labels number the zero pixels (the core) in scan order, which np.nonzero follows
+    ys, xs = np.nonzero(out)
+    near = (dist <= 2.5) & ~out & (dn2 > np.float32(params.min_diff ** 2))
+    ny, nx = np.nonzero(near)
+    if len(ny):
+        sw = np.sqrt(wt)
+        centre = np.array([0.0, 128.0, 128.0], np.float32)
+        g = (fy[ys, xs].astype(np.float32) - centre) * sw
+        g = np.concatenate([np.zeros((1, 3), np.float32), g])[lab[ny, nx]]
+        pv = (py[ny, nx].astype(np.float32) - centre) * sw
+        fv = (fy[ny, nx].astype(np.float32) - centre) * sw
+        a11 = np.einsum("nk,nk->n", g, g)
+        a12 = np.einsum("nk,nk->n", g, pv)
+        a22 = np.einsum("nk,nk->n", pv, pv) + np.float32(1e-3)
+        b1 = np.einsum("nk,nk->n", g, fv)
+        b2 = np.einsum("nk,nk->n", pv, fv)
+        det = a11 * a22 - a12 * a12
+        alpha = (b1 * a22 - a12 * b2) / np.maximum(det, np.float32(1e-6))
+        ok = alpha > params.alpha_threshold
+        out[ny[ok], nx[ok]] = True
+    return out
+
+
+def _pack(boxes, gap: int = 4, width: int = 2048):
+    """Shelf packing of boxes (x0, y0, x1, y1) into a mosaic: (offsets (N, 2) x, y; mosaic (h, w))."""
+    order = sorted(range(len(boxes)), key=lambda i: -(boxes[i][3] - boxes[i][1]))
+    offs = np.zeros((len(boxes), 2), int)
+    x = y = shelf = 0
+    wmax = 0
+    for i in order:
+        bw, bh = boxes[i][2] - boxes[i][0], boxes[i][3] - boxes[i][1]
+        if x > 0 and x + bw > width:
+            y += shelf + gap
+            x = shelf = 0
+        offs[i] = (x, y)
+        x += bw + gap
+        wmax = max(wmax, x)
+        shelf = max(shelf, bh)
+    return offs, (y + shelf, max(wmax - gap, 1))
+
+
+def plate_difference_key(frame: np.ndarray, plate: BackgroundPlate, params: KeyingParams = KeyingParams(),
+                         region: np.ndarray | None = None, source: str = "frame") -> np.ndarray:
+    """Foreground of a static camera's frame against its plate (:func:`unmix_key` where it changed).
+
+    The frame and the plate are reduced by ``roi_scale``; blocks that differ by more than
+    ``roi_diff`` in any channel (inside ``region``), grown by one block, are the
+    candidates, and :func:`unmix_key` runs at full size on the bounding box of each group
+    of them. Players cover a few per cent of a broadcast frame, so most of it is never
+    looked at twice.
+
+    Parameters
+    ----------
+    frame : ndarray of uint8, shape (H, W, 3)
+        RGB.
+    plate : BackgroundPlate
+    params : KeyingParams
+    region : ndarray of bool, shape (H, W), optional
+        Ground region: nothing outside it is foreground.
+    source : str
+        Named in errors.
+
+    Returns
+    -------
+    ndarray of bool, shape (H, W)
+    """
+    import cv2
+
+    frame = check_frame(frame, source)
+    if plate.image.shape != frame.shape:
+        raise DataError(source, f"plate is {plate.image.shape[1]}x{plate.image.shape[0]}, frame "
+                                f"{frame.shape[1]}x{frame.shape[0]}")
+    H, W = frame.shape[:2]
+    s = int(params.roi_scale)
+    ps = plate.small(s)
+    fs = cv2.resize(frame, (ps.shape[1], ps.shape[0]), interpolation=cv2.INTER_AREA)
+    diff = cv2.absdiff(fs, ps)
+    chg = (cv2.max(cv2.max(diff[..., 0], diff[..., 1]), diff[..., 2]) > params.roi_diff).view(np.uint8)
+    if region is not None:
+        reg = _check_mask(region, (H, W), source, "region")
+        chg &= cv2.resize(reg.view(np.uint8), (ps.shape[1], ps.shape[0]), interpolation=cv2.INTER_NEAREST)
+    out = np.zeros((H, W), bool)
+    if not chg.any():
+        return out
+    chg = cv2.dilate(chg, np.ones((3, 3), np.uint8))
+    n, lab, st, _ = cv2.connectedComponentsWithStats(chg, connectivity=8)
+    boxes = [(x * s, y * s, min((x + w) * s, W), min((y + h) * s, H)) for x, y, w, h in st[1:, :4]]
+    # one call of unmix_key on a mosaic of the candidate boxes (gaps of plate = frame)
+    offs, (mh, mw) = _pack(boxes)
+    fm = np.zeros((mh, mw, 3), np.uint8)
+    pm = np.zeros((mh, mw, 3), np.uint8)
+    for (x0, y0, x1, y1), (ox, oy) in zip(boxes, offs):
+        fm[oy:oy + y1 - y0, ox:ox + x1 - x0] = frame[y0:y1, x0:x1]
+        pm[oy:oy + y1 - y0, ox:ox + x1 - x0] = plate.image[y0:y1, x0:x1]
+    mm = unmix_key(fm, pm, params)
+    for (x0, y0, x1, y1), (ox, oy) in zip(boxes, offs):
+        out[y0:y1, x0:x1] |= mm[oy:oy + y1 - y0, ox:ox + x1 - x0]
+    if region is not None:
+        out &= reg
+    return out
 
 
 def difference_key(frame: np.ndarray, plate: np.ndarray, params: KeyingParams = KeyingParams()) -> np.ndarray:
@@ -1322,8 +1726,10 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
               params: KeyingParams = KeyingParams(), source: str = "frame", details: bool = False):
     """Key one frame: chroma key, difference key against the plate, combination, clean-up.
 
-    The rules (see the module docstring), per pixel of the ground region
-    that is not grass:
+    A static camera's plate (:class:`BackgroundPlate`): :func:`plate_difference_key`
+    (every pixel that differs from the plate beyond a shadow's change, its boundary by
+    unmixing), then :func:`clean_matte`. Otherwise the rules (see the module docstring),
+    per pixel of the ground region that is not grass:
 
     - over a plate that is grass: foreground if it differs from the plate (a static
       plate, which is exact) or always (a warped plate, whose samples may hold a slow
@@ -1389,6 +1795,14 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
     frame = check_frame(frame, source)
     shape = frame.shape[:2]
     Ww = shape[1]
+    if isinstance(plate, BackgroundPlate):
+        reg = _check_mask(region, shape, source, "region") if region is not None else None
+        raw = plate_difference_key(frame, plate, params, reg, source)
+        matte = clean_matte(raw, params.opening_for(None), params.close_px, params.area_floor(shape),
+                            params.hole_ceiling(shape))
+        if details:
+            return matte, {"raw": raw, "trusted": False}
+        return matte
     code = model.classify(frame)
     not_grass = code != GRASS
     if region is not None:
@@ -1650,33 +2064,51 @@ def _region_for(cam, params: KeyingParams):
     return ground_region(cam, height_m=params.region_height_m, margin_px=params.region_margin * cam.size[0])
 
 
+def _given_plate(session, c: int) -> np.ndarray | None:
+    """The session's given plate of camera c (``plate_<camera>`` PNG product, e.g. from
+    ``workbench import``), RGB (H, W, 3) uint8, or None."""
+    import cv2
+
+    name = f"plate_{session.camera_names[c]}"
+    if name not in session.product_names:
+        return None
+    path = session.file(name)
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise DataError(path, f"plate of camera {session.camera_names[c]!r} cannot be read as an image")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
 def _key_static(session, c, sel, params, plate_mode, tm):
     T = session.n_frames
     name = session.camera_names[c]
     cam = _static_camera(session.cameras[c])
-    params = dataclasses.replace(params, open_px=params.opening_for(player_height_px(cam)))
+    ph = player_height_px(cam)
+    params = dataclasses.replace(params, open_px=params.opening_for(ph))
     t0 = time.perf_counter()
     region = _region_for(cam, params)
     tm["geometry_s"] += time.perf_counter() - t0
     t0 = time.perf_counter()
-    n = min(params.plate_frames, T)
-    ids = sorted(set(np.linspace(0, T - 1, n).round().astype(int).tolist()))
-    imgs = [f for _, f in _frames_in_order(session, c, ids)]
+    given = _given_plate(session, c) if plate_mode == "auto" else None
+    if given is not None:
+        check_frame(given, f"{session.name} plate_{name}", size=cam.size)
+        imgs, ids = [], []
+    else:
+        n = min(params.plate_frames, T)
+        ids = sorted(set(np.linspace(0, T - 1, n).round().astype(int).tolist()))
+        imgs = [f for _, f in _frames_in_order(session, c, ids)]
     tm["read_s"] += time.perf_counter() - t0
     t0 = time.perf_counter()
-    model = fit_pitch_colour_model(imgs[:: max(1, len(imgs) // 3)][:3], region=region, params=params,
-                                   source=f"{session.name} {name}")
+    ref = given if given is not None else (temporal_median(imgs) if plate_mode == "auto" else imgs[len(imgs) // 2])
+    tm["plate_s"] += time.perf_counter() - t0
+    t0 = time.perf_counter()
+    # the colour model from the plate (no players in it), in the ground region
+    model = fit_pitch_colour_model(ref, region=region, params=params, source=f"{session.name} {name}")
     model.table
     tm["model_s"] += time.perf_counter() - t0
-    bp = None
-    t0 = time.perf_counter()
-    if plate_mode == "auto":
-        bp = background_plate(imgs, model, ids, source=f"{session.name} {name} plate")
-    tm["plate_s"] += time.perf_counter() - t0
     t0 = time.perf_counter()
     # the given calibration of a static camera may hold two (a wrong-framing window):
     # take the one whose markings fit the footage
-    ref = bp.image if bp is not None else imgs[len(imgs) // 2]
     best = None
     for cand in _calibration_candidates(session.cameras[c]):
         mk = marking_mask(cand, tolerance_px=params.line_tolerance_px)
@@ -1688,8 +2120,20 @@ def _key_static(session, c, sel, params, plate_mode, tm):
         cam = best[1]
         region = _region_for(cam, params)
     markings = best[2] if best is not None else marking_mask(cam, tolerance_px=params.line_tolerance_px)
-    tm.setdefault("calibration_agreement", {})[name] = round(best[0], 3) if best is not None else None
+    agree = best[0] if best is not None else float("nan")
+    tm.setdefault("calibration_agreement", {})[name] = round(agree, 3) if best is not None else None
     tm["geometry_s"] += time.perf_counter() - t0
+    bp = None
+    t0 = time.perf_counter()
+    if plate_mode == "auto":
+        area = params.stood_area * ph * ph if np.isfinite(ph) else 0.0
+        # white kits standing still look like paint: off markings that fit, they are players
+        trusted = agree >= params.marking_trust
+        bp = background_plate([], model, ids, source=f"{session.name} {name} plate", repair_area_px=area,
+                              image=ref, markings=markings if trusted else None,
+                              off_px=params.off_marks * cam.size[0])
+        tm.setdefault("stood_px", {})[name] = int(bp.stood.sum()) if bp.stood is not None else 0
+    tm["plate_s"] += time.perf_counter() - t0
     del imgs
     for t, f in _frames_in_order(session, c, sel):
         t0 = time.perf_counter()
