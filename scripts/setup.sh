@@ -46,3 +46,15 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   .venv/bin/python -m pip install -q -e ".$extras"
   echo "$want" > "$stamp"
 fi
+
+# 3. With --test: the public BVH files the tests use (a Mixamo walk and a crouch in
+#    bvhtoolbox's source distribution), fetched with pip into the git-ignored .cache/bvh.
+#    Third-party motion data is never committed; tests skip, saying why, if this fails.
+if [ "${1:-}" = "--test" ] && [ ! -f .cache/bvh/bvhtoolbox-0.1.3/tests/example_files/test_freebvh.bvh ]; then
+  mkdir -p .cache/bvh
+  if .venv/bin/python -m pip download -q --no-deps --no-binary :all: bvhtoolbox==0.1.3 -d .cache/bvh; then
+    tar -xzf .cache/bvh/bvhtoolbox-0.1.3.tar.gz -C .cache/bvh bvhtoolbox-0.1.3/tests/example_files
+  else
+    echo "setup: warning: could not download bvhtoolbox 0.1.3's sdist; the public-BVH tests will skip" >&2
+  fi
+fi

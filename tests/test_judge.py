@@ -18,12 +18,11 @@ def lib():
 
 
 def _placed(poses, s, yaw, shift):
-    """Library state s turned by yaw about its root and moved: a 'truth' pose."""
+    """Library state s's common joints turned by yaw about its root and moved: a 'truth' pose."""
     c, si = np.cos(yaw), np.sin(yaw)
     Rz = np.array([[c, -si, 0], [si, c, 0], [0, 0, 1]])
     root = poses.root[s]
-    j = (poses.joints[s] - root) @ Rz.T + root + shift
-    return j, root + shift, poses.facing[s] + yaw
+    return (poses.common[s] - root) @ Rz.T + root + shift
 
 
 def _state_action(library):
@@ -33,8 +32,7 @@ def _state_action(library):
 def test_pose_error_is_zero_for_the_same_pose_anywhere_and_facing_anywhere(lib):
     library, poses = lib
     s = library.clip_start[library.clip_labels.index("walk")] + 7
-    j, root, facing = _placed(poses, s, 1.3, np.array([12.0, -4.0, 0.0]))
-    e, em = pose_errors(j, root, facing, poses)
+    e, em = pose_errors(_placed(poses, s, 1.3, np.array([12.0, -4.0, 0.0])), poses)
     assert e[s] < 1e-6
     assert np.argmin(e) == s
     # the mirrored clip's same frame is the mirror pose
@@ -51,8 +49,7 @@ def test_labels_exact_mirror_near_miss(lib):
     wm = library.clip_start[library.clip_labels.index("walk~m")]
     n = library.clip_start[library.clip_labels.index("walk") + 1] - w0
     s = w0 + 5
-    j, root, facing = _placed(poses, s, -0.4, np.zeros(3))
-    e, em = pose_errors(j, root, facing, poses)
+    e, em = pose_errors(_placed(poses, s, -0.4, np.zeros(3)), poses)
     steps = action_steps(poses, act)
     assert 1.0 < steps["walk"] < steps["run"] and steps["stand"] < 0.5
     assert exact_margin("stand", steps, p) == p.exact_floor_cm

@@ -16,12 +16,20 @@ __all__ = ["main"]
 def _cmd_library(args) -> int:
     from workbench.library.mocap import catalog
 
-    rows = catalog(args.clips or None)
+    from workbench.library.user import bvh_catalog, user_specs
+
+    user = {s.name: s for s in user_specs()}
+    named = args.clips or None
+    rows = catalog([c for c in named if c not in user] if named else None) if (not named or
+                                                                                 set(named) - set(user)) else []
+    bvh_rows = bvh_catalog([user[c] for c in named if c in user] if named else None)
+    rows = [{**r, "source_file": r["source"], "source": "derived" if r["derived"] else "deepmimic"} for r in rows]
     if args.selfsim:
         written = _write_selfsim(args.selfsim, Path(args.out), args.rate, args.cycles, args.voxel)
     else:
         written = []
     if args.json:
+        rows = rows + bvh_rows
         print(json.dumps(rows if not written else {"clips": rows, "selfsim": written}))
         return 0
     print(f"{'clip':16s} {'frames':>6s} {'rate':>6s} {'secs':>5s} {'loop':5s} {'speed':>6s} {'kind':8s} scissors (frame side)")
@@ -30,8 +38,11 @@ def _cmd_library(args) -> int:
         sc = ", ".join(f"{s['frame']} {s['side']}" for s in r["scissors"]) or "-"
         print(f"{r['name']:16s} {r['frames']:6d} {r['rate_hz']:6.1f} {r['seconds']:5.2f} {r['loop']:5s} "
               f"{r['speed_mps']:5.2f}  {kind:8s} {sc}")
-    print(f"{len(rows)} clips from the installed pybullet_data (+ derived). Wrap clips list their unique frames "
-          "(the file's duplicate last frame is dropped).")
+    from workbench.library.cli_library import print_rows
+
+    print_rows(bvh_rows)
+    print(f"{len(rows)} clips from the installed pybullet_data (+ derived), {len(bvh_rows)} BVH clips of the user's "
+          "library. Wrap clips list their unique frames (the file's duplicate last frame is dropped).")
     for w in written:
         print(f"wrote {w['png']}  ({w['clip']}: {w['frames']} frames at {w['rate_hz']:g} Hz, "
               f"dominant period {w['period_frames']} frames)")
@@ -319,7 +330,8 @@ def build_parser() -> argparse.ArgumentParser:
                                 "(Kilner, Guillemaut & Hilton 2009).")
     sub = p.add_subparsers(dest="command", required=True)
 
-    lib = sub.add_parser("library", help="list the motion library; write self-similarity figures")
+    lib = sub.add_parser("library", help="list the motion library; write self-similarity figures; "
+                                         "`library add FILE.bvh` adds a BVH clip")
     lib.add_argument("clips", nargs="*", help="clips to list (default: all)")
     lib.add_argument("--json", action="store_true", help="print a JSON list of clips")
     lib.add_argument("--selfsim", nargs="+", metavar="CLIP", help="write KLD self-similarity PNGs of these clips")
@@ -436,6 +448,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:2] == ["library", "add"]:  # its own options (workbench/library/cli_library.py)
+        from workbench.library.cli_library import main_add
+
+        return main_add(argv[2:])
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

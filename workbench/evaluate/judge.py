@@ -3,10 +3,12 @@
 The paper judged every tenth frame of each player by eye as exact, near, mirror or miss
 (section 6, Table 1). With ground truth the same judgement can be made by rule.
 
-**Pose error.** ``e(s)`` = mean over the body's links of the distance between the truth's
-link origins and library state ``s``'s, both taken relative to their root and turned so
-their facing points along +X (:func:`~workbench.library.poses.aligned_joints`): what is
-left is the pose, not the placement. ``e_m(s)`` is the same against the truth mirrored
+**Pose error.** ``e(s)`` = mean over the common joints (hips, knees, ankles, shoulders,
+elbows, wrists, head: :data:`~workbench.library.rigs.COMMON_JOINTS`) of the distance between
+the truth's and library state ``s``'s, both taken relative to their mid-hips and turned so
+their facing (from hips and shoulders) points along +X
+(:func:`~workbench.library.poses.aligned_common`): what is left is the pose, not the
+placement, whichever rig the library clip or the player's motion came from. ``e_m(s)`` is the same against the truth mirrored
 left/right (reflected in its sagittal plane, left and right links swapped). The scene's
 bodies differ from the library body (limb lengths 0.9-1.1), so even the best library state
 has an error ``e*``; it is the floor the judge measures against.
@@ -50,7 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from workbench.library.poses import aligned_joints, library_poses
+from workbench.library.poses import COMMON_MIRROR, aligned_common, common_joints, library_poses
 
 __all__ = ["JudgeParams", "CLOSE_ACTIONS", "LABELS", "associate", "pose_errors", "action_steps", "exact_margin",
            "judge_method",
@@ -116,31 +118,43 @@ def associate(track_xy: np.ndarray, truth_xy: np.ndarray, gate_m: float) -> np.n
 
 
 def _library_aligned(poses) -> np.ndarray:
-    return aligned_joints(poses.joints, poses.root, poses.facing)
+    """The library's common joints, root- and heading-aligned, shape (S, 13, 3)."""
+    return aligned_common(poses.common)
 
 
-def pose_errors(truth_joints, truth_root, truth_facing, poses, aligned_library=None) -> tuple[np.ndarray, np.ndarray]:
+def truth_common(truth, t: int, a: int) -> np.ndarray:
+    """Actor a's common joints at frame t, shape (13, 3): the stored ones (a BVH-acted
+    player keeps its BVH joints) or those of its body."""
+    tr = truth.truth
+    if getattr(tr, "common", None) is not None:
+        return np.asarray(tr.common[t, a], float)
+    return common_joints(truth.actors[a].skeleton, truth.link_frames(t, a))[0]
+
+
+def pose_errors(truth_common_joints, poses, aligned_library=None) -> tuple[np.ndarray, np.ndarray]:
     """Pose error of every library state against one true pose and its mirror.
+
+    Both sides are compared on the common joints (hips, knees, ankles, shoulders, elbows,
+    wrists, head: :data:`~workbench.library.rigs.COMMON_JOINTS`), each relative to its
+    mid-hips and turned so its facing (from hips and shoulders) is +X, so a BVH clip and a
+    DeepMimic clip, or a BVH-acted player, compare alike.
 
     Parameters
     ----------
-    truth_joints : ndarray, shape (J, 3)
-        Link origins, world metres.
-    truth_root : ndarray, shape (3,)
-    truth_facing : float
-        Yaw, radians.
+    truth_common_joints : ndarray, shape (13, 3)
+        World metres.
     poses : LibraryPoses
-    aligned_library : ndarray, shape (S, J, 3), optional
-        ``aligned_joints`` of the library, if already computed.
+    aligned_library : ndarray, shape (S, 13, 3), optional
+        The library's aligned common joints, if already computed.
 
     Returns
     -------
     e, e_mirror : ndarray, shape (S,)
-        Mean link distance, centimetres, to the truth and to the mirrored truth.
+        Mean joint distance, centimetres, to the truth and to the mirrored truth.
     """
     L = _library_aligned(poses) if aligned_library is None else aligned_library
-    A = aligned_joints(truth_joints, truth_root, truth_facing)
-    Am = A[poses.skeleton.mirror_permutation()] * np.array([1.0, -1.0, 1.0])
+    A = aligned_common(np.asarray(truth_common_joints, float)[None])[0]
+    Am = A[COMMON_MIRROR] * np.array([1.0, -1.0, 1.0])
     e = np.linalg.norm(L - A[None], axis=-1).mean(axis=1) * 100.0
     em = np.linalg.norm(L - Am[None], axis=-1).mean(axis=1) * 100.0
     return e, em
@@ -289,7 +303,7 @@ def judge_method(session, matches, method: str, truth=None, params: JudgeParams 
     lib = matches.library()
     poses = library_poses(matches.library_params)
     L = _library_aligned(poses)
-    state_action = np.array([lab.removesuffix("~m") for lab in lib.clip_labels])[lib.state_clip]
+    state_action = np.array(poses.clip_actions)[lib.state_clip]
     steps = action_steps(poses, state_action, L)
     tracks = matches.tracks
     cols = np.array([tracks.index(i) for i in matches.track_ids], int)
@@ -314,7 +328,7 @@ def judge_method(session, matches, method: str, truth=None, params: JudgeParams 
                 continue
             tid = int(matches.track_ids[r])
             s = int(states[tid][t])
-            e, em = pose_errors(tr.joints[t, a], tr.root[t, a], tr.facing[t, a], poses, L)
+            e, em = pose_errors(truth_common(truth, t, a), poses, L)
             label, best = _label(s, e, em, act, inl, state_action, params, steps)
             rows.append({**row, "track_id": tid, "label": label, "pose_error_cm": round(float(e[s]), 2),
                          "best_cm": round(best, 2) if np.isfinite(best) else None,

@@ -7,8 +7,13 @@ reconstruction's volumes will (:func:`workbench.shape.histogram.sequence_histogr
 The library also keeps the mean histogram m and the mean left and right scissor histograms
 l and r of the key-pose detector (equation 10).
 
-Builds are cached on disk keyed by their parameters and the motion files' sizes and
-times, so a second build with the same parameters loads in milliseconds.
+Builds are cached on disk keyed by their parameters, the bundled motion files' sizes and
+times and the BVH files' sha256, so a second build with the same parameters loads in
+milliseconds and an edited BVH file is built again.
+
+BVH clips (:mod:`workbench.library.user`) get their body from their own bones
+(:func:`~workbench.library.bvh.part_shapes`) and the same voxel size and histogram as the
+humanoid's clips.
 
 Examples
 --------
@@ -62,6 +67,11 @@ class LibraryParams:
         Heading window (s) and the speed (m/s) below which the facing is held.
     bins : tuple of int
         Histogram bins (r, theta, phi).
+    bvh : tuple of BvhSpec
+        BVH clips (:class:`~workbench.library.user.BvhSpec`; strings ``FILE[:A:B[:LABEL]]``
+        and dicts are converted). Default: the clips added to the user's library
+        (``workbench library add``). A name in ``clips`` that is one of the user's BVH
+        clips moves here.
     """
 
     clips: tuple = DEFAULT_CLIPS
@@ -71,6 +81,34 @@ class LibraryParams:
     window_s: float = 0.3
     min_speed: float = 0.3
     bins: tuple = BINS
+    bvh: tuple = field(default_factory=lambda: _user_specs())
+
+    def __post_init__(self):
+        from workbench.library.mocap import DEEPMIMIC_CLIPS
+        from workbench.library.user import BvhSpec
+
+        clips = tuple(self.clips)
+        specs = [BvhSpec.coerce(b) for b in self.bvh]
+        bundled = set(DEEPMIMIC_CLIPS) | {"stand", "jog"}
+        moved = [c for c in clips if c.removesuffix("~m") not in bundled]
+        if moved:
+            user = {s.name: s for s in _user_specs()}
+            for c in moved:
+                if c in user and all(s.name != c for s in specs):
+                    specs.append(user[c])
+                elif c not in user and all(s.name != c for s in specs):
+                    raise KeyError(f"no clip {c!r} in the library: bundled clips {', '.join(sorted(bundled))}; "
+                                   f"the user's BVH clips: {', '.join(sorted(user)) or 'none'}")
+            clips = tuple(c for c in clips if c not in moved)
+        object.__setattr__(self, "clips", clips)
+        object.__setattr__(self, "bvh", tuple(specs))
+        object.__setattr__(self, "bins", tuple(self.bins))
+
+    def actions(self) -> dict:
+        """Clip name -> the action it shows (a BVH clip's label; a bundled clip's name)."""
+        out = {c.removesuffix("~m"): c.removesuffix("~m") for c in self.clips}
+        out.update({s.name: s.label for s in self.bvh})
+        return out
 
     def key(self) -> str:
         """Cache key: a hash of the parameters, the format and the source files."""
@@ -81,6 +119,9 @@ class LibraryParams:
             if c in DEEPMIMIC_CLIPS:
                 st = (data_path() / "data" / "motions" / f"humanoid3d_{c}.txt").stat()
                 src.append((c, st.st_size, int(st.st_mtime)))
+        from workbench.library.user import file_sha256
+
+        src += [(b.name, file_sha256(b.path)) for b in self.bvh]  # BVH clips: by content
         doc = json.dumps({"params": dataclasses.asdict(self), "format": _FORMAT, "src": src}, sort_keys=True)
         return hashlib.sha256(doc.encode()).hexdigest()[:16]
 
@@ -171,8 +212,15 @@ class ShapeLibrary:
         if meta.get("format") != _FORMAT:
             raise DataError(path, f"field 'format': {meta.get('format')} is not {_FORMAT}")
         p = meta["params"]
-        params = LibraryParams(**{**p, "clips": tuple(p["clips"]), "bins": tuple(p["bins"])})
+        params = LibraryParams(**{**p, "clips": tuple(p["clips"]), "bins": tuple(p["bins"]),
+                                  "bvh": tuple(p.get("bvh", ()))})
         return cls(params=params, clip_labels=meta["clip_labels"], clip_loop=meta["clip_loop"], **arrs)
+
+
+def _user_specs() -> tuple:
+    from workbench.library.user import user_specs
+
+    return user_specs()
 
 
 def _mean_or_nan(H: np.ndarray) -> np.ndarray:

@@ -526,8 +526,8 @@ def _capsule_frame(d: np.ndarray) -> np.ndarray:
     return np.column_stack([x, y, z])
 
 
-def load_bvh(path: str | Path, scale: float = 1.0, up: str = "y", name: str | None = None,
-             radius: float = 0.05) -> Clip:
+def load_bvh(path: str | Path, scale: float | None = 1.0, up: str | None = "y", name: str | None = None,
+             radius: float = 0.05, body: str = "bones") -> Clip:
     """Read a BVH file into a world Z-up :class:`~workbench.library.mocap.Clip`.
 
     The skeleton's links are the file's nodes in file order: the root (joint type
@@ -548,16 +548,25 @@ def load_bvh(path: str | Path, scale: float = 1.0, up: str = "y", name: str | No
     Parameters
     ----------
     path : path-like
-    scale : float
+    scale : float or None
         Metres per file unit (e.g. 0.01 for centimetres; about 0.0564 for CMU's files).
-    up : {'y', 'z'}
+        None: guessed from the rest pose's height (``body='parts'`` only;
+        :func:`~workbench.library.rigs.guess_units`).
+    up : {'y', 'z'} or None
         The file's up axis. ``'y'`` (CMU, most BVH): the root's world rotation and position
         are pre-multiplied by :data:`~workbench.library.mocap.Y_UP_TO_Z_UP`; ``'z'``: the
-        file's frame is the world.
+        file's frame is the world. None: the axis along which the rest pose's head and
+        ankles lie furthest apart (``body='parts'`` only).
     name : str, optional
         Clip and skeleton name; defaults to the file name without extension.
     radius : float
-        Capsule radius of the body volume, metres.
+        Capsule radius of the body volume, metres (``body='bones'``).
+    body : {'bones', 'parts'}
+        ``'bones'``: one capsule of ``radius`` along every bone, the file's names kept (but
+        for the side markers). ``'parts'``: the joints are mapped onto the body joints
+        (:func:`~workbench.library.rigs.map_joints`; mapped links are renamed to them,
+        ``left_knee``...) and the body is built by :func:`part_shapes` from a table by
+        body part, so that its volume compares with the library humanoid's.
 
     Returns
     -------
@@ -577,14 +586,30 @@ def load_bvh(path: str | Path, scale: float = 1.0, up: str = "y", name: str | No
     ValueError
         For a bad ``scale``, ``up`` or ``radius``.
     """
+    if body not in ("bones", "parts"):
+        raise ValueError(f"body must be 'bones' or 'parts', got {body!r}")
+    if (scale is None or up is None) and body != "parts":
+        raise ValueError("scale and up can only be guessed with body='parts'")
+    path = Path(path)
+    data = parse_bvh(path)
+    mapping = None
+    if body == "parts":
+        from workbench.library.rigs import guess_units, guess_up, map_joints
+
+        mapping = map_joints(data.names, data.parents, path, data.is_end_site)
+        rest0 = _rest_positions(data.parents, data.offsets)
+        if up is None:
+            up = guess_up(rest0, mapping)
+        if scale is None:
+            ax = 1 if up == "y" else 2
+            height = rest0[:, ax].max() - rest0[:, ax].min()
+            scale = guess_units(float(height))[1]
     if not (np.isfinite(scale) and scale > 0):
         raise ValueError(f"scale must be a positive number of metres per file unit, got {scale!r}")
     if up not in ("y", "z"):
         raise ValueError(f"up must be 'y' or 'z', got {up!r}")
     if not (np.isfinite(radius) and radius > 0):
         raise ValueError(f"radius must be positive (metres), got {radius!r}")
-    path = Path(path)
-    data = parse_bvh(path)
     F, N = data.n_frames, data.n_nodes
     if F == 0:
         raise DataError(path, f"line {data.frames_line}: the MOTION section has no frames (Frames: 0)")
@@ -604,7 +629,12 @@ def load_bvh(path: str | Path, scale: float = 1.0, up: str = "y", name: str | No
                                   f"frames); only the root may translate (a Clip has fixed bone lengths)")
         offsets[j] = pos[0]
 
-    names = _side_names(data.names)
+    if mapping is not None:
+        from workbench.library.rigs import canonical_names
+
+        names = _side_names(canonical_names(data.names, mapping))
+    else:
+        names = _side_names(data.names)
     C = Y_UP_TO_Z_UP if up == "y" else np.eye(3)
 
     rot = np.zeros((F, N, 4))
@@ -620,13 +650,16 @@ def load_bvh(path: str | Path, scale: float = 1.0, up: str = "y", name: str | No
     types = ["root"] + ["fixed" if data.is_end_site[j] or not data.rotation_order(j) else "spherical"
                         for j in range(1, N)]
     shapes = []
-    for j in range(1, N):
-        o = sk_offsets[j]
-        length = float(np.linalg.norm(o))
-        if length <= 1e-9:
-            continue
-        shapes.append(Shape(int(data.parents[j]), "capsule", 0.5 * o, _capsule_frame(o), radius=float(radius),
-                            length=length))
+    if mapping is not None:
+        shapes = part_shapes(data.parents, sk_offsets, mapping)
+    else:
+        for j in range(1, N):
+            o = sk_offsets[j]
+            length = float(np.linalg.norm(o))
+            if length <= 1e-9:
+                continue
+            shapes.append(Shape(int(data.parents[j]), "capsule", 0.5 * o, _capsule_frame(o), radius=float(radius),
+                                length=length))
     sk_name = name or path.stem
     tmp = Skeleton(names, data.parents.copy(), sk_offsets, tuple(types), np.zeros((N, 3)), tuple(shapes),
                    lateral_axis=0, name=sk_name)
@@ -635,3 +668,207 @@ def load_bvh(path: str | Path, scale: float = 1.0, up: str = "y", name: str | No
                   lateral_axis=lateral, name=sk_name)
     return Clip(name=sk_name, skeleton=sk, times=np.arange(F) * data.frame_time, root_position=root,
                 rotations=rot, loop="none", source=str(path))
+
+
+# ---------------------------------------------------------------------------------------
+# A body by body part
+
+HUMANOID_LEG_M = 0.4215 + 0.4099
+"""Hip-to-ankle length of the library humanoid, metres (MOCAP.md)."""
+
+PART_RADII = {
+    # part: (radius as a fraction of the bone's length, or None for a fixed radius;
+    #        radius in metres for a body of the humanoid's size)
+    "thigh": (0.13, 0.055), "shin": (0.12, 0.05), "upper_arm": (0.16, 0.045), "forearm": (0.15, 0.04),
+    "foot": (None, 0.04), "toe": (None, 0.03), "hand": (None, 0.04), "head": (0.55, 0.1025),
+    "neck": (None, 0.03), "spine": (None, 0.065), "shoulders": (None, 0.03), "hips": (None, 0.04),
+}
+"""Radii of the body parts of :func:`part_shapes`, read off the library humanoid's URDF
+(thigh 0.055 m on a 0.42 m bone, shin 0.05 on 0.41, upper arm 0.045 on 0.27, forearm 0.04 on
+0.26, hand sphere 0.04, head sphere 0.1025). The torso's radii were chosen on DeepMimic clips
+written as BVH (:func:`write_bvh`) so that the two bodies' histograms of the same frame are
+closer than the humanoid's adjacent frames are to each other: the humanoid's torso is two
+spheres (pelvis 0.09 m, chest 0.11 m) with a gap at the waist, thinner than a capsule chain of
+the same radii would be."""
+
+
+def part_shapes(parents: np.ndarray, offsets: np.ndarray, mapping: dict) -> list[Shape]:
+    """A body volume for any mapped skeleton: capsules along the limb bones, a torso, a head.
+
+    The body is built as the library humanoid's is, so that histograms of the two compare
+    (same voxelisation, similar volume: about 33 L at the humanoid's size):
+
+    - limbs: a capsule along each of the thigh, shin, upper arm and forearm, of radius
+      ``fraction * bone length`` (:data:`PART_RADII`), and a capsule from the ankle to the
+      toe (and on to the toe's End Site), a sphere at the wrist for the hand;
+    - the torso: capsules along the spine chain from the pelvis to the neck, one across
+      the hips (between the thigh joints) and one across the shoulders (between the upper
+      arm joints), of fixed radii scaled by the body's size ``s`` = leg length / the
+      humanoid's (0.83 m);
+    - the head: a sphere half way from the head joint to the head top (or one radius above
+      the head joint), radius ``0.55 * head length`` (or ``0.1025 s`` without a head top),
+      and a neck capsule.
+
+    Parameters
+    ----------
+    parents : ndarray of int, shape (N,)
+    offsets : ndarray, shape (N, 3)
+        Bone offsets in the parent's frame, metres; node 0 the root.
+    mapping : dict
+        Body joint -> node index (:func:`~workbench.library.rigs.map_joints`).
+
+    Returns
+    -------
+    list of Shape
+    """
+    from workbench.library.body import _capsule_between
+
+    rest = _rest_positions(parents, offsets)
+    m = mapping
+    leg = np.mean([np.linalg.norm(rest[m[f"{s}_knee"]] - rest[m[f"{s}_hip"]]) +
+                   np.linalg.norm(rest[m[f"{s}_ankle"]] - rest[m[f"{s}_knee"]]) for s in ("left", "right")])
+    size = leg / HUMANOID_LEG_M
+    shapes: list[Shape] = []
+
+    def radius(part, length):
+        frac, fixed = PART_RADII[part]
+        return float(frac * length) if frac is not None else float(fixed * size)
+
+    def bone(link, a, b, part):
+        """A capsule on ``link`` between rest positions a and b."""
+        if np.linalg.norm(b - a) < 1e-6:
+            return
+        shapes.append(_capsule_between(link, a - rest[link], b - rest[link],
+                                       radius(part, float(np.linalg.norm(b - a)))))
+
+    for s in ("left", "right"):
+        for a, b, part in (("hip", "knee", "thigh"), ("knee", "ankle", "shin"),
+                           ("shoulder", "elbow", "upper_arm"), ("elbow", "wrist", "forearm")):
+            i = m[f"{s}_{a}"]
+            bone(i, rest[i], rest[m[f"{s}_{b}"]], part)
+        ank = m[f"{s}_ankle"]
+        toe = m.get(f"{s}_toe")
+        if toe is not None:
+            bone(ank, rest[ank], rest[toe], "foot")
+            ends = [j for j in range(len(parents)) if parents[j] == toe]
+            if len(ends) == 1:
+                bone(toe, rest[toe], rest[ends[0]], "toe")
+        w = m[f"{s}_wrist"]
+        shapes.append(Shape(w, "sphere", np.zeros(3), np.eye(3), radius=radius("hand", 0.0)))
+    # the spine chain from the pelvis up to the neck (or the chest, or the head)
+    top = m.get("neck", m.get("chest", m["head"]))
+    chain = []
+    j = top
+    while j >= 0 and j != m["pelvis"]:
+        chain.append(j)
+        j = parents[j]
+    chain.append(m["pelvis"])
+    chain = chain[::-1]
+    for a, b in zip(chain[:-1], chain[1:]):
+        bone(a, rest[a], rest[b], "spine")
+    if len(chain) == 1:
+        shapes.append(Shape(m["pelvis"], "sphere", np.zeros(3), np.eye(3), radius=radius("spine", 0.0)))
+    bone(m["pelvis"], rest[m["left_hip"]], rest[m["right_hip"]], "hips")
+    chest = m.get("chest", top)
+    bone(chest, rest[m["left_shoulder"]], rest[m["right_shoulder"]], "shoulders")
+    head = m["head"]
+    if "neck" in m and m["neck"] != head:
+        bone(m["neck"], rest[m["neck"]], rest[head], "neck")
+    if "head_top" in m:
+        ht = rest[m["head_top"]] - rest[head]
+        r = float(np.clip(PART_RADII["head"][0] * np.linalg.norm(ht), 0.7 * PART_RADII["head"][1] * size,
+                          1.3 * PART_RADII["head"][1] * size))
+        centre = 0.5 * ht
+    else:
+        r = PART_RADII["head"][1] * size
+        below = rest[head] - rest[parents[head]]
+        centre = r * below / max(np.linalg.norm(below), 1e-9)
+    shapes.append(Shape(head, "sphere", centre, np.eye(3), radius=r))
+    return shapes
+
+
+# ---------------------------------------------------------------------------------------
+# Writing
+
+HUMANOID_BVH_EXTRA = (
+    ("head", "neck", (0.0, 0.0725, 0.0)), ("head_end", "head", (0.0, 0.205, 0.0)),
+    ("left_ankle_end", "left_ankle", (0.1335, -0.05, 0.0)), ("right_ankle_end", "right_ankle", (0.1335, -0.05, 0.0)),
+    ("left_wrist_end", "left_wrist", (0.0, -0.08, 0.0)), ("right_wrist_end", "right_wrist", (0.0, -0.08, 0.0)),
+)
+"""Nodes the library humanoid lacks as links, for :func:`write_bvh`: a head joint at the base
+of its head sphere with the head top above it, toes at the front of the foot box and hand
+ends (metres, in the parent link's frame)."""
+
+
+def write_bvh(clip: Clip, path: str | Path, units_per_m: float = 100.0, up: str = "y", extra=()) -> Path:
+    """Write a clip as a BVH file (ZXY rotation channels on every joint, 6 channels on the root).
+
+    Valid for skeletons whose link frames are parallel at zero rotation (BVH's rule; the
+    URDF humanoid's joint origins have no rotation, and :func:`load_bvh`'s skeletons keep
+    the file's frames). Used to make BVH fixtures from the DeepMimic clips, in centimetres
+    with Y up as most BVH files are.
+
+    Parameters
+    ----------
+    clip : Clip
+        World Z up, metres.
+    path : path-like
+    units_per_m : float
+        File units per metre (100: centimetres).
+    up : {'y', 'z'}
+        The file's up axis.
+    extra : sequence of (name, parent name, offset)
+        Nodes to add (offset in metres in the parent's frame): a leaf becomes an End Site,
+        a node with children a JOINT with no channels. :data:`HUMANOID_BVH_EXTRA` gives the
+        humanoid a head, toes and hands.
+
+    Returns
+    -------
+    Path
+    """
+    sk = clip.skeleton
+    C = Y_UP_TO_Z_UP if up == "y" else np.eye(3)
+    names = list(sk.names)
+    parents = list(int(p) for p in sk.parents)
+    offsets = [np.asarray(o, float) for o in sk.offsets]
+    fixed = [False] * len(names)
+    for n, p, o in extra:
+        names.append(n)
+        parents.append(names.index(p))
+        offsets.append(np.asarray(o, float))
+        fixed.append(True)
+    kids = {i: [j for j in range(len(names)) if parents[j] == i] for i in range(len(names))}
+    F = clip.n_frames
+    cols = []
+    root_rot = Rotation.from_matrix(C.T) * Rotation.from_quat(clip.rotations[:, 0])
+    cols.append(clip.root_position @ C * units_per_m)  # C^T p, as rows
+    cols.append(root_rot.as_euler("ZXY", degrees=True))
+    lines = ["HIERARCHY"]
+
+    def write(i, depth):
+        ind = "\t" * depth
+        o = offsets[i] * units_per_m if i else np.zeros(3)
+        if fixed[i] and not kids[i]:
+            lines.extend([f"{ind}End Site", f"{ind}{{", f"{ind}\tOFFSET {o[0]:.6f} {o[1]:.6f} {o[2]:.6f}", f"{ind}}}"])
+            return
+        lines.append(f"{ind}{'ROOT' if i == 0 else 'JOINT'} {names[i]}")
+        lines.extend([f"{ind}{{", f"{ind}\tOFFSET {o[0]:.6f} {o[1]:.6f} {o[2]:.6f}"])
+        if i == 0:
+            lines.append(f"{ind}\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation")
+        elif fixed[i]:
+            lines.append(f"{ind}\tCHANNELS 0")
+        else:
+            lines.append(f"{ind}\tCHANNELS 3 Zrotation Xrotation Yrotation")
+            cols.append(Rotation.from_quat(clip.rotations[:, i]).as_euler("ZXY", degrees=True))
+        for k in kids[i]:
+            write(k, depth + 1)
+        lines.append(f"{ind}}}")
+
+    write(0, 0)
+    dt = float(np.median(np.diff(clip.times))) if F > 1 else 1.0 / 30.0
+    lines += ["MOTION", f"Frames: {F}", f"Frame Time: {dt:.8f}"]
+    motion = np.concatenate(cols, axis=1)
+    lines += [" ".join(f"{v:.6f}" for v in row) for row in motion]
+    path = Path(path)
+    path.write_text("\n".join(lines) + "\n")
+    return path

@@ -522,14 +522,14 @@ def is_gait(clip: Clip, min_speed: float = 0.5) -> bool:
     if clip.loop != "wrap" or clip.mean_speed() < min_speed:
         return False
     up = clip.link_frames().rotations[:, 0, :, 1]  # root link's Y axis in the world
-    if np.any(up[:, 2] < np.cos(np.pi / 4)):
+    if bool(np.any(up[:, 2] < np.cos(np.pi / 4))):
         return False
     sc = scissor_poses(clip, min_speed=min_speed)
     sides = [s.side for s in sc]
     if sorted(sides) != ["left", "right"]:
         return False
     gap = abs(clip.times[sc[1].frame] - clip.times[sc[0].frame]) / clip.duration
-    return 0.4 <= gap <= 0.6
+    return bool(0.4 <= gap <= 0.6)
 
 
 def library_scissors(clip: Clip) -> list[Scissor]:
@@ -553,7 +553,7 @@ def catalog(names=None) -> list[dict]:
         out.append({
             "name": c.name, "frames": c.n_frames, "rate_hz": round(c.rate_hz, 3),
             "seconds": round(c.duration, 3), "loop": c.loop, "derived": c.derived,
-            "speed_mps": round(c.mean_speed(), 3), "gait": is_gait(c),
+            "speed_mps": round(c.mean_speed(), 3), "gait": bool(is_gait(c)),
             "scissors": [s.as_dict() for s in library_scissors(c)], "source": c.source,
         })
     return out
