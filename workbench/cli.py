@@ -436,15 +436,34 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    """Run one ``workbench`` command; the exit status is returned, never raised.
+
+    Every error takes one path (:func:`workbench.cli_errors.explain`): one line on stderr
+    naming the file and field where known, status 2 for bad input, 3 without off-screen
+    rendering, 130 for Ctrl-C, 1 for an internal error; no traceback unless
+    ``WORKBENCH_TRACEBACK=1``.
+    """
+    from workbench.cli_errors import explain, want_traceback
+
     try:
-        return args.func(args)
-    except DataError as e:
-        print(f"workbench: error: {e}", file=sys.stderr)
-        return 2
-    except KeyError as e:
-        print(f"workbench: error: {e.args[0] if e.args else e}", file=sys.stderr)
-        return 2
+        args = build_parser().parse_args(argv)
+    except SystemExit as e:          # argparse: --help (0) or a usage error (2), already printed
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+    except KeyboardInterrupt:
+        print("workbench: interrupted", file=sys.stderr)
+        return 130
+    try:
+        return int(args.func(args) or 0)
+    except SystemExit as e:
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+    except BaseException as e:       # noqa: BLE001 - the one error path
+        status, message = explain(e)
+        if want_traceback():
+            import traceback
+
+            traceback.print_exc()
+        print(f"workbench: {'error: ' if status != 130 else ''}{message}", file=sys.stderr)
+        return status
 
 
 if __name__ == "__main__":

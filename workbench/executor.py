@@ -9,7 +9,9 @@ frame's task small: only its index travels.
 - :class:`SerialExecutor`: in this process (tests, debugging, ``--workers 1``).
 - :class:`ProcessExecutor`: a local process pool, the default: forked where the platform
   can, spawned once this process has rendered off screen (Mesa's GL state does not survive
-  a fork).
+  a fork). Its workers die with their parent (a parent-death signal on Linux, and a
+  watchdog on the parent's pid everywhere), ignore Ctrl-C (the parent handles it and
+  stops them), and are stopped at once when the map ends early (an error, Ctrl-C).
 - :class:`DaskExecutor`: a ``dask.distributed`` client (``--executor dask[:ADDRESS]``); the
   initializer runs on every worker first (``Client.run``). Dask is optional: without it
   this executor says how to install it.
@@ -25,6 +27,9 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
+import sys
+import threading
 from concurrent.futures import ProcessPoolExecutor
 from typing import Callable, Iterable, Iterator, Protocol
 
@@ -80,6 +85,61 @@ class SerialExecutor:
                 yield r
 
 
+WATCHDOG_S = 1.0   # how often a worker checks that its parent is alive
+
+
+def _set_parent_death_signal() -> bool:
+    """Ask Linux to SIGKILL this process when its parent dies (``prctl(PR_SET_PDEATHSIG)``)."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        PR_SET_PDEATHSIG = 1
+        return libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _watch_parent(parent_pid: int, period_s: float) -> None:
+    """Kill this process once its parent is gone (it is then re-parented: ``getppid`` changes)."""
+    import time
+
+    while True:
+        if os.getppid() != parent_pid:
+            os._exit(1)
+        time.sleep(period_s)
+
+
+def _worker_init(parent_pid: int, initializer, initargs) -> None:
+    """Pool initializer: tie the worker's life to the parent's, then the stage's own initializer."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)      # Ctrl-C is the parent's to handle
+    _set_parent_death_signal()
+    if os.getppid() != parent_pid:                    # the parent died before the signal was armed
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent_pid, WATCHDOG_S), daemon=True,
+                     name="workbench-parent-watchdog").start()
+    if initializer is not None:
+        initializer(*initargs)
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Cancel what is queued and kill the running workers (the map ended early)."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        try:
+            p.kill()
+        except (OSError, ValueError, AttributeError):
+            pass
+    for p in procs:
+        try:
+            p.join(5)
+        except (OSError, ValueError, AssertionError, AttributeError):
+            pass
+
+
 class ProcessExecutor:
     """A local process pool (``fork`` start where the platform has it, else ``spawn``).
 
@@ -99,15 +159,20 @@ class ProcessExecutor:
                                             unit=unit, progress=progress)
             return
         ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() and not _rendered() else "spawn")
-        pool = ProcessPoolExecutor(min(self.workers, len(items)), mp_context=ctx, initializer=initializer,
-                                   initargs=initargs)
+        pool = ProcessPoolExecutor(min(self.workers, len(items)), mp_context=ctx, initializer=_worker_init,
+                                   initargs=(os.getpid(), initializer, initargs))
+        finished = False
         try:
             with _bar(len(items), desc, unit, progress) as bar:
                 for r in pool.map(fn, items, chunksize=1):
                     bar.update(1)
                     yield r
+            finished = True
         finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+            if finished:
+                pool.shutdown(wait=True, cancel_futures=True)
+            else:
+                _stop_workers(pool)
 
 
 class DaskExecutor:
