@@ -8,11 +8,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 
-from workbench.errors import DataError
-
-__all__ = ["add_parser", "main_add", "print_rows"]
+__all__ = ["add_parser", "main_add", "run_add", "print_rows"]
 
 
 def add_parser() -> argparse.ArgumentParser:
@@ -39,14 +36,17 @@ def print_rows(rows: list) -> None:
 
 
 def main_add(argv) -> int:
+    """``workbench library add`` on its own (the CLI's error path is :func:`workbench.cli.main`'s)."""
+    from workbench.cli import main
+
+    return main(["library", "add", *argv])
+
+
+def run_add(args) -> int:
+    """Add the clip (``args`` from :func:`add_parser`); errors are raised as DataError."""
     from workbench.library.user import add_bvh
 
-    args = add_parser().parse_args(argv)
-    try:
-        row = add_bvh(args.file, name=args.name, label=args.label, frames=args.frames, units=args.units, up=args.up)
-    except DataError as e:
-        print(f"workbench: error: {e}", file=sys.stderr)
-        return 2
+    row = add_bvh(args.file, name=args.name, label=args.label, frames=args.frames, units=args.units, up=args.up)
     if args.json:
         print(json.dumps(row))
         return 0
