@@ -24,8 +24,9 @@ from workbench.library.user import BvhSpec, add_bvh, bvh_catalog, load_spec, par
 from workbench.shape.distances import kld_matrix
 
 
-def _humanoid_bvh(tmp_path, name="walk", rate=25.0):
-    clip = resample(load_clip(name), rate)
+def _humanoid_bvh(tmp_path, name="walk", rate=25.0, cycles=None):
+    c = load_clip(name)
+    clip = resample(c, rate, duration=None if cycles is None else cycles * c.duration)
     return clip, write_bvh(clip, tmp_path / f"h_{name}.bvh", units_per_m=100.0, up="y", extra=HUMANOID_BVH_EXTRA)
 
 
@@ -255,3 +256,44 @@ def test_parse_motion_spec_and_parameter_files(tmp_path):
     assert lp.clips == ("walk",) and lp.bvh[0].path == str(f)
     with pytest.raises(KeyError, match="nosuchclip"):
         LibraryParams(clips=("walk", "nosuchclip"))
+
+
+def test_scene_acted_from_bvh_keeps_the_bvh_joints(tmp_path):
+    from workbench.synth.scene import SceneParams, synthesize_scene
+
+    clip, f = _humanoid_bvh(tmp_path, "run", cycles=3)  # repeats: found cyclic, looped along the path
+    _, g = _humanoid_bvh(tmp_path, "kick")
+    p = SceneParams(n_players=3, n_frames=40, seed=3, motions=(f"{f}::", parse_motion_spec(f"{g}:0:30:hkick")))
+    scene = synthesize_scene(p)
+    tr = scene.truth
+    assert "hkick" in scene.actions and "h_run" in scene.actions
+    acted = {scene.actions[i] for i in np.unique(tr.action[:, :3])}
+    assert acted <= {"h_run", "hkick"}
+    assert not tr.in_library[:, :3].any()  # neither label is a library action
+    assert tr.common.shape == (40, 4, 13, 3) and np.isfinite(tr.common).all()
+    # the drawn body is the BVH motion on the player's humanoid: its common joints sit on
+    # the BVH's (scaled to the player by its leg length; its torso and arms vary apart) within 10 cm
+    from workbench.library.poses import common_joints
+
+    for a in range(3):
+        for t in (0, 20, 39):
+            own = common_joints(scene.actors[a].skeleton, scene.link_frames(t, a))[0]
+            assert np.linalg.norm(own - tr.common[t, a], axis=-1).mean() < 0.10
+    # players on a run move at the run's speed times the time warp
+    run_frames = tr.action[:, :3] == scene.actions.index("h_run")
+    assert (tr.speed[:, :3][run_frames] > 2.0).all()
+
+
+def test_synth_cli_with_motion(tmp_path, public_bvh):
+    from workbench.cli import main
+    from workbench.session.store import open_session
+    from workbench.synth.generate import SessionTruth
+
+    out = tmp_path / "s"
+    rc = main(["synth", str(out), "--players", "2", "--cameras", "3", "--frames", "4", "--size", "256x144",
+               "--no-rgb", "--workers", "1", "--json", "--motion", f"{public_bvh / 'test_freebvh.bvh'}::" + ":walk"])
+    assert rc == 0
+    truth = SessionTruth(open_session(out))
+    assert truth.truth.common.shape == (4, 3, 13, 3)
+    assert truth.actions[int(truth.truth.action[0, 0])] == "walk" and truth.truth.in_library[0, 0]
+    assert main(["synth", str(tmp_path / "t"), "--frames", "4", "--motion", str(tmp_path / "none.bvh")]) == 2

@@ -74,6 +74,16 @@ def _write_selfsim(clips, out: Path, rate: float, cycles: float, voxel: float) -
     return written
 
 
+def _motion_specs(specs) -> tuple:
+    """``--motion FILE.bvh[:START:END[:LABEL]]`` values as BvhSpecs (checked to load)."""
+    from workbench.library.user import load_spec, parse_motion_spec
+
+    out = tuple(parse_motion_spec(m) for m in specs or ())
+    for s in out:
+        load_spec(s)  # a file that does not parse or map fails here, before anything is written
+    return out
+
+
 def _cmd_synth(args) -> int:
     import resource
     import time
@@ -87,7 +97,7 @@ def _cmd_synth(args) -> int:
     size = (640, 360) if args.small else args.size
     params = SynthParams(
         scene=SceneParams(n_players=args.players, n_frames=args.frames, rate_hz=args.rate, seed=args.seed,
-                          out_of_library=args.out_of_library),
+                          out_of_library=args.out_of_library, motions=_motion_specs(args.motion)),
         rig=RigParams(n_cameras=args.cameras, image_size=size, seed=args.seed),
         noise=NoiseParams(seed=args.seed, calib_rms_px=tuple(args.calib_rms)),
         rgb=not args.no_rgb, workers=args.workers)
@@ -352,6 +362,9 @@ def build_parser() -> argparse.ArgumentParser:
     sy.add_argument("--small", action="store_true", help="640x360 images, for fast tests")
     sy.add_argument("--out-of-library", type=float, default=0.25, dest="out_of_library",
                     help="fraction of players with actions outside the matching library (default 0.25)")
+    sy.add_argument("--motion", action="append", default=None, metavar="FILE.bvh[:START:END[:LABEL]]",
+                    help="players act this BVH segment instead of library clips (repeatable; END exclusive; "
+                         "LABEL the action for the judge)")
     sy.add_argument("--calib-rms", type=float, nargs=2, default=(1.0, 2.0), metavar=("LO", "HI"), dest="calib_rms",
                     help="reprojection RMS range of the given calibration, px (default 1 2)")
     sy.add_argument("--no-rgb", action="store_true", help="mattes only, no RGB frames")

@@ -36,7 +36,7 @@ from workbench.synth.noise import (
     NoiseParams, apply_framing_errors, degrade_calibration, degrade_matte, phantom_placements, phantom_skeleton,
     unusable_windows)
 from workbench.synth.rig import RigParams, broadcast_rig, views_per_actor
-from workbench.synth.scene import ACTIONS, IN_LIBRARY_ACTIONS, ROLE_REFEREE, Scene, SceneParams, synthesize_scene
+from workbench.synth.scene import IN_LIBRARY_ACTIONS, ROLE_REFEREE, Scene, SceneParams, synthesize_scene
 
 __all__ = ["SynthParams", "synthesize_session", "frame_bodies", "render_frame"]
 
@@ -217,7 +217,7 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
         "unusable": unusable,
         "phantoms": [{"kind": ph["kind"], "start": ph["positions"][0].tolist(), "end": ph["positions"][-1].tolist()}
                      for ph in phantoms],
-        "truth": {"actors": [a.as_dict() for a in scene.actors], "actions": list(ACTIONS),
+        "truth": {"actors": [a.as_dict() for a in scene.actors], "actions": list(scene.actions),
                   "in_library_actions": list(IN_LIBRARY_ACTIONS), "clips": tr.clip_names,
                   "joint_names": list(scene.actors[0].skeleton.names),
                   "views_min": int(views.min()), "views_mean": round(float(views.mean()), 2)},
@@ -320,7 +320,7 @@ class SessionTruth:
         self._cache: dict = {}
         self.truth = SimpleNamespace()
         for name in ("root", "rotations", "joints", "action", "clip", "phase", "mirrored", "in_library", "facing",
-                     "heading", "ball", "blend"):
+                     "heading", "ball", "blend", "common"):
             if session.has(TRUTH_PREFIX + name):
                 setattr(self.truth, name, session.array(TRUTH_PREFIX + name)[:])
 

@@ -13,6 +13,19 @@ with the larger weight. Pairs of players are sent through the same point at the 
 
 Bodies differ from the library body (:class:`~workbench.library.body.BodyVariation`).
 
+**Motion the library does not hold.** With ``motions`` (BVH segments,
+:class:`~workbench.library.user.BvhSpec`: ``workbench synth --motion FILE.bvh[:A:B[:LABEL]]``)
+every player acts those segments instead of the library clips: each segment picks one, is
+looped (a clip found cyclic, :func:`~workbench.library.user.find_cycle`) or cut to the
+segment's length (a clip that is not, played from a random start and moving along its own
+trajectory, as a kick does), time-warped and turned along the player's path. The body drawn
+is the player's varied humanoid driven by the BVH motion retargeted onto it
+(:func:`~workbench.library.retarget.retarget_to_humanoid`); the truth keeps the BVH's own
+joints (``truth.common``: the common joints of the BVH skeleton, scaled to the player and
+placed and turned as the drawn body). The action is the segment's label; it is in the
+library when the default library (the bundled clips and the user's BVH clips) has a clip
+with that label. The referee keeps the library clips; there are no scripted close passes.
+
 Ground truth per actor per frame: action, clip, library phase (the frame of the clip's
 one-cycle library resampling at the scene rate), mirrored, in-library, root position,
 facing and heading, joint positions and local rotations (so the body can be re-posed), the
@@ -35,6 +48,7 @@ from scipy.spatial.transform import Rotation
 
 from workbench.library.body import BodyVariation, LinkFrames, Skeleton, forward_kinematics, humanoid_skeleton
 from workbench.library.mocap import Clip, load_clip, mirror, sample
+from workbench.library.poses import common_joints
 
 __all__ = ["SceneParams", "Actor", "SceneTruth", "Scene", "synthesize_scene", "ACTIONS", "IN_LIBRARY_ACTIONS",
            "ROLE_PLAYER", "ROLE_REFEREE"]
@@ -85,6 +99,8 @@ class SceneParams:
         Pairs of players sent straight at each other to pass shoulder to shoulder.
     mirror_probability : float
         Probability that a segment plays the mirrored clip.
+    motions : tuple of BvhSpec
+        BVH segments the players act instead of the library clips (module notes).
     """
 
     n_players: int = 12
@@ -104,6 +120,12 @@ class SceneParams:
     play_drift_mps: float = 1.5
     close_passes: int = 2
     mirror_probability: float = 0.5
+    motions: tuple = ()
+
+    def __post_init__(self):
+        from workbench.library.user import BvhSpec
+
+        object.__setattr__(self, "motions", tuple(BvhSpec.coerce(m) for m in self.motions))
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -163,6 +185,9 @@ class SceneTruth:
         Local link rotations (scipy quaternions), the root's in the world.
     joints : ndarray, shape (T, A, J, 3)
         Link origins, world metres.
+    common : ndarray, shape (T, A, 13, 3)
+        The common joints the judge compares (:data:`~workbench.library.rigs.COMMON_JOINTS`),
+        world metres: of the drawn body, or of the BVH skeleton for BVH-acted frames.
     ball : ndarray, shape (T, 3)
         Ball centre, world metres.
     """
@@ -181,9 +206,10 @@ class SceneTruth:
     rotations: np.ndarray
     joints: np.ndarray
     ball: np.ndarray
+    common: np.ndarray = None
 
     ARRAYS = ("action", "clip", "phase", "mirrored", "in_library", "blend", "root", "facing", "heading",
-              "speed", "rotations", "joints", "ball")
+              "speed", "rotations", "joints", "ball", "common")
 
 
 @dataclass
@@ -194,6 +220,7 @@ class Scene:
     actors: list
     truth: SceneTruth
     play_centre: np.ndarray  # (T, 2) metres
+    actions: tuple = ACTIONS  # action names truth.action indexes (ACTIONS + BVH labels)
 
     @property
     def n_frames(self) -> int:
@@ -221,6 +248,14 @@ class _Segment:
     body_offset: float     # body yaw relative to the path heading, radians
     target: np.ndarray     # steering target (2,)
     speed: float           # path speed, m/s
+    clip_name: str = ""    # the truth's clip name
+    source: Clip | None = None   # a BVH segment: the BVH clip (mirrored like `clip`), for the truth
+    scale: float = 1.0     # BVH skeleton to humanoid length ratio
+
+    @property
+    def anchored(self) -> bool:
+        """A clip that is not cyclic moves the body along its own trajectory (a kick)."""
+        return self.clip.loop != "wrap"
 
     def tau(self, t: np.ndarray, rate: float) -> np.ndarray:
         """Clip time at frames t (backwards walking plays the clip in reverse)."""
@@ -243,12 +278,16 @@ def _local_pose(seg: _Segment, t: np.ndarray, rate: float):
     (horizontal) plus the height.
     """
     tau = seg.tau(t, rate)
-    pos, rot = sample(seg.clip, tau)
-    if seg.clip.loop == "wrap":
-        off = pos - tau[:, None] * _clip_velocity(seg.clip)
-        off[:, :2] -= (seg.clip.root_position[0, :2])
+    return _offsets(seg, seg.clip, tau)
+
+
+def _offsets(seg: _Segment, clip: Clip, tau: np.ndarray):
+    pos, rot = sample(clip, tau)
+    if clip.loop == "wrap":
+        off = pos - tau[:, None] * _clip_velocity(clip)
+        off[:, :2] -= (clip.root_position[0, :2])
     else:
-        p0, _ = sample(seg.clip, np.array([seg.tau0]))
+        p0, _ = sample(clip, np.array([seg.tau0]))
         off = pos.copy()
         off[:, :2] -= p0[0, :2]
     return off, rot
@@ -278,6 +317,27 @@ class _Simulator:
         self.T = params.n_frames
         self.clips = {n: load_clip(n) for n in sorted(set(_ACTION_CLIP.values()))}
         self.clips_m = {n: mirror(c) for n, c in self.clips.items()}
+        self.action_clip = dict(_ACTION_CLIP)
+        self.actions = ACTIONS
+        self.motion_labels: list = []
+        self.sources, self.sources_m, self.scales = {}, {}, {}
+        if params.motions:
+            from workbench.library.retarget import retarget_to_humanoid
+            from workbench.library.user import load_spec
+
+            for spec in params.motions:
+                name = spec.name
+                k = 2
+                while name in self.clips:  # two segments of one file
+                    name, k = f"{spec.name}_{k}", k + 1
+                src = load_spec(spec)
+                h = retarget_to_humanoid(src)
+                self.clips[name], self.clips_m[name] = h, mirror(h)
+                self.sources[name], self.sources_m[name] = src, mirror(src)
+                leg = lambda c: np.linalg.norm(c.skeleton.offsets[c.skeleton.index("left_knee")]) + \
+                    np.linalg.norm(c.skeleton.offsets[c.skeleton.index("left_ankle")])
+                self.scales[name] = float(leg(h) / leg(src))
+                self.motion_labels.append((spec.label, name))
         self.play = self._play_centre()
         self.avoid_m = 2.5
         self.min_gap_m = 0.7
@@ -305,6 +365,8 @@ class _Simulator:
         return np.clip(tgt, [-50, -31], [50, 31])
 
     def _pick_action(self, role: str, out_of_library: bool = False, force: bool = False) -> str:
+        if role == ROLE_PLAYER and self.motion_labels:
+            return "bvh:" + self.motion_labels[int(self.rng.integers(len(self.motion_labels)))][1]
         if role == ROLE_PLAYER and out_of_library and (force or self.rng.random() < 0.5):
             return str(self.rng.choice(self.p.out_of_library_actions))
         w = dict(self.p.action_weights)
@@ -319,11 +381,23 @@ class _Simulator:
         rng, rate = self.rng, self.rate
         if mirrored is None:
             mirrored = bool(rng.random() < self.p.mirror_probability)
-        clip = (self.clips_m if mirrored else self.clips)[_ACTION_CLIP[action]]
+        source, scale = None, 1.0
+        if action.startswith("bvh:"):
+            clip_name = action[4:]
+            action = dict((n, lab) for lab, n in self.motion_labels)[clip_name]
+            source = (self.sources_m if mirrored else self.sources)[clip_name]
+            scale = self.scales[clip_name]
+        else:
+            clip_name = _ACTION_CLIP[action]
+        clip = (self.clips_m if mirrored else self.clips)[clip_name]
         warp = float(rng.uniform(*self.p.time_warp))
         if action == "kick":
             n = int(round(clip.duration / warp * rate))
             tau0 = 0.0
+        elif source is not None and clip.loop != "wrap":
+            # cut to the segment's length from a random start (the whole clip if shorter)
+            n = min(int(round(rng.uniform(*self.p.segment_s) * rate)), int(clip.duration / warp * rate))
+            tau0 = float(rng.uniform(0, max(clip.duration - n * warp / rate, 0.0)))
         else:
             n = int(round(rng.uniform(*self.p.segment_s) * rate))
             tau0 = float(rng.uniform(0, clip.period or 1.0))
@@ -332,7 +406,7 @@ class _Simulator:
         speed = float(np.linalg.norm(_clip_velocity(clip)[:2]) * warp)
         offset = {"walk_backward": np.pi, "walk_sideways": float(rng.choice([-0.5, 0.5])) * np.pi}.get(action, 0.0)
         return _Segment(action, clip, start, min(start + max(n, 2), self.T), warp, tau0, mirrored, offset,
-                        np.asarray(target, float), speed)
+                        np.asarray(target, float), speed, clip_name=clip_name, source=source, scale=scale)
 
     # -- one actor --------------------------------------------------------------------------
     def actor_segments(self, role: str, out_of_library: bool = False, scripted=None) -> list[_Segment]:
@@ -355,7 +429,7 @@ class _Simulator:
                 # the last free segment before the end forces an out-of-library action if none yet
                 last_chance = t >= self.T - int(round(self.p.segment_s[1] * self.rate))
                 action = self._pick_action(role, out_of_library, force=out_of_library and not had_ool and last_chance)
-                had_ool |= action not in IN_LIBRARY_ACTIONS
+                had_ool |= action not in IN_LIBRARY_ACTIONS and not action.startswith("bvh:")
                 seg = self._segment(action, t, self._target(t))
                 if scripted and seg.stop > scripted[0][0]:
                     seg.stop = max(seg.start + 2, scripted[0][0])
@@ -405,7 +479,7 @@ class _Simulator:
                         turn = 3.0 * dt
                         h[a] = float(_wrap_angle(h[a] + np.clip(_wrap_angle(np.arctan2(aim[1], aim[0]) - h[a]),
                                                                 -turn, turn)))
-                if not locked[a] and seg.action != "kick" and seg.speed > 0:
+                if not locked[a] and not seg.anchored and seg.speed > 0:
                     want = _unit(seg.target - p[a])
                     d = p - p[a]
                     dist = np.linalg.norm(d, axis=1)
@@ -419,10 +493,10 @@ class _Simulator:
                     edge = np.clip((np.abs(p[a]) - [48.0, 30.0]) / 3.0, 0.0, 1.0)
                     want = want * (1 - edge) - np.sign(p[a]) * edge
                     ang = np.arctan2(want[1], want[0])
-                    turn = _TURN_RATE[seg.action] * urgency * dt
+                    turn = _TURN_RATE.get(seg.action, 1.0) * urgency * dt
                     h[a] = float(_wrap_angle(h[a] + np.clip(_wrap_angle(ang - h[a]), -turn, turn)))
                 pos[t, a], head[t, a], speed[t, a] = p[a], h[a], seg.speed
-                if seg.action == "kick":
+                if seg.anchored:
                     if t == seg.stop - 1:
                         # a kick moves the body along its own trajectory: carry the displacement on
                         off, _ = _local_pose(seg, np.array([seg.stop - 1]), self.rate)
@@ -452,24 +526,36 @@ class _Simulator:
         def seg_pose(seg: _Segment, frames: np.ndarray):
             off, r = _local_pose(seg, frames, rate)
             off[:, 2] *= legs
-            yaw = head[frames] + seg.body_offset if seg.action != "kick" else np.full(len(frames), head[seg.start])
+            yaw = head[frames] + seg.body_offset if not seg.anchored else np.full(len(frames), head[seg.start])
             Rz = Rotation.from_euler("z", yaw[:, None])
             rr = r.copy()
             rr[:, 0] = (Rz * Rotation.from_quat(r[:, 0])).as_quat()
             # a kick is anchored where it started (its own trajectory moves the body)
-            anchor = pos[frames] if seg.action != "kick" else np.repeat(pos[seg.start][None], len(frames), 0)
+            anchor = pos[frames] if not seg.anchored else np.repeat(pos[seg.start][None], len(frames), 0)
             base = np.concatenate([anchor, np.zeros((len(frames), 1))], axis=1)
             return base + Rz.apply(off), rr, yaw
 
+        def seg_common(seg: _Segment, frames: np.ndarray, root_w: np.ndarray, yaw: np.ndarray):
+            """A BVH segment's own common joints, scaled to the player, placed on the drawn root."""
+            src = seg.source
+            p_s, r_s = sample(src, seg.tau(frames, rate))
+            c = common_joints(src.skeleton, forward_kinematics(src.skeleton, p_s, r_s))
+            rel = (c - p_s[:, None]) * seg.scale * legs
+            Rz = Rotation.from_euler("z", yaw[:, None])
+            return root_w[:, None] + np.stack([Rz.apply(rel[:, k]) for k in range(rel.shape[1])], axis=1)
+
         J = segs[0].clip.rotations.shape[1]
         root, rot, facing = np.empty((T, 3)), np.empty((T, J, 4)), np.empty(T)
+        common = np.full((T, 13, 3), np.nan)  # BVH frames only; the rest come from the drawn body
         truth = {"action": np.empty(T, int), "clip": np.empty(T, object), "phase": np.empty(T),
                  "mirrored": np.empty(T, bool), "blend": np.zeros(T)}
         for i, seg in enumerate(segs):
             fr = np.arange(seg.start, seg.stop)
             root[fr], rot[fr], facing[fr] = seg_pose(seg, fr)
-            truth["action"][fr] = ACTIONS.index(seg.action)
-            truth["clip"][fr] = _ACTION_CLIP[seg.action]
+            if seg.source is not None:
+                common[fr] = seg_common(seg, fr, root[fr], facing[fr])
+            truth["action"][fr] = self.actions.index(seg.action)
+            truth["clip"][fr] = seg.clip_name
             truth["phase"][fr] = [_phase(seg, t, rate) for t in fr]
             truth["mirrored"][fr] = seg.mirrored
             if i > 0:
@@ -477,19 +563,26 @@ class _Simulator:
                 fb = fr[:blend_n]
                 prev = segs[i - 1]
                 w = 1.0 - (fb - seg.start + 0.5) / blend_n   # weight of the previous segment
-                p_b, r_b, _ = seg_pose(prev, fb)
+                p_b, r_b, yaw_b = seg_pose(prev, fb)
                 ra, rb = Rotation.from_quat(rot[fb].reshape(-1, 4)), Rotation.from_quat(r_b.reshape(-1, 4))
                 rel = (ra.inv() * rb).as_rotvec()
                 ww = np.repeat(w, J)[:, None]
                 rot[fb] = (ra * Rotation.from_rotvec(ww * rel)).as_quat().reshape(len(fb), J, 4)
                 root[fb] = (1 - w[:, None]) * root[fb] + w[:, None] * p_b
+                if seg.source is not None or prev.source is not None:
+                    # the truth's BVH joints in a cross-fade: the segments' joints weighted alike
+                    mine = seg_common(seg, fb, root[fb], facing[fb]) if seg.source is not None else common[fb]
+                    theirs = seg_common(prev, fb, p_b, yaw_b) if prev.source is not None else np.full_like(mine, np.nan)
+                    common[fb] = np.where(np.isnan(theirs), mine, np.where(np.isnan(mine), theirs,
+                                          (1 - w[:, None, None]) * mine + w[:, None, None] * theirs))
                 truth["blend"][fb] = np.minimum(w, 1 - w)
                 # the truth names the segment with the larger weight
                 early = fb[w > 0.5]
-                truth["action"][early] = ACTIONS.index(prev.action)
-                truth["clip"][early] = _ACTION_CLIP[prev.action]
+                truth["action"][early] = self.actions.index(prev.action)
+                truth["clip"][early] = prev.clip_name
                 truth["phase"][early] = [_phase(prev, t, rate) for t in early]
                 truth["mirrored"][early] = prev.mirrored
+        truth["common"] = common
         return root, rot, _wrap_angle(facing), truth
 
 
@@ -504,6 +597,13 @@ def synthesize_scene(params: SceneParams = SceneParams()) -> Scene:
     """
     sim = _Simulator(params)
     rng = sim.rng
+    labels = [lab for lab, _ in sim.motion_labels]
+    sim.actions = tuple(ACTIONS) + tuple(dict.fromkeys(lab for lab in labels if lab not in ACTIONS))
+    in_library = set(IN_LIBRARY_ACTIONS)
+    if params.motions:
+        from workbench.library.build import DEFAULT_CLIPS, LibraryParams
+
+        in_library = set(LibraryParams(clips=DEFAULT_CLIPS).actions().values())
     base_sk = humanoid_skeleton()
     J = base_sk.n_links
     actors = []
@@ -519,11 +619,12 @@ def synthesize_scene(params: SceneParams = SceneParams()) -> Scene:
             ("blend", float), ("facing", float), ("heading", float), ("speed", float))}
     rots = np.zeros((T, A, J, 4))
     joints = np.zeros((T, A, J, 3))
-    clip_names = sorted(set(_ACTION_CLIP.values()))
+    clip_names = sorted(set(_ACTION_CLIP.values()) | set(sim.sources))
+    commons = np.zeros((T, A, 13, 3))
 
     # who performs out-of-library actions, and which pairs pass close to each other
     n_ool = int(round(params.out_of_library * params.n_players))
-    n_pairs = min(params.close_passes, params.n_players // 2)
+    n_pairs = min(params.close_passes, params.n_players // 2) if not params.motions else 0
     # out-of-library players come from those without a scripted close pass where possible
     # (a pass overrides their actions from its start on)
     free = np.arange(2 * n_pairs, params.n_players)
@@ -562,20 +663,23 @@ def synthesize_scene(params: SceneParams = SceneParams()) -> Scene:
     for a, actor in enumerate(actors):
         r, q, facing, tr = sim.pose(segs_all[a], pos[:, a], head[:, a], legs=actor.body.legs)
         root[:, a], rots[:, a] = r, q
-        joints[:, a] = forward_kinematics(actor.skeleton, r, q).positions
+        frames = forward_kinematics(actor.skeleton, r, q)
+        joints[:, a] = frames.positions
+        own = common_joints(actor.skeleton, frames)
+        commons[:, a] = np.where(np.isnan(tr["common"]), own, tr["common"])
         out["action"][:, a] = tr["action"]
         out["clip"][:, a] = [clip_names.index(c) for c in tr["clip"]]
         out["phase"][:, a] = tr["phase"]
         out["mirrored"][:, a] = tr["mirrored"]
         out["blend"][:, a] = tr["blend"]
-        out["in_library"][:, a] = np.isin(tr["action"], [ACTIONS.index(x) for x in IN_LIBRARY_ACTIONS])
+        out["in_library"][:, a] = np.isin(tr["action"], [sim.actions.index(x) for x in in_library if x in sim.actions])
         out["facing"][:, a] = facing
         out["heading"][:, a] = head[:, a]
         out["speed"][:, a] = speed[:, a]
 
     ball = _ball_path(sim, root, [a.role for a in actors])
-    truth = SceneTruth(clip_names=clip_names, root=root, rotations=rots, joints=joints, ball=ball, **out)
-    return Scene(params=params, actors=actors, truth=truth, play_centre=sim.play)
+    truth = SceneTruth(clip_names=clip_names, root=root, rotations=rots, joints=joints, ball=ball, common=commons, **out)
+    return Scene(params=params, actors=actors, truth=truth, play_centre=sim.play, actions=sim.actions)
 
 
 def _ball_path(sim: _Simulator, root: np.ndarray, roles: list) -> np.ndarray:
