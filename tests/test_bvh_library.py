@@ -297,3 +297,9 @@ def test_synth_cli_with_motion(tmp_path, public_bvh):
     assert truth.truth.common.shape == (4, 3, 13, 3)
     assert truth.actions[int(truth.truth.action[0, 0])] == "walk" and truth.truth.in_library[0, 0]
     assert main(["synth", str(tmp_path / "t"), "--frames", "4", "--motion", str(tmp_path / "none.bvh")]) == 2
+
+
+def test_bvh_clip_named_like_a_bundled_clip_is_renamed(tmp_path):
+    clip, f = _humanoid_bvh(tmp_path, "walk")
+    p = LibraryParams(clips=("walk",), bvh=(BvhSpec(str(f), name="walk", label="walk"),))
+    assert p.bvh[0].name == "walk_bvh" and p.actions()["walk_bvh"] == "walk"

@@ -71,7 +71,8 @@ class LibraryParams:
         BVH clips (:class:`~workbench.library.user.BvhSpec`; strings ``FILE[:A:B[:LABEL]]``
         and dicts are converted). Default: the clips added to the user's library
         (``workbench library add``). A name in ``clips`` that is one of the user's BVH
-        clips moves here.
+        clips moves here; a BVH clip named like one of ``clips`` (or another BVH clip) is
+        renamed ``<name>_bvh`` (its label stays).
     """
 
     clips: tuple = DEFAULT_CLIPS
@@ -100,6 +101,15 @@ class LibraryParams:
                     raise KeyError(f"no clip {c!r} in the library: bundled clips {', '.join(sorted(bundled))}; "
                                    f"the user's BVH clips: {', '.join(sorted(user)) or 'none'}")
             clips = tuple(c for c in clips if c not in moved)
+        # a BVH clip named like a bundled clip of this library is renamed (labels stay)
+        taken = {c.removesuffix("~m") for c in clips}
+        for i, sp in enumerate(specs):
+            if sp.name in taken:
+                n, k = f"{sp.name}_bvh", 2
+                while n in taken:
+                    n, k = f"{sp.name}_bvh{k}", k + 1
+                specs[i] = dataclasses.replace(sp, name=n)
+            taken.add(specs[i].name)
         object.__setattr__(self, "clips", clips)
         object.__setattr__(self, "bvh", tuple(specs))
         object.__setattr__(self, "bins", tuple(self.bins))
