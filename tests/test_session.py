@@ -506,12 +506,14 @@ def test_opencv_file_errors_name_file_and_node(tmp_path):
     good = dict(image_width=W, image_height=H, camera_matrix=cam.K, distortion_coefficients=np.zeros((5, 1)),
                 R=cam.R, T=cam.t.reshape(3, 1))
     cases = [
-        ({"R": None}, r"a\.yml: node 'R' or 'rvec' is missing \(the workbench needs each camera's pose"),
+        ({"R": None}, r"a\.yml: node 'R', 'RotationMatrix', 'rvec' or 'RotationVector' is missing \(the workbench needs each camera's pose"),
         ({"image_height": None}, r"node 'image_height' is missing"),
         ({"camera_matrix": np.eye(3)[:2]}, r"node 'camera_matrix' has shape \(2, 3\), expected 3x3"),
         ({"R": cam.R * 2}, r"node 'R' is not a rotation matrix"),
         ({"T": np.array([[np.nan], [0.0], [1.0]])}, r"node 'T' holds a NaN"),
-        ({"distortion_coefficients": np.array([[0, 0, 0, 0, 0, 0.1, 0, 0]])}, r"coefficients beyond k3"),
+        ({"distortion_coefficients": np.array([[0, 0, 0, 0, 0, 0, 0, 0, 0.5, 0, 0.5, 0]])},
+         r"node 'distortion_coefficients': its 12-term "
+                                                                        r"distortion .* differs from the best five-term"),
     ]
     for change, message in cases:
         nodes = {k: v for k, v in {**good, **change}.items() if v is not None}

@@ -23,13 +23,26 @@ calibration sample (``samples/cpp/calibration.cpp``) writes, plus the extrinsics
     T: !!opencv-matrix                        # ... and translation, 3x1, metres
        ...                                    #     (x_cam = R X + T, DESIGN.md section 3)
 
-Accepted alternatives: ``rvec`` (3x1 Rodrigues vector, as ``cv2.solvePnP`` returns) for
-``R``; ``tvec`` for ``T``; ``K`` / ``cameraMatrix`` for ``camera_matrix``; ``D`` /
-``dist_coeffs`` / ``distCoeffs`` for ``distortion_coefficients``. Distortion vectors of 4,
-5, 8, 12 or 14 coefficients are read; the workbench model is (k1, k2, p1, p2, k3), so
-coefficients beyond k3 must be zero. Optional nodes: ``camera_name`` (default: the file
-name without extension), ``camera_kind`` (``static`` or ``operator``), ``frame_count``
-(a static camera repeated over that many frames).
+Accepted alternatives, as people write them (:data:`ALIASES`): ``CameraMatrix`` /
+``cameraMatrix`` / ``K`` / ``M`` for ``camera_matrix``; ``DistortionCoeffs`` /
+``dist_coeffs`` / ``distCoeffs`` / ``D`` for ``distortion_coefficients``;
+``RotationMatrix`` (3x3) or ``rvec`` / ``RotationVector`` (3x1 Rodrigues, as
+``cv2.solvePnP`` returns) for ``R`` (a rotation node of 3 elements is read as Rodrigues
+whatever its name); ``tvec`` / ``TranslationVector`` for ``T``. A rotation written to a
+few decimals (orthonormal to 1e-3) is snapped to the nearest rotation.
+
+Distortion vectors of 4, 5, 8, 12 or 14 coefficients are read. The workbench model is
+(k1, k2, p1, p2, k3): non-zero rational / thin-prism / tilt terms are fitted by the
+five-term model over the image (linear least squares on the distortion of a grid of
+rays through the image), and refused when the fit is off by more than
+:data:`DISTORTION_FIT_TOLERANCE_PX` anywhere in the image.
+
+``image_width`` and ``image_height`` are optional when the caller knows the size (from
+the footage, ``size=``); when both are there they must agree. Other optional nodes:
+``camera_name`` (default: the file name without extension), ``camera_kind`` (``static``
+or ``operator``), ``frame_count`` (a static camera repeated over that many frames).
+
+A moving camera may also come as one file per frame (:func:`read_calibration_frames`).
 
 A moving camera (pan, tilt, zoom) has a ``frames`` sequence with one map per frame, each
 holding any of ``camera_matrix``, ``distortion_coefficients``, ``R``/``rvec`` and
@@ -68,16 +81,23 @@ from workbench.capture.camera import Camera, CameraSequence
 from workbench.errors import DataError
 
 __all__ = ["read_opencv_calibration", "write_opencv_calibration", "read_opencv_calibrations",
-           "write_opencv_calibrations", "export_session_calibrations", "CALIBRATION_EXTENSIONS"]
+           "write_opencv_calibrations", "export_session_calibrations", "read_calibration_frames",
+           "reduce_distortion", "CALIBRATION_EXTENSIONS", "ALIASES", "DISTORTION_FIT_TOLERANCE_PX"]
 
 CALIBRATION_EXTENSIONS = (".yml", ".yaml", ".json", ".xml")
 
-_ALIASES = {
-    "camera_matrix": ("camera_matrix", "K", "cameraMatrix"),
-    "distortion_coefficients": ("distortion_coefficients", "D", "dist_coeffs", "distCoeffs"),
-    "R": ("R", "rvec"),
-    "T": ("T", "tvec"),
+ALIASES = {
+    "camera_matrix": ("camera_matrix", "CameraMatrix", "cameraMatrix", "K", "M"),
+    "distortion_coefficients": ("distortion_coefficients", "DistortionCoeffs", "dist_coeffs", "distCoeffs",
+                                "D", "distortion"),
+    "R": ("R", "RotationMatrix", "rotation_matrix", "rvec", "RotationVector", "rotation_vector"),
+    "T": ("T", "tvec", "TranslationVector", "translation_vector"),
 }
+"""Node names read for each calibration parameter, first found wins."""
+_ALIASES = ALIASES
+
+DISTORTION_FIT_TOLERANCE_PX = 0.25
+"""Largest error, pixels, of the five-term fit of an 8-, 12- or 14-term distortion."""
 
 
 def natural_key(text: str):
@@ -154,6 +174,76 @@ def _string(fs, key: str, path: Path):
     return n.string()
 
 
+def _snap_rotation(m: np.ndarray) -> np.ndarray:
+    """The nearest rotation to a matrix written to a few decimals (else the matrix unchanged,
+    for the camera's validation to refuse)."""
+    if not np.all(np.isfinite(m)) or np.linalg.det(m) <= 0:
+        return m
+    off = np.abs(m @ m.T - np.eye(3)).max()
+    if off > 1e-3 or off < 1e-9:
+        return m
+    u, _, vt = np.linalg.svd(m)
+    return u @ vt
+
+
+def reduce_distortion(dist: np.ndarray, K: np.ndarray, size, path: Path, where: str) -> np.ndarray:
+    """OpenCV distortion of 5, 8, 12 or 14 terms as the workbench's five (k1, k2, p1, p2, k3).
+
+    Terms beyond k3 that are all zero are dropped. Otherwise the five-term model is fitted
+    to the full one by linear least squares: rays through a 47 x 29 grid over the image and 15 % beyond it
+    (found with ``cv2.undistortPoints`` under the full model) are distorted by the full
+    model (``cv2.projectPoints``), and the five-term distortion, linear in its
+    coefficients, is fitted to the same normalised points.
+
+    Parameters
+    ----------
+    dist : ndarray, shape (N,)
+    K : ndarray, shape (3, 3)
+    size : (width, height)
+    path, where
+        The file and node, for messages.
+
+    Returns
+    -------
+    ndarray, shape (5,)
+
+    Raises
+    ------
+    DataError
+        When the fit is off by more than :data:`DISTORTION_FIT_TOLERANCE_PX` somewhere.
+    """
+    import cv2
+
+    dist = np.asarray(dist, float)
+    if dist.size <= 5 or not np.any(dist[5:]):
+        return np.concatenate([dist, np.zeros(5)])[:5]
+    w, h = size
+    # the grid reaches 15 % beyond the image (the hull projects points just outside it too);
+    # the tolerance is checked inside the image
+    u, v = np.meshgrid(np.linspace(-0.15 * w, 1.15 * w, 47), np.linspace(-0.15 * h, 1.15 * h, 29))
+    px = np.stack([u.ravel(), v.ravel()], 1).reshape(-1, 1, 2)
+    xy = cv2.undistortPoints(px, K, dist).reshape(-1, 2)
+    X = np.concatenate([xy, np.ones((len(xy), 1))], 1)
+    full = cv2.projectPoints(X, np.zeros(3), np.zeros(3), K, dist)[0].reshape(-1, 2)
+    target = (full - K[:2, 2]) / np.diag(K)[:2]          # distorted normalised (skew ignored)
+    x, y = xy[:, 0], xy[:, 1]
+    r2 = x * x + y * y
+    A = np.zeros((2 * len(x), 5))
+    A[0::2] = np.stack([x * r2, x * r2 ** 2, 2 * x * y, r2 + 2 * x * x, x * r2 ** 3], 1)
+    A[1::2] = np.stack([y * r2, y * r2 ** 2, r2 + 2 * y * y, 2 * x * y, y * r2 ** 3], 1)
+    b = np.stack([target[:, 0] - x, target[:, 1] - y], 1).ravel()
+    coef = np.linalg.lstsq(A, b, rcond=None)[0]
+    fit = (A @ coef).reshape(-1, 2) + xy
+    inside = (full[:, 0] >= 0) & (full[:, 0] <= w - 1) & (full[:, 1] >= 0) & (full[:, 1] <= h - 1)
+    err = np.abs((fit - target)[inside] * np.diag(K)[:2]).max() if inside.any() else np.inf
+    if not np.isfinite(err) or err > DISTORTION_FIT_TOLERANCE_PX:
+        raise DataError(path, f"node '{where}': its {dist.size}-term distortion (rational, thin prism or tilt "
+                              f"terms) differs from the best five-term (k1, k2, p1, p2, k3) model by up to "
+                              f"{err:.2f} px in the image (tolerance {DISTORTION_FIT_TOLERANCE_PX} px); the "
+                              f"workbench camera model has five terms")
+    return coef
+
+
 def _read_node(node, key: str, path: Path, prefix: str):
     """One of camera_matrix, distortion_coefficients, R, T under a map node, converted to the
     workbench form (K 3x3, dist (5,), R 3x3, t (3,)); returns (value, node name) or (None, None)."""
@@ -171,20 +261,16 @@ def _read_node(node, key: str, path: Path, prefix: str):
         if m.ndim > 2 or (m.ndim == 2 and 1 not in m.shape) or m.size not in (4, 5, 8, 12, 14):
             raise DataError(path, f"node '{where}' has shape {m.shape}; expected 1xN or Nx1 with N in "
                                   f"4, 5, 8, 12, 14")
-        m = m.ravel()
-        if m.size > 5 and np.any(m[5:] != 0):
-            raise DataError(path, f"node '{where}': coefficients beyond k3 (rational, thin prism or tilt "
-                                  f"model) are non-zero; the workbench camera model has (k1, k2, p1, p2, k3)")
-        m = np.concatenate([m, np.zeros(1)]) if m.size == 4 else m[:5]
-    elif alias == "rvec":
-        if m.size != 3:
-            raise DataError(path, f"node '{where}' has {m.size} elements, expected a 3x1 Rodrigues vector")
+        m = m.ravel()                   # reduced to five terms once K and the size are known
+        m = np.concatenate([m, np.zeros(1)]) if m.size == 4 else m
+    elif key == "R" and m.size == 3 and (m.ndim == 1 or 1 in m.shape):
         if not np.all(np.isfinite(m)):
             raise DataError(path, f"node '{where}' holds a NaN or infinite value")
         m = cv2.Rodrigues(m.reshape(3, 1))[0]
     elif key == "R":
         if m.shape != (3, 3):
-            raise DataError(path, f"node '{where}' has shape {m.shape}, expected 3x3 (or give 'rvec')")
+            raise DataError(path, f"node '{where}' has shape {m.shape}, expected 3x3 (or a 3x1 Rodrigues vector)")
+        m = _snap_rotation(m)
     elif key == "T":
         if m.size != 3 or (m.ndim == 2 and 1 not in m.shape):
             raise DataError(path, f"node '{where}' has shape {m.shape}, expected 3x1")
@@ -203,7 +289,8 @@ def _read_params(node, path: Path, prefix: str, fallback: dict | None = None,
         if v is None:
             if not required:
                 continue
-            names = " or ".join(f"'{prefix}{a}'" for a in _ALIASES[key][:2])
+            short = {"R": ("R", "RotationMatrix", "rvec", "RotationVector")}.get(key, _ALIASES[key][:2])
+            names = ", ".join(f"'{prefix}{a}'" for a in short[:-1]) + f" or '{prefix}{short[-1]}'"
             extra = " (the workbench needs each camera's pose: world-to-camera R and T)" if key in "RT" else ""
             raise DataError(path, f"node {names} is missing{extra}")
         out[key] = (v, where)
@@ -211,7 +298,7 @@ def _read_params(node, path: Path, prefix: str, fallback: dict | None = None,
 
 
 def read_opencv_calibration(path: str | Path, n_frames: int | None = None, name: str | None = None,
-                            kind: str | None = None) -> CameraSequence:
+                            kind: str | None = None, size: tuple | None = None) -> CameraSequence:
     """Read one camera's calibration from an OpenCV FileStorage file (YAML, JSON or XML).
 
     Parameters
@@ -227,6 +314,9 @@ def read_opencv_calibration(path: str | Path, n_frames: int | None = None, name:
     kind : str, optional
         ``"static"`` or ``"operator"``; default the ``camera_kind`` node, else ``"operator"``
         for a per-frame file and ``"static"`` otherwise.
+    size : (width, height), optional
+        The image size in pixels known from elsewhere (the footage): used when the file has
+        no ``image_width`` / ``image_height``, checked against them when it has.
 
     Returns
     -------
@@ -242,8 +332,13 @@ def read_opencv_calibration(path: str | Path, n_frames: int | None = None, name:
     path = Path(path)
     fs = _open_read(path)
     try:
-        width = _number(fs, "image_width", path, integer=True)
-        height = _number(fs, "image_height", path, integer=True)
+        width = _number(fs, "image_width", path, integer=True, required=size is None)
+        height = _number(fs, "image_height", path, integer=True, required=size is None)
+        if size is not None:
+            for key, v, want in (("image_width", width, size[0]), ("image_height", height, size[1])):
+                if v is not None and v != want:
+                    raise DataError(path, f"node '{key}' is {v} but the footage is {size[0]}x{size[1]} pixels")
+            width, height = int(size[0]), int(size[1])
         name = name or _string(fs, "camera_name", path) or path.stem
         file_kind = _string(fs, "camera_kind", path)
         frame_count = _number(fs, "frame_count", path, integer=True, required=False)
@@ -279,8 +374,13 @@ def read_opencv_calibration(path: str | Path, n_frames: int | None = None, name:
         if id(p) in checked:
             continue
         checked.add(id(p))
-        cam = Camera(p["camera_matrix"][0], p["distortion_coefficients"][0], p["R"][0], p["T"][0],
-                     (width, height), name)
+        d, where = p["distortion_coefficients"]
+        if np.asarray(p["camera_matrix"][0])[0, 0] > 0 and np.asarray(p["camera_matrix"][0])[1, 1] > 0:
+            d = reduce_distortion(d, p["camera_matrix"][0], (width, height), path, where)
+        else:
+            d = np.concatenate([d, np.zeros(5)])[:5]     # the camera check names the focal length
+        p["distortion_coefficients"] = (d, where)
+        cam = Camera(p["camera_matrix"][0], d, p["R"][0], p["T"][0], (width, height), name)
         try:
             cam.validate(str(path))
         except DataError as e:
@@ -402,3 +502,54 @@ def export_session_calibrations(session, folder: str | Path, ext: str = ".yml", 
     if cams is None:
         raise KeyError(f"session {session.name!r} has no true calibration")
     return write_opencv_calibrations(folder, cams, ext)
+
+
+def read_calibration_frames(paths: list[str | Path], n_frames: int | None = None, name: str | None = None,
+                            size: tuple | None = None, where: str | Path | None = None) -> CameraSequence:
+    """A moving camera given as one calibration file per frame (a glob such as ``calib/*.yml``).
+
+    Parameters
+    ----------
+    paths : list of path
+        One OpenCV FileStorage file per frame, each a static calibration (no ``frames``
+        node), in frame order (sort them with :func:`natural_key`).
+    n_frames : int, optional
+        Frames the footage has; the number of files must match.
+    name : str, optional
+        Camera name (default: the ``camera_name`` node of the first file, else its folder).
+    size : (width, height), optional
+        As for :func:`read_opencv_calibration`.
+    where : path, optional
+        The glob or folder, for messages.
+
+    Returns
+    -------
+    CameraSequence
+        ``kind`` 'operator', one frame per file.
+
+    Raises
+    ------
+    DataError
+        Naming the file and node at fault, or ``where`` when the count of files is wrong.
+    """
+    paths = [Path(p) for p in paths]
+    where = where or (paths[0].parent if paths else "calibration")
+    if not paths:
+        raise DataError(where, "no calibration files match")
+    if n_frames is not None and len(paths) != n_frames:
+        raise DataError(where, f"{len(paths)} per-frame calibration files but the footage has {n_frames} frames "
+                               f"(one file per frame, first {paths[0].name}, last {paths[-1].name})")
+    cams = []
+    for p in paths:
+        c = read_opencv_calibration(p, n_frames=1, size=size)
+        if cams and tuple(c.size) != tuple(cams[0].size):
+            raise DataError(p, f"image size {c.size[0]}x{c.size[1]} differs from {paths[0].name}'s "
+                               f"{cams[0].size[0]}x{cams[0].size[1]}")
+        cams.append(c)
+    if name is None:
+        name = cams[0].name if cams[0].name != paths[0].stem else paths[0].parent.name
+    seq = CameraSequence(name, "operator", np.concatenate([c.K for c in cams]),
+                         np.concatenate([c.dist for c in cams]), np.concatenate([c.R for c in cams]),
+                         np.concatenate([c.t for c in cams]), tuple(cams[0].size),
+                         meta={"calibration_file": f"{paths[0].parent.name}/ ({len(paths)} files)"})
+    return seq
