@@ -432,6 +432,9 @@ def build_parser() -> argparse.ArgumentParser:
     from workbench.render.cli_render import add_render_commands
 
     add_render_commands(sub)  # render, export
+    from workbench.session.cli_recording import add_recording_commands
+
+    add_recording_commands(sub)  # import, export-recording
     return p
 
 

@@ -212,6 +212,7 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
 
     t_start = time.perf_counter()
     timings = {}
+    given, params = params, with_session_volume(session, params)   # stage record: the caller's params
     if params.mattes == "keyed" and (key or not session.has("mattes_keyed")):
         timings["keying_s"] = _key_into_session(session, progress)
     src = MATTE_SOURCES[params.mattes]
@@ -272,11 +273,23 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
         report["tracks"]["fragmented"] = ev.get("n_fragmented")
     else:
         report["tracks"]["merged_frames"] = int((tracks.merged).any(axis=1).sum())
-    session.record_stage("reconstruct", params.as_dict(), inputs=[src], outputs=["tracks", "tracks_voxels", "cvh_frames"])
+    session.record_stage("reconstruct", given.as_dict(), inputs=[src], outputs=["tracks", "tracks_voxels", "cvh_frames"])
     session.save()
     timings["total_s"] = time.perf_counter() - t_start
     report["timings_s"] = {k: round(v, 3) for k, v in timings.items()}
     return report
+
+
+def with_session_volume(session, params: ReconstructParams) -> ReconstructParams:
+    """The params with the session's capture volume (``meta["capture_volume"]["region"]``, set by
+    ``workbench import``) as the carved region, unless a region other than the pitch default is given."""
+    from workbench.reconstruct.cvh import DEFAULT_REGION
+
+    vol = (session.meta.get("capture_volume") or {}).get("region")
+    if vol is None or tuple(map(tuple, params.cvh.region)) != DEFAULT_REGION:
+        return params
+    region = tuple((float(a), float(b)) for a, b in vol)
+    return dataclasses.replace(params, cvh=dataclasses.replace(params.cvh, region=region))
 
 
 def _key_into_session(session, progress: bool) -> float:

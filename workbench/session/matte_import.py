@@ -38,6 +38,7 @@ from __future__ import annotations
 import re
 import secrets
 import shutil
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -46,7 +47,8 @@ from workbench.capture.camera import CameraSequence
 from workbench.errors import DataError
 from workbench.session.calibration_io import calibration_files, natural_key, read_opencv_calibration
 
-__all__ = ["import_mattes", "read_matte", "read_frame", "scan_image_folders"]
+__all__ = ["import_mattes", "read_matte", "read_frame", "scan_image_folders", "building_session",
+           "check_new_session"]
 
 MATTE_EXTENSIONS = (".png",)
 FRAME_EXTENSIONS = (".png", ".jpg", ".jpeg")
@@ -205,6 +207,47 @@ def scan_image_folders(folder: str | Path, cameras: list[str], exts=MATTE_EXTENS
     return numbers, out
 
 
+def check_new_session(session_path: Path, overwrite: bool) -> None:
+    """Refuse a target folder that exists and is not empty (unless it is a session and ``overwrite``)."""
+    from workbench.session.store import SESSION_FILE
+
+    session_path = Path(session_path)
+    if session_path.exists() and session_path.is_dir() and any(session_path.iterdir()):
+        if not overwrite or not (session_path / SESSION_FILE).exists():
+            raise FileExistsError(f"{session_path}: exists and is not empty"
+                                  + ("" if overwrite else "; pass overwrite=True to replace a session"))
+
+
+@contextmanager
+def building_session(session_path: Path):
+    """Build a new session (or folder) in a temporary sibling; rename it into place when the
+    block ends without error, else remove it: a failed import leaves nothing behind.
+
+    Yields
+    ------
+    Path
+        The temporary folder (not yet created).
+    """
+    session_path = Path(session_path)
+    session_path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = session_path.with_name(f".{session_path.name}.importing-{secrets.token_hex(4)}")
+    try:
+        yield tmp
+        old = None
+        if session_path.exists():
+            if any(session_path.iterdir()):
+                old = session_path.with_name(f".{session_path.name}.replaced-{secrets.token_hex(4)}")
+                session_path.rename(old)
+            else:
+                session_path.rmdir()
+        tmp.rename(session_path)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
 def import_mattes(folder: str | Path, session_path: str | Path,
                   calibration: str | Path | list[CameraSequence] | None = None, *, name: str | None = None,
                   rate_hz: float = 25.0, threshold: int | None = None, frames_folder: str | Path | None = None,
@@ -246,16 +289,13 @@ def import_mattes(folder: str | Path, session_path: str | Path,
         calibration, a missing frame, a matte of the wrong size, an unreadable or corrupt
         PNG, a bad calibration file (and its node). Nothing is left on disk then.
     """
-    from workbench.session.store import SESSION_FILE, create_session, open_session
+    from workbench.session.store import create_session, open_session
 
     folder = Path(folder)
     session_path = Path(session_path)
     if not folder.is_dir():
         raise DataError(folder, "matte folder does not exist")
-    if session_path.exists() and session_path.is_dir() and any(session_path.iterdir()):
-        if not overwrite or not (session_path / SESSION_FILE).exists():
-            raise FileExistsError(f"{session_path}: exists and is not empty"
-                                  + ("" if overwrite else "; pass overwrite=True to replace a session"))
+    check_new_session(session_path, overwrite)
     # 1. cameras
     if calibration is None or isinstance(calibration, (str, Path)):
         cal_dir = folder / "calibration" if calibration is None else Path(calibration)
@@ -308,12 +348,10 @@ def import_mattes(folder: str | Path, session_path: str | Path,
                                            f"pixels but camera {cam_names[c]!r} is {size[0]}x{size[1]} "
                                            f"(image_width x image_height in its calibration)")
     # 4. build in a temporary sibling, rename into place
-    session_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = session_path.with_name(f".{session_path.name}.importing-{secrets.token_hex(4)}")
     meta = dict(meta or {})
     meta.setdefault("import", {"source": str(folder.resolve()), "first_frame": numbers[0],
                                "frames_source": str(Path(frames_folder).resolve()) if frames_folder else None})
-    try:
+    with building_session(session_path) as tmp:
         s = create_session(tmp, cameras, name=name or session_path.name, rate_hz=rate_hz, n_frames=T, meta=meta)
         W, H = size
         C = len(cameras)
@@ -326,17 +364,4 @@ def import_mattes(folder: str | Path, session_path: str | Path,
             with s.writer("frames", (T, C, H, W, 3), np.uint8) as w:
                 for t in range(T):
                     w[t] = np.stack([read_frame(frame_files[c][t], size) for c in range(C)])
-        old = None
-        if session_path.exists():
-            if any(session_path.iterdir()):
-                old = session_path.with_name(f".{session_path.name}.replaced-{secrets.token_hex(4)}")
-                session_path.rename(old)
-            else:
-                session_path.rmdir()
-        tmp.rename(session_path)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return open_session(session_path)

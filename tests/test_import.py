@@ -1,0 +1,293 @@
+"""`workbench import` / `workbench export-recording`: a user's own recording in, by round trips
+on a small synthetic session (footage, calibrations, plates, mattes; no truth)."""
+
+import json
+import re
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from workbench.capture.camera import Camera, CameraSequence
+from workbench.cli import main
+from workbench.errors import DataError
+from workbench.session.calibration_io import read_opencv_calibration, write_opencv_calibration
+from workbench.session.recording import export_recording, import_recording, plate_product
+from workbench.session.store import open_session
+from workbench.session.video import VideoFrames, video_product
+from workbench.session.world import WorldTransform, capture_volume
+from workbench.synth.generate import SynthParams, synthesize_session
+from workbench.synth.noise import NoiseParams
+from workbench.synth.rig import RigParams
+from workbench.synth.scene import SceneParams
+
+T = 3
+
+
+@pytest.fixture(scope="module")
+def synth(tmp_path_factory):
+    """A synthetic session (6 cameras: 3 static, 3 operator, all with footage) and its export."""
+    root = tmp_path_factory.mktemp("imp")
+    params = SynthParams(scene=SceneParams(n_players=2, n_frames=T, seed=3),
+                         rig=RigParams(n_cameras=6, image_size=(320, 180), seed=3),
+                         noise=NoiseParams(seed=3, unusable_rate=0.0), workers=1)
+    session, _ = synthesize_session(root / "synth", params, progress=False)
+    rec = root / "rec"
+    info = export_recording(session, rec, mattes=True)
+    assert info["cameras"] == session.camera_names and info["skipped"] == []
+    return session, rec
+
+
+@pytest.fixture()
+def rec(synth, tmp_path):
+    """A fresh copy of the exported recording, to change."""
+    out = tmp_path / "rec"
+    shutil.copytree(synth[1], out)
+    return out
+
+
+def _same_cameras(a, b, atol=1e-9):
+    for x, y in zip(a, b, strict=True):
+        assert x.name == y.name and tuple(x.size) == tuple(y.size) and len(x) == len(y)
+        for k in ("K", "dist", "R", "t"):
+            assert np.allclose(getattr(x, k), getattr(y, k), atol=atol, rtol=0), (x.name, k)
+
+
+def _nothing_written(target: Path):
+    assert not target.exists()
+    assert not [p for p in target.parent.iterdir() if p.name.startswith(f".{target.name}.")]
+
+
+def _drop_manifest_keys(rec: Path, *keys):
+    text = (rec / "cameras.toml").read_text()
+    for k in keys:
+        text = re.sub(rf"^{k} = .*\n", "", text, flags=re.M)
+    (rec / "cameras.toml").write_text(text)
+
+
+# ----------------------------------------------------------------------------- the round trip
+
+def test_round_trip(synth, rec, tmp_path, capsys):
+    session, _ = synth
+    # a plate for one camera: the exported folder names it in its manifest
+    plate = np.full((180, 320, 3), (30, 140, 40), np.uint8)
+    cv2.imwrite(str(rec / "cam00" / "plate.png"), plate[..., ::-1])
+    text = (rec / "cameras.toml").read_text().replace('name = "cam00"\n', 'name = "cam00"\nplate = "cam00/plate.png"\n')
+    (rec / "cameras.toml").write_text(text)
+    target = tmp_path / "imported"
+    assert main(["import", str(rec), str(target), "--json"]) == 0
+    out = capsys.readouterr()
+    rep = json.loads(out.out.strip().splitlines()[-1])
+    assert {"cameras", "frames", "image_size", "units", "up", "volume"} <= set(rep)
+    assert rep["cameras"] == session.camera_names and rep["frames"] == T and rep["image_size"] == [320, 180]
+    assert rep["units"] == "m" and rep["up"] == "z" and rep["warnings"] == []
+    assert "volume inferred" in out.err
+    s = open_session(target)
+    assert s.rate_hz == session.rate_hz and s.n_frames == T
+    _same_cameras(s.cameras, session.cameras)
+    w = s.meta["world"]
+    assert np.allclose(w["rotation"], np.eye(3)) and np.allclose(w["translation"], 0) and w["scale"] == 1.0
+    assert s.cameras_true is None and not any(n.startswith("truth") for n in s.array_names)
+    for c in s.camera_names:                       # footage: the same decoded frames
+        for t in range(T):
+            assert np.array_equal(s.frame(t, c), session.frame(t, c))
+    assert np.array_equal(s.mattes[...] != 0, session.mattes[...] != 0)   # bool in, 0/255 PNGs out and in
+    got = cv2.imread(str(s.file(plate_product("cam00"))))[..., ::-1]
+    assert np.array_equal(got, plate)
+    # the volume holds the players, and the kinds of the cameras come back
+    region = s.meta["capture_volume"]["region"]
+    root = session.array("truth_root")[...]
+    assert np.all((root[..., 0] > region[0][0]) & (root[..., 0] < region[0][1])
+                  & (root[..., 1] > region[1][0]) & (root[..., 1] < region[1][1]))
+    assert [c.kind for c in s.cameras] == [c.kind for c in session.cameras]
+    # and out again: the plate goes with it
+    again = export_recording(s, tmp_path / "again")
+    assert (tmp_path / "again" / "cam00" / "plate.png").is_file() and again["mattes"] is False
+
+
+def test_calibration_aliases(tmp_path):
+    import itertools
+
+    cam = Camera.look_at([3.0, -8.0, 2.5], [0, 0, 1], 500, (64, 48), dist=[-0.1, 0.01, 0.001, -0.002, 0.0])
+    rvec = cv2.Rodrigues(cam.R)[0]
+    Ks = ("camera_matrix", "CameraMatrix", "K", "M")
+    Ds = ("distortion_coefficients", "DistortionCoeffs", "D", "dist_coeffs")
+    Rs = (("rvec", rvec), ("RotationVector", rvec), ("R", cam.R), ("RotationMatrix", cam.R))
+    Ts = ("tvec", "TranslationVector", "T")
+    terms = (4, 5, 8, 12)
+    exts = (".yml", ".xml", ".json")
+    for i, (k, d, (r, rv), tk, n, ext) in enumerate(zip(itertools.cycle(Ks), itertools.cycle(Ds), itertools.cycle(Rs),
+                                                        itertools.cycle(Ts), itertools.cycle(terms),
+                                                        itertools.cycle(exts))):
+        if i == 12:
+            break
+        dist = np.zeros(n)
+        dist[:min(n, 5)] = cam.dist[:min(n, 5)]
+        p = tmp_path / f"c{i}{ext}"
+        fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_WRITE)
+        if i % 2:                                   # image size from the file, or from the footage
+            fs.write("image_width", 64)
+            fs.write("image_height", 48)
+        fs.write(k, cam.K)
+        fs.write(d, dist.reshape(1, -1) if i % 3 else dist.reshape(-1, 1))
+        fs.write(r, rv)
+        fs.write(tk, cam.t.reshape(3, 1))
+        fs.release()
+        got = read_opencv_calibration(p, size=(64, 48)).at(0)
+        want_dist = cam.dist.copy()
+        if n == 4:
+            want_dist[4] = 0
+        for a, b in ((got.K, cam.K), (got.dist, want_dist), (got.R, cam.R), (got.t, cam.t)):
+            assert np.allclose(a, b, atol=1e-9), (p.name, k, d, r, tk, n)
+        assert tuple(got.size) == (64, 48)
+    # a file without image_width and no footage size: the error names the node
+    p = tmp_path / "nosize.yml"
+    fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_WRITE)
+    fs.write("K", cam.K), fs.write("D", np.zeros(5)), fs.write("rvec", rvec), fs.write("tvec", cam.t)
+    fs.release()
+    with pytest.raises(DataError, match=r"nosize\.yml: node 'image_width' is missing"):
+        read_opencv_calibration(p)
+    with pytest.raises(DataError, match=r"c1\.xml: node 'image_width' is 64 but the footage is 80x48"):
+        read_opencv_calibration(tmp_path / "c1.xml", size=(80, 48))
+    # a rational (8-term) model close to a five-term one is fitted, to 0.25 px
+    fs = cv2.FileStorage(str(tmp_path / "rational.yml"), cv2.FILE_STORAGE_WRITE)
+    fs.write("M", cam.K), fs.write("DistortionCoeffs", np.array([-0.1, 0.01, 0, 0, 0, 0.02, 0, 0]))
+    fs.write("RotationMatrix", cam.R), fs.write("TranslationVector", cam.t)
+    fs.release()
+    fitted = read_opencv_calibration(tmp_path / "rational.yml", size=(64, 48)).at(0)
+    assert abs(fitted.dist[0] - (-0.12)) < 0.01
+
+
+def test_mm_and_minus_z(synth, rec, tmp_path, capsys):
+    """A rig's calibrations in mm with -z up (the checkerboard convention), no units or up given."""
+    session, _ = synth
+    W = WorldTransform.from_axes(up="-z", units="mm")
+    for c in session.cameras:
+        write_opencv_calibration(rec / c.name / "calibration.yml", W.inverse_camera(c))
+    _drop_manifest_keys(rec, "units", "up")
+    target = tmp_path / "mm"
+    assert main(["import", str(rec), str(target), "--json"]) == 0
+    out = capsys.readouterr()
+    rep = json.loads(out.out.strip().splitlines()[-1])
+    assert rep["units"] == "mm" and rep["up"] == "-z"
+    assert [w["what"] for w in rep["warnings"]] == ["units"]       # a mm rig without units: warned
+    assert "warning: units inferred: mm" in out.err
+    s = open_session(target)
+    _same_cameras(s.cameras, session.cameras, atol=1e-6)
+    assert s.meta["world"]["scale"] == 0.001
+    # given explicitly: nothing about units is inferred; the wrong up is refused by the checks
+    assert main(["import", str(rec), str(tmp_path / "mm2"), "--units", "mm", "--up=-z", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert rep["warnings"] == [] and all(n["what"] != "units" for n in rep["inferred"])
+    assert main(["import", str(rec), str(tmp_path / "mm3"), "--units", "mm", "--up", "z"]) == 2
+    assert "below the floor" in capsys.readouterr().err
+    _nothing_written(tmp_path / "mm3")
+
+
+def test_moving_camera_per_frame_files(synth, rec, tmp_path):
+    session, _ = synth
+    op = next(c for c in session.cameras if c.kind == "operator")
+    assert not np.allclose(op.R[0], op.R[-1])                      # it does move
+    (rec / op.name / "calibration.yml").unlink()
+    (rec / op.name / "calibration").mkdir()
+    for f in range(T):
+        one = CameraSequence(op.name, "operator", op.K[f:f + 1], op.dist[f:f + 1], op.R[f:f + 1], op.t[f:f + 1],
+                             op.size)
+        write_opencv_calibration(rec / op.name / "calibration" / f"frame_{f:04d}.yml", one)
+    (rec / "cameras.toml").unlink()                               # the folder layout, no manifest
+    s, rep = import_recording(rec, tmp_path / "moving", units="m", rate_hz=session.rate_hz)
+    _same_cameras(s.cameras, session.cameras)
+    assert s.camera(op.name).kind == "operator" and rep["frames"] == T
+    # one file short: the message names the folder and counts
+    (rec / op.name / "calibration" / f"frame_{T - 1:04d}.yml").unlink()
+    with pytest.raises(DataError, match=rf"{op.name}/calibration: {T - 1} per-frame calibration files but the "
+                                        rf"footage has {T} frames"):
+        import_recording(rec, tmp_path / "short", units="m")
+    _nothing_written(tmp_path / "short")
+
+
+def _reencode(src: Path, dst: Path, frames: int):
+    cap = cv2.VideoCapture(str(src))
+    ok, img = cap.read()
+    w = cv2.VideoWriter(str(dst), cv2.VideoWriter_fourcc(*"MJPG"), 25.0, (img.shape[1], img.shape[0]))
+    for _ in range(frames):
+        w.write(img)
+        ok, img = cap.read()
+    w.release()
+    cap.release()
+
+
+def test_bad_inputs_name_the_file_and_write_nothing(rec, tmp_path):
+    target = tmp_path / "bad"
+    no_manifest = tmp_path / "plain"
+    shutil.copytree(rec, no_manifest)
+    (no_manifest / "cameras.toml").unlink()
+
+    def fails(source, pattern, **kw):
+        with pytest.raises(DataError, match=pattern):
+            import_recording(source, target, units="m", **kw)
+        _nothing_written(target)
+
+    # a missing calibration: in the folder layout, and in a manifest
+    (no_manifest / "cam01" / "calibration.yml").rename(tmp_path / "cam01.yml")
+    fails(no_manifest, r"plain/cam01: camera 'cam01': calibration is missing")
+    shutil.move(tmp_path / "cam01.yml", no_manifest / "cam01" / "calibration.yml")
+    (rec / "cam01" / "calibration.yml").unlink()
+    fails(rec, r"rec/cam01/calibration\.yml: calibration file does not exist \(camera 'cam01'")
+    shutil.copy(no_manifest / "cam01" / "calibration.yml", rec / "cam01" / "calibration.yml")
+    # a frame-count mismatch
+    _reencode(no_manifest / "cam02" / "video.avi", tmp_path / "short.avi", T - 1)
+    shutil.copy(tmp_path / "short.avi", rec / "cam02" / "video.avi")
+    fails(rec, rf"rec/cam02/video\.avi: camera 'cam02' has {T - 1} frames but camera 'cam00' has {T} \(.*cam00/video"
+               rf"\.avi\); the cameras must cover the same frames")
+    shutil.copy(no_manifest / "cam02" / "video.avi", rec / "cam02" / "video.avi")
+    # an unreadable video
+    (rec / "cam04" / "video.avi").write_bytes(b"RIFF....AVI not really a video" * 10)
+    fails(rec, r"rec/cam04/video\.avi: not a video OpenCV can read")
+    shutil.copy(no_manifest / "cam04" / "video.avi", rec / "cam04" / "video.avi")
+    # two candidate videos (folder layout): says to write a manifest
+    shutil.copy(no_manifest / "cam03" / "video.avi", no_manifest / "cam03" / "take2.mp4")
+    fails(no_manifest, r"plain/cam03: camera 'cam03': 2 candidate videos \(.*take2\.mp4.*video\.avi|"
+                       r"plain/cam03: camera 'cam03': 2 candidate videos \(.*video\.avi.*take2\.mp4")
+    with pytest.raises(DataError, match=r"write a cameras\.toml manifest"):
+        import_recording(no_manifest, target)
+    # a typo in the manifest names the key
+    (rec / "cameras.toml").write_text((rec / "cameras.toml").read_text().replace("footage =", "fotage =", 1))
+    fails(rec, r"cameras\.toml: \[\[camera\]\] 1: unknown key\(s\) fotage")
+    # the CLI: one line, status 2
+    assert main(["import", str(no_manifest), str(target)]) == 2
+    _nothing_written(target)
+
+
+def test_capture_volume_room_and_pitch():
+    """A 6 x 5 m room seen by 4 corner cameras at 2.4 m: the volume is the room, not the world."""
+    room = [Camera.look_at([x, y, 2.4], [0, 0, 0.8], 450, (640, 480), name=f"c{i}")
+            for i, (x, y) in enumerate([(-3, -2.5), (3, -2.5), (3, 2.5), (-3, 2.5)])]
+    cams = [CameraSequence.from_cameras([c], name=c.name) for c in room]
+    (x0, x1), (y0, y1), (z0, z1) = capture_volume(cams, min_views=3)[0]
+    assert -4.5 < x0 < -1.0 and 1.0 < x1 < 4.5 and -4.0 < y0 < -1.0 and 1.0 < y1 < 4.0 and (z0, z1) == (0.0, 2.5)
+    # the same rig in a stadium's scale (x 20): the volume scales with it
+    big = [CameraSequence.from_cameras([Camera.look_at(c.centre * [20, 20, 6], [0, 0, 0], 1800, (1920, 1080),
+                                                       name=c.name)], name=c.name) for c in room]
+    (X0, X1), (Y0, Y1), _ = capture_volume(big, min_views=3)[0]
+    assert 20 < X1 - X0 < 200 and 20 < Y1 - Y0 < 200
+
+
+def test_reconstruct_an_imported_session_without_truth(synth, tmp_path, capsys):
+    session, rec = synth
+    centre = session.array("truth_root")[...][..., :2].reshape(-1, 2).mean(axis=0)
+    x, y = (float(v) for v in centre)
+    target = tmp_path / "imported"
+    assert main(["import", str(rec), str(target), "--volume", str(x - 6), str(x + 6), str(y - 6), str(y + 6), "2.2",
+                 "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert rep["volume"] == [[x - 6, x + 6], [y - 6, y + 6], [0.0, 2.2]] and rep["mattes"] == "imported"
+    assert main(["reconstruct", str(target), "--json", "--voxel", "0.08", "--workers", "1"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["params"]["cvh"]["region"] == [[x - 6, x + 6], [y - 6, y + 6], [0.0, 2.2]]
+    assert "conservative" not in out                             # nothing to measure against
+    s = open_session(target)
+    assert s.has("tracks") and out["tracks"]["n_tracks"] >= 1
+    assert s.stages["reconstruct"]["params"]["cvh"]["region"] != out["params"]["cvh"]["region"]  # caller's params
