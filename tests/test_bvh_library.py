@@ -303,3 +303,17 @@ def test_bvh_clip_named_like_a_bundled_clip_is_renamed(tmp_path):
     clip, f = _humanoid_bvh(tmp_path, "walk")
     p = LibraryParams(clips=("walk",), bvh=(BvhSpec(str(f), name="walk", label="walk"),))
     assert p.bvh[0].name == "walk_bvh" and p.actions()["walk_bvh"] == "walk"
+
+
+def test_a_still_bvh_clip_faces_by_its_hips(public_bvh):
+    """A clip that barely moves takes its heading from the body: a BVH rig's root frame is its
+    file's (the Mixamo and mocapbank rigs face +Z of the file), not the humanoid's +X."""
+    from workbench.library.build import _facing
+    from workbench.library.poses import common_facing
+
+    c = load_spec(BvhSpec(str(public_bvh / "test_mocapbank.bvh"), stop=20))
+    f = _facing(c)
+    yaw = common_facing(c)
+    np.testing.assert_allclose(np.arctan2(f[:, 1], f[:, 0]), yaw, atol=1e-9)
+    root_x = c.link_frames().rotations[:, 0, :, 0]
+    assert np.abs(np.arctan2(root_x[:, 1], root_x[:, 0]) - yaw).min() > 0.5  # the root's +X is not forward

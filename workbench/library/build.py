@@ -46,7 +46,7 @@ DEFAULT_CLIPS = ("stand", "walk", "jog", "run")
 """The matching library of the paper's sequences: standing, walking, jogging, running."""
 
 SIDE_NONE, SIDE_LEFT, SIDE_RIGHT = 0, 1, 2
-_FORMAT = 2  # bump when the cached content changes meaning
+_FORMAT = 3  # bump when the cached content changes meaning (3: BVH clips face by their hips)
 
 
 @dataclass(frozen=True)
@@ -245,8 +245,20 @@ def cache_dir() -> Path:
 
 
 def _facing(clip: Clip) -> np.ndarray:
-    """The root's forward (+X of its link frame) in the world, per frame, shape (F, 3)."""
-    return clip.link_frames().rotations[:, 0, :, 0]
+    """The body's forward in the world, per frame, shape (F, 3).
+
+    The humanoid's root faces +X of its link frame; a BVH rig's root frame is its file's,
+    whatever way the rig faces, so its forward comes from its hips and shoulders
+    (:func:`~workbench.library.poses.common_facing`).
+    """
+    from workbench.library.retarget import is_humanoid
+
+    if is_humanoid(clip.skeleton):
+        return clip.link_frames().rotations[:, 0, :, 0]
+    from workbench.library.poses import common_facing
+
+    yaw = common_facing(clip)
+    return np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], axis=1)
 
 
 def clip_histograms(clip: Clip, voxel: float = 0.02, window_s: float = 0.3, min_speed: float = 0.3,
