@@ -607,7 +607,12 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
         region = _parse_volume(volume, where)
         vol_info = {"source": "given"}
     else:
-        region, vol_info = capture_volume(world_cams, min_views=min_views, height=height)
+        try:
+            region, vol_info = capture_volume(world_cams, min_views=min_views, height=height)
+        except DataError as e:
+            for n in notes:
+                log(("warning: " if n["warning"] else "") + f"{n['what']} inferred: {n['value']} ({n['why']})")
+            raise DataError(where, e.problem) from None
         vol_info["source"] = "inferred"
         (x0, x1), (y0, y1), (_, z1) = region
         notes.append({"what": "volume", "value": [x0, x1, y0, y1, z1], "warning": False,

@@ -279,16 +279,17 @@ def _seen_counts(cameras, xs: np.ndarray, ys: np.ndarray, height: float) -> np.n
 
 
 def capture_volume(cameras: list[CameraSequence], min_views: int = 3, height: float = 2.5,
-                   reach: float = 300.0, cells: int = 160) -> tuple[tuple, dict]:
+                   reach: float = 300.0, cells: int = 200) -> tuple[tuple, dict]:
     """The box the hull carves: the ground region at least ``min_views`` cameras see, to ``height``.
 
     A ground point (x, y) counts for a camera when the bottom (z = 0) or the top (z =
     ``height``) of the column above it projects into the image (any frame of a moving
     camera), near enough that a person there would be at least
-    :data:`MIN_PERSON_FRACTION` of the image height. The count is taken on a grid over the region the image grid's rays reach
-    (at most ``reach`` metres from a camera), then again on a finer grid over the cells that
-    reached ``min_views``; the box of those cells, one cell wider, is the volume. A 4 m
-    room and a 120 m stadium are both found to a fraction of a percent of their size.
+    :data:`MIN_PERSON_FRACTION` of the image height. The count is taken on a grid over the
+    region the image grid's rays reach (cut where a person would be too small, and at most
+    ``reach`` metres from a camera), then twice again on finer grids over the cells that
+    reached ``min_views``; the box of those cells, one cell wider, is the volume (its edges
+    to 1/200 of its size, from a room to a stadium).
 
     Parameters
     ----------
@@ -322,18 +323,22 @@ def capture_volume(cameras: list[CameraSequence], min_views: int = 3, height: fl
         uv = np.stack([u.ravel(), v.ravel()], 1)
         rays = c.rays(uv)
         o = c.centre
+        # farther than this a person is below MIN_PERSON_FRACTION of the image height
+        near = min(reach, c.K[1, 1] * PERSON_M / (MIN_PERSON_FRACTION * h))
         for z in (0.0, height):
             with np.errstate(divide="ignore", invalid="ignore"):
                 s = (z - o[2]) / rays[:, 2]
             ok = np.isfinite(s) & (s > 0)
             hit = o + s[ok, None] * rays[ok]
-            hit = hit[np.linalg.norm(hit[:, :2] - o[:2], axis=1) <= reach]
+            far = np.linalg.norm(hit[:, :2] - o[:2], axis=1)
+            hit = np.concatenate([hit[far <= near], o + (near / np.maximum(far[far > near], 1e-9))[:, None]
+                                  * (hit[far > near] - o)])
             pts.append(hit[:, :2])
         pts.append(o[None, :2])
     pts = np.concatenate(pts)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     region = None
-    for _ in range(2):
+    for _ in range(3):
         step = max(float((hi - lo).max()) / cells, 1e-3)
         xs = np.arange(lo[0], hi[0] + step, step)
         ys = np.arange(lo[1], hi[1] + step, step)
