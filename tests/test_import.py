@@ -102,6 +102,23 @@ def test_round_trip(synth, rec, tmp_path, capsys):
     assert np.all((root[..., 0] > region[0][0]) & (root[..., 0] < region[0][1])
                   & (root[..., 1] > region[1][0]) & (root[..., 1] < region[1][1]))
     assert [c.kind for c in s.cameras] == [c.kind for c in session.cameras]
+    # a plate given as a video is the median of its frames; footage given as numbered images
+    # is re-encoded (Motion-JPEG: within a few grey levels)
+    frames_dir = rec / "cam02" / "frames"
+    frames_dir.mkdir()
+    for t in range(T):
+        cv2.imwrite(str(frames_dir / f"img_{t + 1:03d}.png"), session.frame(t, "cam02")[..., ::-1])
+    text = (rec / "cameras.toml").read_text()
+    text = text.replace('footage = "cam02/video.avi"', 'footage = "cam02/frames/*.png"')
+    text = text.replace('name = "cam01"\n', 'name = "cam01"\nplate = "cam01/video.avi"\n')
+    (rec / "cameras.toml").write_text(text)
+    s2, rep2 = import_recording(rec, tmp_path / "images", rate_hz=25.0)
+    assert rep2["footage"]["cam02"] == "re-encoded as Motion-JPEG" and rep2["plates"] == ["cam00", "cam01"]
+    diff = [np.abs(s2.frame(t, "cam02").astype(int) - session.frame(t, "cam02")).mean() for t in range(T)]
+    assert max(diff) < 3.0, diff
+    median = np.median(np.stack([session.frame(t, "cam01") for t in range(T)]), axis=0)
+    plate1 = cv2.imread(str(s2.file(plate_product("cam01"))))[..., ::-1]
+    assert np.abs(plate1.astype(float) - median).max() <= 1.0
     # and out again: the plate goes with it
     again = export_recording(s, tmp_path / "again")
     assert (tmp_path / "again" / "cam00" / "plate.png").is_file() and again["mattes"] is False
@@ -181,6 +198,13 @@ def test_mm_and_minus_z(synth, rec, tmp_path, capsys):
     assert main(["import", str(rec), str(tmp_path / "mm2"), "--units", "mm", "--up=-z", "--json"]) == 0
     rep = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert rep["warnings"] == [] and all(n["what"] != "units" for n in rep["inferred"])
+    # the floor 750 mm from the calibration plane (a board on a table): --ground
+    W = WorldTransform.from_axes(up="-z", units="mm", ground=750.0)
+    for c in session.cameras:
+        write_opencv_calibration(rec / c.name / "calibration.yml", W.inverse_camera(c))
+    s, rep = import_recording(rec, tmp_path / "table", ground=750.0)
+    assert rep["up"] == "-z" and rep["units"] == "mm" and all(n["what"] != "ground" for n in rep["inferred"])
+    _same_cameras(s.cameras, session.cameras, atol=1e-6)
     assert main(["import", str(rec), str(tmp_path / "mm3"), "--units", "mm", "--up", "z"]) == 2
     assert "below the floor" in capsys.readouterr().err
     _nothing_written(tmp_path / "mm3")
@@ -253,6 +277,14 @@ def test_bad_inputs_name_the_file_and_write_nothing(rec, tmp_path):
                        r"plain/cam03: camera 'cam03': 2 candidate videos \(.*video\.avi.*take2\.mp4")
     with pytest.raises(DataError, match=r"write a cameras\.toml manifest"):
         import_recording(no_manifest, target)
+    # a pose written camera-to-world (the camera's orientation and position) instead of x_cam = R X + T
+    good = read_opencv_calibration(rec / "cam03" / "calibration.yml")
+    bad = CameraSequence("cam03", good.kind, good.K, good.dist, np.transpose(good.R, (0, 2, 1)), good.centres,
+                         good.size)
+    write_opencv_calibration(rec / "cam03" / "calibration.yml", bad)
+    fails(rec, r"rec/cam03/calibration\.yml: camera 'cam03' (\(frame 0\): the capture volume is behind the camera|"
+               r"\(frame 0\): sees none of the capture volume|is .* below the floor)", up="z")
+    write_opencv_calibration(rec / "cam03" / "calibration.yml", good)
     # a typo in the manifest names the key
     (rec / "cameras.toml").write_text((rec / "cameras.toml").read_text().replace("footage =", "fotage =", 1))
     fails(rec, r"cameras\.toml: \[\[camera\]\] 1: unknown key\(s\) fotage")
