@@ -14,9 +14,8 @@ from workbench.capture.camera import Camera, CameraSequence
 from workbench.cli import main
 from workbench.errors import DataError
 from workbench.session.calibration_io import read_opencv_calibration, write_opencv_calibration
-from workbench.session.recording import export_recording, import_recording, plate_product
+from workbench.session.recording import export_recording, import_recording, plate_product, session_plate
 from workbench.session.store import open_session
-from workbench.session.video import VideoFrames, video_product
 from workbench.session.world import WorldTransform, capture_volume
 from workbench.synth.generate import SynthParams, synthesize_session
 from workbench.synth.noise import NoiseParams
@@ -94,8 +93,7 @@ def test_round_trip(synth, rec, tmp_path, capsys):
         for t in range(T):
             assert np.array_equal(s.frame(t, c), session.frame(t, c))
     assert np.array_equal(s.mattes[...] != 0, session.mattes[...] != 0)   # bool in, 0/255 PNGs out and in
-    got = cv2.imread(str(s.file(plate_product("cam00"))))[..., ::-1]
-    assert np.array_equal(got, plate)
+    assert np.array_equal(session_plate(s, "cam00"), plate) and session_plate(s, "cam01") is None
     # the volume holds the players, and the kinds of the cameras come back
     region = s.meta["capture_volume"]["region"]
     root = session.array("truth_root")[...]

@@ -30,12 +30,16 @@ cameras.toml:
   units = "mm"                      # optional (m, cm, mm); else inferred and said
   up = "-z"                         # optional: the calibration axis that points up
   rate_hz = 50                      # optional; else the videos'
+  ground = 0.0                      # optional: the floor on the up axis, calibration units
+  volume = [-5, 5, -4, 4, 2.5]      # optional: X0 X1 Y0 Y1 Z1, world metres; else inferred
+  min_views = 3                     # optional: cameras that must see the inferred volume
   [[camera]]
   name = "cam1"
   footage = "cam1/video.avi"        # a video, a glob of numbered images, or their folder
   plate = "cam1/background.avi"     # optional: the empty scene (video or image)
   calibration = "cam1/config.xml"   # one file, or a glob of one file per frame
-  mattes = "cam1/mattes/*.png"      # optional: mattes instead of keying
+  mattes = "cam1/mattes/*.png"      # optional: mattes instead of keying (all cameras or none)
+  kind = "operator"                 # optional: static or operator (default from the calibration)
 """
 
 

@@ -63,10 +63,10 @@ from workbench.session.calibration_io import (CALIBRATION_EXTENSIONS, natural_ke
                                               read_opencv_calibration, write_opencv_calibration)
 from workbench.session.matte_import import _open_image, building_session, check_new_session, read_frame, read_matte
 from workbench.session.video import VideoWriters, video_product
-from workbench.session.world import AXES, UNITS, WorldTransform, capture_volume, infer_world
+from workbench.session.world import AXES, UNITS, capture_volume, infer_world
 
 __all__ = ["import_recording", "export_recording", "read_manifest", "discover_cameras", "CameraSource",
-           "MANIFEST", "VIDEO_EXTENSIONS", "IMAGE_EXTENSIONS", "plate_product"]
+           "MANIFEST", "VIDEO_EXTENSIONS", "IMAGE_EXTENSIONS", "plate_product", "session_plate"]
 
 MANIFEST = "cameras.toml"
 VIDEO_EXTENSIONS = (".avi", ".mp4", ".mov", ".mkv", ".m4v", ".mpg", ".mpeg", ".webm", ".wmv", ".mts", ".ts")
@@ -83,6 +83,27 @@ _NUMBER = re.compile(r"(\d+)$")
 def plate_product(camera_name: str) -> str:
     """Name of the file product that holds a camera's background plate (PNG)."""
     return f"plate_{camera_name}"
+
+
+def session_plate(session, camera) -> np.ndarray | None:
+    """A camera's imported background plate, RGB (H, W, 3) uint8, or None when it has none.
+
+    Parameters
+    ----------
+    session : Session
+    camera : int or str
+        Index or name.
+    """
+    import cv2
+
+    name = session.camera_names[session.camera_index(camera)]
+    if not session.has(plate_product(name)):
+        return None
+    path = session.file(plate_product(name))
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise DataError(path, f"plate of camera {name!r} is not a readable PNG")
+    return np.ascontiguousarray(bgr[..., ::-1])
 
 
 @dataclass
@@ -696,7 +717,7 @@ def export_recording(session, out: str | Path, mattes: bool = False, overwrite: 
     if out.exists() and out.is_dir() and any(out.iterdir()):
         if not overwrite or not (out / MANIFEST).exists():
             raise FileExistsError(f"{out}: exists and is not empty" + ("" if overwrite else
-                                  "; pass overwrite to replace a previous export"))
+                                  "; pass --overwrite (overwrite=True) to replace a previous export"))
     names = [n for n in session.camera_names if session.has_footage(n)]
     skipped = [n for n in session.camera_names if n not in names]
     if not names:
