@@ -282,6 +282,12 @@ def test_bad_inputs_name_the_file_and_write_nothing(rec, tmp_path):
     write_opencv_calibration(rec / "cam03" / "calibration.yml", bad)
     fails(rec, r"rec/cam03/calibration\.yml: camera 'cam03' (\(frame 0\): the capture volume is behind the camera|"
                r"\(frame 0\): sees none of the capture volume|is .* below the floor)", up="z")
+    # a camera upside down (rolled half a turn about its axis): imported, with a warning
+    flip = np.diag([-1.0, -1.0, 1.0])
+    rolled = CameraSequence("cam03", good.kind, good.K, good.dist, flip @ good.R, good.t @ flip, good.size)
+    write_opencv_calibration(rec / "cam03" / "calibration.yml", rolled)
+    _, rep = import_recording(rec, tmp_path / "rolled", units="m")
+    assert [w["value"] for w in rep["warnings"] if w["what"] == "pose"] == ["cam03"]
     write_opencv_calibration(rec / "cam03" / "calibration.yml", good)
     # a typo in the manifest names the key
     (rec / "cameras.toml").write_text((rec / "cameras.toml").read_text().replace("footage =", "fotage =", 1))

@@ -641,8 +641,15 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
                              f"up to {z1:g} m"})
     for cam, src in zip(world_cams, sources):
         _in_front(cam, region, cam.meta.get("calibration_file", src.where))
+        image_up = float(-cam.R[:, 1, 2].mean())        # world z of the image's up direction
+        if image_up < 0:
+            notes.append({"what": "pose", "value": cam.name, "warning": True,
+                          "why": f"camera {cam.name!r} is upside down in the world frame (its image up points "
+                                 f"{-image_up:.2f} down): {cam.meta.get('calibration_file')} may hold the "
+                                 f"camera-to-world pose; the workbench reads world-to-camera, x_cam = R X + T"})
     for n in notes:
-        log(("warning: " if n["warning"] else "") + f"{n['what']} inferred: {n['value']} ({n['why']})")
+        log(("warning: " if n["warning"] else "") + (n["why"] if n["what"] == "pose" else
+                                                     f"{n['what']} inferred: {n['value']} ({n['why']})"))
     # 3. write
     meta = {"import": {"source": str(source.resolve()), "manifest": "_manifest" in settings,
                        "cameras": {s.name: {"footage": _footage_name(s), "calibration": cam.meta.get("calibration_file"),
