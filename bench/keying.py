@@ -1,0 +1,244 @@
+"""Benchmark of the keying stage (``workbench.capture.matting``) against OpenCV's background subtractors.
+
+One synthetic session with footage for every camera (default: the demo scene,
+``workbench.demo.demo_synth_params`` with ``rgb_cameras=None``, synthesised in a temporary
+folder: 8 players, 12 cameras at 1920 x 1080, 6 static and 6 operator, ``--frames``
+frames), keyed three ways on the same frames:
+
+* **ours**: ``iter_keyed(session)`` with the default ``KeyingParams``: per static camera a
+  plate (median of medians of 9 frames, players who stood painted over) and the
+  difference key; per operator camera the ECC registration of nearby frames and the warped
+  plate. Timed in all: decoding, colour models, plates, registration, keying
+  (``ms_per_camera_frame`` = wall time / camera-frames; the ``timings`` breakdown is printed).
+* **MOG2**: ``cv2.createBackgroundSubtractorMOG2()`` (defaults: history 500, shadows
+  detected), one per camera, fed the frames in order; foreground = 255 (shadows, 127, are
+  background). Timed with decoding.
+* **KNN**: ``cv2.createBackgroundSubtractorKNN()``, the same way.
+
+All three are scored by ``evaluate_keying`` against the exact truth mattes with the
+pitch-side stewards left out (they are people in the footage, absent from the truth) and
+the motion-blurred windows skipped: pooled IoU and the median boundary distance (pixels),
+per camera kind. ``speedup_vs`` is the median over ``--repeats`` of (peer time / our time),
+each repeat running the three methods one after the other (order rotated), so the shared
+machine's load hits them alike. The box is 2 shared vCPUs (/work/shared/RECIPES.md):
+compare figures within a run; the load average is printed.
+
+    python bench/keying.py [--session PATH] [--frames 40] [--cameras all|static|operator|0,3,7]
+                           [--repeats 1] [--seed 0] [--json]
+
+``--json`` prints exactly one JSON object as the last line of stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from workbench.capture.matting import KeyingParams, evaluate_keying, iter_keyed
+from workbench.session.store import open_session
+
+
+def med(v):
+    return statistics.median(v) if v else float("nan")
+
+
+def make_session(folder: str, frames: int, seed: int) -> str:
+    """The demo scene with footage for all 12 cameras, ``frames`` frames."""
+    from workbench.demo import demo_synth_params
+    from workbench.synth.generate import synthesize_session
+
+    out = os.path.join(folder, "session")
+    params = dataclasses.replace(demo_synth_params(frames=frames, seed=seed), rgb_cameras=None)
+    synthesize_session(out, params, progress=False)
+    return out
+
+
+def _packed(n_frames: int, n_cams: int, H: int, W: int) -> np.ndarray:
+    return np.zeros((n_frames, n_cams, H, (W + 7) // 8), np.uint8)
+
+
+def run_ours(session, cams, frames, params: KeyingParams):
+    """Key with ours; returns (seconds, packed mattes (T, C, H, W/8), timings)."""
+    W, H = session.image_size
+    ti = {t: i for i, t in enumerate(frames)}
+    ci = {c: j for j, c in enumerate(cams)}
+    out = _packed(len(frames), len(cams), H, W)
+    tm: dict = {}
+    pack_s = 0.0
+    t0 = time.perf_counter()
+    for t, c, m in iter_keyed(session, cams, frames, params=params, timings=tm):
+        t1 = time.perf_counter()
+        out[ti[t], ci[c]] = np.packbits(m, axis=-1)
+        pack_s += time.perf_counter() - t1
+    return time.perf_counter() - t0 - pack_s, out, tm
+
+
+def run_peer(session, cams, frames, kind: str):
+    """Key with an OpenCV background subtractor (``"mog2"`` or ``"knn"``), decoding included."""
+    import cv2
+
+    W, H = session.image_size
+    out = _packed(len(frames), len(cams), H, W)
+    secs = 0.0
+    for j, c in enumerate(cams):
+        sub = cv2.createBackgroundSubtractorMOG2() if kind == "mog2" else cv2.createBackgroundSubtractorKNN()
+        for i, t in enumerate(frames):
+            t0 = time.perf_counter()
+            f = session.frame(t, c)
+            fg = sub.apply(f)
+            secs += time.perf_counter() - t0
+            out[i, j] = np.packbits(fg == 255, axis=-1)
+    return secs, out
+
+
+def score(session, cams, frames, packed) -> dict:
+    """Per camera and per kind, the stewards left out, motion-blurred windows skipped.
+
+    The same pooling as ``evaluate_keying`` (its accumulator), frame by frame, so memory
+    stays at one frame.
+    """
+    from workbench.capture.matting import _Acc, steward_mask, unusable_frames
+
+    W = session.image_size[0]
+    accs = {}
+    skipped = {}
+    for j, c in enumerate(cams):
+        acc = accs[c] = _Acc()
+        bad = unusable_frames(session, c)
+        skipped[c] = sum(t in bad for t in frames)
+        for i, t in enumerate(frames):
+            if t in bad:
+                continue
+            p = np.unpackbits(packed[i, j], axis=-1, count=W).astype(bool)
+            g = np.asarray(session.matte(t, c, true=True)).astype(bool)
+            acc.add(p, g, steward_mask(session, t, c))
+    out = {"cameras": {}}
+    for c in cams:
+        r = accs[c].result()
+        out["cameras"][session.camera_names[c]] = {"kind": session.cameras[c].kind, **r, "frames_skipped": skipped[c]}
+    for kind in ("static", "operator"):
+        members = [c for c in cams if session.cameras[c].kind == kind]
+        if not members:
+            out[kind] = None
+            continue
+        acc = _Acc()
+        for c in members:
+            acc.merge(accs[c])
+        out[kind] = {**acc.result(), "cameras": len(members)}
+    return out
+
+
+def run(args) -> dict:
+    tmp = None
+    path = args.session
+    if path is None:
+        tmp = tempfile.TemporaryDirectory(prefix="bench-keying-")
+        t0 = time.perf_counter()
+        path = make_session(tmp.name, args.frames, args.seed)
+        print(f"synthesised the demo scene with footage for every camera in {time.perf_counter() - t0:.0f} s: {path}",
+              flush=True)
+    session = open_session(path)
+    T = session.n_frames
+    frames = list(range(min(args.frames, T)))
+    if args.cameras == "all":
+        cams = list(range(session.n_cameras))
+    elif args.cameras in ("static", "operator"):
+        cams = [c for c in range(session.n_cameras) if session.cameras[c].kind == args.cameras]
+    else:
+        cams = [session.camera_index(int(x) if x.isdigit() else x) for x in args.cameras.split(",")]
+    missing = [session.camera_names[c] for c in cams if not session.has_footage(c)]
+    if missing:
+        raise SystemExit(f"{path}: cameras {missing} have no footage (synthesise with footage for every camera)")
+    n = len(frames) * len(cams)
+    W, H = session.image_size
+    params = KeyingParams()
+    times = {"ours": [], "mog2": [], "knn": []}
+    results = {}
+    order = ["ours", "mog2", "knn"]
+    tm_ours = None
+    for r in range(args.repeats):
+        for name in order[r % 3:] + order[:r % 3]:
+            session = open_session(path)              # fresh readers: every method decodes from the start
+            if name == "ours":
+                s, packed, tm_ours = run_ours(session, cams, frames, params)
+            else:
+                s, packed = run_peer(session, cams, frames, name)
+            times[name].append(s)
+            if name not in results:
+                results[name] = score(session, cams, frames, packed)
+            del packed
+    ours_ms = 1000 * med(times["ours"]) / n
+    ratios = {k: med([a / b for a, b in zip(times[k], times["ours"])]) for k in ("mog2", "knn")}
+    return {
+        "session": path, "frames": len(frames), "cameras": [session.camera_names[c] for c in cams],
+        "image_size": [W, H], "camera_frames": n, "repeats": args.repeats, "load_average": list(os.getloadavg()),
+        "iou": {k: (results["ours"][k] or {}).get("iou") for k in ("static", "operator")},
+        "boundary_median_px": {k: (results["ours"][k] or {}).get("boundary_median_px") for k in ("static", "operator")},
+        "ms_per_camera_frame": ours_ms,
+        "speedup_vs": ratios,
+        "peers": {k: {"iou": {kk: (results[k][kk] or {}).get("iou") for kk in ("static", "operator")},
+                      "boundary_median_px": {kk: (results[k][kk] or {}).get("boundary_median_px")
+                                             for kk in ("static", "operator")},
+                      "ms_per_camera_frame": 1000 * med(times[k]) / n} for k in ("mog2", "knn")},
+        "times_s": times,
+        "ours_timings_s": {k: round(v, 3) for k, v in (tm_ours or {}).items() if isinstance(v, float)},
+        "ours": results["ours"],
+    }
+
+
+def report(r: dict) -> None:
+    la = ", ".join(f"{x:.1f}" for x in r["load_average"])
+    print(f"keying {r['camera_frames']} camera-frames ({r['frames']} frames x {len(r['cameras'])} cameras, "
+          f"{r['image_size'][0]}x{r['image_size'][1]}), {r['repeats']} repeat(s); load average {la}")
+    print(f"  {'method':<8}{'ms/camera-frame':>17}{'IoU static':>12}{'IoU operator':>14}{'bnd med static':>16}"
+          f"{'bnd med operator':>18}")
+    rows = [("ours", r["ms_per_camera_frame"], r["iou"], r["boundary_median_px"])]
+    rows += [(k, p["ms_per_camera_frame"], p["iou"], p["boundary_median_px"]) for k, p in r["peers"].items()]
+
+    def f(x, fmt):
+        return format(x, fmt) if isinstance(x, (int, float)) and x == x else "-"
+
+    for name, ms, iou, b in rows:
+        print(f"  {name:<8}{f(ms, '.1f'):>17}{f(iou['static'], '.3f'):>12}{f(iou['operator'], '.3f'):>14}"
+              f"{f(b['static'], '.2f'):>16}{f(b['operator'], '.2f'):>18}")
+    s = r["speedup_vs"]
+    print(f"  speed-up of ours (median of repeats, peer time / ours): vs MOG2 {s['mog2']:.2f}x, vs KNN {s['knn']:.2f}x")
+    print(f"  ours, where the time goes (s): {r['ours_timings_s']}")
+    print("  per camera (ours, stewards left out):")
+    for name, c in r["ours"]["cameras"].items():
+        print(f"    {name} {c['kind']:<9} IoU {f(c['iou'], '.3f')}  P {f(c['precision'], '.3f')}  "
+              f"R {f(c['recall'], '.3f')}  boundary median {f(c['boundary_median_px'], '.2f')} px  "
+              f"frames {c['frames']} (skipped {c['frames_skipped']})")
+    print("  targets (issue 11): IoU >= 0.90 static and operator, boundary median <= 1.5 px, <= 60 ms/camera-frame")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--session", help="session folder with footage for every camera (default: synthesise the demo "
+                                     "scene with footage for all 12 cameras in a temporary folder)")
+    p.add_argument("--frames", type=int, default=40, help="frames keyed (from 0; default 40)")
+    p.add_argument("--cameras", default="all", help="all (default), static, operator, or a comma list of indices")
+    p.add_argument("--repeats", type=int, default=1, help="timed repeats of each method (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of a synthesised session")
+    p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    args = p.parse_args(argv)
+    if args.frames < 1 or args.repeats < 1:
+        p.error("--frames and --repeats must be at least 1")
+    r = run(args)
+    report(r)
+    if args.json:
+        sys.stdout.flush()
+        print(json.dumps(r, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
