@@ -381,6 +381,8 @@ def _check_camera(src: CameraSource, footage: dict) -> tuple[CameraSequence, dic
     """Check one camera's calibration, plate and mattes; its calibration in the calibration frame."""
     info: dict = {"footage": footage}
     n, size = info["footage"]["frames"], info["footage"]["size"]
+    if isinstance(src.calibration, list) and len(src.calibration) == 1 and n > 1:
+        src.calibration = src.calibration[0]          # a glob that names one file: a static camera
     if isinstance(src.calibration, list):
         cam = read_calibration_frames(src.calibration, n_frames=n, name=src.name, size=size,
                                       where=src.calibration[0].parent)
