@@ -412,3 +412,30 @@ def test_static_camera_keys_players_who_stand_still(standing):
     always = np.all([s.matte(t, 0, true=True) for t in range(s.n_frames)], axis=0)
     assert always.sum() > 50
     assert k[:, 0][:, always].mean() >= 0.78
+
+
+def test_warped_background_pans_and_repairs():
+    """An operator camera's plate: frames warped onto the keyed one, their median, with the
+    view a pan brings in left to the frame itself (nothing keys there)."""
+    base = _pitch_frame(h=240, w=400, seed=4)
+    shifts = (0, 12, 24, 36)                   # a pan: frame k sees base[:, s_k : s_k + 320]
+    frames, truths = [], []
+    for k, sx in enumerate(shifts):
+        f = np.ascontiguousarray(base[:, sx:sx + 320])
+        truths.append(_figure(f, 100 + 30 * k - sx, 100, KIT["red"]))   # walking across the pitch
+        frames.append(_jpeg(f))
+    model = M.fit_pitch_colour_model(frames[0])
+    t = 0
+    homs = [np.array([[1.0, 0, -sx], [0, 1.0, 0], [0, 0, 1.0]]) for sx in shifts[1:]]  # frame 0 px -> frame k px
+    wp = M.WarpedPlate(frames[1:], homs, [1, 2, 3])
+    bp = M.warped_background(frames[t], wp, model, params=M.KeyingParams(), player_px=36.0)
+    # the median has no player, and matches the view (JPEG aside)
+    assert (model.classify(bp.image)[truths[t]] == M.GRASS).mean() > 0.9
+    m = M.key_frame(frames[t], model, plate=bp)
+    assert M.matte_iou(m, truths[t]) > 0.78                             # measured 0.85
+    # pixels no warped frame reaches keep the frame's own colours
+    wp_left = M.WarpedPlate(frames[1:], [np.array([[1.0, 0, -200.0], [0, 1.0, 0], [0, 0, 1.0]])] * 3, [1, 2, 3])
+    bl = M.warped_background(frames[t], wp_left, model, player_px=0.0)
+    assert np.array_equal(bl.image[:, :150], frames[t][:, :150])
+    with pytest.raises(DataError, match="operator_key"):
+        M.KeyingParams(operator_key="fast")

@@ -101,6 +101,7 @@ __all__ = [
     "repair_plate",
     "unmix_key",
     "plate_difference_key",
+    "warped_background",
     "FLOORS",
     "difference_key",
     "register_homography",
@@ -268,6 +269,15 @@ class KeyingParams:
         foreground candidates; only those blocks are keyed at full size.
     roi_scale : int
         Reduction of the candidate search, >= 1.
+    operator_key : {"rules", "unmix"}
+        Operator cameras: ``"rules"`` the per-pixel rules against every warped sample
+        (:func:`key_frame`); ``"unmix"`` keys against the median of three other frames
+        warped onto the frame and repaired (:func:`warped_background`), as a static camera.
+        Measured on the demo scene (40 frames, operator cameras, stewards left out):
+        ``"unmix"`` IoU 0.865 / 0.732 / 0.854 / 0.846 on cam06 / 08 / 09 / 10 against 0.831 /
+        0.797 / 0.784 / 0.833, boundary median 0.12 px against 1.12, pooled 0.800 against
+        0.813 (a lone frame next to a motion-blurred window keys badly: its warped frames are
+        blurred), and about twice the time per frame; so ``"rules"`` stays the default.
     stood_area : float
         A static plate that shows a player who stood still (neither floor nor paint, inside
         the area the floor encloses) is repaired by inpainting from the floor around, for
@@ -318,6 +328,7 @@ class KeyingParams:
     roi_diff: float = 4.0
     roi_scale: int = 4
     stood_area: float = 0.5
+    operator_key: str = "rules"
 
     def __post_init__(self):
         if self.floor not in FLOORS:
@@ -334,6 +345,8 @@ class KeyingParams:
             raise DataError("KeyingParams", f"roi_scale must be an integer in 1..16, got {self.roi_scale!r}")
         if not (isinstance(self.plate_frames, (int, np.integer)) and self.plate_frames >= 1):
             raise DataError("KeyingParams", f"plate_frames must be an integer >= 1, got {self.plate_frames!r}")
+        if self.operator_key not in ("unmix", "rules"):
+            raise DataError("KeyingParams", f"operator_key must be 'unmix' or 'rules', got {self.operator_key!r}")
         if not (isinstance(self.stood_area, (int, float)) and self.stood_area >= 0):
             raise DataError("KeyingParams", f"stood_area must be >= 0, got {self.stood_area!r}")
 
@@ -2160,6 +2173,81 @@ def _register_pair(a: np.ndarray, b: np.ndarray, init: np.ndarray, scale: float,
     return Hm, cc
 
 
+def warped_background(frame: np.ndarray, plate: WarpedPlate, model: PitchColourModel, region=None,
+                      markings=None, params: KeyingParams = KeyingParams(), player_px: float = float("nan"),
+                      n: int = 3, source: str = "frame") -> BackgroundPlate:
+    """An operator camera's plate for one frame: other frames warped onto it, their median, repaired.
+
+    ``n`` of the plate's frames (spread from the nearest to the farthest) are warped onto
+    this frame by their homographies (``cv2.warpPerspective``, bilinear), and their
+    per-pixel median (two: their mean) is the background; where only some reach, the
+    nearest of them, where none does (the view a pan brings in), the frame itself (nothing
+    keys there). A player who stood (or moved less than
+    his width between those frames) is in it: :func:`repair_plate` paints him over
+    (components up to ``stood_area`` squared player heights; white kits off the given
+    ``markings`` when they fit the frame, :func:`marking_agreement`).
+
+    Parameters
+    ----------
+    frame : ndarray of uint8, shape (H, W, 3)
+        The keyed frame (RGB).
+    plate : WarpedPlate
+        Frames nearest first, homographies keyed frame -> each.
+    model : PitchColourModel
+    region, markings : ndarray of bool, shape (H, W), optional
+    params : KeyingParams
+    player_px : float
+        Height of a player in the image (:func:`player_height_px`), pixels.
+    n : int
+        Frames used.
+    source : str
+
+    Returns
+    -------
+    BackgroundPlate
+        ``image`` the repaired median, ``stood`` what was painted over.
+    """
+    import cv2
+
+    frame = check_frame(frame, source)
+    H, W = frame.shape[:2]
+    k = len(plate)
+    if k == 0:
+        raise DataError(source, "an empty warped plate")
+    idx = sorted(set(np.round(np.linspace(0, k - 1, min(n, k))).astype(int).tolist()))
+    if len(idx) == 2 and k >= 3:
+        idx = [0, k // 2, k - 1]
+    warped, valid = [], []
+    for i in idx:
+        f4 = cv2.cvtColor(plate.frames[i], cv2.COLOR_RGB2RGBA)
+        w4 = cv2.warpPerspective(f4, np.asarray(plate.homographies[i], np.float64), (W, H),
+                                 flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT,
+                                 borderValue=(0, 0, 0, 0))
+        warped.append(cv2.cvtColor(w4, cv2.COLOR_RGBA2RGB))
+        valid.append(cv2.compare(cv2.extractChannel(w4, 3), 255, cv2.CMP_EQ))
+    # where no warped frame reaches (new view entering the frame): the frame itself, so
+    # nothing keys there; where some do: the nearest; where all three do: their median
+    image = frame.copy()
+    for w, v in reversed(list(zip(warped, valid))):
+        cv2.copyTo(w, v, image)
+    if len(warped) == 3:
+        a, b, c = warped
+        med = cv2.max(cv2.min(a, b), cv2.min(cv2.max(a, b), c))
+        cv2.copyTo(med, cv2.bitwise_and(cv2.bitwise_and(valid[0], valid[1]), valid[2]), image)
+    elif len(warped) == 2:
+        cv2.copyTo(cv2.addWeighted(warped[0], 0.5, warped[1], 0.5, 0.0), cv2.bitwise_and(valid[0], valid[1]), image)
+    area = params.stood_area * player_px * player_px if np.isfinite(player_px) else 0.0
+    mk = None
+    if markings is not None:
+        a = marking_agreement(image, model, markings)
+        mk = markings if np.isfinite(a) and a >= params.marking_trust else None
+    stood = None
+    if area > 0:
+        image, stood = repair_plate(image, model, area, markings=mk, off_px=params.off_marks * W)
+    z = np.zeros((H, W), np.float32)
+    return BackgroundPlate(image, z, z, None, None, list(plate.frame_ids), stood)
+
+
 def _key_operator(session, c, sel, params, plate_mode, tm):
     T = session.n_frames
     name = session.camera_names[c]
@@ -2241,14 +2329,25 @@ def _key_operator(session, c, sel, params, plate_mode, tm):
                         homs.append(Hh @ H_t)
             tm["register_s"] += time.perf_counter() - t0
             t0 = time.perf_counter()
-            for h in frames_:
-                if h not in hub_range:
-                    hub_range[h] = plate_bounds(hub_full[h], model, params.range_tolerance)
-            wp = WarpedPlate([hub_full[h] for h in frames_], homs, list(frames_), [hub_range[h] for h in frames_])
+            if params.operator_key == "rules":
+                for h in frames_:
+                    if h not in hub_range:
+                        hub_range[h] = plate_bounds(hub_full[h], model, params.range_tolerance)
+                wp = WarpedPlate([hub_full[h] for h in frames_], homs, list(frames_),
+                                 [hub_range[h] for h in frames_])
+            else:
+                wp = WarpedPlate([hub_full[h] for h in frames_], homs, list(frames_))
             tm["plate_s"] += time.perf_counter() - t0
         t0 = time.perf_counter()
-        p_t = dataclasses.replace(params, open_px=params.opening_for(player_height_px(cam)))
-        m = key_frame(f, model, region, plate=wp, markings=markings, params=p_t, source=f"{name} frame {t}")
+        ph = player_height_px(cam)
+        p_t = dataclasses.replace(params, open_px=params.opening_for(ph))
+        if params.operator_key == "unmix" and wp is not None and len(wp):
+            bp = warped_background(f, wp, model, region, markings, p_t, ph, source=f"{name} frame {t}")
+            tm["plate_s"] += time.perf_counter() - t0
+            t0 = time.perf_counter()
+            m = key_frame(f, model, region, plate=bp, params=p_t, source=f"{name} frame {t}")
+        else:
+            m = key_frame(f, model, region, plate=wp, markings=markings, params=p_t, source=f"{name} frame {t}")
         tm["key_s"] += time.perf_counter() - t0
         tm.setdefault("key_frame_s", []).append(time.perf_counter() - t0)
         return m
