@@ -317,3 +317,20 @@ def test_a_still_bvh_clip_faces_by_its_hips(public_bvh):
     np.testing.assert_allclose(np.arctan2(f[:, 1], f[:, 0]), yaw, atol=1e-9)
     root_x = c.link_frames().rotations[:, 0, :, 0]
     assert np.abs(np.arctan2(root_x[:, 1], root_x[:, 0]) - yaw).min() > 0.5  # the root's +X is not forward
+
+
+def test_a_bvh_match_is_drawn_on_the_humanoid(tmp_path):
+    """A state of a BVH clip places a humanoid proxy whose limbs point where the BVH's do."""
+    from workbench.library.body import body_mesh
+    from workbench.library.poses import aligned_common
+    from workbench.render.proxies import place_proxy
+
+    _, f = _humanoid_bvh(tmp_path, "kick")
+    p = LibraryParams(clips=(), bvh=(BvhSpec(str(f), name="hkick", label="kick"),), rate_hz=25.0, mirrored=False)
+    poses = library_poses(p)
+    s = 20
+    fr = place_proxy(poses, [s], np.array([[5.0, -3.0, 0.0]]), np.array([0.7]))
+    common = common_joints(poses.skeleton, fr)
+    np.testing.assert_allclose(aligned_common(common)[0], aligned_common(poses.common[s:s + 1])[0], atol=1e-3)
+    mesh = body_mesh(poses.skeleton, fr, 0, resolution=0.03)
+    assert mesh.is_watertight and 0.02 < mesh.volume < 0.06
