@@ -7,7 +7,8 @@ import json
 import sys
 from pathlib import Path
 
-from workbench.cli_args import parse_size
+from workbench.cli_args import (executor_spec, fraction, int_in, nonnegative_float, nonnegative_int, output_folder, parse_size, port,
+                                 positive_float, positive_int)
 from workbench.errors import DataError
 
 __all__ = ["main"]
@@ -143,12 +144,20 @@ def _cmd_info(args) -> int:
     return 0
 
 
+def _writable(session) -> None:
+    """Refuse, before any work, a session this command could not commit into."""
+    from workbench.session.store import check_writable
+
+    check_writable(session.path)
+
+
 def _cmd_reconstruct(args) -> int:
     from workbench.reconstruct.cvh import CVHParams
     from workbench.reconstruct.run import ReconstructParams, reconstruct_session
     from workbench.session.store import open_session
 
     session = open_session(args.session)
+    _writable(session)
     mattes = "keyed" if args.keying else ("true" if args.true_mattes else "degraded")
     params = ReconstructParams(
         cvh=CVHParams(voxel=args.voxel, tolerance_px=args.tolerance, min_views=args.min_views,
@@ -212,6 +221,7 @@ def _cmd_match(args) -> int:
     from workbench.session.store import open_session
 
     session = open_session(args.session)
+    _writable(session)
     r = match_session(session, _match_params(args), progress=not args.json)
     if args.json:
         print(json.dumps(r))
@@ -227,11 +237,15 @@ def _cmd_evaluate(args) -> int:
     from workbench.evaluate.table import format_table_one, table_one
     from workbench.session.store import open_session
 
+    from workbench.session.staleness import require_current
+
     session = open_session(args.session)
+    _writable(session)
     if not session.has("matches") or args.rematch:
         from workbench.matching.match import match_session
 
         match_session(session, _match_params(args), progress=not args.json)
+    require_current(session, "matches", "evaluate", hint=f"`workbench evaluate {args.session} --rematch`")
     judged = judge_session(session, params=JudgeParams(every=args.every))
     table = table_one(judged)
     written = []
@@ -263,6 +277,7 @@ def _cmd_run(args) -> int:
     from workbench.session.store import open_session
 
     session = open_session(args.session)
+    _writable(session)
     over = {}
     if args.keying:
         over.setdefault("reconstruct", {})["mattes"] = "keyed"
@@ -324,26 +339,28 @@ def build_parser() -> argparse.ArgumentParser:
     lib.add_argument("--json", action="store_true", help="print a JSON list of clips")
     lib.add_argument("--selfsim", nargs="+", metavar="CLIP", help="write KLD self-similarity PNGs of these clips")
     lib.add_argument("--out", default="out/library", help="folder for the PNGs (default out/library)")
-    lib.add_argument("--rate", type=float, default=30.0, help="frame rate for --selfsim, Hz (default 30)")
-    lib.add_argument("--cycles", type=float, default=3.0, help="cycles of a cyclic clip for --selfsim (default 3)")
-    lib.add_argument("--voxel", type=float, default=0.02, help="voxel edge, metres (default 0.02)")
+    lib.add_argument("--rate", type=positive_float, default=30.0, help="frame rate for --selfsim, Hz (default 30)")
+    lib.add_argument("--cycles", type=positive_float, default=3.0, help="cycles of a cyclic clip for --selfsim (default 3)")
+    lib.add_argument("--voxel", type=positive_float, default=0.02, help="voxel edge, metres (default 0.02)")
     lib.set_defaults(func=_cmd_library)
+
+    from workbench.limits import MAX_CAMERAS, MAX_PLAYERS, MIN_CAMERAS
 
     sy = sub.add_parser("synth", help="synthesise a broadcast session with ground truth")
     sy.add_argument("out", help="session folder to create")
-    sy.add_argument("--players", type=int, default=12, help="players (default 12; the paper's rugby scene had 29)")
-    sy.add_argument("--cameras", type=int, default=12, help="cameras (default 12: half static, half operator)")
-    sy.add_argument("--frames", type=int, default=150, help="frames (default 150)")
-    sy.add_argument("--rate", type=float, default=25.0, help="frame rate, Hz (default 25)")
-    sy.add_argument("--seed", type=int, default=0)
+    sy.add_argument("--players", type=int_in(1, MAX_PLAYERS), default=12, help="players (default 12; the paper's rugby scene had 29)")
+    sy.add_argument("--cameras", type=int_in(MIN_CAMERAS, MAX_CAMERAS), default=12, help="cameras (default 12: half static, half operator)")
+    sy.add_argument("--frames", type=positive_int, default=150, help="frames (default 150)")
+    sy.add_argument("--rate", type=positive_float, default=25.0, help="frame rate, Hz (default 25)")
+    sy.add_argument("--seed", type=nonnegative_int, default=0)
     sy.add_argument("--size", type=parse_size, default=(1920, 1080), help="image size WxH (default 1920x1080)")
     sy.add_argument("--small", action="store_true", help="640x360 images, for fast tests")
-    sy.add_argument("--out-of-library", type=float, default=0.25, dest="out_of_library",
+    sy.add_argument("--out-of-library", type=fraction, default=0.25, dest="out_of_library",
                     help="fraction of players with actions outside the matching library (default 0.25)")
-    sy.add_argument("--calib-rms", type=float, nargs=2, default=(1.0, 2.0), metavar=("LO", "HI"), dest="calib_rms",
+    sy.add_argument("--calib-rms", type=nonnegative_float, nargs=2, default=(1.0, 2.0), metavar=("LO", "HI"), dest="calib_rms",
                     help="reprojection RMS range of the given calibration, px (default 1 2)")
     sy.add_argument("--no-rgb", action="store_true", help="mattes only, no RGB frames")
-    sy.add_argument("--workers", type=int, default=None, help="render processes (default: the cores)")
+    sy.add_argument("--workers", type=positive_int, default=None, help="render processes (default: the cores)")
     sy.add_argument("--preview", metavar="DIR", help="write a contact sheet PNG into DIR")
     sy.add_argument("--overwrite", action="store_true", help="replace an existing session")
     sy.add_argument("--json", action="store_true", help="print the session summary as JSON")
@@ -351,23 +368,23 @@ def build_parser() -> argparse.ArgumentParser:
 
     rc = sub.add_parser("reconstruct", help="keying, conservative visual hull, meshes and tracks over a session")
     rc.add_argument("session")
-    rc.add_argument("--tolerance", type=float, default=3.0, help="CVH tolerance, px (default 3; 0 = classic)")
-    rc.add_argument("--voxel", type=float, default=0.02, help="voxel edge, metres (default 0.02)")
-    rc.add_argument("--min-views", type=int, default=3, dest="min_views", help="cameras that must see a voxel")
-    rc.add_argument("--max-rejections", type=int, default=0, dest="max_rejections",
+    rc.add_argument("--tolerance", type=nonnegative_float, default=3.0, help="CVH tolerance, px (default 3; 0 = classic)")
+    rc.add_argument("--voxel", type=positive_float, default=0.02, help="voxel edge, metres (default 0.02)")
+    rc.add_argument("--min-views", type=positive_int, default=3, dest="min_views", help="cameras that must see a voxel")
+    rc.add_argument("--max-rejections", type=nonnegative_int, default=0, dest="max_rejections",
                     help="cameras allowed to veto a voxel without removing it (default 0, the paper's rule)")
     rc.add_argument("--keep-all-cameras", action="store_true", dest="keep_all_cameras",
                     help="do not leave out inconsistent (wrongly framed) cameras")
     rc.add_argument("--keying", action="store_true", help="key mattes from the footage first and carve those")
     rc.add_argument("--true-mattes", action="store_true", dest="true_mattes", help="carve the exact mattes (synthetic)")
-    rc.add_argument("--eval-every", type=int, default=10, dest="eval_every", help="frames between truth evaluations")
-    rc.add_argument("--workers", type=int, default=None)
+    rc.add_argument("--eval-every", type=positive_int, default=10, dest="eval_every", help="frames between truth evaluations")
+    rc.add_argument("--workers", type=positive_int, default=None)
     rc.add_argument("--json", action="store_true", help="print the measured figures as one JSON object")
     rc.set_defaults(func=_cmd_reconstruct)
 
     me = sub.add_parser("measures", help="paper section 4.3: the seven measures against the ground truth (ROC, AUC)")
-    me.add_argument("--out", default=None, help="folder for Figure 3 (Psi matrices) and Figure 4 (ROC) PNGs")
-    me.add_argument("--seed", type=int, default=0)
+    me.add_argument("--out", type=output_folder, default=None, help="folder for Figure 3 (Psi matrices) and Figure 4 (ROC) PNGs")
+    me.add_argument("--seed", type=nonnegative_int, default=0)
     me.add_argument("--json", action="store_true", help='print {"auc": {...}, ...} as one JSON object')
     me.set_defaults(func=_cmd_measures)
 
@@ -383,14 +400,14 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--method", default="all", choices=("shape", "action", "action+pose", "action+pose+smooth", "all"),
                     help="methods to match if the session has no matches yet")
     ev.add_argument("--rematch", action="store_true", help="match again first")
-    ev.add_argument("--every", type=int, default=10, help="judge every N-th frame (default 10, the paper's)")
-    ev.add_argument("--out", default=None, help="folder for per-track lambda(t) and emission/path PNGs")
+    ev.add_argument("--every", type=positive_int, default=10, help="judge every N-th frame (default 10, the paper's)")
+    ev.add_argument("--out", type=output_folder, default=None, help="folder for per-track lambda(t) and emission/path PNGs")
     ev.add_argument("--json", action="store_true", help='print {"methods": {...}} as one JSON object')
     ev.set_defaults(func=_cmd_evaluate)
 
     sv = sub.add_parser("serve", help="the analyst dashboard in the browser (Panel)")
     sv.add_argument("session", help="the session shown first; the browser may open the others under --root")
-    sv.add_argument("--port", type=int, default=5006)
+    sv.add_argument("--port", type=port, default=5006)
     sv.add_argument("--address", default="127.0.0.1",
                     help="listening address (default loopback; any other asks for a password)")
     sv.add_argument("--root", default=None, help="sessions root (default: the session's parent folder)")
@@ -406,21 +423,21 @@ def build_parser() -> argparse.ArgumentParser:
     ru.add_argument("--from", dest="from_stage", default=None,
                     choices=("keying", "reconstruct", "match", "evaluate", "render"), help="force a rerun from this stage")
     ru.add_argument("--params", default=None, help="TOML or YAML file of stage parameters")
-    ru.add_argument("--out", default=None, help="folder for the render stage's figures (no renders without it)")
+    ru.add_argument("--out", type=output_folder, default=None, help="folder for the render stage's figures (no renders without it)")
     ru.add_argument("--keying", action="store_true", help="key mattes from the footage and carve those")
-    ru.add_argument("--tolerance", type=float, default=None, help="CVH tolerance, px")
-    ru.add_argument("--executor", default="local", help="local (default), serial, dask or dask:ADDRESS")
-    ru.add_argument("--workers", type=int, default=None)
+    ru.add_argument("--tolerance", type=nonnegative_float, default=None, help="CVH tolerance, px")
+    ru.add_argument("--executor", type=executor_spec, default="local", help="local (default), serial, dask or dask:ADDRESS")
+    ru.add_argument("--workers", type=positive_int, default=None)
     ru.add_argument("--json", action="store_true", help="print Table 1 as one JSON object")
     ru.set_defaults(func=_cmd_run)
 
     de = sub.add_parser("demo", help="synthesise the default scene, run everything, print Table 1, write figures")
     de.add_argument("out", nargs="?", default="out/demo", help="output folder (default out/demo)")
-    de.add_argument("--players", type=int, default=8)
-    de.add_argument("--frames", type=int, default=100)
-    de.add_argument("--cameras", type=int, default=12)
+    de.add_argument("--players", type=int_in(1, MAX_PLAYERS), default=8)
+    de.add_argument("--frames", type=positive_int, default=100)
+    de.add_argument("--cameras", type=int_in(MIN_CAMERAS, MAX_CAMERAS), default=12)
     de.add_argument("--size", type=parse_size, default=(1920, 1080), help="image size WxH (default 1920x1080)")
-    de.add_argument("--workers", type=int, default=None)
+    de.add_argument("--workers", type=positive_int, default=None)
     de.add_argument("--json", action="store_true", help="print, last, the JSON of `workbench evaluate --json`")
     de.set_defaults(func=_cmd_demo)
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["DataError", "ParameterError", "StaleError", "check_range"]
+__all__ = ["DataError", "ParameterError", "StaleError", "check_range", "check_pair"]
 
 
 class DataError(ValueError):
@@ -49,13 +49,37 @@ class DataError(ValueError):
 
 
 class ParameterError(DataError):
-    """A parameter outside its valid range (the source is where the parameters came from).
+    """A parameter outside its valid range.
+
+    Parameters
+    ----------
+    source : str or path-like
+        Where the parameters came from: a dataclass name, a parameter file.
+    field : str
+        The parameter (dotted for nested tables: ``reconstruct.cvh.tolerance_px``).
+    detail : str
+        What is wrong with its value.
 
     Examples
     --------
-    >>> str(ParameterError("ReconstructParams", "field 'cvh.tolerance_px' must be >= 0, got -5"))
-    "ReconstructParams: field 'cvh.tolerance_px' must be >= 0, got -5"
+    >>> e = ParameterError("CVHParams", "tolerance_px", "must be >= 0, got -5")
+    >>> str(e)
+    "CVHParams: field 'tolerance_px' must be >= 0, got -5"
+    >>> str(e.within("run.toml", "reconstruct.cvh."))
+    "run.toml: field 'reconstruct.cvh.tolerance_px' must be >= 0, got -5"
     """
+
+    def __init__(self, source: str | Path, field: str, detail: str):
+        self.field = field
+        self.detail = detail
+        super().__init__(source, f"field '{field}' {detail}")
+
+    def __reduce__(self):
+        return (type(self), (self.source, self.field, self.detail))
+
+    def within(self, source: str | Path, prefix: str = "") -> "ParameterError":
+        """The same error seen from an enclosing source (a file, a table ``prefix``)."""
+        return ParameterError(source, prefix + self.field, self.detail)
 
 
 class StaleError(DataError):
@@ -101,15 +125,37 @@ def check_range(source: str, field: str, value, *, lo=None, hi=None, lo_open: bo
     if choices is not None:
         choices = tuple(choices)
         if value not in choices:
-            raise ParameterError(source, f"field '{field}' must be one of {', '.join(map(repr, choices))}, got {value!r}")
+            raise ParameterError(source, field, f"must be one of {', '.join(map(repr, choices))}, got {value!r}")
         return
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ParameterError(source, f"field '{field}' must be a number, got {value!r}")
+        raise ParameterError(source, field, f"must be a number, got {value!r}")
     if integer and int(value) != value:
-        raise ParameterError(source, f"field '{field}' must be an integer, got {value!r}")
+        raise ParameterError(source, field, f"must be an integer, got {value!r}")
     if not math.isfinite(float(value)):
-        raise ParameterError(source, f"field '{field}' must be finite, got {value!r}")
+        raise ParameterError(source, field, f"must be finite, got {value!r}")
     if lo is not None and (value <= lo if lo_open else value < lo):
-        raise ParameterError(source, f"field '{field}' must be {'>' if lo_open else '>='} {lo:g}, got {value!r}")
+        raise ParameterError(source, field, f"must be {'>' if lo_open else '>='} {lo:g}, got {value!r}")
     if hi is not None and value > hi:
-        raise ParameterError(source, f"field '{field}' must be <= {hi:g}, got {value!r}")
+        raise ParameterError(source, field, f"must be <= {hi:g}, got {value!r}")
+
+
+def check_pair(source: str, field: str, value, *, lo=None, hi=None, lo_open: bool = False,
+               integer: bool = False) -> None:
+    """Raise :class:`ParameterError` unless ``value`` is a (low, high) pair in range, low <= high.
+
+    Examples
+    --------
+    >>> check_pair("P", "segment_s", (1.5, 4.0), lo=0, lo_open=True)
+    >>> check_pair("P", "segment_s", (4.0, 1.5))
+    Traceback (most recent call last):
+    ...
+    workbench.errors.ParameterError: P: field 'segment_s' must be (low, high) with low <= high, got (4.0, 1.5)
+    """
+    try:
+        a, b = value
+    except (TypeError, ValueError):
+        raise ParameterError(source, field, f"must be a (low, high) pair, got {value!r}") from None
+    for v in (a, b):
+        check_range(source, field, v, lo=lo, hi=hi, lo_open=lo_open, integer=integer)
+    if a > b:
+        raise ParameterError(source, field, f"must be (low, high) with low <= high, got {tuple(value)!r}")

@@ -69,7 +69,12 @@ def _build(cls, d: dict, where: str):
     bad = sorted(set(d) - names)
     if bad:
         raise ValueError(f"{where}: unknown parameter(s) {bad}; known: {sorted(names)}")
-    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+    return cls(**{k: tuple(_tuples(v)) if isinstance(v, list) else v for k, v in d.items()})
+
+
+def _tuples(v):
+    """A TOML/YAML list as a tuple, nested lists too (``region = [[-10, 10], ...]``)."""
+    return [tuple(_tuples(x)) if isinstance(x, list) else x for x in v]
 
 
 def load_params(path: str | Path | None = None, overrides: dict | None = None) -> PipelineParams:
@@ -87,7 +92,7 @@ def load_params(path: str | Path | None = None, overrides: dict | None = None) -
     DataError
         If the file cannot be read or parsed, naming the file (and the table at fault).
     """
-    from workbench.errors import DataError
+    from workbench.errors import DataError, ParameterError
 
     doc: dict = {}
     if path is not None:
@@ -134,6 +139,10 @@ def load_params(path: str | Path | None = None, overrides: dict | None = None) -
             _build(LibraryParams, lib_d, "[match.library]")
         match = MatchParams.from_dict({**m, "library": lib_d or {}}) if (m or lib_d) else MatchParams()
         judge = _build(JudgeParams, doc.get("judge", {}), "[judge]")
+    except ParameterError as e:   # name the file and the table.field at fault
+        table = {"CVHParams": "reconstruct.cvh.", "ReconstructParams": "reconstruct.", "MatchParams": "match.",
+                 "LibraryParams": "match.library.", "JudgeParams": "judge."}.get(e.source, "")
+        raise e.within(path or "overrides", table) from None
     except (TypeError, ValueError) as e:
         raise DataError(path or "overrides", str(e)) from None
     return PipelineParams(reconstruct=rec, match=match, judge=judge, render=dict(doc.get("render", {})))

@@ -87,6 +87,15 @@ class JudgeParams:
     near_margin_cm: float = 10.0
     sync_cap: int = 12
 
+    def __post_init__(self):
+        from workbench.errors import check_range
+
+        check_range("JudgeParams", "every", self.every, lo=1, integer=True)
+        check_range("JudgeParams", "gate_m", self.gate_m, lo=0, lo_open=True)
+        for f in ("exact_frames", "exact_floor_cm", "near_margin_cm"):
+            check_range("JudgeParams", f, getattr(self, f), lo=0)
+        check_range("JudgeParams", "sync_cap", self.sync_cap, lo=0, integer=True)
+
 
 def associate(track_xy: np.ndarray, truth_xy: np.ndarray, gate_m: float) -> np.ndarray:
     """Track of each true player at one frame (optimal assignment within a gate).

@@ -88,6 +88,25 @@ class MatchParams:
     prominence: float = 0.3
     smooth_sigma: float = 2.0
 
+    def __post_init__(self):
+        from workbench.errors import ParameterError, check_range
+
+        src = "MatchParams"
+        methods = self.methods if isinstance(self.methods, (tuple, list)) else None
+        if not methods:
+            raise ParameterError(src, "methods", f"must be a non-empty list of {', '.join(METHODS)}; got {self.methods!r}")
+        for m in methods:
+            check_range(src, "methods", m, choices=METHODS)
+        check_range(src, "window_s", self.window_s, lo=0, lo_open=True)
+        check_range(src, "min_speed", self.min_speed, lo=0)
+        if self.tau != "auto":
+            check_range(src, "tau", self.tau, lo=0, lo_open=True)
+        check_range(src, "alpha", self.alpha, lo=0, hi=1)
+        check_range(src, "boost", self.boost, lo=0, lo_open=True)
+        check_range(src, "top_k", self.top_k, lo=1, integer=True)
+        for f in ("sigma", "prominence", "smooth_sigma"):
+            check_range(src, f, getattr(self, f), lo=0)
+
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
 

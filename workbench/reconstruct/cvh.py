@@ -154,12 +154,44 @@ class CVHParams:
     consensus_cell: float = 0.08
     consensus_min_volume: float = 0.1
 
+    def __post_init__(self):
+        from workbench.errors import check_range
+
+        src = "CVHParams"
+        check_range(src, "voxel", self.voxel, lo=0, lo_open=True, hi=1.0)
+        check_range(src, "tolerance_px", self.tolerance_px, lo=0, hi=1000)
+        check_range(src, "min_views", self.min_views, lo=1, integer=True)
+        check_range(src, "max_rejections", self.max_rejections, lo=0, integer=True)
+        check_range(src, "levels", self.levels, lo=1, hi=12, integer=True)
+        for f in ("exclude_veto_fraction", "consensus_fraction", "consensus_max_fraction"):
+            check_range(src, f, getattr(self, f), lo=0, hi=1)
+        check_range(src, "consensus_dominance", self.consensus_dominance, lo=0, lo_open=True)
+        check_range(src, "consensus_min_views", self.consensus_min_views, lo=1, integer=True)
+        check_range(src, "consensus_cell", self.consensus_cell, lo=0, lo_open=True)
+        check_range(src, "consensus_min_volume", self.consensus_min_volume, lo=0)
+        _check_region(src, self.region)
+
     def classic(self) -> "CVHParams":
         """The classic visual hull with the same grid: tolerance 0, centre test, no consensus."""
         return dataclasses.replace(self, tolerance_px=0.0, radius=False, consensus=False)
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+
+def _check_region(src: str, region) -> None:
+    from workbench.errors import ParameterError, check_pair
+
+    try:
+        axes = list(region)
+    except TypeError:
+        axes = []
+    if len(axes) != 3:
+        raise ParameterError(src, "region", f"must be three (low, high) pairs (x, y, z), metres, got {region!r}")
+    for name, pair in zip("xyz", axes):
+        check_pair(src, f"region.{name}", pair)
+        if pair[0] == pair[1]:
+            raise ParameterError(src, f"region.{name}", f"is empty: {tuple(pair)!r}")
 
 
 def distance_to_foreground(matte: np.ndarray) -> np.ndarray:

@@ -56,6 +56,13 @@ class ReconstructParams:
     eval_every: int = 10
     tracker: dict = field(default_factory=dict)
 
+    def __post_init__(self):
+        from workbench.errors import check_range
+
+        check_range("ReconstructParams", "mattes", self.mattes, choices=MATTE_SOURCES)
+        check_range("ReconstructParams", "min_volume", self.min_volume, lo=0)
+        check_range("ReconstructParams", "eval_every", self.eval_every, lo=1, integer=True)
+
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["cvh"] = self.cvh.as_dict()

@@ -16,23 +16,33 @@ rendering unavailable).
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
 from pathlib import Path
 
-from workbench.cli_args import parse_size
+from workbench.cli_args import frame_range, nonnegative_int, output_folder, output_png, parse_size, positive_float
 
 __all__ = ["add_render_commands"]
 
 
-def _frames(text: str) -> tuple[int, int]:
-    try:
-        a, b = text.split(":")
-        return int(a), int(b)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"frames must look like 0:60 (start:stop), got {text!r}") from None
+_NEEDS = {"cvh": "tracks", "original": None, "matte": None}   # kind -> product it reads (default: matches)
+
+
+def _check_current(session, kind: str, command: str) -> None:
+    """Refuse to draw products made from inputs that changed since (a re-match is due)."""
+    from workbench.session.staleness import require_current
+
+    name = _NEEDS.get(kind, "matches")
+    if name is not None:
+        require_current(session, name, command)
+
+
+def _check_frame(session, frame: int) -> None:
+    from workbench.errors import DataError
+
+    if not 0 <= frame < session.n_frames:
+        raise DataError(session.session_file, f"--frame {frame} is outside the session's frames 0-{session.n_frames - 1}")
 
 
 def _offscreen_error(e) -> int:
@@ -46,6 +56,11 @@ def _cmd_render(args) -> int:
     from workbench.session.store import open_session
 
     session = open_session(args.session)
+    out = Path(args.out)
+    if out.exists() and not args.overwrite:
+        raise FileExistsError(f"{out}: exists; pass --overwrite to replace it")
+    _check_frame(session, args.frame)
+    _check_current(session, args.kind, "render")
     t0 = time.perf_counter()
     camera = args.camera
     if args.kind == "virtual":
@@ -83,12 +98,18 @@ def _cmd_export(args) -> int:
     from workbench.session.store import open_session
 
     session = open_session(args.session)
+    _check_current(session, "proxies", "export")
     glb, ply = args.glb, args.ply
     if not glb and not ply:
         glb = ply = True
     frames = None
     if args.frames is not None:
         a, b = args.frames
+        if a >= session.n_frames:
+            from workbench.errors import DataError
+
+            raise DataError(session.session_file, f"--frames {a}:{b} starts after the session's last frame "
+                                                  f"{session.n_frames - 1}")
         frames = range(max(a, 0), min(b, session.n_frames))
     t0 = time.perf_counter()
     prox = session_proxies(session, args.method, frames=frames)
@@ -127,8 +148,9 @@ def add_render_commands(sub) -> None:
                                        "virtual view")
     rn.add_argument("session")
     rn.add_argument("--camera", default=None, help="camera name or index, or 'best' (not needed for --kind virtual)")
-    rn.add_argument("--frame", type=int, required=True)
-    rn.add_argument("--out", required=True, help="PNG to write")
+    rn.add_argument("--frame", type=nonnegative_int, required=True)
+    rn.add_argument("--out", type=output_png, required=True, help="PNG to write")
+    rn.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     rn.add_argument("--kind", choices=KINDS, default="split")
     rn.add_argument("--method", default="action+pose", help="matching method of the proxies (default action+pose)")
     rn.add_argument("--layout", choices=LAYOUTS, default="diagonal", help="split layout (default diagonal)")
@@ -136,7 +158,7 @@ def add_render_commands(sub) -> None:
     rn.add_argument("--size", type=parse_size, default=None, help="output WxH (default the camera's image size)")
     rn.add_argument("--azimuth", type=float, default=None, help="virtual view: direction to the camera, degrees about +Z from +X (default -90)")
     rn.add_argument("--elevation", type=float, default=None, help="virtual view: degrees above the pitch (default 25)")
-    rn.add_argument("--distance", type=float, default=None, help="virtual view: metres (default: fit the players)")
+    rn.add_argument("--distance", type=positive_float, default=None, help="virtual view: metres (default: fit the players)")
     rn.add_argument("--true-camera", action="store_true", dest="true_camera",
                     help="render through the true calibration (synthetic sessions)")
     rn.add_argument("--json", action="store_true")
@@ -144,10 +166,10 @@ def add_render_commands(sub) -> None:
 
     ex = sub.add_parser("export", help="export the proxies: one animated glTF (GLB) and per-frame PLY meshes")
     ex.add_argument("session")
-    ex.add_argument("--out", required=True, help="folder")
+    ex.add_argument("--out", type=output_folder, required=True, help="folder")
     ex.add_argument("--glb", action="store_true", help="write <session>_proxies.glb")
     ex.add_argument("--ply", action="store_true", help="write ply/proxies_NNNN.ply and ply/proxies.json")
     ex.add_argument("--method", default="action+pose")
-    ex.add_argument("--frames", type=_frames, default=None, help="start:stop (default all)")
+    ex.add_argument("--frames", type=frame_range, default=None, help="start:stop (default all)")
     ex.add_argument("--json", action="store_true")
     ex.set_defaults(func=_cmd_export)

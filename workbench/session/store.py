@@ -287,6 +287,32 @@ def session_lock(folder: str | Path):
         os.close(fd)
 
 
+def check_writable(folder: str | Path, what: str = "session folder") -> None:
+    """Raise :class:`DataError` unless a command can commit into ``folder``.
+
+    Called before a command's work starts, so a read-only session fails at once and not
+    after minutes of carving. Checks the folder, ``session.json``, the arrays and products
+    folders (the permission bits, and a real temporary file in the folder, which catches a
+    read-only file system even for root).
+    """
+    folder = Path(folder)
+    for p in (folder, folder / SESSION_FILE, folder / ARRAYS_DIR, folder / PRODUCTS_DIR):
+        if p.exists() and not os.access(p, os.W_OK):
+            raise DataError(p, f"cannot be written (permission denied): the {what} is read-only; "
+                               "make it writable or work on a copy")
+    if folder.is_dir():
+        probe = temp_path(folder / ".write-probe")
+        try:
+            probe.write_bytes(b"")
+        except OSError as e:
+            raise DataError(folder, f"cannot be written ({e.strerror or e}): the {what} is read-only; "
+                                    "make it writable or work on a copy") from None
+        try:
+            probe.unlink()
+        except OSError:
+            pass
+
+
 # --------------------------------------------------------------------------- cameras
 
 _CAM_FIELDS = (("K", (3, 3)), ("dist", (5,)), ("R", (3, 3)), ("t", (3,)))

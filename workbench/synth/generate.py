@@ -55,6 +55,13 @@ class SynthParams:
     rgb_cameras: tuple | None = None   # camera indices that get footage (None: all)
     workers: int | None = None
 
+    def __post_init__(self):
+        from workbench.errors import check_range
+
+        check_range("SynthParams", "rgb_noise", self.rgb_noise, lo=0)
+        if self.workers is not None:
+            check_range("SynthParams", "workers", self.workers, lo=1, integer=True)
+
 
 # ---------------------------------------------------------------------------------------
 # Per-frame rendering (runs in worker processes)

@@ -85,6 +85,23 @@ class NoiseParams:
     framing_error_deg: tuple = (1.0, 2.5)
     seed: int = 0
 
+    def __post_init__(self):
+        from workbench.errors import check_pair, check_range
+
+        src = "NoiseParams"
+        check_pair(src, "calib_rms_px", self.calib_rms_px, lo=0, hi=100)
+        check_range(src, "operator_drift", self.operator_drift, lo=0)
+        check_pair(src, "boundary_px", self.boundary_px, lo=0, integer=True)
+        check_range(src, "boundary_scale_px", self.boundary_scale_px, lo=0, lo_open=True)
+        check_range(src, "shot_noise", self.shot_noise, lo=0, hi=1)
+        for f in ("clutter_per_image", "holes_per_player"):
+            check_range(src, f, getattr(self, f), lo=0)
+        for f in ("clutter_px", "hole_px", "unusable_s", "blur_px", "framing_error_deg"):
+            check_pair(src, f, getattr(self, f), lo=0)
+        check_range(src, "phantoms", self.phantoms, lo=0, integer=True)
+        check_range(src, "unusable_rate", self.unusable_rate, lo=0, hi=1)
+        check_range(src, "seed", self.seed, lo=0, integer=True)
+
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
 

@@ -65,6 +65,26 @@ class RigParams:
     k1_tele: tuple = (-0.02, 0.01)
     seed: int = 0
 
+    def __post_init__(self):
+        from workbench.errors import ParameterError, check_pair, check_range
+        from workbench.limits import MAX_CAMERAS, MIN_CAMERAS
+
+        src = "RigParams"
+        check_range(src, "n_cameras", self.n_cameras, lo=MIN_CAMERAS, hi=MAX_CAMERAS, integer=True)
+        try:
+            w, h = self.image_size
+        except (TypeError, ValueError):
+            raise ParameterError(src, "image_size", f"must be (width, height) pixels, got {self.image_size!r}") from None
+        check_range(src, "image_size", w, lo=32, hi=16384, integer=True)
+        check_range(src, "image_size", h, lo=32, hi=16384, integer=True)
+        for f in ("height_m", "setback_m", "zoom_width_m"):
+            check_pair(src, f, getattr(self, f), lo=0, lo_open=True)
+        check_range(src, "follow_s", self.follow_s, lo=0, lo_open=True)
+        check_range(src, "jitter_deg", self.jitter_deg, lo=0)
+        check_pair(src, "k1_wide", self.k1_wide)
+        check_pair(src, "k1_tele", self.k1_tele)
+        check_range(src, "seed", self.seed, lo=0, integer=True)
+
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
 

@@ -105,6 +105,27 @@ class SceneParams:
     close_passes: int = 2
     mirror_probability: float = 0.5
 
+    def as_dict(self) -> dict:    mirror_probability: float = 0.5
+
+    def __post_init__(self):
+        from workbench.errors import check_pair, check_range
+        from workbench.limits import MAX_FRAMES, MAX_PLAYERS
+
+        src = "SceneParams"
+        check_range(src, "n_players", self.n_players, lo=1, hi=MAX_PLAYERS, integer=True)
+        check_range(src, "n_frames", self.n_frames, lo=1, hi=MAX_FRAMES, integer=True)
+        check_range(src, "rate_hz", self.rate_hz, lo=0, lo_open=True, hi=1000)
+        check_range(src, "seed", self.seed, lo=0, integer=True)
+        for f in ("out_of_library", "mirror_probability"):
+            check_range(src, f, getattr(self, f), lo=0, hi=1)
+        for f in ("segment_s", "time_warp", "limb_scale", "girth_scale"):
+            check_pair(src, f, getattr(self, f), lo=0, lo_open=True)
+        check_range(src, "blend_s", self.blend_s, lo=0)
+        for v in tuple(self.play_area):
+            check_range(src, "play_area", v, lo=0, lo_open=True)
+        check_range(src, "play_drift_mps", self.play_drift_mps, lo=0)
+        check_range(src, "close_passes", self.close_passes, lo=0, integer=True)
+
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
 
