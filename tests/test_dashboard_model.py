@@ -348,21 +348,30 @@ def test_serve_refuses_a_session_outside_its_root(tmp_path, demo_path):
 
 
 def test_serve_on_a_public_address_asks_for_a_login(demo_path, tmp_path):
+    """Off loopback: the dashboard is behind a login; the right user and password get in, a
+    wrong password or user name does not, and the 4th failure from one address is refused."""
+    import http.cookiejar
     import subprocess
     import sys
     import time
+    import urllib.error
+    import urllib.parse
     import urllib.request
 
     from workbench.dashboard.measure import free_port
 
     port = free_port()
+    pw = "s3cret-horse"
+    pw_file = tmp_path / "pw.txt"
+    pw_file.write_text(pw + "\n")
     p = subprocess.Popen([sys.executable, "-m", "workbench.cli", "serve", str(demo_path), "--port", str(port),
-                          "--address", "0.0.0.0", "--password", "s3cret"],
+                          "--address", "0.0.0.0", "--password-file", str(pw_file), "--user", "coach", "--login-attempts", "3"],
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          env=dict(os.environ, PYTHONUNBUFFERED="1"))
     try:
-        first = p.stdout.readline() + p.stdout.readline()
-        assert "NOT loopback: login required" in first and "s3cret" not in first
+        first = p.stdout.readline() + p.stdout.readline() + p.stdout.readline()
+        assert "WARNING: serving plain HTTP" in first            # no --ssl-certfile: said loudly
+        assert "login required" in first and pw not in first
         t0 = time.time()
         while True:
             try:
@@ -374,6 +383,42 @@ def test_serve_on_a_public_address_asks_for_a_login(demo_path, tmp_path):
         assert "/login" in r.geturl()                       # the dashboard itself is not served
         body = r.read().decode()
         assert "password" in body.lower() and "wb-dashboard" not in body
+
+        class NoRedirect(urllib.request.HTTPRedirectHandler):
+            def redirect_request(self, *a, **k):
+                return None
+
+        def login(user, password):
+            jar = http.cookiejar.CookieJar()
+            opener = urllib.request.build_opener(NoRedirect, urllib.request.HTTPCookieProcessor(jar))
+            data = urllib.parse.urlencode({"username": user, "password": password}).encode()
+            try:
+                resp = opener.open(f"http://127.0.0.1:{port}/login", data=data, timeout=10)
+                return resp.status, resp.headers.get("Location", ""), {c.name for c in jar}
+            except urllib.error.HTTPError as e:
+                return e.code, e.headers.get("Location", ""), {c.name for c in jar}
+
+        status, where, cookies = login("coach", pw)
+        assert status == 302 and "error" not in where and "user" in cookies          # in
+        for user, guess in (("coach", "wrong-password"), ("someone", pw), ("coach", pw + "x")):
+            status, where, cookies = login(user, guess)
+            assert status == 302 and "error=" in where and "user" not in cookies     # not in
+        status, _, cookies = login("coach", pw)            # the 4th try after 3 failures: refused
+        assert status == 429 and "user" not in cookies
     finally:
         p.terminate()
         p.wait(10)
+
+
+def test_serve_refuses_a_password_argument_and_bad_certificates(demo_path, tmp_path, capsys):
+    from workbench.cli import main
+
+    assert main(["serve", str(demo_path), "--address", "0.0.0.0", "--password", "s3cret-horse"]) == 2
+    assert "ps" in capsys.readouterr().err
+    (tmp_path / "cert.pem").write_text("not a certificate")
+    (tmp_path / "key.pem").write_text("not a key")
+    assert main(["serve", str(demo_path), "--address", "0.0.0.0", "--ssl-certfile", str(tmp_path / "cert.pem"),
+                 "--ssl-keyfile", str(tmp_path / "key.pem")]) == 2
+    assert "cert.pem" in capsys.readouterr().err
+    assert main(["serve", str(demo_path), "--ssl-certfile", str(tmp_path / "cert.pem")]) == 2
+    assert "--ssl-keyfile" in capsys.readouterr().err

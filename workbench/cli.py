@@ -144,6 +144,16 @@ def _cmd_info(args) -> int:
     return 0
 
 
+def _memory_limit(args) -> None:
+    """``--max-memory GB``: the carving's memory limit, for this process and its workers."""
+    import os
+
+    if getattr(args, "max_memory", None) is not None:
+        from workbench.reconstruct.budget import MEMORY_ENV
+
+        os.environ[MEMORY_ENV] = repr(float(args.max_memory))
+
+
 def _writable(session) -> None:
     """Refuse, before any work, a session this command could not commit into."""
     from workbench.session.store import check_writable
@@ -158,6 +168,7 @@ def _cmd_reconstruct(args) -> int:
 
     session = open_session(args.session)
     _writable(session)
+    _memory_limit(args)
     mattes = "keyed" if args.keying else ("true" if args.true_mattes else "degraded")
     params = ReconstructParams(
         cvh=CVHParams(voxel=args.voxel, tolerance_px=args.tolerance, min_views=args.min_views,
@@ -267,8 +278,12 @@ def _cmd_evaluate(args) -> int:
 def _cmd_serve(args) -> int:
     from workbench.dashboard.server import serve
 
-    return serve(args.session, port=args.port, address=args.address, root=args.root, password=args.password,
-                 show=args.show, allow_origin=args.allow_origin)
+    if args.password is not None:
+        raise DataError("--password", "a password on the command line is visible to every user in `ps`; give it in "
+                                      "$WORKBENCH_DASHBOARD_PASSWORD, with --password-file FILE, or at the prompt")
+    return serve(args.session, port=args.port, address=args.address, root=args.root, show=args.show,
+                 allow_origin=args.allow_origin, password_file=args.password_file, user=args.user,
+                 ssl_certfile=args.ssl_certfile, ssl_keyfile=args.ssl_keyfile, max_failures=args.login_attempts)
 
 
 def _cmd_run(args) -> int:
@@ -278,6 +293,7 @@ def _cmd_run(args) -> int:
 
     session = open_session(args.session)
     _writable(session)
+    _memory_limit(args)
     over = {}
     if args.keying:
         over.setdefault("reconstruct", {})["mattes"] = "keyed"
@@ -379,6 +395,8 @@ def build_parser() -> argparse.ArgumentParser:
     rc.add_argument("--true-mattes", action="store_true", dest="true_mattes", help="carve the exact mattes (synthetic)")
     rc.add_argument("--eval-every", type=positive_int, default=10, dest="eval_every", help="frames between truth evaluations")
     rc.add_argument("--workers", type=positive_int, default=None)
+    rc.add_argument("--max-memory", type=positive_float, default=None, dest="max_memory", metavar="GB",
+                    help="memory the carving may take, GiB (default half the available; $WORKBENCH_MAX_MEMORY_GB)")
     rc.add_argument("--json", action="store_true", help="print the measured figures as one JSON object")
     rc.set_defaults(func=_cmd_reconstruct)
 
@@ -411,8 +429,16 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--address", default="127.0.0.1",
                     help="listening address (default loopback; any other asks for a password)")
     sv.add_argument("--root", default=None, help="sessions root (default: the session's parent folder)")
-    sv.add_argument("--password", default=None,
-                    help="login password on a non-loopback address (default $WORKBENCH_DASHBOARD_PASSWORD, else random)")
+    sv.add_argument("--password", default=None, help=argparse.SUPPRESS)   # refused: `ps` shows it
+    sv.add_argument("--password-file", default=None, dest="password_file", metavar="FILE",
+                    help="file whose first line is the login password on a non-loopback address (default "
+                         "$WORKBENCH_DASHBOARD_PASSWORD, else a prompt, else a random one printed at start)")
+    sv.add_argument("--user", default="analyst", help="the login's user name (default analyst)")
+    sv.add_argument("--login-attempts", type=positive_int, default=5, dest="login_attempts", metavar="N",
+                    help="failed logins per client address in 10 minutes before it is refused (default 5)")
+    sv.add_argument("--ssl-certfile", default=None, dest="ssl_certfile", metavar="PEM",
+                    help="serve HTTPS with this certificate (chain); with --ssl-keyfile")
+    sv.add_argument("--ssl-keyfile", default=None, dest="ssl_keyfile", metavar="PEM", help="the certificate's key")
     sv.add_argument("--allow-origin", nargs="*", default=None, dest="allow_origin", metavar="HOST:PORT",
                     help="extra websocket origins (e.g. behind a proxy)")
     sv.add_argument("--show", action="store_true", help="open a browser")
@@ -428,6 +454,8 @@ def build_parser() -> argparse.ArgumentParser:
     ru.add_argument("--tolerance", type=nonnegative_float, default=None, help="CVH tolerance, px")
     ru.add_argument("--executor", type=executor_spec, default="local", help="local (default), serial, dask or dask:ADDRESS")
     ru.add_argument("--workers", type=positive_int, default=None)
+    ru.add_argument("--max-memory", type=positive_float, default=None, dest="max_memory", metavar="GB",
+                    help="memory the carving may take, GiB (default half the available; $WORKBENCH_MAX_MEMORY_GB)")
     ru.add_argument("--json", action="store_true", help="print Table 1 as one JSON object")
     ru.set_defaults(func=_cmd_run)
 
@@ -460,8 +488,11 @@ def main(argv=None) -> int:
     rendering, 130 for Ctrl-C, 1 for an internal error; no traceback unless
     ``WORKBENCH_TRACEBACK=1``.
     """
-    from workbench.cli_errors import explain, want_traceback
+    import warnings
 
+    from workbench.cli_errors import explain, show_warning, want_traceback
+
+    warnings.showwarning = show_warning   # "workbench: warning: ...", no source line
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as e:          # argparse: --help (0) or a usage error (2), already printed
@@ -473,6 +504,14 @@ def main(argv=None) -> int:
         return int(args.func(args) or 0)
     except SystemExit as e:
         return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+    except BrokenPipeError:          # `workbench info s | head`: the reader left; say nothing
+        import os
+
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError, AttributeError):
+            pass
+        return 141
     except BaseException as e:       # noqa: BLE001 - the one error path
         status, message = explain(e)
         if want_traceback():

@@ -18,7 +18,7 @@ import errno
 import os
 import re
 
-__all__ = ["explain", "TRACEBACK_ENV"]
+__all__ = ["explain", "show_warning", "TRACEBACK_ENV"]
 
 TRACEBACK_ENV = "WORKBENCH_TRACEBACK"
 
@@ -112,3 +112,14 @@ def explain(exc: BaseException) -> tuple[int, str]:
 def want_traceback() -> bool:
     """Whether ``WORKBENCH_TRACEBACK=1`` asks for the traceback as well."""
     return os.environ.get(TRACEBACK_ENV, "") not in ("", "0")
+
+
+def show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """``warnings.showwarning`` for the command line: one line, no source location."""
+    import sys
+
+    stream = file if file is not None else sys.stderr
+    try:
+        stream.write(f"workbench: warning: {message}\n")
+    except (OSError, ValueError):
+        pass

@@ -1,9 +1,12 @@
 """``workbench serve``: the Panel server of the dashboard.
 
 Loopback (127.0.0.1) by default: only this machine reaches it and no login is asked. On
-any other address the server asks for a password (Panel's basic auth: any user name, the
-password given by ``--password`` or ``$WORKBENCH_DASHBOARD_PASSWORD``, else a random one
-printed at start) and says so. Sessions are opened only under the sessions root (the
+any other address the server asks for a login (:mod:`workbench.dashboard.login`): the user
+``--user`` (default ``analyst``) and a password from ``$WORKBENCH_DASHBOARD_PASSWORD``,
+``--password-file`` or a prompt (else a random one printed at start; never an argument,
+which ``ps`` would show), with at most 5 failed attempts per client address in 10 minutes.
+With ``--ssl-certfile`` / ``--ssl-keyfile`` it serves HTTPS; without them it warns loudly
+that the password and the pages cross the network in clear text. Sessions are opened only under the sessions root (the
 session's parent folder unless ``--root`` says otherwise): the browser picks one with
 ``?session=NAME``, and nothing it sends reaches outside the root.
 """
@@ -11,14 +14,13 @@ session's parent folder unless ``--root`` says otherwise): the browser picks one
 from __future__ import annotations
 
 import ipaddress
-import os
 import secrets
 import sys
 from pathlib import Path
 
-__all__ = ["serve", "is_loopback", "PASSWORD_ENV"]
+from workbench.dashboard.login import DEFAULT_USER, PASSWORD_ENV
 
-PASSWORD_ENV = "WORKBENCH_DASHBOARD_PASSWORD"
+__all__ = ["serve", "is_loopback", "PASSWORD_ENV"]
 
 
 def is_loopback(address: str) -> bool:
@@ -56,7 +58,9 @@ def _warm_up(spath: Path, name: str) -> None:
 
 def serve(session: str | Path, port: int = 5006, address: str = "127.0.0.1", root: str | Path | None = None,
           password: str | None = None, show: bool = False, allow_origin: list[str] | None = None,
-          out=sys.stdout) -> int:
+          out=sys.stdout, password_file: str | Path | None = None, user: str = DEFAULT_USER,
+          ssl_certfile: str | Path | None = None, ssl_keyfile: str | Path | None = None,
+          max_failures: int | None = None) -> int:
     """Serve the dashboard of ``session`` until interrupted.
 
     Parameters
@@ -69,11 +73,20 @@ def serve(session: str | Path, port: int = 5006, address: str = "127.0.0.1", roo
     root : path-like, optional
         Sessions root (default: the session's parent folder).
     password : str, optional
-        For a non-loopback address (default ``$WORKBENCH_DASHBOARD_PASSWORD``, else random).
+        For a non-loopback address (Python callers; the command line takes it from
+        ``$WORKBENCH_DASHBOARD_PASSWORD``, ``password_file`` or a prompt, else random).
     show : bool
         Open a browser.
     allow_origin : list of str, optional
         Extra ``host:port`` websocket origins (e.g. a proxy's name).
+    password_file : path-like, optional
+        A file whose first line is the password.
+    user : str
+        The one user name the login accepts.
+    ssl_certfile, ssl_keyfile : path-like, optional
+        Serve HTTPS with this certificate chain and key (PEM).
+    max_failures : int, optional
+        Failed logins per client address in 10 minutes (default 5).
 
     Returns
     -------
@@ -88,7 +101,10 @@ def serve(session: str | Path, port: int = 5006, address: str = "127.0.0.1", roo
     from workbench.dashboard.app import make_app
 
     if hasattr(signal, "SIGUSR1"):      # `kill -USR1 <pid>` prints every thread's stack to stderr
-        faulthandler.register(signal.SIGUSR1, all_threads=True)
+        try:
+            faulthandler.register(signal.SIGUSR1, all_threads=True)
+        except (ValueError, OSError):   # stderr without a file descriptor (captured)
+            pass
     from workbench.dashboard.roots import Refused, SessionRoot
 
     spath = Path(session).resolve()
@@ -101,20 +117,42 @@ def serve(session: str | Path, port: int = 5006, address: str = "127.0.0.1", roo
     if not (spath / "session.json").is_file():
         print(f"workbench serve: error: {spath} is not a session (no session.json)", file=sys.stderr)
         return 2
-    _warm_up(spath, name)
+    from workbench.dashboard.login import AttemptLimiter, auth_provider, resolve_password
+    from workbench.errors import DataError
+
     kwargs = {}
+    if (ssl_certfile is None) != (ssl_keyfile is None):
+        raise DataError(ssl_certfile or ssl_keyfile, "HTTPS needs both --ssl-certfile and --ssl-keyfile")
+    if ssl_certfile is not None:
+        for flag, f in (("--ssl-certfile", ssl_certfile), ("--ssl-keyfile", ssl_keyfile)):
+            if not Path(f).is_file():
+                raise DataError(f, f"{flag}: file does not exist")
+        import ssl
+
+        try:
+            ssl.create_default_context(ssl.Purpose.CLIENT_AUTH).load_cert_chain(str(ssl_certfile), str(ssl_keyfile))
+        except (ssl.SSLError, OSError, ValueError) as e:
+            raise DataError(ssl_certfile, f"not a usable certificate and key (PEM): {e}") from None
+        kwargs.update(ssl_certfile=str(ssl_certfile), ssl_keyfile=str(ssl_keyfile))
+    scheme = "https" if ssl_certfile is not None else "http"
     loopback = is_loopback(address)
     if loopback:
         access = "loopback only, no login"
     else:
-        source = "--password"
-        if password is None and os.environ.get(PASSWORD_ENV):
-            password, source = os.environ[PASSWORD_ENV], f"${PASSWORD_ENV}"
-        if password is None:
-            password, source = secrets.token_urlsafe(12), "generated"
-        kwargs.update(basic_auth=password, cookie_secret=secrets.token_hex(32))
+        if password is not None:
+            source = "the caller"
+        else:
+            password, source = resolve_password(password_file)
+        limiter = AttemptLimiter(**({"max_failures": max_failures} if max_failures else {}))
+        kwargs.update(auth_provider=auth_provider(user, password, limiter), cookie_secret=secrets.token_hex(32))
         shown = password if source == "generated" else f"(from {source})"
-        access = f"NOT loopback: login required (basic auth, any user name, password {shown})"
+        access = (f"NOT loopback: login required (user {user!r}, password {shown}; "
+                  f"{limiter.max_failures} failed attempts per address in {limiter.window_s / 60:g} min)")
+        if ssl_certfile is None:
+            print("workbench serve: WARNING: serving plain HTTP on a non-loopback address: the password and "
+                  "every page cross the network in clear text; give --ssl-certfile and --ssl-keyfile, or serve "
+                  "behind an HTTPS proxy", file=sys.stderr, flush=True)
+    _warm_up(spath, name)
     hosts = {address, "127.0.0.1", "localhost"} if loopback else {address}
     origins = sorted(f"{h}:{port}" for h in hosts) + list(allow_origin or [])
     if not loopback and address in ("0.0.0.0", "::"):
@@ -122,7 +160,7 @@ def serve(session: str | Path, port: int = 5006, address: str = "127.0.0.1", roo
 
         origins += [f"{socket.gethostname()}:{port}", f"{socket.getfqdn()}:{port}"]
     host = "127.0.0.1" if address in ("0.0.0.0", "::") else address
-    print(f"workbench serve: http://{host}:{port}/?session={name}", file=out)
+    print(f"workbench serve: {scheme}://{host}:{port}/?session={name}", file=out)
     print(f"  sessions root {sroot.root} ({len(sroot.sessions())} sessions); {access}", file=out, flush=True)
     pn.extension()
     pn.serve(make_app(sroot, name), port=int(port), address=address, websocket_origin=origins, show=show,

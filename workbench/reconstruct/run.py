@@ -229,6 +229,9 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
         from workbench.executor import get_executor
 
         executor = get_executor("local", workers)
+    from workbench.reconstruct.budget import check_carve_memory
+
+    check_carve_memory(session, params, workers=getattr(executor, "workers", 1))  # refuse before carving
     t0 = time.perf_counter()
     results = [None] * T
     for r in executor.map(reconstruct_frame, range(T), initializer=_worker_init,

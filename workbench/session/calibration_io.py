@@ -117,7 +117,14 @@ def _find(node, key: str):
 
 
 def _matrix(node, path: Path, where: str) -> np.ndarray:
-    m = node.mat()
+    try:
+        m = node.mat()
+    except Exception:  # noqa: BLE001 - cv2.error: rows x cols disagree with the data's length
+        rows, cols, data = node.getNode("rows"), node.getNode("cols"), node.getNode("data")
+        shape = (f"rows {int(rows.real())} x cols {int(cols.real())}" if not (rows.empty() or cols.empty())
+                 else "its rows and cols")
+        n = data.size() if not data.empty() else 0
+        raise DataError(path, f"node '{where}': {shape} do not match the {n} numbers of its 'data'") from None
     if m is None:
         if node.isSeq():                      # a plain list of numbers is accepted too
             try:
@@ -167,6 +174,8 @@ def _read_node(node, key: str, path: Path, prefix: str):
     if key == "camera_matrix":
         if m.shape != (3, 3):
             raise DataError(path, f"node '{where}' has shape {m.shape}, expected 3x3")
+        if not np.allclose(m[2], (0.0, 0.0, 1.0)):
+            raise DataError(path, f"node '{where}': bottom row is {m[2].tolist()}, a camera matrix has [0, 0, 1]")
     elif key == "distortion_coefficients":
         if m.ndim > 2 or (m.ndim == 2 and 1 not in m.shape) or m.size not in (4, 5, 8, 12, 14):
             raise DataError(path, f"node '{where}' has shape {m.shape}; expected 1xN or Nx1 with N in "

@@ -46,7 +46,29 @@ from workbench.capture.camera import CameraSequence
 from workbench.errors import DataError
 from workbench.session.calibration_io import calibration_files, natural_key, read_opencv_calibration
 
-__all__ = ["import_mattes", "read_matte", "read_frame", "scan_image_folders"]
+__all__ = ["import_mattes", "read_matte", "read_frame", "scan_image_folders", "ColourMatteWarning"]
+
+
+class ColourMatteWarning(UserWarning):
+    """A matte stored as a colour image with unequal channels (read as its luminance)."""
+
+
+_WARNED_FOLDERS: set = set()
+
+
+def _warn_colour(path: Path, rgb: np.ndarray) -> None:
+    """Warn, once per folder, that colour mattes are read as luminance."""
+    import warnings
+
+    folder = str(path.parent)
+    if folder in _WARNED_FOLDERS:
+        return
+    _WARNED_FOLDERS.add(folder)
+    fg = rgb.reshape(-1, 3).max(axis=0)
+    warnings.warn(f"{path}: matte is a colour image (channel maxima R {fg[0]}, G {fg[1]}, B {fg[2]}); it is read "
+                  f"as luminance, so pure red foreground becomes {int(round(0.299 * 255))} and may fall below "
+                  f"the foreground threshold; save mattes as greyscale or with an alpha channel "
+                  f"(further colour mattes in {folder} are not reported)", ColourMatteWarning, stacklevel=3)
 
 MATTE_EXTENSIONS = (".png",)
 FRAME_EXTENSIONS = (".png", ".jpg", ".jpeg")
@@ -94,6 +116,9 @@ def read_matte(path: str | Path, size: tuple[int, int] | None = None) -> np.ndar
                 return np.ascontiguousarray(rgba[..., 3])
             return np.asarray(im.convert("RGB").convert("L"))
         if mode in ("RGB", "P", "CMYK", "YCbCr"):
+            rgb = np.asarray(im.convert("RGB"))
+            if np.any(rgb[..., 0] != rgb[..., 1]) or np.any(rgb[..., 1] != rgb[..., 2]):
+                _warn_colour(path, rgb)
             return np.asarray(im.convert("RGB").convert("L"))
         a = np.asarray(im)
         if a.dtype == np.uint8:

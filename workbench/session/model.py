@@ -313,8 +313,12 @@ class Session:
         rec = self._products[video_product(name)]
         key = (name, rec["version"])
         if key not in readers:
-            readers[key] = VideoFrames(self.file(video_product(name), verify=False), self.n_frames,
-                                       self.cameras[c].size)
+            from workbench.session.video import verify_footage
+
+            prod = video_product(name)
+            path = self.file(prod, verify=False)
+            verify_footage(path, rec["bytes"], rec["sha256"], f"products.{prod}")   # once per open reader
+            readers[key] = VideoFrames(path, self.n_frames, self.cameras[c].size)
         return readers[key].read(int(t))
 
     def json(self, name: str) -> Any:

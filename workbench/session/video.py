@@ -15,7 +15,7 @@ import numpy as np
 
 from workbench.errors import DataError
 
-__all__ = ["VideoFrames", "VideoWriters", "video_product", "QUALITY"]
+__all__ = ["VideoFrames", "VideoWriters", "video_product", "verify_footage", "QUALITY"]
 
 QUALITY = 92
 """JPEG quality of the frames (0-100)."""
@@ -24,6 +24,46 @@ QUALITY = 92
 def video_product(camera_name: str) -> str:
     """Name of the file product that holds a camera's footage."""
     return f"video_{camera_name}"
+
+
+def verify_footage(path: str | Path, n_bytes: int, sha256: str, field: str) -> None:
+    """Check a video against the size and SHA-256 the session recorded, reading it in blocks.
+
+    A damaged video of the right size can still decode (a garbled Motion-JPEG frame comes
+    out as a grey block), so its bytes are checked before a frame is used.
+
+    Parameters
+    ----------
+    path : path-like
+    n_bytes : int
+        The recorded size.
+    sha256 : str
+        The recorded checksum, hex.
+    field : str
+        The session.json field that holds them (for the message).
+
+    Raises
+    ------
+    DataError
+        The file is missing, of another size or of other content.
+    """
+    import hashlib
+
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+        if size != n_bytes:
+            raise DataError(path, f"footage is {size} bytes, session.json field '{field}' records {n_bytes}: "
+                                  "the video is truncated or was replaced")
+        h = hashlib.sha256()
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+    except FileNotFoundError:
+        raise DataError(path, f"footage (session.json field '{field}') does not exist") from None
+    if h.hexdigest() != sha256:
+        raise DataError(path, f"footage does not match its checksum (session.json field '{field}.sha256'): "
+                              "the video is damaged or was replaced")
 
 
 class VideoFrames:

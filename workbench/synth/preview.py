@@ -8,6 +8,8 @@ camera positions and their viewing directions.
 
 from __future__ import annotations
 
+import json
+
 from pathlib import Path
 
 import numpy as np
@@ -121,6 +123,41 @@ def contact_sheet(session, out: str | Path, frame: int | None = None, n_cameras:
     return out
 
 
+def _check_meta(session) -> None:
+    """The parts of the free ``meta`` field that :func:`summary` reads have the shapes it expects."""
+    from numbers import Real
+
+    from workbench.errors import DataError
+
+    meta = session.meta
+    src = session.session_file
+
+    def need(ok: bool, field: str, what: str, value) -> None:
+        if not ok:
+            raise DataError(src, f"field 'meta.{field}' must be {what}, got {json.dumps(value)[:60]}")
+
+    for key in ("truth", "noise", "scene", "rig"):
+        if key in meta:
+            need(isinstance(meta[key], dict), key, "an object", meta[key])
+    truth = meta.get("truth", {})
+    if "actors" in truth:
+        need(isinstance(truth["actors"], list) and all(isinstance(a, dict) for a in truth["actors"]),
+             "truth.actors", "a list of objects", truth["actors"])
+    if "actions" in truth:
+        need(isinstance(truth["actions"], list), "truth.actions", "a list of names", truth["actions"])
+    rms = meta.get("calibration_rms_px")
+    if rms is not None:
+        need(isinstance(rms, list) and all(isinstance(v, Real) and not isinstance(v, bool) for v in rms),
+             "calibration_rms_px", "a list of numbers (px)", rms)
+    for key in ("shot_noise", "clutter_per_image"):
+        if key in meta.get("noise", {}):
+            v = meta["noise"][key]
+            need(isinstance(v, Real) and not isinstance(v, bool), f"noise.{key}", "a number", v)
+    if "unusable" in meta:
+        need(isinstance(meta["unusable"], list) and all(isinstance(w, dict) for w in meta["unusable"]),
+             "unusable", "a list of objects", meta["unusable"])
+
+
 def summary(session) -> dict:
     """What ``workbench info`` prints: cameras, frames, players, actions, noise.
 
@@ -131,6 +168,7 @@ def summary(session) -> dict:
         mean over cameras of the degraded calibration's RMS error) among its keys.
     """
     meta = session.meta
+    _check_meta(session)
     truth = meta.get("truth", {})
     actors = truth.get("actors", [])
     out = {
