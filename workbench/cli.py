@@ -74,6 +74,9 @@ def _cmd_synth(args) -> int:
     from workbench.synth.rig import RigParams
     from workbench.synth.scene import SceneParams
 
+    from workbench.session.store import check_new_session
+
+    check_new_session(args.out, args.overwrite)        # before minutes of rendering
     size = (640, 360) if args.small else args.size
     params = SynthParams(
         scene=SceneParams(n_players=args.players, n_frames=args.frames, rate_hz=args.rate, seed=args.seed,

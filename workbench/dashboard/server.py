@@ -96,10 +96,6 @@ def serve(session: str | Path, port: int = 5006, address: str = "127.0.0.1", roo
     import faulthandler
     import signal
 
-    import panel as pn
-
-    from workbench.dashboard.app import make_app
-
     if hasattr(signal, "SIGUSR1"):      # `kill -USR1 <pid>` prints every thread's stack to stderr
         try:
             faulthandler.register(signal.SIGUSR1, all_threads=True)
@@ -152,6 +148,10 @@ def serve(session: str | Path, port: int = 5006, address: str = "127.0.0.1", roo
             print("workbench serve: WARNING: serving plain HTTP on a non-loopback address: the password and "
                   "every page cross the network in clear text; give --ssl-certfile and --ssl-keyfile, or serve "
                   "behind an HTTPS proxy", file=sys.stderr, flush=True)
+    import panel as pn
+
+    from workbench.dashboard.app import make_app
+
     _warm_up(spath, name)
     hosts = {address, "127.0.0.1", "localhost"} if loopback else {address}
     origins = sorted(f"{h}:{port}" for h in hosts) + list(allow_origin or [])

@@ -519,9 +519,14 @@ class SharedSession:
 
                 m = load_matches(s, self.tracks())
                 note = ""
-                made = m.doc.get("tracks_version") if hasattr(m, "doc") else None
-                if made is not None and s.has("tracks") and int(made) != s.version("tracks"):
-                    note = "matches were made from an earlier version of the tracks"
+                from workbench.session.staleness import stale_inputs
+
+                why = stale_inputs(s, "matches")
+                if why:
+                    _, inp, v, now = why[0]
+                    note = (f"matches were made from an earlier version of the {inp} (v{v}, now "
+                            f"{'v%d' % now if now is not None else 'gone'}): run `workbench match {s.path}` to bring "
+                            f"them up to date")
             except Exception as e:     # a malformed or half-updated matches product
                 m, note = None, f"matches cannot be read: {type(e).__name__}: {e}"
             self._matches = (key, m, note)

@@ -436,7 +436,11 @@ def parse_bvh(path: str | Path) -> BvhData:
     stop = "end of file" if motion_at is None else f"MOTION (line {motion_at + 1})"
     end_line = max(len(lines), 1) if motion_at is None else motion_at + 1
     tok = _Tokens(head, end_line)
-    names, parents, offsets, channels, is_end, node_lines, channel_lines = _parse_hierarchy(tok, path, stop)
+    try:
+        names, parents, offsets, channels, is_end, node_lines, channel_lines = _parse_hierarchy(tok, path, stop)
+    except RecursionError:
+        raise DataError(path, "HIERARCHY: joints nested too deeply to be a skeleton (thousands of levels); "
+                              "the file is damaged or not a BVH") from None
     if motion_at is None:
         raise DataError(path, f"line {max(len(lines), 1)}: no MOTION section after the HIERARCHY "
                               f"(the file ends at line {len(lines)})")

@@ -937,6 +937,31 @@ class ArrayWriter:
 
 # --------------------------------------------------------------------------- sessions
 
+def check_new_session(path: str | Path, overwrite: bool = False) -> bool:
+    """Whether a new session may be made at ``path``; True when an old one will be replaced.
+
+    Call it before the work that makes the session's content, so a wrong path fails at once.
+
+    Raises
+    ------
+    FileExistsError
+        ``path`` is a file, a folder that is not empty and not a session, or a session
+        (without ``overwrite``).
+    """
+    path = Path(path)
+    if not path.exists():
+        return False
+    if not path.is_dir():
+        raise FileExistsError(f"{path}: exists and is not a folder")
+    if not any(path.iterdir()):
+        return False
+    is_session = (path / SESSION_FILE).exists()
+    if not (overwrite and is_session):
+        raise FileExistsError(f"{path}: folder is not empty" + ("" if is_session else " and is not a session") +
+                              ("; pass overwrite=True to replace the session" if is_session else ""))
+    return True
+
+
 def create_session(path: str | Path, cameras: list[CameraSequence], *, name: str | None = None,
                    rate_hz: float = 25.0, n_frames: int | None = None,
                    cameras_true: list[CameraSequence] | None = None, meta: dict | None = None,
@@ -979,16 +1004,8 @@ def create_session(path: str | Path, cameras: list[CameraSequence], *, name: str
     from workbench.session.model import Session
 
     path = Path(path)
-    if path.exists():
-        if not path.is_dir():
-            raise FileExistsError(f"{path}: exists and is not a folder")
-        if any(path.iterdir()):
-            if not (overwrite and (path / SESSION_FILE).exists()):
-                raise FileExistsError(f"{path}: folder is not empty" +
-                                      ("" if (path / SESSION_FILE).exists() else " and is not a session") +
-                                      ("; pass overwrite=True to replace the session" if
-                                       (path / SESSION_FILE).exists() else ""))
-            shutil.rmtree(path)
+    if check_new_session(path, overwrite):
+        shutil.rmtree(path)
     cameras = list(cameras)
     if not cameras:
         raise ValueError("a session needs at least one camera")
