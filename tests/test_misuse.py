@@ -59,7 +59,9 @@ def sessions(tmp_path_factory):
     synth_only = root / "synth_only"
     assert _run(["synth", synth_only, "--players", 1, "--cameras", 3, "--frames", 2, "--small", "--no-rgb",
                  "--workers", 1, "--json"]) == 0
-    return {"base": base, "stale": stale, "synth_only": synth_only}
+    recording = root / "recording"
+    assert _run(["export-recording", base, recording, "--json"]) == 0
+    return {"base": base, "stale": stale, "synth_only": synth_only, "recording": recording}
 
 
 def snapshot(folder: Path) -> dict[str, str]:
@@ -164,6 +166,36 @@ def _remove_product(name: str):
         for p in (s / "products").glob(f"{name}.v*"):
             p.unlink()
     return prep
+
+
+def _calibration(edit):
+    """Edit camera cam01's calibration file of a recording (``edit(text) -> text``)."""
+    def prep(s: Path, tmp: Path):
+        p = s / "cam01" / "calibration.yml"
+        p.write_text(edit(p.read_text()))
+    return prep
+
+
+def _k_bottom_row_zero(text: str) -> str:
+    import re
+
+    i = text.index("camera_matrix")
+    j = text.index("]", i)
+    block = re.sub(r"([-\d.e+]+)(\s*)$", r"0.\2", text[i:j])        # the last number (K[2, 2]) becomes 0
+    return text[:i] + block + text[j:]
+
+
+def _k_rows_4(text: str) -> str:
+    i = text.index("camera_matrix")
+    return text[:i] + text[i:].replace("rows: 3", "rows: 4", 1)
+
+
+def _deep_bvh(s: Path, tmp: Path, n: int = 5000):
+    text = "HIERARCHY\nROOT r\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n"
+    text += "".join(f"JOINT j{i}\n{{\n OFFSET 0 1 0\n CHANNELS 3 Zrotation Xrotation Yrotation\n" for i in range(n))
+    text += "End Site\n{\n OFFSET 0 1 0\n}\n" + "}\n" * (n + 1)
+    text += "MOTION\nFrames: 1\nFrame Time: 0.04\n" + " ".join(["0"] * (3 + 3 * n)) + "\n"
+    (tmp / "deep.bvh").write_text(text)
 
 
 def _pair(*preps):
@@ -314,6 +346,18 @@ PROBES = [
     Probe("render-matte-holds", "render {s} --frame 0 --camera 0 --kind matte --out {tmp}/v.png", "base", 0, (),
           issue="holds", check=lambda s, tmp, err: (tmp / "v.png").read_bytes()[:4] == b"\x89PNG"),
     Probe("info-holds", "info {s} --json", "base", 0, (), issue="holds"),
+    # calibrations, BVH (through `workbench import` and `library add`)
+    Probe("import-k-bottom-row", "import {s} {tmp}/imp", "recording", 2, ("cam01/calibration.yml", "bottom row"),
+          prep=_calibration(_k_bottom_row_zero), issue="6", check=lambda s, tmp, err: not (tmp / "imp").exists()),
+    Probe("import-rows-cols", "import {s} {tmp}/imp", "recording", 2,
+          ("cam01/calibration.yml", "camera_matrix", "rows 4 x cols 3"), prep=_calibration(_k_rows_4), issue="5",
+          check=lambda s, tmp, err: not (tmp / "imp").exists()),
+    Probe("import-rate-0", "import {s} {tmp}/imp --rate 0", "recording", 2, ("--rate",), issue="2"),
+    Probe("import-onto-file", "import {s} {tmp}/f", "recording", 2, ("f",), prep=_touch("f"), issue="5",
+          check=lambda s, tmp, err: (tmp / "f").read_text() == "keep me"),
+    Probe("import-holds", "import {s} {tmp}/imp --json", "recording", 0, (), issue="holds"),
+    Probe("library-add-deep-bvh", "library add {tmp}/deep.bvh", None, 2, ("deep.bvh", "nested too deeply"),
+          prep=_deep_bvh, issue="5"),
 ]
 
 

@@ -82,6 +82,7 @@ def add_recording_commands(sub) -> None:
     """Add ``import`` and ``export-recording`` to the ``workbench`` sub-command parser ``sub``."""
     import argparse
 
+    from workbench.cli_args import positive_float, positive_int
     from workbench.session.world import AXES, UNITS
 
     im = sub.add_parser("import", help="make a session from a recording: footage, plates, OpenCV calibrations",
@@ -96,8 +97,8 @@ def add_recording_commands(sub) -> None:
                     help="the floor's coordinate on the up axis, calibration units (default 0: the calibration plane)")
     im.add_argument("--volume", type=float, nargs=5, default=None, metavar=("X0", "X1", "Y0", "Y1", "Z1"),
                     help="capture volume in world metres (default: the ground seen by --min-views cameras, to 2.5 m)")
-    im.add_argument("--rate", type=float, default=None, help="frame rate, Hz (default: the manifest's, the videos')")
-    im.add_argument("--min-views", type=int, default=None, dest="min_views",
+    im.add_argument("--rate", type=positive_float, default=None, help="frame rate, Hz (default: the manifest's, the videos')")
+    im.add_argument("--min-views", type=positive_int, default=None, dest="min_views",
                     help="cameras that must see the inferred volume (default 3)")
     im.add_argument("--overwrite", action="store_true", help="replace an existing session")
     im.add_argument("--json", action="store_true", help="print the import summary as JSON (last line)")

@@ -123,16 +123,11 @@ class SceneParams:
     motions: tuple = ()
 
     def __post_init__(self):
-        from workbench.library.user import BvhSpec
-
-        object.__setattr__(self, "motions", tuple(BvhSpec.coerce(m) for m in self.motions))
-
-    def as_dict(self) -> dict:    mirror_probability: float = 0.5
-
-    def __post_init__(self):
         from workbench.errors import check_pair, check_range
+        from workbench.library.user import BvhSpec
         from workbench.limits import MAX_FRAMES, MAX_PLAYERS
 
+        object.__setattr__(self, "motions", tuple(BvhSpec.coerce(m) for m in self.motions))
         src = "SceneParams"
         check_range(src, "n_players", self.n_players, lo=1, hi=MAX_PLAYERS, integer=True)
         check_range(src, "n_frames", self.n_frames, lo=1, hi=MAX_FRAMES, integer=True)
