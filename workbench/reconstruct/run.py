@@ -56,6 +56,13 @@ class ReconstructParams:
     eval_every: int = 10
     tracker: dict = field(default_factory=dict)
 
+    def __post_init__(self):
+        from workbench.errors import check_range
+
+        check_range("ReconstructParams", "mattes", self.mattes, choices=MATTE_SOURCES)
+        check_range("ReconstructParams", "min_volume", self.min_volume, lo=0)
+        check_range("ReconstructParams", "eval_every", self.eval_every, lo=1, integer=True)
+
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["cvh"] = self.cvh.as_dict()
@@ -223,6 +230,9 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
         from workbench.executor import get_executor
 
         executor = get_executor("local", workers)
+    from workbench.reconstruct.budget import check_carve_memory
+
+    check_carve_memory(session, params, workers=getattr(executor, "workers", 1))  # refuse before carving
     t0 = time.perf_counter()
     results = [None] * T
     for r in executor.map(reconstruct_frame, range(T), initializer=_worker_init,
