@@ -129,6 +129,15 @@ def _all_on_mattes(s: Path, tmp: Path):
     ss.put_array("mattes", np.ones(a.shape, a.dtype), chunks=tuple(rec["chunks"]), layout=rec.get("layout"))
 
 
+def _no_mattes(s: Path):
+    from workbench.session.store import open_session
+
+    ss = open_session(s)
+    a = ss.array("mattes")
+    rec = ss._arrays["mattes"]
+    ss.put_array("mattes", np.zeros(a.shape, a.dtype), chunks=tuple(rec["chunks"]), layout=rec.get("layout"))
+
+
 def _write(name: str, text: str):
     def prep(s: Path, tmp: Path):
         (tmp / name).write_text(text)
@@ -254,6 +263,10 @@ PROBES = [
     Probe("reconstruct-min-views-0", "reconstruct {s} --min-views 0", "base", 2, ("--min-views",), issue="2"),
     Probe("reconstruct-max-rejections-neg", "reconstruct {s} --max-rejections -1", "base", 2, ("--max-rejections",),
           issue="2"),
+    Probe("reconstruct-min-views-above-cameras", "reconstruct {s} --min-views 9", "base", 2,
+          ("session.json", "--min-views", "4 cameras"), issue="2"),
+    Probe("reconstruct-empty-hull", "reconstruct {s} --workers 1 --voxel 0.05", "base", 2,
+          ("mattes", "empty in all 6 frames", "nothing was committed"), prep=lambda s, tmp: _no_mattes(s), issue="2"),
     Probe("reconstruct-eval-every-0", "reconstruct {s} --eval-every 0", "base", 2, ("--eval-every",), issue="2"),
     Probe("reconstruct-workers-0", "reconstruct {s} --workers 0", "base", 2, ("--workers",), issue="2"),
     Probe("reconstruct-all-on-mattes", "reconstruct {s} --workers 1", "base", 2,

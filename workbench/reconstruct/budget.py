@@ -18,7 +18,7 @@ import os
 
 import numpy as np
 
-__all__ = ["carve_memory_estimate", "check_carve_memory", "memory_limit_bytes", "MEMORY_ENV", "BYTES_PER_VOXEL"]
+__all__ = ["carve_memory_estimate", "check_carve_memory", "check_views", "memory_limit_bytes", "MEMORY_ENV", "BYTES_PER_VOXEL"]
 
 MEMORY_ENV = "WORKBENCH_MAX_MEMORY_GB"
 
@@ -131,3 +131,19 @@ def check_carve_memory(session, params, workers: int = 1) -> dict:
                         f"check the mattes (mostly foreground?), use a coarser --voxel, fewer --workers, or raise "
                         f"the limit with --max-memory GB ({MEMORY_ENV})")
     return est
+
+
+def check_views(session, params) -> None:
+    """Refuse parameters the session's cameras cannot satisfy (before any carving).
+
+    Raises
+    ------
+    ParameterError
+        ``min_views`` above the number of cameras: every voxel would be carved away.
+    """
+    from workbench.errors import ParameterError
+
+    if params.cvh.min_views > session.n_cameras:
+        raise ParameterError(session.session_file, "cvh.min_views (--min-views)",
+                             f"is {params.cvh.min_views} but the session has {session.n_cameras} cameras: "
+                             "no voxel could be kept")

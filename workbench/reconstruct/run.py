@@ -230,9 +230,10 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
         from workbench.executor import get_executor
 
         executor = get_executor("local", workers)
-    from workbench.reconstruct.budget import check_carve_memory
+    from workbench.reconstruct.budget import check_carve_memory, check_views
 
-    check_carve_memory(session, params, workers=getattr(executor, "workers", 1))  # refuse before carving
+    check_views(session, params)                                                  # refuse before carving
+    check_carve_memory(session, params, workers=getattr(executor, "workers", 1))
     t0 = time.perf_counter()
     results = [None] * T
     for r in executor.map(reconstruct_frame, range(T), initializer=_worker_init,
@@ -245,6 +246,13 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     frames = [r["components"] for r in results]
     tracks = track_components(frames, session.rate_hz, **params.tracker)
     timings["tracking_s"] = time.perf_counter() - t0
+    if not any(frames):   # never commit an empty reconstruction over the session's tracks
+        from workbench.errors import DataError
+
+        raise DataError(session.path / "arrays.zarr" / src,
+                        f"the hull is empty in all {T} frames (tolerance {params.cvh.tolerance_px:g} px, min views "
+                        f"{params.cvh.min_views}, voxel {params.cvh.voxel:g} m): nothing was committed; check the "
+                        f"mattes and --tolerance / --min-views")
     save_tracks(session, tracks, frames)
     session.put_json("cvh_frames", [{"t": r["t"], "excluded": r["excluded"], "overruled": r["overruled"],
                                      "tested": r["tested"],
