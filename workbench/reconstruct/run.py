@@ -70,6 +70,13 @@ class ReconstructParams:
         for spec in self.exclude:
             parse_exclusion(spec)
 
+    def __post_init__(self):
+        from workbench.errors import check_range
+
+        check_range("ReconstructParams", "mattes", self.mattes, choices=MATTE_SOURCES)
+        check_range("ReconstructParams", "min_volume", self.min_volume, lo=0)
+        check_range("ReconstructParams", "eval_every", self.eval_every, lo=1, integer=True)
+
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["cvh"] = self.cvh.as_dict()
@@ -266,6 +273,7 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
 
     t_start = time.perf_counter()
     timings = {}
+    given, params = params, with_session_volume(session, params)   # stage record: the caller's params
     if params.mattes == "keyed" and (key or not session.has("mattes_keyed")):
         timings["keying_s"] = _key_into_session(session, progress)
     src = MATTE_SOURCES[params.mattes]
@@ -277,6 +285,10 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
         from workbench.executor import get_executor
 
         executor = get_executor("local", workers)
+    from workbench.reconstruct.budget import check_carve_memory, check_views
+
+    check_views(session, params)                                                  # refuse before carving
+    check_carve_memory(session, params, workers=getattr(executor, "workers", 1))
     t0 = time.perf_counter()
     results = [None] * T
     for r in executor.map(reconstruct_frame, range(T), initializer=_worker_init,
@@ -311,6 +323,13 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     frames = [r["components"] for r in results]
     tracks = track_components(frames, session.rate_hz, **params.tracker)
     timings["tracking_s"] = time.perf_counter() - t0
+    if not any(frames):   # never commit an empty reconstruction over the session's tracks
+        from workbench.errors import DataError
+
+        raise DataError(session.path / "arrays.zarr" / src,
+                        f"the hull is empty in all {T} frames (tolerance {params.cvh.tolerance_px:g} px, min views "
+                        f"{params.cvh.min_views}, voxel {params.cvh.voxel:g} m): nothing was committed; check the "
+                        f"mattes and --tolerance / --min-views")
     save_tracks(session, tracks, frames)
     session.put_json("cvh_frames", [{"t": r["t"], "excluded": r["excluded"], "overruled": r["overruled"],
                                      "cameras": r["faults"], "tested": r["tested"],
@@ -350,7 +369,7 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
         report["tracks"]["fragmented"] = ev.get("n_fragmented")
     else:
         report["tracks"]["merged_frames"] = int((tracks.merged).any(axis=1).sum())
-    session.record_stage("reconstruct", params.as_dict(), inputs=[src], outputs=["tracks", "tracks_voxels", "cvh_frames"])
+    session.record_stage("reconstruct", given.as_dict(), inputs=[src], outputs=["tracks", "tracks_voxels", "cvh_frames"])
     session.save()
     timings["total_s"] = time.perf_counter() - t_start
     report["timings_s"] = {k: round(v, 3) for k, v in timings.items()}
@@ -424,6 +443,18 @@ def camera_fault_report(session, detected: np.ndarray, analyst: np.ndarray) -> d
     rep["unusable_recall"] = round(int((detected & unusable).sum()) / int(unusable.sum()), 4) if unusable.any() else None
     rep["truth_camera_frames"] = {"wrong_framing": int(wrong.sum()), "unusable": int(unusable.sum())}
     return rep
+
+
+def with_session_volume(session, params: ReconstructParams) -> ReconstructParams:
+    """The params with the session's capture volume (``meta["capture_volume"]["region"]``, set by
+    ``workbench import``) as the carved region, unless a region other than the pitch default is given."""
+    from workbench.reconstruct.cvh import DEFAULT_REGION
+
+    vol = (session.meta.get("capture_volume") or {}).get("region")
+    if vol is None or tuple(map(tuple, params.cvh.region)) != DEFAULT_REGION:
+        return params
+    region = tuple((float(a), float(b)) for a, b in vol)
+    return dataclasses.replace(params, cvh=dataclasses.replace(params.cvh, region=region))
 
 
 def _key_into_session(session, progress: bool) -> float:
