@@ -75,17 +75,6 @@ def _write_selfsim(clips, out: Path, rate: float, cycles: float, voxel: float) -
     return written
 
 
-def _unit_interval(text: str) -> float:
-    """A probability in [0, 1] for argparse (``--unusable-rate``)."""
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not 0.0 <= x <= 1.0:
-        raise argparse.ArgumentTypeError(f"must lie in [0, 1], got {x:g}")
-    return x
-
-
 def _motion_specs(specs) -> tuple:
     """``--motion FILE.bvh[:START:END[:LABEL]]`` values as BvhSpecs (checked to load)."""
     from workbench.library.user import load_spec, parse_motion_spec
@@ -421,7 +410,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "LABEL the action for the judge)")
     sy.add_argument("--calib-rms", type=nonnegative_float, nargs=2, default=(1.0, 2.0), metavar=("LO", "HI"), dest="calib_rms",
                     help="reprojection RMS range of the given calibration, px (default 1 2)")
-    sy.add_argument("--unusable-rate", type=_unit_interval, default=0.15, dest="unusable_rate",
+    sy.add_argument("--unusable-rate", type=fraction, default=0.15, dest="unusable_rate",
                     help="probability that a camera has one unusable window (motion blur or wrong framing; "
                          "default 0.15)")
     sy.add_argument("--no-rgb", action="store_true", help="mattes only, no RGB frames")
