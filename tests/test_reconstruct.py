@@ -86,3 +86,37 @@ def test_figure2(session_path, tmp_path, offscreen):
     r = figure2(open_session(session_path), tmp_path / "fig2.png", t=2, mattes="true")
     assert (tmp_path / "fig2.png").stat().st_size > 20_000
     assert r["kept"]["conservative"] >= r["kept"]["classic"]
+
+
+def test_reconstruct_analyst_exclusion(session_path, capsys):
+    name = open_session(session_path).camera_names[1]
+    rc = main(["reconstruct", str(session_path), "--json", "--workers", "1", "--eval-every", "3",
+               "--exclude", f"{name}:2:4"])
+    assert rc == 0
+    rep = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    cf = rep["camera_faults"]
+    assert cf["analyst"] == [{"camera": name, "start": 2, "stop": 4}]
+    # no unusable windows in this session: nothing found, nothing to find
+    assert cf["detected"] == [] and cf["recall"] is None and cf["truth_camera_frames"]["wrong_framing"] == 0
+    s = open_session(session_path)
+    for f in s.json("cvh_frames"):
+        left_out = 2 <= f["t"] < 4
+        assert (name in f["excluded"]) == left_out
+        assert ([c["reason"] for c in f["cameras"] if c["camera"] == name] == ["analyst"]) == left_out
+    assert s.stages["reconstruct"]["params"]["exclude"] == [f"{name}:2:4"]
+    # a camera the session does not have: a clear error naming the field, nothing carved
+    assert main(["reconstruct", str(session_path), "--json", "--exclude", "nosuchcam:1:2"]) == 2
+    err = capsys.readouterr().err
+    assert "reconstruct.exclude" in err and "nosuchcam" in err
+
+
+def test_exclusion_from_a_parameter_file(tmp_path):
+    from workbench.errors import DataError
+    from workbench.pipeline import load_params
+
+    f = tmp_path / "p.toml"
+    f.write_text('[reconstruct]\nexclude = ["cam03:10:40", "cam05"]\n')
+    assert load_params(f).reconstruct.exclude == ("cam03:10:40", "cam05")
+    f.write_text('[reconstruct]\nexclude = ["cam03:40:10"]\n')
+    with pytest.raises(DataError, match="reconstruct.exclude"):
+        load_params(f)

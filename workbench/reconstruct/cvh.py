@@ -96,8 +96,9 @@ class CVHParams:
     exclude_veto_fraction : float
         A camera is left out when it vetoes more than this share of the voxels of the
         others' consensus hull that it sees and that no other camera in use vetoes
-        (0.25: a good camera vetoes 2-16 % of them in a 29-player frame, trimming what
-        only it can see; one framed 1-2 degrees off, 40-90 %).
+        (0.6: a good camera vetoes 2-16 % of them in a 29-player frame, trimming what
+        only it can see, but up to ~45 % in a sparse 4-player scene whose hull is mostly
+        excess; one framed 1-2 degrees off, 40-90 %: the shift test catches those).
     fault_shift_gain : float
         A camera is also left out when shifting its image would lower that share by
         more than this (:func:`_alignment_gain`: 0.077-0.083 for a camera framed 1.5
@@ -159,7 +160,7 @@ class CVHParams:
     levels: int = 6
     region: tuple = DEFAULT_REGION
     exclude_cameras: bool = True
-    exclude_veto_fraction: float = 0.25
+    exclude_veto_fraction: float = 0.6
     fault_shift_gain: float = 0.045
     fault_release: float = 0.6
     fault_median_frames: int = 5
@@ -901,8 +902,10 @@ def _alignment_gain(cam: Camera, D: np.ndarray, centres: np.ndarray, voxel: floa
     Returns
     -------
     float
-        share(0) - min over shifts of share(shift), a fraction of the voxels; NaN with
-        fewer than 10 voxels.
+        share(0) - min over shifts of share(shift), a fraction of the voxels, counted
+        only when the shift removes most of the vetoes (the best share at most
+        ``_SHIFT_RESIDUAL`` of the unshifted one: a good camera trimming the excess of a
+        sparse scene trades some vetoes for others); NaN with fewer than 10 voxels.
     """
     if len(centres) < 10:
         return float("nan")
@@ -931,7 +934,10 @@ def _alignment_gain(cam: Camera, D: np.ndarray, centres: np.ndarray, voxel: floa
     for dx in np.arange(-4, 5) + arg[0]:
         for dy in np.arange(-4, 5) + arg[1]:
             best = min(best, share(dx, dy))
-    return s0 - best
+    return s0 - best if best <= _SHIFT_RESIDUAL * s0 else 0.0
+
+
+_SHIFT_RESIDUAL = 0.35
 
 
 def _scores(cameras, distances, probe: ConsensusProbe, params: CVHParams, use: list[int]) -> np.ndarray:
