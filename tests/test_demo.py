@@ -12,6 +12,15 @@ def test_demo_end_to_end_then_resumes(tmp_path, capsys):
     args = ["demo", str(out), "--players", "3", "--frames", "24", "--cameras", "8", "--size", "640x360", "--json"]
     assert main(args) == 0
     d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    # footage for every camera, keyed: Table 1 is on keyed mattes, and the time of each stage is said
+    assert d["mattes"] == "keyed"
+    assert {"synth", "keying", "reconstruct", "match", "evaluate", "render", "total"} <= set(d["timings_s"])
+    assert all(v >= 0 for v in d["timings_s"].values())
+    from workbench.session.store import open_session
+
+    s = open_session(out / "session")
+    assert s.has_video() and s.stages["reconstruct"]["params"]["mattes"] == "keyed"
+    assert s.stages["reconstruct"]["inputs"] == {"mattes_keyed": s.version("mattes_keyed")}
     for m in ("shape", "action", "action+pose"):
         assert {"exact", "near", "mirror", "hits", "misses", "hit_rate", "in_library_hit_rate"} <= set(d["methods"][m])
     index = (out / "index.md").read_text()
@@ -28,6 +37,7 @@ def test_demo_end_to_end_then_resumes(tmp_path, capsys):
 
     rep = run_demo(out, demo_synth_params(players=3, frames=24, cameras=8, size=(640, 360)), progress=False, log=None)
     assert all(v.startswith("skipped") or v == "not applicable" for v in rep["stages"].values()), rep["stages"]
+    assert rep["stages"]["keying"] == "skipped (current)" and rep["mattes"] == "keyed"
     assert "synth" not in rep["seconds"]
     assert rep["table"]["methods"]["action+pose"] == d["methods"]["action+pose"]
     assert Path(out / "session" / "session.json").exists()

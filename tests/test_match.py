@@ -38,8 +38,9 @@ def _truth_reconstruction(session):
         frames.append(comps)
     tracks = track_components(frames, session.rate_hz)
     save_tracks(session, tracks, frames)
-    # recorded as the default reconstruct stage, so that the pipeline takes these tracks as current
-    session.record_stage("reconstruct", ReconstructParams().as_dict(), inputs=["mattes"],
+    # recorded as the default reconstruct stage of a session without footage (its matte source
+    # resolves to the degraded truth), so that the pipeline takes these tracks as current
+    session.record_stage("reconstruct", ReconstructParams(mattes="degraded").as_dict(), inputs=["mattes"],
                          outputs=["tracks", "tracks_voxels"])
 
 

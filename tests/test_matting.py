@@ -217,7 +217,7 @@ def keyed(session):
 def test_key_session_beats_degraded_truth(session, keyed):
     arr, timings = keyed
     assert arr.shape == (6, 4, 540, 960) and session.version("mattes_keyed") == 1
-    assert "matting" in session.stages and session.stages["matting"]["outputs"] == {"mattes_keyed": 1}
+    assert "keying" in session.stages and session.stages["keying"]["outputs"] == {"mattes_keyed": 1}
     assert timings["frames"] == 24
     ev = M.evaluate_keying(session, "mattes_keyed")
     deg = M.evaluate_keying(session, "mattes")

@@ -149,16 +149,19 @@ def _cmd_reconstruct(args) -> int:
     from workbench.session.store import open_session
 
     session = open_session(args.session)
-    mattes = "keyed" if args.keying else ("true" if args.true_mattes else "degraded")
     params = ReconstructParams(
         cvh=CVHParams(voxel=args.voxel, tolerance_px=args.tolerance, min_views=args.min_views,
                       max_rejections=args.max_rejections, exclude_cameras=not args.keep_all_cameras),
-        mattes=mattes, eval_every=args.eval_every)
+        mattes=_mattes_arg(args), eval_every=args.eval_every)
     report = reconstruct_session(session, params, progress=not args.json, workers=args.workers)
     if args.json:
         print(json.dumps(report))
         return 0
-    print(f"reconstructed {report['frames']} frames of {report['session']} from the {mattes} mattes "
+    if "keying" in report:
+        k = report["keying"]
+        print(f"keyed {k['camera_frames']} camera-frames in {k['seconds']:.1f} s "
+              f"({k['ms_per_camera_frame']:.0f} ms a camera-frame)")
+    print(f"reconstructed {report['frames']} frames of {report['session']} from the {report['mattes']} mattes "
           f"in {report['timings_s']['total_s']:.1f} s ({report['timings_s']['cvh_per_frame_s']:.2f} s a frame)")
     for kind in ("conservative", "classic"):
         if kind in report:
@@ -180,7 +183,22 @@ def _cmd_reconstruct(args) -> int:
               f"{a['horizontal']['median']:.1f} cm on the ground; 95th percentile {a['3d']['p95']:.1f} cm")
     if report.get("excluded_camera_frames"):
         print(f"  cameras left out as inconsistent: {report['excluded_camera_frames']} camera-frames")
+    sized = [r for r in tr["tracks"] if r.get("volume_m3_median") is not None and r["kind"] == "player"]
+    if sized:
+        v = [r["volume_m3_median"] for r in sized]
+        h = [r["height_m_median"] for r in sized]
+        print(f"  player tracks' median volume {min(v):.3f}-{max(v):.3f} m3, median height {min(h):.2f}-{max(h):.2f} m "
+              "(per track in --json)")
     return 0
+
+
+def _mattes_arg(args) -> str:
+    """The matte source of ``--mattes`` (``--keying`` and ``--true-mattes`` are its aliases)."""
+    if getattr(args, "keying", False):
+        return "keyed"
+    if getattr(args, "true_mattes", False):
+        return "true"
+    return args.mattes
 
 
 def _cmd_measures(args) -> int:
@@ -264,8 +282,8 @@ def _cmd_run(args) -> int:
 
     session = open_session(args.session)
     over = {}
-    if args.keying:
-        over.setdefault("reconstruct", {})["mattes"] = "keyed"
+    if args.keying or args.mattes != "auto":
+        over.setdefault("reconstruct", {})["mattes"] = _mattes_arg(args)
     if args.tolerance is not None:
         over.setdefault("reconstruct", {}).setdefault("cvh", {})["tolerance_px"] = args.tolerance
     params = load_params(args.params, over)
@@ -273,7 +291,8 @@ def _cmd_run(args) -> int:
     report = run_pipeline(session, params, from_stage=args.from_stage, out=args.out,
                           executor=get_executor(args.executor, args.workers), progress=not args.json, log=log)
     if args.json:
-        print(json.dumps(report.get("table") or {"stages": report["stages"]}))
+        print(json.dumps({**(report.get("table") or {"stages": report["stages"]}), "mattes": report["mattes"],
+                          "timings_s": report["seconds"]}))
         return 0
     _print_run_summary(report)
     return 0
@@ -282,6 +301,7 @@ def _cmd_run(args) -> int:
 def _print_run_summary(report: dict) -> None:
     from workbench.evaluate.table import format_table_one
 
+    print(f"mattes: {report.get('mattes')}")
     ran = [k for k, v in report["stages"].items() if v == "ran"]
     skipped = [k for k, v in report["stages"].items() if v.startswith("skipped")]
     print(f"stages run: {', '.join(ran) or 'none'}" + (f"; current, skipped: {', '.join(skipped)}" if skipped else ""))
@@ -303,15 +323,24 @@ def _cmd_demo(args) -> int:
     from workbench.demo import demo_synth_params, run_demo
 
     params = demo_synth_params(players=args.players, frames=args.frames, size=args.size, cameras=args.cameras)
-    report = run_demo(args.out, params, progress=not args.json, log=None if args.json else print, workers=args.workers)
+    report = run_demo(args.out, params, progress=not args.json, log=None if args.json else print, workers=args.workers,
+                      mattes=args.mattes)
     if args.json:
-        print(json.dumps(report.get("table") or {}))
+        print(json.dumps({**(report.get("table") or {}), "mattes": report["mattes"], "timings_s": report["seconds"],
+                          "peak_rss_mb": report["peak_rss_mb"]}))
         return 0
     _print_run_summary(report)
     sec = report["seconds"]
     print(f"demo finished in {sec['total']:.0f} s (" + ", ".join(f"{k} {v:.0f} s" for k, v in sec.items() if k != "total")
           + f"); peak memory {report['peak_rss_mb']:.0f} MB (largest process)")
     return 0
+
+
+def _add_mattes_flags(parser) -> None:
+    parser.add_argument("--mattes", default="auto", choices=("auto", "keyed", "given", "degraded", "true"),
+                        help="mattes to carve (default auto: key the footage when the session has some, else its "
+                             "given mattes); degraded / true: the synthetic truth's mattes, for experiments only")
+    parser.add_argument("--keying", action="store_true", help="the same as --mattes keyed")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -358,8 +387,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="cameras allowed to veto a voxel without removing it (default 0, the paper's rule)")
     rc.add_argument("--keep-all-cameras", action="store_true", dest="keep_all_cameras",
                     help="do not leave out inconsistent (wrongly framed) cameras")
-    rc.add_argument("--keying", action="store_true", help="key mattes from the footage first and carve those")
-    rc.add_argument("--true-mattes", action="store_true", dest="true_mattes", help="carve the exact mattes (synthetic)")
+    _add_mattes_flags(rc)
+    rc.add_argument("--true-mattes", action="store_true", dest="true_mattes",
+                    help="the same as --mattes true (synthetic sessions)")
     rc.add_argument("--eval-every", type=int, default=10, dest="eval_every", help="frames between truth evaluations")
     rc.add_argument("--workers", type=int, default=None)
     rc.add_argument("--json", action="store_true", help="print the measured figures as one JSON object")
@@ -407,7 +437,7 @@ def build_parser() -> argparse.ArgumentParser:
                     choices=("keying", "reconstruct", "match", "evaluate", "render"), help="force a rerun from this stage")
     ru.add_argument("--params", default=None, help="TOML or YAML file of stage parameters")
     ru.add_argument("--out", default=None, help="folder for the render stage's figures (no renders without it)")
-    ru.add_argument("--keying", action="store_true", help="key mattes from the footage and carve those")
+    _add_mattes_flags(ru)
     ru.add_argument("--tolerance", type=float, default=None, help="CVH tolerance, px")
     ru.add_argument("--executor", default="local", help="local (default), serial, dask or dask:ADDRESS")
     ru.add_argument("--workers", type=int, default=None)
@@ -421,7 +451,11 @@ def build_parser() -> argparse.ArgumentParser:
     de.add_argument("--cameras", type=int, default=12)
     de.add_argument("--size", type=parse_size, default=(1920, 1080), help="image size WxH (default 1920x1080)")
     de.add_argument("--workers", type=int, default=None)
-    de.add_argument("--json", action="store_true", help="print, last, the JSON of `workbench evaluate --json`")
+    de.add_argument("--mattes", default="keyed", choices=("keyed", "degraded", "true"),
+                    help="matte source (default keyed: key the footage of all cameras; degraded / true: the "
+                         "synthetic truth's mattes, for experiments)")
+    de.add_argument("--json", action="store_true", help="print, last, the JSON of `workbench evaluate --json` with "
+                    '"mattes" and "timings_s" per stage')
     de.set_defaults(func=_cmd_demo)
 
     inf = sub.add_parser("info", help="summarise a session")

@@ -3,8 +3,10 @@
 What a new user runs first. The demo scene (:data:`DEMO_SYNTH`) is the default broadcast
 scene made small enough to go end to end in a few minutes on two cores; everything else
 (calibration and matte noise, phantoms, unusable windows, out-of-library players) is as in
-``workbench synth``. The output folder gets the session (``OUT/session``), the figures and
-an ``index.md`` that says what each figure is; rerunning reuses what is current.
+``workbench synth``. Footage is rendered for every camera and the pipeline keys it (the
+``keying`` stage), as it would an analyst's recording: Table 1 is on keyed mattes. The
+output folder gets the session (``OUT/session``), the figures and an ``index.md`` that says
+what each figure is; rerunning reuses what is current.
 """
 
 from __future__ import annotations
@@ -28,18 +30,16 @@ def demo_synth_params(players: int = 8, frames: int = 100, size=(1920, 1080), ca
                       seed: int = 0) -> SynthParams:
     """The demo scene: the default rig (1080p) and noise, fewer players and frames.
 
-    Footage (RGB) is rendered for three of the operator cameras only: the demo carves the
-    degraded mattes, and the split image and overlay need one camera's frames; shaded RGB
-    for every camera would more than double the synthesis time (``workbench synth`` renders
-    it for all, for keying). 720p images are not a cheaper choice:
-    the calibration and matte errors are 1-2 px at any resolution, so coarser pixels carve a
-    fatter hull (median single-player component 0.58 m3 at 720p against 0.30 m3 at 1080p,
-    measured) and a slower one.
+    Footage (RGB) is rendered for every camera: the demo keys it, so its mattes come from
+    the footage as a recording's would (the degraded truth mattes are stored too, for
+    ``--mattes degraded``). 720p images are not a cheaper choice: the calibration and
+    matte errors are 1-2 px at any resolution, so coarser pixels carve a fatter hull
+    (median single-player component 0.58 m3 at 720p against 0.30 m3 at 1080p, measured
+    on the degraded mattes) and a slower one.
     """
-    n_static = cameras // 2
     return SynthParams(scene=SceneParams(n_players=players, n_frames=frames, seed=seed),
                        rig=RigParams(n_cameras=cameras, image_size=tuple(size), seed=seed),
-                       noise=NoiseParams(seed=seed), rgb_cameras=tuple(range(n_static, min(cameras, n_static + 3))))
+                       noise=NoiseParams(seed=seed), rgb_cameras=None)
 
 
 DEMO_SYNTH = demo_synth_params()
@@ -222,14 +222,28 @@ def _follow_animation(session, path: Path, proxies, n_frames: int | None, track_
     return path, tid, len(frames)
 
 
-def run_demo(out, params: SynthParams = DEMO_SYNTH, progress: bool = True, log=print, workers: int | None = None) -> dict:
+def run_demo(out, params: SynthParams = DEMO_SYNTH, progress: bool = True, log=print, workers: int | None = None,
+             mattes: str = "keyed") -> dict:
     """Synthesise (or reuse) the demo session under ``out/session``, run the pipeline, write figures.
+
+    Parameters
+    ----------
+    out : path-like
+    params : SynthParams
+    progress : bool
+    log : callable or None
+    workers : int, optional
+        Processes (default: the cores).
+    mattes : {'keyed', 'degraded', 'true'}
+        Matte source (:func:`~workbench.reconstruct.run.matte_source`); the truth's mattes
+        are for experiments.
 
     Returns
     -------
     dict
-        The pipeline report plus ``table`` (Table 1), ``seconds`` (per step and total) and
-        ``peak_rss_mb``.
+        The pipeline report (``mattes``, ``stages``, ...) plus ``table`` (Table 1),
+        ``seconds`` (per stage: ``synth`` when it ran, ``keying``, ``reconstruct``,
+        ``match``, ``evaluate``, ``render``, and ``total``) and ``peak_rss_mb``.
     """
     import resource
 
@@ -262,7 +276,9 @@ def run_demo(out, params: SynthParams = DEMO_SYNTH, progress: bool = True, log=p
         session.meta["demo_params"] = want
         session.save()
         seconds["synth"] = round(time.perf_counter() - ts, 2)
-    report = run_pipeline(session, PipelineParams(), out=out, executor=get_executor("local", workers),
+    from workbench.reconstruct.run import ReconstructParams
+
+    report = run_pipeline(session, PipelineParams(reconstruct=ReconstructParams(mattes=mattes)), out=out, executor=get_executor("local", workers),
                           progress=progress, log=log)
     seconds.update(report["seconds"])
     seconds["total"] = round(time.perf_counter() - t0, 2)

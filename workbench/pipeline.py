@@ -5,7 +5,10 @@ Stages (:data:`STAGES`), each a plain function over the session, each recorded i
 (:meth:`~workbench.session.model.Session.record_stage`):
 
 ===============  =======================================================================
-``keying``       mattes keyed from the footage (only with ``reconstruct.mattes = 'keyed'``)
+``keying``       mattes keyed from the footage (:mod:`workbench.capture.keying_stage`):
+                 whenever the matte source is ``keyed``, the default for a session with
+                 footage (``reconstruct.mattes = 'auto'``, see
+                 :func:`~workbench.reconstruct.run.matte_source`)
 ``reconstruct``  conservative visual hull per frame, its components (the meshes' voxels)
                  and the greedy tracks (paper 3.1-3.3)
 ``match``        per track: shape histograms, Psi, the key-pose detector, the Markov
@@ -19,9 +22,11 @@ recorded versions is skipped; ``from_stage`` forces a rerun from there on. Every
 commits atomically at its end, so an interrupted run (Ctrl-C, a kill) leaves the session
 loadable at the last finished stage, and rerunning resumes there.
 
-Parameters come from a TOML file (``[reconstruct]``, ``[reconstruct.cvh]``, ``[match]``,
-``[match.library]``, ``[judge]`` tables; :func:`load_params`) or from flags, with the
-paper's values as defaults.
+Parameters come from a TOML file (``[keying]``, ``[reconstruct]``, ``[reconstruct.cvh]``,
+``[match]``, ``[match.library]``, ``[judge]`` tables; :func:`load_params`) or from flags,
+with the paper's values as defaults. The keying stage records every
+:class:`~workbench.capture.matting.KeyingParams` field and the plate mode, so changing any
+of them keys again (and so carves, matches and judges again).
 """
 
 from __future__ import annotations
@@ -31,12 +36,13 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from workbench.capture.matting import KeyingParams
 from workbench.evaluate.judge import JudgeParams
 from workbench.matching.match import MatchParams
 from workbench.reconstruct.cvh import CVHParams
-from workbench.reconstruct.run import MATTE_SOURCES, ReconstructParams
+from workbench.reconstruct.run import MATTE_SOURCES, ReconstructParams, matte_source
 
-__all__ = ["STAGES", "PipelineParams", "load_params", "run_pipeline", "stage_status"]
+__all__ = ["STAGES", "PipelineParams", "load_params", "resolve", "run_pipeline", "stage_status"]
 
 STAGES = ("keying", "reconstruct", "match", "evaluate", "render")
 
@@ -47,6 +53,10 @@ class PipelineParams:
 
     Attributes
     ----------
+    keying : KeyingParams
+        The keying stage's parameters (used when the matte source is ``keyed``).
+    plate : {"auto", "none"}
+        The keying stage's background plates (:func:`~workbench.capture.matting.iter_keyed`).
     reconstruct : ReconstructParams
     match : MatchParams
     judge : JudgeParams
@@ -54,13 +64,15 @@ class PipelineParams:
         Keyword arguments of the render stage (see :func:`workbench.demo.write_figures`).
     """
 
+    keying: KeyingParams = KeyingParams()
+    plate: str = "auto"
     reconstruct: ReconstructParams = ReconstructParams()
     match: MatchParams = MatchParams()
     judge: JudgeParams = JudgeParams()
     render: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
-        return {"reconstruct": self.reconstruct.as_dict(), "match": self.match.as_dict(),
+        return {"keying": {**self.keying.as_dict(), "plate": self.plate}, "reconstruct": self.reconstruct.as_dict(), "match": self.match.as_dict(),
                 "judge": dataclasses.asdict(self.judge), "render": dict(self.render)}
 
 
@@ -81,6 +93,8 @@ def load_params(path: str | Path | None = None, overrides: dict | None = None) -
         ``.toml`` (read with :mod:`tomllib`) or ``.yaml`` / ``.yml`` (needs PyYAML).
     overrides : dict, optional
         Same nesting as the file, e.g. ``{"reconstruct": {"cvh": {"tolerance_px": 2}}}``.
+        ``[keying]`` takes :class:`~workbench.capture.matting.KeyingParams` fields and
+        ``plate``.
 
     Raises
     ------
@@ -117,10 +131,15 @@ def load_params(path: str | Path | None = None, overrides: dict | None = None) -
                     cur[k2] = v2
         else:
             doc[k] = v
-    bad = sorted(set(doc) - {"reconstruct", "match", "judge", "render"})
+    bad = sorted(set(doc) - {"keying", "reconstruct", "match", "judge", "render"})
     if bad:
-        raise DataError(path or "overrides", f"unknown table(s) {bad}; known: reconstruct, match, judge, render")
+        raise DataError(path or "overrides", f"unknown table(s) {bad}; known: keying, reconstruct, match, judge, render")
     try:
+        k = dict(doc.get("keying", {}))
+        plate = k.pop("plate", "auto")
+        if plate not in ("auto", "none"):
+            raise ValueError(f"[keying] plate is 'auto' or 'none', got {plate!r}")
+        keying = _build(KeyingParams, k, "[keying]")
         r = dict(doc.get("reconstruct", {}))
         cvh = _build(CVHParams, r.pop("cvh", {}), "[reconstruct.cvh]")
         rec = _build(ReconstructParams, {**r, "cvh": cvh}, "[reconstruct]")
@@ -136,21 +155,31 @@ def load_params(path: str | Path | None = None, overrides: dict | None = None) -
         judge = _build(JudgeParams, doc.get("judge", {}), "[judge]")
     except (TypeError, ValueError) as e:
         raise DataError(path or "overrides", str(e)) from None
-    return PipelineParams(reconstruct=rec, match=match, judge=judge, render=dict(doc.get("render", {})))
+    return PipelineParams(keying=keying, plate=plate, reconstruct=rec, match=match, judge=judge, render=dict(doc.get("render", {})))
 
 
 def _has_truth(session) -> bool:
     return session.has("truth_root")
 
 
+def resolve(session, params: PipelineParams) -> PipelineParams:
+    """``params`` with the matte source resolved for ``session`` (:func:`matte_source`)."""
+    src = matte_source(session, params.reconstruct.mattes)
+    if src == params.reconstruct.mattes:
+        return params
+    return dataclasses.replace(params, reconstruct=dataclasses.replace(params.reconstruct, mattes=src))
+
+
 def _stage_args(session, params: PipelineParams) -> dict:
-    """name -> (params dict, inputs) as the stage records them."""
+    """name -> (params dict, inputs) as the stage records them (``params`` resolved)."""
+    from workbench.capture.keying_stage import footage_inputs, keying_record
+
     src = MATTE_SOURCES[params.reconstruct.mattes]
     mp = params.match
     if mp.library.rate_hz != session.rate_hz:
         mp = dataclasses.replace(mp, library=dataclasses.replace(mp.library, rate_hz=float(session.rate_hz)))
     return {
-        "keying": ({}, None),
+        "keying": (keying_record(params.keying, params.plate), footage_inputs(session)),
         "reconstruct": (params.reconstruct.as_dict(), [src]),
         "match": (mp.as_dict(), ["tracks"]),
         "evaluate": ({"judge": dataclasses.asdict(params.judge), "methods": list(mp.methods)}, ["matches"]),
@@ -160,6 +189,7 @@ def _stage_args(session, params: PipelineParams) -> dict:
 
 def stage_status(session, params: PipelineParams = PipelineParams()) -> dict:
     """Whether each stage is current ('current'), due ('due') or not applicable ('skip')."""
+    params = resolve(session, params)
     args = _stage_args(session, params)
     out = {}
     for name in STAGES:
@@ -198,8 +228,9 @@ def run_pipeline(session, params: PipelineParams = PipelineParams(), from_stage:
     Returns
     -------
     dict
-        ``stages`` {name: 'ran' | 'skipped (current)' | 'not applicable'}, ``seconds``
-        per stage, ``reconstruct`` / ``match`` reports of the stages that ran, ``table``
+        ``mattes`` (the matte source carved), ``stages`` {name: 'ran' | 'skipped (current)'
+        | 'not applicable'}, ``seconds`` per stage, ``keying`` / ``reconstruct`` / ``match``
+        reports of the stages that ran, ``table``
         (Table 1, on synthetic sessions), ``figures`` (render stage).
     """
     from workbench.executor import get_executor
@@ -208,9 +239,10 @@ def run_pipeline(session, params: PipelineParams = PipelineParams(), from_stage:
         raise ValueError(f"from_stage is one of {STAGES}, got {from_stage!r}")
     log = log or (lambda *a, **k: None)
     executor = executor or get_executor("local")
+    params = resolve(session, params)
     args = _stage_args(session, params)
     forced = STAGES.index(from_stage) if from_stage else len(STAGES)
-    report: dict = {"session": session.name, "stages": {}, "seconds": {}}
+    report: dict = {"session": session.name, "mattes": params.reconstruct.mattes, "stages": {}, "seconds": {}}
     upstream_ran = False
     for k, name in enumerate(STAGES):
         if name == "keying" and params.reconstruct.mattes != "keyed":
@@ -235,11 +267,9 @@ def run_pipeline(session, params: PipelineParams = PipelineParams(), from_stage:
         t0 = time.perf_counter()
         log(f"[{name}] running")
         if name == "keying":
-            from workbench.reconstruct.run import _key_into_session
+            from workbench.capture.keying_stage import key_footage
 
-            _key_into_session(session, progress)
-            session.record_stage("keying", {}, inputs=["video_" + session.camera_names[0]] if session.has_video() else [],
-                                 outputs=["mattes_keyed"])
+            report["keying"] = key_footage(session, params.keying, params.plate, executor=executor, progress=progress)
         elif name == "reconstruct":
             report["reconstruct"] = __import__("workbench.reconstruct.run", fromlist=["x"]).reconstruct_session(
                 session, params.reconstruct, progress=progress, executor=executor, key=False)

@@ -1851,7 +1851,7 @@ def key_session(session, cameras=None, frames=None, params: KeyingParams = Keyin
     progress : bool
     store : str, optional
         Write the mattes (all frames and cameras required) as a session array of this
-        name, e.g. ``"mattes_keyed"``, record the ``matting`` stage, and return the stored
+        name, e.g. ``"mattes_keyed"``, record the ``keying`` stage, and return the stored
         array instead of holding the stack in memory. The pipeline can then run on it, or on
         ``"mattes"`` (the degraded truth).
     timings : dict, optional
@@ -1880,11 +1880,12 @@ def key_session(session, cameras=None, frames=None, params: KeyingParams = Keyin
     if len(sel) != T or len(cams) != session.n_cameras or cams != list(range(session.n_cameras)):
         raise ValueError("store= needs every frame and every camera, in order")
     with session.writer(store, (T, session.n_cameras, H, W), bool, layout="image",
-                        attrs={"stage": "matting", "plate": plate}) as w:
+                        attrs={"stage": "keying", "plate": plate}) as w:
         for t, c, m in gen:
             w[t, c] = m
     inputs = [n for n in session.product_names if n.startswith("video_")]
-    session.record_stage("matting", {"params": params.as_dict(), "plate": plate}, inputs=inputs, outputs=[store])
+    # the pipeline's keying stage (workbench.capture.keying_stage) records the same name and parameters
+    session.record_stage("keying", {"params": params.as_dict(), "plate": plate}, inputs=inputs, outputs=[store])
     return session.array(store)
 
 

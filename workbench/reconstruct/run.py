@@ -25,9 +25,57 @@ from workbench.reconstruct.cvh import CVHParams, classic_visual_hull, conservati
 from workbench.reconstruct.hull import Hull
 from workbench.reconstruct.mesh import connected_components
 
-__all__ = ["ReconstructParams", "reconstruct_session", "reconstruct_frame", "truth_volume_kept", "MATTE_SOURCES"]
+__all__ = ["ReconstructParams", "reconstruct_session", "reconstruct_frame", "truth_volume_kept", "MATTE_SOURCES",
+           "matte_source", "track_measures"]
 
-MATTE_SOURCES = {"degraded": "mattes", "keyed": "mattes_keyed", "true": "mattes_true"}
+#: matte source -> the session array it carves. ``given`` and ``degraded`` are both the
+#: ``mattes`` array: mattes imported with a recording, or (synthetic sessions) the truth's
+#: silhouettes degraded by the noise model, an experiment.
+MATTE_SOURCES = {"keyed": "mattes_keyed", "given": "mattes", "degraded": "mattes", "true": "mattes_true"}
+
+
+def matte_source(session, requested: str = "auto") -> str:
+    """The matte source a reconstruction of ``session`` carves.
+
+    Parameters
+    ----------
+    session : Session
+    requested : {'auto', 'keyed', 'given', 'degraded', 'true'}
+        ``auto``: ``keyed`` when every camera has footage (keyed first), else the mattes the
+        session holds (``degraded`` on a synthetic session, ``given`` otherwise).
+        ``degraded`` and ``true`` need a synthetic session; ``given`` / ``degraded`` on a
+        session of the other kind name the same ``mattes`` array and are resolved to its kind.
+
+    Returns
+    -------
+    str
+        One of ``keyed``, ``given``, ``degraded``, ``true``.
+
+    Raises
+    ------
+    DataError
+        If the session has neither footage nor the mattes asked for.
+    """
+    from workbench.errors import DataError
+
+    synthetic = session.has("truth_root")
+    footage = bool(session.n_cameras) and all(session.has_footage(c) for c in range(session.n_cameras))
+    if requested == "auto":
+        if footage:
+            return "keyed"
+        if session.has("mattes"):
+            return "degraded" if synthetic else "given"
+        raise DataError(session.path, "the session has neither footage for every camera (to key) nor 'mattes'")
+    if requested not in MATTE_SOURCES:
+        raise ValueError(f"mattes is one of auto, {', '.join(MATTE_SOURCES)}; got {requested!r}")
+    if requested == "keyed" and not footage and not session.has("mattes_keyed"):
+        raise DataError(session.path, "mattes='keyed' needs footage for every camera; cameras without: "
+                        f"{[n for i, n in enumerate(session.camera_names) if not session.has_footage(i)]}")
+    if requested in ("given", "degraded"):
+        requested = "degraded" if synthetic else "given"
+    if not session.has(MATTE_SOURCES[requested]) and requested != "keyed":
+        raise DataError(session.path, f"mattes={requested!r}: the session has no {MATTE_SOURCES[requested]!r} array")
+    return requested
 
 
 @dataclass(frozen=True)
@@ -37,9 +85,11 @@ class ReconstructParams:
     Attributes
     ----------
     cvh : CVHParams
-    mattes : {'degraded', 'keyed', 'true'}
-        Which mattes to carve: the degraded truth mattes (the paper's noise model), the
-        keyed mattes (``--keying``: keyed from the footage first), or the exact ones.
+    mattes : {'auto', 'keyed', 'given', 'degraded', 'true'}
+        Which mattes to carve (:func:`matte_source`): ``auto`` (the default) keys the
+        footage when there is some, else carves the mattes the session was given;
+        ``keyed`` the mattes keyed from the footage; ``degraded`` the synthetic truth's
+        mattes through the noise model and ``true`` the exact ones (experiments only).
     min_volume : float
         Volume floor of a component, cubic metres.
     keep_ball : bool
@@ -50,7 +100,7 @@ class ReconstructParams:
     """
 
     cvh: CVHParams = CVHParams()
-    mattes: str = "degraded"
+    mattes: str = "auto"
     min_volume: float = 0.01
     keep_ball: bool = True
     eval_every: int = 10
@@ -180,9 +230,44 @@ def _summarise_eval(evals: list[dict]) -> dict:
     return out
 
 
+def track_measures(tracks, frames: list) -> dict[int, dict]:
+    """What an analyst checks of each track on a real recording: its size.
+
+    Parameters
+    ----------
+    tracks : Tracks
+    frames : list of list of Component
+        The components of each frame (``tracks.label`` indexes them).
+
+    Returns
+    -------
+    dict
+        track id -> ``{"volume_m3_median", "height_m_median", "frames"}``: the median
+        volume (cubic metres) and height of the top above the pitch (metres) of the
+        track's component over the frames where it is observed alone (merged frames are
+        left out: their component holds two people); None when there is no such frame.
+    """
+    from workbench.reconstruct.tracking import MERGED, OBSERVED
+
+    out = {}
+    for p in range(tracks.n_tracks):
+        vol, hgt = [], []
+        for t in range(tracks.n_frames):
+            f, lab = int(tracks.flags[t, p]), int(tracks.label[t, p])
+            if lab < 0 or not f & OBSERVED or f & MERGED or lab >= len(frames[t]):
+                continue
+            vol.append(frames[t][lab].volume)
+            hgt.append(frames[t][lab].height)
+        out[int(tracks.ids[p])] = {"volume_m3_median": round(float(np.median(vol)), 4) if vol else None,
+                                   "height_m_median": round(float(np.median(hgt)), 3) if hgt else None,
+                                   "frames": len(vol)}
+    return out
+
+
 def reconstruct_session(session, params: ReconstructParams = ReconstructParams(), progress: bool = True,
-                        workers: int | None = None, executor=None, key: bool = True) -> dict:
-    """Run keying (if asked), the CVH, components and tracking over a session; save them.
+                        workers: int | None = None, executor=None, key: bool = True, keying=None,
+                        plate: str = "auto") -> dict:
+    """Run keying (when due), the CVH, components and tracking over a session; save them.
 
     Parameters
     ----------
@@ -195,25 +280,42 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     executor : workbench.executor.Executor, optional
         Maps the frames (default: a local process pool).
     key : bool
-        With ``params.mattes == 'keyed'``: key the footage first (False: use the keyed
-        mattes already stored, as the pipeline does when its keying stage is current).
+        When the source is ``keyed`` (:func:`matte_source`): run the keying stage first
+        unless its record is current (False: carve the keyed mattes already stored, as the
+        pipeline does after its own keying stage).
+    keying : KeyingParams, optional
+        Parameters of that keying stage (default ``KeyingParams()``).
+    plate : {"auto", "none"}
+        Plate mode of that keying stage.
 
     Returns
     -------
     dict
-        The summary ``workbench reconstruct --json`` prints: ``conservative`` and
+        The summary ``workbench reconstruct --json`` prints: ``mattes`` (the source
+        carved), ``keying`` (the keying stage's report, when it ran), ``conservative`` and
         ``classic`` (``truth_volume_kept``, ``excess_volume_ratio``, ...) on synthetic
         sessions, ``excluded_camera_frames``, ``consensus_overrules`` and
         ``consensus_frames`` (cameras overruled region by region, and the frames where
         one was), ``tracks`` (counts, and ``id_switches``, ``merged_frames``,
-        ``fragmented``, ``centroid_error_cm`` on synthetic sessions), ``timings_s``.
+        ``fragmented``, ``centroid_error_cm`` on synthetic sessions; per track in
+        ``tracks["tracks"]`` also ``volume_m3_median`` and ``height_m_median``,
+        :func:`track_measures`), ``timings_s``.
     """
     from workbench.reconstruct.tracking import evaluate_tracks, save_tracks, track_components
 
     t_start = time.perf_counter()
     timings = {}
+    params = dataclasses.replace(params, mattes=matte_source(session, params.mattes))
+    keyed_report = None
     if params.mattes == "keyed" and (key or not session.has("mattes_keyed")):
-        timings["keying_s"] = _key_into_session(session, progress)
+        from workbench.capture.keying_stage import STAGE, footage_inputs, key_footage, keying_record
+        from workbench.capture.matting import KeyingParams
+
+        kp = keying or KeyingParams()
+        if not session.stage_current(STAGE, keying_record(kp, plate), footage_inputs(session)) \
+                or not session.has("mattes_keyed"):
+            keyed_report = key_footage(session, kp, plate, executor=executor, progress=progress)
+            timings["keying_s"] = keyed_report["seconds"]
     src = MATTE_SOURCES[params.mattes]
     if not session.has(src):
         raise KeyError(f"session {session.name!r} has no {src!r} array to carve (mattes={params.mattes!r})")
@@ -250,6 +352,11 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     report["consensus_overrules"] = int(sum(len(r["overruled"]) for r in results))
     report["consensus_frames"] = int(sum(bool(r["overruled"]) for r in results))
     report["tracks"] = dict(tracks.summary())
+    sizes = track_measures(tracks, frames)
+    for row in report["tracks"]["tracks"]:
+        row.update({k: v for k, v in sizes[row["id"]].items() if k != "frames"})
+    if keyed_report is not None:
+        report["keying"] = keyed_report
     try:
         from workbench.synth.generate import SessionTruth
 
@@ -277,16 +384,3 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     timings["total_s"] = time.perf_counter() - t_start
     report["timings_s"] = {k: round(v, 3) for k, v in timings.items()}
     return report
-
-
-def _key_into_session(session, progress: bool) -> float:
-    """Key the session's footage into the ``mattes_keyed`` array (image layout)."""
-    from workbench.capture.matting import iter_keyed
-
-    t0 = time.perf_counter()
-    T, C = session.n_frames, session.n_cameras
-    W, H = session.cameras[0].size
-    with session.writer("mattes_keyed", (T, C, H, W), bool, layout="image") as w:
-        for t, c, m in iter_keyed(session, progress=progress):
-            w[t, c] = m
-    return time.perf_counter() - t0

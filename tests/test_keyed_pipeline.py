@@ -1,0 +1,163 @@
+"""Keyed by default: a session with footage is keyed first, as a recorded, cached stage.
+
+One tiny synthetic session with footage for every camera (4 cameras, 640 x 360, 6
+frames), keyed once by the module's first test; the later tests check what the stage
+records, that it is skipped when current and rerun when a keying parameter changes, the
+matte source each kind of session resolves to, and ``reconstruct --json``'s fields.
+"""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from workbench.capture.matting import KeyingParams
+from workbench.cli import main
+from workbench.errors import DataError
+from workbench.pipeline import PipelineParams, load_params, run_pipeline, stage_status
+from workbench.reconstruct.run import ReconstructParams, matte_source
+from workbench.session.store import open_session
+from workbench.synth.generate import SynthParams, synthesize_session
+from workbench.synth.noise import NoiseParams
+from workbench.synth.rig import RigParams
+from workbench.synth.scene import SceneParams
+
+FAST = ReconstructParams(eval_every=3)  # the matte source stays 'auto'
+
+
+@pytest.fixture(scope="module")
+def session_path(tmp_path_factory):
+    out = tmp_path_factory.mktemp("keyed") / "s"
+    params = SynthParams(scene=SceneParams(n_players=3, n_frames=6, rate_hz=5.0, seed=2),
+                         rig=RigParams(n_cameras=4, image_size=(640, 360), seed=2),
+                         noise=NoiseParams(seed=2, phantoms=0), workers=1)
+    synthesize_session(out, params, progress=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def keyed_run(session_path):
+    """The first run: keying then reconstruct, both recorded."""
+    return run_pipeline(open_session(session_path), PipelineParams(reconstruct=FAST), stop_after="reconstruct",
+                        progress=False, log=None)
+
+
+def test_footage_is_keyed_first_and_carved(session_path, keyed_run):
+    rep = keyed_run
+    assert rep["mattes"] == "keyed"
+    assert rep["stages"]["keying"] == "ran" and rep["stages"]["reconstruct"] == "ran"
+    s = open_session(session_path)
+    assert s.array("mattes_keyed").shape == (6, 4, 360, 640)
+    rec = s.stages["keying"]
+    assert rec["params"] == json.loads(json.dumps({"params": KeyingParams().as_dict(), "plate": "auto"}))
+    assert set(rec["inputs"]) == {f"video_{n}" for n in s.camera_names}
+    assert rec["outputs"] == {"mattes_keyed": s.version("mattes_keyed")}
+    assert s.stages["reconstruct"]["params"]["mattes"] == "keyed"
+    assert s.stages["reconstruct"]["inputs"] == {"mattes_keyed": s.version("mattes_keyed")}
+    assert rep["keying"]["camera_frames"] == 24 and rep["keying"]["steps_s"]["key_s"] > 0
+    # the keyed mattes are the players (not empty, not everything)
+    m = np.asarray(s.array("mattes_keyed")[3, 0])
+    assert 0 < m.mean() < 0.2
+
+
+def test_unchanged_keying_is_skipped_changed_reruns(session_path, keyed_run):
+    s = open_session(session_path)
+    v = s.version("mattes_keyed")
+    st = stage_status(s, PipelineParams(reconstruct=FAST))
+    assert st["keying"] == "current" and st["reconstruct"] == "current"
+    rep = run_pipeline(s, PipelineParams(reconstruct=FAST), stop_after="reconstruct", progress=False, log=None)
+    assert rep["stages"]["keying"] == "skipped (current)" and rep["stages"]["reconstruct"] == "skipped (current)"
+    assert open_session(session_path).version("mattes_keyed") == v
+    # one keying parameter changed (from a parameter file's [keying] table): key again, then carve again
+    changed = load_params(None, {"keying": {"diff_chroma": KeyingParams().diff_chroma + 4.0},
+                                 "reconstruct": {"eval_every": 3}})
+    assert changed.keying != KeyingParams()
+    assert stage_status(open_session(session_path), changed)["keying"] == "due"
+    rep2 = run_pipeline(open_session(session_path), changed, stop_after="reconstruct", progress=False, log=None)
+    assert rep2["stages"]["keying"] == "ran" and rep2["stages"]["reconstruct"] == "ran"
+    s2 = open_session(session_path)
+    assert s2.version("mattes_keyed") == v + 1
+    assert s2.stages["keying"]["params"]["params"]["diff_chroma"] == changed.keying.diff_chroma
+    # and back: the defaults key again too (the record holds the changed value)
+    assert stage_status(s2, PipelineParams(reconstruct=FAST))["keying"] == "due"
+
+
+def test_bad_keying_table_names_the_field(tmp_path):
+    f = tmp_path / "p.toml"
+    f.write_text("[keying]\ndiff_chrom = 20.0\n")
+    with pytest.raises(DataError, match="p.toml.*diff_chrom"):
+        load_params(f)
+    f.write_text("[keying]\nplate = 'median'\n")
+    with pytest.raises(DataError, match="plate"):
+        load_params(f)
+
+
+def test_matte_source_per_kind_of_session(session_path, tmp_path):
+    s = open_session(session_path)
+    assert matte_source(s) == "keyed"
+    assert matte_source(s, "degraded") == "degraded" and matte_source(s, "true") == "true"
+    assert matte_source(s, "given") == "degraded"   # the same array: a synthetic session's is the degraded truth
+    imported = _imported(s, tmp_path)
+    assert matte_source(imported) == "given" and matte_source(imported, "degraded") == "given"
+    with pytest.raises(DataError, match="footage"):
+        matte_source(imported, "keyed")
+    with pytest.raises(DataError, match="mattes_true"):
+        matte_source(imported, "true")
+
+
+def _imported(session, tmp_path):
+    """The session's degraded mattes as PNG folders, imported: a session with no footage and no truth."""
+    from PIL import Image
+
+    from workbench.session.matte_import import import_mattes
+
+    folder = tmp_path / "footage"
+    arr = session.array("mattes")
+    for c, name in enumerate(session.camera_names):
+        (folder / name).mkdir(parents=True)
+        for t in range(session.n_frames):
+            Image.fromarray(np.asarray(arr[t, c]).astype(np.uint8) * 255).save(folder / name / f"{t:04d}.png")
+    return import_mattes(folder, tmp_path / "imported", calibration=list(session.cameras), rate_hz=session.rate_hz)
+
+
+def _json_last(capsys) -> dict:
+    return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+
+
+def test_reconstruct_json_on_synthetic_and_imported_sessions(session_path, keyed_run, tmp_path, capsys):
+    assert main(["reconstruct", str(session_path), "--eval-every", "3", "--json"]) == 0
+    d = _json_last(capsys)
+    assert d["mattes"] == "keyed"
+    players = [r for r in d["tracks"]["tracks"] if r["kind"] == "player"]
+    assert players
+    for r in players:
+        assert {"volume_m3_median", "height_m_median"} <= set(r)
+        if r["volume_m3_median"] is not None:
+            # 4 cameras at 640 x 360 carve fat hulls (up to a few m3); the heights are a person's
+            assert 0.01 < r["volume_m3_median"] < 10.0 and 0.3 < r["height_m_median"] < 3.0, r
+    assert any(r["volume_m3_median"] is not None for r in players)
+    assert "conservative" in d and 0.0 <= d["conservative"]["truth_volume_kept"] <= 1.0
+    # the truth's degraded mattes, asked for explicitly (an experiment)
+    assert main(["reconstruct", str(session_path), "--mattes", "degraded", "--eval-every", "3", "--json"]) == 0
+    assert _json_last(capsys)["mattes"] == "degraded"
+    # a session with given mattes only, no truth: carves them, and still says how big each track is
+    imported = _imported(open_session(session_path), tmp_path)
+    assert main(["reconstruct", str(imported.path), "--json"]) == 0
+    d = _json_last(capsys)
+    assert d["mattes"] == "given" and "conservative" not in d
+    sized = [r for r in d["tracks"]["tracks"] if r["kind"] == "player" and r["volume_m3_median"] is not None]
+    assert sized and all(r["height_m_median"] > 0.3 for r in sized)
+
+
+def test_keying_alias_and_run_json_say_the_source(session_path, keyed_run, capsys):
+    assert main(["run", str(session_path), "--keying", "--from", "reconstruct", "--json",
+                 "--params", _params_file(session_path)]) == 0
+    d = _json_last(capsys)
+    assert d["mattes"] == "keyed" and "keying" not in d["timings_s"] and d["timings_s"]["reconstruct"] > 0
+
+
+def _params_file(session_path) -> str:
+    p = session_path.parent / "fast.toml"
+    p.write_text("[reconstruct]\neval_every = 3\n[match.library]\nclips = ['walk', 'run']\n")
+    return str(p)

@@ -1,0 +1,131 @@
+"""The keying stage: a session's footage keyed into its ``mattes_keyed`` array.
+
+:func:`key_footage` is what the pipeline's ``keying`` stage (and ``workbench reconstruct``
+on a session with footage) runs. Cameras are keyed independently
+(:func:`workbench.capture.matting.iter_keyed`, one camera per task), mapped over the
+pipeline's executor; a worker sends a camera's mattes back bit-packed (about 26 MB for
+100 frames at 1920 x 1080) and the main process streams them into the session, which
+commits the array only when every camera is in. The stage is recorded as ``keying`` with
+its parameters (``{"params": KeyingParams.as_dict(), "plate": ...}``, the same record
+:func:`~workbench.capture.matting.key_session` writes with ``store=``) and the versions of
+the videos it read, so a change of any keying parameter, or new footage, makes it due again.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from workbench.capture.matting import KeyingParams
+
+__all__ = ["KEYED", "STAGE", "footage_inputs", "keying_record", "key_footage", "key_camera"]
+
+KEYED = "mattes_keyed"
+STAGE = "keying"
+
+
+def footage_inputs(session) -> list[str]:
+    """Names of the arrays and products that hold the session's footage (the stage's inputs)."""
+    if "frames" in session.array_names:
+        return ["frames"]
+    return sorted(n for n in session.product_names if n.startswith("video_"))
+
+
+def keying_record(params: KeyingParams, plate: str) -> dict:
+    """The parameters the ``keying`` stage records (and compares to skip a current run)."""
+    return {"params": params.as_dict(), "plate": plate}
+
+
+_W: dict = {}
+
+
+def _worker_init(path: str, params: KeyingParams, plate: str) -> None:
+    from workbench.session.store import open_session
+
+    _W.clear()
+    _W.update(session=open_session(path), params=params, plate=plate)
+
+
+def key_camera(c: int) -> tuple[int, np.ndarray, dict]:
+    """Key every frame of camera ``c`` (in a worker set up by the stage).
+
+    Returns
+    -------
+    c : int
+    packed : ndarray of uint8, shape (T, H, ceil(W / 8))
+        The mattes, ``np.packbits(matte, axis=-1)`` per frame.
+    timings : dict
+        :func:`~workbench.capture.matting.iter_keyed`'s seconds per step, with ``total_s``.
+    """
+    from workbench.capture.matting import iter_keyed
+
+    s = _W["session"]
+    t0 = time.perf_counter()
+    tm: dict = {}
+    W, H = s.cameras[c].at(0).size
+    out = np.zeros((s.n_frames, H, (W + 7) // 8), np.uint8)
+    for t, _, m in iter_keyed(s, cameras=[c], params=_W["params"], plate=_W["plate"], timings=tm):
+        out[t] = np.packbits(m, axis=-1)
+    tm.pop("key_frame_s", None)
+    tm["total_s"] = time.perf_counter() - t0
+    return c, out, tm
+
+
+def key_footage(session, params: KeyingParams = KeyingParams(), plate: str = "auto", executor=None,
+                progress: bool = True) -> dict:
+    """Key all of a session's footage into ``mattes_keyed`` and record the ``keying`` stage.
+
+    Parameters
+    ----------
+    session : workbench.session.model.Session
+        With footage for every camera (``Session.has_footage``).
+    params : KeyingParams
+    plate : {"auto", "none"}
+        See :func:`~workbench.capture.matting.iter_keyed`.
+    executor : workbench.executor.Executor, optional
+        Maps the cameras (default: a local process pool).
+    progress : bool
+        A progress bar over cameras.
+
+    Returns
+    -------
+    dict
+        ``seconds`` (wall), ``camera_frames``, ``ms_per_camera_frame`` (wall, all workers
+        together) and ``steps_s``: seconds per step summed over the cameras (``read_s``,
+        ``model_s``, ``plate_s``, ``register_s``, ``geometry_s``, ``key_s``).
+
+    Raises
+    ------
+    DataError
+        If a camera has no footage, or the cameras differ in image size.
+    """
+    from workbench.errors import DataError
+
+    missing = [n for i, n in enumerate(session.camera_names) if not session.has_footage(i)]
+    if missing:
+        raise DataError(session.path, f"cameras {missing} have no footage to key (no 'frames' array, no video)")
+    size = session.image_size
+    if size is None:
+        raise DataError(session.path, "cameras have different image sizes; the keyed mattes need one")
+    if executor is None:
+        from workbench.executor import get_executor
+
+        executor = get_executor("local")
+    t0 = time.perf_counter()
+    T, C = session.n_frames, session.n_cameras
+    W, H = size
+    steps: dict = {}
+    with session.writer(KEYED, (T, C, H, W), bool, layout="image", attrs={"stage": STAGE, "plate": plate}) as w:
+        for c, packed, tm in executor.map(key_camera, range(C), initializer=_worker_init,
+                                          initargs=(str(session.path), params, plate), desc="key", unit="camera",
+                                          progress=progress):
+            for t in range(T):
+                w[t, c] = np.unpackbits(packed[t], axis=-1, count=W).astype(bool)
+            for k, v in tm.items():
+                if isinstance(v, (int, float)) and k.endswith("_s"):
+                    steps[k] = steps.get(k, 0.0) + float(v)
+    session.record_stage(STAGE, keying_record(params, plate), inputs=footage_inputs(session), outputs=[KEYED])
+    wall = time.perf_counter() - t0
+    return {"seconds": round(wall, 2), "camera_frames": T * C, "ms_per_camera_frame": round(1000 * wall / (T * C), 1),
+            "steps_s": {k: round(v, 2) for k, v in steps.items()}}
