@@ -16,12 +16,20 @@ __all__ = ["main"]
 def _cmd_library(args) -> int:
     from workbench.library.mocap import catalog
 
-    rows = catalog(args.clips or None)
+    from workbench.library.user import bvh_catalog, user_specs
+
+    user = {s.name: s for s in user_specs()}
+    named = args.clips or None
+    rows = catalog([c for c in named if c not in user] if named else None) if (not named or
+                                                                                 set(named) - set(user)) else []
+    bvh_rows = bvh_catalog([user[c] for c in named if c in user] if named else None)
+    rows = [{**r, "source_file": r["source"], "source": "derived" if r["derived"] else "deepmimic"} for r in rows]
     if args.selfsim:
         written = _write_selfsim(args.selfsim, Path(args.out), args.rate, args.cycles, args.voxel)
     else:
         written = []
     if args.json:
+        rows = rows + bvh_rows
         print(json.dumps(rows if not written else {"clips": rows, "selfsim": written}))
         return 0
     print(f"{'clip':16s} {'frames':>6s} {'rate':>6s} {'secs':>5s} {'loop':5s} {'speed':>6s} {'kind':8s} scissors (frame side)")
@@ -30,8 +38,11 @@ def _cmd_library(args) -> int:
         sc = ", ".join(f"{s['frame']} {s['side']}" for s in r["scissors"]) or "-"
         print(f"{r['name']:16s} {r['frames']:6d} {r['rate_hz']:6.1f} {r['seconds']:5.2f} {r['loop']:5s} "
               f"{r['speed_mps']:5.2f}  {kind:8s} {sc}")
-    print(f"{len(rows)} clips from the installed pybullet_data (+ derived). Wrap clips list their unique frames "
-          "(the file's duplicate last frame is dropped).")
+    from workbench.library.cli_library import print_rows
+
+    print_rows(bvh_rows)
+    print(f"{len(rows)} clips from the installed pybullet_data (+ derived), {len(bvh_rows)} BVH clips of the user's "
+          "library. Wrap clips list their unique frames (the file's duplicate last frame is dropped).")
     for w in written:
         print(f"wrote {w['png']}  ({w['clip']}: {w['frames']} frames at {w['rate_hz']:g} Hz, "
               f"dominant period {w['period_frames']} frames)")
@@ -63,6 +74,16 @@ def _write_selfsim(clips, out: Path, rate: float, cycles: float, voxel: float) -
     return written
 
 
+def _motion_specs(specs) -> tuple:
+    """``--motion FILE.bvh[:START:END[:LABEL]]`` values as BvhSpecs (checked to load)."""
+    from workbench.library.user import load_spec, parse_motion_spec
+
+    out = tuple(parse_motion_spec(m) for m in specs or ())
+    for s in out:
+        load_spec(s)  # a file that does not parse or map fails here, before anything is written
+    return out
+
+
 def _cmd_synth(args) -> int:
     import resource
     import time
@@ -76,7 +97,7 @@ def _cmd_synth(args) -> int:
     size = (640, 360) if args.small else args.size
     params = SynthParams(
         scene=SceneParams(n_players=args.players, n_frames=args.frames, rate_hz=args.rate, seed=args.seed,
-                          out_of_library=args.out_of_library),
+                          out_of_library=args.out_of_library, motions=_motion_specs(args.motion)),
         rig=RigParams(n_cameras=args.cameras, image_size=size, seed=args.seed),
         noise=NoiseParams(seed=args.seed, calib_rms_px=tuple(args.calib_rms)),
         rgb=not args.no_rgb, workers=args.workers)
@@ -348,7 +369,8 @@ def build_parser() -> argparse.ArgumentParser:
                                 "(Kilner, Guillemaut & Hilton 2009).")
     sub = p.add_subparsers(dest="command", required=True)
 
-    lib = sub.add_parser("library", help="list the motion library; write self-similarity figures")
+    lib = sub.add_parser("library", help="list the motion library; write self-similarity figures; "
+                                         "`library add FILE.bvh` adds a BVH clip")
     lib.add_argument("clips", nargs="*", help="clips to list (default: all)")
     lib.add_argument("--json", action="store_true", help="print a JSON list of clips")
     lib.add_argument("--selfsim", nargs="+", metavar="CLIP", help="write KLD self-similarity PNGs of these clips")
@@ -369,6 +391,9 @@ def build_parser() -> argparse.ArgumentParser:
     sy.add_argument("--small", action="store_true", help="640x360 images, for fast tests")
     sy.add_argument("--out-of-library", type=float, default=0.25, dest="out_of_library",
                     help="fraction of players with actions outside the matching library (default 0.25)")
+    sy.add_argument("--motion", action="append", default=None, metavar="FILE.bvh[:START:END[:LABEL]]",
+                    help="players act this BVH segment instead of library clips (repeatable; END exclusive; "
+                         "LABEL the action for the judge)")
     sy.add_argument("--calib-rms", type=float, nargs=2, default=(1.0, 2.0), metavar=("LO", "HI"), dest="calib_rms",
                     help="reprojection RMS range of the given calibration, px (default 1 2)")
     sy.add_argument("--no-rgb", action="store_true", help="mattes only, no RGB frames")
@@ -466,19 +491,48 @@ def build_parser() -> argparse.ArgumentParser:
     from workbench.render.cli_render import add_render_commands
 
     add_render_commands(sub)  # render, export
+    from workbench.session.cli_recording import add_recording_commands
+
+    add_recording_commands(sub)  # import, export-recording
     return p
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    """Run one ``workbench`` command; the exit status is returned, never raised.
+
+    Every error takes one path (:func:`workbench.cli_errors.explain`): one line on stderr
+    naming the file and field where known, status 2 for bad input, 3 without off-screen
+    rendering, 130 for Ctrl-C, 1 for an internal error; no traceback unless
+    ``WORKBENCH_TRACEBACK=1``.
+    """
+    from workbench.cli_errors import explain, want_traceback
+
+    argv = sys.argv[1:] if argv is None else list(argv)
     try:
-        return args.func(args)
-    except DataError as e:
-        print(f"workbench: error: {e}", file=sys.stderr)
-        return 2
-    except KeyError as e:
-        print(f"workbench: error: {e.args[0] if e.args else e}", file=sys.stderr)
-        return 2
+        if argv[:2] == ["library", "add"]:  # its own options (workbench/library/cli_library.py)
+            from workbench.library.cli_library import add_parser, run_add
+
+            args = add_parser().parse_args(argv[2:])
+            args.func = run_add
+        else:
+            args = build_parser().parse_args(argv)
+    except SystemExit as e:          # argparse: --help (0) or a usage error (2), already printed
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+    except KeyboardInterrupt:
+        print("workbench: interrupted", file=sys.stderr)
+        return 130
+    try:
+        return int(args.func(args) or 0)
+    except SystemExit as e:
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+    except BaseException as e:       # noqa: BLE001 - the one error path
+        status, message = explain(e)
+        if want_traceback():
+            import traceback
+
+            traceback.print_exc()
+        print(f"workbench: {'error: ' if status != 130 else ''}{message}", file=sys.stderr)
+        return status
 
 
 if __name__ == "__main__":
