@@ -284,8 +284,10 @@ def test_reconstruct_an_imported_session_without_truth(synth, tmp_path, capsys):
                  "--json"]) == 0
     rep = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert rep["volume"] == [[x - 6, x + 6], [y - 6, y + 6], [0.0, 2.2]] and rep["mattes"] == "imported"
-    assert main(["reconstruct", str(target), "--json", "--voxel", "0.08", "--workers", "1"]) == 0
+    # the recording's own mattes (footage would be keyed by default; 3 frames make no static plate)
+    assert main(["reconstruct", str(target), "--json", "--voxel", "0.08", "--workers", "1", "--mattes", "given"]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["mattes"] == "given"
     assert out["params"]["cvh"]["region"] == [[x - 6, x + 6], [y - 6, y + 6], [0.0, 2.2]]
     assert "conservative" not in out                             # nothing to measure against
     s = open_session(target)
