@@ -30,12 +30,16 @@ cameras.toml:
   units = "mm"                      # optional (m, cm, mm); else inferred and said
   up = "-z"                         # optional: the calibration axis that points up
   rate_hz = 50                      # optional; else the videos'
+  ground = 0.0                      # optional: the floor on the up axis, calibration units
+  volume = [-5, 5, -4, 4, 2.5]      # optional: X0 X1 Y0 Y1 Z1, world metres; else inferred
+  min_views = 3                     # optional: cameras that must see the inferred volume
   [[camera]]
   name = "cam1"
   footage = "cam1/video.avi"        # a video, a glob of numbered images, or their folder
   plate = "cam1/background.avi"     # optional: the empty scene (video or image)
   calibration = "cam1/config.xml"   # one file, or a glob of one file per frame
-  mattes = "cam1/mattes/*.png"      # optional: mattes instead of keying
+  mattes = "cam1/mattes/*.png"      # optional: mattes instead of keying (all cameras or none)
+  kind = "operator"                 # optional: static or operator (default from the calibration)
 """
 
 
@@ -82,6 +86,7 @@ def add_recording_commands(sub) -> None:
     """Add ``import`` and ``export-recording`` to the ``workbench`` sub-command parser ``sub``."""
     import argparse
 
+    from workbench.cli_args import positive_float, positive_int
     from workbench.session.world import AXES, UNITS
 
     im = sub.add_parser("import", help="make a session from a recording: footage, plates, OpenCV calibrations",
@@ -96,8 +101,8 @@ def add_recording_commands(sub) -> None:
                     help="the floor's coordinate on the up axis, calibration units (default 0: the calibration plane)")
     im.add_argument("--volume", type=float, nargs=5, default=None, metavar=("X0", "X1", "Y0", "Y1", "Z1"),
                     help="capture volume in world metres (default: the ground seen by --min-views cameras, to 2.5 m)")
-    im.add_argument("--rate", type=float, default=None, help="frame rate, Hz (default: the manifest's, the videos')")
-    im.add_argument("--min-views", type=int, default=None, dest="min_views",
+    im.add_argument("--rate", type=positive_float, default=None, help="frame rate, Hz (default: the manifest's, the videos')")
+    im.add_argument("--min-views", type=positive_int, default=None, dest="min_views",
                     help="cameras that must see the inferred volume (default 3)")
     im.add_argument("--overwrite", action="store_true", help="replace an existing session")
     im.add_argument("--json", action="store_true", help="print the import summary as JSON (last line)")

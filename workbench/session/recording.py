@@ -63,10 +63,10 @@ from workbench.session.calibration_io import (CALIBRATION_EXTENSIONS, natural_ke
                                               read_opencv_calibration, write_opencv_calibration)
 from workbench.session.matte_import import _open_image, building_session, check_new_session, read_frame, read_matte
 from workbench.session.video import VideoWriters, video_product
-from workbench.session.world import AXES, UNITS, WorldTransform, capture_volume, infer_world
+from workbench.session.world import AXES, UNITS, capture_volume, infer_world
 
 __all__ = ["import_recording", "export_recording", "read_manifest", "discover_cameras", "CameraSource",
-           "MANIFEST", "VIDEO_EXTENSIONS", "IMAGE_EXTENSIONS", "plate_product"]
+           "MANIFEST", "VIDEO_EXTENSIONS", "IMAGE_EXTENSIONS", "plate_product", "session_plate"]
 
 MANIFEST = "cameras.toml"
 VIDEO_EXTENSIONS = (".avi", ".mp4", ".mov", ".mkv", ".m4v", ".mpg", ".mpeg", ".webm", ".wmv", ".mts", ".ts")
@@ -83,6 +83,27 @@ _NUMBER = re.compile(r"(\d+)$")
 def plate_product(camera_name: str) -> str:
     """Name of the file product that holds a camera's background plate (PNG)."""
     return f"plate_{camera_name}"
+
+
+def session_plate(session, camera) -> np.ndarray | None:
+    """A camera's imported background plate, RGB (H, W, 3) uint8, or None when it has none.
+
+    Parameters
+    ----------
+    session : Session
+    camera : int or str
+        Index or name.
+    """
+    import cv2
+
+    name = session.camera_names[session.camera_index(camera)]
+    if not session.has(plate_product(name)):
+        return None
+    path = session.file(plate_product(name))
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise DataError(path, f"plate of camera {name!r} is not a readable PNG")
+    return np.ascontiguousarray(bgr[..., ::-1])
 
 
 @dataclass
@@ -360,6 +381,8 @@ def _check_camera(src: CameraSource, footage: dict) -> tuple[CameraSequence, dic
     """Check one camera's calibration, plate and mattes; its calibration in the calibration frame."""
     info: dict = {"footage": footage}
     n, size = info["footage"]["frames"], info["footage"]["size"]
+    if isinstance(src.calibration, list) and len(src.calibration) == 1 and n > 1:
+        src.calibration = src.calibration[0]          # a glob that names one file: a static camera
     if isinstance(src.calibration, list):
         cam = read_calibration_frames(src.calibration, n_frames=n, name=src.name, size=size,
                                       where=src.calibration[0].parent)
@@ -620,8 +643,15 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
                              f"up to {z1:g} m"})
     for cam, src in zip(world_cams, sources):
         _in_front(cam, region, cam.meta.get("calibration_file", src.where))
+        image_up = float(-cam.R[:, 1, 2].mean())        # world z of the image's up direction
+        if image_up < 0:
+            notes.append({"what": "pose", "value": cam.name, "warning": True,
+                          "why": f"camera {cam.name!r} is upside down in the world frame (its image up points "
+                                 f"{-image_up:.2f} down): {cam.meta.get('calibration_file')} may hold the "
+                                 f"camera-to-world pose; the workbench reads world-to-camera, x_cam = R X + T"})
     for n in notes:
-        log(("warning: " if n["warning"] else "") + f"{n['what']} inferred: {n['value']} ({n['why']})")
+        log(("warning: " if n["warning"] else "") + (n["why"] if n["what"] == "pose" else
+                                                     f"{n['what']} inferred: {n['value']} ({n['why']})"))
     # 3. write
     meta = {"import": {"source": str(source.resolve()), "manifest": "_manifest" in settings,
                        "cameras": {s.name: {"footage": _footage_name(s), "calibration": cam.meta.get("calibration_file"),
@@ -696,7 +726,7 @@ def export_recording(session, out: str | Path, mattes: bool = False, overwrite: 
     if out.exists() and out.is_dir() and any(out.iterdir()):
         if not overwrite or not (out / MANIFEST).exists():
             raise FileExistsError(f"{out}: exists and is not empty" + ("" if overwrite else
-                                  "; pass overwrite to replace a previous export"))
+                                  "; pass --overwrite (overwrite=True) to replace a previous export"))
     names = [n for n in session.camera_names if session.has_footage(n)]
     skipped = [n for n in session.camera_names if n not in names]
     if not names:
