@@ -109,7 +109,7 @@ class ReconstructParams:
     def __post_init__(self):
         from workbench.errors import check_range
 
-        check_range("ReconstructParams", "mattes", self.mattes, choices=MATTE_SOURCES)
+        check_range("ReconstructParams", "mattes", self.mattes, choices=("auto", *MATTE_SOURCES))
         check_range("ReconstructParams", "min_volume", self.min_volume, lo=0)
         check_range("ReconstructParams", "eval_every", self.eval_every, lo=1, integer=True)
 
