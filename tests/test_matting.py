@@ -4,7 +4,9 @@ Thresholds were set from measured values (small 960 x 540 session, 6 frames at 5
 seeds 0-2): operator cameras keyed IoU 0.59-0.67 (motion-blurred frames skipped), static
 wide shots 0.40-0.41 (players there are 10-16 px tall, so one pixel of boundary error
 costs a lot), the degraded truth mattes 0.11-0.32. At 1920 x 1080 the keyed figures are
-much higher; see the issue note.
+much higher; see the issue note. The static-camera tests of the plate repair and the
+unmixing (players standing still, a floor that is not grass, a given plate) state their
+measured values in their docstrings.
 """
 
 import cv2
@@ -439,3 +441,31 @@ def test_warped_background_pans_and_repairs():
     assert np.array_equal(bl.image[:, :150], frames[t][:, :150])
     with pytest.raises(DataError, match="operator_key"):
         M.KeyingParams(operator_key="fast")
+
+
+def test_a_given_plate_is_used(standing, tmp_path):
+    """A session with a plate of the empty scene (``plate_<camera>``, as ``workbench import``
+    stores it) keys against it: no repair, players standing still key.
+
+    Measured: IoU 0.66 (the plate is the uncompressed render, the footage Motion-JPEG, so
+    they differ a little more than the footage's own median does: 0.72). Floor 0.6.
+    """
+    import shutil
+
+    from workbench.session.recording import plate_product
+    from workbench.synth.pitch import Pitch
+    from workbench.synth.render import render_background
+
+    path = tmp_path / "s"
+    shutil.copytree(standing.path, path)
+    s = open_session(path)
+    empty = render_background(s.camera(0, 0, true=True), Pitch().texture(), cache=False)
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(empty, cv2.COLOR_RGB2BGR))
+    s.put_file(plate_product(s.camera_names[0]), buf.tobytes(), suffix=".png")
+    s.save()
+    s = open_session(path)
+    tm = {}
+    k = M.key_session(s, cameras=[0], timings=tm)
+    assert tm["stood_px"]["cam00"] == 0                                # the empty scene: nothing painted over
+    ev = M.evaluate_keying(s, k, cameras=[0])
+    assert ev["cameras"]["cam00"]["no_stewards"]["iou"] >= 0.6

@@ -2078,18 +2078,11 @@ def _region_for(cam, params: KeyingParams):
 
 
 def _given_plate(session, c: int) -> np.ndarray | None:
-    """The session's given plate of camera c (``plate_<camera>`` PNG product, e.g. from
-    ``workbench import``), RGB (H, W, 3) uint8, or None."""
-    import cv2
+    """The session's given plate of camera c (``plate_<camera>``, from ``workbench import``),
+    RGB (H, W, 3) uint8, or None (:func:`workbench.session.recording.session_plate`)."""
+    from workbench.session.recording import session_plate
 
-    name = f"plate_{session.camera_names[c]}"
-    if name not in session.product_names:
-        return None
-    path = session.file(name)
-    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise DataError(path, f"plate of camera {session.camera_names[c]!r} cannot be read as an image")
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    return session_plate(session, c)
 
 
 def _key_static(session, c, sel, params, plate_mode, tm):
@@ -2139,7 +2132,9 @@ def _key_static(session, c, sel, params, plate_mode, tm):
     bp = None
     t0 = time.perf_counter()
     if plate_mode == "auto":
-        area = params.stood_area * ph * ph if np.isfinite(ph) else 0.0
+        # a given plate is the empty scene: nothing to paint over (a small object on the
+        # pitch would otherwise be painted over and key in every frame)
+        area = params.stood_area * ph * ph if np.isfinite(ph) and given is None else 0.0
         # white kits standing still look like paint: off markings that fit, they are players
         trusted = agree >= params.marking_trust
         bp = background_plate([], model, ids, source=f"{session.name} {name} plate", repair_area_px=area,
