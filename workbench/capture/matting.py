@@ -2078,18 +2078,11 @@ def _region_for(cam, params: KeyingParams):
 
 
 def _given_plate(session, c: int) -> np.ndarray | None:
-    """The session's given plate of camera c (``plate_<camera>`` PNG product, e.g. from
-    ``workbench import``), RGB (H, W, 3) uint8, or None."""
-    import cv2
+    """The session's given plate of camera c (``plate_<camera>``, from ``workbench import``),
+    RGB (H, W, 3) uint8, or None (:func:`workbench.session.recording.session_plate`)."""
+    from workbench.session.recording import session_plate
 
-    name = f"plate_{session.camera_names[c]}"
-    if name not in session.product_names:
-        return None
-    path = session.file(name)
-    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise DataError(path, f"plate of camera {session.camera_names[c]!r} cannot be read as an image")
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    return session_plate(session, c)
 
 
 def _key_static(session, c, sel, params, plate_mode, tm):
@@ -2139,7 +2132,9 @@ def _key_static(session, c, sel, params, plate_mode, tm):
     bp = None
     t0 = time.perf_counter()
     if plate_mode == "auto":
-        area = params.stood_area * ph * ph if np.isfinite(ph) else 0.0
+        # a given plate is the empty scene: nothing to paint over (a small object on the
+        # pitch would otherwise be painted over and key in every frame)
+        area = params.stood_area * ph * ph if np.isfinite(ph) and given is None else 0.0
         # white kits standing still look like paint: off markings that fit, they are players
         trusted = agree >= params.marking_trust
         bp = background_plate([], model, ids, source=f"{session.name} {name} plate", repair_area_px=area,
@@ -2394,7 +2389,7 @@ def key_session(session, cameras=None, frames=None, params: KeyingParams = Keyin
     progress : bool
     store : str, optional
         Write the mattes (all frames and cameras required) as a session array of this
-        name, e.g. ``"mattes_keyed"``, record the ``matting`` stage, and return the stored
+        name, e.g. ``"mattes_keyed"``, record the ``keying`` stage, and return the stored
         array instead of holding the stack in memory. The pipeline can then run on it, or on
         ``"mattes"`` (the degraded truth).
     timings : dict, optional
@@ -2423,11 +2418,12 @@ def key_session(session, cameras=None, frames=None, params: KeyingParams = Keyin
     if len(sel) != T or len(cams) != session.n_cameras or cams != list(range(session.n_cameras)):
         raise ValueError("store= needs every frame and every camera, in order")
     with session.writer(store, (T, session.n_cameras, H, W), bool, layout="image",
-                        attrs={"stage": "matting", "plate": plate}) as w:
+                        attrs={"stage": "keying", "plate": plate}) as w:
         for t, c, m in gen:
             w[t, c] = m
     inputs = [n for n in session.product_names if n.startswith("video_")]
-    session.record_stage("matting", {"params": params.as_dict(), "plate": plate}, inputs=inputs, outputs=[store])
+    # the pipeline's keying stage (workbench.capture.keying_stage) records the same name and parameters
+    session.record_stage("keying", {"params": params.as_dict(), "plate": plate}, inputs=inputs, outputs=[store])
     return session.array(store)
 
 
