@@ -119,8 +119,6 @@ class ReconstructParams:
         object.__setattr__(self, "exclude", tuple(self.exclude))
         for spec in self.exclude:
             parse_exclusion(spec)
-
-    def __post_init__(self):
         from workbench.errors import check_range
 
         check_range("ReconstructParams", "mattes", self.mattes, choices=("auto", *MATTE_SOURCES))
