@@ -21,8 +21,10 @@ honoured by :meth:`Camera.project`.
 Beyond the paper, ``max_rejections`` lets a voxel survive that many vetoes: a camera that
 is wrongly framed or motion blurred for a while (as broadcast cameras now and then are)
 then no longer cuts players apart; 0 is the paper's rule. Two consensus checks handle such
-cameras more selectively: a camera that vetoes most of a frame's consensus hull is left
-out for the frame (:func:`inconsistent_cameras`, on by default), and one that alone cuts
+cameras more selectively: a camera that disagrees with the hull of the others (it vetoes
+most of what they agree on, or far less of it once its image is shifted: a reframe its
+calibration has not followed) is left out for the frame (:func:`camera_agreement`, on by
+default; :func:`fault_windows` filters the verdicts over time), and one that alone cuts
 into a region that every other camera keeps gets a wider tolerance in that region
 (:func:`region_consensus`, ``CVHParams.consensus``, off by default: see there).
 
