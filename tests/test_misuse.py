@@ -32,7 +32,9 @@ import pytest
 from workbench.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
-FAST = ["--voxel", "0.05", "--eval-every", "100", "--workers", "1"]   # reconstruct flags of the small session
+# reconstruct flags of the small session; it has footage (keyed by default), and the probes damage its
+# degraded truth mattes, so those are what it carves
+FAST = ["--voxel", "0.05", "--eval-every", "100", "--workers", "1", "--mattes", "degraded"]
 
 
 # ----------------------------------------------------------------------------- the sessions
@@ -265,11 +267,11 @@ PROBES = [
           issue="2"),
     Probe("reconstruct-min-views-above-cameras", "reconstruct {s} --min-views 9", "base", 2,
           ("session.json", "--min-views", "4 cameras"), issue="2"),
-    Probe("reconstruct-empty-hull", "reconstruct {s} --workers 1 --voxel 0.05", "base", 2,
+    Probe("reconstruct-empty-hull", "reconstruct {s} --workers 1 --voxel 0.05 --mattes degraded", "base", 2,
           ("mattes", "empty in all 6 frames", "nothing was committed"), prep=lambda s, tmp: _no_mattes(s), issue="2"),
     Probe("reconstruct-eval-every-0", "reconstruct {s} --eval-every 0", "base", 2, ("--eval-every",), issue="2"),
     Probe("reconstruct-workers-0", "reconstruct {s} --workers 0", "base", 2, ("--workers",), issue="2"),
-    Probe("reconstruct-all-on-mattes", "reconstruct {s} --workers 1", "base", 2,
+    Probe("reconstruct-all-on-mattes", "reconstruct {s} --workers 1 --mattes degraded", "base", 2,
           ("arrays.zarr/mattes", "gib a frame", "--max-memory"), prep=_all_on_mattes, issue="2"),
     Probe("run-executor-foo", "run {s} --executor foo", "base", 2, ("--executor",), issue="5"),
     Probe("run-tolerance-neg", "run {s} --tolerance -1", "base", 2, ("--tolerance",), issue="2"),
@@ -558,7 +560,7 @@ def _alive(pid: int) -> bool:
 def _start_carving(s: Path, extra_env=None, **popen):
     env = dict(os.environ, PYTHONPATH=str(ROOT), **(extra_env or {}))
     p = subprocess.Popen([sys.executable, "-m", "workbench.cli", "reconstruct", str(s), "--workers", "2",
-                          "--tolerance", "2.5"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, **popen)
+                          "--tolerance", "2.5", "--mattes", "degraded"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, **popen)
     t0 = time.time()
     while len(_children(p.pid)) < 2:           # the pool's workers are carving
         assert p.poll() is None, p.stderr.read().decode()[-2000:]

@@ -315,6 +315,9 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     params = dataclasses.replace(params, mattes=matte_source(session, params.mattes))
     keyed_report = None
     given, params = params, with_session_volume(session, params)   # stage record: the caller's params
+    from workbench.reconstruct.budget import check_carve_memory, check_views
+
+    check_views(session, params)                                      # refuse before keying and carving
     if params.mattes == "keyed" and (key or not session.has("mattes_keyed")):
         from workbench.capture.keying_stage import STAGE, footage_inputs, key_footage, keying_record
         from workbench.capture.matting import KeyingParams
@@ -332,9 +335,6 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
         from workbench.executor import get_executor
 
         executor = get_executor("local", workers)
-    from workbench.reconstruct.budget import check_carve_memory, check_views
-
-    check_views(session, params)                                                  # refuse before carving
     check_carve_memory(session, params, workers=getattr(executor, "workers", 1))
     t0 = time.perf_counter()
     results = [None] * T
