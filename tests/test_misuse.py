@@ -32,9 +32,8 @@ import pytest
 from workbench.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
-# reconstruct flags of the small session; it has footage (keyed by default), and the probes damage its
-# degraded truth mattes, so those are what it carves
-FAST = ["--voxel", "0.05", "--eval-every", "100", "--workers", "1", "--mattes", "degraded"]
+# reconstruct flags of the small session: the degraded truth mattes (the `mattes` array the probes damage)
+FAST = ["--mattes", "degraded", "--voxel", "0.05", "--eval-every", "100", "--workers", "1"]
 
 
 # ----------------------------------------------------------------------------- the sessions
@@ -267,11 +266,11 @@ PROBES = [
           issue="2"),
     Probe("reconstruct-min-views-above-cameras", "reconstruct {s} --min-views 9", "base", 2,
           ("session.json", "--min-views", "4 cameras"), issue="2"),
-    Probe("reconstruct-empty-hull", "reconstruct {s} --workers 1 --voxel 0.05 --mattes degraded", "base", 2,
+    Probe("reconstruct-empty-hull", "reconstruct {s} --mattes degraded --workers 1 --voxel 0.05", "base", 2,
           ("mattes", "empty in all 6 frames", "nothing was committed"), prep=lambda s, tmp: _no_mattes(s), issue="2"),
     Probe("reconstruct-eval-every-0", "reconstruct {s} --eval-every 0", "base", 2, ("--eval-every",), issue="2"),
     Probe("reconstruct-workers-0", "reconstruct {s} --workers 0", "base", 2, ("--workers",), issue="2"),
-    Probe("reconstruct-all-on-mattes", "reconstruct {s} --workers 1 --mattes degraded", "base", 2,
+    Probe("reconstruct-all-on-mattes", "reconstruct {s} --mattes degraded --workers 1", "base", 2,
           ("arrays.zarr/mattes", "gib a frame", "--max-memory"), prep=_all_on_mattes, issue="2"),
     Probe("run-executor-foo", "run {s} --executor foo", "base", 2, ("--executor",), issue="5"),
     Probe("run-tolerance-neg", "run {s} --tolerance -1", "base", 2, ("--tolerance",), issue="2"),
