@@ -225,8 +225,14 @@ def test_cli_render(scene, tmp_path, capsys, offscreen):
     info = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert info["camera"] == "c1" and info["size"] == list(SIZE)
     assert cv2.imread(str(out)).shape == (SIZE[1], SIZE[0], 3)
-    rc = main(["render", str(scene["path"]), "--camera", "c1", "--frame", "2", "--out", str(out), "--kind", "overlay"])
+    before = out.read_bytes()
+    rc = main(["render", str(scene["path"]), "--camera", "c1", "--frame", "2", "--out", str(out), "--kind", "cvh"])
+    assert rc == 2 and "--overwrite" in capsys.readouterr().err
+    assert out.read_bytes() == before
+    rc = main(["render", str(scene["path"]), "--camera", "c1", "--frame", "2", "--out", str(tmp_path / "overlay.png"),
+               "--kind", "overlay"])
     assert rc == 2 and "has no matches" in capsys.readouterr().err
+    assert not (tmp_path / "overlay.png").exists()
 
 
 def _render_in_child(path):
