@@ -783,23 +783,48 @@ def consensus_probe(cameras: list[Camera], distances: list[np.ndarray], params: 
                                 max_rejections=1, exclude_cameras=False, consensus=False)
     hull = conservative_visual_hull(cameras, [np.zeros((c.height, c.width), bool) for c in cameras], probe,
                                     distances=distances, backgrounds=backgrounds)
-    C, M = len(cameras), len(hull)
+    dist, seen, veto = _camera_vetoes(cameras, distances, hull.points(), hull.voxel, params.tolerance_px)
+    return ConsensusProbe(hull.voxel, hull.indices, seen, veto, dist)
+
+
+def _camera_vetoes(cameras, distances, centres: np.ndarray, voxel: float, tolerance_px: float):
+    """Each camera's verdict on voxel centres: the CVH test of :func:`conservative_visual_hull`.
+
+    Parameters
+    ----------
+    cameras : list of Camera
+    distances : list of ndarray
+        :func:`distance_to_foreground` per camera, pixels.
+    centres : (M, 3) ndarray
+        Voxel centres, metres.
+    voxel : float
+        Voxel edge, metres (its projected radius widens the tolerance).
+    tolerance_px : float
+
+    Returns
+    -------
+    dist : (C, M) float32 ndarray
+        Distance to the nearest foreground pixel (NaN where the camera does not see it).
+    seen, veto : (C, M) bool ndarray
+        Whether the camera sees the voxel, and whether it would carve it away.
+    """
+    C, M = len(cameras), len(centres)
     seen = np.zeros((C, M), bool)
     veto = np.zeros((C, M), bool)
     dist = np.full((C, M), np.nan, np.float32)
-    if M:
-        centres = hull.points()
-        half = hull.voxel / 2
-        for c, (cam, D) in enumerate(zip(cameras, distances)):
-            uv, z = cam.project(centres)
-            s = cam.in_image(uv, z)
-            iu = np.rint(uv[s, 0]).astype(np.intp)
-            iv = np.rint(uv[s, 1]).astype(np.intp)
-            r = max(cam.K[0, 0], cam.K[1, 1]) * half * np.sqrt(3) / z[s]
-            seen[c] = s
-            dist[c, s] = D[iv, iu]
-            veto[c, s] = dist[c, s] > params.tolerance_px + r
-    return ConsensusProbe(hull.voxel, hull.indices, seen, veto, dist)
+    if M == 0:
+        return dist, seen, veto
+    half = voxel / 2
+    for c, (cam, D) in enumerate(zip(cameras, distances)):
+        uv, z = cam.project(centres)
+        s = cam.in_image(uv, z)
+        iu = np.rint(uv[s, 0]).astype(np.intp)
+        iv = np.rint(uv[s, 1]).astype(np.intp)
+        r = max(cam.K[0, 0], cam.K[1, 1]) * half * np.sqrt(3) / z[s]
+        seen[c] = s
+        dist[c, s] = D[iv, iu]
+        veto[c, s] = dist[c, s] > tolerance_px + r
+    return dist, seen, veto
 
 
 def region_consensus(probe: ConsensusProbe, params: CVHParams = CVHParams()) -> tuple[list, dict]:
@@ -1046,21 +1071,7 @@ def _verdicts(cameras, distances, probe: ConsensusProbe, params: CVHParams):
     from workbench.reconstruct.hull import Hull as _Hull
 
     centres = _Hull(probe.voxel, probe.indices).points()
-    C, M = len(cameras), len(probe.indices)
-    seen = np.zeros((C, M), bool)
-    veto = np.zeros((C, M), bool)
-    dist = np.full((C, M), np.nan, np.float32)
-    half = probe.voxel / 2
-    for c, (cam, D) in enumerate(zip(cameras, distances)):
-        uv, z = cam.project(centres)
-        s = cam.in_image(uv, z)
-        iu = np.rint(uv[s, 0]).astype(np.intp)
-        iv = np.rint(uv[s, 1]).astype(np.intp)
-        r = max(cam.K[0, 0], cam.K[1, 1]) * half * np.sqrt(3) / z[s]
-        seen[c] = s
-        dist[c, s] = D[iv, iu]
-        veto[c, s] = dist[c, s] > params.tolerance_px + r
-    return dist, seen, veto
+    return _camera_vetoes(cameras, distances, centres, probe.voxel, params.tolerance_px)
 
 
 def inconsistent_cameras(cameras: list[Camera], distances: list[np.ndarray], params: CVHParams = CVHParams(),
