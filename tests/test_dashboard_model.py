@@ -175,6 +175,22 @@ def test_model_selection_methods_and_keys(model):
         m.set_method("nope")
 
 
+def test_camera_view_shows_the_mattes_the_hull_was_carved_from(model):
+    """A keyed session's camera view shows the keyed mattes, not the degraded truth beside them."""
+    m = model
+    s = m.shared.session
+    given = np.asarray(s.matte(5, m.camera)) > 127
+    keyed = np.zeros(s.mattes.shape, np.uint8)
+    keyed[:, :, :8, :8] = 255                       # unlike any real matte
+    with s.writer("mattes_keyed", keyed.shape, np.uint8) as w:
+        w[:] = keyed
+    rec = s.stages.get("reconstruct", {})
+    assert m.camera_overlay(5)["matte"].sum() == given.sum()       # carved from `mattes` so far
+    s.record_stage("reconstruct", {**rec.get("params", {}), "mattes": "keyed"})
+    ov = m.camera_overlay(5)
+    assert ov["matte"].sum() == 64 and ov["matte"][:8, :8].all()
+
+
 def test_camera_overlay_projects_labels_and_proxies(model):
     m = model
     m.timeline.set_frame(5)

@@ -22,6 +22,7 @@ import numpy as np
 from workbench.dashboard.events import Observable
 from workbench.dashboard.scene import bones, project, proxy_joints, track_colour
 from workbench.dashboard.timeline import Timeline
+from workbench.render.split import matte_source
 from workbench.session.annotations import KEYS, LABELS, agreement, due_frames, next_unannotated, table_one
 
 __all__ = ["DashboardModel", "METHOD_ORDER"]
@@ -300,8 +301,10 @@ class DashboardModel(Observable):
             except Exception as e:
                 self.status(f"frame {t} of camera {s.camera_names[c]} cannot be read: {e}", "warning")
             matte = None
-            if s.mattes is not None:
-                matte = np.asarray(s.matte(t, c)) > (0 if s.mattes.dtype == bool else 127)
+            src = matte_source(s)          # the mattes the hull was carved from (keyed by default)
+            if s.has(src):
+                arr = s.array(src)
+                matte = np.asarray(arr[t, c]) > (0 if arr.dtype == bool else 127)
         cam = s.camera(c, t)
         out = {"frame": frame, "matte": matte, "size": tuple(cam.size), "camera": s.camera_names[c],
                "kind": s.cameras[c].kind, "labels": [], "skeletons": [], "t": t}
