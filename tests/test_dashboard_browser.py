@@ -122,8 +122,12 @@ def test_step_select_annotate_reload(page, url):
     while frame_now() < 4 and time.time() - t0 < 20:
         page.wait_for_timeout(100)
     page.keyboard.press(" ")                       # ... and pause
-    page.wait_for_timeout(500)
-    t_paused = frame_now()
+    t_paused, t1 = frame_now(), time.time()        # the display may still catch up with frames
+    while time.time() - t1 < 8:                    # already sent (a loaded box): let it settle,
+        page.wait_for_timeout(500)                 # and fail if playback never stops
+        if frame_now() == t_paused:
+            break
+        t_paused = frame_now()
     assert t_paused >= 4
     page.wait_for_timeout(600)
     assert frame_now() == t_paused
