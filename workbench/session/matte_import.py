@@ -153,11 +153,16 @@ def _load_checked(path: Path, size, what: str, png_only: bool):
     return im
 
 
-def _numbered(folder: Path, exts: tuple, what: str) -> dict[int, Path]:
+def frame_numbered(paths, what: str) -> dict[int, Path]:
+    """Files by frame number: the last run of digits of each file's stem.
+
+    Raises
+    ------
+    DataError
+        Naming the file whose name has no number, or the second file of a frame.
+    """
     files: dict[int, Path] = {}
-    for p in folder.iterdir():
-        if p.name.startswith(".") or not p.is_file() or p.suffix.lower() not in exts:
-            continue
+    for p in paths:
         m = _NUMBER.search(p.stem)
         if not m:
             raise DataError(p, f"{what} file name has no frame number (expected e.g. 0001{p.suffix})")
@@ -211,7 +216,8 @@ def scan_image_folders(folder: str | Path, cameras: list[str], exts=MATTE_EXTENS
         if not d.is_dir():
             raise DataError(d, f"{what} folder for camera {cam!r} is missing (expected "
                                f"{d}/<frame>{exts[0]}); every calibrated camera needs one")
-        files = _numbered(d, exts, what)
+        files = frame_numbered([p for p in d.iterdir() if not p.name.startswith(".") and p.is_file()
+                                and p.suffix.lower() in exts], what)
         if not files:
             raise DataError(d, f"no {what} files ({', '.join(exts)}) for camera {cam!r}")
         per_cam.append(files)

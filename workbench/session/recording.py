@@ -49,7 +49,6 @@ Examples
 from __future__ import annotations
 
 import glob as _glob
-import re
 import shutil
 import tomllib
 from dataclasses import dataclass, field
@@ -61,7 +60,8 @@ from workbench.capture.camera import CameraSequence
 from workbench.errors import DataError
 from workbench.session.calibration_io import (CALIBRATION_EXTENSIONS, natural_key, read_calibration_frames,
                                               read_opencv_calibration, write_opencv_calibration)
-from workbench.session.matte_import import _open_image, building_session, check_new_session, read_frame, read_matte
+from workbench.session.matte_import import (_open_image, building_session, check_new_session, frame_numbered,
+                                             read_frame, read_matte)
 from workbench.session.video import VideoWriters, video_product
 from workbench.session.world import AXES, UNITS, capture_volume, infer_world
 
@@ -77,7 +77,6 @@ PLATE_FRAMES = 25
 
 _TOP_KEYS = {"units", "up", "ground", "rate_hz", "volume", "min_views", "camera"}
 _CAMERA_KEYS = {"name", "footage", "plate", "calibration", "mattes", "kind"}
-_NUMBER = re.compile(r"(\d+)$")
 
 
 def plate_product(camera_name: str) -> str:
@@ -141,15 +140,7 @@ def _has_glob(text: str) -> bool:
 
 def _numbered(paths: list[Path], what: str, where) -> list[Path]:
     """Numbered files in frame order; the numbers must be contiguous."""
-    by = {}
-    for p in paths:
-        m = _NUMBER.search(p.stem)
-        if not m:
-            raise DataError(p, f"{what} file name has no frame number (expected e.g. 0001{p.suffix})")
-        n = int(m.group(1))
-        if n in by:
-            raise DataError(p, f"frame {n} appears twice ({by[n].name} and {p.name})")
-        by[n] = p
+    by = frame_numbered(paths, what)
     if not by:
         raise DataError(where, f"no {what} files")
     lo, hi = min(by), max(by)
