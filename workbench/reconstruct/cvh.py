@@ -942,25 +942,28 @@ def _alignment_gain(cam: Camera, D: np.ndarray, centres: np.ndarray, voxel: floa
     lim = params.tolerance_px + max(cam.K[0, 0], cam.K[1, 1]) * voxel / 2 * np.sqrt(3) / np.maximum(z, 1e-9)
     H, W = D.shape
 
-    def share(dx, dy):
-        iu = np.rint(uv[:, 0] + dx).astype(np.intp)
-        iv = np.rint(uv[:, 1] + dy).astype(np.intp)
-        ok = (iu >= 0) & (iu < W) & (iv >= 0) & (iv < H)
-        if ok.mean() < 0.8:  # shifted mostly off the image: no evidence
-            return 1.0
-        return float((D[iv[ok], iu[ok]] > lim[ok]).mean())
+    def shares(dx, dys):
+        """The veto share at shift (dx, dy) for every dy of ``dys`` (1 where mostly off the image)."""
+        iu = np.rint(uv[:, 0] + dx).astype(np.intp)                       # (M,)
+        iv = np.rint(uv[None, :, 1] + dys[:, None]).astype(np.intp)       # (S, M)
+        ok = ((iu >= 0) & (iu < W))[None, :] & (iv >= 0) & (iv < H)
+        vetoed = (D[np.clip(iv, 0, H - 1), np.clip(iu, 0, W - 1)[None, :]] > lim) & ok
+        n = ok.sum(axis=1)
+        out = vetoed.sum(axis=1) / np.maximum(n, 1)
+        out[n < 0.8 * len(iu)] = 1.0   # shifted mostly off the image: no evidence
+        return out
 
-    s0 = share(0, 0)
+    s0 = float(shares(0.0, np.zeros(1))[0])
     steps = np.arange(-reach_px, reach_px + 1, 6.0)
     best, arg = s0, (0.0, 0.0)
     for dx in steps:
-        for dy in steps:
-            v = share(dx, dy)
-            if v < best:
-                best, arg = v, (dx, dy)
-    for dx in np.arange(-4, 5) + arg[0]:
-        for dy in np.arange(-4, 5) + arg[1]:
-            best = min(best, share(dx, dy))
+        v = shares(dx, steps)
+        j = int(np.argmin(v))                 # the first of the row's least, as a scan finds it
+        if v[j] < best:
+            best, arg = float(v[j]), (dx, steps[j])
+    fine = np.arange(-4, 5)
+    for dx in fine + arg[0]:
+        best = min(best, float(shares(dx, fine + arg[1]).min()))
     return s0 - best if best <= _SHIFT_RESIDUAL * s0 else 0.0
 
 
