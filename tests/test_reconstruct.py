@@ -86,6 +86,14 @@ def test_figure2(session_path, tmp_path, offscreen):
     r = figure2(open_session(session_path), tmp_path / "fig2.png", t=2, mattes="true")
     assert (tmp_path / "fig2.png").stat().st_size > 20_000
     assert r["kept"]["conservative"] >= r["kept"]["classic"]
+    # by default the figure carves the mattes the session's hull was carved from
+    s = open_session(session_path)
+    params = s.stages.get("reconstruct", {}).get("params", {})
+    s.record_stage("reconstruct", {**params, "mattes": "degraded"})
+    assert figure2(s, tmp_path / "fig2d.png", t=2)["mattes"] == "degraded"
+    s.record_stage("reconstruct", {**params, "mattes": "true"})
+    t = figure2(s, tmp_path / "fig2t.png", t=2)
+    assert t["mattes"] == "true" and t["kept"] == r["kept"]
 
 
 def test_reconstruct_analyst_exclusion(session_path, capsys):

@@ -28,7 +28,7 @@ def pick_player(truth, t: int) -> int:
 
 
 def figure2(session, out: str | Path, t: int | None = None, actor: int | None = None, params=None,
-            mattes: str = "degraded") -> dict:
+            mattes: str | None = None) -> dict:
     """Write Figure 2: classic beside conservative hull of one player, over the true body.
 
     Parameters
@@ -42,12 +42,15 @@ def figure2(session, out: str | Path, t: int | None = None, actor: int | None = 
     actor : int, optional
         Actor index (default: :func:`pick_player`).
     params : CVHParams, optional
-    mattes : {'degraded', 'true', 'keyed'}
+    mattes : {'degraded', 'true', 'keyed'}, optional
+        Default: the mattes the session's hull was carved from (its ``reconstruct``
+        stage), else ``degraded``.
 
     Returns
     -------
     dict
-        ``png``, ``frame``, ``actor``, and the fraction of the body each hull keeps.
+        ``png``, ``frame``, ``actor``, ``mattes`` (the source carved), and the fraction of
+        the body each hull keeps.
     """
     from workbench.library.body import body_mesh
     from workbench.reconstruct.cvh import CVHParams, classic_visual_hull, conservative_visual_hull, distance_to_foreground
@@ -64,6 +67,9 @@ def figure2(session, out: str | Path, t: int | None = None, actor: int | None = 
     region = ((root[0] - 1.5, root[0] + 1.5), (root[1] - 1.5, root[1] + 1.5), (0.0, 2.56))
     p = dataclasses.replace(params, region=region)
     cams = [session.camera(c, t) for c in range(session.n_cameras)]
+    if mattes is None:
+        carved = session.stages.get("reconstruct", {}).get("params", {}).get("mattes")
+        mattes = carved if carved in MATTE_SOURCES and session.has(MATTE_SOURCES[carved]) else "degraded"
     arr = session.array(MATTE_SOURCES[mattes])
     ms = [np.asarray(arr[t, c]) != 0 for c in range(session.n_cameras)]
     d = [distance_to_foreground(m) for m in ms]
@@ -101,4 +107,4 @@ def figure2(session, out: str | Path, t: int | None = None, actor: int | None = 
                  "given (degraded) calibration; the true body in red", fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.93))
     save_figure(fig, out)
-    return {"png": str(out), "frame": t, "actor": a, "kept": kept}
+    return {"png": str(out), "frame": t, "actor": a, "mattes": mattes, "kept": kept}
