@@ -204,6 +204,9 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
 
     t0 = time.perf_counter()
     timings = {}
+    # the pitch texture (~8 s) is made once, here, while the scene is simulated: the forked
+    # workers find it in Pitch.texture's cache instead of each making its own
+    texture = _texture_thread() if params.rgb and params.rgb_cameras != () else None
     scene = synthesize_scene(params.scene)
     timings["scene_s"] = time.perf_counter() - t0
     cams_true = broadcast_rig(scene, params.rig)
@@ -244,6 +247,8 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
     if any(not 0 <= c < C for c in rgb_cams):
         raise ValueError(f"rgb_cameras {params.rgb_cameras} outside the {C} cameras")
     init = (scene, cams_true, params.noise, unusable, phantoms, rgb_cams, params.rgb_noise)
+    if texture is not None:
+        texture.join()
     t_render = time.perf_counter()
     ctx = _pool_context()
     tmp = Path(tempfile.mkdtemp(prefix=f".{session.path.name}.video-", dir=session.path.parent))
@@ -262,8 +267,8 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
                 results = pool.map(render_frame, range(T), chunksize=1)
             try:
                 for t, mt, md, rgb in results:  # in frame order
-                    w_true[t] = np.unpackbits(mt, axis=-1, count=W).astype(bool)
-                    w_deg[t] = np.unpackbits(md, axis=-1, count=W).astype(bool)
+                    w_true[t] = np.unpackbits(mt, axis=-1, count=W).view(bool)  # 0/1 bytes: a view, not a copy
+                    w_deg[t] = np.unpackbits(md, axis=-1, count=W).view(bool)
                     if videos is not None:
                         videos.write(rgb)
                     bar.update(1)
@@ -284,6 +289,18 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
     session.save()
     timings["total_s"] = time.perf_counter() - t0
     return session, timings
+
+
+def _texture_thread():
+    """Start making the default pitch texture in a thread (numpy and OpenCV release the GIL);
+    join it before forking the workers."""
+    import threading
+
+    from workbench.synth.pitch import Pitch
+
+    th = threading.Thread(target=Pitch().texture, name="pitch-texture", daemon=True)
+    th.start()
+    return th
 
 
 def _pool_context():

@@ -248,13 +248,13 @@ def degrade_matte(matte: np.ndarray, rng: np.random.Generator, params: NoisePara
     """
     m = matte.astype(np.uint8)
     H, W = m.shape
-    ys, xs = np.nonzero(m)
-    if len(ys):
+    bx, by, bw, bh = cv2.boundingRect(m)  # the players' bounding box (a full-frame nonzero costs ~10x more)
+    if bw > 0:
         # boundary: eroded where a smooth field is negative, dilated where positive, each
         # by a radius in boundary_px; only the players' neighbourhood is processed
         pad = 2 * max(params.boundary_px) + 2
-        y0, y1 = max(0, ys.min() - pad), min(H, ys.max() + pad + 1)
-        x0, x1 = max(0, xs.min() - pad), min(W, xs.max() + pad + 1)
+        y0, y1 = max(0, by - pad), min(H, by + bh - 1 + pad + 1)
+        x0, x1 = max(0, bx - pad), min(W, bx + bw - 1 + pad + 1)
         crop = m[y0:y1, x0:x1]
         r = int(rng.integers(params.boundary_px[0], params.boundary_px[1] + 1))
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))

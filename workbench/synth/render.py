@@ -1346,13 +1346,20 @@ def _paint_bodies(camera, layer, bodies, L, C, levels, segments):
 def _fill_holes(layer, matte, painted):
     """Matte pixels the meshes missed (their outline is within +-0.5 % of a radius of the
     exact one) take the colour of a painted 8-neighbour."""
+    import cv2
+
     H, W = matte.shape
     done = np.zeros(H * W, bool)
     done[painted] = True
     done = done.reshape(H, W)
-    ys, xs = np.nonzero(matte & ~done)
+    bx, by, bw, bh = cv2.boundingRect(matte.view(np.uint8))  # look for misses inside the matte's box only
+    if bw == 0:
+        return
+    ys, xs = np.nonzero(matte[by:by + bh, bx:bx + bw] & ~done[by:by + bh, bx:bx + bw])
     if len(ys) == 0:
         return
+    ys += by
+    xs += bx
     pending = np.ones(len(ys), bool)
     for dy, dx in ((0, -1), (0, 1), (-1, 0), (1, 0), (-1, -1), (-1, 1), (1, -1), (1, 1)):
         y2 = np.clip(ys + dy, 0, H - 1)
