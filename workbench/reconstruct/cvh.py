@@ -942,28 +942,38 @@ def _alignment_gain(cam: Camera, D: np.ndarray, centres: np.ndarray, voxel: floa
     lim = params.tolerance_px + max(cam.K[0, 0], cam.K[1, 1]) * voxel / 2 * np.sqrt(3) / np.maximum(z, 1e-9)
     H, W = D.shape
 
-    def shares(dx, dys):
-        """The veto share at shift (dx, dy) for every dy of ``dys`` (1 where mostly off the image)."""
-        iu = np.rint(uv[:, 0] + dx).astype(np.intp)                       # (M,)
-        iv = np.rint(uv[None, :, 1] + dys[:, None]).astype(np.intp)       # (S, M)
-        ok = ((iu >= 0) & (iu < W))[None, :] & (iv >= 0) & (iv < H)
-        vetoed = (D[np.clip(iv, 0, H - 1), np.clip(iu, 0, W - 1)[None, :]] > lim) & ok
-        n = ok.sum(axis=1)
-        out = vetoed.sum(axis=1) / np.maximum(n, 1)
-        out[n < 0.8 * len(iu)] = 1.0   # shifted mostly off the image: no evidence
+    iu0 = uv[:, 0]
+    iv0 = uv[:, 1]
+    n_pts = len(iu0)
+
+    def shares(dxs, dys):
+        """The veto share at every shift (dx, dy) of the grid ``dxs`` x ``dys``, shape (X, Y).
+
+        1 where the shift puts the voxels mostly off the image (no evidence). One gather of
+        (X, Y, M) lookups: the shifts are in whole pixels, so shifting the rounded
+        projection is shifting the projection and rounding.
+        """
+        iu = np.rint(iu0[None, :] + dxs[:, None]).astype(np.intp)          # (X, M)
+        iv = np.rint(iv0[None, :] + dys[:, None]).astype(np.intp)          # (Y, M)
+        oku = (iu >= 0) & (iu < W)
+        okv = (iv >= 0) & (iv < H)
+        flat = np.clip(iv, 0, H - 1)[None, :, :] * W + np.clip(iu, 0, W - 1)[:, None, :]   # (X, Y, M)
+        ok = oku[:, None, :] & okv[None, :, :]
+        vetoed = (D.reshape(-1)[flat] > lim) & ok
+        n = ok.sum(axis=2)
+        out = vetoed.sum(axis=2) / np.maximum(n, 1)
+        out[n < 0.8 * n_pts] = 1.0
         return out
 
-    s0 = float(shares(0.0, np.zeros(1))[0])
+    s0 = float(shares(np.zeros(1), np.zeros(1))[0, 0])
     steps = np.arange(-reach_px, reach_px + 1, 6.0)
+    grid = shares(steps, steps)
+    k = int(np.argmin(grid))              # the first least in scan order (dx-major), as a scan finds it
     best, arg = s0, (0.0, 0.0)
-    for dx in steps:
-        v = shares(dx, steps)
-        j = int(np.argmin(v))                 # the first of the row's least, as a scan finds it
-        if v[j] < best:
-            best, arg = float(v[j]), (dx, steps[j])
+    if grid.flat[k] < best:
+        best, arg = float(grid.flat[k]), (float(steps[k // len(steps)]), float(steps[k % len(steps)]))
     fine = np.arange(-4, 5)
-    for dx in fine + arg[0]:
-        best = min(best, float(shares(dx, fine + arg[1]).min()))
+    best = min(best, float(shares(fine + arg[0], fine + arg[1]).min()))
     return s0 - best if best <= _SHIFT_RESIDUAL * s0 else 0.0
 
 
