@@ -11,6 +11,7 @@ what each figure is; rerunning reuses what is current.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
 import time
@@ -50,7 +51,8 @@ def _measures(out: Path) -> dict:
     from workbench.library.build import LibraryParams, cache_dir
     from workbench.shape.measures import MeasureParams, run_measures
 
-    key = f"{LibraryParams().key()}-{abs(hash(repr(MeasureParams()))) % 10 ** 10}"
+    # hashlib, not hash(): str hashes are salted per process, so the old key never hit again
+    key = f"{LibraryParams().key()}-{hashlib.sha1(repr(MeasureParams()).encode()).hexdigest()[:10]}"
     cdir = cache_dir() / "measures" / key
     if not (cdir / "measures.json").exists():
         tmp = cdir.with_name(cdir.name + ".tmp")
