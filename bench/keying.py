@@ -6,8 +6,9 @@ folder: 8 players, 12 cameras at 1920 x 1080, 6 static and 6 operator, ``--frame
 frames), keyed three ways on the same frames:
 
 * **ours**: ``iter_keyed(session)`` with the default ``KeyingParams``: per static camera a
-  plate (median of medians of 9 frames, players who stood painted over) and the
-  difference key; per operator camera the ECC registration of nearby frames and the warped
+  plate (the session's given empty-scene plate ``plate_<camera>`` when it has one, which the
+  synthesiser writes for every static camera; else the median of medians of 9 frames,
+  players who stood painted over) and the difference key; per operator camera the ECC registration of nearby frames and the warped
   plate. Timed in all: decoding, colour models, plates, registration, keying
   (``ms_per_camera_frame`` = wall time / camera-frames; the ``timings`` breakdown is printed).
 * **MOG2**: ``cv2.createBackgroundSubtractorMOG2()`` (defaults: history 500, shadows
@@ -18,7 +19,10 @@ frames), keyed three ways on the same frames:
 All three are scored by ``evaluate_keying`` against the exact truth mattes with the
 pitch-side stewards left out (they are people in the footage, absent from the truth) and
 the motion-blurred windows skipped: pooled IoU and the median boundary distance (pixels),
-per camera kind. ``speedup_vs`` is the median over ``--repeats`` of (peer time / our time),
+per camera kind. When static cameras have given plates, they are keyed a second time with
+``plate="median"`` (the given plates ignored) and reported apart as
+``static_without_given_plate`` (``iou``, ``boundary_median_px``, ``ms_per_camera_frame``),
+while ``static_plate`` says which plate ``iou.static`` was keyed with. ``speedup_vs`` is the median over ``--repeats`` of (peer time / our time),
 each repeat running the three methods one after the other (order rotated), so the shared
 machine's load hits them alike. The box is 2 shared vCPUs (/work/shared/RECIPES.md):
 compare figures within a run; the load average is printed.
@@ -65,8 +69,8 @@ def _packed(n_frames: int, n_cams: int, H: int, W: int) -> np.ndarray:
     return np.zeros((n_frames, n_cams, H, (W + 7) // 8), np.uint8)
 
 
-def run_ours(session, cams, frames, params: KeyingParams):
-    """Key with ours; returns (seconds, packed mattes (T, C, H, W/8), timings)."""
+def run_ours(session, cams, frames, params: KeyingParams, plate: str = "auto"):
+    """Key with ours (``iter_keyed(..., plate=plate)``); returns (seconds, packed mattes (T, C, H, W/8), timings)."""
     W, H = session.image_size
     ti = {t: i for i, t in enumerate(frames)}
     ci = {c: j for j, c in enumerate(cams)}
@@ -74,7 +78,7 @@ def run_ours(session, cams, frames, params: KeyingParams):
     tm: dict = {}
     pack_s = 0.0
     t0 = time.perf_counter()
-    for t, c, m in iter_keyed(session, cams, frames, params=params, timings=tm):
+    for t, c, m in iter_keyed(session, cams, frames, params=params, plate=plate, timings=tm):
         t1 = time.perf_counter()
         out[ti[t], ci[c]] = np.packbits(m, axis=-1)
         pack_s += time.perf_counter() - t1
@@ -175,6 +179,20 @@ def run(args) -> dict:
             if name not in results:
                 results[name] = score(session, cams, frames, packed)
             del packed
+    # the static cameras again, their given plates ignored (the temporal median): both figures, never mixed up
+    from workbench.session.recording import session_plate
+
+    static = [c for c in cams if session.cameras[c].kind == "static"]
+    given = [session.camera_names[c] for c in static if session_plate(session, c) is not None]
+    no_given = None
+    if given:
+        session = open_session(path)
+        s, packed, tm_med = run_ours(session, static, frames, params, plate="median")
+        sc = score(session, static, frames, packed)
+        del packed
+        no_given = {"iou": sc["static"]["iou"], "boundary_median_px": sc["static"]["boundary_median_px"],
+                    "ms_per_camera_frame": 1000 * s / (len(frames) * len(static)),
+                    "cameras": {k: v["iou"] for k, v in sc["cameras"].items()}}
     ours_ms = 1000 * med(times["ours"]) / n
     ratios = {k: med([a / b for a, b in zip(times[k], times["ours"])]) for k in ("mog2", "knn")}
     return {
@@ -182,6 +200,9 @@ def run(args) -> dict:
         "image_size": [W, H], "camera_frames": n, "repeats": args.repeats, "load_average": list(os.getloadavg()),
         "iou": {k: (results["ours"][k] or {}).get("iou") for k in ("static", "operator")},
         "boundary_median_px": {k: (results["ours"][k] or {}).get("boundary_median_px") for k in ("static", "operator")},
+        "static_plate": (f"given ({len(given)} of {len(static)} static cameras have one)" if given
+                         else "temporal median (no static camera has a given plate)"),
+        "static_without_given_plate": no_given,
         "ms_per_camera_frame": ours_ms,
         "speedup_vs": ratios,
         "peers": {k: {"iou": {kk: (results[k][kk] or {}).get("iou") for kk in ("static", "operator")},
@@ -209,6 +230,12 @@ def report(r: dict) -> None:
     for name, ms, iou, b in rows:
         print(f"  {name:<8}{f(ms, '.1f'):>17}{f(iou['static'], '.3f'):>12}{f(iou['operator'], '.3f'):>14}"
               f"{f(b['static'], '.2f'):>16}{f(b['operator'], '.2f'):>18}")
+    print(f"  static cameras' plate: {r['static_plate']}")
+    ng = r["static_without_given_plate"]
+    if ng is not None:
+        print(f"  static cameras, given plates ignored (temporal median): IoU {f(ng['iou'], '.3f')}, boundary median "
+              f"{f(ng['boundary_median_px'], '.2f')} px, {ng['ms_per_camera_frame']:.1f} ms/camera-frame; per camera "
+              + ", ".join(f"{k} {f(v, '.3f')}" for k, v in ng["cameras"].items()))
     s = r["speedup_vs"]
     print(f"  speed-up of ours (median of repeats, peer time / ours): vs MOG2 {s['mog2']:.2f}x, vs KNN {s['knn']:.2f}x")
     print(f"  ours, where the time goes (s): {r['ours_timings_s']}")

@@ -31,7 +31,7 @@ def synth(tmp_path_factory):
     root = tmp_path_factory.mktemp("imp")
     params = SynthParams(scene=SceneParams(n_players=2, n_frames=T, seed=3),
                          rig=RigParams(n_cameras=6, image_size=(320, 180), seed=3),
-                         noise=NoiseParams(seed=3, unusable_rate=0.0), workers=1)
+                         noise=NoiseParams(seed=3, unusable_rate=0.0), plates=False, workers=1)  # plates added below
     session, _ = synthesize_session(root / "synth", params, progress=False)
     rec = root / "rec"
     info = export_recording(session, rec, mattes=True)

@@ -83,6 +83,37 @@ def test_unchanged_keying_is_skipped_changed_reruns(session_path, keyed_run):
     assert stage_status(s2, PipelineParams(reconstruct=FAST))["keying"] == "due"
 
 
+def test_static_cameras_get_a_plate_that_export_and_import_carry(session_path, tmp_path):
+    """The synthesiser writes the empty-scene plate of every static camera, none for an
+    operator camera (its view moves); export-recording writes it, import reads it back."""
+    from workbench.session.recording import export_recording, import_recording, plate_product, session_plate
+
+    s = open_session(session_path)
+    kinds = {n: s.cameras[c].kind for c, n in enumerate(s.camera_names)}
+    assert sorted(set(kinds.values())) == ["operator", "static"]
+    for n, kind in kinds.items():
+        assert s.has(plate_product(n)) == (kind == "static"), n
+    assert s.stages["synth"]["params"]["plates"] is True
+    info = export_recording(s, tmp_path / "rec")
+    assert info["cameras"] == s.camera_names
+    for n, kind in kinds.items():
+        assert (tmp_path / "rec" / n / "plate.png").is_file() == (kind == "static"), n
+    back, rep = import_recording(tmp_path / "rec", tmp_path / "back")
+    assert sorted(rep["plates"]) == sorted(n for n, k in kinds.items() if k == "static")
+    for n, kind in kinds.items():
+        if kind == "static":
+            assert np.array_equal(session_plate(back, n), session_plate(s, n)), n
+        else:
+            assert session_plate(back, n) is None, n
+    # without plates: none written
+    out = tmp_path / "noplates"
+    synthesize_session(out, SynthParams(scene=SceneParams(n_players=1, n_frames=2, rate_hz=5.0, seed=2),
+                                        rig=RigParams(n_cameras=2, image_size=(320, 180), seed=2),
+                                        noise=NoiseParams(seed=2, phantoms=0), plates=False, workers=1),
+                       progress=False)
+    assert not any(open_session(out).has(plate_product(n)) for n in ("cam00", "cam01"))
+
+
 def test_bad_keying_table_names_the_field(tmp_path):
     f = tmp_path / "p.toml"
     f.write_text("[keying]\ndiff_chrom = 20.0\n")

@@ -407,7 +407,7 @@ def test_static_camera_keys_players_who_stand_still(standing):
     """
     s = standing
     tm = {}
-    k = M.key_session(s, cameras=[0], timings=tm)
+    k = M.key_session(s, cameras=[0], plate="median", timings=tm)       # the synthesised plate ignored
     assert tm["stood_px"]["cam00"] > 100                               # the plate held them, and was repaired
     ev = M.evaluate_keying(s, k, cameras=[0])
     assert ev["cameras"]["cam00"]["no_stewards"]["iou"] >= 0.65
@@ -443,29 +443,39 @@ def test_warped_background_pans_and_repairs():
         M.KeyingParams(operator_key="fast")
 
 
-def test_a_given_plate_is_used(standing, tmp_path):
-    """A session with a plate of the empty scene (``plate_<camera>``, as ``workbench import``
-    stores it) keys against it: no repair, players standing still key.
+def test_the_synthesised_plate_is_used(standing):
+    """The synthesiser writes each static camera's empty-scene plate (``plate_<camera>``, as
+    ``workbench import`` stores one): the pitch with no one on it through the footage's
+    codec, so away from the players it is the footage. Keying uses it: nothing painted over,
+    players standing still all through key.
 
-    Measured: IoU 0.66 (the plate is the uncompressed render, the footage Motion-JPEG, so
-    they differ a little more than the footage's own median does: 0.72). Floor 0.6.
+    Measured (the standing scene, 960 x 540, players about 16 px tall): IoU 0.722 with the
+    plate, 0.724 with the temporal median and its repair (``plate="median"``); at this size
+    the one-pixel limbs, not the plate, limit both. Floors: 0.68, and within 0.03 of the
+    median's.
     """
-    import shutil
-
-    from workbench.session.recording import plate_product
+    from workbench.session.recording import session_plate
+    from workbench.synth.generate import render_plate
     from workbench.synth.pitch import Pitch
-    from workbench.synth.render import render_background
 
-    path = tmp_path / "s"
-    shutil.copytree(standing.path, path)
-    s = open_session(path)
-    empty = render_background(s.camera(0, 0, true=True), Pitch().texture(), cache=False)
-    ok, buf = cv2.imencode(".png", cv2.cvtColor(empty, cv2.COLOR_RGB2BGR))
-    s.put_file(plate_product(s.camera_names[0]), buf.tobytes(), suffix=".png")
-    s.save()
-    s = open_session(path)
+    s = standing
+    plate = session_plate(s, 0)
+    assert plate is not None and plate.shape == (540, 960, 3)
+    # the empty scene as the footage shows it: away from the players it matches a frame
+    f = s.frame(4, 0)
+    players = np.zeros((540, 960), bool)
+    for t in range(s.n_frames):
+        players |= s.matte(t, 0, true=True)
+    away = cv2.dilate(players.astype(np.uint8), np.ones((15, 15), np.uint8)) == 0
+    d = np.abs(plate.astype(int) - f.astype(int)).max(axis=2)[away]
+    assert d.mean() < 0.1 and np.percentile(d, 99) <= 1                # (a render, JPEG'd alone: mean 4.8)
+    # the same function renders it again, bit for bit (seeded)
+    again = render_plate(s.camera(0, 0, true=True), Pitch().texture(), 0.0, [0, s.n_frames, 0, 2])
+    assert np.array_equal(again, plate)
     tm = {}
     k = M.key_session(s, cameras=[0], timings=tm)
     assert tm["stood_px"]["cam00"] == 0                                # the empty scene: nothing painted over
-    ev = M.evaluate_keying(s, k, cameras=[0])
-    assert ev["cameras"]["cam00"]["no_stewards"]["iou"] >= 0.6
+    given = M.evaluate_keying(s, k, cameras=[0])["cameras"]["cam00"]["no_stewards"]["iou"]
+    km = M.key_session(s, cameras=[0], plate="median")
+    median = M.evaluate_keying(s, km, cameras=[0])["cameras"]["cam00"]["no_stewards"]["iou"]
+    assert given >= 0.68 and given >= median - 0.03

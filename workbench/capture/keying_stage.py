@@ -81,7 +81,7 @@ def key_footage(session, params: KeyingParams = KeyingParams(), plate: str = "au
     session : workbench.session.model.Session
         With footage for every camera (``Session.has_footage``).
     params : KeyingParams
-    plate : {"auto", "none"}
+    plate : {"auto", "median", "none"}
         See :func:`~workbench.capture.matting.iter_keyed`.
     executor : workbench.executor.Executor, optional
         Maps the cameras (default: a local process pool).

@@ -2024,9 +2024,11 @@ def iter_keyed(session, cameras=None, frames=None, params: KeyingParams = Keying
     frames : sequence of int, optional
         Default all.
     params : KeyingParams
-    plate : {"auto", "none"}
-        ``"auto"``: plates for every camera (static median, operator warped); ``"none"``:
-        chroma key and projected markings only.
+    plate : {"auto", "median", "none"}
+        ``"auto"``: plates for every camera (a static camera's given plate,
+        ``plate_<camera>``, when the session has one, else the temporal median; operator
+        warped); ``"median"``: the same, but a static camera's given plate is ignored (the
+        temporal median always); ``"none"``: chroma key and projected markings only.
     progress : bool
         A progress bar over frames.
     timings : dict, optional
@@ -2045,8 +2047,8 @@ def iter_keyed(session, cameras=None, frames=None, params: KeyingParams = Keying
     """
     from tqdm import tqdm
 
-    if plate not in ("auto", "none"):
-        raise ValueError(f"plate must be 'auto' or 'none', got {plate!r}")
+    if plate not in ("auto", "median", "none"):
+        raise ValueError(f"plate must be 'auto', 'median' or 'none', got {plate!r}")
     T = session.n_frames
     cams = [session.camera_index(c) for c in (cameras if cameras is not None else range(session.n_cameras))]
     sel = sorted(set(int(t) for t in (frames if frames is not None else range(T))))
@@ -2105,7 +2107,7 @@ def _key_static(session, c, sel, params, plate_mode, tm):
         imgs = [f for _, f in _frames_in_order(session, c, ids)]
     tm["read_s"] += time.perf_counter() - t0
     t0 = time.perf_counter()
-    ref = given if given is not None else (temporal_median(imgs) if plate_mode == "auto" else imgs[len(imgs) // 2])
+    ref = given if given is not None else (temporal_median(imgs) if plate_mode != "none" else imgs[len(imgs) // 2])
     tm["plate_s"] += time.perf_counter() - t0
     t0 = time.perf_counter()
     # the colour model from the plate (no players in it), in the ground region
@@ -2131,7 +2133,7 @@ def _key_static(session, c, sel, params, plate_mode, tm):
     tm["geometry_s"] += time.perf_counter() - t0
     bp = None
     t0 = time.perf_counter()
-    if plate_mode == "auto":
+    if plate_mode != "none":
         # a given plate is the empty scene: nothing to paint over (a small object on the
         # pitch would otherwise be painted over and key in every frame)
         area = params.stood_area * ph * ph if np.isfinite(ph) and given is None else 0.0
@@ -2251,7 +2253,7 @@ def _key_operator(session, c, sel, params, plate_mode, tm):
     stride = max(1, int(round(params.plate_stride_s * rate)))
     W_ = max(stride, int(round(params.plate_window_s * rate)))
     gap = max(1, int(round(params.plate_min_gap_s * rate)))
-    use_plate = plate_mode == "auto"
+    use_plate = plate_mode != "none"
     hubs_all = list(range(0, T, stride))
 
     def hubs_for(t):
@@ -2385,7 +2387,7 @@ def key_session(session, cameras=None, frames=None, params: KeyingParams = Keyin
     frames : sequence of int, optional
         Default all (in increasing order in the result).
     params : KeyingParams
-    plate : {"auto", "none"}
+    plate : {"auto", "median", "none"}
     progress : bool
     store : str, optional
         Write the mattes (all frames and cameras required) as a session array of this

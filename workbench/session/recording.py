@@ -459,7 +459,8 @@ def _median_plate(path: Path, n_frames: int) -> np.ndarray:
     return cv2.cvtColor(np.median(np.stack(frames), axis=0).astype(np.uint8), cv2.COLOR_BGR2RGB)
 
 
-def _png_bytes(rgb: np.ndarray) -> bytes:
+def png_bytes(rgb: np.ndarray) -> bytes:
+    """An RGB (H, W, 3) uint8 image as PNG bytes."""
     import cv2
 
     ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
@@ -663,7 +664,7 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
                     rgb = _median_plate(src.plate, info["plate"]["frames"])
                 else:
                     rgb = read_frame(src.plate, size)
-                s.put_file(plate_product(src.name), _png_bytes(rgb), suffix=".png")
+                s.put_file(plate_product(src.name), png_bytes(rgb), suffix=".png")
         shutil.rmtree(work, ignore_errors=True)
         if all(have_mattes):
             W, H = size

@@ -12,6 +12,11 @@ What a session gets:
   foreground, unusable windows);
 - the footage, one Motion-JPEG video per camera (``video_<camera>`` products, read with
   ``Session.frame``; unless ``rgb=False``), for the keying stage;
+- for every static camera with footage, its empty-scene plate (``plate_<camera>``, a PNG
+  product, :func:`workbench.session.recording.session_plate`): the pitch with no one on it,
+  the footage's background, sensor noise and codec (a Motion-JPEG clip at the footage's
+  quality), the per-pixel median of ``PLATE_RENDERS`` such renders (what an analyst's plate video
+  gives; ``plates=False`` writes none). Operator cameras get none (their view moves);
 - ``truth_*`` arrays (:class:`~workbench.synth.scene.SceneTruth`) and ``meta["truth"]``
   (actors, actions, clips), ``meta["scene"]``, ``meta["rig"]``, ``meta["noise"]`` (every
   parameter), ``meta["calibration_rms_px"]`` per camera, ``meta["unusable"]`` windows,
@@ -38,7 +43,12 @@ from workbench.synth.noise import (
 from workbench.synth.rig import RigParams, broadcast_rig, views_per_actor
 from workbench.synth.scene import IN_LIBRARY_ACTIONS, ROLE_REFEREE, Scene, SceneParams, synthesize_scene
 
-__all__ = ["SynthParams", "synthesize_session", "frame_bodies", "render_frame"]
+__all__ = ["SynthParams", "synthesize_session", "frame_bodies", "render_frame", "render_plate"]
+
+PLATE_RENDERS = 5
+"""Noisy renders of the empty scene whose per-pixel median is a static camera's plate."""
+PLATE_WARMUP = 4
+"""Frames a plate clip starts with, dropped (the Motion-JPEG encoder settles over its first frames)."""
 
 TRUTH_PREFIX = "truth_"
 
@@ -53,6 +63,7 @@ class SynthParams:
     rgb: bool = True
     rgb_noise: float = 0.0
     rgb_cameras: tuple | None = None   # camera indices that get footage (None: all)
+    plates: bool = True                # static cameras with footage get an empty-scene plate
     workers: int | None = None
 
     def __post_init__(self):
@@ -140,6 +151,59 @@ def render_frame(t: int):
             rgbs.append(img)
     pack = lambda ms: np.packbits(np.stack(ms), axis=-1)  # noqa: E731
     return t, pack(true_m), pack(deg_m), (np.stack(rgbs) if rgbs else None)
+
+
+def render_plate(camera, texture, rgb_noise: float, seed, n: int = PLATE_RENDERS) -> np.ndarray:
+    """A static camera's empty-scene plate: the per-pixel median of ``n`` renders of the pitch.
+
+    Parameters
+    ----------
+    camera : Camera
+        The true camera (the footage is rendered through it).
+    texture : PitchTexture
+        :meth:`workbench.synth.pitch.Pitch.texture`, as the footage uses.
+    rgb_noise : float
+        Sensor noise sigma, grey levels (the footage's ``rgb_noise``).
+    seed : sequence of int
+        Seeds the renders' noise (render ``i`` uses ``[*seed, i]``).
+    n : int
+        Renders (odd: the median is one of them per pixel).
+
+    Returns
+    -------
+    ndarray of uint8, shape (H, W, 3)
+        RGB, the renders passed through the footage's codec (a Motion-JPEG clip at the
+        footage's quality) before the median.
+    """
+    import cv2
+
+    from workbench.synth.render import render_background, render_rgb
+
+    bg = render_background(camera, texture, cache=False)
+    renders = [render_rgb(camera, [], bg, noise_sigma=rgb_noise, rng=[*seed, i])
+               for i in range(n if rgb_noise > 0 else 1)]
+    # through the footage's codec: a short Motion-JPEG clip, decoded. The encoder settles
+    # over its first frames (at 1080p the first two come out differently from the rest), so
+    # the clip starts with PLATE_WARMUP copies of the first render, dropped
+    W, H = camera.size
+    tmp = Path(tempfile.mkdtemp(prefix=".plate-"))
+    try:
+        vw = VideoWriters(tmp, ["plate"], (W, H), 25.0)
+        for img in [renders[0]] * PLATE_WARMUP + renders:
+            vw.write(img[None])
+        (path,) = vw.close()
+        cap = cv2.VideoCapture(str(path))
+        imgs = []
+        for i in range(len(renders) + PLATE_WARMUP):
+            ok, bgr = cap.read()
+            if not ok:
+                raise RuntimeError(f"{path}: frame {i} of the plate clip does not decode")
+            if i >= PLATE_WARMUP:
+                imgs.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+        cap.release()
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return imgs[0] if len(imgs) == 1 else np.median(np.stack(imgs), axis=0).astype(np.uint8)
 
 
 def _phantoms(rng, n: int, T: int, scene: Scene) -> list[dict]:
@@ -274,12 +338,23 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
         if videos is not None:
             for name, path in zip(video_names, videos.close()):
                 session.put_file(video_product(name), path, suffix=".avi")
+        if params.plates and rgb_cams:
+            from workbench.session.recording import plate_product, png_bytes
+            from workbench.synth.pitch import Pitch
+
+            texture = None
+            for c in rgb_cams:
+                if cams_true[c].kind != "static":
+                    continue
+                texture = texture or Pitch().texture()
+                rgb = render_plate(cams_true[c].at(0), texture, params.rgb_noise, [params.noise.seed, T, c, 2])
+                session.put_file(plate_product(session.camera_names[c]), png_bytes(rgb), suffix=".png")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     timings["render_s"] = time.perf_counter() - t_render
     session.record_stage("synth", {"scene": params.scene.as_dict(), "rig": params.rig.as_dict(),
                                    "noise": params.noise.as_dict(), "rgb": params.rgb,
-                                   "rgb_cameras": list(rgb_cams)},
+                                   "rgb_cameras": list(rgb_cams), "plates": params.plates},
                          outputs=[n for n in session.array_names])
     session.save()
     timings["total_s"] = time.perf_counter() - t0
