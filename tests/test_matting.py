@@ -479,3 +479,17 @@ def test_the_synthesised_plate_is_used(standing):
     km = M.key_session(s, cameras=[0], plate="median")
     median = M.evaluate_keying(s, km, cameras=[0])["cameras"]["cam00"]["no_stewards"]["iou"]
     assert given >= 0.68 and given >= median - 0.03
+
+
+def test_lazy_colour_table_is_the_full_table():
+    """classify fills the table lazily, colour by colour; the codes are the full table's, bit for bit."""
+    frame = _pitch_frame(h=240, w=400, seed=7)
+    lazy = M.fit_pitch_colour_model(frame)
+    full = M.fit_pitch_colour_model(frame)
+    table = full.table                                                  # built whole
+    rng = np.random.default_rng(3)
+    noise = rng.integers(0, 256, (300, 400, 3), dtype=np.uint8)          # many new colours at once
+    few = rng.integers(0, 256, (50, 3), dtype=np.uint8)                 # a few
+    for x in (frame, noise, few, frame):
+        assert np.array_equal(lazy.classify(x), table[M._rgb_index(x)])
+    assert not lazy._complete and np.array_equal(lazy.table, table) and lazy._complete

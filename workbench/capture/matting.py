@@ -422,6 +422,8 @@ def _check_mask(mask, shape, source: str, what: str) -> np.ndarray:
 # The pitch colour model
 
 _LOG1P = np.log1p(np.arange(256, dtype=np.float32))
+_UNCODED = np.uint8(255)    # a colour the lazily filled table has not coded yet
+_MARKED = np.uint8(254)     # (while it is being coded)
 
 #: Codes of the colour lookup table.
 GRASS, PAINT = 1, 2
@@ -487,6 +489,7 @@ class PitchColourModel:
     paint_min_brightness: float = 0.35
     n_pixels: int = 0
     _table: np.ndarray | None = field(default=None, repr=False, compare=False)
+    _complete: bool = field(default=False, repr=False, compare=False)
 
     def with_params(self, params: KeyingParams) -> "PitchColourModel":
         """The same fit with the thresholds of ``params``."""
@@ -496,7 +499,7 @@ class PitchColourModel:
         same = (new.sigma, new.min_brightness, new.max_brightness, new.line_chroma, new.noise) == (
             self.sigma, self.min_brightness, self.max_brightness, self.line_chroma, self.noise)
         if same:
-            new._table = self._table
+            new._table, new._complete = self._table, self._complete
         return new
 
     def as_dict(self) -> dict:
@@ -530,9 +533,40 @@ class PitchColourModel:
     @property
     def table(self) -> np.ndarray:
         """The lookup table, uint8 (2^24,), indexed by ``R | G << 8 | B << 16``."""
-        if self._table is None:
+        if not self._complete:
             self._table = self._build_table()
+            self._complete = True
         return self._table
+
+    def _codes_of(self, index: np.ndarray) -> np.ndarray:
+        """Codes of the colours ``R | G << 8 | B << 16`` (N,): the table's formulas, colour by colour.
+
+        The same float32 operations as :meth:`_build_table` on the same operands, so the
+        codes are the table's, bit for bit.
+        """
+        mu = self.mean.astype(np.float32)
+        lg = _LOG1P
+        r = (index & 255).astype(np.intp)
+        g = ((index >> 8) & 255).astype(np.intp)
+        b = ((index >> 16) & 255).astype(np.intp)
+        ar = np.arange(256)
+        g_ok = (ar >= self.green * self.min_brightness) & (ar <= self.green * self.max_brightness)
+        p_ok = ar >= self.green * self.paint_min_brightness
+        seg = -mu
+        seg_len2 = float(seg @ seg)
+        s2 = self.sigma * self.sigma
+        x1 = np.arange(256, dtype=np.float32) + 1.0
+        u = lg[r] - lg[g]
+        v = lg[b] - lg[g]
+        du = u - mu[0]
+        dv = v - mu[1]
+        grass = (self._d2(u, v, x1[r], x1[g], x1[b]) <= s2) & g_ok[g]
+        c2 = np.float32(self.line_chroma ** 2)
+        inv_len = np.float32(1.0 / max(seg_len2, 1e-12))
+        sp = np.clip((du * seg[0] + dv * seg[1]) * inv_len, 0.0, 1.0)
+        e2 = (du - sp * seg[0]) ** 2 + (dv - sp * seg[1]) ** 2
+        paint = (e2 <= c2) & p_ok[g]
+        return np.where(grass, np.uint8(GRASS), np.where(paint, np.uint8(PAINT), np.uint8(0)))
 
     def _build_table(self) -> np.ndarray:
         mu = self.mean.astype(np.float32)
@@ -571,8 +605,30 @@ class PitchColourModel:
         return out.reshape(-1)
 
     def classify(self, rgb: np.ndarray) -> np.ndarray:
-        """Codes of colours (..., 3) uint8: 0 other, ``GRASS``, ``PAINT``; uint8 (...)."""
-        return self.table[_rgb_index(np.asarray(rgb, np.uint8))]
+        """Codes of colours (..., 3) uint8: 0 other, ``GRASS``, ``PAINT``; uint8 (...).
+
+        Until :attr:`table` is built whole, the table is filled lazily: the colours met for
+        the first time (a frame holds a few hundred thousand distinct colours of the 2^24,
+        the next frames few new ones) are coded by :meth:`_codes_of` and kept.
+        """
+        idx = _rgb_index(np.asarray(rgb, np.uint8))
+        if self._complete:
+            return self.table[idx]
+        if self._table is None:
+            self._table = np.full(1 << 24, _UNCODED, np.uint8)
+        codes = self._table[idx]
+        new = codes == _UNCODED
+        if new.any():
+            fresh = idx[new]
+            if len(fresh) > 1 << 16:
+                # many: each distinct colour once (marked in the table, then found)
+                self._table[fresh] = _MARKED
+                u = np.flatnonzero(self._table == _MARKED)
+                self._table[u] = self._codes_of(u)
+                codes[new] = self._table[fresh]
+            else:
+                codes[new] = self._table[fresh] = self._codes_of(fresh)
+        return codes
 
     def is_grass(self, rgb: np.ndarray) -> np.ndarray:
         """Whether colours (..., 3) uint8 are grass (any stripe, in or out of shadow); bool (...)."""
@@ -2112,7 +2168,6 @@ def _key_static(session, c, sel, params, plate_mode, tm):
     t0 = time.perf_counter()
     # the colour model from the plate (no players in it), in the ground region
     model = fit_pitch_colour_model(ref, region=region, params=params, source=f"{session.name} {name}")
-    model.table
     tm["model_s"] += time.perf_counter() - t0
     t0 = time.perf_counter()
     # the given calibration of a static camera may hold two (a wrong-framing window):
@@ -2307,7 +2362,6 @@ def _key_operator(session, c, sel, params, plate_mode, tm):
         if model is None:
             t0 = time.perf_counter()
             model = fit_pitch_colour_model(f, region=region, params=params, source=f"{session.name} {name}")
-            model.table
             tm["model_s"] += time.perf_counter() - t0
         wp = None
         hs = hubs_for(t) if use_plate else []
