@@ -51,7 +51,8 @@ def test_footage_is_keyed_first_and_carved(session_path, keyed_run):
     assert s.array("mattes_keyed").shape == (6, 4, 360, 640)
     rec = s.stages["keying"]
     assert rec["params"] == json.loads(json.dumps({"params": KeyingParams().as_dict(), "plate": "auto"}))
-    assert set(rec["inputs"]) == {f"video_{n}" for n in s.camera_names}
+    assert set(rec["inputs"]) == {f"video_{n}" for n in s.camera_names} | {
+        f"plate_{n}" for c, n in enumerate(s.camera_names) if s.cameras[c].kind == "static"}
     assert rec["outputs"] == {"mattes_keyed": s.version("mattes_keyed")}
     assert s.stages["reconstruct"]["params"]["mattes"] == "keyed"
     assert s.stages["reconstruct"]["inputs"] == {"mattes_keyed": s.version("mattes_keyed")}
@@ -83,7 +84,7 @@ def test_unchanged_keying_is_skipped_changed_reruns(session_path, keyed_run):
     assert stage_status(s2, PipelineParams(reconstruct=FAST))["keying"] == "due"
 
 
-def test_static_cameras_get_a_plate_that_export_and_import_carry(session_path, tmp_path):
+def test_static_cameras_get_a_plate_that_export_and_import_carry(session_path, keyed_run, tmp_path):
     """The synthesiser writes the empty-scene plate of every static camera, none for an
     operator camera (its view moves); export-recording writes it, import reads it back."""
     from workbench.session.recording import export_recording, import_recording, plate_product, session_plate
@@ -105,6 +106,23 @@ def test_static_cameras_get_a_plate_that_export_and_import_carry(session_path, t
             assert np.array_equal(session_plate(back, n), session_plate(s, n)), n
         else:
             assert session_plate(back, n) is None, n
+    # the plates are the keying's inputs: a plate replaced makes it due
+    import shutil
+
+    from workbench.session.recording import png_bytes
+
+    copy = tmp_path / "copy"
+    shutil.copytree(session_path, copy)
+    from workbench.capture.keying_stage import footage_inputs
+
+    c2 = open_session(copy)
+    rec = c2.stages["keying"]["params"]
+    assert c2.stage_current("keying", rec, footage_inputs(c2))
+    static = next(n for n, k in kinds.items() if k == "static")
+    c2.put_file(plate_product(static), png_bytes(np.full((360, 640, 3), 90, np.uint8)), suffix=".png")
+    c2.save()
+    c2 = open_session(copy)
+    assert plate_product(static) in footage_inputs(c2) and not c2.stage_current("keying", rec, footage_inputs(c2))
     # without plates: none written
     out = tmp_path / "noplates"
     synthesize_session(out, SynthParams(scene=SceneParams(n_players=1, n_frames=2, rate_hz=5.0, seed=2),

@@ -26,10 +26,13 @@ STAGE = "keying"
 
 
 def footage_inputs(session) -> list[str]:
-    """Names of the arrays and products that hold the session's footage (the stage's inputs)."""
+    """Names of the arrays and products the stage keys from (its inputs): the footage
+    (``frames`` or the ``video_<camera>`` products) and the given plates (``plate_<camera>``),
+    so a plate added or replaced makes the keyed mattes due."""
+    plates = sorted(n for n in session.product_names if n.startswith("plate_"))
     if "frames" in session.array_names:
-        return ["frames"]
-    return sorted(n for n in session.product_names if n.startswith("video_"))
+        return ["frames"] + plates
+    return sorted(n for n in session.product_names if n.startswith("video_")) + plates
 
 
 def keying_record(params: KeyingParams, plate: str) -> dict:
