@@ -1060,6 +1060,8 @@ def camera_agreement(cameras: list[Camera], distances: list[np.ndarray], params:
     """
     C = len(cameras)
     use = [i for i in range(C) if i not in set(exclude)]
+    if backgrounds is None and params.skip_interior and len(use) > params.min_views:
+        backgrounds = [background_integral(D) for D in distances]  # once, not once a probe
     found: list[int] = []
     shares = np.full(C, np.nan)
     probe = None
