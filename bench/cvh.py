@@ -12,7 +12,8 @@ cameras, timed with the distance transforms inside the call (``distances=None``:
 target figure) and with them precomputed, and with the per-region consensus on
 (``consensus=True``, distance transforms inside); the distance transforms and
 ``inconsistent_cameras`` are timed alone too. On a synthetic session both hulls are
-scored against the true bodies (``truth_volume_kept``: fraction kept, excess).
+scored against the true bodies (``truth_volume_kept``: fraction kept, excess), with the
+worst body and the share of its true voxels each camera in use vetoes (who carved it).
 
 **One dense grid, three methods.** A dense pitch-wide 2 cm grid is ~1e9 voxels, beyond the
 peers, so all methods carve one box: the ``--box`` (x, y metres, 0-2.56 m high) holding the
@@ -325,7 +326,10 @@ def run(args) -> dict:
                              "tested_per_level": st_plain["tested_per_level"],
                              "projections_per_level": st_plain["projections_per_level"],
                              "consensus": st_plain["consensus"]},
-            "truth": _truth_scores(session, t, v0, {"default": hull_full, "consensus_on": hull_plain}),
+            "truth": _truth_scores(session, t, v0, {"default": hull_full, "consensus_on": hull_plain}, cams_all, D_all,
+                                   {k: [c for c in range(C) if c not in excl]
+                                    for k, excl in (("default", excluded), ("consensus_on", st_plain["excluded_cameras"]))},
+                                   full_params.tolerance_px),
             "samples_s": {"with_dt": s_full, "without_dt": s_full_nodt, "consensus_on_with_dt": s_plain,
                           "distance_transforms": s_dt, "inconsistent_cameras": s_excl}}
     del hull_full, hull_plain
@@ -475,8 +479,16 @@ def run(args) -> dict:
     return out
 
 
-def _truth_scores(session, t, voxel, hulls) -> dict | None:
-    """``truth_volume_kept`` (kept, kept_min, excess) of each hull against the true bodies; None if not synthetic."""
+def _truth_scores(session, t, voxel, hulls, cameras=None, distances=None, used=None,
+                  tolerance_px: float = 3.0) -> dict | None:
+    """``truth_volume_kept`` (kept, kept_min, excess) of each hull against the true bodies; None if not synthetic.
+
+    With ``cameras``, ``distances`` (the frame's, all cameras) and ``used`` (per hull, the
+    cameras it was carved from), also the worst body (``worst_body``: actor index) and
+    who carved it (``worst_carved_by``: ``{camera: share}`` of its true voxels each camera
+    in use vetoes, the CVH test at ``voxel``, shares of at least 1 %, largest first).
+    """
+    from workbench.reconstruct.cvh import _camera_vetoes
     from workbench.reconstruct.run import truth_volume_kept
 
     try:
@@ -490,6 +502,15 @@ def _truth_scores(session, t, voxel, hulls) -> dict | None:
     for k, h in hulls.items():
         sc = truth_volume_kept(h, bodies)
         out[k] = {"kept": sc["kept"], "kept_min": sc["kept_min"], "excess": sc["excess"]}
+        if cameras is not None and used is not None and k in used and bodies:
+            a = int(np.argmin(sc["kept_per_body"]))
+            cen = (np.asarray(bodies[a], float) + 0.5) * voxel
+            cams = [cameras[i] for i in used[k]]
+            _, _, veto = _camera_vetoes(cams, [distances[i] for i in used[k]], cen, voxel, tolerance_px)
+            share = veto.mean(axis=1) if len(cen) else np.zeros(len(cams))
+            out[k]["worst_body"] = a
+            out[k]["worst_carved_by"] = {int(used[k][j]): round(float(share[j]), 3)
+                                         for j in np.argsort(-share) if share[j] >= 0.01}
     return out
 
 
@@ -536,6 +557,9 @@ def report(r: dict) -> None:
     for k, sc in (f.get("truth") or {}).items():
         print(f"  truth, {k:13s} true volume kept {sc['kept']:.4f} (min body {sc['kept_min']:.3f}), "
               f"excess {sc['excess']:.3f} true volumes")
+        if "worst_body" in sc:
+            print(f"  truth, {k:13s} worst body: actor {sc['worst_body']}, share of its true voxels each camera "
+                  f"in use vetoes: {sc['worst_carved_by']}")
     print()
     why = {"usable": f"cameras not in an unusable window at this frame (session meta: unusable {r['unusable_cameras']})",
            "kept": "cameras our full-frame exclusion keeps", "all": "all cameras"}[r["camera_set"]]
