@@ -354,11 +354,22 @@ def test_a_blurred_camera_whose_mattes_cover_the_players_is_kept(crowd):
 
     cams, frames = crowd
     blurred = [[_motion_blur(m) if c == CROWD_BAD else m for c, m in enumerate(f)] for f in frames]
-    # the blurred mattes still cover the players: every true pixel is still foreground
-    assert all((blurred[t][CROWD_BAD] | ~frames[t][CROWD_BAD]).mean() > 0.999 for t in range(CROWD_T))
+    # the blurred mattes still cover the players: of the true pixels, > 99 % still foreground
+    # (0.998 measured), and the blur widens them (more foreground than the sharp mattes)
+    for t in range(CROWD_T):
+        sharp, blur = frames[t][CROWD_BAD], blurred[t][CROWD_BAD]
+        assert blur[sharp].mean() > 0.99 and blur.sum() > sharp.sum()
     shares = _crowd_run(cams, blurred, lambda t: cams)
     assert not fault_windows(shares, CROWD).any()
     assert np.nanmax(shares[:, CROWD_BAD]) < 1.0
+    # kept, it carves with the others, and the hull keeps the crowd
+    from workbench.reconstruct.run import truth_volume_kept
+
+    for t in (0, CROWD_T - 1):
+        st: dict = {}
+        hull = conservative_visual_hull(cams, blurred[t], CROWD, stats=st)
+        assert CROWD_BAD not in st["excluded_cameras"]
+        assert truth_volume_kept(hull, [_capsule_voxels(p, CROWD.voxel) for p in _crowd(t)])["kept"] >= 0.97
 
 
 def test_fault_windows_need_a_window_not_a_frame():
