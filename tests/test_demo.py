@@ -41,3 +41,19 @@ def test_demo_end_to_end_then_resumes(tmp_path, capsys):
     assert "synth" not in rep["seconds"]
     assert rep["table"]["methods"]["action+pose"] == d["methods"]["action+pose"]
     assert Path(out / "session" / "session.json").exists()
+
+
+def test_measures_cache_key_is_the_same_in_every_process():
+    """The section 4.3 cache key is a sha256 of the parameters' JSON: two processes with
+    different hash seeds agree (hash() of a str did not), so a rerun finds the cache."""
+    import os
+    import subprocess
+    import sys
+
+    code = "from workbench.report import measures_key; print(measures_key())"
+    keys = set()
+    for seed in ("1", "2"):
+        env = {**os.environ, "PYTHONHASHSEED": seed}
+        keys.add(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                                check=True).stdout.strip())
+    assert len(keys) == 1 and re.fullmatch(r"[0-9a-f]{16}-[0-9a-f]{10}", keys.pop())

@@ -14,7 +14,7 @@ Stages (:data:`STAGES`), each a plain function over the session, each recorded i
 ``match``        per track: shape histograms, Psi, the key-pose detector, the Markov
                  model + Viterbi paths of every method (paper 4-5)
 ``evaluate``     the automatic judge and Table 1 (synthetic sessions only)
-``render``       figures and renders into the output folder (:mod:`workbench.demo`)
+``render``       figures and renders into the output folder (:mod:`workbench.report`)
 ===============  =======================================================================
 
 A stage whose record matches its parameters and whose inputs and outputs still have the
@@ -61,7 +61,7 @@ class PipelineParams:
     match : MatchParams
     judge : JudgeParams
     render : dict
-        Keyword arguments of the render stage (see :func:`workbench.demo.write_figures`).
+        Keyword arguments of the render stage (see :func:`workbench.report.write_figures`).
     """
 
     keying: KeyingParams = KeyingParams()
@@ -296,7 +296,7 @@ def run_pipeline(session, params: PipelineParams = PipelineParams(), from_stage:
             session.record_stage("evaluate", p, inputs=inputs, outputs=["judge", "table1"])
             report["table"] = table
         elif name == "render":
-            from workbench.demo import write_figures
+            from workbench.report import write_figures
 
             report["figures"] = write_figures(session, out, **params.render)
             session.record_stage("render", p, inputs=inputs, outputs=[])

@@ -25,7 +25,6 @@ Examples
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import os
 import tempfile
@@ -132,8 +131,9 @@ class LibraryParams:
         from workbench.library.user import file_sha256
 
         src += [(b.name, file_sha256(b.path)) for b in self.bvh]  # BVH clips: by content
-        doc = json.dumps({"params": dataclasses.asdict(self), "format": _FORMAT, "src": src}, sort_keys=True)
-        return hashlib.sha256(doc.encode()).hexdigest()[:16]
+        from workbench.keys import params_key
+
+        return params_key({"params": dataclasses.asdict(self), "format": _FORMAT, "src": src})
 
 
 @dataclass

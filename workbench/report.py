@@ -1,0 +1,243 @@
+"""The report: the figures and renders of a matched session, and an ``index.md`` saying what each is.
+
+What the pipeline's ``render`` stage writes (:func:`write_figures`): Figure 2 (classic
+against conservative visual hull, synthetic sessions), Figures 3 and 4 (section 4.3, the
+seven measures; cached on disk by their parameters, :func:`measures`), Figures 5 and 6 per
+shown track (key-pose score, emission crops with the Viterbi paths), a Figure 1 style split
+comparison, the proxies over a camera's frame, a GIF of one track followed by a virtual
+camera and the animated glTF of every proxy. The matches are loaded once and handed to
+every figure.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["write_figures", "measures", "measures_key", "best_tracks", "follow_animation"]
+
+
+def measures_key() -> str:
+    """The section 4.3 cache key: the library's key and a sha256 of the measures' parameters
+    (:func:`workbench.keys.params_key`), the same in every process."""
+    from workbench.keys import params_key
+    from workbench.library.build import LibraryParams
+    from workbench.shape.measures import MeasureParams
+
+    return f"{LibraryParams().key()}-{params_key(dataclasses.asdict(MeasureParams()), 10)}"
+
+
+def measures(out: Path) -> dict:
+    """Section 4.3 figures into ``out``, cached by parameters (they depend on the library only).
+
+    Returns
+    -------
+    dict
+        :func:`~workbench.shape.measures.run_measures`' report, ``figure3`` and ``figure4`` the
+        paths of the copies in ``out``.
+    """
+    from workbench.library.build import cache_dir
+    from workbench.shape.measures import run_measures
+
+    cdir = cache_dir() / "measures" / measures_key()
+    if not (cdir / "measures.json").exists():
+        tmp = cdir.with_name(cdir.name + ".tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
+        from workbench.executor import get_executor
+
+        d = run_measures(tmp, executor=get_executor("local"))
+        for k in ("figure3", "figure4"):
+            if d.get(k):
+                d[k] = Path(d[k]).name
+        (tmp / "measures.json").write_text(json.dumps(d))
+        shutil.rmtree(cdir, ignore_errors=True)
+        tmp.rename(cdir)
+    d = json.loads((cdir / "measures.json").read_text())
+    for k in ("figure3", "figure4"):
+        if d.get(k):
+            shutil.copy(cdir / d[k], out / d[k])
+            d[k] = str(out / d[k])
+    return d
+
+
+def best_tracks(matches, n: int) -> list[int]:
+    """Track ids to show: long-observed player tracks, most scissor hits first.
+
+    Parameters
+    ----------
+    matches : workbench.matching.match.Matches
+    n : int
+
+    Returns
+    -------
+    list of int
+        At most ``n`` track ids.
+    """
+    m = matches
+    score = [(m.observed(t).mean() > 0.8, len(m.hits(t)), -int(t)) for t in m.track_ids]
+    order = np.argsort([-(a * 100 + b) for a, b, _ in score], kind="stable")
+    return [int(m.track_ids[i]) for i in order[:n]]
+
+
+def write_figures(session, out, camera: str | None = None, frame: int | None = None, tracks: int = 3,
+                  animation_frames: int | None = 50) -> dict:
+    """Write the demo's figures into ``out`` and an ``index.md`` describing them.
+
+    Parameters
+    ----------
+    session : Session
+        Matched (and, for Figure 2 and the judge, synthetic).
+    out : path-like
+    camera : str, optional
+        Camera of the split comparison image (default: the first operator camera).
+    frame : int, optional
+        Frame of the split image and of Figure 2 (default: the middle).
+    tracks : int
+        Tracks that get Figure 6 (emission + paths) and lambda(t) plots.
+    animation_frames : int, optional
+        Frames in the proxy animation, spread over the sequence (default 50; None: all).
+
+    Returns
+    -------
+    dict
+        figure name -> path (and a few figures' numbers).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t = session.n_frames // 2 if frame is None else int(frame)
+    written: dict = {}
+    entries: list[tuple[str, str]] = []
+    # the section 4.3 evaluation maps over processes: before this process renders anything
+    ms = measures(out)
+    written["figure3"], written["figure4"] = ms.get("figure3"), ms.get("figure4")
+    auc = ", ".join(f"{k} {v:.3f}" for k, v in ms["auc"].items())
+    entries.append((Path(ms["figure3"]).name, "Figure 3: Psi similarity matrices of the seven measures for a noisy "
+                    "library sequence against the library, beside the ground truth (section 4.3)."))
+    entries.append((Path(ms["figure4"]).name, f"Figure 4: ROC curves of the seven measures; AUC {auc}."))
+    synthetic = session.has("truth_root")
+    if synthetic:
+        from workbench.render.figures import figure2
+
+        f2 = figure2(session, out / "figure2_cvh.png", t=t)
+        written["figure2"] = f2["png"]
+        entries.insert(0, ("figure2_cvh.png", f"Figure 2: one player at frame {t}, the classic visual hull beside the "
+                        f"conservative one over the true body (red); kept {f2['kept']['classic'] * 100:.0f}% vs "
+                        f"{f2['kept']['conservative'] * 100:.0f}% of the body."))
+    from workbench.evaluate.figures import write_match_figures
+    from workbench.matching.match import load_matches
+
+    m = load_matches(session)   # once: every figure below takes these
+    ids = best_tracks(m, tracks)
+    sub = [p for p in write_match_figures(session, out, matches=m, track_ids=ids)]
+    for p in sub:
+        p = Path(p)
+        tid = p.stem.split("_")[1]
+        if p.name.startswith("emission"):
+            entries.append((p.name, f"Figure 6: track {tid}, crop of the emission matrix (clips the paths visit) "
+                            "with the Viterbi paths without (left) and with (right) the key-pose boost; cyan "
+                            "marks library scissor states."))
+        else:
+            entries.append((p.name, f"Figure 5: track {tid}, the key-pose score lambda(t) with the detector's "
+                            "left / right hits; dotted lines are the truth's scissor poses."))
+    written["figure6"] = [str(p) for p in sub]
+    written.update(_renders(session, m, out, camera, t, entries, animation_frames))
+    index = ["# Demo figures", "", f"Session `{session.name}` ({session.n_frames} frames, {session.n_cameras} "
+             f"cameras). Each file and what it shows:", ""]
+    index += [f"- `{name}`: {text}" for name, text in entries]
+    if session.has("table1"):
+        from workbench.evaluate.table import format_table_one
+
+        index += ["", "## Table 1 (automatic judge against the synthetic truth)", "", "```",
+                  format_table_one(session.json("table1")), "```"]
+    (out / "index.md").write_text("\n".join(index) + "\n")
+    written["index"] = str(out / "index.md")
+    return written
+
+
+def _renders(session, matches, out: Path, camera, t: int, entries: list, animation_frames) -> dict:
+    """Split comparison image, a proxy animation (GIF) from a virtual view, the animated GLB
+    (``matches``: the session's, loaded by the caller)."""
+    from workbench.render.proxies import export_glb, session_proxies
+    from workbench.render.split import pick_camera, render_view
+
+    written = {}
+    proxies = session_proxies(session, "action+pose", matches=matches)
+    cam = pick_camera(session, t, proxies=proxies) if camera is None else camera
+    name = session.camera_names[cam] if isinstance(cam, (int, np.integer)) else str(cam)
+    png = out / "split.png"
+    render_view(session, cam, t, "split", proxies=proxies, path=png)
+    written["split"] = str(png)
+    entries.append(("split.png", f"Figure 1 style split comparison, camera {name}, frame {t}: original image, "
+                    "matte, conservative visual hull and the matched proxies (action + pose), labelled by track."))
+    ov = out / "overlay.png"
+    render_view(session, cam, t, "overlay", proxies=proxies, crop="players", path=ov)
+    written["overlay"] = str(ov)
+    entries.append(("overlay.png", f"The proxies drawn over camera {name}'s frame {t} in its exact view "
+                    "(given calibration), zoomed on the players."))
+    gif, tid, n = follow_animation(session, out / "proxies.gif", proxies, animation_frames, matches=matches)
+    written["animation"] = str(gif)
+    entries.append(("proxies.gif", f"Track {tid} followed over {n} frames by a virtual camera at 9 m: its matched "
+                    "proxy (action + pose) inside its conservative visual hull (translucent), neighbours as they "
+                    "pass; in time with the footage."))
+    glb = export_glb(proxies, out / "proxies.glb")
+    written["glb"] = str(glb)
+    entries.append(("proxies.glb", "The same proxies as one animated glTF 2.0 binary: open it in Blender or a "
+                    "browser glTF viewer (one node per player and link, TRS channels per frame)."))
+    return written
+
+
+def follow_animation(session, path: Path, proxies, n_frames: int | None, track_id: int | None = None,
+                     size=(960, 540), distance_m: float = 9.0, progress: bool = True,
+                     matches=None) -> tuple[Path, int, int]:
+    """A GIF of one track followed by a virtual camera, its proxy inside its CVH.
+
+    Parameters
+    ----------
+    session : Session
+    path : path-like
+        The GIF.
+    proxies : workbench.render.proxies.Proxies
+    n_frames : int or None
+        Frames spread over the sequence (None: all).
+    track_id : int, optional
+        Default the first of :func:`best_tracks`.
+    size : (int, int)
+        Pixels.
+    distance_m : float
+        Camera distance from the track, metres.
+    progress : bool
+    matches : Matches, optional
+        The session's matches, already loaded (default: loaded here).
+
+    Returns
+    -------
+    (path, track id, frames)
+    """
+    from PIL import Image
+    from scipy.ndimage import gaussian_filter1d
+
+    from workbench.matching.match import load_matches
+    from workbench.render.camera_view import orbit_camera
+    from workbench.render.split import virtual_view
+
+    m = matches if matches is not None else load_matches(session)
+    tid = best_tracks(m, 1)[0] if track_id is None else int(track_id)
+    pos = gaussian_filter1d(m.position(tid), 3.0, axis=0, mode="nearest")  # a steady camera
+    T = session.n_frames
+    n = min(T, n_frames or T)
+    frames = np.unique(np.linspace(0, T - 1, n).round().astype(int))
+    from tqdm import tqdm
+
+    images = []
+    for f in tqdm(frames, desc="animation", unit="frame", disable=not progress):
+        cam = orbit_camera([pos[f, 0], pos[f, 1], 0.9], distance_m, -90.0, 12.0, size=size, fov_deg=35.0)
+        img, _ = virtual_view(session, int(f), camera=cam, proxies=proxies, show_cvh=True)
+        images.append(Image.fromarray(img))
+    step = (T - 1) / max(len(frames) - 1, 1)
+    images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 * step / session.rate_hz),
+                   loop=0, optimize=True)
+    return path, tid, len(frames)
