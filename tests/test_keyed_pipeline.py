@@ -15,7 +15,7 @@ import pytest
 from workbench.capture.matting import KeyingParams
 from workbench.cli import main
 from workbench.errors import DataError
-from workbench.pipeline import PipelineParams, load_params, run_pipeline, stage_status
+from workbench.pipeline import PipelineParams, load_params, record_synth, run_pipeline, stage_status
 from workbench.reconstruct.run import ReconstructParams, matte_source
 from workbench.session.store import open_session
 from workbench.synth.generate import SynthParams, synthesize_session
@@ -32,7 +32,8 @@ def session_path(tmp_path_factory):
     params = SynthParams(scene=SceneParams(n_players=3, n_frames=6, rate_hz=5.0, seed=2),
                          rig=RigParams(n_cameras=4, image_size=(640, 360), seed=2),
                          noise=NoiseParams(seed=2, phantoms=0), workers=1)
-    synthesize_session(out, params, progress=False)
+    s, _ = synthesize_session(out, params, progress=False)
+    record_synth(s, params)         # as `workbench synth` does
     return out
 
 

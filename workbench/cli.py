@@ -107,6 +107,9 @@ def _cmd_synth(args) -> int:
         rgb=not args.no_rgb, workers=args.workers)
     t0 = time.perf_counter()
     session, timings = synthesize_session(args.out, params, progress=not args.json, overwrite=args.overwrite)
+    from workbench.pipeline import record_synth
+
+    record_synth(session, params)
     info = summary(session)
     if args.preview:
         png = contact_sheet(session, Path(args.preview) / f"{session.name}_contact_sheet.png")
@@ -186,8 +189,10 @@ def _writable(session) -> None:
 
 
 def _cmd_reconstruct(args) -> int:
+    from workbench.executor import get_executor
+    from workbench.pipeline import PipelineParams, run_stage
     from workbench.reconstruct.cvh import CVHParams
-    from workbench.reconstruct.run import ReconstructParams, reconstruct_session
+    from workbench.reconstruct.run import ReconstructParams
     from workbench.session.store import open_session
 
     session = open_session(args.session)
@@ -197,7 +202,8 @@ def _cmd_reconstruct(args) -> int:
         cvh=CVHParams(voxel=args.voxel, tolerance_px=args.tolerance, min_views=args.min_views,
                       max_rejections=args.max_rejections, exclude_cameras=not args.keep_all_cameras),
         mattes=_mattes_arg(args), eval_every=args.eval_every, exclude=tuple(args.exclude or ()))
-    report = reconstruct_session(session, params, progress=not args.json, workers=args.workers)
+    report = run_stage(session, "reconstruct", PipelineParams(reconstruct=params), progress=not args.json,
+                       executor=get_executor("local", args.workers))
     if args.json:
         print(json.dumps(report))
         return 0
@@ -277,12 +283,12 @@ def _match_params(args):
 
 
 def _cmd_match(args) -> int:
-    from workbench.matching.match import match_session
+    from workbench.pipeline import PipelineParams, run_stage
     from workbench.session.store import open_session
 
     session = open_session(args.session)
     _writable(session)
-    r = match_session(session, _match_params(args), progress=not args.json)
+    r = run_stage(session, "match", PipelineParams(match=_match_params(args)), progress=not args.json)
     if args.json:
         print(json.dumps(r))
         return 0
@@ -302,9 +308,9 @@ def _cmd_evaluate(args) -> int:
     session = open_session(args.session)
     _writable(session)
     if not session.has("matches") or args.rematch:
-        from workbench.matching.match import match_session
+        from workbench.pipeline import PipelineParams, run_stage
 
-        match_session(session, _match_params(args), progress=not args.json)
+        run_stage(session, "match", PipelineParams(match=_match_params(args)), progress=not args.json)
     require_current(session, "matches", "evaluate", hint=f"`workbench evaluate {args.session} --rematch`")
     judged = judge_session(session, params=JudgeParams(every=args.every))
     table = table_one(judged)

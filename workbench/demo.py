@@ -69,7 +69,7 @@ def run_demo(out, params: SynthParams = DEMO_SYNTH, progress: bool = True, log=p
     import resource
 
     from workbench.executor import get_executor
-    from workbench.pipeline import PipelineParams, run_pipeline
+    from workbench.pipeline import PipelineParams, record_synth, run_pipeline
     from workbench.session.store import open_session
     from workbench.synth.generate import synthesize_session
 
@@ -94,6 +94,7 @@ def run_demo(out, params: SynthParams = DEMO_SYNTH, progress: bool = True, log=p
             f"{params.rig.image_size[0]}x{params.rig.image_size[1]}, {params.scene.n_frames} frames")
         ts = time.perf_counter()
         session, _ = synthesize_session(spath, params, progress=progress, overwrite=True)
+        record_synth(session, params)
         session.meta["demo_params"] = want
         session.save()
         seconds["synth"] = round(time.perf_counter() - ts, 2)

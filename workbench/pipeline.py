@@ -33,18 +33,19 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from workbench.capture.keying_stage import KEYED, footage_inputs, keying_record
 from workbench.capture.matting import KeyingParams
 from workbench.evaluate.judge import JudgeParams
 from workbench.matching.match import MatchParams
 from workbench.reconstruct.cvh import CVHParams
 from workbench.reconstruct.run import MATTE_SOURCES, ReconstructParams, matte_source
 
-__all__ = ["STAGES", "PipelineParams", "load_params", "resolve", "run_pipeline", "stage_status"]
-
-STAGES = ("keying", "reconstruct", "match", "evaluate", "render")
+__all__ = ["STAGES", "TABLE", "Stage", "StageRun", "PipelineParams", "load_params", "resolve", "run_pipeline",
+           "run_stage", "record_synth", "stage", "stage_status"]
 
 
 @dataclass(frozen=True)
@@ -179,36 +180,223 @@ def resolve(session, params: PipelineParams) -> PipelineParams:
     return dataclasses.replace(params, reconstruct=dataclasses.replace(params.reconstruct, mattes=src))
 
 
-def _stage_args(session, params: PipelineParams) -> dict:
-    """name -> (params dict, inputs) as the stage records them (``params`` resolved)."""
-    from workbench.capture.keying_stage import footage_inputs, keying_record
+# ---------------------------------------------------------------------------------------
+# The stage table
 
-    src = MATTE_SOURCES[params.reconstruct.mattes]
+
+@dataclass(frozen=True)
+class Stage:
+    """One row of the stage table (:data:`TABLE`).
+
+    Attributes
+    ----------
+    name : str
+        The stage's name in ``session.json``'s records and in ``--from``.
+    function : callable
+        ``function(session, params, run) -> dict``: does the work (the session's arrays and
+        products written and committed) and returns the stage's report; ``params`` is the
+        resolved :class:`PipelineParams`, ``run`` a :class:`StageRun`.
+    parameters : callable
+        ``parameters(session, params) -> dict``: what the stage records, and compares with its
+        record to know whether it is current.
+    inputs : callable
+        ``inputs(session, params) -> list of str``: the arrays and products it reads.
+    outputs : tuple of str
+        The arrays and products it writes.
+    applies : callable
+        ``applies(session, params) -> bool``: False when the stage has nothing to do for this
+        session (no keying without the ``keyed`` source, no judge without a truth).
+    report_key : str
+        Where :func:`run_pipeline`'s report puts the stage's report.
+    """
+
+    name: str
+    function: Callable
+    parameters: Callable
+    inputs: Callable
+    outputs: tuple
+    applies: Callable
+    report_key: str
+
+
+@dataclass(frozen=True)
+class StageRun:
+    """How a stage is run: the executor, progress bars, the render folder, and options of one
+    stage's function (``track_ids`` for ``match``)."""
+
+    executor: object = None
+    progress: bool = True
+    out: Path | None = None
+    options: dict = field(default_factory=dict)
+
+
+def _match_params(session, params: PipelineParams) -> MatchParams:
+    """The match parameters at the session's frame rate (what :func:`match_session` uses)."""
     mp = params.match
     if mp.library.rate_hz != session.rate_hz:
         mp = dataclasses.replace(mp, library=dataclasses.replace(mp.library, rate_hz=float(session.rate_hz)))
-    return {
-        "keying": (keying_record(params.keying, params.plate), footage_inputs(session)),
-        "reconstruct": (params.reconstruct.as_dict(), [src]),
-        "match": (mp.as_dict(), ["tracks"]),
-        "evaluate": ({"judge": dataclasses.asdict(params.judge), "methods": list(mp.methods)}, ["matches"]),
-        "render": (dict(params.render), ["matches"]),
-    }
+    return mp
+
+
+def _key(session, params: PipelineParams, run: StageRun) -> dict:
+    from workbench.capture.keying_stage import key_footage
+
+    return key_footage(session, params.keying, params.plate, executor=run.executor, progress=run.progress)
+
+
+def _reconstruct(session, params: PipelineParams, run: StageRun) -> dict:
+    from workbench.reconstruct.run import reconstruct_session
+
+    return reconstruct_session(session, params.reconstruct, progress=run.progress, executor=run.executor)
+
+
+def _match(session, params: PipelineParams, run: StageRun) -> dict:
+    from workbench.matching.match import match_session
+
+    return match_session(session, params.match, progress=run.progress, executor=run.executor, **run.options)
+
+
+def _evaluate(session, params: PipelineParams, run: StageRun) -> dict:
+    from workbench.evaluate.judge import judge_session
+    from workbench.evaluate.table import table_one
+
+    table = table_one(judge_session(session, params=params.judge))
+    session.put_json("table1", table)
+    return table
+
+
+def _render(session, params: PipelineParams, run: StageRun) -> dict:
+    from workbench.report import write_figures
+
+    return write_figures(session, run.out, **params.render)
+
+
+def _always(session, params) -> bool:
+    return True
+
+
+#: The stages, in order: name, function, recorded parameters, inputs, outputs.
+TABLE = (
+    Stage("keying", _key, lambda s, p: keying_record(p.keying, p.plate), lambda s, p: footage_inputs(s), (KEYED,),
+          lambda s, p: p.reconstruct.mattes == "keyed", "keying"),
+    Stage("reconstruct", _reconstruct, lambda s, p: p.reconstruct.as_dict(),
+          lambda s, p: [MATTE_SOURCES[p.reconstruct.mattes]], ("tracks", "tracks_voxels", "cvh_frames"), _always,
+          "reconstruct"),
+    Stage("match", _match, lambda s, p: _match_params(s, p).as_dict(), lambda s, p: ["tracks"],
+          ("matches", "match_histograms", "match_kld", "match_log_emission", "match_lambda"), _always, "match"),
+    Stage("evaluate", _evaluate,
+          lambda s, p: {"judge": dataclasses.asdict(p.judge), "methods": list(_match_params(s, p).methods)},
+          lambda s, p: ["matches"], ("judge", "table1"), lambda s, p: _has_truth(s), "table"),
+    Stage("render", _render, lambda s, p: dict(p.render), lambda s, p: ["matches"], (), _always, "figures"),
+)
+STAGES = tuple(st.name for st in TABLE)
+_BY_NAME = {st.name: st for st in TABLE}
+
+
+def stage(name: str) -> Stage:
+    """The row of stage ``name``; ValueError naming the stages if there is none."""
+    if name not in _BY_NAME:
+        raise ValueError(f"no stage {name!r}; the stages are {STAGES}")
+    return _BY_NAME[name]
+
+
+def _run(session, st: Stage, params: PipelineParams, run: StageRun) -> dict:
+    """Run one stage (``params`` resolved) and record it: the one place stages are recorded."""
+    record, inputs = st.parameters(session, params), st.inputs(session, params)
+    result = st.function(session, params, run)
+    session.record_stage(st.name, record, inputs=inputs, outputs=list(st.outputs))
+    return result
+
+
+def record_synth(session, params) -> dict:
+    """Record the ``synth`` stage of a session the generator made: its parameters, its arrays.
+
+    Parameters
+    ----------
+    session : Session
+        Made by :func:`workbench.synth.generate.synthesize_session` with ``params``.
+    params : workbench.synth.generate.SynthParams
+
+    Returns
+    -------
+    dict
+        The record (:meth:`~workbench.session.model.Session.record_stage`).
+    """
+    C = session.n_cameras
+    rgb_cams = (list(range(C)) if params.rgb_cameras is None else sorted({int(c) for c in params.rgb_cameras})) \
+        if params.rgb else []
+    return session.record_stage("synth", {"scene": params.scene.as_dict(), "rig": params.rig.as_dict(),
+                                          "noise": params.noise.as_dict(), "rgb": params.rgb,
+                                          "rgb_cameras": rgb_cams, "plates": params.plates},
+                                outputs=list(session.array_names))
+
+
+def run_stage(session, name: str, params: PipelineParams = PipelineParams(), *, executor=None, progress: bool = True,
+              out: str | Path | None = None, **options) -> dict:
+    """Run one stage over ``session`` and record it (``workbench reconstruct``, ``workbench match``).
+
+    The stage runs whether or not it is current. ``reconstruct`` on the ``keyed`` source
+    first runs the ``keying`` stage unless its record is current (the views are checked
+    before); its report then holds the keying's (``keying``, ``timings_s["keying_s"]``).
+
+    Parameters
+    ----------
+    session : Session
+    name : str
+        One of :data:`STAGES`.
+    params : PipelineParams
+        Resolved here (:func:`resolve`).
+    executor : workbench.executor.Executor, optional
+        Maps frames, cameras or tracks (default: each stage's own, a local process pool).
+    progress : bool
+    out : path-like, optional
+        The render stage's folder (required by it).
+    **options
+        Keyword arguments of the stage's function (``track_ids=`` for ``match``).
+
+    Returns
+    -------
+    dict
+        The stage's report.
+    """
+    st = stage(name)
+    if name in ("keying", "reconstruct"):     # the matte source matters to these only
+        params = resolve(session, params)
+    if name == "render" and out is None:
+        raise ValueError("the render stage needs an output folder (out=)")
+    run = StageRun(executor, progress, None if out is None else Path(out), dict(options))
+    if name != "reconstruct" or params.reconstruct.mattes != "keyed":
+        return _run(session, st, params, run)
+    from workbench.reconstruct.budget import check_views
+    from workbench.reconstruct.run import with_session_volume
+
+    check_views(session, with_session_volume(session, params.reconstruct))    # before keying or carving
+    keyed = None
+    ks = stage("keying")
+    if not session.stage_current("keying", ks.parameters(session, params), ks.inputs(session, params)) \
+            or not session.has(KEYED):
+        keyed = _run(session, ks, params, StageRun(executor, progress))
+    report = _run(session, st, params, run)
+    if keyed is None:
+        return report
+    timings = report.pop("timings_s")
+    report["keying"] = keyed
+    timings = {"keying_s": keyed["seconds"], **timings}
+    timings["total_s"] = round(timings["total_s"] + keyed["seconds"], 3)
+    report["timings_s"] = timings
+    return report
 
 
 def stage_status(session, params: PipelineParams = PipelineParams()) -> dict:
     """Whether each stage is current ('current'), due ('due') or not applicable ('skip')."""
     params = resolve(session, params)
-    args = _stage_args(session, params)
     out = {}
-    for name in STAGES:
-        if name == "keying" and params.reconstruct.mattes != "keyed":
-            out[name] = "skip"
-        elif name == "evaluate" and not _has_truth(session):
-            out[name] = "skip"
+    for st in TABLE:
+        if not st.applies(session, params):
+            out[st.name] = "skip"
         else:
-            p, inputs = args[name]
-            out[name] = "current" if session.stage_current(name, p, inputs) else "due"
+            current = session.stage_current(st.name, st.parameters(session, params), st.inputs(session, params))
+            out[st.name] = "current" if current else "due"
     return out
 
 
@@ -249,22 +437,16 @@ def run_pipeline(session, params: PipelineParams = PipelineParams(), from_stage:
     log = log or (lambda *a, **k: None)
     executor = executor or get_executor("local")
     params = resolve(session, params)
-    args = _stage_args(session, params)
+    run = StageRun(executor, progress, None if out is None else Path(out))
     forced = STAGES.index(from_stage) if from_stage else len(STAGES)
     report: dict = {"session": session.name, "mattes": params.reconstruct.mattes, "stages": {}, "seconds": {}}
     upstream_ran = False
-    for k, name in enumerate(STAGES):
-        if name == "keying" and params.reconstruct.mattes != "keyed":
+    for k, st in enumerate(TABLE):
+        name = st.name
+        if not st.applies(session, params) or (name == "render" and out is None):
             report["stages"][name] = "not applicable"
             continue
-        if name == "evaluate" and not _has_truth(session):
-            report["stages"][name] = "not applicable"
-            continue
-        if name == "render" and out is None:
-            report["stages"][name] = "not applicable"
-            continue
-        p, inputs = args[name]
-        current = session.stage_current(name, p, inputs)
+        current = session.stage_current(name, st.parameters(session, params), st.inputs(session, params))
         if name == "render":
             current = current and Path(out, "index.md").exists() and not upstream_ran
         if current and k < forced:
@@ -275,31 +457,7 @@ def run_pipeline(session, params: PipelineParams = PipelineParams(), from_stage:
             continue
         t0 = time.perf_counter()
         log(f"[{name}] running")
-        if name == "keying":
-            from workbench.capture.keying_stage import key_footage
-
-            report["keying"] = key_footage(session, params.keying, params.plate, executor=executor, progress=progress)
-        elif name == "reconstruct":
-            report["reconstruct"] = __import__("workbench.reconstruct.run", fromlist=["x"]).reconstruct_session(
-                session, params.reconstruct, progress=progress, executor=executor, key=False)
-        elif name == "match":
-            from workbench.matching.match import match_session
-
-            report["match"] = match_session(session, params.match, progress=progress, executor=executor)
-        elif name == "evaluate":
-            from workbench.evaluate.judge import judge_session
-            from workbench.evaluate.table import table_one
-
-            judged = judge_session(session, params=params.judge)
-            table = table_one(judged)
-            session.put_json("table1", table)
-            session.record_stage("evaluate", p, inputs=inputs, outputs=["judge", "table1"])
-            report["table"] = table
-        elif name == "render":
-            from workbench.report import write_figures
-
-            report["figures"] = write_figures(session, out, **params.render)
-            session.record_stage("render", p, inputs=inputs, outputs=[])
+        report[st.report_key] = _run(session, st, params, run)
         upstream_ran = True
         report["stages"][name] = "ran"
         report["seconds"][name] = round(time.perf_counter() - t0, 2)

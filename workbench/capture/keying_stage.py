@@ -1,14 +1,15 @@
 """The keying stage: a session's footage keyed into its ``mattes_keyed`` array.
 
-:func:`key_footage` is what the pipeline's ``keying`` stage (and ``workbench reconstruct``
+:func:`key_footage` is what the pipeline's ``keying`` stage (and so ``workbench reconstruct``
 on a session with footage) runs. Cameras are keyed independently
 (:func:`workbench.capture.matting.iter_keyed`, one camera per task), mapped over the
 pipeline's executor; a worker sends a camera's mattes back bit-packed (about 26 MB for
 100 frames at 1920 x 1080) and the main process streams them into the session, which
-commits the array only when every camera is in. The stage is recorded as ``keying`` with
-its parameters (``{"params": KeyingParams.as_dict(), "plate": ...}``, the same record
-:func:`~workbench.capture.matting.key_session` writes with ``store=``) and the versions of
-the videos it read, so a change of any keying parameter, or new footage, makes it due again.
+commits the array only when every camera is in. The pipeline records the stage as
+``keying`` with its parameters (:func:`keying_record`: ``{"params": KeyingParams.as_dict(),
+"plate": ...}``) and the versions of the footage and plates it read
+(:func:`footage_inputs`), so a change of any keying parameter, new footage or a new plate
+makes it due again.
 """
 
 from __future__ import annotations
@@ -77,7 +78,8 @@ def key_camera(c: int) -> tuple[int, np.ndarray, dict]:
 
 def key_footage(session, params: KeyingParams = KeyingParams(), plate: str = "auto", executor=None,
                 progress: bool = True) -> dict:
-    """Key all of a session's footage into ``mattes_keyed`` and record the ``keying`` stage.
+    """Key all of a session's footage into ``mattes_keyed`` (the pipeline's ``keying`` stage,
+    which records it: :func:`workbench.pipeline.run_stage`).
 
     Parameters
     ----------
@@ -128,7 +130,6 @@ def key_footage(session, params: KeyingParams = KeyingParams(), plate: str = "au
             for k, v in tm.items():
                 if isinstance(v, (int, float)) and k.endswith("_s"):
                     steps[k] = steps.get(k, 0.0) + float(v)
-    session.record_stage(STAGE, keying_record(params, plate), inputs=footage_inputs(session), outputs=[KEYED])
     wall = time.perf_counter() - t0
     return {"seconds": round(wall, 2), "camera_frames": T * C, "ms_per_camera_frame": round(1000 * wall / (T * C), 1),
             "steps_s": {k: round(v, 2) for k, v in steps.items()}}

@@ -372,9 +372,7 @@ def match_session(session, params: MatchParams = MatchParams(), track_ids=None, 
         "clip_labels": library.clip_labels, "clip_start": library.clip_start.tolist(),
         "methods": list(params.methods), "tracks": ids, "tracks_version": session.version(name),
         "per_track": per_track})
-    session.record_stage("match", params.as_dict(), inputs=[name],
-                         outputs=["matches", "match_histograms", "match_kld", "match_log_emission", "match_lambda"])
-    session.save()
+    session.save()   # recorded by the pipeline's match stage (workbench.pipeline.run_stage)
     return {"tracks": len(ids), "rematched": len(cols), "states": S,
             "hits": {str(tid): len(per_track[str(tid)]["hits"]) for tid in ids if str(tid) in per_track},
             "seconds": round(time.perf_counter() - t0, 3)}

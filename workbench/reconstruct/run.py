@@ -324,9 +324,12 @@ def track_measures(tracks, frames: list) -> dict[int, dict]:
 
 
 def reconstruct_session(session, params: ReconstructParams = ReconstructParams(), progress: bool = True,
-                        workers: int | None = None, executor=None, key: bool = True, keying=None,
-                        plate: str = "auto") -> dict:
-    """Run keying (when due), the CVH, components and tracking over a session; save them.
+                        workers: int | None = None, executor=None) -> dict:
+    """Run the CVH, components and tracking over a session; save them.
+
+    The pipeline's ``reconstruct`` stage: :func:`workbench.pipeline.run_stage` keys the
+    footage first when the source is ``keyed`` and the keying is not current, and records
+    the stage.
 
     Parameters
     ----------
@@ -338,20 +341,12 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
         Processes carving frames (default: the cores), when no ``executor`` is given.
     executor : workbench.executor.Executor, optional
         Maps the frames (default: a local process pool).
-    key : bool
-        When the source is ``keyed`` (:func:`matte_source`): run the keying stage first
-        unless its record is current (False: carve the keyed mattes already stored, as the
-        pipeline does after its own keying stage).
-    keying : KeyingParams, optional
-        Parameters of that keying stage (default ``KeyingParams()``).
-    plate : {"auto", "none"}
-        Plate mode of that keying stage.
 
     Returns
     -------
     dict
         The summary ``workbench reconstruct --json`` prints: ``mattes`` (the source
-        carved), ``keying`` (the keying stage's report, when it ran), ``conservative`` and
+        carved), ``conservative`` and
         ``classic`` (``truth_volume_kept``, ``excess_volume_ratio``, ...) on synthetic
         sessions, ``excluded_camera_frames``, ``consensus_overrules`` and
         ``consensus_frames`` (cameras overruled region by region, and the frames where
@@ -365,20 +360,10 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     t_start = time.perf_counter()
     timings = {}
     params = dataclasses.replace(params, mattes=matte_source(session, params.mattes))
-    keyed_report = None
-    given, params = params, with_session_volume(session, params)   # stage record: the caller's params
+    params = with_session_volume(session, params)
     from workbench.reconstruct.budget import check_views
 
-    check_views(session, params)                                    # before keying or carving
-    if params.mattes == "keyed" and (key or not session.has("mattes_keyed")):
-        from workbench.capture.keying_stage import STAGE, footage_inputs, key_footage, keying_record
-        from workbench.capture.matting import KeyingParams
-
-        kp = keying or KeyingParams()
-        if not session.stage_current(STAGE, keying_record(kp, plate), footage_inputs(session)) \
-                or not session.has("mattes_keyed"):
-            keyed_report = key_footage(session, kp, plate, executor=executor, progress=progress)
-            timings["keying_s"] = keyed_report["seconds"]
+    check_views(session, params)                                    # before carving
     src = MATTE_SOURCES[params.mattes]
     if not session.has(src):
         raise KeyError(f"session {session.name!r} has no {src!r} array to carve (mattes={params.mattes!r})")
@@ -452,8 +437,6 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     sizes = track_measures(tracks, frames)
     for row in report["tracks"]["tracks"]:
         row.update({k: v for k, v in sizes[row["id"]].items() if k != "frames"})
-    if keyed_report is not None:
-        report["keying"] = keyed_report
     try:
         from workbench.synth.generate import SessionTruth
 
@@ -476,8 +459,7 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
         report["tracks"]["fragmented"] = ev.get("n_fragmented")
     else:
         report["tracks"]["merged_frames"] = int((tracks.merged).any(axis=1).sum())
-    session.record_stage("reconstruct", given.as_dict(), inputs=[src], outputs=["tracks", "tracks_voxels", "cvh_frames"])
-    session.save()
+    session.save()   # recorded by the pipeline's reconstruct stage (workbench.pipeline.run_stage)
     timings["total_s"] = time.perf_counter() - t_start
     report["timings_s"] = {k: round(v, 3) for k, v in timings.items()}
     return report

@@ -357,10 +357,6 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     timings["render_s"] = time.perf_counter() - t_render
-    session.record_stage("synth", {"scene": params.scene.as_dict(), "rig": params.rig.as_dict(),
-                                   "noise": params.noise.as_dict(), "rgb": params.rgb,
-                                   "rgb_cameras": list(rgb_cams), "plates": params.plates},
-                         outputs=[n for n in session.array_names])
     session.save()
     timings["total_s"] = time.perf_counter() - t0
     return session, timings
