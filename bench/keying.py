@@ -47,7 +47,7 @@ import time
 import numpy as np
 
 from workbench.capture.matting import KeyingParams, evaluate_keying, iter_keyed
-from workbench.session.store import open_session
+from workbench.session import open_session
 
 
 def med(v):

@@ -286,7 +286,7 @@ def test_scene_acted_from_bvh_keeps_the_bvh_joints(tmp_path):
 
 def test_synth_cli_with_motion(tmp_path, public_bvh):
     from workbench.cli import main
-    from workbench.session.store import open_session
+    from workbench.session import open_session
     from workbench.synth.generate import SessionTruth
 
     out = tmp_path / "s"

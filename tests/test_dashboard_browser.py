@@ -207,7 +207,7 @@ def test_merge_updates_track_list_and_matching(page, url, root):
         "(f) => eval(f)('.wb-matching-caption').some(e => e.textContent.includes('track 0 matched'))",
         arg=FIND_ALL_JS, timeout=20000)
     from workbench.matching.match import load_matches
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     s = open_session(root / "demo")
     m = load_matches(s)

@@ -279,7 +279,7 @@ def test_annotate_table_and_next(model):
 
 def test_corrections_saved_at_once_undo_and_rematch_requested(model):
     from workbench.reconstruct.tracking import load_tracks
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     m = model
     before = list(m.track_ids)
@@ -319,7 +319,7 @@ def test_corrections_saved_at_once_undo_and_rematch_requested(model):
 
 
 def test_shared_session_picks_up_outside_writes(model):
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     m = model
     rev = m.shared.revision

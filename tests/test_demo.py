@@ -16,7 +16,7 @@ def test_demo_end_to_end_then_resumes(tmp_path, capsys):
     assert d["mattes"] == "keyed"
     assert {"synth", "keying", "reconstruct", "match", "evaluate", "render", "total"} <= set(d["timings_s"])
     assert all(v >= 0 for v in d["timings_s"].values())
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     s = open_session(out / "session")
     assert s.has_video() and s.stages["reconstruct"]["params"]["mattes"] == "keyed"

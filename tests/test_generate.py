@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from workbench.cli import main
-from workbench.session.store import open_session
+from workbench.session import open_session
 from workbench.synth.generate import SynthParams, synthesize_session
 from workbench.synth.noise import NoiseParams
 from workbench.synth.rig import RigParams

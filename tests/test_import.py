@@ -15,7 +15,7 @@ from workbench.cli import main
 from workbench.errors import DataError
 from workbench.session.calibration_io import read_opencv_calibration, write_opencv_calibration
 from workbench.session.recording import export_recording, import_recording, plate_product, session_plate
-from workbench.session.store import open_session
+from workbench.session import open_session
 from workbench.session.world import WorldTransform, capture_volume
 from workbench.synth.generate import SynthParams, synthesize_session
 from workbench.synth.noise import NoiseParams

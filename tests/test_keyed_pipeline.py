@@ -17,7 +17,7 @@ from workbench.cli import main
 from workbench.errors import DataError
 from workbench.pipeline import PipelineParams, load_params, run_pipeline, stage_status
 from workbench.reconstruct.run import ReconstructParams, matte_source
-from workbench.session.store import open_session
+from workbench.session import open_session
 from workbench.synth.generate import SynthParams, synthesize_session
 from workbench.synth.noise import NoiseParams
 from workbench.synth.rig import RigParams

@@ -18,7 +18,7 @@ from workbench.pipeline import PipelineParams, load_params, run_pipeline, stage_
 from workbench.reconstruct.mesh import Component
 from workbench.reconstruct.run import ReconstructParams
 from workbench.reconstruct.tracking import load_tracks, save_tracks, track_components
-from workbench.session.store import open_session
+from workbench.session import open_session
 from workbench.synth.generate import SessionTruth, SynthParams, synthesize_session
 from workbench.synth.noise import NoiseParams
 from workbench.synth.rig import RigParams
@@ -178,7 +178,7 @@ import os, signal, sys
 import workbench.evaluate.judge as judge
 from workbench.executor import get_executor
 from workbench.pipeline import PipelineParams, run_pipeline
-from workbench.session.store import open_session
+from workbench.session import open_session
 
 def killed(*a, **k):
     os.kill(os.getpid(), signal.SIGKILL)   # as a kill -9 in the middle of the evaluate stage

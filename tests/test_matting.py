@@ -15,7 +15,7 @@ import pytest
 
 from workbench.capture import matting as M
 from workbench.errors import DataError
-from workbench.session.store import open_session
+from workbench.session import open_session
 from workbench.synth.generate import SynthParams, synthesize_session
 from workbench.synth.rig import RigParams
 from workbench.synth.scene import SceneParams

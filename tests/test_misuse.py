@@ -122,7 +122,7 @@ def _garble_video(same_size: bool):
 
 
 def _all_on_mattes(s: Path, tmp: Path):
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     ss = open_session(s)
     a = ss.array("mattes")
@@ -131,7 +131,7 @@ def _all_on_mattes(s: Path, tmp: Path):
 
 
 def _no_mattes(s: Path):
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     ss = open_session(s)
     a = ss.array("mattes")
@@ -517,7 +517,7 @@ def test_two_writers_conflict_with_a_message_and_lose_nothing(sessions, tmp_path
     """A second ``match`` commits while the first is computing: the first stops with exit
     status 2 and a message, and the second's commit stays."""
     import workbench.matching.match as match_mod
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     s = tmp_path / "s"
     shutil.copytree(sessions["base"], s)

@@ -10,7 +10,7 @@ from workbench.cli import main
 from workbench.reconstruct.cvh import CVHParams
 from workbench.reconstruct.run import ReconstructParams, reconstruct_session, truth_volume_kept
 from workbench.reconstruct.hull import Hull
-from workbench.session.store import open_session
+from workbench.session import open_session
 from workbench.synth.generate import SynthParams, synthesize_session
 from workbench.synth.noise import NoiseParams
 from workbench.synth.rig import RigParams

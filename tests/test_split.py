@@ -21,7 +21,7 @@ def scene(tmp_path_factory):
     from workbench.library.body import voxelize_body
     from workbench.reconstruct.mesh import Component
     from workbench.reconstruct.tracking import OBSERVED, Tracks, save_tracks
-    from workbench.session.store import create_session
+    from workbench.session import create_session
     from workbench.synth.render import PosedBody, render_matte
 
     poses = library_poses(LibraryParams(clips=("walk", "run")))
@@ -73,7 +73,7 @@ def scene(tmp_path_factory):
 
 @pytest.fixture()
 def session(scene):
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     return open_session(scene["path"])
 
@@ -237,7 +237,7 @@ def test_cli_render(scene, tmp_path, capsys, offscreen):
 
 def _render_in_child(path):
     from workbench.render.split import render_view
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     try:
         render_view(open_session(path), "c1", 0, "cvh")

@@ -325,7 +325,7 @@ def test_split_and_merge(crossed):
 
 def test_json_round_trip_and_session(crossed, tmp_path):
     from workbench.capture.camera import Camera, CameraSequence
-    from workbench.session.store import create_session, open_session
+    from workbench.session import create_session, open_session
 
     tr, frames = crossed
     doc = json.loads(json.dumps(tr.to_json()))

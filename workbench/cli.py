@@ -157,7 +157,7 @@ def _print_info(info: dict) -> None:
 
 
 def _cmd_info(args) -> int:
-    from workbench.session.store import open_session
+    from workbench.session import open_session
     from workbench.synth.preview import summary
 
     info = summary(open_session(args.session))
@@ -188,7 +188,7 @@ def _writable(session) -> None:
 def _cmd_reconstruct(args) -> int:
     from workbench.reconstruct.cvh import CVHParams
     from workbench.reconstruct.run import ReconstructParams, reconstruct_session
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     session = open_session(args.session)
     _writable(session)
@@ -278,7 +278,7 @@ def _match_params(args):
 
 def _cmd_match(args) -> int:
     from workbench.matching.match import match_session
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     session = open_session(args.session)
     _writable(session)
@@ -295,7 +295,7 @@ def _cmd_match(args) -> int:
 def _cmd_evaluate(args) -> int:
     from workbench.evaluate.judge import JudgeParams, judge_session
     from workbench.evaluate.table import format_table_one, table_one
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     from workbench.session.staleness import require_current
 
@@ -338,7 +338,7 @@ def _cmd_serve(args) -> int:
 def _cmd_run(args) -> int:
     from workbench.executor import get_executor
     from workbench.pipeline import load_params, run_pipeline
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     session = open_session(args.session)
     _writable(session)

@@ -251,7 +251,7 @@ def run_demo(out, params: SynthParams = DEMO_SYNTH, progress: bool = True, log=p
 
     from workbench.executor import get_executor
     from workbench.pipeline import PipelineParams, run_pipeline
-    from workbench.session.store import open_session
+    from workbench.session import open_session
     from workbench.synth.generate import synthesize_session
 
     t0 = time.perf_counter()

@@ -44,7 +44,7 @@ _W: dict = {}
 
 
 def _worker_init(path: str, params: KeyingParams, plate: str) -> None:
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     _W.clear()
     _W.update(session=open_session(path), params=params, plate=plate)

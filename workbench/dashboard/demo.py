@@ -105,7 +105,7 @@ def make_demo_session(path: str | Path, n_frames: int = 30, n_cameras: int = 3, 
 
     from workbench.reconstruct.mesh import Component
     from workbench.reconstruct.tracking import save_tracks, track_components
-    from workbench.session.store import create_session
+    from workbench.session import create_session
 
     w, h = size
     centre = np.array([0.0, 0.0, 0.0])

@@ -75,7 +75,7 @@ class RematchJob:
 
     Tracks are matched one at a time (:func:`~workbench.matching.match.match_session` with
     ``track_ids=[id]`` and the stored parameters), in a fresh
-    :func:`~workbench.session.store.open_session` of the folder, so the progress is "k of n
+    :func:`~workbench.session.open_session` of the folder, so the progress is "k of n
     tracks"; ids asked for while a run is going join it.
     """
 
@@ -147,7 +147,8 @@ class RematchJob:
                 self._pending.clear()
             return
         from workbench.reconstruct.tracking import load_tracks
-        from workbench.session.store import SessionConflict, open_session
+        from workbench.session import open_session
+        from workbench.session.store import SessionConflict
 
         while True:
             with self._lock:
@@ -212,7 +213,7 @@ class SharedSession:
     _by_frame: dict = {}
 
     def __init__(self, path: str | Path):
-        from workbench.session.store import open_session
+        from workbench.session import open_session
 
         self.path = Path(path)
         self.lock = threading.RLock()
@@ -243,7 +244,7 @@ class SharedSession:
 
     def refresh(self, force: bool = False) -> bool:
         """Reopen the session if ``session.json`` changed on disk (another writer); True if it did."""
-        from workbench.session.store import open_session
+        from workbench.session import open_session
 
         st = _stamp(self.path)
         if st == self._stamp and not force:

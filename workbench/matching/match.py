@@ -386,7 +386,7 @@ _W: dict = {}
 def _match_init(path: str, params: MatchParams, name: str) -> None:
     """Worker set-up: the session, its tracks, the library and its Markov model."""
     from workbench.reconstruct.tracking import load_tracks
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     _W.clear()
     _W["session"] = s = open_session(path)

@@ -193,7 +193,7 @@ _W: dict = {}
 
 
 def _worker_init(path: str, params: ReconstructParams):
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     _W.clear()
     _W["session"] = open_session(path)

@@ -53,7 +53,7 @@ def _offscreen_error(e) -> int:
 def _cmd_render(args) -> int:
     from workbench.render.offscreen import OffscreenUnavailable
     from workbench.render.split import pick_camera, render_view
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     session = open_session(args.session)
     out = Path(args.out)
@@ -95,7 +95,7 @@ def _cmd_render(args) -> int:
 
 def _cmd_export(args) -> int:
     from workbench.render.proxies import export_glb, export_ply, glb_animation_summary, session_proxies
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     session = open_session(args.session)
     _check_current(session, "proxies", "export")

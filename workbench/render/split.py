@@ -29,7 +29,7 @@ is the session's *given* calibration (the one the hull was carved with) unless
 
 Examples
 --------
->>> from workbench.session.store import open_session          # doctest: +SKIP
+>>> from workbench.session import open_session                # doctest: +SKIP
 >>> img = render_view(open_session("sessions/small"), "cam03", 30, "split")  # doctest: +SKIP
 >>> write_png("split.png", img)                                 # doctest: +SKIP
 """

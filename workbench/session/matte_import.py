@@ -320,7 +320,7 @@ def import_mattes(folder: str | Path, session_path: str | Path,
         calibration, a missing frame, a matte of the wrong size, an unreadable or corrupt
         PNG, a bad calibration file (and its node). Nothing is left on disk then.
     """
-    from workbench.session.store import create_session, open_session
+    from workbench.session.model import create_session, open_session
 
     folder = Path(folder)
     session_path = Path(session_path)

@@ -24,7 +24,7 @@ Examples
 --------
 >>> import tempfile, numpy as np
 >>> from workbench.capture.camera import Camera, CameraSequence
->>> from workbench.session.store import create_session, open_session
+>>> from workbench.session import create_session, open_session
 >>> cams = [CameraSequence.from_cameras([Camera.look_at([x, -30, 10], [0, 0, 0], 500, (64, 48), name=f"c{x}")] * 4)
 ...         for x in (0, 5)]
 >>> s = create_session(tempfile.mkdtemp() + "/demo", cams, rate_hz=25.0)
@@ -56,7 +56,7 @@ from workbench.session.store import (
     ARRAYS_DIR, DTYPES, IMAGE_ARRAYS, LAYOUTS, PRODUCTS_DIR, SCHEMA, SESSION_FILE, TMP_RE, VERSIONED_RE,
     ArrayWriter, StoredArray)
 
-__all__ = ["Session"]
+__all__ = ["Session", "create_session", "open_session"]
 
 _WRITER_MARK = ".writer.pid"
 
@@ -114,8 +114,8 @@ def _live_writer(folder: Path) -> bool:
 class Session:
     """A session folder and its metadata; arrays and products are read lazily from disk.
 
-    Create one with :func:`~workbench.session.store.create_session` or open one with
-    :func:`~workbench.session.store.open_session`; the constructor does not touch the disk.
+    Create one with :meth:`Session.create` (or :func:`create_session`) or open one with
+    :meth:`Session.open` (or :func:`open_session`); the constructor does not touch the disk.
 
     Attributes
     ----------
@@ -160,6 +160,112 @@ class Session:
         self._cache: dict[str, StoredArray] = {}
         self._lock = threading.RLock()
         self._disk_sha = disk_sha                   # sha256 of session.json as last read or written
+
+    # ------------------------------------------------------------------ making and opening
+
+    @classmethod
+    def create(cls, path: str | Path, cameras: list[CameraSequence], *, name: str | None = None,
+               rate_hz: float = 25.0, n_frames: int | None = None,
+               cameras_true: list[CameraSequence] | None = None, meta: dict | None = None,
+               overwrite: bool = False) -> "Session":
+        """Create a new session folder and return its :class:`Session`.
+
+        Parameters
+        ----------
+        path : str or path
+            The session folder; must not exist or be empty (or be a session, with ``overwrite``).
+        cameras : list of CameraSequence
+            The calibration the pipeline uses (degraded, for a synthetic scene); each of
+            ``n_frames`` frames.
+        name : str, optional
+            Defaults to the folder name.
+        rate_hz : float
+            Frames per second.
+        n_frames : int, optional
+            Defaults to the cameras' length.
+        cameras_true : list of CameraSequence, optional
+            The true calibration (synthetic scenes), same names and order as ``cameras``.
+        meta : dict, optional
+            Free JSON: scene and noise parameters, truth metadata.
+        overwrite : bool
+            Replace an existing session at ``path``.
+
+        Returns
+        -------
+        Session
+
+        Examples
+        --------
+        >>> from workbench.capture.camera import Camera, CameraSequence
+        >>> import tempfile
+        >>> cam = CameraSequence.from_cameras([Camera.look_at([0, -30, 10], [0, 0, 0], 500, (64, 48), name="c0")] * 4)
+        >>> s = Session.create(tempfile.mkdtemp() + "/demo", [cam], rate_hz=25.0)
+        >>> s.n_frames, s.camera_names
+        (4, ['c0'])
+        """
+        path = Path(path)
+        if _store.check_new_session(path, overwrite):
+            shutil.rmtree(path)
+        cameras = list(cameras)
+        if not cameras:
+            raise ValueError("a session needs at least one camera")
+        if n_frames is None:
+            n_frames = len(cameras[0])
+        session = cls(path, name=name if name is not None else path.name, rate_hz=float(rate_hz),
+                      n_frames=int(n_frames), cameras=cameras,
+                      cameras_true=list(cameras_true) if cameras_true is not None else None,
+                      meta=dict(meta or {}), created=_store.now_iso())
+        session.validate()                       # before anything touches the disk
+        (path / ARRAYS_DIR).mkdir(parents=True, exist_ok=True)
+        (path / PRODUCTS_DIR).mkdir(exist_ok=True)
+        _store.atomic_write_bytes(path / ARRAYS_DIR / "zarr.json",
+                                  _store.dumps({"zarr_format": 3, "node_type": "group", "attributes": {}}))
+        session.save()
+        return session
+
+    @classmethod
+    def open(cls, path: str | Path) -> "Session":
+        """Open a session folder, validating it, without reading any array data.
+
+        Parameters
+        ----------
+        path : str or path
+            The session folder (or its ``session.json``).
+
+        Returns
+        -------
+        Session
+            Arrays are read lazily through :meth:`Session.array`.
+
+        Raises
+        ------
+        DataError
+            Naming the file and field at fault: ``session.json`` missing, truncated or garbled
+            (line and column), a schema it does not know, a missing or mistyped field, a
+            camera with a NaN (camera, field and frame), frame counts that disagree, an image
+            array whose camera count or image size disagrees with the cameras, an array whose
+            ``zarr.json`` disagrees with the manifest, a missing chunk file (array, chunk,
+            frame and camera), a missing or resized product file. Nothing is written.
+        """
+        path = Path(path)
+        if path.name == SESSION_FILE and path.is_file():
+            path = path.parent
+        source = path / SESSION_FILE
+        if not path.is_dir():
+            raise DataError(path, "session folder does not exist")
+        if not source.exists():
+            raise DataError(source, "does not exist: not a session folder (or its creation never completed)")
+        try:
+            raw = source.read_bytes()
+        except OSError as e:
+            raise DataError(source, f"cannot be read: {e.strerror or e}") from None
+        doc = _store.validate_document(_store.parse_json_bytes(raw, source), source)
+        _store.check_arrays_on_disk(path, doc.arrays, source)
+        _store.check_products_on_disk(path, doc.products)
+        return cls(path, name=doc.name, rate_hz=doc.rate_hz, n_frames=doc.n_frames, cameras=doc.cameras,
+                   cameras_true=doc.cameras_true, meta=doc.meta, stages=doc.stages, arrays=doc.arrays,
+                   products=doc.products, versions=doc.versions, created=doc.created,
+                   disk_sha=_store.sha256(raw))
 
     # ------------------------------------------------------------------ description
 
@@ -761,3 +867,17 @@ class Session:
                     Path(e.path).unlink(missing_ok=True)
             except OSError:
                 pass
+
+
+def create_session(path: str | Path, cameras: list[CameraSequence], *, name: str | None = None,
+                   rate_hz: float = 25.0, n_frames: int | None = None,
+                   cameras_true: list[CameraSequence] | None = None, meta: dict | None = None,
+                   overwrite: bool = False) -> Session:
+    """Create a new session folder and return its :class:`Session`: see :meth:`Session.create`."""
+    return Session.create(path, cameras, name=name, rate_hz=rate_hz, n_frames=n_frames,
+                          cameras_true=cameras_true, meta=meta, overwrite=overwrite)
+
+
+def open_session(path: str | Path) -> Session:
+    """Open and validate a session folder without reading array data: see :meth:`Session.open`."""
+    return Session.open(path)

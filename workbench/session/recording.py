@@ -545,7 +545,7 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
     DataError
         Naming the file and field at fault; nothing is written then.
     """
-    from workbench.session.store import create_session, open_session
+    from workbench.session.model import create_session, open_session
 
     source = Path(source)
     session_path = Path(session_path)

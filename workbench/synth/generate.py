@@ -264,7 +264,7 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
     """
     from tqdm import tqdm
 
-    from workbench.session.store import create_session
+    from workbench.session import create_session
 
     t0 = time.perf_counter()
     timings = {}
