@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Set up (scripts/setup.sh --test) and run the whole test suite. Extra arguments go to pytest.
+# Set up (scripts/setup.sh --test) and run the whole test suite, listing the 15 slowest steps.
+# Extra arguments go to pytest (e.g. -m 'not slow and not browser' for a quick run).
 # pytest's exit status is passed on: 5 (no tests collected) fails like any other error.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh --test
-exec .venv/bin/python -m pytest "$@"
+exec .venv/bin/python -m pytest --durations=15 "$@"

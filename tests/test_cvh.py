@@ -326,6 +326,7 @@ def _crowd_run(cams, frames, bad_cams):
                      for t in range(CROWD_T)])
 
 
+@pytest.mark.slow
 def test_a_wrongly_framed_camera_in_a_crowd_is_found_on_its_frames_only(crowd):
     from workbench.reconstruct.cvh import fault_windows
     from workbench.reconstruct.run import truth_volume_kept

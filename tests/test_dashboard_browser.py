@@ -25,6 +25,8 @@ if not Path(CHROMIUM).exists():
                 allow_module_level=True)
 pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install -e .[test])")
 
+pytestmark = pytest.mark.browser  # needs Debian's Chromium and playwright; `-m 'not browser'` leaves it out
+
 OUT = Path(__file__).resolve().parents[1] / "out" / "dashboard"
 
 

@@ -4,9 +4,12 @@ import json
 import re
 from pathlib import Path
 
+import pytest
+
 from workbench.cli import main
 
 
+@pytest.mark.slow
 def test_demo_end_to_end_then_resumes(tmp_path, capsys):
     out = tmp_path / "demo"
     args = ["demo", str(out), "--players", "3", "--frames", "24", "--cameras", "8", "--size", "640x360", "--json"]

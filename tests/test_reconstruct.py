@@ -34,6 +34,7 @@ def test_truth_volume_kept():
     assert r["kept"] == pytest.approx(20 / 160) and r["excess"] == pytest.approx(20 / 160)
 
 
+@pytest.mark.slow
 def test_reconstruct_cli_json(session_path, capsys):
     rc = main(["reconstruct", str(session_path), "--json", "--workers", "1", "--eval-every", "3",
                "--true-mattes"])
@@ -54,6 +55,7 @@ def test_reconstruct_cli_json(session_path, capsys):
     assert len(doc["label"]) == 6
 
 
+@pytest.mark.slow
 def test_reconstruct_with_the_consensus(session_path):
     # the per-region consensus only adds voxels: never less of the truth, never less excess
     base = ReconstructParams(mattes="degraded", eval_every=2)
@@ -72,6 +74,7 @@ def test_reconstruct_with_the_consensus(session_path):
     assert off["consensus_overrules"] == 0
 
 
+@pytest.mark.slow
 def test_reconstruct_degraded_and_text(session_path, capsys):
     rc = main(["reconstruct", str(session_path), "--workers", "1", "--eval-every", "5"])
     assert rc == 0
@@ -96,6 +99,7 @@ def test_figure2(session_path, tmp_path, offscreen):
     assert t["mattes"] == "true" and t["kept"] == r["kept"]
 
 
+@pytest.mark.slow
 def test_reconstruct_analyst_exclusion(session_path, capsys):
     name = open_session(session_path).camera_names[1]
     rc = main(["reconstruct", str(session_path), "--json", "--workers", "1", "--eval-every", "3",

@@ -102,6 +102,7 @@ def test_rig_layout(scene, rig):
     assert v.min() >= 3
 
 
+@pytest.mark.slow
 def test_degraded_calibration_rms_in_range(scene, rig):
     deg, rms = degrade_calibration(rig, scene.truth.joints, NoiseParams(calib_rms_px=(1.0, 2.0)))
     assert rms.shape == (12,) and np.all((rms > 0.9) & (rms < 2.1))
