@@ -1,21 +1,21 @@
-"""Keyed by default: a session with footage is keyed first, as a recorded, cached stage.
+"""Keyed by default: a session with footage is keyed first; its plates; the matte source.
 
 One tiny synthetic session with footage for every camera (4 cameras, 640 x 360, 6
-frames), keyed once by the module's first test; the later tests check what the stage
-records, that it is skipped when current and rerun when a keying parameter changes, the
-matte source each kind of session resolves to, and ``reconstruct --json``'s fields.
+frames, :func:`pipeline_sessions.keyed_session`), keyed once; the tests check the plates
+the synthesiser writes and the keying reads, the matte source each kind of session
+resolves to, and ``reconstruct --json``'s and ``run --json``'s fields. What the keying
+stage records, and its skipping and rerunning, are in test_pipeline.py.
 """
 
-import dataclasses
 import json
 
 import numpy as np
 import pytest
+from pipeline_sessions import keyed_session
 
-from workbench.capture.matting import KeyingParams
 from workbench.cli import main
 from workbench.errors import DataError
-from workbench.pipeline import PipelineParams, load_params, record_synth, run_pipeline, stage_status
+from workbench.pipeline import PipelineParams, run_pipeline
 from workbench.reconstruct.run import ReconstructParams, matte_source
 from workbench.session import open_session
 from workbench.synth.generate import SynthParams, synthesize_session
@@ -28,13 +28,7 @@ FAST = ReconstructParams(eval_every=3)  # the matte source stays 'auto'
 
 @pytest.fixture(scope="module")
 def session_path(tmp_path_factory):
-    out = tmp_path_factory.mktemp("keyed") / "s"
-    params = SynthParams(scene=SceneParams(n_players=3, n_frames=6, rate_hz=5.0, seed=2),
-                         rig=RigParams(n_cameras=4, image_size=(640, 360), seed=2),
-                         noise=NoiseParams(seed=2, phantoms=0), workers=1)
-    s, _ = synthesize_session(out, params, progress=False)
-    record_synth(s, params)         # as `workbench synth` does
-    return out
+    return keyed_session(tmp_path_factory.mktemp("keyed") / "s")
 
 
 @pytest.fixture(scope="module")
@@ -42,47 +36,6 @@ def keyed_run(session_path):
     """The first run: keying then reconstruct, both recorded."""
     return run_pipeline(open_session(session_path), PipelineParams(reconstruct=FAST), stop_after="reconstruct",
                         progress=False, log=None)
-
-
-def test_footage_is_keyed_first_and_carved(session_path, keyed_run):
-    rep = keyed_run
-    assert rep["mattes"] == "keyed"
-    assert rep["stages"]["keying"] == "ran" and rep["stages"]["reconstruct"] == "ran"
-    s = open_session(session_path)
-    assert s.array("mattes_keyed").shape == (6, 4, 360, 640)
-    rec = s.stages["keying"]
-    assert rec["params"] == json.loads(json.dumps({"params": KeyingParams().as_dict(), "plate": "auto"}))
-    assert set(rec["inputs"]) == {f"video_{n}" for n in s.camera_names} | {
-        f"plate_{n}" for c, n in enumerate(s.camera_names) if s.cameras[c].kind == "static"}
-    assert rec["outputs"] == {"mattes_keyed": s.version("mattes_keyed")}
-    assert s.stages["reconstruct"]["params"]["mattes"] == "keyed"
-    assert s.stages["reconstruct"]["inputs"] == {"mattes_keyed": s.version("mattes_keyed")}
-    assert rep["keying"]["camera_frames"] == 24 and rep["keying"]["steps_s"]["key_s"] > 0
-    # the keyed mattes are the players (not empty, not everything)
-    m = np.asarray(s.array("mattes_keyed")[3, 0])
-    assert 0 < m.mean() < 0.2
-
-
-def test_unchanged_keying_is_skipped_changed_reruns(session_path, keyed_run):
-    s = open_session(session_path)
-    v = s.version("mattes_keyed")
-    st = stage_status(s, PipelineParams(reconstruct=FAST))
-    assert st["keying"] == "current" and st["reconstruct"] == "current"
-    rep = run_pipeline(s, PipelineParams(reconstruct=FAST), stop_after="reconstruct", progress=False, log=None)
-    assert rep["stages"]["keying"] == "skipped (current)" and rep["stages"]["reconstruct"] == "skipped (current)"
-    assert open_session(session_path).version("mattes_keyed") == v
-    # one keying parameter changed (from a parameter file's [keying] table): key again, then carve again
-    changed = load_params(None, {"keying": {"diff_chroma": KeyingParams().diff_chroma + 4.0},
-                                 "reconstruct": {"eval_every": 3}})
-    assert changed.keying != KeyingParams()
-    assert stage_status(open_session(session_path), changed)["keying"] == "due"
-    rep2 = run_pipeline(open_session(session_path), changed, stop_after="reconstruct", progress=False, log=None)
-    assert rep2["stages"]["keying"] == "ran" and rep2["stages"]["reconstruct"] == "ran"
-    s2 = open_session(session_path)
-    assert s2.version("mattes_keyed") == v + 1
-    assert s2.stages["keying"]["params"]["params"]["diff_chroma"] == changed.keying.diff_chroma
-    # and back: the defaults key again too (the record holds the changed value)
-    assert stage_status(s2, PipelineParams(reconstruct=FAST))["keying"] == "due"
 
 
 def test_static_cameras_get_a_plate_that_export_and_import_carry(session_path, keyed_run, tmp_path):
@@ -131,16 +84,6 @@ def test_static_cameras_get_a_plate_that_export_and_import_carry(session_path, k
                                         noise=NoiseParams(seed=2, phantoms=0), plates=False, workers=1),
                        progress=False)
     assert not any(open_session(out).has(plate_product(n)) for n in ("cam00", "cam01"))
-
-
-def test_bad_keying_table_names_the_field(tmp_path):
-    f = tmp_path / "p.toml"
-    f.write_text("[keying]\ndiff_chrom = 20.0\n")
-    with pytest.raises(DataError, match="p.toml.*diff_chrom"):
-        load_params(f)
-    f.write_text("[keying]\nplate = 'median'\n")
-    with pytest.raises(DataError, match="plate"):
-        load_params(f)
 
 
 def test_matte_source_per_kind_of_session(session_path, tmp_path):
