@@ -168,14 +168,15 @@ def make_demo_session(path: str | Path, n_frames: int = 30, n_cameras: int = 3, 
 def _match_and_judge(s, players, voxel: float) -> None:
     """Real matching (if available) and a stand-in judge from the known clips."""
     try:
-        from workbench.matching.match import load_matches, match_session
+        from workbench.matching.match import load_matches
+        from workbench.pipeline import run_stage
     except ImportError as e:  # matching not built yet
         s.meta["demo"]["match"] = f"matching unavailable: {e}"
         s.save()
         return
     from workbench.reconstruct.tracking import load_tracks
 
-    match_session(s, progress=False)
+    run_stage(s, "match", progress=False)
     m = load_matches(s)
     lib = m.library()
     tracks = load_tracks(s)

@@ -140,7 +140,8 @@ class RematchJob:
 
     def _run(self) -> None:
         try:
-            from workbench.matching.match import MatchParams, match_session
+            from workbench.matching.match import MatchParams
+            from workbench.pipeline import PipelineParams, run_stage
         except Exception as e:  # matching not available (yet)
             self._set(state="failed", message=f"matching is not available: {e}", finished=time.time())
             with self._lock:
@@ -177,7 +178,7 @@ class RematchJob:
                             params = MatchParams.from_dict(s.json("matches")["params"])
                         except Exception:
                             params = MatchParams()
-                    match_session(s, params=params, track_ids=[tid], progress=False)
+                    run_stage(s, "match", PipelineParams(match=params), track_ids=[tid], progress=False)
                     break
                 except SessionConflict:
                     time.sleep(0.2 * (attempt + 1))
