@@ -231,7 +231,7 @@ def make_app(root: SessionRoot, default: str | None = None):
     default : str, optional
         The session shown without ``?session=``.
     """
-    from workbench.dashboard.shared import shared_session
+    from workbench.dashboard.registry import shared_session
 
     def app():
         args = pn.state.session_args or {}

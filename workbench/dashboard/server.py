@@ -40,7 +40,7 @@ def _warm_up(spath: Path, name: str) -> None:
     try:
         import workbench.dashboard.app  # noqa: F401  (the panels' imports)
         from workbench.dashboard.model import DashboardModel
-        from workbench.dashboard.shared import shared_session
+        from workbench.dashboard.registry import shared_session
 
         DashboardModel(shared_session(spath))
     except Exception as e:
