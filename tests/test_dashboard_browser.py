@@ -25,6 +25,8 @@ if not Path(CHROMIUM).exists():
                 allow_module_level=True)
 pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install -e .[test])")
 
+pytestmark = pytest.mark.browser  # needs Debian's Chromium and playwright; `-m 'not browser'` leaves it out
+
 OUT = Path(__file__).resolve().parents[1] / "out" / "dashboard"
 
 
@@ -207,7 +209,7 @@ def test_merge_updates_track_list_and_matching(page, url, root):
         "(f) => eval(f)('.wb-matching-caption').some(e => e.textContent.includes('track 0 matched'))",
         arg=FIND_ALL_JS, timeout=20000)
     from workbench.matching.match import load_matches
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     s = open_session(root / "demo")
     m = load_matches(s)

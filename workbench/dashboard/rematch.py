@@ -19,7 +19,7 @@ class RematchJob:
 
     Tracks are matched one at a time (:func:`~workbench.matching.match.match_session` with
     ``track_ids=[id]`` and the stored parameters), in a fresh
-    :func:`~workbench.session.store.open_session` of the folder, so the progress is "k of n
+    :func:`~workbench.session.open_session` of the folder, so the progress is "k of n
     tracks"; ids asked for while a run is going join it.
     """
 
@@ -91,7 +91,8 @@ class RematchJob:
                 self._pending.clear()
             return
         from workbench.reconstruct.tracking import load_tracks
-        from workbench.session.store import SessionConflict, open_session
+        from workbench.session import open_session
+        from workbench.session.store import SessionConflict
 
         while True:
             with self._lock:

@@ -65,7 +65,7 @@ class SharedSession:
     """
 
     def __init__(self, path: str | Path):
-        from workbench.session.store import open_session
+        from workbench.session import open_session
 
         self.path = Path(path)
         self.lock = threading.RLock()
@@ -88,7 +88,7 @@ class SharedSession:
 
     def refresh(self, force: bool = False) -> bool:
         """Reopen the session if ``session.json`` changed on disk (another writer); True if it did."""
-        from workbench.session.store import open_session
+        from workbench.session import open_session
 
         st = _stamp(self.path)
         if st == self._stamp and not force:
