@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from workbench.dashboard.measure import CHROMIUM, FIND_ALL_JS, launch_args, server, step_latency_ms, wait_frame
+from workbench.dashboard.browser import CHROMIUM, FIND_ALL_JS, launch_args, server, step_latency_ms, wait_frame
 
 if not Path(CHROMIUM).exists():
     pytest.skip(f"Debian's Chromium is not installed at {CHROMIUM} (scripts/setup.sh --test installs it)",

@@ -53,6 +53,62 @@ def test_timeline_needs_frames():
         Timeline(0)
 
 
+# ---------------------------------------------------------------------------------- the caches
+
+
+def test_lru_drops_the_least_recently_used_and_keeps_its_bound():
+    from workbench.dashboard.lru import LRU
+
+    c = LRU(3)
+    for k in "abc":
+        c.put(k, k.upper())
+    assert c.keys() == ["a", "b", "c"]                       # least to most recently used
+    assert c.get("a") == "A"                                 # a hit makes a the most recent
+    c.put("d", "D")
+    assert c.keys() == ["c", "a", "d"]
+    assert "b" not in c and c.get("b", "gone") == "gone"     # b, the least recently used, went
+    c.put("c", "C2")                                         # a put of a present key refreshes it
+    c.put("e", "E")
+    assert c.keys() == ["d", "c", "e"] and c.get("c") == "C2"
+    for i in range(100):
+        c.put(i, i)
+        assert len(c) <= 3
+    assert c.keys() == [97, 98, 99]
+    calls = []
+    assert c.get_or_compute("x", lambda: calls.append(1) or "X") == "X"
+    assert c.get_or_compute("x", lambda: calls.append(1) or "Y") == "X" and calls == [1]   # computed once
+    c.put("none", None)
+    assert c.get_or_compute("none", lambda: "computed") is None          # a stored None is a hit
+    c.clear()
+    assert len(c) == 0 and c.keys() == []
+    with pytest.raises(ValueError, match="at least one"):
+        LRU(0)
+
+
+def test_shared_session_caches_are_bounded_lrus(demo_path, tmp_path):
+    """Every cache of a shared session is the one LRU helper, bounded; meshes are computed once."""
+    import shutil
+
+    from workbench.dashboard.lru import LRU
+    from workbench.dashboard.shared import SharedSession
+
+    p = tmp_path / "demo"
+    shutil.copytree(demo_path, p)
+    sh = SharedSession(p)
+    caches = [sh.hulls._entry, sh.hulls._voxels, sh.hulls._meshes, sh.matching._matches, sh.matching._matrices,
+              sh.matching._library, sh.matching._judge]
+    assert all(isinstance(c, LRU) for c in caches)
+    tr = sh.tracks()
+    labels = sorted({int(v) for v in tr.label[0] if v >= 0})
+    m1 = sh.mesh(0, labels[0])
+    assert sh.mesh(0, labels[0]) is m1                       # the cached surface, not a new one
+    sh.hulls._meshes.maxsize = 2                             # a small bound: the oldest meshes go
+    for t in range(4):
+        sh.mesh(t, int(tr.label[t][tr.label[t] >= 0][0]), "detail")
+    assert len(sh.hulls._meshes) == 2
+    assert sh.mesh(0, labels[0]) is not m1 and np.array_equal(sh.mesh(0, labels[0])[1], m1[1])
+
+
 # ---------------------------------------------------------------------------------- sessions root
 
 
@@ -346,6 +402,47 @@ def test_malformed_session_raises_data_error(tmp_path, demo_path):
         SharedSession(p)
 
 
+def test_views_follow_the_model_by_themselves(model):
+    """Views built on a model redraw from its events alone: no page calls them."""
+    from workbench.dashboard.annotate_view import AnnotateView
+    from workbench.dashboard.timeline_view import TimelineView
+    from workbench.dashboard.tracks_view import TracksView
+
+    m = model
+    timeline, tracks, annotate = TimelineView(m), TracksView(m), AnnotateView(m)
+    m.refresh()                                               # a new page: every view draws itself
+    assert 'data-frame="0"' in timeline.info.object
+    a, b = m.player_ids[0], m.player_ids[1]
+    assert tracks.players.value == a and f"track {a} · frame 0" in annotate.state.object
+    m.timeline.step(3)                                        # a frame step ...
+    assert 'data-frame="3"' in timeline.info.object and timeline.slider.value == 3
+    assert "frame 3" in tracks.table.object and tracks.split.name == "split at frame 3"
+    assert 'data-frame="3"' in annotate.state.object
+    m.select(b)                                               # ... a new selection ...
+    assert tracks.players.value == b and b not in tracks.other.options.values()
+    row = [r for r in tracks.table.object.split("<tr ") if f"data-track='{b}'" in r][0]
+    assert "font-weight:bold" in row                          # the selected row is bold
+    assert f"track {b} · frame 3" in annotate.state.object
+    m.annotate("near")                                        # ... a label ...
+    assert "data-label='near'" in annotate.state.object
+    near = [r for r in annotate.table.object.split("<tr") if "action+pose" in r][0]
+    assert "<td>1</td>" in near                               # Table 1 counts it
+    m.set_method("shape")                                     # ... a new method
+    assert annotate.method.value == "shape" and "matched (shape)" in tracks.table.object
+    seen = []
+    m.connect("status", lambda text, level: seen.append((text, level)))
+
+    def broken():
+        raise RuntimeError("no pixels")
+
+    from workbench.dashboard.events import subscribe
+
+    subscribe(m.timeline, "frame", "broken view", broken, m.status)
+    m.timeline.step(1)                                        # a failing view says so, the others go on
+    assert seen == [("broken view: RuntimeError: no pixels", "danger")]
+    assert 'data-frame="4"' in timeline.info.object and "frame 4" in tracks.table.object
+
+
 # ---------------------------------------------------------------------------------- the server
 
 
@@ -374,7 +471,7 @@ def test_serve_on_a_public_address_asks_for_a_login(demo_path, tmp_path):
     import urllib.parse
     import urllib.request
 
-    from workbench.dashboard.measure import free_port
+    from workbench.dashboard.browser import free_port
 
     port = free_port()
     pw = "s3cret-horse"

@@ -8,6 +8,7 @@ import math
 
 import panel as pn
 
+from workbench.dashboard.events import subscribe
 from workbench.dashboard.timeline_view import caption
 from workbench.session.annotations import HIT_LABELS, LABELS
 
@@ -21,6 +22,10 @@ def _pct(x) -> str:
 
 
 class AnnotateView:
+    """The label of the selected player at this frame (redrawn on a frame step, a new
+    selection, method, labels or data), the methods (new selection, method, data) and the
+    tables (new method, labels or data)."""
+
     def __init__(self, model, width: int = 380):
         self.model = model
         self.width = width
@@ -42,6 +47,10 @@ class AnnotateView:
         self.method.param.watch(self._method, "value")
         self.next.on_click(lambda e: model.next_unannotated())
         self.clear.on_click(lambda e: model.clear_annotation())
+        subscribe(model.timeline, "frame", "annotation", self.update_state, model.status)
+        subscribe(model, ("selected", "method", "data"), "annotation", self.update_methods, model.status)
+        subscribe(model, ("selected", "method", "data", "annotations"), "annotation", self.update_state, model.status)
+        subscribe(model, ("method", "data", "annotations"), "annotation", self.update_tables, model.status)
         self.panel = pn.Column(
             pn.pane.HTML("<b>Annotation</b> <span style='color:#666;font-size:12px'>of the selected player's proxy "
                          "for the method below</span>"),

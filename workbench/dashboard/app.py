@@ -7,8 +7,9 @@ the panels around a :class:`~workbench.dashboard.model.DashboardModel`. A refuse
 a missing or malformed session, or any failure while building the page gives an error
 page that says what is wrong, never a traceback (that goes to the server's log).
 
-Every model event updates the panels it concerns inside one ``hold()``, so a frame step
-reaches the browser as one message.
+Every view subscribes itself to the model's events it shows; the page sets the model's
+and the timeline's ``batch`` to Panel's ``hold()``, so all updates of one event (a frame
+step) reach the browser as one message.
 """
 
 from __future__ import annotations
@@ -64,8 +65,10 @@ class Dashboard:
         from workbench.dashboard.view3d import PoseView, SceneView
         from workbench.dashboard.widgets import KeyListener
 
-        self.model = m = DashboardModel(shared, author=author)
+        self.model = m = DashboardModel(shared, author=author, prefetch=True)
+        m.batch = m.timeline.batch = hold      # one event's panel updates: one message to the browser
         self.root = root
+        # each view subscribes to the model's events it shows
         self.timeline = TimelineView(m)
         self.camera = CameraView(m)
         self.scene = SceneView(m)
@@ -77,17 +80,11 @@ class Dashboard:
         self.keys.on_key(self._key)
         self.status = pn.pane.HTML("", sizing_mode="stretch_width", css_classes=["wb-status"])
         self.header = pn.pane.HTML(self._header(), sizing_mode="stretch_width", css_classes=["wb-header"])
-        self.server_ms: list[float] = []
         self._doc = None
-        m.timeline.connect("frame", lambda frame, previous: self.on_frame())
-        m.timeline.connect("playing", self._playing)
-        m.connect("selected", lambda track_id: self.on_selection())
-        m.connect("camera", lambda index: self._guard("camera view", self.camera.update))
-        m.connect("method", lambda name: self.on_selection(tables=True))
-        m.connect("data", lambda: self.on_data())
-        m.connect("annotations", lambda: self.on_annotations())
-        m.connect("job", lambda info: self._guard("job", lambda: self.tracks.update_job(info)))
+        # the page's own parts: the header, the status line, the playback clock
+        m.connect("data", lambda: self._update_header())
         m.connect("status", self._status)
+        m.timeline.connect("playing", self._playing)
         left = pn.Column(self.camera.panel, pn.Row(self.scene.panel, self.pose.panel), width=740)
         right = pn.Column(self.tracks.panel, pn.layout.Divider(), self.annotate.panel, width=400)
         self.panel = pn.Column(
@@ -95,9 +92,9 @@ class Dashboard:
             self.keys, self.header, self.timeline.panel, self.status,
             pn.Row(left, self.matching.panel, right),
             css_classes=["wb-dashboard"], styles={"font-family": "sans-serif"})
-        self.refresh_all()
+        m.refresh()                             # every view draws itself
 
-    # ------------------------------------------------------------------ updates
+    # ------------------------------------------------------------------ the page's own parts
 
     def _header(self) -> str:
         m = self.model
@@ -118,63 +115,17 @@ class Dashboard:
                 f"{s.n_cameras} cameras · {n_tr} tracks · {mtxt}{others}</div>"
                 f"<div style='font-size:11px;color:#777'>{keys}</div></div>")
 
-    def _guard(self, what: str, fn) -> None:
+    def _update_header(self) -> None:
         try:
-            fn()
-        except Exception as e:          # a panel that fails says so; the others go on
+            self.header.object = self._header()
+        except Exception as e:
             traceback.print_exc(file=sys.stderr)
-            self._status(f"{what}: {type(e).__name__}: {e}", "danger")
+            self._status(f"header: {type(e).__name__}: {e}", "danger")
 
     def _status(self, text: str, level: str = "info") -> None:
         colour = {"success": "#2e7d32", "warning": "#8a5a00", "danger": "#b00020"}.get(level, "#333")
         self.status.object = (f"<div class='wb-status-line' data-level='{level}' style='font-size:13px;"
                               f"color:{colour};min-height:18px'>{html.escape(text)}</div>")
-
-    def on_frame(self) -> None:
-        t0 = time.perf_counter()
-        with hold():
-            self._guard("timeline", self.timeline.sync)
-            self._guard("camera view", self.camera.update)
-            self._guard("3-D view", self.scene.update)
-            self._guard("pose view", self.pose.update)
-            self._guard("matching", self.matching.update_frame)
-            self._guard("tracks", self.tracks.update_list)
-            self._guard("annotation", self.annotate.update_state)
-        self.server_ms.append(1000 * (time.perf_counter() - t0))
-        del self.server_ms[:-200]
-        self._guard("prefetch", lambda: self.model.prefetch(self.model.frame))
-
-    def on_selection(self, tables: bool = False) -> None:
-        with hold():
-            self._guard("matching", self.matching.update_track)
-            self._guard("matching", self.matching.update_frame)
-            self._guard("camera view", self.camera.update)
-            self._guard("3-D view", self.scene.update)
-            self._guard("pose view", self.pose.update)
-            self._guard("tracks", self.tracks.update_list)
-            self._guard("annotation", self.annotate.update_methods)
-            self._guard("annotation", self.annotate.update_state)
-            if tables:
-                self._guard("annotation", self.annotate.update_tables)
-        self._guard("prefetch", lambda: self.model.prefetch(self.model.frame))
-
-    def on_data(self) -> None:
-        with hold():
-            self.header.object = self._header()
-            self.on_selection(tables=True)
-            self._guard("job", self.tracks.update_job)
-
-    def on_annotations(self) -> None:
-        with hold():
-            self._guard("annotation", self.annotate.update_state)
-            self._guard("annotation", self.annotate.update_tables)
-            self._guard("tracks", self.tracks.update_list)
-
-    def refresh_all(self) -> None:
-        with hold():
-            self.on_selection(tables=True)
-            self._guard("timeline", self.timeline.sync)
-            self._guard("job", self.tracks.update_job)
 
     # ------------------------------------------------------------------ input
 
@@ -188,7 +139,6 @@ class Dashboard:
                 self.model.key(key)
 
     def _playing(self, playing: bool) -> None:
-        self.timeline.sync()
         if playing and self._doc is not None:
             self._doc.add_timeout_callback(self._tick, 1)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import panel as pn
 
+from workbench.dashboard.events import subscribe
 from workbench.dashboard.render import compose_camera_image, encode_jpeg
 from workbench.dashboard.timeline_view import caption
 from workbench.dashboard.widgets import FrameImage
@@ -13,6 +14,9 @@ __all__ = ["CameraView"]
 
 
 class CameraView:
+    """One camera's frame with the matte, labels and proxies; redrawn on a frame step, a new
+    selection, camera or method, and new data."""
+
     def __init__(self, model, width: int = 720):
         self.model = model
         self.width = width
@@ -30,6 +34,8 @@ class CameraView:
             w.param.watch(lambda e: self.update(), "value")
         self.image.on_click(self._click)
         self._last = None
+        subscribe(model.timeline, "frame", "camera view", self.update, model.status)
+        subscribe(model, ("selected", "camera", "method", "data"), "camera view", self.update, model.status)
         self.panel = pn.Column(
             pn.Row(pn.pane.HTML("<b>Camera view</b>", width=100), self.select, self.show_matte, self.show_labels,
                    self.show_proxies),

@@ -1,16 +1,33 @@
-"""A minimal observable: named events with connected callbacks (napari's EventedModel, small)."""
+"""A minimal observable: named events with connected callbacks (napari's EventedModel, small).
+
+Views connect themselves to the events they show (:meth:`Observable.connect`, or
+:func:`subscribe` to report a failing view on the model's status line instead of
+breaking the others); the page only sets :attr:`Observable.batch` so that all updates of
+one event reach the browser as one message.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import sys
+import traceback
 from typing import Callable
 
-__all__ = ["Observable"]
+__all__ = ["Observable", "subscribe"]
 
 
 class Observable:
     """Mixin: ``connect(name, callback)`` and ``_emit(name, **info)``.
 
-    Callbacks run synchronously, in connection order, with the info as keyword arguments.
+    Callbacks run synchronously, in connection order (those connected with ``last=True``
+    after all others), with the info as keyword arguments, inside one :attr:`batch`
+    context per event.
+
+    Attributes
+    ----------
+    batch : callable
+        Returns the context manager every event's callbacks run in (default: none; the
+        dashboard page sets Panel's ``hold``, so one event is one message to the browser).
 
     Examples
     --------
@@ -22,23 +39,67 @@ class Observable:
     ...         self.n += 1
     ...         self._emit("n", value=self.n)
     >>> c = Counter(); seen = []
+    >>> c.connect("n", lambda value: seen.append(("last", value)), last=True)
     >>> c.connect("n", lambda value: seen.append(value))
     >>> c.bump(); c.bump(); seen
-    [1, 2]
+    [1, ('last', 1), 2, ('last', 2)]
     """
 
     def __init__(self):
         self._callbacks: dict[str, list[Callable]] = {}
+        self._last: dict[str, list[Callable]] = {}
+        self.batch: Callable[[], contextlib.AbstractContextManager] = contextlib.nullcontext
 
-    def connect(self, name: str, callback: Callable) -> None:
-        """Call ``callback(**info)`` on every ``name`` event."""
-        self._callbacks.setdefault(name, []).append(callback)
+    def connect(self, name: str, callback: Callable, last: bool = False) -> None:
+        """Call ``callback(**info)`` on every ``name`` event (after all others if ``last``)."""
+        (self._last if last else self._callbacks).setdefault(name, []).append(callback)
 
     def disconnect(self, name: str, callback: Callable) -> None:
-        cbs = self._callbacks.get(name, [])
-        if callback in cbs:
-            cbs.remove(callback)
+        for d in (self._callbacks, self._last):
+            cbs = d.get(name, [])
+            if callback in cbs:
+                cbs.remove(callback)
 
     def _emit(self, event: str, /, **info) -> None:
-        for cb in list(self._callbacks.get(event, ())):
-            cb(**info)
+        cbs = list(self._callbacks.get(event, ())) + list(self._last.get(event, ()))
+        if not cbs:
+            return
+        with self.batch():
+            for cb in cbs:
+                cb(**info)
+
+
+def subscribe(source: Observable, events, what: str, fn: Callable, report: Callable | None = None,
+              with_info: bool = False, last: bool = False) -> None:
+    """Connect ``fn()`` to each of ``events`` of ``source``, guarded.
+
+    Parameters
+    ----------
+    source : Observable
+        The model or timeline.
+    events : str or iterable of str
+        Event names; ``fn`` is called without the event's info.
+    what : str
+        The view's name, in the message of a failure.
+    fn : callable
+        What the view does on the event (redraws itself): ``fn()``, or ``fn(**info)``
+        with ``with_info``.
+    report : callable, optional
+        ``report(text, level)`` for a failure (the model's status line); without it the
+        failure propagates. The traceback goes to stderr (the server's log) when reported.
+    with_info : bool
+        Pass the event's info to ``fn``.
+    last : bool
+        Run after the callbacks connected without ``last`` (:meth:`Observable.connect`).
+    """
+    def on_event(**info):
+        try:
+            fn(**info) if with_info else fn()
+        except Exception as e:          # a view that fails says so; the others go on
+            if report is None:
+                raise
+            traceback.print_exc(file=sys.stderr)
+            report(f"{what}: {type(e).__name__}: {e}", "danger")
+
+    for name in ([events] if isinstance(events, str) else events):
+        source.connect(name, on_event, last=last)

@@ -13,6 +13,7 @@ from bokeh.models import (ColumnDataSource, CustomJSHover, FixedTicker, HoverToo
                           Span)
 from bokeh.plotting import figure
 
+from workbench.dashboard.events import subscribe
 from workbench.dashboard.timeline_view import caption
 
 __all__ = ["MatchingView", "METHOD_COLOURS"]
@@ -45,6 +46,9 @@ def _legend_above(fig) -> None:
 
 
 class MatchingView:
+    """Psi, the emission crop and lambda of the selected player: refilled for a new player,
+    method or data (:meth:`update_track`), the markers moved on a frame step (:meth:`update_frame`)."""
+
     def __init__(self, model, width: int = 520):
         self.model = model
         self.width = width
@@ -123,6 +127,9 @@ class MatchingView:
         self.panel = pn.Column(pn.pane.HTML("<b>Matching of the selected player</b>"), self.note, *self.panes,
                                self.cap, width=width + 10)
         self._track = None
+        subscribe(model.timeline, "frame", "matching", self.update_frame, model.status)
+        subscribe(model, ("selected", "method", "data"), "matching", self.update_track, model.status)
+        subscribe(model, ("selected", "method", "data"), "matching", self.update_frame, model.status)
 
     # ------------------------------------------------------------------ updates
 

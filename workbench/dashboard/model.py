@@ -11,15 +11,17 @@ takes the analyst's edits (:meth:`annotate`, :meth:`next_unannotated`, :meth:`co
 browser.
 
 Events (``connect(name, callback)``): ``selected(track_id)``, ``camera(index)``,
-``method(name)``, ``data()`` (tracks or matches changed), ``annotations()``, ``job(info)``,
-``status(text, level)``; the timeline has its own (``frame``, ``playing``, ``loop``).
+``method(name)``, ``data()`` (tracks or matches changed; :meth:`DashboardModel.refresh`
+emits it for a new page), ``annotations()``, ``job(info)``, ``status(text, level)``; the
+timeline has its own (``frame``, ``playing``, ``loop``). Every view subscribes to the
+events it shows (:func:`~workbench.dashboard.events.subscribe`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from workbench.dashboard.events import Observable
+from workbench.dashboard.events import Observable, subscribe
 from workbench.dashboard.scene import bones, project, proxy_joints, track_colour
 from workbench.dashboard.timeline import Timeline
 from workbench.render.split import matte_source
@@ -40,9 +42,12 @@ class DashboardModel(Observable):
     shared : SharedSession
     author : str
         Written with every label (which tab or analyst made it).
+    prefetch : bool
+        Warm the mesh cache in the background after every frame step and new selection,
+        method or data (:meth:`prefetch`; a live page turns it on), after the views.
     """
 
-    def __init__(self, shared, author: str = ""):
+    def __init__(self, shared, author: str = "", prefetch: bool = False):
         super().__init__()
         self.shared = shared
         s = shared.session
@@ -60,6 +65,10 @@ class DashboardModel(Observable):
         ms = self.methods
         if ms and self.method not in ms:
             self.method = ms[0]
+        if prefetch:
+            warm = lambda: self.prefetch(self.frame)  # noqa: E731
+            subscribe(self.timeline, "frame", "prefetch", warm, self.status, last=True)
+            subscribe(self, ("selected", "method", "data"), "prefetch", warm, self.status, last=True)
 
     # ------------------------------------------------------------------ basics
 
@@ -106,6 +115,10 @@ class DashboardModel(Observable):
 
     def status(self, text: str, level: str = "info") -> None:
         self._emit("status", text=text, level=level)
+
+    def refresh(self) -> None:
+        """Emit ``data``: every view redraws all it shows (a new page)."""
+        self._emit("data")
 
     # ------------------------------------------------------------------ selection
 

@@ -14,6 +14,7 @@ import threading
 import numpy as np
 
 from workbench.dashboard.scene import SELECTED, overview_camera, side_camera
+from workbench.render.style import text_colour
 
 __all__ = ["compose_camera_image", "encode_jpeg", "encode_png", "Renderer3D", "renderer", "placeholder"]
 
@@ -54,11 +55,6 @@ def placeholder(size, text: str, bg=(38, 42, 48)) -> np.ndarray:
         cv2.putText(img, line, ((w - tw) // 2, h // 2 + k * (th + 8)), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
                     (210, 210, 210), 1, cv2.LINE_AA)
     return img
-
-
-def _text_colour(rgb) -> tuple:
-    r, g, b = rgb
-    return (0, 0, 0) if 0.299 * r + 0.587 * g + 0.114 * b > 140 else (255, 255, 255)
 
 
 def compose_camera_image(ov: dict, width: int = 800, matte: bool = True, labels: bool = True,
@@ -117,7 +113,7 @@ def compose_camera_image(ov: dict, width: int = 800, matte: bool = True, labels:
             col = lab["colour"]
             if lab["observed"]:
                 cv2.rectangle(img, (x0, y0), (x0 + tw + 2 * pad, y), col, -1)
-                tc = _text_colour(col)
+                tc = text_colour(col)
             else:
                 cv2.rectangle(img, (x0, y0), (x0 + tw + 2 * pad, y), (30, 30, 30), -1)
                 cv2.rectangle(img, (x0, y0), (x0 + tw + 2 * pad, y), col, 1)

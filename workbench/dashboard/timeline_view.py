@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import panel as pn
 
+from workbench.dashboard.events import subscribe
+
 __all__ = ["TimelineView", "caption"]
 
 
@@ -14,7 +16,10 @@ def caption(text: str, t: int, css: str = "") -> str:
 
 
 class TimelineView:
-    """Widgets bound to a :class:`~workbench.dashboard.timeline.Timeline` (both ways)."""
+    """Widgets bound to a :class:`~workbench.dashboard.timeline.Timeline` (both ways).
+
+    Shows the timeline's state after each of its ``frame``, ``playing`` and ``loop`` events.
+    """
 
     def __init__(self, model):
         self.model = model
@@ -39,6 +44,7 @@ class TimelineView:
         self.slider.param.watch(lambda e: tl.set_frame(e.new), "value_throttled" if False else "value")
         self.loop.param.watch(lambda e: tl.set_loop(*self.loop_range.value, enabled=e.new), "value")
         self.loop_range.param.watch(lambda e: tl.set_loop(*e.new), "value")
+        subscribe(tl, "frame", "timeline", self.sync, model.status)
         tl.connect("playing", lambda playing: self.sync())
         tl.connect("loop", lambda start, stop, enabled: self.sync())
         self.panel = pn.Row(self.first, self.prev, self.play, self.next, self.last, self.slider, self.info,
@@ -53,7 +59,7 @@ class TimelineView:
                 f'<span style="color:#666">{state}</span></div>')
 
     def sync(self) -> None:
-        """Show the timeline's state (called after every frame change)."""
+        """Show the timeline's state (after every frame change, play / pause, loop change)."""
         tl = self.model.timeline
         if self.slider.value != tl.frame:
             self.slider.value = tl.frame

@@ -6,6 +6,8 @@ import html
 
 import panel as pn
 
+from workbench.dashboard.events import subscribe
+
 __all__ = ["TracksView"]
 
 
@@ -14,6 +16,9 @@ def _hex(rgb) -> str:
 
 
 class TracksView:
+    """The track list (redrawn on a frame step, a new selection or method, new labels or data)
+    and the re-match progress (on the model's ``job`` event and new data)."""
+
     def __init__(self, model, width: int = 380):
         self.model = model
         self.width = width
@@ -37,6 +42,10 @@ class TracksView:
         self.swap.on_click(lambda e: self._do("swap"))
         self.delete.on_click(lambda e: self._do("delete"))
         self.undo.on_click(lambda e: self._undo())
+        subscribe(model.timeline, "frame", "tracks", self.update_list, model.status)
+        subscribe(model, ("selected", "method", "data", "annotations"), "tracks", self.update_list, model.status)
+        subscribe(model, "data", "job", self.update_job, model.status)
+        subscribe(model, "job", "job", self.update_job, model.status, with_info=True)
         self.panel = pn.Column(
             pn.pane.HTML("<b>Tracks</b> <span style='color:#666;font-size:12px'>(bold: selected; ? = no hull "
                          "this frame)</span>"),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import panel as pn
 
+from workbench.dashboard.events import subscribe
 from workbench.dashboard.render import encode_jpeg, render_overview, render_pose
 from workbench.dashboard.timeline_view import caption
 from workbench.dashboard.widgets import FrameImage
@@ -15,6 +16,8 @@ POSE_SIZE = (270, 300)
 
 
 class SceneView:
+    """The frame's hulls and proxies; redrawn on a frame step, a new selection or method, new data."""
+
     def __init__(self, model, size=SCENE_SIZE):
         self.model = model
         self.size = size
@@ -22,6 +25,8 @@ class SceneView:
         self.image = FrameImage(css_name="wb-3d", width=size[0], height=size[1])
         self.cap = pn.pane.HTML("", width=size[0])
         self.follow.param.watch(lambda e: self.update(), "value")
+        subscribe(model.timeline, "frame", "3-D view", self.update, model.status)
+        subscribe(model, ("selected", "method", "data"), "3-D view", self.update, model.status)
         self.panel = pn.Column(pn.Row(pn.pane.HTML("<b>3-D: hulls and proxies</b>", width=200), self.follow),
                                self.image, self.cap, width=size[0] + 10)
 
@@ -39,12 +44,16 @@ class SceneView:
 
 
 class PoseView:
+    """The selected player's hull beside its matched pose; redrawn like :class:`SceneView`."""
+
     def __init__(self, model, size=POSE_SIZE):
         self.model = model
         self.size = size
         self.image = FrameImage(css_name="wb-pose", width=size[0], height=size[1])
         self.cap = pn.pane.HTML("", width=size[0])
         self.panel = pn.Column(pn.pane.HTML("<b>Hull | matched pose</b>"), self.image, self.cap, width=size[0] + 10)
+        subscribe(model.timeline, "frame", "pose view", self.update, model.status)
+        subscribe(model, ("selected", "method", "data"), "pose view", self.update, model.status)
 
     def update(self) -> None:
         m = self.model

@@ -67,7 +67,25 @@ def track_colour(track_id: int, kind: str = "player") -> tuple:
 
 
 def text_colour(rgb) -> tuple:
-    """Black or white, whichever reads better on ``rgb`` (relative luminance above 0.45 -> black)."""
+    """Black or white, whichever reads better on ``rgb``: the one text-colour rule of every
+    render and of the dashboard's camera-view labels.
+
+    Parameters
+    ----------
+    rgb : sequence of 3 numbers
+        Background colour, 0-255.
+
+    Returns
+    -------
+    tuple of 3 ints
+        ``(0, 0, 0)`` when the Rec. 709 luma of the (gamma-encoded) colour, 0-1, is above
+        0.45, else ``(255, 255, 255)``.
+
+    Examples
+    --------
+    >>> text_colour((255, 225, 25)), text_colour((67, 99, 216))
+    ((0, 0, 0), (255, 255, 255))
+    """
     r, g, b = (np.asarray(rgb, float) / 255.0).tolist()
     lum = 0.2126 * r + 0.7152 * g + 0.0722 * b
     return (0, 0, 0) if lum > 0.45 else (255, 255, 255)

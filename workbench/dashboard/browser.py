@@ -1,31 +1,28 @@
-"""Measure, in a headless browser, the time from a frame step to every panel showing the new frame.
+"""Drive the dashboard in a headless browser: a served session and the frame-step timing.
 
-``python -m workbench.dashboard.measure SESSION [--steps 10]`` serves the session on a free
-loopback port, opens it in Debian's Chromium (Playwright, ``/usr/bin/chromium``), and
-steps it forward with the right-arrow key ``steps`` times. Each step is timed in the page:
+Helpers of the browser tests (``tests/test_dashboard_browser.py``) and of the step-latency
+benchmark (``bench/dashboard.py``): :func:`server` runs ``workbench serve`` on a free
+loopback port until its block ends, :func:`launch_args` opens Debian's Chromium with
+Playwright (``/usr/bin/chromium``, never a downloaded browser), :func:`wait_frame` waits
+until every panel shows a frame, and :func:`step_latency_ms` times one step in the page:
 from the key event to the moment every panel caption (``span.wb-frame``) and every image
 (``img.wb-image``, once the new picture has loaded) carries the new frame number, plus two
-animation frames for the paint. Prints the median and all samples (JSON with ``--json``).
-
-The browser tests use the same helpers (:func:`server`, :func:`launch_args`,
-:func:`step_latency_ms`).
+animation frames for the paint.
 """
 
 from __future__ import annotations
 
-import argparse
 import contextlib
-import json
 import os
 import socket
-import statistics
 import subprocess
 import sys
 import time
 import urllib.request
 from pathlib import Path
 
-__all__ = ["CHROMIUM", "launch_args", "free_port", "server", "FIND_ALL_JS", "step_latency_ms", "wait_frame"]
+__all__ = ["CHROMIUM", "launch_args", "free_port", "server", "FIND_ALL_JS", "step_latency_ms", "wait_frame",
+           "current_frame"]
 
 CHROMIUM = "/usr/bin/chromium"
 
@@ -135,55 +132,3 @@ def step_latency_ms(page, key: str = "ArrowRight", target: int | None = None, ti
     if ms < 0:
         raise TimeoutError(f"panels did not all show frame {target} within {timeout_ms:.0f} ms")
     return float(ms)
-
-
-def measure(session: str | Path, steps: int = 10, start: int = 0, viewport=(1700, 1150), log=None,
-            warm_s: float = 0.0) -> dict:
-    """Serve ``session`` and time ``steps`` frame steps in Chromium; returns the samples (ms).
-
-    ``warm_s``: seconds to wait after the page has loaded before stepping (the mesh cache
-    fills in the background meanwhile, as it does while an analyst looks at the first frame).
-    """
-    from playwright.sync_api import sync_playwright
-
-    samples = []
-    with server(session, log=log, timeout=300) as (url, _), sync_playwright() as pw:
-        browser = pw.chromium.launch(**launch_args())
-        page = browser.new_page(viewport={"width": viewport[0], "height": viewport[1]})
-        t0 = time.time()
-        page.goto(url)
-        wait_frame(page, 0, timeout_ms=300000)
-        load_s = time.time() - t0
-        time.sleep(warm_s)
-        for _ in range(start):
-            step_latency_ms(page)
-        step_latency_ms(page)            # warm-up (first render of a panel, mesh caches)
-        for _ in range(steps):
-            samples.append(step_latency_ms(page))
-            time.sleep(0.25)             # an analyst's pace: leaves the prefetch time to work
-        browser.close()
-    return {"session": str(session), "steps": steps, "load_s": round(load_s, 2), "warm_s": warm_s,
-            "median_ms": round(statistics.median(samples), 1), "min_ms": round(min(samples), 1),
-            "max_ms": round(max(samples), 1), "samples_ms": [round(s, 1) for s in samples]}
-
-
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m workbench.dashboard.measure", description=__doc__.splitlines()[0])
-    p.add_argument("session")
-    p.add_argument("--steps", type=int, default=10)
-    p.add_argument("--start", type=int, default=0, help="frames to step before measuring")
-    p.add_argument("--log", default=None, help="server log file")
-    p.add_argument("--warm", type=float, default=0.0, help="seconds to wait after loading before stepping")
-    p.add_argument("--json", action="store_true")
-    a = p.parse_args(argv)
-    r = measure(a.session, a.steps, a.start, log=a.log, warm_s=a.warm)
-    if a.json:
-        print(json.dumps(r))
-    else:
-        print(f"{r['session']}: page loaded in {r['load_s']:.1f} s; step to all panels updated: median "
-              f"{r['median_ms']:.0f} ms (min {r['min_ms']:.0f}, max {r['max_ms']:.0f}) over {r['steps']} steps")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
