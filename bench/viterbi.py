@@ -56,7 +56,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from workbench.library.build import LibraryParams, ShapeLibrary, build_library, clip_histograms  # noqa: E402
-from workbench.library.mocap import DEEPMIMIC_CLIPS, load_clip, resample  # noqa: E402
+from workbench.library.clips import load_clip  # noqa: E402
+from workbench.library.mocap import DEEPMIMIC_CLIPS, resample  # noqa: E402
 from workbench.matching.keypose import detect_keyposes  # noqa: E402
 from workbench.matching.markov import (build_markov_model, dense_log_transitions, library_kld,  # noqa: E402
                                        log_emission, uniform_log_start)

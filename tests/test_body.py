@@ -7,7 +7,8 @@ from workbench.errors import DataError
 from workbench.library.body import (
     BodyVariation, body_mesh, body_occupancy, body_volume, forward_kinematics, humanoid_skeleton,
     parse_urdf, rest_rotations, voxelize_body)
-from workbench.library.mocap import data_path, load_clip
+from workbench.library.bundle import data_path
+from workbench.library.clips import load_clip
 
 
 def test_urdf_parsed_with_scale_and_nul():

@@ -16,8 +16,10 @@ from workbench.errors import DataError
 from workbench.library.body import body_volume
 from workbench.library.build import LibraryParams, build_library, clip_histograms
 from workbench.library.bvh import HUMANOID_BVH_EXTRA, load_bvh, parse_bvh, write_bvh
-from workbench.library.mocap import library_scissors, load_clip, mirror, resample
-from workbench.library.poses import COMMON_MIRROR, common_joints, library_poses
+from workbench.library.clips import load_clip
+from workbench.library.joints import COMMON_MIRROR, common_joints
+from workbench.library.mocap import library_scissors, mirror, resample
+from workbench.library.poses import library_poses
 from workbench.library.retarget import retarget_to_humanoid
 from workbench.library.rigs import map_joints, normalise
 from workbench.library.user import BvhSpec, add_bvh, bvh_catalog, load_spec, parse_motion_spec
@@ -234,7 +236,7 @@ def test_bvh_only_library_poses_and_judge_joints(tmp_path):
     assert list(poses.action(np.array([0, poses.n_states - 1]))) == ["run", "run"]
     assert poses.skeleton.names == load_clip("walk").skeleton.names  # retargeted: drawn on the humanoid
     # every BVH state's pose (aligned common joints) is one of the DeepMimic clip's own
-    from workbench.library.poses import aligned_common
+    from workbench.library.joints import aligned_common
 
     dm = library_poses(LibraryParams(clips=("run",), bvh=(), rate_hz=25.0))
     A, D = aligned_common(poses.common), aligned_common(dm.common)
@@ -273,7 +275,7 @@ def test_scene_acted_from_bvh_keeps_the_bvh_joints(tmp_path):
     assert tr.common.shape == (40, 4, 13, 3) and np.isfinite(tr.common).all()
     # the drawn body is the BVH motion on the player's humanoid: its common joints sit on
     # the BVH's (scaled to the player by its leg length; its torso and arms vary apart) within 10 cm
-    from workbench.library.poses import common_joints
+    from workbench.library.joints import common_joints
 
     for a in range(3):
         for t in (0, 20, 39):
@@ -309,7 +311,7 @@ def test_a_still_bvh_clip_faces_by_its_hips(public_bvh):
     """A clip that barely moves takes its heading from the body: a BVH rig's root frame is its
     file's (the Mixamo and mocapbank rigs face +Z of the file), not the humanoid's +X."""
     from workbench.library.build import _facing
-    from workbench.library.poses import common_facing
+    from workbench.library.joints import common_facing
 
     c = load_spec(BvhSpec(str(public_bvh / "test_mocapbank.bvh"), stop=20))
     f = _facing(c)
@@ -322,7 +324,7 @@ def test_a_still_bvh_clip_faces_by_its_hips(public_bvh):
 def test_a_bvh_match_is_drawn_on_the_humanoid(tmp_path):
     """A state of a BVH clip places a humanoid proxy whose limbs point where the BVH's do."""
     from workbench.library.body import body_mesh
-    from workbench.library.poses import aligned_common
+    from workbench.library.joints import aligned_common
     from workbench.render.proxies import place_proxy
 
     _, f = _humanoid_bvh(tmp_path, "kick")

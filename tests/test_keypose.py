@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from workbench.library.build import LibraryParams, build_library, clip_histograms
-from workbench.library.mocap import library_scissors, load_clip, resample, scissor_poses
+from workbench.library.clips import load_clip
+from workbench.library.mocap import library_scissors, resample, scissor_poses
 from workbench.matching.keypose import (Hit, detect_keyposes, keypose_distances, keypose_score, scissor_hits,
                                         side_distances, smooth)
 

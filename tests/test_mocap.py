@@ -8,9 +8,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from workbench.errors import DataError
+from workbench.library.bundle import data_path
+from workbench.library.clips import catalog, load_clip
 from workbench.library.mocap import (
-    DEEPMIMIC_CLIPS, catalog, data_path, is_gait, library_scissors, load_clip, load_deepmimic, mirror,
-    resample, sample, scissor_poses)
+    DEEPMIMIC_CLIPS, is_gait, library_scissors, load_deepmimic, mirror, resample, sample, scissor_poses)
 from workbench.library.body import forward_kinematics
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from workbench.capture.camera import Camera
-from workbench.library.mocap import load_clip
+from workbench.library.clips import load_clip
 from workbench.synth.pitch import Pitch, texel_of
 from workbench.synth.render import (
     AWAY_KIT,

@@ -8,7 +8,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from workbench.library.build import LibraryParams, ShapeLibrary, build_library, cache_dir, clip_histograms
-from workbench.library.mocap import load_clip, mirror, resample
+from workbench.library.clips import load_clip
+from workbench.library.mocap import mirror, resample
 from workbench.shape import distances as D
 from workbench.shape.evaluate import dominant_period, self_similarity
 from workbench.shape.histogram import (

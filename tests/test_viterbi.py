@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from workbench.library.build import LibraryParams, build_library, clip_histograms
-from workbench.library.mocap import load_clip, resample
+from workbench.library.clips import load_clip
+from workbench.library.mocap import resample
 from workbench.matching.keypose import detect_keyposes
 from workbench.matching.markov import (MarkovModel, build_markov_model, dense_log_transitions, library_kld,
                                        log_emission, markov_model_from_kld, near_scissor_states,

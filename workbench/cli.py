@@ -15,7 +15,7 @@ __all__ = ["main"]
 
 
 def _cmd_library(args) -> int:
-    from workbench.library.mocap import catalog
+    from workbench.library.clips import catalog
 
     from workbench.library.user import bvh_catalog, user_specs
 
@@ -52,7 +52,8 @@ def _cmd_library(args) -> int:
 
 def _write_selfsim(clips, out: Path, rate: float, cycles: float, voxel: float) -> list[dict]:
     from workbench.library.build import clip_histograms
-    from workbench.library.mocap import load_clip, resample
+    from workbench.library.clips import load_clip
+    from workbench.library.mocap import resample
     from workbench.plots import save_matrix_png
     from workbench.shape.evaluate import dominant_period, self_similarity
 

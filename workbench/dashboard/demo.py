@@ -39,7 +39,8 @@ DEMO_CLIPS = ("walk", "jog", "walk~m", "stand")
 def _player_points(clip_name: str, n_frames: int, rate_hz: float, voxel: float, offset, yaw: float):
     """Voxel lattice indices (per frame) and the state frame of one player."""
     from workbench.library.body import voxelize_body
-    from workbench.library.mocap import load_clip, resample
+    from workbench.library.clips import load_clip
+    from workbench.library.mocap import resample
 
     base = load_clip(clip_name)
     seq = resample(base, rate_hz, duration=n_frames / rate_hz) if base.loop == "wrap" else resample(base, rate_hz)

@@ -68,7 +68,7 @@ def proxy_joints(joints: np.ndarray, root: np.ndarray, facing: float, position, 
     array([[10. ,  5. ,  1. ],
            [10. ,  5.5,  1. ]])
     """
-    from workbench.library.poses import aligned_joints
+    from workbench.library.joints import aligned_joints
 
     rel = aligned_joints(np.asarray(joints, float), np.asarray(root, float), float(facing))
     out = rel @ rot_z(float(yaw)).T

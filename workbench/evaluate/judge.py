@@ -7,7 +7,7 @@ The paper judged every tenth frame of each player by eye as exact, near, mirror 
 elbows, wrists, head: :data:`~workbench.library.rigs.COMMON_JOINTS`) of the distance between
 the truth's and library state ``s``'s, both taken relative to their mid-hips and turned so
 their facing (from hips and shoulders) points along +X
-(:func:`~workbench.library.poses.aligned_common`): what is left is the pose, not the
+(:func:`~workbench.library.joints.aligned_common`): what is left is the pose, not the
 placement, whichever rig the library clip or the player's motion came from. ``e_m(s)`` is the same against the truth mirrored
 left/right (reflected in its sagittal plane, left and right links swapped). The scene's
 bodies differ from the library body (limb lengths 0.9-1.1), so even the best library state
@@ -52,7 +52,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from workbench.library.poses import COMMON_MIRROR, aligned_common, common_joints, library_poses
+from workbench.library.joints import COMMON_MIRROR, aligned_common, common_joints
+from workbench.library.poses import library_poses
 
 __all__ = ["JudgeParams", "CLOSE_ACTIONS", "LABELS", "associate", "pose_errors", "action_steps", "exact_margin",
            "judge_method",

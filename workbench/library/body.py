@@ -23,7 +23,6 @@ Examples
 from __future__ import annotations
 
 import dataclasses
-import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -33,6 +32,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from workbench.errors import DataError
+from workbench.library.bundle import data_path
 from workbench.voxels import VoxelGrid
 
 __all__ = [
@@ -420,8 +420,6 @@ def parse_urdf(path: str | Path, scale: float = URDF_SCALE) -> Skeleton:
 @lru_cache(maxsize=1)
 def humanoid_skeleton() -> Skeleton:
     """The DeepMimic humanoid of the installed ``pybullet_data`` (scale 0.25)."""
-    from workbench.library.mocap import data_path
-
     return parse_urdf(data_path() / "humanoid" / "humanoid.urdf")
 
 

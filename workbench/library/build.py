@@ -56,7 +56,7 @@ class LibraryParams:
     Attributes
     ----------
     clips : tuple of str
-        Clip names (see :func:`workbench.library.mocap.load_clip`).
+        Clip names (see :func:`workbench.library.clips.load_clip`).
     rate_hz : float
         Frame rate the clips are resampled to, Hz (the scene's rate).
     voxel : float
@@ -122,7 +122,8 @@ class LibraryParams:
 
     def key(self) -> str:
         """Cache key: a hash of the parameters, the format and the source files."""
-        from workbench.library.mocap import DEEPMIMIC_CLIPS, data_path
+        from workbench.library.bundle import data_path
+        from workbench.library.mocap import DEEPMIMIC_CLIPS
 
         src = []
         for c in sorted({c.removesuffix("~m") for c in self.clips} | {"walk", "run"}):
@@ -249,13 +250,13 @@ def _facing(clip: Clip) -> np.ndarray:
 
     The humanoid's root faces +X of its link frame; a BVH rig's root frame is its file's,
     whatever way the rig faces, so its forward comes from its hips and shoulders
-    (:func:`~workbench.library.poses.common_facing`).
+    (:func:`~workbench.library.joints.common_facing`).
     """
     from workbench.library.retarget import is_humanoid
 
     if is_humanoid(clip.skeleton):
         return clip.link_frames().rotations[:, 0, :, 0]
-    from workbench.library.poses import common_facing
+    from workbench.library.joints import common_facing
 
     yaw = common_facing(clip)
     return np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], axis=1)

@@ -1,7 +1,8 @@
 """``workbench library add FILE.bvh``: a user's BVH clip into the library folder.
 
 Registered from :func:`workbench.cli.main` (``library add`` is dispatched here before the
-``library`` listing's own arguments are parsed).
+``library`` listing's own arguments are parsed); this module does not import the CLI, whose
+error path (:func:`workbench.cli_errors.explain`) reports what :func:`run_add` raises.
 """
 
 from __future__ import annotations
@@ -9,7 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 
-__all__ = ["add_parser", "main_add", "run_add", "print_rows"]
+__all__ = ["add_parser", "run_add", "print_rows"]
 
 
 def add_parser() -> argparse.ArgumentParser:
@@ -33,13 +34,6 @@ def print_rows(rows: list) -> None:
         sc = ", ".join(f"{s['frame']} {s['side']}" for s in r["scissors"]) or "-"
         print(f"{r['name']:16s} {r['frames']:6d} {r['rate_hz']:6.1f} {r['seconds']:5.2f} {r['loop']:5s} "
               f"{r['speed_mps']:5.2f}  {'bvh':8s} {sc}   (label {r['label']!r}, {r['joints']} joints)")
-
-
-def main_add(argv) -> int:
-    """``workbench library add`` on its own (the CLI's error path is :func:`workbench.cli.main`'s)."""
-    from workbench.cli import main
-
-    return main(["library", "add", *argv])
 
 
 def run_add(args) -> int:

@@ -1,6 +1,8 @@
 """Clips the paper's library had and the bundle lacks, derived honestly from real ones.
 
-Both are labelled ``derived=True`` and say in ``source`` how they were made.
+Both are labelled ``derived=True`` and say in ``source`` how they were made. They take the
+clips they are made from (:func:`~workbench.library.clips.load_clip` passes the bundled walk
+and run), so this module loads nothing itself.
 
 - :func:`stand`: a quiet standing pose with a small sway.
 - :func:`jog`: a phase-aligned blend of walk and run.
@@ -11,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from workbench.library.mocap import Y_UP_TO_Z_UP, Clip, load_clip, sample, scissor_poses
+from workbench.library.mocap import Y_UP_TO_Z_UP, Clip, sample, scissor_poses
 
 __all__ = ["stand", "jog"]
 
@@ -35,7 +37,8 @@ def _ground(clip: Clip) -> Clip:
     return clip
 
 
-def stand(rate_hz: float = 30.0, period: float = 4.0, sway_m: float = 0.012, sway_deg: float = 1.5) -> Clip:
+def stand(walk: Clip, rate_hz: float = 30.0, period: float = 4.0, sway_m: float = 0.012,
+          sway_deg: float = 1.5) -> Clip:
     """A quiet standing pose with a small sway, derived from the walk clip.
 
     How it is made: every joint's rotation is the rotation mean (scipy ``Rotation.mean``,
@@ -48,6 +51,8 @@ def stand(rate_hz: float = 30.0, period: float = 4.0, sway_m: float = 0.012, swa
 
     Parameters
     ----------
+    walk : Clip
+        The bundled walk (``load_clip("walk")``), a wrap clip.
     rate_hz : float
         Frame rate, Hz.
     period : float
@@ -55,7 +60,6 @@ def stand(rate_hz: float = 30.0, period: float = 4.0, sway_m: float = 0.012, swa
     sway_m, sway_deg : float
         Sway amplitudes (metres of root, degrees of chest roll).
     """
-    walk = load_clip("walk")
     sk = walk.skeleton
     n = int(round(period * rate_hz))
     t = np.arange(n) / rate_hz
@@ -87,7 +91,7 @@ def _scissor_phase_map(clip: Clip) -> tuple[float, float]:
     return float(clip.times[left[0]]), float(clip.times[right[0]])
 
 
-def jog(rate_hz: float = 30.0, weight: float = 0.5) -> Clip:
+def jog(walk: Clip, run: Clip, rate_hz: float = 30.0, weight: float = 0.5) -> Clip:
     """A jog: a phase-aligned blend of the walk and run cycles.
 
     How it is made: each cycle is given a gait phase in [0, 1) that is 0 at its left
@@ -98,8 +102,16 @@ def jog(rate_hz: float = 30.0, weight: float = 0.5) -> Clip:
     cycle time is the blend of the two periods. With ``weight = 0.5`` this gives
     about 2.0 m/s against walk's 1.0 and run's 3.6. The result is sampled at ``rate_hz``
     and grounded; it is a ``wrap`` clip.
+
+    Parameters
+    ----------
+    walk, run : Clip
+        The bundled walk and run (``load_clip("walk")``, ``load_clip("run")``), wrap clips.
+    rate_hz : float
+        Frame rate, Hz.
+    weight : float
+        The run's share of the blend, 0..1.
     """
-    walk, run = load_clip("walk"), load_clip("run")
     period = (1 - weight) * walk.period + weight * run.period
     n = int(round(period * rate_hz))
     phase = np.arange(n) / n

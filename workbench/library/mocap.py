@@ -11,6 +11,7 @@ joins the next, so :func:`resample` can loop them for any duration.
 
 Examples
 --------
+>>> from workbench.library.clips import load_clip
 >>> walk = load_clip("walk")
 >>> walk.n_frames, walk.loop, round(walk.period, 3)
 (38, 'wrap', 1.267)
@@ -22,7 +23,6 @@ from __future__ import annotations
 import dataclasses
 import json
 from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -37,15 +37,12 @@ __all__ = [
     "Scissor",
     "DEEPMIMIC_CLIPS",
     "Y_UP_TO_Z_UP",
-    "data_path",
     "load_deepmimic",
-    "load_clip",
     "resample",
     "mirror",
     "scissor_poses",
     "is_gait",
     "library_scissors",
-    "catalog",
 ]
 
 DEEPMIMIC_CLIPS = (
@@ -186,22 +183,6 @@ class Clip:
 # Loading
 
 
-def data_path() -> Path:
-    """The folder of the installed ``pybullet_data`` package.
-
-    Raises
-    ------
-    DataError
-        When pybullet (which ships pybullet_data) is not installed.
-    """
-    try:
-        import pybullet_data
-    except ImportError:
-        raise DataError("pybullet_data", "the motion library is not installed: `pip install pybullet` "
-                        "(it ships the DeepMimic clips and the humanoid as pybullet_data)") from None
-    return Path(pybullet_data.getDataPath())
-
-
 def _normalise(q: np.ndarray, where: str) -> np.ndarray:
     n = np.linalg.norm(q, axis=-1, keepdims=True)
     if np.any(n < 1e-8):
@@ -295,29 +276,6 @@ def load_deepmimic(path: str | Path, name: str | None = None, skeleton: Skeleton
         times, root, rot = times[:-1], root[:-1], rot[:-1]
     return Clip(name=name, skeleton=sk, times=times, root_position=root, rotations=rot, loop=loop,
                 period=period, cycle_displacement=disp, source=str(path))
-
-
-@lru_cache(maxsize=None)
-def _load_cached(name: str) -> Clip:
-    if name in DEEPMIMIC_CLIPS:
-        return load_deepmimic(data_path() / "data" / "motions" / f"humanoid3d_{name}.txt", name=name)
-    from workbench.library import derived
-
-    makers = {"stand": derived.stand, "jog": derived.jog}
-    if name in makers:
-        return makers[name]()
-    raise KeyError(f"no clip {name!r}; bundled clips: {', '.join(DEEPMIMIC_CLIPS + ('stand', 'jog'))}")
-
-
-def load_clip(name: str) -> Clip:
-    """A bundled clip by name (DeepMimic or derived), loaded once per process.
-
-    A mirrored clip is named with a ``~m`` suffix (``"kick~m"``).
-    """
-    if name.endswith("~m"):
-        return mirror(load_clip(name[:-2]))
-    c = _load_cached(name)
-    return dataclasses.replace(c, _frames=c._frames)
 
 
 # ---------------------------------------------------------------------------------------
@@ -535,25 +493,3 @@ def is_gait(clip: Clip, min_speed: float = 0.5) -> bool:
 def library_scissors(clip: Clip) -> list[Scissor]:
     """The scissor labels of a library clip: :func:`scissor_poses` of gaits, none otherwise."""
     return scissor_poses(clip) if is_gait(clip) else []
-
-
-def catalog(names=None) -> list[dict]:
-    """One summary per bundled clip: what ``workbench library`` lists.
-
-    Returns
-    -------
-    list of dict
-        ``name``, ``frames`` (unique frames: a wrap clip's duplicate last frame dropped),
-        ``rate_hz``, ``seconds``, ``loop``, ``derived``, ``speed_mps``, ``gait``,
-        ``scissors`` (list of ``{frame, side, separation_m}``) and ``source``.
-    """
-    out = []
-    for n in names or DEEPMIMIC_CLIPS + ("stand", "jog"):
-        c = load_clip(n)
-        out.append({
-            "name": c.name, "frames": c.n_frames, "rate_hz": round(c.rate_hz, 3),
-            "seconds": round(c.duration, 3), "loop": c.loop, "derived": c.derived,
-            "speed_mps": round(c.mean_speed(), 3), "gait": bool(is_gait(c)),
-            "scissors": [s.as_dict() for s in library_scissors(c)], "source": c.source,
-        })
-    return out

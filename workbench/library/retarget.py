@@ -29,7 +29,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from workbench.library.body import humanoid_skeleton
+from workbench.library.joints import facing_of_common
 from workbench.library.mocap import Y_UP_TO_Z_UP, Clip
+from workbench.library.rigs import COMMON_JOINTS
 
 __all__ = ["retarget_to_humanoid", "is_humanoid"]
 
@@ -85,9 +87,6 @@ def retarget_to_humanoid(clip: Clip, rest_up: str = "y") -> Clip:
     """
     if is_humanoid(clip.skeleton):
         return clip
-    from workbench.library.poses import facing_of_common
-    from workbench.library.rigs import COMMON_JOINTS
-
     H = humanoid_skeleton()
     B = clip.skeleton
     fr = clip.link_frames()

@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.errors import DataError
+from workbench.library.joints import aligned_common, common_facing
 from workbench.library.rigs import UNITS
 
 __all__ = ["BvhSpec", "library_dir", "user_specs", "parse_motion_spec", "file_sha256", "load_spec",
@@ -200,8 +201,6 @@ def add_travel(clip, min_speed: float = 0.15, min_step: float = 0.2, smooth_s: f
     from scipy.ndimage import gaussian_filter1d
     from scipy.spatial.transform import Rotation
 
-    from workbench.library.poses import common_facing
-
     F = clip.n_frames
     if F < 4:
         return clip
@@ -258,7 +257,6 @@ def find_cycle(clip, min_s: float = 0.5, max_s: float = 2.5, max_error_cm: float
     them. Otherwise the clip is returned unchanged (``loop='none'``).
     """
     from workbench.library.mocap import scissor_poses
-    from workbench.library.poses import aligned_common
 
     F = clip.n_frames
     rate = clip.rate_hz

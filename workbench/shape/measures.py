@@ -55,7 +55,8 @@ from scipy import ndimage
 
 from workbench.library.body import body_mesh
 from workbench.library.build import LibraryParams, ShapeLibrary, build_library
-from workbench.library.mocap import Clip, load_clip, mirror, resample
+from workbench.library.clips import load_clip
+from workbench.library.mocap import Clip, mirror, resample
 from workbench.shape.distances import MEASURES
 from workbench.shape.evaluate import classify, roc_auc, roc_curve, similarity_matrix
 from workbench.shape.histogram import sequence_histograms

@@ -209,7 +209,7 @@ def render_plate(camera, texture, rgb_noise: float, seed, n: int = PLATE_RENDERS
 def _phantoms(rng, n: int, T: int, scene: Scene) -> list[dict]:
     """Phantom bodies: stewards (a varied humanoid standing, facing the pitch) and ghosts."""
     from workbench.library.body import BodyVariation, humanoid_skeleton
-    from workbench.library.mocap import load_clip
+    from workbench.library.clips import load_clip
     from scipy.spatial.transform import Rotation
 
     out = []

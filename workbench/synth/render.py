@@ -30,7 +30,7 @@ Colour images are RGB, uint8, shape (H, W, 3).
 Examples
 --------
 >>> from workbench.capture.camera import Camera
->>> from workbench.library.mocap import load_clip
+>>> from workbench.library.clips import load_clip
 >>> from workbench.synth.pitch import Pitch
 >>> clip = load_clip("walk")
 >>> body = PosedBody.from_frames(clip.skeleton, clip.link_frames(), 0, kit=HOME_KIT)

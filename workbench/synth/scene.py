@@ -47,8 +47,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from workbench.library.body import BodyVariation, LinkFrames, Skeleton, forward_kinematics, humanoid_skeleton
-from workbench.library.mocap import Clip, load_clip, mirror, sample
-from workbench.library.poses import common_joints
+from workbench.library.clips import load_clip
+from workbench.library.joints import common_joints
+from workbench.library.mocap import Clip, mirror, sample
 
 __all__ = ["SceneParams", "Actor", "SceneTruth", "Scene", "synthesize_scene", "ACTIONS", "IN_LIBRARY_ACTIONS",
            "ROLE_PLAYER", "ROLE_REFEREE"]
