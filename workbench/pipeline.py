@@ -1,8 +1,13 @@
 """The workbench's main job: every stage over a session, in order, skipping what is current.
 
-Stages (:data:`STAGES`), each a plain function over the session, each recorded in
-``session.json`` with its parameters and the versions of what it read and wrote
-(:meth:`~workbench.session.model.Session.record_stage`):
+The stages are one table (:data:`TABLE`, a :class:`Stage` a row: name, function,
+recorded parameters, inputs, outputs), run in order. Each function is a plain function
+over the session that returns its report; the pipeline, and nothing else, records each
+stage that ran in ``session.json`` with its parameters and the versions of what it read
+and wrote (:meth:`~workbench.session.model.Session.record_stage`). :func:`run_stage` runs
+one stage and records it (``workbench reconstruct``, ``workbench match``, the dashboard's
+re-match); :func:`record_synth` records the session the generator made
+(``workbench synth``, ``workbench demo``).
 
 ===============  =======================================================================
 ``keying``       mattes keyed from the footage (:mod:`workbench.capture.keying_stage`):
