@@ -245,6 +245,7 @@ def test_stages_run_are_recorded_once_by_the_pipeline(session_path, tmp_path, mo
     monkeypatch.setattr(workbench.report, "write_figures", figures)
     path = tmp_path / "s"
     shutil.copytree(session_path, path)
+    truth_reconstruction(open_session(path))  # the tracks of an earlier test may have been edited
     s = open_session(path)
     params = PipelineParams(render={"tracks": 1})
     calls = _spy_records(monkeypatch, s)
@@ -269,7 +270,8 @@ def test_reconstruct_alone_keys_first_when_due_and_records_both(keyed_path, keye
     path = tmp_path / "s"
     shutil.copytree(keyed_path, path)
     s = open_session(path)
-    params = load_params(None, {"keying": {"diff_chroma": KeyingParams().diff_chroma + 4.0},
+    recorded = s.stages["keying"]["params"]["params"]["diff_chroma"]   # an earlier test may have changed it
+    params = load_params(None, {"keying": {"diff_chroma": recorded + 2.0},
                                 "reconstruct": {"eval_every": 3, "cvh": {"voxel": 0.08}}})
     calls = _spy_records(monkeypatch, s)
     r = run_stage(s, "reconstruct", params, progress=False)
