@@ -604,5 +604,5 @@ class DashboardModel(Observable):
 
     @property
     def can_undo(self) -> str | None:
-        st = self.shared.undo_stack
-        return st[-1]["description"] if st else None
+        """What :meth:`undo` would undo, or None."""
+        return self.shared.corrections.can_undo()

@@ -119,21 +119,34 @@ class SharedSession:
         self.refresh()
         return self._session
 
-    def put_json(self, name: str, doc) -> None:
-        """Save a document of the session (retried after reopening on a conflict with another writer)."""
+    def edit(self, write):
+        """Run ``write(session)``, a function that saves to the session, as this process's
+        write: retried on the reopened session after a conflict with another writer (at
+        most 3 tries), then marked as a change every tab picks up. Returns what ``write``
+        returns.
+
+        Raises
+        ------
+        SessionConflict
+            If the third try conflicts too.
+        """
         from workbench.session.store import SessionConflict
 
         for attempt in range(3):
             try:
                 with self.lock:
-                    self._session.put_json(name, doc)
+                    out = write(self._session)
                     self._stamp = _stamp(self.path)
                     self.revision += 1
-                return
+                return out
             except SessionConflict:
                 if attempt == 2:
                     raise
                 self.refresh(force=True)
+
+    def put_json(self, name: str, doc) -> None:
+        """Save a document of the session (:meth:`edit`)."""
+        self.edit(lambda s: s.put_json(name, doc))
 
     # ------------------------------------------------------------------ tracks and hulls
 
