@@ -17,7 +17,8 @@ from workbench.matching.match import MatchParams, load_matches, match_session
 from workbench.pipeline import PipelineParams, load_params, run_pipeline, stage_status
 from workbench.reconstruct.mesh import Component
 from workbench.reconstruct.run import ReconstructParams
-from workbench.reconstruct.tracking import load_tracks, save_tracks, track_components
+from workbench.reconstruct.tracking import track_components
+from workbench.reconstruct.tracks import load_tracks, save_tracks
 from workbench.session.store import open_session
 from workbench.synth.generate import SessionTruth, SynthParams, synthesize_session
 from workbench.synth.noise import NoiseParams

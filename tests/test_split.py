@@ -20,7 +20,7 @@ def scene(tmp_path_factory):
     """Four walkers/runners, two cameras (one with lens distortion), exact mattes, tracks with voxels."""
     from workbench.library.body import voxelize_body
     from workbench.reconstruct.mesh import Component
-    from workbench.reconstruct.tracking import OBSERVED, Tracks, save_tracks
+    from workbench.reconstruct.tracks import OBSERVED, Tracks, save_tracks
     from workbench.session.store import create_session
     from workbench.synth.render import PosedBody, render_matte
 

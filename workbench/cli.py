@@ -554,6 +554,9 @@ def build_parser() -> argparse.ArgumentParser:
     from workbench.session.cli_recording import add_recording_commands
 
     add_recording_commands(sub)  # import, export-recording
+    from workbench.cli_tracks import add_tracks_command
+
+    add_tracks_command(sub)  # tracks SESSION merge|split|swap|delete|undo|list
     return p
 
 

@@ -40,6 +40,7 @@ from workbench.library.build import LibraryParams, ShapeLibrary, build_library
 from workbench.matching.keypose import detect_keyposes
 from workbench.matching.markov import auto_tau, build_markov_model, library_kld, log_emission
 from workbench.matching.viterbi import METHODS, shape_only_path, smooth_path, viterbi
+from workbench.reconstruct.tracks import load_tracks, track_voxels
 from workbench.shape.histogram import heading_from_path, shape_histogram
 
 __all__ = ["MatchParams", "track_point_sets", "track_histograms", "match_track", "match_session",
@@ -123,14 +124,6 @@ class MatchParams:
 # Volumes and histograms of a track
 
 
-def _voxel_index(doc: dict) -> dict:
-    """frame -> list of (label, start, stop) of the stored components."""
-    by_t: dict = {}
-    for t, lab, s, e in doc["voxels"]["index"]:
-        by_t.setdefault(int(t), []).append((int(lab), int(s), int(e)))
-    return by_t
-
-
 def track_point_sets(session, tracks, columns=None, name: str = "tracks", progress: bool = False) -> dict:
     """Occupied voxel centres of each track per frame, world metres.
 
@@ -154,27 +147,20 @@ def track_point_sets(session, tracks, columns=None, name: str = "tracks", progre
     """
     from tqdm import tqdm
 
-    doc = session.json(name)
-    vox = doc.get("voxels")
-    if vox is None:
+    acc = track_voxels(session, name)
+    if not acc.has_voxels:
         raise KeyError(f"session {session.name!r}: the {name!r} product stores no voxels (rerun reconstruct)")
     cols = list(tracks.players() if columns is None else columns)
-    voxel = float(vox["voxel"])
-    arr = session.array(vox["array"])
-    by_t = _voxel_index(doc)
+    voxel = acc.voxel
     T = tracks.n_frames
     out = {p: [np.zeros((0, 3))] * T for p in cols}
     kinds = np.asarray(tracks.kinds)
     for t in tqdm(range(T), desc="volumes", unit="frame", disable=not progress):
-        rows = by_t.get(t, [])
         want = {int(tracks.label[t, p]) for p in cols if tracks.label[t, p] >= 0}
-        rows = [r for r in rows if r[0] in want]
-        if not rows:
+        if not want:
             continue
-        lo, hi = min(r[1] for r in rows), max(r[2] for r in rows)
-        block = np.asarray(arr[lo:hi])
-        for lab, s, e in rows:
-            pts = (block[s - lo:e - lo].astype(np.float64) + 0.5) * voxel
+        for lab, ind in acc.frame(t, want).items():
+            pts = (ind.astype(np.float64) + 0.5) * voxel
             sharers = np.flatnonzero((tracks.label[t] == lab) & (kinds == "player"))
             mine = [p for p in cols if tracks.label[t, p] == lab]
             if len(sharers) > 1:
@@ -321,7 +307,6 @@ def match_session(session, params: MatchParams = MatchParams(), track_ids=None, 
     dict
         Summary: tracks matched, hits per track, seconds.
     """
-    from workbench.reconstruct.tracking import load_tracks
 
     t0 = time.perf_counter()
     tracks = load_tracks(session, name)
@@ -385,7 +370,6 @@ _W: dict = {}
 
 def _match_init(path: str, params: MatchParams, name: str) -> None:
     """Worker set-up: the session, its tracks, the library and its Markov model."""
-    from workbench.reconstruct.tracking import load_tracks
     from workbench.session.store import open_session
 
     _W.clear()
@@ -453,8 +437,7 @@ class Matches:
     """
 
     def __init__(self, session, tracks=None):
-        from workbench.reconstruct.tracking import load_tracks
-
+    
         if not session.has("matches"):
             raise KeyError(f"session {session.name!r} has no matches (run `workbench match`)")
         self.session = session

@@ -3,7 +3,7 @@
 :func:`reconstruct_session` is what ``workbench reconstruct`` runs: frames are carved in a
 process pool; each frame's hull is split into components (clutter dropped); the components
 are linked into tracks and saved in the session (``tracks`` JSON and ``tracks_voxels``
-array, :func:`~workbench.reconstruct.tracking.save_tracks`), with a per-frame record of the
+array, :func:`~workbench.reconstruct.tracks.save_tracks`), with a per-frame record of the
 hull (``cvh_frames`` JSON: components, excluded cameras, the per-region consensus's
 overrules, voxels tested).
 
@@ -306,7 +306,7 @@ def track_measures(tracks, frames: list) -> dict[int, dict]:
         track's component over the frames where it is observed alone (merged frames are
         left out: their component holds two people); None when there is no such frame.
     """
-    from workbench.reconstruct.tracking import MERGED, OBSERVED
+    from workbench.reconstruct.tracks import MERGED, OBSERVED
 
     out = {}
     for p in range(tracks.n_tracks):
@@ -360,7 +360,9 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
         ``tracks["tracks"]`` also ``volume_m3_median`` and ``height_m_median``,
         :func:`track_measures`), ``timings_s``.
     """
-    from workbench.reconstruct.tracking import evaluate_tracks, save_tracks, track_components
+    from workbench.reconstruct.track_truth import evaluate_tracks
+    from workbench.reconstruct.tracking import track_components
+    from workbench.reconstruct.tracks import save_tracks
 
     t_start = time.perf_counter()
     timings = {}
@@ -461,7 +463,7 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     except KeyError:
         truth = None
     if truth is not None:
-        from workbench.reconstruct.tracking import true_volume_centroids
+        from workbench.reconstruct.track_truth import true_volume_centroids
 
         cent = true_volume_centroids(truth)  # every frame: ~3 ms a body
         roles = [a.role for a in truth.actors]

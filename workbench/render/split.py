@@ -99,19 +99,12 @@ def resolve_camera(session, camera, frame: int, true_camera: bool = False) -> tu
     return check_camera(cam, where), where, c
 
 
-def _tracks_doc(session):
-    """The ``tracks`` JSON (None without tracks), parsed once per stored version of it."""
-    if not session.has("tracks"):
-        return None
-    try:
-        key = ("tracks", session.version("tracks"))
-    except (KeyError, AttributeError):
-        return session.json("tracks")
-    cache = session.__dict__.setdefault("_render_cache", {})
-    if key not in cache:
-        cache.clear()
-        cache[key] = session.json("tracks")
-    return cache[key]
+def _track_voxels(session):
+    """The session's tracks with their voxel index (:func:`~workbench.reconstruct.tracks.track_voxels`,
+    read once per stored version), or None without tracks."""
+    from workbench.reconstruct.tracks import track_voxels
+
+    return track_voxels(session) if session.has("tracks") else None
 
 
 _FACE_CORNERS = (  # (direction, the unit cube's corners on that face, counter-clockwise from outside)
@@ -178,7 +171,7 @@ def _in_view(camera: Camera, lo: np.ndarray, hi: np.ndarray) -> bool:
                 and uv[:, 1].min() < H - 0.5)
 
 
-def cvh_meshes(session, t: int, smooth: float = 0.0, doc=None, meshes: bool = True, camera=None,
+def cvh_meshes(session, t: int, smooth: float = 0.0, voxels=None, meshes: bool = True, camera=None,
                only=None) -> list[dict]:
     """Meshes of the frame's tracked hull components, one per component.
 
@@ -193,8 +186,9 @@ def cvh_meshes(session, t: int, smooth: float = 0.0, doc=None, meshes: bool = Tr
         0 (default): the exposed voxel faces (:func:`voxel_surface`), as carved; > 0:
         marching cubes of the occupancy smoothed by a Gaussian of that many voxels
         (:func:`~workbench.reconstruct.mesh.component_mesh`; slower).
-    doc : dict, optional
-        The ``tracks`` JSON, if already read.
+    voxels : TrackVoxels, optional
+        The session's tracks and voxel index (:func:`~workbench.reconstruct.tracks.track_voxels`),
+        if already at hand.
     meshes : bool
         False: only ids, kinds and tops (``mesh`` None), no meshing.
     camera : Camera, optional
@@ -211,31 +205,28 @@ def cvh_meshes(session, t: int, smooth: float = 0.0, doc=None, meshes: bool = Tr
     """
     from workbench.reconstruct.mesh import Component
 
-    doc = doc if doc is not None else _tracks_doc(session)
-    if doc is None or "voxels" not in doc:
+    acc = voxels if voxels is not None else _track_voxels(session)
+    if acc is None or not acc.has_voxels:
         return []
-    vox = doc["voxels"]
-    labels = doc["label"][int(t)]
-    kinds = doc["kinds"]
-    ids = doc["ids"]
-    where = {(ft, fl): (s, e) for ft, fl, s, e in vox["index"] if ft == int(t)}
-    arr = session.array(vox["array"])
+    tracks = acc.tracks
+    labels = [int(lab) for lab in tracks.label[int(t)]]
+    kinds = tracks.kinds
+    ids = [int(i) for i in tracks.ids]
+    v = acc.voxel
     out, seen = [], {}
     for p, lab in enumerate(labels):
         if lab < 0:
             continue
         if lab in seen:
-            out[seen[lab]]["tracks"].append(int(ids[p]))
+            out[seen[lab]]["tracks"].append(ids[p])
             continue
-        if only is not None and not any(int(ids[q]) in only for q, lq in enumerate(labels) if lq == lab):
+        if only is not None and not any(ids[q] in only for q, lq in enumerate(labels) if lq == lab):
             continue
-        se = where.get((int(t), lab))
-        if se is None:
+        if (int(t), lab) not in acc.index:
             continue
-        ind = np.asarray(arr[se[0]:se[1]], np.int64)
+        ind = np.asarray(acc.component(t, lab), np.int64)
         if not len(ind):
             continue
-        v = float(vox["voxel"])
         if not meshes or (camera is not None and not _in_view(camera, ind.min(0) * v, (ind.max(0) + 1) * v)):
             mesh = None
         elif smooth > 0:
@@ -245,16 +236,16 @@ def cvh_meshes(session, t: int, smooth: float = 0.0, doc=None, meshes: bool = Tr
         cen = (ind.mean(0) + 0.5) * v
         top = np.array([cen[0], cen[1], (ind[:, 2].max() + 1) * v])
         seen[lab] = len(out)
-        out.append({"track_id": int(ids[p]), "kind": kinds[p], "tracks": [int(ids[p])], "mesh": mesh, "top": top})
+        out.append({"track_id": ids[p], "kind": kinds[p], "tracks": [ids[p]], "mesh": mesh, "top": top})
     for d in out:
         d["track_id"] = min(d["tracks"])
     return out
 
 
-def _unmatched(doc, proxies) -> set:
+def _unmatched(tracks, proxies) -> set:
     """Player tracks without a proxy (their labels go on their hull component)."""
     have = set() if proxies is None else {int(i) for i in proxies.track_ids}
-    return {int(i) for i, k in zip(doc["ids"], doc["kinds"]) if k == "player" and int(i) not in have}
+    return {int(i) for i, k in zip(tracks.ids, tracks.kinds) if k == "player" and int(i) not in have}
 
 
 def _proxies_for(session, t: int, method: str, proxies):
@@ -291,7 +282,7 @@ def _placeholder(size, text: str) -> np.ndarray:
 # Labels
 
 
-def _label_points(session, t: int, proxies, cvh: list, doc) -> list[tuple]:
+def _label_points(session, t: int, proxies, cvh: list, tracks) -> list[tuple]:
     """(track_id, kind, top (3,)) of every labelled track: matched players at their proxy's
     head, other player tracks at their component's top."""
     pts, done = [], set()
@@ -310,11 +301,11 @@ def _label_points(session, t: int, proxies, cvh: list, doc) -> list[tuple]:
             top[2] += 0.12
             pts.append((tid, "player", top))
             done.add(tid)
-    if doc is not None:  # bridged player tracks (no component this frame) at their interpolated position
-        for p, tid in enumerate(doc["ids"]):
-            if int(tid) in done or doc["kinds"][p] != "player":
+    if tracks is not None:  # bridged player tracks (no component this frame) at their interpolated position
+        for p, tid in enumerate(tracks.ids):
+            if int(tid) in done or tracks.kinds[p] != "player":
                 continue
-            cen = np.asarray(doc["centroid"][int(t)][p], float)
+            cen = np.asarray(tracks.centroid[int(t), p], float)
             if np.all(np.isfinite(cen)):
                 pts.append((int(tid), "player", np.array([cen[0], cen[1], 2.0])))
     return pts
@@ -618,13 +609,14 @@ def pick_camera(session, frame: int, method: str = "action+pose", proxies=None) 
         Camera index.
     """
     t = int(frame)
-    doc = _tracks_doc(session)
+    acc = _track_voxels(session)
+    tracks = acc.tracks if acc is not None else None
     try:
         prox = _proxies_for(session, t, method, proxies)
     except KeyError:
         prox = None
-    cvh = cvh_meshes(session, t, doc=doc, meshes=False, only=_unmatched(doc, prox)) if doc else []
-    pts = _player_points(_label_points(session, t, prox, cvh, doc))
+    cvh = cvh_meshes(session, t, voxels=acc, meshes=False, only=_unmatched(tracks, prox)) if acc else []
+    pts = _player_points(_label_points(session, t, prox, cvh, tracks))
     best, best_score = 0, -1.0
     cams = list(range(session.n_cameras))
     footage = [c for c in cams if session.has_footage(c)]
@@ -658,7 +650,8 @@ def _camera_parts(session, camera, t: int, method: str, size, proxies, true_came
     cam0, where, c = resolve_camera(session, camera, t, true_camera)
     kinds = set(kinds)
     timings = {}
-    doc = _tracks_doc(session)
+    acc = _track_voxels(session)
+    tracks = acc.tracks if acc is not None else None
     t0 = time.perf_counter()
     prox = None
     try:
@@ -668,10 +661,10 @@ def _camera_parts(session, camera, t: int, method: str, size, proxies, true_came
             raise
     timings["proxies_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    cvh = cvh_meshes(session, t, smooth=smooth, doc=doc, meshes="cvh" in kinds, camera=cam0,
-                     only=None if "cvh" in kinds else _unmatched(doc, prox)) if doc is not None else []
+    cvh = cvh_meshes(session, t, smooth=smooth, voxels=acc, meshes="cvh" in kinds, camera=cam0,
+                     only=None if "cvh" in kinds else _unmatched(tracks, prox)) if acc is not None else []
     timings["cvh_mesh_s"] = time.perf_counter() - t0
-    points = _label_points(session, t, prox, cvh, doc)
+    points = _label_points(session, t, prox, cvh, tracks)
     size = tuple(size or cam0.size)
     box = None
     if isinstance(crop, str):
@@ -897,9 +890,10 @@ def virtual_view(session, frame: int, camera: Camera | None = None, method: str 
         raise KeyError(f"session {session.name!r}: frame {t} outside 0..{session.n_frames - 1}")
     prox = _proxies_for(session, t, method, proxies)
     r = prox.row(t)
-    doc = _tracks_doc(session)
-    cvh = cvh_meshes(session, t, doc=doc, meshes=show_cvh, only=None if show_cvh else _unmatched(doc, prox)) \
-        if doc is not None else []
+    acc = _track_voxels(session)
+    tracks = acc.tracks if acc is not None else None
+    cvh = cvh_meshes(session, t, voxels=acc, meshes=show_cvh, only=None if show_cvh else _unmatched(tracks, prox)) \
+        if acc is not None else []
     tops = [prox.top(r, p) for p in range(prox.n_players)]
     if camera is None:
         size = tuple(size or (1280, 720))
@@ -937,7 +931,7 @@ def virtual_view(session, frame: int, camera: Camera | None = None, method: str 
     far = max(far, 400.0)
     img = render_in_camera(items, camera, background=sky, near_far=(near, far), where=f"virtual camera {camera.name!r}")
     if labels:
-        anchors, texts, colours = _project_labels(camera, _label_points(session, t, prox, cvh, doc))
+        anchors, texts, colours = _project_labels(camera, _label_points(session, t, prox, cvh, tracks))
         img, _ = draw_labels(img, anchors, texts, colours)
     if caption:
         img, _ = draw_caption(img, f"virtual view  frame {t}  proxies ({prox.method or method})", (8, 8))
