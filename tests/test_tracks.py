@@ -47,7 +47,7 @@ def _frames():
 def made(tmp_path_factory):
     """A session folder with tracks and voxels (and matches recorded from them), and the frames."""
     from workbench.capture.camera import Camera, CameraSequence
-    from workbench.session.store import create_session
+    from workbench.session import create_session
 
     frames = _frames()
     tr = track_components(frames, RATE)
@@ -64,7 +64,7 @@ def made(tmp_path_factory):
 
 @pytest.fixture
 def session(made, tmp_path):
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     shutil.copytree(made[0], tmp_path / "s")
     return open_session(tmp_path / "s")
@@ -246,7 +246,7 @@ def test_corrections_that_do_not_apply_save_nothing(session):
 
 
 def test_cli_corrects_lists_and_undoes(session, capsys):
-    from workbench.session.store import open_session
+    from workbench.session import open_session
     from workbench.session.staleness import stale_inputs
 
     path = session.path

@@ -90,7 +90,8 @@ def _list(session, as_json: bool) -> int:
 
 def _cmd_tracks(args) -> int:
     from workbench.reconstruct.tracks import correct_tracks, undo_correction
-    from workbench.session.store import check_writable, open_session
+    from workbench.session import open_session
+    from workbench.session.store import check_writable
 
     session = open_session(args.session)
     if args.op == "list":
