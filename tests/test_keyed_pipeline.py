@@ -16,7 +16,8 @@ from workbench.capture.matting import KeyingParams
 from workbench.cli import main
 from workbench.errors import DataError
 from workbench.pipeline import PipelineParams, load_params, run_pipeline, stage_status
-from workbench.reconstruct.run import ReconstructParams, matte_source
+from workbench.reconstruct.run import ReconstructParams
+from workbench.reconstruct.sources import matte_source
 from workbench.session import open_session
 from workbench.synth.generate import SynthParams, synthesize_session
 from workbench.synth.noise import NoiseParams

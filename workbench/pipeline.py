@@ -40,7 +40,8 @@ from workbench.capture.matting import KeyingParams
 from workbench.evaluate.judge import JudgeParams
 from workbench.matching.match import MatchParams
 from workbench.reconstruct.cvh import CVHParams
-from workbench.reconstruct.run import MATTE_SOURCES, ReconstructParams, matte_source
+from workbench.reconstruct.run import ReconstructParams
+from workbench.reconstruct.sources import MATTE_SOURCES, matte_source
 
 __all__ = ["STAGES", "PipelineParams", "load_params", "resolve", "run_pipeline", "stage_status"]
 

@@ -18,6 +18,8 @@ import os
 
 import numpy as np
 
+from workbench.reconstruct.sources import MATTE_SOURCES
+
 __all__ = ["carve_memory_estimate", "check_carve_memory", "check_views", "memory_limit_bytes", "MEMORY_ENV", "BYTES_PER_VOXEL"]
 
 MEMORY_ENV = "WORKBENCH_MAX_MEMORY_GB"
@@ -83,7 +85,6 @@ def carve_memory_estimate(session, params, frames=None) -> dict:
         ``bytes``, ``frame`` (the worst one), ``frames`` (sampled).
     """
     from workbench.reconstruct.cvh import conservative_visual_hull, distance_to_foreground
-    from workbench.reconstruct.run import MATTE_SOURCES
 
     cvh = params.cvh
     levels = max(1, int(cvh.levels))
@@ -116,7 +117,6 @@ def check_carve_memory(session, params, workers: int = 1) -> dict:
         Naming the mattes, the frame, the estimate and the limit, and how to raise it.
     """
     from workbench.errors import DataError
-    from workbench.reconstruct.run import MATTE_SOURCES
 
     est = carve_memory_estimate(session, params)
     limit = memory_limit_bytes(workers)

@@ -25,59 +25,9 @@ from workbench.reconstruct.cvh import (CVHParams, classic_visual_hull, conservat
                                        fault_windows, parse_exclusion)
 from workbench.reconstruct.hull import Hull
 from workbench.reconstruct.mesh import connected_components
+from workbench.reconstruct.sources import MATTE_SOURCES, matte_source
 
-__all__ = ["ReconstructParams", "reconstruct_session", "reconstruct_frame", "truth_volume_kept", "MATTE_SOURCES",
-           "matte_source", "track_measures"]
-
-#: matte source -> the session array it carves. ``given`` and ``degraded`` are both the
-#: ``mattes`` array: mattes imported with a recording, or (synthetic sessions) the truth's
-#: silhouettes degraded by the noise model, an experiment.
-MATTE_SOURCES = {"keyed": "mattes_keyed", "given": "mattes", "degraded": "mattes", "true": "mattes_true"}
-
-
-def matte_source(session, requested: str = "auto") -> str:
-    """The matte source a reconstruction of ``session`` carves.
-
-    Parameters
-    ----------
-    session : Session
-    requested : {'auto', 'keyed', 'given', 'degraded', 'true'}
-        ``auto``: ``keyed`` when every camera has footage (keyed first), else the mattes the
-        session holds (``degraded`` on a synthetic session, ``given`` otherwise).
-        ``degraded`` and ``true`` need a synthetic session; ``given`` / ``degraded`` on a
-        session of the other kind name the same ``mattes`` array and are resolved to its kind.
-
-    Returns
-    -------
-    str
-        One of ``keyed``, ``given``, ``degraded``, ``true``.
-
-    Raises
-    ------
-    DataError
-        If the session has neither footage nor the mattes asked for.
-    """
-    from workbench.errors import DataError
-
-    synthetic = session.has("truth_root")
-    footage = bool(session.n_cameras) and all(session.has_footage(c) for c in range(session.n_cameras))
-    if requested == "auto":
-        if footage:
-            return "keyed"
-        if session.has("mattes"):
-            return "degraded" if synthetic else "given"
-        raise DataError(session.path, "the session has neither footage for every camera (to key) nor 'mattes'")
-    if requested not in MATTE_SOURCES:
-        raise ValueError(f"mattes is one of auto, {', '.join(MATTE_SOURCES)}; got {requested!r}")
-    if requested == "keyed" and not footage and not session.has("mattes_keyed"):
-        raise DataError(session.path, "mattes='keyed' needs footage for every camera; cameras without: "
-                        f"{[n for i, n in enumerate(session.camera_names) if not session.has_footage(i)]}")
-    if requested in ("given", "degraded"):
-        requested = "degraded" if synthetic else "given"
-    if not session.has(MATTE_SOURCES[requested]) and requested != "keyed":
-        raise DataError(session.path, f"mattes={requested!r}: the session has no {MATTE_SOURCES[requested]!r} array")
-    return requested
-
+__all__ = ["ReconstructParams", "reconstruct_session", "reconstruct_frame", "truth_volume_kept", "track_measures"]
 
 @dataclass(frozen=True)
 class ReconstructParams:

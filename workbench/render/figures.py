@@ -55,7 +55,8 @@ def figure2(session, out: str | Path, t: int | None = None, actor: int | None = 
     from workbench.library.body import body_mesh
     from workbench.reconstruct.cvh import CVHParams, classic_visual_hull, conservative_visual_hull, distance_to_foreground
     from workbench.reconstruct.hull import Hull
-    from workbench.reconstruct.run import MATTE_SOURCES, truth_volume_kept
+    from workbench.reconstruct.run import truth_volume_kept
+    from workbench.reconstruct.sources import MATTE_SOURCES
     from workbench.render.offscreen import render_meshes
     from workbench.synth.generate import SessionTruth
 

@@ -65,7 +65,7 @@ _DIAGONAL_CUTS = (math.sqrt(0.5), 1.0, 2.0 - math.sqrt(0.5))
 
 def matte_source(session) -> str:
     """The matte array the hull was carved from (the ``reconstruct`` stage's), else ``mattes``."""
-    from workbench.reconstruct.run import MATTE_SOURCES
+    from workbench.reconstruct.sources import MATTE_SOURCES
 
     rec = session.stages.get("reconstruct", {})
     name = MATTE_SOURCES.get(rec.get("params", {}).get("mattes", "degraded"), "mattes")
