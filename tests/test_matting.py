@@ -456,7 +456,7 @@ def test_the_synthesised_plate_is_used(standing):
     """
     from workbench.session.recording import session_plate
     from workbench.synth.generate import render_plate
-    from workbench.synth.pitch import Pitch
+    from workbench.capture.pitch import Pitch
 
     s = standing
     plate = session_plate(s, 0)

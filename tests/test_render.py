@@ -5,7 +5,7 @@ import pytest
 
 from workbench.capture.camera import Camera
 from workbench.library.clips import load_clip
-from workbench.synth.pitch import Pitch, texel_of
+from workbench.capture.pitch import Pitch, texel_of
 from workbench.synth.render import (
     AWAY_KIT,
     PosedBody,

@@ -787,7 +787,7 @@ def chroma_key(frame: np.ndarray, model: PitchColourModel, region=None, source: 
 
 
 def _pitch():
-    from workbench.synth.pitch import Pitch
+    from workbench.capture.pitch import Pitch
 
     return Pitch()
 
@@ -805,7 +805,7 @@ def ground_region(camera, pitch=None, height_m: float = 2.5, margin_px: float = 
     ----------
     camera : workbench.capture.camera.Camera
         The calibration (the given one: its error is what ``margin_px`` absorbs).
-    pitch : workbench.synth.pitch.Pitch, optional
+    pitch : workbench.capture.pitch.Pitch, optional
     height_m : float
         Height of the volume, metres.
     margin_px : float
@@ -920,7 +920,7 @@ def marking_mask(camera, pitch=None, tolerance_px: float = 3.0, step_m: float = 
     Parameters
     ----------
     camera : workbench.capture.camera.Camera
-    pitch : workbench.synth.pitch.Pitch, optional
+    pitch : workbench.capture.pitch.Pitch, optional
     tolerance_px : float
         Added on each side of the projected paint (calibration error), pixels.
     step_m : float

@@ -540,7 +540,7 @@ def _continuous_quats(R: np.ndarray) -> np.ndarray:
 
 def _pitch_meshes():
     """A pitch for the GLB: grass (with its run-off) and the painted markings, as (V, F) pairs."""
-    from workbench.synth.pitch import Pitch
+    from workbench.capture.pitch import Pitch
 
     pitch = Pitch()
     ax, ay = pitch.boards

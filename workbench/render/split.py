@@ -825,7 +825,7 @@ def pitch_items(extent_margin: float = 0.0) -> list[dict]:
     """
     import trimesh
 
-    from workbench.synth.pitch import Pitch
+    from workbench.capture.pitch import Pitch
 
     pitch = Pitch()
     bx, by = pitch.boards

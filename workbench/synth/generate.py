@@ -82,7 +82,7 @@ _STATE: dict = {}
 
 def _init_worker(scene: Scene, cams_true, noise: NoiseParams, unusable, phantoms, rgb, rgb_noise: float):
     """``rgb``: the set of camera indices that get footage (empty: none)."""
-    from workbench.synth.pitch import Pitch
+    from workbench.capture.pitch import Pitch
 
     rgb = set(rgb or ())
     _STATE.update(scene=scene, cams=cams_true, noise=noise, unusable=unusable, phantoms=phantoms, rgb=rgb,
@@ -161,7 +161,7 @@ def render_plate(camera, texture, rgb_noise: float, seed, n: int = PLATE_RENDERS
     camera : Camera
         The true camera (the footage is rendered through it).
     texture : PitchTexture
-        :meth:`workbench.synth.pitch.Pitch.texture`, as the footage uses.
+        :meth:`workbench.capture.pitch.Pitch.texture`, as the footage uses.
     rgb_noise : float
         Sensor noise sigma, grey levels (the footage's ``rgb_noise``).
     seed : sequence of int
@@ -345,7 +345,7 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
                 session.put_file(video_product(name), path, suffix=".avi")
         if params.plates and rgb_cams:
             from workbench.session.recording import plate_product, png_bytes
-            from workbench.synth.pitch import Pitch
+            from workbench.capture.pitch import Pitch
 
             texture = None
             for c in rgb_cams:
@@ -371,7 +371,7 @@ def _texture_thread():
     join it before forking the workers."""
     import threading
 
-    from workbench.synth.pitch import Pitch
+    from workbench.capture.pitch import Pitch
 
     th = threading.Thread(target=Pitch().texture, name="pitch-texture", daemon=True)
     th.start()

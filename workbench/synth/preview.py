@@ -54,7 +54,7 @@ def contact_sheet(session, out: str | Path, frame: int | None = None, n_cameras:
     """
     import cv2
 
-    from workbench.synth.pitch import Pitch
+    from workbench.capture.pitch import Pitch
 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -31,7 +31,7 @@ Examples
 --------
 >>> from workbench.capture.camera import Camera
 >>> from workbench.library.clips import load_clip
->>> from workbench.synth.pitch import Pitch
+>>> from workbench.capture.pitch import Pitch
 >>> clip = load_clip("walk")
 >>> body = PosedBody.from_frames(clip.skeleton, clip.link_frames(), 0, kit=HOME_KIT)
 >>> cam = Camera.look_at([0, -30, 10], [0, 0, 1], focal_px=1500, size=(640, 360))
@@ -929,7 +929,7 @@ def render_background(camera: Camera, pitch_texture, step: int = 8, sky=(150, 17
     Every pixel's viewing ray (undistorted normalised coordinates from :func:`ray_map`)
     meets the ground through an exact plane homography (``cv2.perspectiveTransform``,
     per pixel); inside the boards that ground point is looked up in the texture. Beyond
-    them, when the texture knows its :class:`~workbench.synth.pitch.Pitch`, the ray meets
+    them, when the texture knows its :class:`~workbench.capture.pitch.Pitch`, the ray meets
     a raked stand whose point is folded onto the texture's band beyond the boards (a
     smooth map, computed on the coarse grid and upsampled); above the stands' top, or
     beyond the texture, the sky. One ``cv2.remap`` draws it all.

@@ -138,7 +138,7 @@ def broadcast_rig(scene, params: RigParams = RigParams(), pitch=None) -> list[Ca
         ``n_cameras // 2`` static (``kind='static'``) then the operator cameras.
     """
     if pitch is None:
-        from workbench.synth.pitch import Pitch
+        from workbench.capture.pitch import Pitch
 
         pitch = Pitch()
     rng = np.random.default_rng(params.seed + 7919)
