@@ -95,7 +95,7 @@ def test_shared_session_caches_are_bounded_lrus(demo_path, tmp_path):
     p = tmp_path / "demo"
     shutil.copytree(demo_path, p)
     sh = SharedSession(p)
-    caches = [sh.hulls._entry, sh.hulls._voxels, sh.hulls._meshes, sh.matching._matches, sh.matching._matrices,
+    caches = [sh.corrections._undo, sh.hulls._voxels, sh.hulls._meshes, sh.matching._matches, sh.matching._matrices,
               sh.matching._library, sh.matching._judge]
     assert all(isinstance(c, LRU) for c in caches)
     tr = sh.tracks()
@@ -334,7 +334,7 @@ def test_annotate_table_and_next(model):
 
 
 def test_corrections_saved_at_once_undo_and_rematch_requested(model):
-    from workbench.reconstruct.tracking import load_tracks
+    from workbench.reconstruct.tracks import load_tracks
     from workbench.session import open_session
 
     m = model
@@ -372,6 +372,30 @@ def test_corrections_saved_at_once_undo_and_rematch_requested(model):
     assert m.track_ids == before
     with pytest.raises(ValueError, match="nothing to undo"):
         m.undo()
+
+
+def test_dashboard_and_command_line_correct_tracks_alike(model, capsys):
+    """One code path: a correction made with `workbench tracks` is the dashboard's to undo,
+    and one made in the dashboard is undone by `workbench tracks undo`."""
+    from workbench.cli import main
+    from workbench.reconstruct.tracks import load_tracks
+    from workbench.session import open_session
+
+    m = model
+    before = list(m.track_ids)
+    a, b = before[0], before[-1]
+    assert main(["tracks", str(m.shared.path), "merge", str(a), str(b)]) == 0
+    capsys.readouterr()
+    m.poll()                                                  # the tab picks up the outside write
+    assert b not in m.track_ids and m.can_undo == f"merged track {b} into track {a}"
+    m.undo()
+    assert m.track_ids == before and m.can_undo is None
+    m.correct("delete", a)
+    assert main(["tracks", str(m.shared.path), "undo"]) == 0
+    assert "undid: deleted track" in capsys.readouterr().out
+    m.poll()
+    assert m.track_ids == before
+    assert [int(i) for i in load_tracks(open_session(m.shared.path)).ids] == before
 
 
 def test_shared_session_picks_up_outside_writes(model):

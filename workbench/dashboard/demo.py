@@ -105,7 +105,8 @@ def make_demo_session(path: str | Path, n_frames: int = 30, n_cameras: int = 3, 
     import cv2
 
     from workbench.reconstruct.mesh import Component
-    from workbench.reconstruct.tracking import save_tracks, track_components
+    from workbench.reconstruct.tracking import track_components
+    from workbench.reconstruct.tracks import save_tracks
     from workbench.session import create_session
 
     w, h = size
@@ -174,7 +175,7 @@ def _match_and_judge(s, players, voxel: float) -> None:
         s.meta["demo"]["match"] = f"matching unavailable: {e}"
         s.save()
         return
-    from workbench.reconstruct.tracking import load_tracks
+    from workbench.reconstruct.tracks import load_tracks
 
     match_session(s, progress=False)
     m = load_matches(s)

@@ -2,8 +2,9 @@
 
 Every cache of a :class:`~workbench.dashboard.shared.SharedSession` is an :class:`LRU`:
 hull voxels and meshes per (tracks version, frame, component), the matching matrices per
-(matches key, track), and the one-entry caches of the current tracks, matches and judge
-(keyed by the product's version, so a new version replaces the old entry).
+(matches key, track), the libraries, and the one-entry caches of the current matches,
+judge and undoable correction (keyed by the product's version, so a new version replaces
+the old entry).
 :func:`functools.lru_cache` does not fit: the keys carry the product versions, some caches
 are filled ahead by another thread (:meth:`LRU.put`), and the matrices are dropped when the
 matches change (:meth:`LRU.clear`).

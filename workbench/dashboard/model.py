@@ -228,7 +228,7 @@ class DashboardModel(Observable):
     def track_rows(self, t: int | None = None) -> list[dict]:
         """The track list at frame ``t``: one dict per track (id, kind, colour, frame flags, counts,
         the state matched by the current method, the label given)."""
-        from workbench.reconstruct.tracking import BRIDGED, HELD, MERGED
+        from workbench.reconstruct.tracks import BRIDGED, HELD, MERGED
 
         t = self.frame if t is None else int(t)
         tr = self.tracks
@@ -280,7 +280,7 @@ class DashboardModel(Observable):
     def _proxy_ids(self, t: int) -> list[int]:
         """Player tracks that get a proxy at frame ``t``: not before their first or after their
         last observation (a held position is no player)."""
-        from workbench.reconstruct.tracking import HELD
+        from workbench.reconstruct.tracks import HELD
 
         tr = self.tracks
         return [int(tr.ids[p]) for p in tr.players() if not tr.flags[t, p] & HELD]

@@ -90,7 +90,7 @@ class RematchJob:
             with self._lock:
                 self._pending.clear()
             return
-        from workbench.reconstruct.tracking import load_tracks
+        from workbench.reconstruct.tracks import load_tracks
         from workbench.session import open_session
         from workbench.session.store import SessionConflict
 

@@ -11,8 +11,9 @@ module:
   meshes (cached, with a background prefetch);
 - :class:`~workbench.dashboard.matching_cache.MatchingCache`: the matches, one track's
   matrices, the libraries and the judge (cached);
-- :class:`~workbench.dashboard.corrections.Corrections`: track corrections, saved at once,
-  with an undo stack;
+- :class:`~workbench.dashboard.corrections.Corrections`: track corrections and undo
+  (:func:`~workbench.reconstruct.tracks.correct_tracks`, the command line's code path),
+  saved at once;
 - :class:`~workbench.dashboard.rematch.RematchJob`: the background re-match after a
   correction, whose progress every tab shows;
 - the :class:`~workbench.session.annotations.AnnotationStore` of the analysts' labels.
@@ -150,12 +151,8 @@ class SharedSession:
 
     # ------------------------------------------------------------------ tracks and hulls
 
-    def tracks_entry(self):
-        """See :meth:`TrackHulls.entry`."""
-        return self.hulls.entry()
-
     def tracks(self):
-        """The current :class:`~workbench.reconstruct.tracking.Tracks`, or None."""
+        """The current :class:`~workbench.reconstruct.tracks.Tracks` (shared: not to be modified), or None."""
         return self.hulls.tracks()
 
     def component_voxels(self, t: int, label: int) -> np.ndarray:
@@ -177,16 +174,13 @@ class SharedSession:
     # ------------------------------------------------------------------ corrections
 
     def correct(self, kind: str, a: int, b: int | None = None, t: int | None = None) -> str:
-        """Apply a track correction, saved at once, undoable (:meth:`Corrections.apply`)."""
+        """Apply a track correction, saved at once, undoable (:meth:`Corrections.apply`:
+        :func:`~workbench.reconstruct.tracks.correct_tracks`)."""
         return self.corrections.apply(kind, a, b, t)
 
     def undo(self) -> str:
         """Undo the last correction (:meth:`Corrections.undo`)."""
         return self.corrections.undo()
-
-    @property
-    def undo_stack(self) -> list[dict]:
-        return self.corrections.stack
 
     @property
     def last_correction(self) -> str:
