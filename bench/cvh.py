@@ -492,7 +492,7 @@ def _truth_scores(session, t, voxel, hulls, cameras=None, distances=None, used=N
     from workbench.reconstruct.run import truth_volume_kept
 
     try:
-        from workbench.synth.generate import SessionTruth
+        from workbench.session.truth import SessionTruth
 
         truth = SessionTruth(session)
     except KeyError:

@@ -289,7 +289,7 @@ def test_scene_acted_from_bvh_keeps_the_bvh_joints(tmp_path):
 def test_synth_cli_with_motion(tmp_path, public_bvh):
     from workbench.cli import main
     from workbench.session import open_session
-    from workbench.synth.generate import SessionTruth
+    from workbench.session.truth import SessionTruth
 
     out = tmp_path / "s"
     rc = main(["synth", str(out), "--players", "2", "--cameras", "3", "--frames", "4", "--size", "256x144",

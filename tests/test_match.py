@@ -19,7 +19,8 @@ from workbench.reconstruct.mesh import Component
 from workbench.reconstruct.run import ReconstructParams
 from workbench.reconstruct.tracking import load_tracks, save_tracks, track_components
 from workbench.session import open_session
-from workbench.synth.generate import SessionTruth, SynthParams, synthesize_session
+from workbench.session.truth import SessionTruth
+from workbench.synth.generate import SynthParams, synthesize_session
 from workbench.synth.noise import NoiseParams
 from workbench.synth.rig import RigParams
 from workbench.synth.scene import SceneParams

@@ -133,7 +133,7 @@ def write_match_figures(session, out_dir, matches=None, tracks=None, track_ids=N
     written = []
     truth = None
     try:
-        from workbench.synth.generate import SessionTruth
+        from workbench.session.truth import SessionTruth
 
         truth = SessionTruth(session)
     except KeyError:

@@ -306,7 +306,7 @@ def judge_method(session, matches, method: str, truth=None, params: JudgeParams 
         ``label``, ``pose_error_cm``, ``best_cm``, ``in_library``, ``action``,
         ``matched``); ``sync``: per true scissor event the error in frames.
     """
-    from workbench.synth.generate import SessionTruth
+    from workbench.session.truth import SessionTruth
 
     truth = SessionTruth(session) if truth is None else truth
     tr = truth.truth
@@ -371,7 +371,7 @@ def judge_session(session, matches=None, methods=None, params: JudgeParams = Jud
     import dataclasses
 
     from workbench.matching.match import load_matches
-    from workbench.synth.generate import SessionTruth
+    from workbench.session.truth import SessionTruth
 
     matches = load_matches(session) if matches is None else matches
     truth = SessionTruth(session)

@@ -153,7 +153,7 @@ def _worker_init(path: str, params: ReconstructParams):
 
 def _truth():
     if _W.get("truth") is None:
-        from workbench.synth.generate import SessionTruth
+        from workbench.session.truth import SessionTruth
 
         try:
             _W["truth"] = SessionTruth(_W["session"])
@@ -405,7 +405,7 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     if keyed_report is not None:
         report["keying"] = keyed_report
     try:
-        from workbench.synth.generate import SessionTruth
+        from workbench.session.truth import SessionTruth
 
         truth = SessionTruth(session)
     except KeyError:

@@ -58,7 +58,7 @@ def figure2(session, out: str | Path, t: int | None = None, actor: int | None = 
     from workbench.reconstruct.run import truth_volume_kept
     from workbench.reconstruct.sources import MATTE_SOURCES
     from workbench.render.offscreen import render_meshes
-    from workbench.synth.generate import SessionTruth
+    from workbench.session.truth import SessionTruth
 
     truth = SessionTruth(session)
     t = session.n_frames // 2 if t is None else int(t)

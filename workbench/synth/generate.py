@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.library.body import forward_kinematics
+from workbench.session.truth import TRUTH_PREFIX
 from workbench.session.video import VideoWriters, video_product
 from workbench.synth.noise import (
     NoiseParams, apply_framing_errors, degrade_calibration, degrade_matte, phantom_placements, phantom_skeleton,
@@ -49,9 +50,6 @@ PLATE_RENDERS = 5
 """Noisy renders of the empty scene whose per-pixel median is a static camera's plate."""
 PLATE_WARMUP = 4
 """Frames a plate clip starts with, dropped (the Motion-JPEG encoder settles over its first frames)."""
-
-TRUTH_PREFIX = "truth_"
-
 
 @dataclass(frozen=True)
 class SynthParams:
@@ -391,50 +389,3 @@ class _Null:
 
     def __exit__(self, *a):
         return False
-
-
-class SessionTruth:
-    """The ground truth of a synthetic session, read back from its arrays.
-
-    Duck-types the parts of :class:`~workbench.synth.scene.Scene` that evaluation needs:
-    ``actors`` (with their varied skeletons), ``truth.root`` / ``truth.rotations`` / ... as
-    lazily loaded arrays, and :meth:`link_frames`.
-    """
-
-    def __init__(self, session):
-        from types import SimpleNamespace
-
-        from workbench.library.body import BodyVariation, humanoid_skeleton
-
-        if not session.has(TRUTH_PREFIX + "root"):
-            raise KeyError(f"session {session.name!r} has no ground truth (not a synthetic session)")
-        self.session = session
-        meta = session.meta["truth"]
-        base = humanoid_skeleton()
-        self.actors = [SimpleNamespace(index=a["index"], role=a["role"], team=a["team"],
-                                       skeleton=base.varied(BodyVariation(**a["body"])))
-                       for a in meta["actors"]]
-        self.actions = meta["actions"]
-        self.clip_names = meta["clips"]
-        self._cache: dict = {}
-        self.truth = SimpleNamespace()
-        for name in ("root", "rotations", "joints", "action", "clip", "phase", "mirrored", "in_library", "facing",
-                     "heading", "ball", "blend", "common"):
-            if session.has(TRUTH_PREFIX + name):
-                setattr(self.truth, name, session.array(TRUTH_PREFIX + name)[:])
-
-    @property
-    def n_frames(self) -> int:
-        return self.session.n_frames
-
-    def link_frames(self, t: int, a: int):
-        """World frames of actor a's links at frame t (length-1 LinkFrames)."""
-        tr = self.truth
-        return forward_kinematics(self.actors[a].skeleton, tr.root[t:t + 1, a], tr.rotations[t:t + 1, a])
-
-    def body_voxels(self, t: int, a: int, voxel: float) -> np.ndarray:
-        """Lattice indices (n, 3) of actor a's true body at frame t."""
-        from workbench.library.body import voxelize_body
-
-        g = voxelize_body(self.actors[a].skeleton, self.link_frames(t, a), voxel)
-        return np.argwhere(g.occupied) + np.round(g.origin / voxel).astype(np.int64)
