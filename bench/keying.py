@@ -1,4 +1,4 @@
-"""Benchmark of the keying stage (``workbench.capture.matting``) against OpenCV's background subtractors.
+"""Benchmark of the keying stage (``workbench.capture.keying``) against OpenCV's background subtractors.
 
 One synthetic session with footage for every camera (default: the demo scene,
 ``workbench.demo.demo_synth_params`` with ``rgb_cameras=None``, synthesised in a temporary
@@ -46,7 +46,7 @@ import time
 
 import numpy as np
 
-from workbench.capture.matting import KeyingParams, evaluate_keying, iter_keyed
+from workbench.capture.keying import KeyingParams, evaluate_keying, iter_keyed
 from workbench.session.store import open_session
 
 
@@ -109,7 +109,8 @@ def score(session, cams, frames, packed) -> dict:
     The same pooling as ``evaluate_keying`` (its accumulator), frame by frame, so memory
     stays at one frame.
     """
-    from workbench.capture.matting import _Acc, steward_mask, unusable_frames
+    from workbench.capture.keying import steward_mask, unusable_frames
+    from workbench.capture.keying.evaluation import _Acc
 
     W = session.image_size[0]
     accs = {}

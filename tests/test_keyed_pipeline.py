@@ -12,7 +12,7 @@ import json
 import numpy as np
 import pytest
 
-from workbench.capture.matting import KeyingParams
+from workbench.capture.keying import KeyingParams
 from workbench.cli import main
 from workbench.errors import DataError
 from workbench.pipeline import PipelineParams, load_params, run_pipeline, stage_status

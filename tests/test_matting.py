@@ -1,4 +1,4 @@
-"""Keying (workbench.capture.matting): chroma key + difference keying against the synthetic truth.
+"""Keying (workbench.capture.keying): chroma key + difference keying against the synthetic truth.
 
 Thresholds were set from measured values (small 960 x 540 session, 6 frames at 5 Hz,
 seeds 0-2): operator cameras keyed IoU 0.59-0.67 (motion-blurred frames skipped), static
@@ -13,7 +13,16 @@ import cv2
 import numpy as np
 import pytest
 
-from workbench.capture import matting as M
+from workbench.capture.keying import (KeyingParams, boundary_error_px, chroma_key, evaluate_keying,
+                                      fit_pitch_colour_model, key_frame, key_session, matte_iou,
+                                      unusable_frames)
+from workbench.capture.keying.checks import check_frame
+from workbench.capture.keying.cleaning import clean_matte
+from workbench.capture.keying.colour import GRASS, PAINT, _rgb_index
+from workbench.capture.keying.difference import difference_key
+from workbench.capture.keying.geometry import ground_region, marking_mask
+from workbench.capture.keying.plates import background_plate, temporal_median
+from workbench.capture.keying.registration import WarpedPlate, register_homography, warped_background
 from workbench.errors import DataError
 from workbench.session.store import open_session
 from workbench.synth.generate import SynthParams, synthesize_session
@@ -68,8 +77,8 @@ def test_grass_model_keeps_stripes_and_shadows_and_keys_every_kit():
         img[y:y + 30, x:x + 12] = col
         patches[name] = (slice(y + 2, y + 28), slice(x + 2, x + 10))
     img = _jpeg(img)
-    model = M.fit_pitch_colour_model(img)
-    fg = M.chroma_key(img, model)
+    model = fit_pitch_colour_model(img)
+    fg = chroma_key(img, model)
     code = model.classify(img)
     # lit and shadowed grass, both stripes, are grass (JPEG noise included)
     assert fg[20:60, 160:320].mean() < 0.005
@@ -77,9 +86,9 @@ def test_grass_model_keeps_stripes_and_shadows_and_keys_every_kit():
     for name, (ys, xs) in patches.items():
         assert fg[ys, xs].mean() > 0.95, name
     # the line is not grass but paint (which the plate or the markings then remove)
-    assert (code[100:200, 151:153] == M.PAINT).mean() > 0.9
-    assert (code[patches["red"]] == M.PAINT).mean() == 0.0
-    assert (code[patches["black"]] == M.PAINT).mean() == 0.0          # black is not paint
+    assert (code[100:200, 151:153] == PAINT).mean() > 0.9
+    assert (code[patches["red"]] == PAINT).mean() == 0.0
+    assert (code[patches["black"]] == PAINT).mean() == 0.0          # black is not paint
     # the model is a function of colour: mahalanobis agrees with the table
     d = model.mahalanobis(np.array([GRASS_DARK, KIT["red"]], np.uint8))
     assert d[0] < 2.0 < model.sigma < d[1]
@@ -94,20 +103,20 @@ def test_key_frame_with_plate_removes_lines_and_shadows():
         f[100:140, x:x + 10] = KIT["red"]
         _shade(f, 140, 150, x - 5, x + 25, 0.45, soft=1.0)            # his shadow, over the line too
         frames.append(_jpeg(f))
-    model = M.fit_pitch_colour_model(frames[0])
-    plate = M.background_plate(frames, model)
+    model = fit_pitch_colour_model(frames[0])
+    plate = background_plate(frames, model)
     # the plate has no player: every pixel the player covered in some frame is grass or line
     covered = np.zeros(plate_img.shape[:2], bool)
     for k in range(7):
         covered[100:140, 40 + 35 * k:50 + 35 * k] = True
-    assert (model.classify(plate.image)[covered] == M.GRASS).mean() > 0.9
+    assert (model.classify(plate.image)[covered] == GRASS).mean() > 0.9
     assert not (model.classify(plate.image)[covered] == 0).any()
     t = 3                                      # x = 145..155: on the line
-    m = M.key_frame(frames[t], model, plate=plate)
+    m = key_frame(frames[t], model, plate=plate)
     truth = np.zeros_like(m)
     truth[100:140, 145:155] = True
     # JPEG's 4:2:0 chroma bleeds about a pixel round the hard-edged block: within 2 px
-    assert M.matte_iou(m, truth) > 0.7 and m[truth].all()
+    assert matte_iou(m, truth) > 0.7 and m[truth].all()
     near = cv2.dilate(truth.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
     assert not (m & ~near).any()               # neither the line nor the shadow keys
 
@@ -116,10 +125,10 @@ def test_chroma_only_uses_markings_and_grass_area():
     img = _pitch_frame(seed=2)
     img[60:90, 200:210] = KIT["navy"]
     img[0:20] = (30, 40, 120)                                           # "stands" across the top
-    model = M.fit_pitch_colour_model(img[30:])
+    model = fit_pitch_colour_model(img[30:])
     marks = np.zeros(img.shape[:2], bool)
     marks[:, 148:156] = True
-    m = M.key_frame(img, model, markings=marks)
+    m = key_frame(img, model, markings=marks)
     assert m[62:88, 202:208].all()
     assert not m[0:20].any()                   # the stands touch the border: not enclosed by grass
     assert not m[:, 150:154].any()             # paint on (trusted) markings
@@ -127,35 +136,35 @@ def test_chroma_only_uses_markings_and_grass_area():
 
 def test_bad_input_gives_data_errors():
     img = _pitch_frame()
-    model = M.fit_pitch_colour_model(img)
+    model = fit_pitch_colour_model(img)
     with pytest.raises(DataError, match="uint8"):
-        M.key_frame(img.astype(np.float32), model)
+        key_frame(img.astype(np.float32), model)
     with pytest.raises(DataError, match="shape"):
-        M.key_frame(img[..., 0], model)
+        key_frame(img[..., 0], model)
     with pytest.raises(DataError, match="all black"):
-        M.key_frame(np.zeros_like(img), model)
+        key_frame(np.zeros_like(img), model)
     with pytest.raises(DataError, match="expected 640x480"):
-        M.check_frame(img, "cam00 frame 3", size=(640, 480))
-    plate = M.background_plate([img, img, img], model)
+        check_frame(img, "cam00 frame 3", size=(640, 480))
+    plate = background_plate([img, img, img], model)
     with pytest.raises(DataError, match="plate is 320x240"):
-        M.key_frame(cv2.resize(img, (160, 120)), model, plate=plate)
+        key_frame(cv2.resize(img, (160, 120)), model, plate=plate)
     with pytest.raises(DataError, match="region"):
-        M.key_frame(img, model, region=np.ones((10, 10), bool))
+        key_frame(img, model, region=np.ones((10, 10), bool))
     with pytest.raises(DataError, match="no pitch"):
-        M.fit_pitch_colour_model(np.full((100, 100, 3), (120, 40, 40), np.uint8), floor="grass")
+        fit_pitch_colour_model(np.full((100, 100, 3), (120, 40, 40), np.uint8), floor="grass")
     with pytest.raises(DataError, match="floor must be one of"):
-        M.fit_pitch_colour_model(img, floor="carpet")
+        fit_pitch_colour_model(img, floor="carpet")
     with pytest.raises(DataError, match="frame 1"):
-        M.background_plate([img, img[:100]], model)
+        background_plate([img, img[:100]], model)
     with pytest.raises(DataError, match="all black"):
-        M.background_plate([img, np.zeros_like(img)], model)
+        background_plate([img, np.zeros_like(img)], model)
 
 
 def test_difference_key_tolerates_shadows_not_players():
     line = np.array([LINE] * 4, np.uint8)
     cur = np.array([(np.array(LINE) * 0.45).astype(np.uint8),          # shadow on the line
                     LINE, KIT["black"], KIT["red"]], np.uint8)
-    assert M.difference_key(cur, line).tolist() == [False, False, True, True]
+    assert difference_key(cur, line).tolist() == [False, False, True, True]
 
 
 def test_register_homography_recovers_a_zoom_and_pan():
@@ -166,12 +175,12 @@ def test_register_homography_recovers_a_zoom_and_pan():
     T = np.array([[1.0, 0.0, 80.0], [0.0, 1.0, 60.0], [0.0, 0.0, 1.0]])
     base = big[60:540, 80:720]                 # crops of one view: no borders
     moved = cv2.warpPerspective(big, T @ Ht @ np.linalg.inv(T), (800, 600))[60:540, 80:720]
-    Hm, cc = M.register_homography(base, moved)
+    Hm, cc = register_homography(base, moved)
     pts = np.array([[[100.0, 100.0]], [[500.0, 380.0]], [[320.0, 240.0]]])
     err = cv2.perspectiveTransform(pts, Hm) - cv2.perspectiveTransform(pts, Ht)
     assert cc > 0.95 and np.abs(err).max() < 0.5
     # the keying's looser ECC stop (fewer iterations) lands within a few hundredths of a pixel
-    Hl, ccl = M.register_homography(base, moved, eps=M.KeyingParams().register_eps)
+    Hl, ccl = register_homography(base, moved, eps=KeyingParams().register_eps)
     assert ccl > 0.95
     assert np.abs(cv2.perspectiveTransform(pts, Hl) - cv2.perspectiveTransform(pts, Hm)).max() < 0.05
 
@@ -182,12 +191,12 @@ def test_metrics_on_disks():
     cv2.circle(a, (50, 50), 20, 1, -1)
     cv2.circle(b, (50, 50), 22, 1, -1)
     a, b = a.astype(bool), b.astype(bool)
-    assert M.matte_iou(a, b) == pytest.approx(a.sum() / b.sum())
-    assert M.boundary_error_px(a, b) == pytest.approx(2.0, abs=0.4)
-    assert M.boundary_error_px(a, a) == 0.0 and M.matte_iou(a, a) == 1.0
-    assert M.boundary_error_px(a, np.zeros_like(a)) == float("inf")
+    assert matte_iou(a, b) == pytest.approx(a.sum() / b.sum())
+    assert boundary_error_px(a, b) == pytest.approx(2.0, abs=0.4)
+    assert boundary_error_px(a, a) == 0.0 and matte_iou(a, a) == 1.0
+    assert boundary_error_px(a, np.zeros_like(a)) == float("inf")
     empty = np.zeros_like(a)
-    assert M.matte_iou(empty, empty) == 1.0 and M.boundary_error_px(empty, empty) == 0.0
+    assert matte_iou(empty, empty) == 1.0 and boundary_error_px(empty, empty) == 0.0
 
 
 def test_clean_matte_removes_specks_and_fills_holes():
@@ -197,7 +206,7 @@ def test_clean_matte_removes_specks_and_fills_holes():
     m[150, 250] = True                         # a speck
     m[0:30, 0:30] = True
     m[0:5, 10:12] = False                      # a notch at the image border: not a hole
-    out = M.clean_matte(m, min_area_px=10, max_hole_px=10)
+    out = clean_matte(m, min_area_px=10, max_hole_px=10)
     assert out[60:62, 58:60].all() and not out[150, 250] and not out[0:5, 10:12].any()
     assert out.sum() == m.sum() + 4 - 1
 
@@ -218,7 +227,7 @@ def session(tmp_path_factory):
 @pytest.fixture(scope="module")
 def keyed(session):
     timings = {}
-    arr = M.key_session(session, store="mattes_keyed", timings=timings)
+    arr = key_session(session, store="mattes_keyed", timings=timings)
     return arr, timings
 
 
@@ -227,8 +236,8 @@ def test_key_session_beats_degraded_truth(session, keyed):
     assert arr.shape == (6, 4, 540, 960) and session.version("mattes_keyed") == 1
     assert "keying" in session.stages and session.stages["keying"]["outputs"] == {"mattes_keyed": 1}
     assert timings["frames"] == 24
-    ev = M.evaluate_keying(session, "mattes_keyed")
-    deg = M.evaluate_keying(session, "mattes")
+    ev = evaluate_keying(session, "mattes_keyed")
+    deg = evaluate_keying(session, "mattes")
     s, d = ev["summary"], deg["summary"]
     assert s["operator"]["no_stewards"]["iou"] >= 0.5
     assert s["static"]["no_stewards"]["iou"] >= 0.3
@@ -246,14 +255,14 @@ def test_keyed_session_has_no_lines_or_shadows(session, keyed):
     arr, _ = keyed
     far_on_lines, lines, shadow_fp, shadow = 0, 0, 0, 0
     for c in range(session.n_cameras):
-        bad = M.unusable_frames(session, c)
+        bad = unusable_frames(session, c)
         for t in range(session.n_frames):
             if t in bad:
                 continue
             truth = session.matte(t, c, true=True).astype(np.uint8)
             away = cv2.dilate(truth, np.ones((9, 9), np.uint8)) == 0
             cam = session.camera(c, t, true=True)
-            marks = M.marking_mask(cam, tolerance_px=0.5)
+            marks = marking_mask(cam, tolerance_px=0.5)
             k = np.asarray(arr[t, c])
             far_on_lines += int((k & marks & away).sum())
             lines += int((marks & away).sum())
@@ -270,9 +279,9 @@ def test_keyed_session_has_no_lines_or_shadows(session, keyed):
 def test_static_plate_has_no_players(session):
     c = 1
     frames = [session.frame(t, c) for t in range(session.n_frames)]
-    region = M.ground_region(session.cameras[c].at(0))
-    model = M.fit_pitch_colour_model(frames, region=region)
-    plate = M.background_plate(frames, model)
+    region = ground_region(session.cameras[c].at(0))
+    model = fit_pitch_colour_model(frames, region=region)
+    plate = background_plate(frames, model)
     players = np.zeros(frames[0].shape[:2], bool)
     for t in range(session.n_frames):
         players |= session.matte(t, c, true=True)
@@ -290,7 +299,7 @@ def test_static_plate_has_no_players(session):
 def test_ground_region_covers_players_and_not_the_sky(session):
     for c in range(session.n_cameras):
         cam = session.cameras[c].at(2)
-        region = M.ground_region(cam, margin_px=10)
+        region = ground_region(cam, margin_px=10)
         truth = session.matte(2, c, true=True)
         assert region[truth].mean() > 0.98
         assert not region[:5].all()
@@ -334,20 +343,20 @@ def test_no_grass_floor_keys_from_the_plate():
     plate's difference does the rest; lines and a soft shadow do not key."""
     plate = _jpeg(_floor_frame())
     with pytest.raises(DataError, match="no pitch"):
-        M.fit_pitch_colour_model(plate, floor="grass")
-    model = M.fit_pitch_colour_model(plate)                            # floor="auto" -> dominant
+        fit_pitch_colour_model(plate, floor="grass")
+    model = fit_pitch_colour_model(plate)                            # floor="auto" -> dominant
     code = model.classify(plate)
-    assert (code == M.GRASS).mean() > 0.9                              # the boards are the floor
-    assert (code[5:115, 61] != M.GRASS).all()                          # the white line is not
-    bp = M.background_plate([], model, image=plate, repair_area_px=400)
+    assert (code == GRASS).mean() > 0.9                              # the boards are the floor
+    assert (code[5:115, 61] != GRASS).all()                          # the white line is not
+    bp = background_plate([], model, image=plate, repair_area_px=400)
     assert not bp.stood.any()
     ious = []
     for k, x in enumerate((30, 56, 120, 200)):                         # over the white line at x = 56
         f = _floor_frame()
         _shade(f, 128, 134, x - 4, x + 22, 0.5, soft=1.5)              # his shadow (a penumbra)
         truth = _figure(f, x, 94, KIT["red"] if k % 2 else KIT["white"])
-        m = M.key_frame(_jpeg(f), model, plate=bp)
-        ious.append(M.matte_iou(m, truth))
+        m = key_frame(_jpeg(f), model, plate=bp)
+        ious.append(matte_iou(m, truth))
         # JPEG's half-resolution chroma smears his colours a few pixels into his shadow
         near = cv2.dilate(truth.astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
         assert not (m & ~near).any(), x                                # no line, no shadow
@@ -364,15 +373,15 @@ def test_plate_paints_over_a_player_who_stood_still():
         t_walk = _figure(f, 20 + 20 * k, 150, KIT["yellow"])
         frames.append(_jpeg(f))
         truths.append(t_still | t_walk)
-    model = M.fit_pitch_colour_model(frames[0])
-    raw = M.temporal_median(frames)
+    model = fit_pitch_colour_model(frames[0])
+    raw = temporal_median(frames)
     assert (model.classify(raw)[truths[0] & (np.arange(320) >= 190)] == 0).mean() > 0.9   # he is in the median
-    bp = M.background_plate(frames, model, repair_area_px=1000)
+    bp = background_plate(frames, model, repair_area_px=1000)
     assert bp.stood[60:96, 200:210].mean() > 0.9 and not bp.stood[:, :150].any()
-    assert (model.classify(bp.image)[60:96, 200:210] == M.GRASS).mean() > 0.9
+    assert (model.classify(bp.image)[60:96, 200:210] == GRASS).mean() > 0.9
     for k in (0, 4, 8):
-        m = M.key_frame(frames[k], model, plate=bp)
-        assert M.matte_iou(m, truths[k]) > 0.8, k                      # measured 0.88-0.91
+        m = key_frame(frames[k], model, plate=bp)
+        assert matte_iou(m, truths[k]) > 0.8, k                      # measured 0.88-0.91
 
 
 def test_keying_params_are_checked():
@@ -381,9 +390,9 @@ def test_keying_params_are_checked():
                        (dict(unmix_chroma=float("nan")), "unmix_chroma"), (dict(plate_frames=0), "plate_frames"),
                        (dict(stood_area=-2), "stood_area")]:
         with pytest.raises(DataError, match=match):
-            M.KeyingParams(**bad)
-    assert M.temporal_median([np.full((4, 4, 3), v, np.uint8) for v in range(9)])[0, 0, 0] == 4
-    assert M.temporal_median([np.full((4, 4, 3), v, np.uint8) for v in (5, 1, 9, 7)])[0, 0, 0] == 6
+            KeyingParams(**bad)
+    assert temporal_median([np.full((4, 4, 3), v, np.uint8) for v in range(9)])[0, 0, 0] == 4
+    assert temporal_median([np.full((4, 4, 3), v, np.uint8) for v in (5, 1, 9, 7)])[0, 0, 0] == 6
 
 
 @pytest.fixture(scope="module")
@@ -407,9 +416,9 @@ def test_static_camera_keys_players_who_stand_still(standing):
     """
     s = standing
     tm = {}
-    k = M.key_session(s, cameras=[0], plate="median", timings=tm)       # the synthesised plate ignored
+    k = key_session(s, cameras=[0], plate="median", timings=tm)       # the synthesised plate ignored
     assert tm["stood_px"]["cam00"] > 100                               # the plate held them, and was repaired
-    ev = M.evaluate_keying(s, k, cameras=[0])
+    ev = evaluate_keying(s, k, cameras=[0])
     assert ev["cameras"]["cam00"]["no_stewards"]["iou"] >= 0.65
     always = np.all([s.matte(t, 0, true=True) for t in range(s.n_frames)], axis=0)
     assert always.sum() > 50
@@ -426,21 +435,21 @@ def test_warped_background_pans_and_repairs():
         f = np.ascontiguousarray(base[:, sx:sx + 320])
         truths.append(_figure(f, 100 + 30 * k - sx, 100, KIT["red"]))   # walking across the pitch
         frames.append(_jpeg(f))
-    model = M.fit_pitch_colour_model(frames[0])
+    model = fit_pitch_colour_model(frames[0])
     t = 0
     homs = [np.array([[1.0, 0, -sx], [0, 1.0, 0], [0, 0, 1.0]]) for sx in shifts[1:]]  # frame 0 px -> frame k px
-    wp = M.WarpedPlate(frames[1:], homs, [1, 2, 3])
-    bp = M.warped_background(frames[t], wp, model, params=M.KeyingParams(), player_px=36.0)
+    wp = WarpedPlate(frames[1:], homs, [1, 2, 3])
+    bp = warped_background(frames[t], wp, model, params=KeyingParams(), player_px=36.0)
     # the median has no player, and matches the view (JPEG aside)
-    assert (model.classify(bp.image)[truths[t]] == M.GRASS).mean() > 0.9
-    m = M.key_frame(frames[t], model, plate=bp)
-    assert M.matte_iou(m, truths[t]) > 0.78                             # measured 0.85
+    assert (model.classify(bp.image)[truths[t]] == GRASS).mean() > 0.9
+    m = key_frame(frames[t], model, plate=bp)
+    assert matte_iou(m, truths[t]) > 0.78                             # measured 0.85
     # pixels no warped frame reaches keep the frame's own colours
-    wp_left = M.WarpedPlate(frames[1:], [np.array([[1.0, 0, -200.0], [0, 1.0, 0], [0, 0, 1.0]])] * 3, [1, 2, 3])
-    bl = M.warped_background(frames[t], wp_left, model, player_px=0.0)
+    wp_left = WarpedPlate(frames[1:], [np.array([[1.0, 0, -200.0], [0, 1.0, 0], [0, 0, 1.0]])] * 3, [1, 2, 3])
+    bl = warped_background(frames[t], wp_left, model, player_px=0.0)
     assert np.array_equal(bl.image[:, :150], frames[t][:, :150])
     with pytest.raises(DataError, match="operator_key"):
-        M.KeyingParams(operator_key="fast")
+        KeyingParams(operator_key="fast")
 
 
 def test_the_synthesised_plate_is_used(standing):
@@ -473,23 +482,23 @@ def test_the_synthesised_plate_is_used(standing):
     again = render_plate(s.camera(0, 0, true=True), Pitch().texture(), 0.0, [0, s.n_frames, 0, 2])
     assert np.array_equal(again, plate)
     tm = {}
-    k = M.key_session(s, cameras=[0], timings=tm)
+    k = key_session(s, cameras=[0], timings=tm)
     assert tm["stood_px"]["cam00"] == 0                                # the empty scene: nothing painted over
-    given = M.evaluate_keying(s, k, cameras=[0])["cameras"]["cam00"]["no_stewards"]["iou"]
-    km = M.key_session(s, cameras=[0], plate="median")
-    median = M.evaluate_keying(s, km, cameras=[0])["cameras"]["cam00"]["no_stewards"]["iou"]
+    given = evaluate_keying(s, k, cameras=[0])["cameras"]["cam00"]["no_stewards"]["iou"]
+    km = key_session(s, cameras=[0], plate="median")
+    median = evaluate_keying(s, km, cameras=[0])["cameras"]["cam00"]["no_stewards"]["iou"]
     assert given >= 0.68 and given >= median - 0.03
 
 
 def test_lazy_colour_table_is_the_full_table():
     """classify fills the table lazily, colour by colour; the codes are the full table's, bit for bit."""
     frame = _pitch_frame(h=240, w=400, seed=7)
-    lazy = M.fit_pitch_colour_model(frame)
-    full = M.fit_pitch_colour_model(frame)
+    lazy = fit_pitch_colour_model(frame)
+    full = fit_pitch_colour_model(frame)
     table = full.table                                                  # built whole
     rng = np.random.default_rng(3)
     noise = rng.integers(0, 256, (300, 400, 3), dtype=np.uint8)          # many new colours at once
     few = rng.integers(0, 256, (50, 3), dtype=np.uint8)                 # a few
     for x in (frame, noise, few, frame):
-        assert np.array_equal(lazy.classify(x), table[M._rgb_index(x)])
+        assert np.array_equal(lazy.classify(x), table[_rgb_index(x)])
     assert not lazy._complete and np.array_equal(lazy.table, table) and lazy._complete

@@ -25,7 +25,7 @@ loadable at the last finished stage, and rerunning resumes there.
 Parameters come from a TOML file (``[keying]``, ``[reconstruct]``, ``[reconstruct.cvh]``,
 ``[match]``, ``[match.library]``, ``[judge]`` tables; :func:`load_params`) or from flags,
 with the paper's values as defaults. The keying stage records every
-:class:`~workbench.capture.matting.KeyingParams` field and the plate mode, so changing any
+:class:`~workbench.capture.keying.KeyingParams` field and the plate mode, so changing any
 of them keys again (and so carves, matches and judges again).
 """
 
@@ -36,7 +36,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from workbench.capture.matting import KeyingParams
+from workbench.capture.keying import KeyingParams
 from workbench.evaluate.judge import JudgeParams
 from workbench.matching.match import MatchParams
 from workbench.reconstruct.cvh import CVHParams
@@ -56,7 +56,7 @@ class PipelineParams:
     keying : KeyingParams
         The keying stage's parameters (used when the matte source is ``keyed``).
     plate : {"auto", "none"}
-        The keying stage's background plates (:func:`~workbench.capture.matting.iter_keyed`).
+        The keying stage's background plates (:func:`~workbench.capture.keying.iter_keyed`).
     reconstruct : ReconstructParams
     match : MatchParams
     judge : JudgeParams
@@ -98,7 +98,7 @@ def load_params(path: str | Path | None = None, overrides: dict | None = None) -
         ``.toml`` (read with :mod:`tomllib`) or ``.yaml`` / ``.yml`` (needs PyYAML).
     overrides : dict, optional
         Same nesting as the file, e.g. ``{"reconstruct": {"cvh": {"tolerance_px": 2}}}``.
-        ``[keying]`` takes :class:`~workbench.capture.matting.KeyingParams` fields and
+        ``[keying]`` takes :class:`~workbench.capture.keying.KeyingParams` fields and
         ``plate``.
 
     Raises

@@ -2,12 +2,12 @@
 
 :func:`key_footage` is what the pipeline's ``keying`` stage (and ``workbench reconstruct``
 on a session with footage) runs. Cameras are keyed independently
-(:func:`workbench.capture.matting.iter_keyed`, one camera per task), mapped over the
+(:func:`workbench.capture.keying.iter_keyed`, one camera per task), mapped over the
 pipeline's executor; a worker sends a camera's mattes back bit-packed (about 26 MB for
 100 frames at 1920 x 1080) and the main process streams them into the session, which
 commits the array only when every camera is in. The stage is recorded as ``keying`` with
 its parameters (``{"params": KeyingParams.as_dict(), "plate": ...}``, the same record
-:func:`~workbench.capture.matting.key_session` writes with ``store=``) and the versions of
+:func:`~workbench.capture.keying.key_session` writes with ``store=``) and the versions of
 the videos it read, so a change of any keying parameter, or new footage, makes it due again.
 """
 
@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from workbench.capture.matting import KeyingParams
+from workbench.capture.keying import KeyingParams
 
 __all__ = ["KEYED", "STAGE", "footage_inputs", "keying_record", "key_footage", "key_camera"]
 
@@ -59,9 +59,9 @@ def key_camera(c: int) -> tuple[int, np.ndarray, dict]:
     packed : ndarray of uint8, shape (T, H, ceil(W / 8))
         The mattes, ``np.packbits(matte, axis=-1)`` per frame.
     timings : dict
-        :func:`~workbench.capture.matting.iter_keyed`'s seconds per step, with ``total_s``.
+        :func:`~workbench.capture.keying.iter_keyed`'s seconds per step, with ``total_s``.
     """
-    from workbench.capture.matting import iter_keyed
+    from workbench.capture.keying import iter_keyed
 
     s = _W["session"]
     t0 = time.perf_counter()
@@ -85,7 +85,7 @@ def key_footage(session, params: KeyingParams = KeyingParams(), plate: str = "au
         With footage for every camera (``Session.has_footage``).
     params : KeyingParams
     plate : {"auto", "median", "none"}
-        See :func:`~workbench.capture.matting.iter_keyed`.
+        See :func:`~workbench.capture.keying.iter_keyed`.
     executor : workbench.executor.Executor, optional
         Maps the cameras (default: a local process pool).
     progress : bool

@@ -372,7 +372,7 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     check_views(session, params)                                    # before keying or carving
     if params.mattes == "keyed" and (key or not session.has("mattes_keyed")):
         from workbench.capture.keying_stage import STAGE, footage_inputs, key_footage, keying_record
-        from workbench.capture.matting import KeyingParams
+        from workbench.capture.keying import KeyingParams
 
         kp = keying or KeyingParams()
         if not session.stage_current(STAGE, keying_record(kp, plate), footage_inputs(session)) \

@@ -1,0 +1,147 @@
+"""Clean-up of mattes: the area the grass encloses, reach masks, openings, small components and holes.
+
+Part of :mod:`workbench.capture.keying` (paper section 3.1); see its docstring for the method.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["grass_area", "clean_matte"]
+
+
+def grass_area(grass: np.ndarray, close_px: float = 12.0, scale: int = 4) -> np.ndarray:
+    """The area the grass encloses: the grass with its holes filled.
+
+    The grass mask is reduced to 1/``scale`` size, opened (grass-coloured specks in the
+    crowd go), closed by a disk of ``close_px`` (the lines no longer cut it), and every
+    non-grass component that does not touch the image border is filled: players, lines
+    and shadows on the pitch are inside; the boards, the stands and anything touching the
+    border are not. The result is shrunk by one reduced pixel, so mixed pixels along the
+    edge of the boards stay outside.
+
+    Parameters
+    ----------
+    grass : ndarray of bool, shape (H, W)
+    close_px : float
+        Diameter of the closing disk, full-size pixels (wider than a line).
+    scale : int
+        Reduction factor.
+
+    Returns
+    -------
+    ndarray of bool, shape (H, W)
+    """
+    import cv2
+
+    H, W = grass.shape
+    small = cv2.resize(grass.view(np.uint8) * np.uint8(255), (-(-W // scale), -(-H // scale)),
+                       interpolation=cv2.INTER_AREA) >= 128
+    small = cv2.morphologyEx(small.view(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    d = max(3, int(round(close_px / scale)) | 1)
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (d, d))
+    closed = cv2.morphologyEx(small, cv2.MORPH_CLOSE, k, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    _, lab, st, _ = cv2.connectedComponentsWithStats((closed == 0).view(np.uint8), connectivity=4)
+    x, y, w, h = (st[:, cv2.CC_STAT_LEFT], st[:, cv2.CC_STAT_TOP], st[:, cv2.CC_STAT_WIDTH],
+                  st[:, cv2.CC_STAT_HEIGHT])
+    hh, ww = closed.shape
+    hole = ~((x == 0) | (y == 0) | (x + w == ww) | (y + h == hh))
+    hole[0] = False
+    area = (closed > 0) | hole[lab]
+    area = cv2.erode(area.view(np.uint8), np.ones((3, 3), np.uint8), borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    return cv2.resize(area, (W, H), interpolation=cv2.INTER_NEAREST).view(bool)
+
+
+def _reach_mask(seed: np.ndarray, mask: np.ndarray, steps: int) -> np.ndarray:
+    """Pixels of ``mask`` within ``steps`` 8-connected steps of ``seed`` through ``seed | mask``; bool (H, W)."""
+    import cv2
+
+    S = seed.astype(np.uint8)
+    x, y, w, h = cv2.boundingRect(S)
+    pad = steps + 1
+    sl = (slice(max(y - pad, 0), y + h + pad), slice(max(x - pad, 0), x + w + pad))
+    s = S[sl]
+    m = (seed[sl] | mask[sl]).view(np.uint8)
+    k = np.ones((3, 3), np.uint8)
+    for _ in range(steps):
+        s = cv2.dilate(s, k) & m
+    out = np.zeros(seed.shape, bool)
+    out[sl] = s.view(bool)
+    return out & mask
+
+
+def clean_matte(mask: np.ndarray, open_px: int = 0, close_px: int = 0, min_area_px: int = 10,
+                max_hole_px: int = 10) -> np.ndarray:
+    """Morphological clean-up of a matte.
+
+    Opening (radius ``open_px``) removes specks and one-pixel slivers, closing (radius
+    ``close_px``) bridges small gaps; then connected components (8-connected) smaller than
+    ``min_area_px`` are removed and holes (background components not touching the image
+    border) up to ``max_hole_px`` are filled.
+
+    Parameters
+    ----------
+    mask : ndarray of bool, shape (H, W)
+    open_px, close_px : int
+        Radii of elliptical structuring elements, pixels (0: skip).
+    min_area_px, max_hole_px : int
+        Areas, pixels.
+
+    Returns
+    -------
+    ndarray of bool, shape (H, W)
+    """
+    import cv2
+
+    m = np.ascontiguousarray(mask, dtype=np.uint8)
+    if open_px > 0:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * open_px + 1, 2 * open_px + 1))
+        m = cv2.morphologyEx(m, cv2.MORPH_OPEN, k)
+    if close_px > 0:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * close_px + 1, 2 * close_px + 1))
+        m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, k)
+    if not m.any():
+        return m.astype(bool)
+    # connected components only where there is foreground: blobs of 8 x 8 blocks (grown by
+    # one block, so each crop has a background margin and holes cannot touch its edge)
+    H, W = m.shape
+    b = 8
+    occ = cv2.resize(m * np.uint8(255), (-(-W // b), -(-H // b)), interpolation=cv2.INTER_AREA) > 0
+    if occ.mean() > 0.25:
+        _clean_crop(m, min_area_px, max_hole_px)
+        return m.astype(bool)
+    occ = cv2.dilate(occ.view(np.uint8), np.ones((3, 3), np.uint8))
+    n, lab, st, _ = cv2.connectedComponentsWithStats(occ, connectivity=8)
+    for i in range(1, n):
+        bx, by, bw, bh = st[i, :4]
+        ys_, xs_ = slice(by * b, min((by + bh) * b, H)), slice(bx * b, min((bx + bw) * b, W))
+        sub = m[ys_, xs_]
+        # only this blob's pixels (another blob's box may overlap this one)
+        sel = np.repeat(np.repeat(lab[by:by + bh, bx:bx + bw] == i, b, axis=0), b, axis=1)[:sub.shape[0], :sub.shape[1]]
+        part = np.where(sel, sub, 0).astype(np.uint8)
+        _clean_crop(part, min_area_px, max_hole_px)
+        sub[sel] = part[sel]
+    return m.astype(bool)
+
+
+def _clean_crop(sub: np.ndarray, min_area_px: int, max_hole_px: int) -> None:
+    """Remove small components and fill small holes of a uint8 crop, in place."""
+    import cv2
+
+    if min_area_px > 1:
+        n, lab, st, _ = cv2.connectedComponentsWithStats(sub, connectivity=8)
+        small = st[:, cv2.CC_STAT_AREA] < min_area_px
+        small[0] = False
+        if small.any():
+            sub[small[lab]] = 0
+    if max_hole_px > 0:
+        inv = (sub == 0).view(np.uint8)
+        n, lab, st, _ = cv2.connectedComponentsWithStats(inv, connectivity=4)
+        sx, sy, sw, sh = (st[:, cv2.CC_STAT_LEFT], st[:, cv2.CC_STAT_TOP], st[:, cv2.CC_STAT_WIDTH],
+                          st[:, cv2.CC_STAT_HEIGHT])
+        # a background component touching the crop's edge is outside, not a hole
+        border = (sx == 0) | (sy == 0) | (sx + sw == sub.shape[1]) | (sy + sh == sub.shape[0])
+        hole = (st[:, cv2.CC_STAT_AREA] <= max_hole_px) & ~border
+        hole[0] = False                     # label 0: the foreground
+        if hole.any():
+            sub[hole[lab]] = 1

@@ -1,0 +1,208 @@
+"""Difference keying against a plate: the shadow-tolerant colour difference, the unmixing key.
+
+Part of :mod:`workbench.capture.keying` (paper section 3.1); see its docstring for the method.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from workbench.capture.keying.checks import check_frame, _check_mask
+from workbench.capture.keying.params import KeyingParams
+from workbench.capture.keying.plates import BackgroundPlate
+from workbench.errors import DataError
+
+__all__ = ["unmix_key", "plate_difference_key", "difference_key"]
+
+
+def unmix_key(frame: np.ndarray, plate: np.ndarray, params: KeyingParams = KeyingParams()) -> np.ndarray:
+    """Difference key of an image (or crop) against its plate, boundary pixels by unmixing.
+
+    In YCrCb with the chroma weighted by ``unmix_chroma`` (compressed footage keeps chroma
+    at half resolution), a pixel farther than ``core_diff`` from the plate colour ``P``
+    that is not a shadow (the plate's RGB scaled by 0.3..1.05 within
+    ``shadow_residual``) is *core* foreground. A pixel within 2.5 px of the core is
+    unmixed as ``F = alpha Fg + beta P`` (least squares; ``Fg`` the colour of its nearest
+    core pixel, ``beta`` absorbing a shadow of the plate) and is foreground when
+    ``alpha > alpha_threshold`` and it differs from the plate by ``min_diff``. The
+    renderer (and a lens) mixes a boundary pixel's colour in proportion to how much of
+    it the player covers, so this puts the boundary where half the pixel is covered.
+
+    Parameters
+    ----------
+    frame, plate : ndarray of uint8, shape (h, w, 3)
+        RGB.
+    params : KeyingParams
+
+    Returns
+    -------
+    ndarray of bool, shape (h, w)
+    """
+    import cv2
+
+    frame = np.ascontiguousarray(frame)
+    plate = np.ascontiguousarray(plate)
+    h, w = frame.shape[:2]
+    out = np.zeros((h, w), bool)
+    fy = cv2.cvtColor(frame, cv2.COLOR_RGB2YCrCb)
+    py = cv2.cvtColor(plate, cv2.COLOR_RGB2YCrCb)
+    # weighted YCrCb distance; the chroma offsets cancel in differences
+    wt = np.array([1.0, params.unmix_chroma ** 2, params.unmix_chroma ** 2], np.float32)
+    d = cv2.absdiff(fy, py)
+    dn2 = (d.astype(np.float32) ** 2) @ wt
+    # candidates for the core: differing at all
+    ys, xs = np.nonzero(dn2 > np.float32(params.core_diff ** 2))
+    if len(ys) == 0:
+        return out
+    fr = frame[ys, xs].astype(np.float32)
+    pr = plate[ys, xs].astype(np.float32)
+    pp = np.einsum("nk,nk->n", pr, pr) + np.float32(1.0)
+    a = np.einsum("nk,nk->n", fr, pr) / pp
+    res2 = np.einsum("nk,nk->n", fr, fr) - a * a * pp
+    # compression averages chroma over 2 x 2 pixels: at a shadow's edge a shadowed pixel
+    # takes chroma from its lit neighbours, in proportion to the brightness lost
+    allow = np.float32(params.shadow_residual ** 2) + np.float32(params.shadow_chroma ** 2) * pp * (1 - a) ** 2
+    shadow = (a > 0.3) & (a < 1.05) & (res2 < allow)
+    ys, xs = ys[~shadow], xs[~shadow]
+    if len(ys) == 0:
+        return out
+    out[ys, xs] = True
+    dist, lab = cv2.distanceTransformWithLabels((~out).view(np.uint8), cv2.DIST_L2, 3,
+                                                labelType=cv2.DIST_LABEL_PIXEL)
+    # labels number the zero pixels (the core) in scan order, which np.nonzero follows
+    ys, xs = np.nonzero(out)
+    near = (dist <= 2.5) & ~out & (dn2 > np.float32(params.min_diff ** 2))
+    ny, nx = np.nonzero(near)
+    if len(ny):
+        sw = np.sqrt(wt)
+        centre = np.array([0.0, 128.0, 128.0], np.float32)
+        g = (fy[ys, xs].astype(np.float32) - centre) * sw
+        g = np.concatenate([np.zeros((1, 3), np.float32), g])[lab[ny, nx]]
+        pv = (py[ny, nx].astype(np.float32) - centre) * sw
+        fv = (fy[ny, nx].astype(np.float32) - centre) * sw
+        a11 = np.einsum("nk,nk->n", g, g)
+        a12 = np.einsum("nk,nk->n", g, pv)
+        a22 = np.einsum("nk,nk->n", pv, pv) + np.float32(1e-3)
+        b1 = np.einsum("nk,nk->n", g, fv)
+        b2 = np.einsum("nk,nk->n", pv, fv)
+        det = a11 * a22 - a12 * a12
+        alpha = (b1 * a22 - a12 * b2) / np.maximum(det, np.float32(1e-6))
+        ok = alpha > params.alpha_threshold
+        out[ny[ok], nx[ok]] = True
+    return out
+
+
+def _pack(boxes, gap: int = 4, width: int = 2048):
+    """Shelf packing of boxes (x0, y0, x1, y1) into a mosaic: (offsets (N, 2) x, y; mosaic (h, w))."""
+    order = sorted(range(len(boxes)), key=lambda i: -(boxes[i][3] - boxes[i][1]))
+    offs = np.zeros((len(boxes), 2), int)
+    x = y = shelf = 0
+    wmax = 0
+    for i in order:
+        bw, bh = boxes[i][2] - boxes[i][0], boxes[i][3] - boxes[i][1]
+        if x > 0 and x + bw > width:
+            y += shelf + gap
+            x = shelf = 0
+        offs[i] = (x, y)
+        x += bw + gap
+        wmax = max(wmax, x)
+        shelf = max(shelf, bh)
+    return offs, (y + shelf, max(wmax - gap, 1))
+
+
+def plate_difference_key(frame: np.ndarray, plate: BackgroundPlate, params: KeyingParams = KeyingParams(),
+                         region: np.ndarray | None = None, source: str = "frame") -> np.ndarray:
+    """Foreground of a static camera's frame against its plate (:func:`unmix_key` where it changed).
+
+    The frame and the plate are reduced by ``roi_scale``; blocks that differ by more than
+    ``roi_diff`` in any channel (inside ``region``), grown by one block, are the
+    candidates, and :func:`unmix_key` runs at full size on the bounding box of each group
+    of them. Players cover a few per cent of a broadcast frame, so most of it is never
+    looked at twice.
+
+    Parameters
+    ----------
+    frame : ndarray of uint8, shape (H, W, 3)
+        RGB.
+    plate : BackgroundPlate
+    params : KeyingParams
+    region : ndarray of bool, shape (H, W), optional
+        Ground region: nothing outside it is foreground.
+    source : str
+        Named in errors.
+
+    Returns
+    -------
+    ndarray of bool, shape (H, W)
+    """
+    import cv2
+
+    frame = check_frame(frame, source)
+    if plate.image.shape != frame.shape:
+        raise DataError(source, f"plate is {plate.image.shape[1]}x{plate.image.shape[0]}, frame "
+                                f"{frame.shape[1]}x{frame.shape[0]}")
+    H, W = frame.shape[:2]
+    s = int(params.roi_scale)
+    ps = plate.small(s)
+    fs = cv2.resize(frame, (ps.shape[1], ps.shape[0]), interpolation=cv2.INTER_AREA)
+    diff = cv2.absdiff(fs, ps)
+    chg = (cv2.max(cv2.max(diff[..., 0], diff[..., 1]), diff[..., 2]) > params.roi_diff).view(np.uint8)
+    if region is not None:
+        reg = _check_mask(region, (H, W), source, "region")
+        chg &= cv2.resize(reg.view(np.uint8), (ps.shape[1], ps.shape[0]), interpolation=cv2.INTER_NEAREST)
+    out = np.zeros((H, W), bool)
+    if not chg.any():
+        return out
+    chg = cv2.dilate(chg, np.ones((3, 3), np.uint8))
+    n, lab, st, _ = cv2.connectedComponentsWithStats(chg, connectivity=8)
+    boxes = [(x * s, y * s, min((x + w) * s, W), min((y + h) * s, H)) for x, y, w, h in st[1:, :4]]
+    # one call of unmix_key on a mosaic of the candidate boxes (gaps of plate = frame)
+    offs, (mh, mw) = _pack(boxes)
+    fm = np.zeros((mh, mw, 3), np.uint8)
+    pm = np.zeros((mh, mw, 3), np.uint8)
+    for (x0, y0, x1, y1), (ox, oy) in zip(boxes, offs):
+        fm[oy:oy + y1 - y0, ox:ox + x1 - x0] = frame[y0:y1, x0:x1]
+        pm[oy:oy + y1 - y0, ox:ox + x1 - x0] = plate.image[y0:y1, x0:x1]
+    mm = unmix_key(fm, pm, params)
+    for (x0, y0, x1, y1), (ox, oy) in zip(boxes, offs):
+        out[y0:y1, x0:x1] |= mm[oy:oy + y1 - y0, ox:ox + x1 - x0]
+    if region is not None:
+        out &= reg
+    return out
+
+
+def difference_key(frame: np.ndarray, plate: np.ndarray, params: KeyingParams = KeyingParams()) -> np.ndarray:
+    """Whether colours differ from their plate colours beyond a shadow's change.
+
+    With ``c`` the colour and ``p`` the plate colour (RGB vectors), ``a = c.p / p.p`` is
+    the brightness ratio and ``|c - a p|`` the chromatic residual (grey levels). A pixel
+    differs when the residual exceeds ``diff_chroma``, or when it is darker than any
+    shadow (``a < diff_shadow_ratio``) or brighter than the plate
+    (``a > diff_bright_ratio``) by at least ``diff_luma`` grey levels. A shadow (same
+    chromaticity, ``a`` in about [0.38, 1]) does not differ.
+
+    Parameters
+    ----------
+    frame, plate : ndarray of uint8, shape (..., 3)
+        Colours to compare, e.g. two (H, W, 3) images or (N, 3) samples.
+    params : KeyingParams
+
+    Returns
+    -------
+    ndarray of bool, shape (...)
+    """
+    c = np.asarray(frame, np.float32)
+    p = np.asarray(plate, np.float32)
+    if c.shape != p.shape or c.shape[-1:] != (3,):
+        raise DataError("difference_key", f"frame {c.shape} and plate {p.shape} must be the same shape (..., 3)")
+    c0, c1, c2 = c[..., 0], c[..., 1], c[..., 2]
+    p0, p1, p2 = p[..., 0], p[..., 1], p[..., 2]
+    pp = p0 * p0 + p1 * p1 + p2 * p2 + np.float32(1.0)
+    cc = c0 * c0 + c1 * c1 + c2 * c2
+    cp = c0 * p0 + c1 * p1 + c2 * p2
+    a = cp / pp
+    res2 = np.maximum(cc - cp * a, 0.0)                   # |c - a p|^2 = c.c - (c.p)^2 / p.p
+    nc, npl = np.sqrt(cc), np.sqrt(pp)
+    return ((res2 > params.diff_chroma ** 2)
+            | ((a < params.diff_shadow_ratio) & (npl - nc > params.diff_luma))
+            | ((a > params.diff_bright_ratio) & (nc - npl > params.diff_luma)))

@@ -1,0 +1,219 @@
+"""Keying of one frame (:func:`key_frame`): chroma key, difference key and clean-up combined.
+
+Part of :mod:`workbench.capture.keying` (paper section 3.1); see its docstring for the method.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from workbench.capture.keying.checks import check_frame, _check_mask
+from workbench.capture.keying.cleaning import clean_matte, grass_area, _reach_mask
+from workbench.capture.keying.colour import GRASS, PAINT, PitchColourModel
+from workbench.capture.keying.difference import difference_key, plate_difference_key
+from workbench.capture.keying.params import KeyingParams
+from workbench.capture.keying.plates import BackgroundPlate
+from workbench.capture.keying.registration import _warped_stage1, _warped_stage2, WarpedPlate
+from workbench.errors import DataError
+
+__all__ = ["key_frame"]
+
+
+def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | None = None,
+              plate: BackgroundPlate | WarpedPlate | None = None, markings: np.ndarray | None = None,
+              params: KeyingParams = KeyingParams(), source: str = "frame", details: bool = False):
+    """Key one frame: chroma key, difference key against the plate, combination, clean-up.
+
+    A static camera's plate (:class:`BackgroundPlate`): :func:`plate_difference_key`
+    (every pixel that differs from the plate beyond a shadow's change, its boundary by
+    unmixing), then :func:`clean_matte`. Otherwise the rules (see the module docstring),
+    per pixel of the ground region that is not grass:
+
+    - over a plate that is grass: foreground if it differs from the plate (a static
+      plate, which is exact) or always (a warped plate, whose samples may hold a slow
+      player);
+    - over a plate that is not grass: foreground if it differs from the plate;
+    - paint-coloured over a plate that shows paint is line (background), except, when the
+      projected ``markings`` agree with the frame (:func:`marking_agreement` at least
+      ``marking_trust``), off the markings inside the area the grass encloses;
+    - a plate that is neither grass nor paint (or paint off trusted markings) inside the
+      area the grass encloses is a player who stood still while the plate was taken: the
+      colour decides, and his white parts within ``stood_reach`` are taken back;
+    - without a plate (or where the warped plate has no sample): foreground inside the
+      area the grass encloses (``chroma_area_px``), minus paint on trusted markings.
+
+    Pixels keyed by the difference alone, and paint-coloured pixels where the warped
+    plate showed paint, must survive an opening of radius ``diff_open_px`` of the whole
+    foreground; then :func:`clean_matte`.
+
+    Parameters
+    ----------
+    frame : ndarray of uint8, shape (H, W, 3)
+        RGB.
+    model : PitchColourModel
+    region : ndarray of bool, shape (H, W), optional
+        Ground region (:func:`ground_region`); default the whole image.
+    plate : BackgroundPlate or WarpedPlate, optional
+        A static camera's plate, or an operator camera's warped frames (nearest first).
+    markings : ndarray of bool, shape (H, W), optional
+        :func:`marking_mask` of the given calibration.
+    params : KeyingParams
+        ``open_px=None`` (automatic) means no opening here: :func:`key_session` resolves
+        it per camera.
+    source : str
+        Named in errors.
+    details : bool
+        Also return the intermediate masks.
+
+    Returns
+    -------
+    matte : ndarray of bool, shape (H, W)
+    parts : dict, only with ``details``
+        ``not_grass``, ``settled`` (agreeing with the plate at first sight),
+        ``candidates`` (tested pixel by pixel), ``raw`` (before clean-up), all (H, W)
+        bool; ``trusted`` (bool): whether the markings were used.
+
+    Raises
+    ------
+    DataError
+        A frame that is not (H, W, 3) uint8 or is all black, or a plate / region /
+        markings of another size.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> frame = np.empty((100, 120, 3), np.uint8); frame[:] = (70, 130, 55)
+    >>> frame[30:70, 50:60] = (200, 30, 40)
+    >>> model = fit_pitch_colour_model(frame)
+    >>> int(key_frame(frame, model).sum())
+    400
+    """
+    import cv2
+
+    frame = check_frame(frame, source)
+    shape = frame.shape[:2]
+    Ww = shape[1]
+    if isinstance(plate, BackgroundPlate):
+        reg = _check_mask(region, shape, source, "region") if region is not None else None
+        raw = plate_difference_key(frame, plate, params, reg, source)
+        matte = clean_matte(raw, params.opening_for(None), params.close_px, params.area_floor(shape),
+                            params.hole_ceiling(shape))
+        if details:
+            return matte, {"raw": raw, "trusted": False}
+        return matte
+    code = model.classify(frame)
+    not_grass = code != GRASS
+    if region is not None:
+        not_grass &= _check_mask(region, shape, source, "region")
+    cur_paint = code == PAINT
+    # the area the grass encloses (lines bridged): players, lines, shadows; no boards
+    inside = grass_area(code == GRASS, params.grass_area_px * Ww / 1920.0)
+    mk = _check_mask(markings, shape, source, "markings") if markings is not None else None
+    trusted = False
+    if mk is not None:
+        on_pitch = cur_paint & inside & not_grass
+        n_paint = int(np.count_nonzero(on_pitch))
+        trusted = n_paint > 0 and np.count_nonzero(on_pitch & mk) / n_paint >= params.marking_trust
+    off_marks = np.zeros(shape, bool)
+    if trusted:
+        # clearly off the markings: the calibration is worse towards the image edges
+        r = max(1, int(round(params.off_marks * Ww)))
+        off_marks = cv2.dilate(mk.view(np.uint8), np.ones((2 * r + 1, 2 * r + 1), np.uint8)) == 0
+
+    solid = np.zeros(shape, bool)         # foreground as it is
+    fragile = np.zeros(shape, bool)       # foreground if it survives the opening
+    stood_seed = np.zeros(shape, bool)
+    white = np.zeros(shape, bool)
+    settled = np.zeros(shape, bool)
+    cand_mask = np.zeros(shape, bool)
+    no_plate_px = None
+
+    warped = isinstance(plate, WarpedPlate) and len(plate) > 0
+    if isinstance(plate, BackgroundPlate) or warped:
+        if isinstance(plate, BackgroundPlate):
+            if plate.image.shape != frame.shape:
+                raise DataError(source, f"plate is {plate.image.shape[1]}x{plate.image.shape[0]}, frame "
+                                        f"{frame.shape[1]}x{frame.shape[0]}")
+            tol = int(round(params.range_tolerance))
+            settled = cv2.inRange(frame, cv2.subtract(plate.low, (tol, tol, tol, 0)),
+                                  cv2.add(plate.high, (tol, tol, tol, 0))) > 0
+            z_nb = plate.grass_fraction < params.plate_grass_fraction
+            z_pp = plate.paint_mask(model, params.plate_paint_fraction)
+        else:
+            plate.ensure(model, params.range_tolerance)
+            settled, paint_count, n1 = _warped_stage1(frame, plate, params)
+            z_nb = True
+            z_pp = paint_count >= params.plate_paint_fraction * n1
+        # settled pixels agree with the plate: background, unless (inside the grass) the
+        # plate holds a player who stood still
+        zone = not_grass & settled & inside
+        z_line = zone & cur_paint & z_pp & ~off_marks
+        z_stood = zone & z_nb & (~z_pp | off_marks)
+        stood_seed |= z_stood
+        white |= z_line & z_nb
+        solid |= z_stood
+        # the rest is tested pixel by pixel
+        cand_mask = not_grass & ~settled
+        ys, xs = np.nonzero(cand_mask)
+        cp = cur_paint[ys, xs]
+        ins = inside[ys, xs]
+        off = off_marks[ys, xs]
+        if isinstance(plate, BackgroundPlate):
+            pg = plate.grass_fraction[ys, xs] >= params.plate_grass_fraction
+            pp = z_pp[ys, xs]
+            differs = difference_key(frame[ys, xs], plate.image[ys, xs], params)
+            no_plate = np.zeros(len(ys), bool)
+            fr_paint = np.zeros(len(ys), bool)
+        else:
+            pg, pp, matched, no_plate, pfrac, n_match = _warped_stage2(frame, xs, ys, plate, model, params)
+            differs = ~matched
+            # thin far lines and board edges alias and flicker: paint here in some plate
+            # frames, or matching some of them, and grass in the others
+            fr_paint = (cp & (pfrac > 0)) | (n_match > 0)
+        nb = ~pg & ~no_plate
+        # over grass: a static plate is exact, so the pixel must also differ from it; the
+        # samples of a warped plate may hold a slow player, so colour alone decides
+        by_chroma = pg & differs if isinstance(plate, BackgroundPlate) else pg.copy()
+        by_diff = nb & differs
+        line = cp & pp & ~(ins & off)
+        stood = nb & ins & (~pp | off)
+        by_chroma |= stood
+        by_diff &= ~stood
+        by_chroma &= ~line
+        by_diff &= ~line
+        wh = line & nb & ins
+        stood_seed[ys[stood], xs[stood]] = True
+        white[ys[wh], xs[wh]] = True
+        f = by_diff | (by_chroma & fr_paint)
+        sc = by_chroma & ~f
+        solid[ys[sc], xs[sc]] = True
+        fragile[ys[f], xs[f]] = True
+        if no_plate.any():
+            no_plate_px = (ys[no_plate], xs[no_plate])
+    else:
+        no_plate_px = np.nonzero(not_grass)
+    if no_plate_px is not None and len(no_plate_px[0]):
+        # no plate: what the grass encloses (boards and stands are not grass either),
+        # minus paint on trusted markings
+        enclosed = grass_area(code == GRASS, params.chroma_area_px * Ww / 1920.0)
+        py, px = no_plate_px
+        keep = enclosed[py, px]
+        if trusted:
+            keep &= ~(mk[py, px] & cur_paint[py, px])
+        solid[py[keep], px[keep]] = True
+    # a standing player's white parts look like line paint to the plate
+    reach = int(round(params.stood_reach * Ww))
+    if reach > 0 and stood_seed.any() and white.any():
+        back = _reach_mask(stood_seed, white, reach)
+        solid |= back
+    if fragile.any() and params.diff_open_px > 0:
+        both = (solid | fragile).view(np.uint8)
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * params.diff_open_px + 1,) * 2)
+        fragile &= cv2.morphologyEx(both, cv2.MORPH_OPEN, k).view(bool)
+    raw = solid | fragile
+    matte = clean_matte(raw, params.opening_for(None), params.close_px, params.area_floor(shape),
+                        params.hole_ceiling(shape))
+    if details:
+        return matte, {"not_grass": not_grass, "settled": settled & not_grass, "candidates": cand_mask,
+                       "raw": raw, "trusted": bool(trusted)}
+    return matte

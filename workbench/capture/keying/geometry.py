@@ -1,0 +1,201 @@
+"""Geometry: where the ground is, where the lines are, how tall a player is in the image.
+
+Part of :mod:`workbench.capture.keying` (paper section 3.1); see its docstring for the method.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from workbench.capture.keying.checks import check_frame, _check_mask
+from workbench.capture.keying.cleaning import grass_area
+from workbench.capture.keying.colour import GRASS, PAINT, PitchColourModel
+
+__all__ = ["ground_region", "marking_mask", "player_height_px", "marking_agreement"]
+
+
+def _pitch():
+    from workbench.synth.pitch import Pitch
+
+    return Pitch()
+
+
+def ground_region(camera, pitch=None, height_m: float = 2.5, margin_px: float = 40.0, step_px: int = 8) -> np.ndarray:
+    """The image of the volume above the grass: where a person on the pitch or run-off can appear.
+
+    A pixel is in the region when its viewing ray, between heights ``height_m`` and 0,
+    passes over the grass rectangle (pitch + run-off, up to the foot of the boards). It is
+    tested on a grid every ``step_px`` pixels (exact rays, so lens distortion and points
+    behind the camera need no care), then grown by ``margin_px``. Heads of players on the
+    far touchline stand above the boards in the image; they are inside.
+
+    Parameters
+    ----------
+    camera : workbench.capture.camera.Camera
+        The calibration (the given one: its error is what ``margin_px`` absorbs).
+    pitch : workbench.synth.pitch.Pitch, optional
+    height_m : float
+        Height of the volume, metres.
+    margin_px : float
+        Growth of the region, pixels.
+    step_px : int
+        Grid step of the ray test, pixels.
+
+    Returns
+    -------
+    ndarray of bool, shape (H, W)
+    """
+    import cv2
+
+    pitch = pitch or _pitch()
+    W, H = camera.size
+    gx = np.arange(0, W + step_px, step_px, dtype=np.float64).clip(max=W - 1)
+    gy = np.arange(0, H + step_px, step_px, dtype=np.float64).clip(max=H - 1)
+    uu, vv = np.meshgrid(gx, gy)
+    d = camera.rays(np.stack([uu.ravel(), vv.ravel()], axis=1))
+    C = camera.centre
+    bx, by = pitch.boards
+    down = d[:, 2] < -1e-9
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_top = np.where(C[2] > height_m, (C[2] - height_m) / -d[:, 2], 0.0)
+        s_bot = C[2] / -d[:, 2]
+    # Liang-Barsky clip of the segment A + s (B - A), s in [0, 1], against the rectangle
+    A = C[:2] + s_top[:, None] * d[:, :2]
+    B = C[:2] + s_bot[:, None] * d[:, :2]
+    D = B - A
+    lo = np.zeros(len(d))
+    hi = np.ones(len(d))
+    inside = down.copy()
+    for k, half in ((0, bx), (1, by)):
+        for sign in (-1.0, 1.0):
+            # constraint: sign * (A + s D) <= half
+            p = sign * D[:, k]
+            q = half - sign * A[:, k]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r = q / p
+            par = np.abs(p) < 1e-12
+            inside &= ~(par & (q < 0))
+            hi = np.where(~par & (p > 0), np.minimum(hi, r), hi)
+            lo = np.where(~par & (p < 0), np.maximum(lo, r), lo)
+    inside &= lo <= hi
+    coarse = inside.reshape(len(gy), len(gx)).astype(np.uint8)
+    r = int(np.ceil(margin_px / step_px))
+    if r > 0:
+        coarse = cv2.dilate(coarse, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+    # nearest upsampling: grid node (i, j) covers pixels within step/2 of it
+    rows = np.clip(np.round(np.arange(H) / step_px).astype(int), 0, len(gy) - 1)
+    cols = np.clip(np.round(np.arange(W) / step_px).astype(int), 0, len(gx) - 1)
+    return coarse[rows][:, cols].astype(bool)
+
+
+def marking_agreement(frame: np.ndarray, model: "PitchColourModel", markings: np.ndarray,
+                      close_px: float | None = None) -> float:
+    """How well projected markings fit a frame: the fraction of its paint on them.
+
+    Parameters
+    ----------
+    frame : ndarray of uint8, shape (H, W, 3)
+        RGB (a plate is best: no players).
+    model : PitchColourModel
+    markings : ndarray of bool, shape (H, W)
+        :func:`marking_mask` of a calibration.
+    close_px : float, optional
+        As for :func:`grass_area`; default 12 px at 1920 wide.
+
+    Returns
+    -------
+    float
+        Fraction (0..1) of the paint-coloured pixels inside the area the grass encloses
+        that lie on the markings; NaN when there is no paint.
+    """
+    frame = check_frame(frame)
+    code = model.classify(frame)
+    if close_px is None:
+        close_px = 12.0 * frame.shape[1] / 1920.0
+    paint = (code == PAINT) & grass_area(code == GRASS, close_px)
+    n = int(paint.sum())
+    if n == 0:
+        return float("nan")
+    return float((paint & _check_mask(markings, frame.shape[:2], "markings", "markings")).sum()) / n
+
+
+def player_height_px(camera, height_m: float = 1.8) -> float:
+    """Height in pixels of a person standing where the camera's optical axis meets the ground.
+
+    Parameters
+    ----------
+    camera : workbench.capture.camera.Camera
+    height_m : float
+
+    Returns
+    -------
+    float
+        Pixels; NaN if the axis does not meet the ground in front of the camera.
+    """
+    W, H = camera.size
+    g = camera.ground_points(np.array([[(W - 1) / 2, (H - 1) / 2]]))[0]
+    if not np.all(np.isfinite(g)):
+        return float("nan")
+    uv, z = camera.project(np.array([g, g + [0.0, 0.0, height_m]]))
+    if (z <= 0).any():
+        return float("nan")
+    return float(np.linalg.norm(uv[1] - uv[0]))
+
+
+def marking_mask(camera, pitch=None, tolerance_px: float = 3.0, step_m: float = 0.25) -> np.ndarray:
+    """The image of the painted pitch markings, widened by ``tolerance_px``.
+
+    Parameters
+    ----------
+    camera : workbench.capture.camera.Camera
+    pitch : workbench.synth.pitch.Pitch, optional
+    tolerance_px : float
+        Added on each side of the projected paint (calibration error), pixels.
+    step_m : float
+        Sampling of the markings along their length, metres.
+
+    Returns
+    -------
+    ndarray of bool, shape (H, W)
+    """
+    import cv2
+
+    from workbench.capture.camera import distort_normalised
+
+    pitch = pitch or _pitch()
+    W, H = camera.size
+    out = np.zeros((H, W), np.uint8)
+    fx = float(camera.K[0, 0])
+    corners = camera.undistort_pixels(np.array([[0, 0], [W - 1, 0], [0, H - 1], [W - 1, H - 1]], float))
+    box_lo, box_hi = corners.min(axis=0), corners.max(axis=0)
+    pad = 0.15 * (box_hi - box_lo)
+    box_lo, box_hi = box_lo - pad, box_hi + pad
+    for pl in pitch.markings(arc_step=step_m):
+        seg = np.diff(pl, axis=0)
+        n = np.maximum(np.ceil(np.linalg.norm(seg, axis=1) / step_m), 1).astype(int)
+        pts = [pl[:1]] + [pl[i] + seg[i] * (np.arange(1, n[i] + 1) / n[i])[:, None] for i in range(len(seg))]
+        P = np.concatenate(pts)
+        X = np.concatenate([P, np.zeros((len(P), 1))], axis=1)
+        Xc = camera.to_camera(X)
+        z = Xc[:, 2]
+        ok = z > 0.5
+        xy = Xc[:, :2] / np.where(ok, z, 1.0)[:, None]
+        ok &= np.all((xy >= box_lo) & (xy <= box_hi), axis=1)
+        if not ok.any():
+            continue
+        uv = distort_normalised(xy, camera.dist) @ camera.K[:2, :2].T + camera.K[:2, 2]
+        width = pitch.line_width * fx / np.maximum(z, 0.5)
+        q = np.round(uv * 16).astype(np.int32)
+        # runs of visible points, drawn in pieces of 8 segments, each with its own width
+        i, n = 0, len(uv)
+        while i < n - 1:
+            if not (ok[i] and ok[i + 1]):
+                i += 1
+                continue
+            j = i + 1
+            while j < n - 1 and j - i < 8 and ok[j + 1]:
+                j += 1
+            th = int(np.ceil(width[i:j + 1].max() + 2 * tolerance_px))
+            cv2.polylines(out, [q[i:j + 1].reshape(-1, 1, 2)], False, 1, max(th, 1), lineType=cv2.LINE_8, shift=4)
+            i = j
+    return out.astype(bool)

@@ -1,0 +1,263 @@
+"""Keying parameters (:class:`KeyingParams`) and the floor-model sources (``FLOORS``).
+
+Part of :mod:`workbench.capture.keying` (paper section 3.1); see its docstring for the method.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from workbench.errors import DataError
+
+__all__ = ["KeyingParams", "FLOORS"]
+
+
+#: Sources of the floor colour model (``KeyingParams.floor``).
+FLOORS = ("auto", "grass", "dominant")
+
+
+@dataclass(frozen=True)
+class KeyingParams:
+    """Every number of the keying stage.
+
+    Attributes
+    ----------
+    chroma_sigma : float
+        Mahalanobis radius of the grass colour model in log-chromaticity (sigmas): a colour
+        further from the grass mean is not grass.
+    chroma_noise : float
+        Noise per channel (grey levels) added to the model's covariance at each colour's
+        own brightness (JPEG and sensor noise make dark chroma uncertain).
+    min_brightness, max_brightness : float
+        Brightness window of grass, as fractions of the median green level of the grass
+        the model was fitted on: darker (black kit) or brighter is not grass. Shadows
+        reach about 0.38 (sun 0.42 and contact 0.35 darkening together) on the dark stripe.
+    diff_chroma : float
+        Chromatic residual ``|c - a p|`` (grey levels, RGB norm) above which a pixel
+        differs from its plate colour ``p`` (``a`` the brightness ratio).
+    diff_shadow_ratio : float
+        Brightness ratio ``a`` below which a pixel is darker than any shadow (foreground).
+    diff_bright_ratio : float
+        Brightness ratio above which a pixel is brighter than its plate (foreground).
+    diff_luma : float
+        Minimum brightness change (grey levels, RGB norm) for the two ratio tests, so
+        noise on dark plate pixels (crowd, black boards) does not key.
+    plate_grass_fraction : float
+        A plate pixel is grass when at least this fraction of its samples were grass
+        (a low value keeps a player standing still out of the plate's decision).
+    plate_paint_fraction : float
+        A pixel whose colour is paint (between grass and white) is background when at
+        least this fraction of its plate samples were paint too: thin far lines alias and
+        flicker between paint and grass from frame to frame.
+    plate_matches : int
+        Operator cameras: a pixel is background when it matches at least this many of
+        its warped samples (or all, if fewer are valid): agrees with the sample by
+        :func:`difference_key`, or lies within its 3 x 3 range plus ``range_tolerance``.
+    range_tolerance : float
+        Grey levels added to the 3 x 3 range of a sample.
+    diff_open_px : int
+        Radius of the opening that pixels keyed by the difference alone must survive
+        (together with the chroma-keyed pixels around them): it removes the one-pixel
+        slivers a plate leaves along line and board edges, and keeps a player's pixels
+        over a line, which touch his pixels over grass.
+    grass_area_px : float
+        Diameter (pixels at 1920 wide, scaled with the image) of the closing that bridges
+        the lines before the holes of the frame's grass are filled (:func:`grass_area`,
+        the area the grass encloses). Inside it a plate pixel that is neither grass nor
+        paint is a player who stood still while the plate was taken, and the chroma key
+        decides there. 0: off.
+    stood_reach : float
+        A player standing still is in the plate; his white parts then look like line
+        paint. Paint-coloured pixels within this geodesic distance (fraction of the image
+        width; 8 px at 1920) of his other parts are taken back.
+    marking_trust : float
+        The projected markings (given calibration) are used only when at least this
+        fraction of the paint-coloured pixels that the grass encloses lie on them
+        (:func:`marking_agreement`: 0.85-0.95 with a good calibration, 0.05-0.45 with a
+        wrong framing, which puts them tens of pixels off).
+    off_marks : float
+        With trusted markings, paint farther than this from them (fraction of the image
+        width; 8 px at 1920) is not line paint: a white kit standing still while the plate
+        was taken.
+    chroma_area_px : float
+        Without a plate, foreground is limited to the area the frame's grass encloses,
+        closed by a disk of this diameter (pixels at 1920 wide): boards and stands are
+        not grass and would key. The bodies of players standing in front of the far
+        boards are inside; their heads above the boards are lost.
+    plate_frames : int
+        Frames sampled (evenly over the sequence) for a static camera's plate (9 or 27:
+        a median of medians of 3 by OpenCV min / max, interleaved in time; otherwise the
+        exact median).
+    plate_window_s : float
+        Operator cameras: the plate is made of the frames up to this long either side of
+        the keyed frame, seconds.
+    plate_stride_s : float
+        Operator cameras: the plate frames ("hubs") are this far apart, seconds (at least
+        one frame).
+    plate_min_gap_s : float
+        Operator cameras: plate frames closer than this to the keyed frame are not used
+        (a player has not moved off his own pixels yet), seconds (at least one frame).
+    register_scale : float
+        Image scale for the ECC registration of operator frames.
+    register_eps : float
+        ECC stops when its correlation changes by less than this (1e-4: the homography
+        then moves the image corners by at most ~0.03 px more than at 1e-6, with a third
+        to a half fewer iterations).
+    min_ecc : float
+        Registrations whose ECC correlation is below this are discarded.
+    region_height_m : float
+        Height of the volume above the grass (pitch + run-off) whose image is the ground
+        region: a person standing on the grass projects inside it.
+    region_margin : float
+        Extra margin of the ground region, as a fraction of the image width (calibration
+        error, wrong framing).
+    line_tolerance_px : float
+        Half-width added to the projected markings (:func:`marking_mask`), pixels.
+    line_chroma : float
+        Distance in log-chromaticity from the grass-white mixing segment below which a
+        colour is paint (:class:`PitchColourModel`).
+    open_px : int or None
+        Radius of the morphological opening (0: none). None: from the size of a player
+        in the image (:func:`player_height_px`): 1 when a player is at least 60 px tall
+        (an operator close-up: it removes the one-pixel streaks that aliasing of the far
+        lines and board edges leaves), 0 for wide shots, whose players' limbs are one or
+        two pixels wide.
+    close_px : int
+        Radius of the morphological closing (0: none).
+    min_area_px : int or None
+        Components smaller than this are removed; None: ``max(3, 5e-6 H W)`` (10 px at
+        1920 x 1080).
+    max_hole_px : int or None
+        Holes up to this area are filled; None: the same as ``min_area_px``.
+    floor : {"auto", "grass", "dominant"}
+        Where the colour model comes from (:func:`fit_pitch_colour_model`): ``"grass"``
+        the dominant green mode, ``"dominant"`` the dominant colour of the floor (an indoor
+        floor of any colour), ``"auto"`` grass if there is enough of it, else the dominant
+        colour.
+    unmix_chroma : float
+        Weight of the chroma channels (Cr, Cb) against luma in the unmixing of a static
+        plate's difference key (:func:`plate_difference_key`): compressed footage keeps
+        chroma at half resolution, so boundary pixels are decided mostly by luma.
+    core_diff : float
+        Weighted YCrCb distance from the plate (grey levels) above which a pixel that is
+        not a shadow of the plate is foreground outright (the *core*).
+    alpha_threshold : float
+        A pixel next to the core is foreground when its unmixed foreground fraction
+        (``F = alpha Fg + beta P``, Fg the colour of the nearest core pixel) exceeds this.
+    min_diff : float
+        ... and when it differs from the plate by at least this (grey levels).
+    shadow_residual, shadow_chroma : float
+        A pixel whose colour ``c`` is the plate's ``p`` scaled by ``a`` in 0.3..1.05 within
+        a chromatic residual of ``sqrt(shadow_residual^2 + shadow_chroma^2 |p|^2 (1 - a)^2)``
+        (grey levels, RGB) is a shadow, never core (compressed footage averages chroma
+        over 2 x 2 pixels, so at a shadow's edge the error grows with the light lost).
+    roi_diff : float
+        Static plates: a block of the frame reduced by ``roi_scale`` whose colour differs
+        from the reduced plate by more than this (grey levels, any channel) holds
+        foreground candidates; only those blocks are keyed at full size.
+    roi_scale : int
+        Reduction of the candidate search, >= 1.
+    operator_key : {"rules", "unmix"}
+        Operator cameras: ``"rules"`` the per-pixel rules against every warped sample
+        (:func:`key_frame`); ``"unmix"`` keys against the median of three other frames
+        warped onto the frame and repaired (:func:`warped_background`), as a static camera.
+        Measured on the demo scene (40 frames, operator cameras, stewards left out):
+        ``"unmix"`` IoU 0.865 / 0.732 / 0.854 / 0.846 on cam06 / 08 / 09 / 10 against 0.831 /
+        0.797 / 0.784 / 0.833, boundary median 0.12 px against 1.12, pooled 0.800 against
+        0.813 (a lone frame next to a motion-blurred window keys badly: its warped frames are
+        blurred), and about twice the time per frame; so ``"rules"`` stays the default.
+    stood_area : float
+        A static plate that shows a player who stood still (neither floor nor paint, inside
+        the area the floor encloses) is repaired by inpainting from the floor around, for
+        components up to this many squared player heights (bigger ones are painted
+        markings or logos and stay).
+    """
+
+    chroma_sigma: float = 5.0
+    chroma_noise: float = 3.0
+    min_brightness: float = 0.25
+    max_brightness: float = 1.6
+    diff_chroma: float = 22.0
+    diff_shadow_ratio: float = 0.33
+    diff_bright_ratio: float = 1.15
+    diff_luma: float = 25.0
+    plate_grass_fraction: float = 0.3
+    plate_paint_fraction: float = 0.4
+    plate_matches: int = 2
+    range_tolerance: float = 8.0
+    diff_open_px: int = 1
+    grass_area_px: float = 12.0
+    stood_reach: float = 0.004
+    marking_trust: float = 0.75
+    off_marks: float = 0.004
+    chroma_area_px: float = 60.0
+    plate_frames: int = 9
+    plate_window_s: float = 1.0
+    plate_stride_s: float = 0.2
+    plate_min_gap_s: float = 0.12
+    register_scale: float = 0.25
+    register_eps: float = 1e-4
+    min_ecc: float = 0.8
+    region_height_m: float = 2.5
+    region_margin: float = 0.02
+    line_tolerance_px: float = 3.0
+    line_chroma: float = 0.15
+    open_px: int | None = None
+    close_px: int = 0
+    min_area_px: int | None = None
+    max_hole_px: int | None = None
+    floor: str = "auto"
+    unmix_chroma: float = 0.3
+    core_diff: float = 30.0
+    alpha_threshold: float = 0.45
+    min_diff: float = 10.0
+    shadow_residual: float = 6.0
+    shadow_chroma: float = 0.15
+    roi_diff: float = 4.0
+    roi_scale: int = 4
+    stood_area: float = 0.5
+    operator_key: str = "rules"
+
+    def __post_init__(self):
+        if self.floor not in FLOORS:
+            raise DataError("KeyingParams", f"floor must be one of {', '.join(FLOORS)}, got {self.floor!r}")
+        for name in ("chroma_sigma", "core_diff", "min_diff", "shadow_residual", "shadow_chroma", "roi_diff"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
+                raise DataError("KeyingParams", f"{name} must be a finite number >= 0, got {v!r}")
+        if not (isinstance(self.unmix_chroma, (int, float)) and 0 <= self.unmix_chroma <= 4):
+            raise DataError("KeyingParams", f"unmix_chroma must be in [0, 4], got {self.unmix_chroma!r}")
+        if not (isinstance(self.alpha_threshold, (int, float)) and 0 < self.alpha_threshold < 1):
+            raise DataError("KeyingParams", f"alpha_threshold must be in (0, 1), got {self.alpha_threshold!r}")
+        if not (isinstance(self.roi_scale, (int, np.integer)) and 1 <= self.roi_scale <= 16):
+            raise DataError("KeyingParams", f"roi_scale must be an integer in 1..16, got {self.roi_scale!r}")
+        if not (isinstance(self.plate_frames, (int, np.integer)) and self.plate_frames >= 1):
+            raise DataError("KeyingParams", f"plate_frames must be an integer >= 1, got {self.plate_frames!r}")
+        if self.operator_key not in ("unmix", "rules"):
+            raise DataError("KeyingParams", f"operator_key must be 'unmix' or 'rules', got {self.operator_key!r}")
+        if not (isinstance(self.stood_area, (int, float)) and self.stood_area >= 0):
+            raise DataError("KeyingParams", f"stood_area must be >= 0, got {self.stood_area!r}")
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def opening_for(self, player_px: float | None) -> int:
+        """``open_px``, or the automatic radius for players ``player_px`` tall."""
+        if self.open_px is not None:
+            return int(self.open_px)
+        if player_px is None or not np.isfinite(player_px):
+            return 0
+        return int(min(2, player_px // 60))
+
+    def area_floor(self, shape) -> int:
+        """``min_area_px`` for an image of shape (H, W, ...)."""
+        if self.min_area_px is not None:
+            return int(self.min_area_px)
+        return max(3, int(round(5e-6 * shape[0] * shape[1])))
+
+    def hole_ceiling(self, shape) -> int:
+        """``max_hole_px`` for an image of shape (H, W, ...)."""
+        return int(self.max_hole_px) if self.max_hole_px is not None else self.area_floor(shape)
