@@ -18,12 +18,14 @@ from pathlib import Path
 
 import pytest
 
-from workbench.dashboard.measure import CHROMIUM, FIND_ALL_JS, launch_args, server, step_latency_ms, wait_frame
+from workbench.dashboard.browser import CHROMIUM, FIND_ALL_JS, launch_args, server, step_latency_ms, wait_frame
 
 if not Path(CHROMIUM).exists():
     pytest.skip(f"Debian's Chromium is not installed at {CHROMIUM} (scripts/setup.sh --test installs it)",
                 allow_module_level=True)
 pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install -e .[test])")
+
+pytestmark = pytest.mark.browser  # needs Debian's Chromium and playwright; `-m 'not browser'` leaves it out
 
 OUT = Path(__file__).resolve().parents[1] / "out" / "dashboard"
 
@@ -207,7 +209,7 @@ def test_merge_updates_track_list_and_matching(page, url, root):
         "(f) => eval(f)('.wb-matching-caption').some(e => e.textContent.includes('track 0 matched'))",
         arg=FIND_ALL_JS, timeout=20000)
     from workbench.matching.match import load_matches
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     s = open_session(root / "demo")
     m = load_matches(s)

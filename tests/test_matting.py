@@ -24,7 +24,7 @@ from workbench.capture.keying.geometry import ground_region, marking_mask
 from workbench.capture.keying.plates import background_plate, temporal_median
 from workbench.capture.keying.registration import WarpedPlate, register_homography, warped_background
 from workbench.errors import DataError
-from workbench.session.store import open_session
+from workbench.session import open_session
 from workbench.synth.generate import SynthParams, synthesize_session
 from workbench.synth.rig import RigParams
 from workbench.synth.scene import SceneParams
@@ -465,7 +465,7 @@ def test_the_synthesised_plate_is_used(standing):
     """
     from workbench.session.recording import session_plate
     from workbench.synth.generate import render_plate
-    from workbench.synth.pitch import Pitch
+    from workbench.capture.pitch import Pitch
 
     s = standing
     plate = session_plate(s, 0)

@@ -15,7 +15,7 @@ __all__ = ["main"]
 
 
 def _cmd_library(args) -> int:
-    from workbench.library.mocap import catalog
+    from workbench.library.clips import catalog
 
     from workbench.library.user import bvh_catalog, user_specs
 
@@ -52,7 +52,8 @@ def _cmd_library(args) -> int:
 
 def _write_selfsim(clips, out: Path, rate: float, cycles: float, voxel: float) -> list[dict]:
     from workbench.library.build import clip_histograms
-    from workbench.library.mocap import load_clip, resample
+    from workbench.library.clips import load_clip
+    from workbench.library.mocap import resample
     from workbench.plots import save_matrix_png
     from workbench.shape.evaluate import dominant_period, self_similarity
 
@@ -157,7 +158,7 @@ def _print_info(info: dict) -> None:
 
 
 def _cmd_info(args) -> int:
-    from workbench.session.store import open_session
+    from workbench.session import open_session
     from workbench.synth.preview import summary
 
     info = summary(open_session(args.session))
@@ -188,7 +189,7 @@ def _writable(session) -> None:
 def _cmd_reconstruct(args) -> int:
     from workbench.reconstruct.cvh import CVHParams
     from workbench.reconstruct.run import ReconstructParams, reconstruct_session
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     session = open_session(args.session)
     _writable(session)
@@ -278,7 +279,7 @@ def _match_params(args):
 
 def _cmd_match(args) -> int:
     from workbench.matching.match import match_session
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     session = open_session(args.session)
     _writable(session)
@@ -295,7 +296,7 @@ def _cmd_match(args) -> int:
 def _cmd_evaluate(args) -> int:
     from workbench.evaluate.judge import JudgeParams, judge_session
     from workbench.evaluate.table import format_table_one, table_one
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     from workbench.session.staleness import require_current
 
@@ -338,7 +339,7 @@ def _cmd_serve(args) -> int:
 def _cmd_run(args) -> int:
     from workbench.executor import get_executor
     from workbench.pipeline import load_params, run_pipeline
-    from workbench.session.store import open_session
+    from workbench.session import open_session
 
     session = open_session(args.session)
     _writable(session)

@@ -29,7 +29,7 @@ is the session's *given* calibration (the one the hull was carved with) unless
 
 Examples
 --------
->>> from workbench.session.store import open_session          # doctest: +SKIP
+>>> from workbench.session import open_session                # doctest: +SKIP
 >>> img = render_view(open_session("sessions/small"), "cam03", 30, "split")  # doctest: +SKIP
 >>> write_png("split.png", img)                                 # doctest: +SKIP
 """
@@ -65,7 +65,7 @@ _DIAGONAL_CUTS = (math.sqrt(0.5), 1.0, 2.0 - math.sqrt(0.5))
 
 def matte_source(session) -> str:
     """The matte array the hull was carved from (the ``reconstruct`` stage's), else ``mattes``."""
-    from workbench.reconstruct.run import MATTE_SOURCES
+    from workbench.reconstruct.sources import MATTE_SOURCES
 
     rec = session.stages.get("reconstruct", {})
     name = MATTE_SOURCES.get(rec.get("params", {}).get("mattes", "degraded"), "mattes")
@@ -825,7 +825,7 @@ def pitch_items(extent_margin: float = 0.0) -> list[dict]:
     """
     import trimesh
 
-    from workbench.synth.pitch import Pitch
+    from workbench.capture.pitch import Pitch
 
     pitch = Pitch()
     bx, by = pitch.boards
