@@ -2,6 +2,7 @@
 motion library ($WORKBENCH_LIBRARY) to an empty one (set at import, before any LibraryParams)."""
 
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -50,3 +51,65 @@ def offscreen():
         check_offscreen()
     except OffscreenUnavailable as e:
         pytest.skip(str(e))
+
+
+@pytest.fixture(scope="session")
+def tiny_session(tmp_path_factory):
+    """A factory of small synthetic sessions: ``tiny_session(**options) -> Path`` of the folder.
+
+    One build per distinct set of options per test run, shared by every test that asks for it:
+    tests that read a session ask for it as is; a test that writes into it (reconstructs,
+    matches, keys, records stages, corrupts a file) passes ``copy=True`` and gets its own copy
+    of the build, so the shared one stays as synthesised.
+
+    Parameters
+    ----------
+    players, cameras, frames : int
+        Players on the pitch, cameras in the rig (half static, half operator), frames.
+    size : tuple of int
+        Image (width, height), pixels.
+    seed : int
+        The scene's, the rig's and the noise's seed.
+    footage : bool
+        Render the cameras' RGB footage (and, with ``plates``, the static cameras' empty-scene
+        plates); False writes mattes only, which is much faster.
+    unusable_rate : float or None
+        The share of degraded camera-frames marked unusable; None keeps the generator's default.
+    params : SynthParams, optional
+        The full parameters instead of the options above (then only ``copy`` matters).
+    copy : bool
+        A private copy, to write into.
+    workers : int
+        Processes rendering the frames (1: in this process).
+    **synth
+        Further :class:`~workbench.synth.generate.SynthParams` fields (``plates``,
+        ``rgb_noise``, ``rgb_cameras``).
+    """
+    cache: dict[str, Path] = {}
+
+    def make(players: int = 2, cameras: int = 4, frames: int = 6, size=(320, 180), seed: int = 1,
+             footage: bool = False, unusable_rate: float | None = 0.0, params=None, copy: bool = False,
+             workers: int = 1, **synth) -> Path:
+        from workbench.synth.generate import SynthParams, synthesize_session
+        from workbench.synth.noise import NoiseParams
+        from workbench.synth.rig import RigParams
+        from workbench.synth.scene import SceneParams
+
+        if params is None:
+            noise = NoiseParams(seed=seed) if unusable_rate is None else NoiseParams(seed=seed,
+                                                                                    unusable_rate=unusable_rate)
+            params = SynthParams(scene=SceneParams(n_players=players, n_frames=frames, seed=seed),
+                                 rig=RigParams(n_cameras=cameras, image_size=tuple(size), seed=seed),
+                                 noise=noise, rgb=footage, workers=workers, **synth)
+        key = repr(params)
+        if key not in cache:
+            out = tmp_path_factory.mktemp("tiny-session") / "session"
+            synthesize_session(out, params, progress=False)
+            cache[key] = out
+        if not copy:
+            return cache[key]
+        mine = tmp_path_factory.mktemp("tiny-session-copy") / "session"
+        shutil.copytree(cache[key], mine, symlinks=True)
+        return mine
+
+    return make

@@ -20,10 +20,8 @@ def _params(seed=0, rgb=True):
 
 
 @pytest.fixture(scope="module")
-def small(tmp_path_factory):
-    out = tmp_path_factory.mktemp("synth") / "s"
-    session, timings = synthesize_session(out, _params(), progress=False)
-    return open_session(out)
+def small(tiny_session):
+    return open_session(tiny_session(params=_params()))
 
 
 def test_session_contents(small):

@@ -17,22 +17,17 @@ from workbench.session.calibration_io import read_opencv_calibration, write_open
 from workbench.session.recording import export_recording, import_recording, plate_product, session_plate
 from workbench.session.store import open_session
 from workbench.session.world import WorldTransform, capture_volume
-from workbench.synth.generate import SynthParams, synthesize_session
-from workbench.synth.noise import NoiseParams
-from workbench.synth.rig import RigParams
-from workbench.synth.scene import SceneParams
 
 T = 3
 
 
 @pytest.fixture(scope="module")
-def synth(tmp_path_factory):
+def synth(tiny_session, tmp_path_factory):
     """A synthetic session (6 cameras: 3 static, 3 operator, all with footage) and its export."""
     root = tmp_path_factory.mktemp("imp")
-    params = SynthParams(scene=SceneParams(n_players=2, n_frames=T, seed=3),
-                         rig=RigParams(n_cameras=6, image_size=(320, 180), seed=3),
-                         noise=NoiseParams(seed=3, unusable_rate=0.0), plates=False, workers=1)  # plates added below
-    session, _ = synthesize_session(root / "synth", params, progress=False)
+    # read only: the tests export it and change the exported copy
+    session = open_session(tiny_session(players=2, cameras=6, frames=T, size=(320, 180), seed=3, footage=True,
+                                        plates=False))  # plates added below
     rec = root / "rec"
     info = export_recording(session, rec, mattes=True)
     assert info["cameras"] == session.camera_names and info["skipped"] == []

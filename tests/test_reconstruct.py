@@ -8,23 +8,15 @@ import pytest
 
 from workbench.cli import main
 from workbench.reconstruct.cvh import CVHParams
-from workbench.reconstruct.run import ReconstructParams, reconstruct_session, truth_volume_kept
 from workbench.reconstruct.hull import Hull
+from workbench.reconstruct.run import ReconstructParams, reconstruct_session, truth_volume_kept
 from workbench.session.store import open_session
-from workbench.synth.generate import SynthParams, synthesize_session
-from workbench.synth.noise import NoiseParams
-from workbench.synth.rig import RigParams
-from workbench.synth.scene import SceneParams
 
 
 @pytest.fixture(scope="module")
-def session_path(tmp_path_factory):
-    out = tmp_path_factory.mktemp("rec") / "s"
-    params = SynthParams(scene=SceneParams(n_players=4, n_frames=6, seed=1),
-                         rig=RigParams(n_cameras=8, image_size=(960, 540), seed=1),
-                         noise=NoiseParams(seed=1, unusable_rate=0.0), rgb=False, workers=1)
-    synthesize_session(out, params, progress=False)
-    return out
+def session_path(tiny_session):
+    # its own copy: the tests below reconstruct into it
+    return tiny_session(players=4, cameras=8, frames=6, size=(960, 540), seed=1, copy=True)
 
 
 def test_truth_volume_kept():
