@@ -97,8 +97,13 @@ import cv2
 import numpy as np
 
 from workbench.capture.camera import Camera
-from workbench.reconstruct.cvh import (DEFAULT_REGION, CVHParams, conservative_visual_hull,
-                                       distance_to_foreground, inconsistent_cameras)
+from workbench.reconstruct.cvh import (
+    DEFAULT_REGION,
+    CVHParams,
+    conservative_visual_hull,
+    distance_to_foreground,
+    inconsistent_cameras,
+)
 from workbench.session.store import open_session
 
 CHUNK = 1 << 20

@@ -58,8 +58,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from workbench.library.build import LibraryParams, ShapeLibrary, build_library, clip_histograms  # noqa: E402
 from workbench.library.mocap import DEEPMIMIC_CLIPS, load_clip, resample  # noqa: E402
 from workbench.matching.keypose import detect_keyposes  # noqa: E402
-from workbench.matching.markov import (build_markov_model, dense_log_transitions, library_kld,  # noqa: E402
-                                       log_emission, uniform_log_start)
+from workbench.matching.markov import (  # noqa: E402
+    build_markov_model,
+    dense_log_transitions,
+    library_kld,
+    log_emission,
+    uniform_log_start,
+)
 from workbench.matching.viterbi import path_log_prob, viterbi, viterbi_dense  # noqa: E402
 
 ALL_CLIPS = DEEPMIMIC_CLIPS + ("stand", "jog")
@@ -129,8 +134,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
 
-    from hmmlearn import _hmmc
     import hmmlearn
+    from hmmlearn import _hmmc
 
     S, T = args.states, args.frames
     Th, Td = min(args.hmmlearn_frames, T), min(args.dense_frames, T)

@@ -14,8 +14,16 @@ import time
 
 import pytest
 
-from workbench.session.annotations import (HIT_LABELS, KEYS, LABELS, AnnotationStore, agreement, due_frames,
-                                           next_unannotated, table_one)
+from workbench.session.annotations import (
+    HIT_LABELS,
+    KEYS,
+    LABELS,
+    AnnotationStore,
+    agreement,
+    due_frames,
+    next_unannotated,
+    table_one,
+)
 
 
 @pytest.fixture

@@ -5,8 +5,16 @@ import pytest
 
 from workbench.errors import DataError
 from workbench.library.body import (
-    BodyVariation, body_mesh, body_occupancy, body_volume, forward_kinematics, humanoid_skeleton,
-    parse_urdf, rest_rotations, voxelize_body)
+    BodyVariation,
+    body_mesh,
+    body_occupancy,
+    body_volume,
+    forward_kinematics,
+    humanoid_skeleton,
+    parse_urdf,
+    rest_rotations,
+    voxelize_body,
+)
 from workbench.library.mocap import data_path, load_clip
 
 

@@ -20,7 +20,7 @@ from workbench.library.mocap import library_scissors, load_clip, mirror, resampl
 from workbench.library.poses import COMMON_MIRROR, common_joints, library_poses
 from workbench.library.retarget import retarget_to_humanoid
 from workbench.library.rigs import map_joints, normalise
-from workbench.library.user import BvhSpec, add_bvh, bvh_catalog, load_spec, parse_motion_spec
+from workbench.library.user import BvhSpec, add_bvh, load_spec, parse_motion_spec
 from workbench.shape.distances import kld_matrix
 
 

@@ -10,8 +10,13 @@ from workbench.capture.camera import Camera
 from workbench.errors import DataError
 from workbench.library.body import Shape, Skeleton
 from workbench.reconstruct.cvh import (
-    CVHParams, classic_visual_hull, conservative_visual_hull, distance_to_foreground, inconsistent_cameras,
-    project_soa)
+    CVHParams,
+    classic_visual_hull,
+    conservative_visual_hull,
+    distance_to_foreground,
+    inconsistent_cameras,
+    project_soa,
+)
 from workbench.synth.noise import _perturbed, reprojection_rms
 from workbench.synth.render import PosedBody, render_matte
 

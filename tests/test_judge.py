@@ -3,8 +3,16 @@
 import numpy as np
 import pytest
 
-from workbench.evaluate.judge import (JudgeParams, _label, action_steps, associate, exact_margin, pose_errors,
-                                      scissor_events, sync_errors)
+from workbench.evaluate.judge import (
+    JudgeParams,
+    _label,
+    action_steps,
+    associate,
+    exact_margin,
+    pose_errors,
+    scissor_events,
+    sync_errors,
+)
 from workbench.evaluate.table import format_table_one, table_one
 from workbench.library.build import LibraryParams, build_library
 from workbench.library.poses import library_poses

@@ -5,8 +5,15 @@ import pytest
 
 from workbench.library.build import LibraryParams, build_library, clip_histograms
 from workbench.library.mocap import library_scissors, load_clip, resample, scissor_poses
-from workbench.matching.keypose import (Hit, detect_keyposes, keypose_distances, keypose_score, scissor_hits,
-                                        side_distances, smooth)
+from workbench.matching.keypose import (
+    Hit,
+    detect_keyposes,
+    keypose_distances,
+    keypose_score,
+    scissor_hits,
+    side_distances,
+    smooth,
+)
 
 
 @pytest.fixture(scope="module")

@@ -5,8 +5,14 @@ import pytest
 from scipy import ndimage
 
 from workbench.reconstruct.hull import Hull
-from workbench.reconstruct.mesh import (BALL_RADIUS, Component, component_mesh, connected_components,
-                                        hull_from_scene, label_voxels)
+from workbench.reconstruct.mesh import (
+    BALL_RADIUS,
+    Component,
+    component_mesh,
+    connected_components,
+    hull_from_scene,
+    label_voxels,
+)
 
 V = 0.02
 

@@ -22,9 +22,9 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import pytest
@@ -559,7 +559,8 @@ def _alive(pid: int) -> bool:
 def _start_carving(s: Path, extra_env=None, **popen):
     env = dict(os.environ, PYTHONPATH=str(ROOT), **(extra_env or {}))
     p = subprocess.Popen([sys.executable, "-m", "workbench.cli", "reconstruct", str(s), "--workers", "2",
-                          "--tolerance", "2.5", "--mattes", "degraded"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, **popen)
+                          "--tolerance", "2.5", "--mattes", "degraded"],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, **popen)
     t0 = time.time()
     while len(_children(p.pid)) < 2:           # the pool's workers are carving
         assert p.poll() is None, p.stderr.read().decode()[-2000:]

@@ -8,10 +8,20 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from workbench.errors import DataError
-from workbench.library.mocap import (
-    DEEPMIMIC_CLIPS, catalog, data_path, is_gait, library_scissors, load_clip, load_deepmimic, mirror,
-    resample, sample, scissor_poses)
 from workbench.library.body import forward_kinematics
+from workbench.library.mocap import (
+    DEEPMIMIC_CLIPS,
+    catalog,
+    data_path,
+    is_gait,
+    library_scissors,
+    load_clip,
+    load_deepmimic,
+    mirror,
+    resample,
+    sample,
+    scissor_poses,
+)
 
 
 @pytest.mark.parametrize("name", DEEPMIMIC_CLIPS)

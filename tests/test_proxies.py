@@ -11,8 +11,15 @@ from workbench.library.body import forward_kinematics
 from workbench.library.build import LibraryParams
 from workbench.library.poses import library_poses
 from workbench.render.proxies import (
-    export_glb, export_ply, glb_animation_summary, place_proxy, proxies_from_arrays, read_glb, session_proxies,
-    state_centroid_offsets)
+    export_glb,
+    export_ply,
+    glb_animation_summary,
+    place_proxy,
+    proxies_from_arrays,
+    read_glb,
+    session_proxies,
+    state_centroid_offsets,
+)
 
 DIST = [-0.12, 0.03, 0.0008, -0.0006, 0.0]
 

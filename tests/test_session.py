@@ -18,7 +18,11 @@ from workbench.errors import DataError
 from workbench.session import create_session, open_session
 from workbench.session import store as session_store
 from workbench.session.calibration_io import (
-    export_session_calibrations, read_opencv_calibration, read_opencv_calibrations, write_opencv_calibrations)
+    export_session_calibrations,
+    read_opencv_calibration,
+    read_opencv_calibrations,
+    write_opencv_calibrations,
+)
 from workbench.session.matte_import import import_mattes
 
 W, H, T, C = 64, 48, 6, 3
@@ -506,7 +510,8 @@ def test_opencv_file_errors_name_file_and_node(tmp_path):
     good = dict(image_width=W, image_height=H, camera_matrix=cam.K, distortion_coefficients=np.zeros((5, 1)),
                 R=cam.R, T=cam.t.reshape(3, 1))
     cases = [
-        ({"R": None}, r"a\.yml: node 'R', 'RotationMatrix', 'rvec' or 'RotationVector' is missing \(the workbench needs each camera's pose"),
+        ({"R": None}, r"a\.yml: node 'R', 'RotationMatrix', 'rvec' or 'RotationVector' is missing "
+                      r"\(the workbench needs each camera's pose"),
         ({"image_height": None}, r"node 'image_height' is missing"),
         ({"camera_matrix": np.eye(3)[:2]}, r"node 'camera_matrix' has shape \(2, 3\), expected 3x3"),
         ({"R": cam.R * 2}, r"node 'R' is not a rotation matrix"),

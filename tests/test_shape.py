@@ -11,8 +11,7 @@ from workbench.library.build import LibraryParams, ShapeLibrary, build_library, 
 from workbench.library.mocap import load_clip, mirror, resample
 from workbench.shape import distances as D
 from workbench.shape.evaluate import dominant_period, self_similarity
-from workbench.shape.histogram import (
-    BINS, heading_from_path, mirror_histogram, mesh_occupancy, shape_histogram)
+from workbench.shape.histogram import BINS, heading_from_path, mesh_occupancy, mirror_histogram, shape_histogram
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 
 from workbench.synth.noise import (
-    NoiseParams, apply_framing_errors, degrade_calibration, degrade_matte, reprojection_rms, unusable_windows)
+    NoiseParams,
+    apply_framing_errors,
+    degrade_calibration,
+    degrade_matte,
+    reprojection_rms,
+    unusable_windows,
+)
 from workbench.synth.rig import RigParams, broadcast_rig, views_per_actor
 from workbench.synth.scene import ACTIONS, IN_LIBRARY_ACTIONS, SceneParams, synthesize_scene
 

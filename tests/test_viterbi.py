@@ -6,11 +6,24 @@ import pytest
 from workbench.library.build import LibraryParams, build_library, clip_histograms
 from workbench.library.mocap import load_clip, resample
 from workbench.matching.keypose import detect_keyposes
-from workbench.matching.markov import (MarkovModel, build_markov_model, dense_log_transitions, library_kld,
-                                       log_emission, markov_model_from_kld, near_scissor_states,
-                                       scissor_boost_mask)
-from workbench.matching.viterbi import (backpointer_dtype, path_log_prob, shape_only_path, smooth_path, viterbi,
-                                        viterbi_dense)
+from workbench.matching.markov import (
+    MarkovModel,
+    build_markov_model,
+    dense_log_transitions,
+    library_kld,
+    log_emission,
+    markov_model_from_kld,
+    near_scissor_states,
+    scissor_boost_mask,
+)
+from workbench.matching.viterbi import (
+    backpointer_dtype,
+    path_log_prob,
+    shape_only_path,
+    smooth_path,
+    viterbi,
+    viterbi_dense,
+)
 
 
 def _logsumexp(x, axis):
