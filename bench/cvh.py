@@ -104,7 +104,7 @@ from workbench.reconstruct.cvh import (
     distance_to_foreground,
     inconsistent_cameras,
 )
-from workbench.session.store import open_session
+from workbench.session import open_session
 
 CHUNK = 1 << 20
 

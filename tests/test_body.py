@@ -15,7 +15,8 @@ from workbench.library.body import (
     rest_rotations,
     voxelize_body,
 )
-from workbench.library.mocap import data_path, load_clip
+from workbench.library.bundle import data_path
+from workbench.library.clips import load_clip
 
 
 def test_urdf_parsed_with_scale_and_nul():

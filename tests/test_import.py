@@ -13,9 +13,9 @@ import pytest
 from workbench.capture.camera import Camera, CameraSequence
 from workbench.cli import main
 from workbench.errors import DataError
+from workbench.session import open_session
 from workbench.session.calibration_io import read_opencv_calibration, write_opencv_calibration
 from workbench.session.recording import export_recording, import_recording, plate_product, session_plate
-from workbench.session.store import open_session
 from workbench.session.world import WorldTransform, capture_volume
 
 T = 3

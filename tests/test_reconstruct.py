@@ -10,7 +10,7 @@ from workbench.cli import main
 from workbench.reconstruct.cvh import CVHParams
 from workbench.reconstruct.hull import Hull
 from workbench.reconstruct.run import ReconstructParams, reconstruct_session, truth_volume_kept
-from workbench.session.store import open_session
+from workbench.session import open_session
 
 
 @pytest.fixture(scope="module")

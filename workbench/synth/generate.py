@@ -209,7 +209,7 @@ def render_plate(camera, texture, rgb_noise: float, seed, n: int = PLATE_RENDERS
 def _phantoms(rng, n: int, T: int, scene: Scene) -> list[dict]:
     """Phantom bodies: stewards (a varied humanoid standing, facing the pitch) and ghosts."""
     from workbench.library.body import BodyVariation, humanoid_skeleton
-    from workbench.library.mocap import load_clip
+    from workbench.library.clips import load_clip
     from scipy.spatial.transform import Rotation
 
     out = []
@@ -264,7 +264,7 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
     """
     from tqdm import tqdm
 
-    from workbench.session.store import create_session
+    from workbench.session import create_session
 
     t0 = time.perf_counter()
     timings = {}
