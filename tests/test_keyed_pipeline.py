@@ -12,11 +12,12 @@ import json
 import numpy as np
 import pytest
 
-from workbench.capture.matting import KeyingParams
+from workbench.capture.keying import KeyingParams
 from workbench.cli import main
 from workbench.errors import DataError
 from workbench.pipeline import PipelineParams, load_params, run_pipeline, stage_status
-from workbench.reconstruct.run import ReconstructParams, matte_source
+from workbench.reconstruct.run import ReconstructParams
+from workbench.reconstruct.sources import matte_source
 from workbench.session import open_session
 from workbench.synth.generate import SynthParams, synthesize_session
 from workbench.synth.noise import NoiseParams
