@@ -21,6 +21,10 @@ Kinds (:func:`render_view`):
     Proxies on a drawn pitch from a free camera (default: a high orbit view framing every
     player, :func:`workbench.render.camera_view.fit_orbit_camera`).
 
+This module draws the camera views, the split image and the entry point
+(:func:`render_view`); the tracked hull's meshes and the track labels are
+:mod:`workbench.render.hull_view`'s, the virtual view :mod:`workbench.render.virtual_view`'s.
+
 Every camera view is rendered through the session camera's exact model
 (:mod:`workbench.render.camera_view`: explicit projection from K, distortion by
 remapping an undistorted render), so a render overlays the frame to the pixel. The camera
@@ -45,12 +49,17 @@ import numpy as np
 
 from workbench.capture.camera import Camera
 from workbench.errors import DataError
-from workbench.render.camera_view import (
-    check_camera, composite, fit_orbit_camera, render_in_camera, scaled_camera)
+from workbench.render.camera_view import check_camera, composite, render_in_camera
+from workbench.render.hull_view import (cvh_meshes, label_points, project_labels, proxies_for, session_tracks,
+                                        unmatched_tracks, voxel_surface)
 from workbench.render.style import dim_frame, draw_caption, draw_labels, track_colour
+from workbench.render.virtual_view import pitch_items, virtual_view
 
+# cvh_meshes, voxel_surface (workbench.render.hull_view) and virtual_view, pitch_items
+# (workbench.render.virtual_view) lived here until issue 19 and stay importable from here.
 __all__ = ["KINDS", "LAYOUTS", "SplitImage", "render_view", "split_view", "split_regions", "compose_split",
-           "cvh_meshes", "voxel_surface", "crop_camera", "players_crop", "pick_camera", "player_cuts", "pitch_items", "virtual_view", "write_png", "matte_source", "resolve_camera"]
+           "cvh_meshes", "voxel_surface", "crop_camera", "players_crop", "pick_camera", "player_cuts", "pitch_items",
+           "virtual_view", "write_png", "matte_source", "resolve_camera"]
 
 KINDS = ("split", "cvh", "proxies", "overlay", "virtual", "original", "matte")
 LAYOUTS = ("diagonal", "quadrants")
@@ -99,163 +108,6 @@ def resolve_camera(session, camera, frame: int, true_camera: bool = False) -> tu
     return check_camera(cam, where), where, c
 
 
-def _track_voxels(session):
-    """The session's tracks with their voxel index (:func:`~workbench.reconstruct.tracks.track_voxels`,
-    read once per stored version), or None without tracks."""
-    from workbench.reconstruct.tracks import track_voxels
-
-    return track_voxels(session) if session.has("tracks") else None
-
-
-_FACE_CORNERS = (  # (direction, the unit cube's corners on that face, counter-clockwise from outside)
-    ((1, 0, 0), ((1, 0, 0), (1, 1, 0), (1, 1, 1), (1, 0, 1))),
-    ((-1, 0, 0), ((0, 0, 0), (0, 0, 1), (0, 1, 1), (0, 1, 0))),
-    ((0, 1, 0), ((0, 1, 0), (0, 1, 1), (1, 1, 1), (1, 1, 0))),
-    ((0, -1, 0), ((0, 0, 0), (1, 0, 0), (1, 0, 1), (0, 0, 1))),
-    ((0, 0, 1), ((0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1))),
-    ((0, 0, -1), ((0, 0, 0), (0, 1, 0), (1, 1, 0), (1, 0, 0))),
-)
-
-
-def voxel_surface(indices: np.ndarray, voxel: float):
-    """The exposed faces of a voxel set as a quad mesh: the hull exactly as carved.
-
-    A face is kept where the neighbouring voxel is empty. Faster to build than marching
-    cubes (no field, no vertex merging; about 0.3 us a voxel) and exact to the voxel:
-    what the CVH holds, blocky as it is.
-
-    Parameters
-    ----------
-    indices : ndarray of int, shape (n, 3)
-        Lattice indices; voxel ``(i, j, k)`` spans ``[i, i + 1) * voxel`` on each axis.
-    voxel : float
-        Edge, metres.
-
-    Returns
-    -------
-    pyvista.PolyData
-        Quads, world metres, outward orientation (vertices not shared between faces).
-    """
-    import pyvista as pv
-
-    ind = np.asarray(indices, np.int64).reshape(-1, 3)
-    if not len(ind):
-        return pv.PolyData()
-    lo = ind.min(0) - 1
-    q = ind - lo
-    dims = q.max(0) + 2
-    key = (q[:, 0] * dims[1] + q[:, 1]) * dims[2] + q[:, 2]
-    occ = np.zeros(int(dims.prod()), bool)
-    occ[key] = True
-    quads = []
-    for d, corners in _FACE_CORNERS:
-        exposed = ~occ[key + (d[0] * dims[1] + d[1]) * dims[2] + d[2]]
-        quads.append(q[exposed][:, None, :] + np.array(corners)[None])
-    Q = np.concatenate(quads)
-    n = len(Q)
-    pts = ((Q.reshape(-1, 3) + lo) * float(voxel)).astype(np.float64)
-    faces = np.c_[np.full(n, 4), np.arange(4 * n).reshape(n, 4)].ravel()
-    return pv.PolyData(pts, faces)
-
-
-def _in_view(camera: Camera, lo: np.ndarray, hi: np.ndarray) -> bool:
-    """Whether a world box may be seen by ``camera`` (its corners' projected box meets the image)."""
-    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    uv, z = camera.project(corners)
-    if np.all(z <= 0):
-        return False
-    if np.any(z <= 0):
-        return True  # straddles the camera plane: keep
-    W, H = camera.size
-    return bool(uv[:, 0].max() >= -0.5 and uv[:, 0].min() < W - 0.5 and uv[:, 1].max() >= -0.5
-                and uv[:, 1].min() < H - 0.5)
-
-
-def cvh_meshes(session, t: int, smooth: float = 0.0, voxels=None, meshes: bool = True, camera=None,
-               only=None) -> list[dict]:
-    """Meshes of the frame's tracked hull components, one per component.
-
-    A component shared by merged tracks is meshed once and given to the lowest track id.
-
-    Parameters
-    ----------
-    session : Session
-    t : int
-        Frame.
-    smooth : float
-        0 (default): the exposed voxel faces (:func:`voxel_surface`), as carved; > 0:
-        marching cubes of the occupancy smoothed by a Gaussian of that many voxels
-        (:func:`~workbench.reconstruct.mesh.component_mesh`; slower).
-    voxels : TrackVoxels, optional
-        The session's tracks and voxel index (:func:`~workbench.reconstruct.tracks.track_voxels`),
-        if already at hand.
-    meshes : bool
-        False: only ids, kinds and tops (``mesh`` None), no meshing.
-    camera : Camera, optional
-        Mesh only the components this camera may see (the others get ``mesh`` None).
-    only : set of int, optional
-        Only the components of these track ids (no voxels are read for the others).
-
-    Returns
-    -------
-    list of dict
-        ``track_id``, ``kind`` ('player' / 'ball'), ``tracks`` (ids sharing it), ``mesh``
-        (pyvista.PolyData or trimesh, world metres), ``top`` (3,) the highest point above
-        its centroid.
-    """
-    from workbench.reconstruct.mesh import Component
-
-    acc = voxels if voxels is not None else _track_voxels(session)
-    if acc is None or not acc.has_voxels:
-        return []
-    tracks = acc.tracks
-    labels = [int(lab) for lab in tracks.label[int(t)]]
-    kinds = tracks.kinds
-    ids = [int(i) for i in tracks.ids]
-    v = acc.voxel
-    out, seen = [], {}
-    for p, lab in enumerate(labels):
-        if lab < 0:
-            continue
-        if lab in seen:
-            out[seen[lab]]["tracks"].append(ids[p])
-            continue
-        if only is not None and not any(ids[q] in only for q, lq in enumerate(labels) if lq == lab):
-            continue
-        if (int(t), lab) not in acc.index:
-            continue
-        ind = np.asarray(acc.component(t, lab), np.int64)
-        if not len(ind):
-            continue
-        if not meshes or (camera is not None and not _in_view(camera, ind.min(0) * v, (ind.max(0) + 1) * v)):
-            mesh = None
-        elif smooth > 0:
-            mesh = Component.from_indices(ind, v, frame=int(t), label=int(lab)).mesh(smooth)
-        else:
-            mesh = voxel_surface(ind, v)
-        cen = (ind.mean(0) + 0.5) * v
-        top = np.array([cen[0], cen[1], (ind[:, 2].max() + 1) * v])
-        seen[lab] = len(out)
-        out.append({"track_id": ids[p], "kind": kinds[p], "tracks": [ids[p]], "mesh": mesh, "top": top})
-    for d in out:
-        d["track_id"] = min(d["tracks"])
-    return out
-
-
-def _unmatched(tracks, proxies) -> set:
-    """Player tracks without a proxy (their labels go on their hull component)."""
-    have = set() if proxies is None else {int(i) for i in proxies.track_ids}
-    return {int(i) for i, k in zip(tracks.ids, tracks.kinds) if k == "player" and int(i) not in have}
-
-
-def _proxies_for(session, t: int, method: str, proxies):
-    if proxies is not None:
-        return proxies
-    from workbench.render.proxies import session_proxies
-
-    return session_proxies(session, method, frames=[int(t)])
-
-
 def _frame_image(session, c: int, t: int) -> np.ndarray | None:
     """The camera's RGB frame (H, W, 3) uint8, or None when the session has no footage."""
     try:
@@ -276,48 +128,6 @@ def _placeholder(size, text: str) -> np.ndarray:
     img = np.full((size[1], size[0], 3), 48, np.uint8)
     out, _ = draw_caption(img, text, (size[0] // 2 - 6 * len(text), size[1] // 2))
     return out
-
-
-# ---------------------------------------------------------------------------------------
-# Labels
-
-
-def _label_points(session, t: int, proxies, cvh: list, tracks) -> list[tuple]:
-    """(track_id, kind, top (3,)) of every labelled track: matched players at their proxy's
-    head, other player tracks at their component's top."""
-    pts, done = [], set()
-    if proxies is not None and proxies.n_players:
-        r = proxies.row(t)
-        for p, tid in enumerate(proxies.track_ids):
-            top = proxies.top(r, p)
-            top[2] += 0.12
-            pts.append((int(tid), "player", top))
-            done.add(int(tid))
-    for d in cvh:
-        for tid in d["tracks"]:
-            if tid in done or d["kind"] != "player":
-                continue
-            top = d["top"].copy()
-            top[2] += 0.12
-            pts.append((tid, "player", top))
-            done.add(tid)
-    if tracks is not None:  # bridged player tracks (no component this frame) at their interpolated position
-        for p, tid in enumerate(tracks.ids):
-            if int(tid) in done or tracks.kinds[p] != "player":
-                continue
-            cen = np.asarray(tracks.centroid[int(t), p], float)
-            if np.all(np.isfinite(cen)):
-                pts.append((int(tid), "player", np.array([cen[0], cen[1], 2.0])))
-    return pts
-
-
-def _project_labels(camera: Camera, points) -> tuple[list, list, list]:
-    if not points:
-        return [], [], []
-    P = np.array([p[2] for p in points])
-    uv, z = camera.project(P)
-    uv[z <= 0] = np.nan
-    return [tuple(u) for u in uv], [str(p[0]) for p in points], [track_colour(p[0], p[1]) for p in points]
 
 
 # ---------------------------------------------------------------------------------------
@@ -609,14 +419,14 @@ def pick_camera(session, frame: int, method: str = "action+pose", proxies=None) 
         Camera index.
     """
     t = int(frame)
-    acc = _track_voxels(session)
+    acc = session_tracks(session)
     tracks = acc.tracks if acc is not None else None
     try:
-        prox = _proxies_for(session, t, method, proxies)
+        prox = proxies_for(session, t, method, proxies)
     except KeyError:
         prox = None
-    cvh = cvh_meshes(session, t, voxels=acc, meshes=False, only=_unmatched(tracks, prox)) if acc else []
-    pts = _player_points(_label_points(session, t, prox, cvh, tracks))
+    cvh = cvh_meshes(session, t, voxels=acc, meshes=False, only=unmatched_tracks(tracks, prox)) if acc else []
+    pts = _player_points(label_points(session, t, prox, cvh, tracks))
     best, best_score = 0, -1.0
     cams = list(range(session.n_cameras))
     footage = [c for c in cams if session.has_footage(c)]
@@ -650,21 +460,21 @@ def _camera_parts(session, camera, t: int, method: str, size, proxies, true_came
     cam0, where, c = resolve_camera(session, camera, t, true_camera)
     kinds = set(kinds)
     timings = {}
-    acc = _track_voxels(session)
+    acc = session_tracks(session)
     tracks = acc.tracks if acc is not None else None
     t0 = time.perf_counter()
     prox = None
     try:
-        prox = _proxies_for(session, t, method, proxies)
+        prox = proxies_for(session, t, method, proxies)
     except KeyError:
         if {"proxies", "overlay"} & kinds:
             raise
     timings["proxies_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     cvh = cvh_meshes(session, t, smooth=smooth, voxels=acc, meshes="cvh" in kinds, camera=cam0,
-                     only=None if "cvh" in kinds else _unmatched(tracks, prox)) if acc is not None else []
+                     only=None if "cvh" in kinds else unmatched_tracks(tracks, prox)) if acc is not None else []
     timings["cvh_mesh_s"] = time.perf_counter() - t0
-    points = _label_points(session, t, prox, cvh, tracks)
+    points = label_points(session, t, prox, cvh, tracks)
     size = tuple(size or cam0.size)
     box = None
     if isinstance(crop, str):
@@ -710,7 +520,7 @@ def _camera_parts(session, camera, t: int, method: str, size, proxies, true_came
         if "overlay" in kinds:
             base = frame if frame is not None else background
             out["overlay"] = composite(rgba, base, opacity=0.65)
-    labels = _project_labels(cam, points)
+    labels = project_labels(cam, points)
     return out, cam, where, labels, timings, points
 
 
@@ -800,149 +610,6 @@ def split_view(session, camera, frame: int, method: str = "action+pose", size=No
         drawn = [(int(texts[i]), b) for i, b in boxes]
     timings["total_s"] = time.perf_counter() - t0
     return SplitImage(image, regions, parts, annotated, drawn, cam, timings)
-
-
-# ---------------------------------------------------------------------------------------
-# The virtual view
-
-
-def pitch_items(extent_margin: float = 0.0) -> list[dict]:
-    """The pitch to draw in a virtual view: mown grass bands to the boards, and the markings.
-
-    Returns
-    -------
-    list of dict
-        Items for :func:`workbench.render.camera_view.render_in_camera`: the surround
-        beyond the boards (dark), grass with face colours, the markings as 12 cm ribbons
-        1 cm above the grass.
-    """
-    import trimesh
-
-    from workbench.capture.pitch import Pitch
-
-    pitch = Pitch()
-    bx, by = pitch.boards
-    bx, by = bx + extent_margin, by + extent_margin
-    a = pitch.length / 2
-    edges = np.r_[-bx, np.arange(-a, a + 1e-6, pitch.stripe_width), bx]
-    vs, fs, cols = [], [], []
-    light, dark, runoff = (74, 140, 62), (62, 124, 52), (58, 112, 50)
-    for k in range(len(edges) - 1):
-        x0, x1 = edges[k], edges[k + 1]
-        n = len(vs) * 4
-        vs.append([[x0, -by, 0], [x1, -by, 0], [x1, by, 0], [x0, by, 0]])
-        fs += [[n, n + 1, n + 2], [n, n + 2, n + 3]]
-        inside = -a - 1e-6 <= x0 and x1 <= a + 1e-6
-        c = (light if (k % 2) else dark) if inside else runoff
-        cols += [c, c]
-    grass = trimesh.Trimesh(np.concatenate(vs).astype(float), np.array(fs), process=False)
-    lines = trimesh.Trimesh(*pitch.marking_mesh(0.01), process=False)
-    sx, sy = bx + 60.0, by + 60.0  # the stadium's surround, beyond the boards, a little below the grass
-    ring = np.array([[-sx, -sy], [sx, -sy], [sx, sy], [-sx, sy], [-bx, -by], [bx, -by], [bx, by], [-bx, by]])
-    surround = trimesh.Trimesh(np.c_[ring, np.full(8, -0.02)],
-                               np.array([[0, 1, 5], [0, 5, 4], [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6],
-                                         [3, 0, 4], [3, 4, 7]]), process=False)
-    return [{"mesh": surround, "color": (44, 48, 56), "ambient": 0.6, "diffuse": 0.4, "specular": 0.0},
-            {"mesh": grass, "face_colors": np.array(cols, np.uint8), "ambient": 0.55, "diffuse": 0.5,
-             "specular": 0.0},
-            {"mesh": lines, "color": (236, 240, 236), "ambient": 0.7, "diffuse": 0.35, "specular": 0.0}]
-
-
-def _shadow_disc(xy, radius: float = 0.45, n: int = 24):
-    import trimesh
-
-    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    v = np.c_[np.r_[xy[0], xy[0] + radius * np.cos(a)], np.r_[xy[1], xy[1] + radius * 0.8 * np.sin(a)],
-              np.full(n + 1, 0.02)]
-    f = np.c_[np.zeros(n, int), 1 + np.arange(n), 1 + (np.arange(n) + 1) % n]
-    return trimesh.Trimesh(v, f, process=False)
-
-
-def virtual_view(session, frame: int, camera: Camera | None = None, method: str = "action+pose", size=None,
-                 proxies=None, azimuth_deg: float = -90.0, elevation_deg: float = 25.0,
-                 distance: float | None = None, show_cvh: bool = False, labels: bool = True,
-                 caption: bool = True) -> tuple[np.ndarray, Camera]:
-    """Proxies on the pitch from a free camera.
-
-    Parameters
-    ----------
-    session : Session
-    frame : int
-    camera : Camera, optional
-        The free camera; default an orbit camera at ``azimuth_deg`` / ``elevation_deg``
-        about the players (-90 / 25: from the main stand, like a high broadcast camera), at ``distance`` metres or else the nearest that frames all of
-        them (:func:`~workbench.render.camera_view.fit_orbit_camera`).
-    size : (int, int), optional
-        Image (width, height); default 1280 x 720 (or the given camera's).
-    show_cvh : bool
-        Also draw the CVH components, translucent.
-
-    Returns
-    -------
-    image : ndarray of uint8, shape (H, W, 3)
-    camera : Camera
-        The camera used.
-    """
-    from workbench.render.camera_view import orbit_camera
-
-    t = int(frame)
-    if not 0 <= t < session.n_frames:
-        raise KeyError(f"session {session.name!r}: frame {t} outside 0..{session.n_frames - 1}")
-    prox = _proxies_for(session, t, method, proxies)
-    r = prox.row(t)
-    acc = _track_voxels(session)
-    tracks = acc.tracks if acc is not None else None
-    cvh = cvh_meshes(session, t, voxels=acc, meshes=show_cvh, only=None if show_cvh else _unmatched(tracks, prox)) \
-        if acc is not None else []
-    tops = [prox.top(r, p) for p in range(prox.n_players)]
-    if camera is None:
-        size = tuple(size or (1280, 720))
-        pts = []
-        for p in range(prox.n_players):
-            x, y, z = tops[p]
-            for dx in (-0.7, 0.7):
-                for dy in (-0.7, 0.7):
-                    pts += [[x + dx, y + dy, 0.0], [x + dx, y + dy, z + 0.5]]
-        if not pts:
-            pts = [[-5, -5, 0], [5, 5, 2]]
-        pts = np.array(pts)
-        if distance is None:
-            camera = fit_orbit_camera(pts, azimuth_deg, elevation_deg, size)
-        else:
-            camera = orbit_camera(0.5 * (pts.min(0) + pts.max(0)), distance, azimuth_deg, elevation_deg, size)
-    else:
-        check_camera(camera, f"free camera {camera.name!r}")
-        if size is not None:
-            camera = scaled_camera(camera, size)
-    items = pitch_items()
-    for p, tid in enumerate(prox.track_ids):
-        items.append({"mesh": _shadow_disc(prox.positions[r, p, 0, :2]), "color": (30, 60, 28), "opacity": 0.55,
-                      "lighting": False})
-        items.append({"mesh": prox.mesh(r, p), "color": track_colour(tid), "smooth": True})
-    if show_cvh:
-        for d in cvh:
-            items.append({"mesh": d["mesh"], "color": track_colour(d["track_id"], d["kind"]), "opacity": 0.35})
-    W, H = camera.size
-    sky = _sky(W, H)
-    player_meshes = [it["mesh"] for it in items[3:]]
-    from workbench.render.camera_view import clip_range
-
-    near, far = clip_range(camera, player_meshes)
-    far = max(far, 400.0)
-    img = render_in_camera(items, camera, background=sky, near_far=(near, far), where=f"virtual camera {camera.name!r}")
-    if labels:
-        anchors, texts, colours = _project_labels(camera, _label_points(session, t, prox, cvh, tracks))
-        img, _ = draw_labels(img, anchors, texts, colours)
-    if caption:
-        img, _ = draw_caption(img, f"virtual view  frame {t}  proxies ({prox.method or method})", (8, 8))
-    return img, camera
-
-
-def _sky(W: int, H: int) -> np.ndarray:
-    top, bottom = np.array([28, 34, 46], float), np.array([70, 80, 96], float)
-    a = np.linspace(0, 1, H)[:, None]
-    col = top * (1 - a) + bottom * a
-    return np.repeat(col[:, None, :], W, axis=1).astype(np.uint8)
 
 
 # ---------------------------------------------------------------------------------------
