@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 
 from workbench.capture.camera import Camera
-from workbench.library.clips import load_clip
 from workbench.capture.pitch import Pitch, texel_of
+from workbench.library.body_mesh import body_primitives
+from workbench.library.clips import load_clip
 from workbench.synth.render import (
     AWAY_KIT,
     PosedBody,
     ball_skeleton,
-    body_primitives,
     exact_ray_map,
     kit_colours,
     point_sampled_matte,

@@ -52,6 +52,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.library.body import LinkFrames, forward_kinematics
+from workbench.library.body_mesh import body_primitives
 from workbench.render.style import track_colour
 
 __all__ = ["place_proxy", "state_centroid_offsets", "Proxies", "proxies_from_arrays", "session_proxies",
@@ -253,9 +254,7 @@ class Proxies:
 
     def primitives(self, segments: int = 16):
         """The drawn body's primitive meshes in the link frames
-        (:func:`workbench.synth.render.body_primitives`)."""
-        from workbench.synth.render import body_primitives
-
+        (:func:`workbench.library.body_mesh.body_primitives`)."""
         return body_primitives(self.mesh_skeleton, segments)
 
     def mesh(self, t: int, p: int, segments: int = 16):
@@ -390,7 +389,7 @@ def proxy_mesh(prims, positions: np.ndarray, rotations: np.ndarray, colour=None)
     Parameters
     ----------
     prims : BodyPrimitives
-        :func:`workbench.synth.render.body_primitives` of the skeleton.
+        :func:`workbench.library.body_mesh.body_primitives` of the skeleton.
     positions : ndarray, shape (J, 3)
     rotations : ndarray, shape (J, 3, 3)
     colour : (r, g, b), optional

@@ -17,7 +17,7 @@ loops that remain run over bodies, or over capsules and boxes for one convex hul
   ``cv2.remap`` (from a mip level chosen by the ground footprint); raked stands beyond
   the boards, sky above.
 * :func:`render_rgb` -- bodies drawn over the background: per-primitive triangle meshes
-  (:func:`body_primitives`), back faces culled, front faces flat-shaded in a few Lambert
+  (:func:`~workbench.library.body_mesh.body_primitives`), back faces culled, front faces flat-shaded in a few Lambert
   levels, rasterised all at once (pixel-centre rule, like the matte) with a per-pixel
   z-buffer -- exact where primitives interpenetrate, which a painter's order by primitive
   depth is not, and faster than one ``cv2.fillPoly`` per primitive and level; sun
@@ -30,8 +30,8 @@ Colour images are RGB, uint8, shape (H, W, 3).
 Examples
 --------
 >>> from workbench.capture.camera import Camera
->>> from workbench.library.clips import load_clip
 >>> from workbench.capture.pitch import Pitch
+>>> from workbench.library.clips import load_clip
 >>> clip = load_clip("walk")
 >>> body = PosedBody.from_frames(clip.skeleton, clip.link_frames(), 0, kit=HOME_KIT)
 >>> cam = Camera.look_at([0, -30, 10], [0, 0, 1], focal_px=1500, size=(640, 360))
@@ -44,12 +44,13 @@ Examples
 from __future__ import annotations
 
 from collections import OrderedDict
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from workbench.capture.camera import Camera, distort_normalised
 from workbench.library.body import LinkFrames, Shape, Skeleton
+from workbench.library.body_mesh import BodyPrimitives, body_primitives
 
 __all__ = [
     "Kit",
@@ -60,8 +61,7 @@ __all__ = [
     "DEFAULT_KITS",
     "kit_colours",
     "ball_skeleton",
-    "BodyPrimitives",
-    "body_primitives",
+    "face_colours",
     "PosedBody",
     "silhouette_polygons",
     "rasterize_polygons",
@@ -175,229 +175,43 @@ def ball_skeleton(radius: float = 0.11) -> Skeleton:
 
 
 # ---------------------------------------------------------------------------------------
-# Mesh templates
+# Kit colours of the body meshes
 
 
-def _rings_mesh(r: float, h: float, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """A UV capsule (sphere when h = 0) along Z: cap centres at +-h, radius r."""
-    m = max(2, n // 4)  # latitude steps per hemisphere
-    s = 2.0 / (1.0 + np.cos(np.pi / n))  # balance the inscribed polygon's error in and out
-    rr = r * s
-    rings = []
-    for k in range(1, m):
-        phi = -0.5 * np.pi + k * np.pi / (2 * m)
-        rings.append((-h + rr * np.sin(phi), rr * np.cos(phi)))
-    rings.append((-h, rr))
-    if h > 0:
-        rings.append((h, rr))
-    for k in range(1, m):
-        phi = k * np.pi / (2 * m)
-        rings.append((h + rr * np.sin(phi), rr * np.cos(phi)))
-    th = 2 * np.pi * np.arange(n) / n
-    ring_xyz = [np.stack([rho * np.cos(th), rho * np.sin(th), np.full(n, z)], axis=1) for z, rho in rings]
-    verts = np.concatenate([[[0.0, 0.0, -h - rr]]] + ring_xyz + [[[0.0, 0.0, h + rr]]])
-    nr = len(rings)
-    top = len(verts) - 1
-    i = np.arange(n)
-    j = (i + 1) % n
-    faces = [np.stack([np.zeros(n, int), 1 + j, 1 + i], axis=1)]
-    for k in range(nr - 1):
-        a, b = 1 + k * n, 1 + (k + 1) * n
-        faces.append(np.stack([a + i, a + j, b + j], axis=1))
-        faces.append(np.stack([a + i, b + j, b + i], axis=1))
-    last = 1 + (nr - 1) * n
-    faces.append(np.stack([np.full(n, top), last + i, last + j], axis=1))
-    return verts, np.concatenate(faces)
+_FACE_COLOURS: "OrderedDict[tuple, tuple]" = OrderedDict()
 
 
-def _box_mesh(e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    c = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float) * e
-    faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-                      [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
-    return c, faces
+def face_colours(prims: BodyPrimitives, kit: Kit | None = None, colours: np.ndarray | None = None) -> np.ndarray:
+    """RGB per face (F, 3) uint8 of ``prims``: the kit's main colour per shape plus its two-tone details.
 
-
-def _orient_outward(verts, faces, h):
-    """Flip faces whose normal points towards the axis segment (convex shapes)."""
-    a, b, c = verts[faces[:, 0]], verts[faces[:, 1]], verts[faces[:, 2]]
-    nrm = np.cross(b - a, c - a)
-    cen = (a + b + c) / 3
-    axis_pt = np.zeros_like(cen)
-    axis_pt[:, 2] = np.clip(cen[:, 2], -h, h)
-    flip = np.einsum("ij,ij->i", nrm, cen - axis_pt) < 0
-    faces = faces.copy()
-    faces[flip] = faces[flip][:, [0, 2, 1]]
-    return faces
-
-
-@dataclass
-class BodyPrimitives:
-    """Closed triangle meshes of a skeleton's shapes, in their link frames.
-
-    Built once per skeleton by :func:`body_primitives` and reused for every pose. Vertex
-    and face arrays are concatenated over the shapes, shape by shape.
-
-    Attributes
-    ----------
-    skeleton : Skeleton
-    segments : int
-        Vertices around each sphere/capsule ring.
-    vertices : ndarray, shape (V, 3)
-        Link-frame positions, metres.
-    vertex_shape : ndarray of int, shape (V,)
-    faces : ndarray of int, shape (F, 3)
-        Indices into ``vertices``, counter-clockwise seen from outside.
-    face_shape : ndarray of int, shape (F,)
-    face_normals : ndarray, shape (F, 3)
-        Outward unit normals in the link frame.
-    face_axial : ndarray, shape (F,)
-        Face centre along the shape's axis, from +1 at the end nearer the link origin
-        (the parent joint) to -1 at the far end (capsules; spheres use the shape Z).
-    face_direction : ndarray, shape (F, 3)
-        Unit direction from the shape centre to the face centre, link frame.
-    shape_link : ndarray of int, shape (S,)
-    shape_centre : ndarray, shape (S, 3)
-        Link frame, metres.
-    shape_rotation : ndarray, shape (S, 3, 3)
-        Shape frame to link frame.
-    shape_kind : ndarray of int, shape (S,)
-        0 sphere, 1 capsule, 2 box.
-    shape_radius, shape_half_length : ndarray, shape (S,)
-        Metres (capsule half length between cap centres).
-    shape_half_extents : ndarray, shape (S, 3)
-        Box half sizes, metres.
-    vertex_start, face_start : ndarray of int, shape (S + 1,)
-        Where each shape's vertices / faces begin.
+    ``colours`` (S, 3), when given, paints each shape in one flat colour instead. Cached
+    per (primitives object, kit).
     """
-
-    skeleton: Skeleton
-    segments: int
-    vertices: np.ndarray
-    vertex_shape: np.ndarray
-    faces: np.ndarray
-    face_shape: np.ndarray
-    face_normals: np.ndarray
-    face_axial: np.ndarray
-    face_direction: np.ndarray
-    shape_link: np.ndarray
-    shape_centre: np.ndarray
-    shape_rotation: np.ndarray
-    shape_kind: np.ndarray
-    shape_radius: np.ndarray
-    shape_half_length: np.ndarray
-    shape_half_extents: np.ndarray
-    vertex_start: np.ndarray
-    face_start: np.ndarray
-    _face_colours: dict = field(default_factory=dict, repr=False)
-
-    @property
-    def n_shapes(self) -> int:
-        return len(self.shape_link)
-
-    def face_colours(self, kit: Kit | None = None, colours: np.ndarray | None = None) -> np.ndarray:
-        """RGB per face (F, 3) uint8: the kit's main colour per shape plus its two-tone details.
-
-        ``colours`` (S, 3), when given, paints each shape in one flat colour instead.
-        """
-        if colours is not None:
-            return np.asarray(colours, np.uint8)[self.face_shape]
-        kit = kit or HOME_KIT
-        if kit in self._face_colours:
-            return self._face_colours[kit]
-        base = kit_colours(self.skeleton, kit)[self.face_shape].copy()
-        roles = np.array([_role(self.skeleton.names[lk]) for lk in self.shape_link])[self.face_shape]
-        u = self.face_axial
-        d = self.face_direction
-        skin = np.array(kit.skin, np.uint8)
-        base[(roles == "upper_arm") & (u < _SLEEVE_END)] = skin
-        base[(roles == "thigh") & (u < _SHORTS_END)] = skin
-        base[(roles == "shin") & (u > _SOCKS_TOP)] = skin
-        base[(roles == "torso") & (np.array([self.skeleton.parents[lk] < 0 for lk in self.shape_link])[
-            self.face_shape]) & (d[:, 1] < 0.1)] = np.array(kit.shorts, np.uint8)  # the root's lower half
-        hair = (roles == "head") & ((d[:, 1] > 0.45) | ((d[:, 0] < -0.3) & (d[:, 1] > -0.2)))
-        base[hair] = np.array(kit.hair, np.uint8)
-        base.setflags(write=False)
-        self._face_colours[kit] = base
-        return base
-
-
-_PRIMS_CACHE: "OrderedDict[tuple, tuple]" = OrderedDict()
-
-
-def body_primitives(skeleton: Skeleton, segments: int = 16) -> BodyPrimitives:
-    """Triangle mesh templates of every shape of ``skeleton``, in the link frames.
-
-    Spheres and capsules are UV meshes with ``segments`` vertices per ring and
-    ``segments // 4`` latitude steps per hemisphere, their radii scaled by
-    ``2 / (1 + cos(pi / segments))`` so the polygon error is balanced in and out
-    (+-0.5 % of the radius at 16 segments); boxes have 12 triangles. Cached per
-    (skeleton object, segments).
-
-    Parameters
-    ----------
-    skeleton : Skeleton
-    segments : int
-
-    Returns
-    -------
-    BodyPrimitives
-    """
-    key = (id(skeleton), int(segments))
-    hit = _PRIMS_CACHE.get(key)
-    if hit is not None and hit[0] is skeleton:
-        _PRIMS_CACHE.move_to_end(key)
+    if colours is not None:
+        return np.asarray(colours, np.uint8)[prims.face_shape]
+    kit = kit or HOME_KIT
+    key = (id(prims), kit)
+    hit = _FACE_COLOURS.get(key)
+    if hit is not None and hit[0] is prims:
+        _FACE_COLOURS.move_to_end(key)
         return hit[1]
-    verts, vshape, faces, fshape, fnorm, faxial, fdir = [], [], [], [], [], [], []
-    kinds, radii, halfl, halfe = [], [], [], []
-    vstart, fstart = [0], [0]
-    for si, s in enumerate(skeleton.shapes):
-        if s.kind == "box":
-            v, f = _box_mesh(np.asarray(s.half_extents, float))
-            h = 0.0
-            kinds.append(2)
-        else:
-            h = 0.5 * s.length if s.kind == "capsule" else 0.0
-            v, f = _rings_mesh(s.radius, h, int(segments))
-            kinds.append(1 if s.kind == "capsule" else 0)
-        f = _orient_outward(v, f, h)
-        radii.append(s.radius)
-        halfl.append(0.5 * s.length if s.kind == "capsule" else 0.0)
-        halfe.append(np.asarray(s.half_extents, float))
-        a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-        n = np.cross(b - a, c - a)
-        n /= np.linalg.norm(n, axis=1, keepdims=True)
-        cen = (a + b + c) / 3
-        # axial coordinate, +1 towards the link origin (the parent joint)
-        origin_in_shape = s.rotation.T @ (-np.asarray(s.centre, float))
-        sign = 1.0 if origin_in_shape[2] >= 0 else -1.0
-        ext = h + (s.radius if s.kind != "box" else s.half_extents[2])
-        faxial.append(sign * cen[:, 2] / max(ext, 1e-9))
-        dl = cen @ s.rotation.T
-        fdir.append(dl / np.maximum(np.linalg.norm(dl, axis=1, keepdims=True), 1e-12))
-        fnorm.append(n @ s.rotation.T)
-        verts.append(v @ s.rotation.T + s.centre)
-        faces.append(f + vstart[-1])
-        vshape.append(np.full(len(v), si))
-        fshape.append(np.full(len(f), si))
-        vstart.append(vstart[-1] + len(v))
-        fstart.append(fstart[-1] + len(f))
-    S = len(skeleton.shapes)
-    prims = BodyPrimitives(
-        skeleton=skeleton, segments=int(segments),
-        vertices=np.concatenate(verts), vertex_shape=np.concatenate(vshape),
-        faces=np.concatenate(faces), face_shape=np.concatenate(fshape),
-        face_normals=np.concatenate(fnorm), face_axial=np.concatenate(faxial),
-        face_direction=np.concatenate(fdir),
-        shape_link=np.array([s.link for s in skeleton.shapes], int),
-        shape_centre=np.array([s.centre for s in skeleton.shapes], float).reshape(S, 3),
-        shape_rotation=np.array([s.rotation for s in skeleton.shapes], float).reshape(S, 3, 3),
-        shape_kind=np.array(kinds, int), shape_radius=np.array(radii, float),
-        shape_half_length=np.array(halfl, float), shape_half_extents=np.array(halfe, float).reshape(S, 3),
-        vertex_start=np.array(vstart), face_start=np.array(fstart))
-    _PRIMS_CACHE[key] = (skeleton, prims)
-    while len(_PRIMS_CACHE) > 64:
-        _PRIMS_CACHE.popitem(last=False)
-    return prims
+    base = kit_colours(prims.skeleton, kit)[prims.face_shape].copy()
+    roles = np.array([_role(prims.skeleton.names[lk]) for lk in prims.shape_link])[prims.face_shape]
+    u = prims.face_axial
+    d = prims.face_direction
+    skin = np.array(kit.skin, np.uint8)
+    base[(roles == "upper_arm") & (u < _SLEEVE_END)] = skin
+    base[(roles == "thigh") & (u < _SHORTS_END)] = skin
+    base[(roles == "shin") & (u > _SOCKS_TOP)] = skin
+    base[(roles == "torso") & (np.array([prims.skeleton.parents[lk] < 0 for lk in prims.shape_link])[
+        prims.face_shape]) & (d[:, 1] < 0.1)] = np.array(kit.shorts, np.uint8)  # the root's lower half
+    hair = (roles == "head") & ((d[:, 1] > 0.45) | ((d[:, 0] < -0.3) & (d[:, 1] > -0.2)))
+    base[hair] = np.array(kit.hair, np.uint8)
+    base.setflags(write=False)
+    _FACE_COLOURS[key] = (prims, base)
+    while len(_FACE_COLOURS) > 256:
+        _FACE_COLOURS.popitem(last=False)
+    return base
 
 
 # ---------------------------------------------------------------------------------------
@@ -1127,7 +941,7 @@ def render_rgb(camera: Camera, bodies: list, background: np.ndarray, *, matte: n
     levels : int
         Lambert shading levels.
     segments : int
-        Mesh template resolution (:func:`body_primitives`).
+        Mesh template resolution (:func:`~workbench.library.body_mesh.body_primitives`).
     shadows : bool
     shadow_strength, contact_strength : float
         Darkening in the sun shadow / the contact blob (0 none, 1 black).
@@ -1278,7 +1092,7 @@ def _paint_bodies(camera, layer, bodies, L, C, levels, segments):
         V.append(v)
         N.append(n)
         F.append(prims.faces + voff)
-        FC.append(prims.face_colours(body.kit, body.colours))
+        FC.append(face_colours(prims, body.kit, body.colours))
         FP.append(prims.face_shape + poff)
         VS.append(prims.vertex_start[:-1] + voff)
         voff += len(v)
