@@ -6,8 +6,15 @@ import pytest
 from workbench.library.build import LibraryParams, build_library, clip_histograms
 from workbench.library.clips import load_clip
 from workbench.library.mocap import library_scissors, resample, scissor_poses
-from workbench.matching.keypose import (Hit, detect_keyposes, keypose_distances, keypose_score, scissor_hits,
-                                        side_distances, smooth)
+from workbench.matching.keypose import (
+    Hit,
+    detect_keyposes,
+    keypose_distances,
+    keypose_score,
+    scissor_hits,
+    side_distances,
+    smooth,
+)
 
 
 @pytest.fixture(scope="module")

@@ -12,8 +12,7 @@ from workbench.library.clips import load_clip
 from workbench.library.mocap import mirror, resample
 from workbench.shape import distances as D
 from workbench.shape.evaluate import dominant_period, self_similarity
-from workbench.shape.histogram import (
-    BINS, heading_from_path, mirror_histogram, mesh_occupancy, shape_histogram)
+from workbench.shape.histogram import BINS, heading_from_path, mesh_occupancy, mirror_histogram, shape_histogram
 
 
 @pytest.fixture(scope="module")
