@@ -11,6 +11,7 @@ import numpy as np
 import panel as pn
 from bokeh.models import (ColumnDataSource, CustomJSHover, FixedTicker, HoverTool, LinearColorMapper, Range1d,
                           Span)
+from bokeh.palettes import Viridis256
 from bokeh.plotting import figure
 
 from workbench.dashboard.events import subscribe
@@ -20,7 +21,7 @@ __all__ = ["MatchingView", "METHOD_COLOURS"]
 
 METHOD_COLOURS = {"shape": "#7f7f7f", "action": "#1f77b4", "action+pose": "#d62728", "action+pose+smooth": "#ff7f0e"}
 SIDE_COLOURS = {"left": "#1f77b4", "right": "#d62728"}
-PALETTE = list(reversed(__import__("bokeh.palettes", fromlist=["Viridis256"]).Viridis256))
+PALETTE = list(reversed(Viridis256))
 
 
 def _fig(title, width, height, **kw):

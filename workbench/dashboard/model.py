@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from workbench.dashboard.events import Observable, subscribe
-from workbench.dashboard.scene import bones, project, proxy_joints, track_colour
+from workbench.dashboard.scene import bones, project, track_colour
 from workbench.dashboard.timeline import Timeline
 from workbench.render.split import matte_source
 from workbench.session.annotations import KEYS, LABELS, agreement, due_frames, next_unannotated, table_one
@@ -270,10 +270,8 @@ class DashboardModel(Observable):
         tr = self.tracks
         p = tr.index(track_id)
         yaw = self.shared.track_matrices(track_id)["yaw"][t]
-        try:
-            from workbench.render.proxies import place_proxy
-        except ImportError:
-            return proxy_joints(poses.joints[st], poses.root[st], poses.facing[st], tr.centroid[t, p], yaw)
+        from workbench.render.proxies import place_proxy
+
         fr = place_proxy(poses, [st], tr.centroid[t:t + 1, p], [yaw], anchor="centroid")
         return np.asarray(fr.positions[0], float)
 

@@ -30,9 +30,10 @@ def _pick_cameras(session, n: int) -> list[int]:
 def _draw_pitch(ax, pitch) -> None:
     for line in pitch.markings():
         ax.plot(line[:, 0], line[:, 1], color="white", lw=0.8)
+    from matplotlib.patches import Rectangle
+
     L, W = pitch.length / 2, pitch.width / 2
-    ax.add_patch(__import__("matplotlib").patches.Rectangle((-L - 4, -W - 4), 2 * L + 8, 2 * W + 8,
-                                                            color="#3d8b3d", zorder=-2))
+    ax.add_patch(Rectangle((-L - 4, -W - 4), 2 * L + 8, 2 * W + 8, color="#3d8b3d", zorder=-2))
 
 
 def contact_sheet(session, out: str | Path, frame: int | None = None, n_cameras: int = 3) -> Path:
