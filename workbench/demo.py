@@ -237,7 +237,7 @@ def run_demo(out, params: SynthParams = DEMO_SYNTH, progress: bool = True, log=p
     workers : int, optional
         Processes (default: the cores).
     mattes : {'keyed', 'degraded', 'true'}
-        Matte source (:func:`~workbench.reconstruct.run.matte_source`); the truth's mattes
+        Matte source (:func:`~workbench.reconstruct.sources.matte_source`); the truth's mattes
         are for experiments.
 
     Returns

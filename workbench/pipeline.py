@@ -8,7 +8,7 @@ Stages (:data:`STAGES`), each a plain function over the session, each recorded i
 ``keying``       mattes keyed from the footage (:mod:`workbench.capture.keying_stage`):
                  whenever the matte source is ``keyed``, the default for a session with
                  footage (``reconstruct.mattes = 'auto'``, see
-                 :func:`~workbench.reconstruct.run.matte_source`)
+                 :func:`~workbench.reconstruct.sources.matte_source`)
 ``reconstruct``  conservative visual hull per frame, its components (the meshes' voxels)
                  and the greedy tracks (paper 3.1-3.3)
 ``match``        per track: shape histograms, Psi, the key-pose detector, the Markov
