@@ -77,7 +77,7 @@ from workbench.errors import DataError
 
 __all__ = [
     "SCHEMA", "SESSION_FILE", "ARRAYS_DIR", "PRODUCTS_DIR", "IMAGE_ARRAYS", "LAYOUTS",
-    "StoredArray", "ArrayWriter", "SessionConflict", "create_session", "open_session", "read_json_file",
+    "StoredArray", "ArrayWriter", "SessionConflict", "check_new_session", "read_json_file",
     "atomic_write_bytes", "camera_to_json", "camera_from_json", "validate_document",
 ]
 
