@@ -167,7 +167,7 @@ def test_two_tabs_annotate_at_once(browser, url, root):
         _open(p, url)
     _select_player(a, 1)
     _select_player(b, 3)
-    for k in range(3):                             # interleaved labels from two tabs
+    for _ in range(3):                             # interleaved labels from two tabs
         for p, key in ((a, "2"), (b, "3")):
             p.keyboard.press(key)
         for p in (a, b):

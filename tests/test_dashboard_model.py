@@ -18,7 +18,9 @@ def test_timeline_steps_clamps_and_emits():
     seen = []
     tl.connect("frame", lambda frame, previous: seen.append((previous, frame)))
     assert tl.step(-1) is False and tl.frame == 0            # clamped at the start, no event
-    tl.step(); tl.step(3); tl.step()
+    tl.step()
+    tl.step(3)
+    tl.step()
     assert tl.frame == 4 and seen == [(0, 1), (1, 4)]
     assert tl.set_frame(99) is False                         # already at the end
     tl.set_frame(2)
@@ -295,7 +297,7 @@ def test_scene_pose_and_matching_content(model):
     cr = m.emission_crop(half_window=4)
     assert (cr["t0"], cr["t1"]) == (0, 7)
     assert cr["log_e"].shape == (8, cr["s1"] - cr["s0"] + 1)
-    for meth, p in cr["paths"].items():
+    for p in cr["paths"].values():
         assert len(p) == 8 and (p >= cr["s0"]).all() and (p <= cr["s1"]).all()
     lib_sides = {s for s, _ in cr["scissors"]}
     assert all(cr["s0"] <= s <= cr["s1"] for s in lib_sides)

@@ -40,7 +40,7 @@ FIND_ALL_JS = """
 
 _STEP_JS = """
 async ([key, target, timeoutMs]) => {
-  const findAll = %s;
+  const findAll = FIND_ALL;
   const ready = () => {
     const caps = findAll('span.wb-frame');
     const imgs = findAll('img.wb-image');
@@ -56,7 +56,7 @@ async ([key, target, timeoutMs]) => {
   await new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)));
   return performance.now() - t0;
 }
-""" % FIND_ALL_JS.strip()
+""".replace("FIND_ALL", FIND_ALL_JS.strip())
 
 
 def launch_args() -> dict:
@@ -94,7 +94,7 @@ def server(session: str | Path, port: int | None = None, root: str | Path | None
                 break
             except Exception:
                 if time.time() - t0 > timeout:
-                    raise RuntimeError(f"workbench serve did not answer on {url} within {timeout:.0f} s")
+                    raise RuntimeError(f"workbench serve did not answer on {url} within {timeout:.0f} s") from None
                 time.sleep(0.3)
         yield url, proc
     finally:

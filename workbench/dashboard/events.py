@@ -11,7 +11,7 @@ from __future__ import annotations
 import contextlib
 import sys
 import traceback
-from typing import Callable
+from collections.abc import Callable
 
 __all__ = ["Observable", "subscribe"]
 

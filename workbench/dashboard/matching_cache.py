@@ -65,7 +65,7 @@ class MatchingCache:
                 if why:
                     _, inp, v, now = why[0]
                     note = (f"matches were made from an earlier version of the {inp} (v{v}, now "
-                            f"{'v%d' % now if now is not None else 'gone'}): run `workbench match {s.path}` to bring "
+                            f"{f'v{now}' if now is not None else 'gone'}): run `workbench match {s.path}` to bring "
                             f"them up to date")
             except Exception as e:     # a malformed or half-updated matches product
                 m, note = None, f"matches cannot be read: {type(e).__name__}: {e}"

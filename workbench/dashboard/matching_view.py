@@ -62,7 +62,8 @@ class MatchingView:
         f = _fig("Psi: symmetric KLD of track frames (rows) to library states (columns); bright = similar",
                  width, 310, x_range=Range1d(0, 1), y_range=Range1d(0, 1))
         f.image(image="image", x=0, y=0, dw="dw", dh="dh", source=self.psi_src, color_mapper=self.psi_mapper)
-        f.line("x", "y", source=self.psi_path, color="#ff2fd0", line_width=1.5, alpha=0.9, legend_label="matched path (current method)")
+        f.line("x", "y", source=self.psi_path, color="#ff2fd0", line_width=1.5, alpha=0.9,
+               legend_label="matched path (current method)")
         _legend_above(f)
         self.psi_span = Span(location=0.5, dimension="width", line_color="#ff3b30", line_width=1.5)
         f.add_layout(self.psi_span)

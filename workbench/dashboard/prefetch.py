@@ -9,7 +9,7 @@ moved on), and the thread ends when none are left. It fills a cache ahead of the
 from __future__ import annotations
 
 import threading
-from typing import Callable
+from collections.abc import Callable
 
 __all__ = ["Prefetcher"]
 

@@ -23,7 +23,7 @@ class RematchJob:
     tracks"; ids asked for while a run is going join it.
     """
 
-    def __init__(self, shared: "SharedSession"):
+    def __init__(self, shared):
         self.shared = shared
         self._lock = threading.Lock()
         self._pending: list[int] = []
