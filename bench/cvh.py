@@ -97,8 +97,13 @@ import cv2
 import numpy as np
 
 from workbench.capture.camera import Camera
-from workbench.reconstruct.cvh import (DEFAULT_REGION, CVHParams, conservative_visual_hull,
-                                       distance_to_foreground, inconsistent_cameras)
+from workbench.reconstruct.cvh import (
+    DEFAULT_REGION,
+    CVHParams,
+    conservative_visual_hull,
+    distance_to_foreground,
+    inconsistent_cameras,
+)
 from workbench.session import open_session
 
 CHUNK = 1 << 20
@@ -492,7 +497,7 @@ def _truth_scores(session, t, voxel, hulls, cameras=None, distances=None, used=N
     from workbench.reconstruct.run import truth_volume_kept
 
     try:
-        from workbench.synth.generate import SessionTruth
+        from workbench.session.truth import SessionTruth
 
         truth = SessionTruth(session)
     except KeyError:

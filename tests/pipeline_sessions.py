@@ -9,8 +9,10 @@ see clean shapes and run fast. ``keyed_session``: synthetic with footage for eve
 from workbench.pipeline import record_synth
 from workbench.reconstruct.mesh import Component
 from workbench.reconstruct.run import ReconstructParams
-from workbench.reconstruct.tracking import save_tracks, track_components
-from workbench.synth.generate import SessionTruth, SynthParams, synthesize_session
+from workbench.reconstruct.tracking import track_components
+from workbench.reconstruct.tracks import save_tracks
+from workbench.session.truth import SessionTruth
+from workbench.synth.generate import SynthParams, synthesize_session
 from workbench.synth.noise import NoiseParams
 from workbench.synth.rig import RigParams
 from workbench.synth.scene import SceneParams

@@ -16,7 +16,7 @@ from workbench.cli import main
 from workbench.evaluate.judge import JudgeParams, judge_session
 from workbench.evaluate.table import table_one
 from workbench.matching.match import MatchParams, load_matches, match_session
-from workbench.reconstruct.tracking import load_tracks
+from workbench.reconstruct.tracks import load_tracks
 from workbench.session import open_session
 
 

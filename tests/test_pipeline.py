@@ -8,6 +8,7 @@ stage that runs is recorded once, by the pipeline, with the table's parameters, 
 outputs.
 """
 
+import ast
 import json
 from pathlib import Path
 
@@ -15,12 +16,13 @@ import numpy as np
 import pytest
 from pipeline_sessions import keyed_session, matched_session, truth_reconstruction
 
-from workbench.capture.matting import KeyingParams
+import workbench
+from workbench.capture.keying import KeyingParams
 from workbench.errors import DataError
 from workbench.pipeline import (STAGES, TABLE, PipelineParams, load_params, resolve, run_pipeline, run_stage, stage,
                                 stage_status)
 from workbench.reconstruct.run import ReconstructParams
-from workbench.reconstruct.tracking import load_tracks, save_tracks
+from workbench.reconstruct.tracks import load_tracks, save_tracks
 from workbench.session import open_session
 
 FAST = ReconstructParams(eval_every=3)  # the matte source stays 'auto'
@@ -279,3 +281,16 @@ def test_reconstruct_alone_keys_first_when_due_and_records_both(keyed_path, keye
     assert r["mattes"] == "keyed" and r["keying"]["camera_frames"] == 24 and r["timings_s"]["keying_s"] > 0
     _agree(s, calls, params)
     assert stage_status(open_session(path), params)["keying"] == "current"   # a rerun carves, not keys
+
+
+def test_only_the_pipeline_records_stages():
+    """No module but workbench/pipeline.py calls ``record_stage`` (the stage functions return
+    their reports; the pipeline records them from its table)."""
+    root = Path(workbench.__file__).parent
+    found = []
+    for f in sorted(root.rglob("*.py")):
+        tree = ast.parse(f.read_text(), str(f))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "record_stage":
+                found.append(f"{f.relative_to(root)}:{node.lineno}")
+    assert found and all(x.startswith("pipeline.py:") for x in found), found

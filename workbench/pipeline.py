@@ -13,7 +13,7 @@ re-match); :func:`record_synth` records the session the generator made
 ``keying``       mattes keyed from the footage (:mod:`workbench.capture.keying_stage`):
                  whenever the matte source is ``keyed``, the default for a session with
                  footage (``reconstruct.mattes = 'auto'``, see
-                 :func:`~workbench.reconstruct.run.matte_source`)
+                 :func:`~workbench.reconstruct.sources.matte_source`)
 ``reconstruct``  conservative visual hull per frame, its components (the meshes' voxels)
                  and the greedy tracks (paper 3.1-3.3)
 ``match``        per track: shape histograms, Psi, the key-pose detector, the Markov
@@ -30,7 +30,7 @@ loadable at the last finished stage, and rerunning resumes there.
 Parameters come from a TOML file (``[keying]``, ``[reconstruct]``, ``[reconstruct.cvh]``,
 ``[match]``, ``[match.library]``, ``[judge]`` tables; :func:`load_params`) or from flags,
 with the paper's values as defaults. The keying stage records every
-:class:`~workbench.capture.matting.KeyingParams` field and the plate mode, so changing any
+:class:`~workbench.capture.keying.KeyingParams` field and the plate mode, so changing any
 of them keys again (and so carves, matches and judges again).
 """
 
@@ -42,15 +42,16 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from workbench.capture.keying import KeyingParams
 from workbench.capture.keying_stage import KEYED, footage_inputs, keying_record
-from workbench.capture.matting import KeyingParams
 from workbench.evaluate.judge import JudgeParams
 from workbench.matching.match import MatchParams
 from workbench.reconstruct.cvh import CVHParams
-from workbench.reconstruct.run import MATTE_SOURCES, ReconstructParams, matte_source
+from workbench.reconstruct.run import ReconstructParams
+from workbench.reconstruct.sources import MATTE_SOURCES, matte_source
 
 __all__ = ["STAGES", "TABLE", "Stage", "StageRun", "PipelineParams", "load_params", "resolve", "run_pipeline",
-           "run_stage", "record_synth", "stage", "stage_status"]
+           "run_stage", "record", "record_synth", "stage", "stage_status"]
 
 
 @dataclass(frozen=True)
@@ -62,7 +63,7 @@ class PipelineParams:
     keying : KeyingParams
         The keying stage's parameters (used when the matte source is ``keyed``).
     plate : {"auto", "none"}
-        The keying stage's background plates (:func:`~workbench.capture.matting.iter_keyed`).
+        The keying stage's background plates (:func:`~workbench.capture.keying.iter_keyed`).
     reconstruct : ReconstructParams
     match : MatchParams
     judge : JudgeParams
@@ -104,7 +105,7 @@ def load_params(path: str | Path | None = None, overrides: dict | None = None) -
         ``.toml`` (read with :mod:`tomllib`) or ``.yaml`` / ``.yml`` (needs PyYAML).
     overrides : dict, optional
         Same nesting as the file, e.g. ``{"reconstruct": {"cvh": {"tolerance_px": 2}}}``.
-        ``[keying]`` takes :class:`~workbench.capture.matting.KeyingParams` fields and
+        ``[keying]`` takes :class:`~workbench.capture.keying.KeyingParams` fields and
         ``plate``.
 
     Raises
@@ -306,11 +307,34 @@ def stage(name: str) -> Stage:
 
 
 def _run(session, st: Stage, params: PipelineParams, run: StageRun) -> dict:
-    """Run one stage (``params`` resolved) and record it: the one place stages are recorded."""
-    record, inputs = st.parameters(session, params), st.inputs(session, params)
+    """Run one stage (``params`` resolved) and record it."""
+    doc, inputs = st.parameters(session, params), st.inputs(session, params)
     result = st.function(session, params, run)
-    session.record_stage(st.name, record, inputs=inputs, outputs=list(st.outputs))
+    _record(session, st, doc, inputs)
     return result
+
+
+def _record(session, st: Stage, doc: dict, inputs: list) -> dict:
+    """The one place a stage of the table is recorded."""
+    return session.record_stage(st.name, doc, inputs=inputs, outputs=list(st.outputs))
+
+
+def record(session, name: str, params: PipelineParams = PipelineParams()) -> dict:
+    """Record stage ``name`` as run with ``params``, its outputs as they are now.
+
+    For products a stage's own function wrote outside the pipeline (e.g. the keyed mattes
+    of :func:`~workbench.capture.keying.key_session` with ``store="mattes_keyed"``): the
+    record is the one the stage would make (the table's parameters, inputs and outputs).
+
+    Returns
+    -------
+    dict
+        The record (:meth:`~workbench.session.model.Session.record_stage`).
+    """
+    st = stage(name)
+    if name in ("keying", "reconstruct"):     # the matte source matters to these only
+        params = resolve(session, params)
+    return _record(session, st, st.parameters(session, params), st.inputs(session, params))
 
 
 def record_synth(session, params) -> dict:

@@ -11,6 +11,7 @@ import numpy as np
 import panel as pn
 from bokeh.models import (ColumnDataSource, CustomJSHover, FixedTicker, HoverTool, LinearColorMapper, Range1d,
                           Span)
+from bokeh.palettes import Viridis256
 from bokeh.plotting import figure
 
 from workbench.dashboard.events import subscribe
@@ -20,7 +21,7 @@ __all__ = ["MatchingView", "METHOD_COLOURS"]
 
 METHOD_COLOURS = {"shape": "#7f7f7f", "action": "#1f77b4", "action+pose": "#d62728", "action+pose+smooth": "#ff7f0e"}
 SIDE_COLOURS = {"left": "#1f77b4", "right": "#d62728"}
-PALETTE = list(reversed(__import__("bokeh.palettes", fromlist=["Viridis256"]).Viridis256))
+PALETTE = list(reversed(Viridis256))
 
 
 def _fig(title, width, height, **kw):
@@ -62,7 +63,8 @@ class MatchingView:
         f = _fig("Psi: symmetric KLD of track frames (rows) to library states (columns); bright = similar",
                  width, 310, x_range=Range1d(0, 1), y_range=Range1d(0, 1))
         f.image(image="image", x=0, y=0, dw="dw", dh="dh", source=self.psi_src, color_mapper=self.psi_mapper)
-        f.line("x", "y", source=self.psi_path, color="#ff2fd0", line_width=1.5, alpha=0.9, legend_label="matched path (current method)")
+        f.line("x", "y", source=self.psi_path, color="#ff2fd0", line_width=1.5, alpha=0.9,
+               legend_label="matched path (current method)")
         _legend_above(f)
         self.psi_span = Span(location=0.5, dimension="width", line_color="#ff3b30", line_width=1.5)
         f.add_layout(self.psi_span)

@@ -23,7 +23,7 @@ class RematchJob:
     tracks"; ids asked for while a run is going join it.
     """
 
-    def __init__(self, shared: "SharedSession"):
+    def __init__(self, shared):
         self.shared = shared
         self._lock = threading.Lock()
         self._pending: list[int] = []
@@ -91,7 +91,7 @@ class RematchJob:
             with self._lock:
                 self._pending.clear()
             return
-        from workbench.reconstruct.tracking import load_tracks
+        from workbench.reconstruct.tracks import load_tracks
         from workbench.session import open_session
         from workbench.session.store import SessionConflict
 

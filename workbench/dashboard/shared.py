@@ -11,8 +11,9 @@ module:
   meshes (cached, with a background prefetch);
 - :class:`~workbench.dashboard.matching_cache.MatchingCache`: the matches, one track's
   matrices, the libraries and the judge (cached);
-- :class:`~workbench.dashboard.corrections.Corrections`: track corrections, saved at once,
-  with an undo stack;
+- :class:`~workbench.dashboard.corrections.Corrections`: track corrections and undo
+  (:func:`~workbench.reconstruct.tracks.correct_tracks`, the command line's code path),
+  saved at once;
 - :class:`~workbench.dashboard.rematch.RematchJob`: the background re-match after a
   correction, whose progress every tab shows;
 - the :class:`~workbench.session.annotations.AnnotationStore` of the analysts' labels.
@@ -119,30 +120,39 @@ class SharedSession:
         self.refresh()
         return self._session
 
-    def put_json(self, name: str, doc) -> None:
-        """Save a document of the session (retried after reopening on a conflict with another writer)."""
+    def edit(self, write):
+        """Run ``write(session)``, a function that saves to the session, as this process's
+        write: retried on the reopened session after a conflict with another writer (at
+        most 3 tries), then marked as a change every tab picks up. Returns what ``write``
+        returns.
+
+        Raises
+        ------
+        SessionConflict
+            If the third try conflicts too.
+        """
         from workbench.session.store import SessionConflict
 
         for attempt in range(3):
             try:
                 with self.lock:
-                    self._session.put_json(name, doc)
+                    out = write(self._session)
                     self._stamp = _stamp(self.path)
                     self.revision += 1
-                return
+                return out
             except SessionConflict:
                 if attempt == 2:
                     raise
                 self.refresh(force=True)
 
+    def put_json(self, name: str, doc) -> None:
+        """Save a document of the session (:meth:`edit`)."""
+        self.edit(lambda s: s.put_json(name, doc))
+
     # ------------------------------------------------------------------ tracks and hulls
 
-    def tracks_entry(self):
-        """See :meth:`TrackHulls.entry`."""
-        return self.hulls.entry()
-
     def tracks(self):
-        """The current :class:`~workbench.reconstruct.tracking.Tracks`, or None."""
+        """The current :class:`~workbench.reconstruct.tracks.Tracks` (shared: not to be modified), or None."""
         return self.hulls.tracks()
 
     def component_voxels(self, t: int, label: int) -> np.ndarray:
@@ -164,16 +174,13 @@ class SharedSession:
     # ------------------------------------------------------------------ corrections
 
     def correct(self, kind: str, a: int, b: int | None = None, t: int | None = None) -> str:
-        """Apply a track correction, saved at once, undoable (:meth:`Corrections.apply`)."""
+        """Apply a track correction, saved at once, undoable (:meth:`Corrections.apply`:
+        :func:`~workbench.reconstruct.tracks.correct_tracks`)."""
         return self.corrections.apply(kind, a, b, t)
 
     def undo(self) -> str:
         """Undo the last correction (:meth:`Corrections.undo`)."""
         return self.corrections.undo()
-
-    @property
-    def undo_stack(self) -> list[dict]:
-        return self.corrections.stack
 
     @property
     def last_correction(self) -> str:
