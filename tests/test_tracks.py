@@ -311,3 +311,11 @@ def test_cli_on_a_cut_short_document_names_the_field(session, capsys):
     err = capsys.readouterr().err
     assert "tracks.v2.json" in err and "field 'label' does not hold 24 x 3 values" in err, err
     assert _snapshot(path) == before
+
+
+def test_a_damaged_voxel_index_names_the_field(session):
+    doc = session.json("tracks")
+    doc["voxels"]["index"][3] = doc["voxels"]["index"][3][:3]
+    session.put_json("tracks", doc)
+    with pytest.raises(DataError, match=r"tracks.v2.json: field 'voxels'"):
+        track_voxels(session)

@@ -485,15 +485,15 @@ class TrackVoxels:
     def frame(self, t: int, labels=None) -> dict[int, np.ndarray]:
         """Stored components of frame ``t``: ``label -> voxels (n, 3) int32``.
 
+        The components asked for are read in one slice of the array from the first one's
+        start to the last one's stop (:func:`save_tracks` stores a frame's components one
+        after the other), unless that slice would be over twice what they hold.
+
         Parameters
         ----------
         t : int
         labels : iterable of int, optional
             Only these (the others are not returned; labels not stored are left out).
-
-        The components asked for are read in one slice of the array from the first one's
-        start to the last one's stop (:func:`save_tracks` stores a frame's components one
-        after the other), unless that slice would be over twice what they hold.
         """
         rows = self._by_frame.get(int(t), []) if self.has_voxels else []
         if labels is not None:
@@ -571,7 +571,13 @@ def track_voxels(session, name: str = "tracks") -> TrackVoxels:
             from workbench.errors import DataError
 
             raise DataError(src, f"field 'voxels.array': {e}") from None
-    acc = TrackVoxels(tracks, vox, stored, version, aver)
+    try:
+        acc = TrackVoxels(tracks, vox, stored, version, aver)
+    except (KeyError, TypeError, ValueError) as e:
+        from workbench.errors import DataError
+
+        raise DataError(src, f"field 'voxels' (voxel, array, index rows [frame, label, start, stop]): "
+                             f"{type(e).__name__}: {e}") from None
     with _ACCESSORS_LOCK:
         try:
             _ACCESSORS.setdefault(session, {})[name] = acc
@@ -653,10 +659,17 @@ def corrections(session, name: str = "tracks") -> list[dict]:
     return [{k: v for k, v in e.items() if k != "undo"} for e in session.json(name).get("corrections", [])]
 
 
-def _apply(old: Tracks, kind: str, a: int, b, t) -> tuple[Tracks, str]:
-    """The corrected tracks and the description; raises without changing anything."""
+_MISSING = object()
+
+
+def _check_kind(kind: str) -> None:
     if kind not in CORRECTIONS:
         raise ValueError(f"unknown correction {kind!r}; one of {CORRECTIONS}")
+
+
+def _apply(old: Tracks, kind: str, a: int, b, t) -> tuple[Tracks, str]:
+    """The corrected tracks and the description; raises without changing anything."""
+    _check_kind(kind)
     pa = old.index(a)
     if kind == "merge":
         if b is None:
@@ -701,14 +714,6 @@ def _undo_data(doc_old: dict, doc_new: dict) -> dict:
     drop = [k for k in doc_new if k not in skip and k not in doc_old]
     return {"ids": list(doc_old["ids"]), "kinds": list(doc_old["kinds"]), "ids_after": list(doc_new["ids"]),
             "columns": columns, "fields": fields, "drop": drop, "had_log": "corrections" in doc_old}
-
-
-_MISSING = object()
-
-
-def _check_kind(kind: str) -> None:
-    if kind not in CORRECTIONS:
-        raise ValueError(f"unknown correction {kind!r}; one of {CORRECTIONS}")
 
 
 def correct_tracks(session, kind: str, a: int, b: int | None = None, t: int | None = None,
