@@ -19,9 +19,9 @@ __all__ = ["Observable", "subscribe"]
 class Observable:
     """Mixin: ``connect(name, callback)`` and ``_emit(name, **info)``.
 
-    Callbacks run synchronously, in connection order (those connected with ``last=True``
-    after all others), with the info as keyword arguments, inside one :attr:`batch`
-    context per event.
+    Callbacks run synchronously, in connection order, with the info as keyword arguments,
+    inside one :attr:`batch` context per event; those connected with ``last=True`` run
+    after it (background work that should not delay the views' message to the browser).
 
     Attributes
     ----------
@@ -51,7 +51,8 @@ class Observable:
         self.batch: Callable[[], contextlib.AbstractContextManager] = contextlib.nullcontext
 
     def connect(self, name: str, callback: Callable, last: bool = False) -> None:
-        """Call ``callback(**info)`` on every ``name`` event (after all others if ``last``)."""
+        """Call ``callback(**info)`` on every ``name`` event (after all others, outside the
+        :attr:`batch`, if ``last``)."""
         (self._last if last else self._callbacks).setdefault(name, []).append(callback)
 
     def disconnect(self, name: str, callback: Callable) -> None:
@@ -61,12 +62,13 @@ class Observable:
                 cbs.remove(callback)
 
     def _emit(self, event: str, /, **info) -> None:
-        cbs = list(self._callbacks.get(event, ())) + list(self._last.get(event, ()))
-        if not cbs:
-            return
-        with self.batch():
-            for cb in cbs:
-                cb(**info)
+        cbs, after = list(self._callbacks.get(event, ())), list(self._last.get(event, ()))
+        if cbs:
+            with self.batch():
+                for cb in cbs:
+                    cb(**info)
+        for cb in after:                # outside the batch: after the views' updates have gone out
+            cb(**info)
 
 
 def subscribe(source: Observable, events, what: str, fn: Callable, report: Callable | None = None,
