@@ -119,7 +119,8 @@ def cvh_meshes(session, t: int, smooth: float = 0.0, voxels=None, meshes: bool =
     camera : Camera, optional
         Mesh only the components this camera may see (the others get ``mesh`` None).
     only : set of int, optional
-        Only the components of these track ids (no voxels are read for the others).
+        Only the components of these track ids (the others' voxels are not asked for; the
+        ones asked for are read in one slice, :meth:`~workbench.reconstruct.tracks.TrackVoxels.frame`).
 
     Returns
     -------
@@ -138,6 +139,9 @@ def cvh_meshes(session, t: int, smooth: float = 0.0, voxels=None, meshes: bool =
     kinds = tracks.kinds
     ids = [int(i) for i in tracks.ids]
     v = acc.voxel
+    wanted = {lab for lab in labels if lab >= 0 and (
+        only is None or any(ids[q] in only for q, lq in enumerate(labels) if lq == lab))}
+    parts = acc.frame(t, wanted)                    # the frame's components in one read
     out, seen = [], {}
     for p, lab in enumerate(labels):
         if lab < 0:
@@ -145,11 +149,9 @@ def cvh_meshes(session, t: int, smooth: float = 0.0, voxels=None, meshes: bool =
         if lab in seen:
             out[seen[lab]]["tracks"].append(ids[p])
             continue
-        if only is not None and not any(ids[q] in only for q, lq in enumerate(labels) if lq == lab):
+        if lab not in parts:
             continue
-        if (int(t), lab) not in acc.index:
-            continue
-        ind = np.asarray(acc.component(t, lab), np.int64)
+        ind = np.asarray(parts[lab], np.int64)
         if not len(ind):
             continue
         if not meshes or (camera is not None and not _in_view(camera, ind.min(0) * v, (ind.max(0) + 1) * v)):
