@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import panel as pn
-from bokeh.models import (ColumnDataSource, CustomJSHover, FixedTicker, HoverTool, LinearColorMapper, Range1d,
-                          Span)
+from bokeh.models import ColumnDataSource, CustomJSHover, FixedTicker, HoverTool, LinearColorMapper, Range1d, Span
 from bokeh.palettes import Viridis256
 from bokeh.plotting import figure
 
