@@ -46,7 +46,7 @@ import time
 
 import numpy as np
 
-from workbench.capture.keying import KeyingParams, evaluate_keying, iter_keyed
+from workbench.capture.keying import KeyingParams, iter_keyed
 from workbench.session import open_session
 
 

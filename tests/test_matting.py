@@ -13,9 +13,17 @@ import cv2
 import numpy as np
 import pytest
 
-from workbench.capture.keying import (KeyingParams, boundary_error_px, chroma_key, evaluate_keying,
-                                      fit_pitch_colour_model, key_frame, key_session, matte_iou,
-                                      unusable_frames)
+from workbench.capture.keying import (
+    KeyingParams,
+    boundary_error_px,
+    chroma_key,
+    evaluate_keying,
+    fit_pitch_colour_model,
+    key_frame,
+    key_session,
+    matte_iou,
+    unusable_frames,
+)
 from workbench.capture.keying.checks import check_frame
 from workbench.capture.keying.cleaning import clean_matte
 from workbench.capture.keying.colour import GRASS, PAINT, _rgb_index
@@ -463,9 +471,9 @@ def test_the_synthesised_plate_is_used(standing):
     the one-pixel limbs, not the plate, limit both. Floors: 0.68, and within 0.03 of the
     median's.
     """
+    from workbench.capture.pitch import Pitch
     from workbench.session.recording import session_plate
     from workbench.synth.generate import render_plate
-    from workbench.capture.pitch import Pitch
 
     s = standing
     plate = session_plate(s, 0)

@@ -19,11 +19,12 @@ technique". This package is that stage, on plain arrays, with OpenCV throughout:
 3. **Background plate**. A static camera: a given plate (``plate_<camera>``, e.g. from
    ``workbench import``) or the per-channel median of frames spread over the sequence
    (:func:`temporal_median`), the players who stood still while it was taken painted over
-   from the floor around (:func:`repair_plate`; :func:`background_plate`). An operator (pan / tilt / zoom) camera turns about a
-   fixed centre, so its other frames map onto the current one by homographies; these are
-   measured from the images (:func:`register_homography`, ECC on quarter-size grey frames:
-   the given calibration, with its errors and wrong-framing windows, does not enter), and
-   the plate is the frames a second either side, warped (:class:`WarpedPlate`).
+   from the floor around (:func:`repair_plate`; :func:`background_plate`). An operator
+   (pan / tilt / zoom) camera turns about a fixed centre, so its other frames map onto the
+   current one by homographies; these are measured from the images
+   (:func:`register_homography`, ECC on quarter-size grey frames: the given calibration,
+   with its errors and wrong-framing windows, does not enter), and the plate is the frames
+   a second either side, warped (:class:`WarpedPlate`).
 4. **Difference key** (:func:`difference_key`): a shadow-tolerant colour difference against
    the plate (brightness ratio and chromatic residual, after Horprasert et al.), plus a
    match test against the plate's 3 x 3 local range, so neither a shadow over a line nor a
@@ -92,8 +93,13 @@ Examples
 """
 
 from workbench.capture.keying.colour import PitchColourModel, chroma_key, fit_pitch_colour_model
-from workbench.capture.keying.evaluation import (boundary_error_px, evaluate_keying, matte_iou, steward_mask,
-                                                 unusable_frames)
+from workbench.capture.keying.evaluation import (
+                                                 boundary_error_px,
+                                                 evaluate_keying,
+                                                 matte_iou,
+                                                 steward_mask,
+                                                 unusable_frames,
+)
 from workbench.capture.keying.frame import key_frame
 from workbench.capture.keying.params import FLOORS, KeyingParams
 from workbench.capture.keying.session import iter_keyed, key_session

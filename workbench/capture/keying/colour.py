@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.capture.keying.checks import check_frame, _check_mask
+from workbench.capture.keying.checks import _check_mask, check_frame
 from workbench.capture.keying.params import FLOORS, KeyingParams
 from workbench.errors import DataError
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from workbench.capture.keying.checks import check_frame, _check_mask
+from workbench.capture.keying.checks import _check_mask, check_frame
 from workbench.capture.keying.params import KeyingParams
 from workbench.capture.keying.plates import BackgroundPlate
 from workbench.errors import DataError

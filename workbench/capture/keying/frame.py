@@ -7,13 +7,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from workbench.capture.keying.checks import check_frame, _check_mask
-from workbench.capture.keying.cleaning import clean_matte, grass_area, _reach_mask
+from workbench.capture.keying.checks import _check_mask, check_frame
+from workbench.capture.keying.cleaning import _reach_mask, clean_matte, grass_area
 from workbench.capture.keying.colour import GRASS, PAINT, PitchColourModel
 from workbench.capture.keying.difference import difference_key, plate_difference_key
 from workbench.capture.keying.params import KeyingParams
 from workbench.capture.keying.plates import BackgroundPlate
-from workbench.capture.keying.registration import _warped_stage1, _warped_stage2, WarpedPlate
+from workbench.capture.keying.registration import WarpedPlate, _warped_stage1, _warped_stage2
 from workbench.errors import DataError
 
 __all__ = ["key_frame"]
@@ -82,6 +82,7 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
     Examples
     --------
     >>> import numpy as np
+    >>> from workbench.capture.keying.colour import fit_pitch_colour_model
     >>> frame = np.empty((100, 120, 3), np.uint8); frame[:] = (70, 130, 55)
     >>> frame[30:70, 50:60] = (200, 30, 40)
     >>> model = fit_pitch_colour_model(frame)

@@ -7,17 +7,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from workbench.capture.keying.checks import check_frame, _check_mask
+from workbench.capture.keying.checks import _check_mask, check_frame
 from workbench.capture.keying.cleaning import grass_area
 from workbench.capture.keying.colour import GRASS, PAINT, PitchColourModel
+from workbench.capture.pitch import Pitch
 
 __all__ = ["ground_region", "marking_mask", "player_height_px", "marking_agreement"]
-
-
-def _pitch():
-    from workbench.capture.pitch import Pitch
-
-    return Pitch()
 
 
 def ground_region(camera, pitch=None, height_m: float = 2.5, margin_px: float = 40.0, step_px: int = 8) -> np.ndarray:
@@ -47,7 +42,7 @@ def ground_region(camera, pitch=None, height_m: float = 2.5, margin_px: float = 
     """
     import cv2
 
-    pitch = pitch or _pitch()
+    pitch = pitch or Pitch()
     W, H = camera.size
     gx = np.arange(0, W + step_px, step_px, dtype=np.float64).clip(max=W - 1)
     gy = np.arange(0, H + step_px, step_px, dtype=np.float64).clip(max=H - 1)
@@ -162,7 +157,7 @@ def marking_mask(camera, pitch=None, tolerance_px: float = 3.0, step_m: float = 
 
     from workbench.capture.camera import distort_normalised
 
-    pitch = pitch or _pitch()
+    pitch = pitch or Pitch()
     W, H = camera.size
     out = np.zeros((H, W), np.uint8)
     fx = float(camera.K[0, 0])

@@ -10,7 +10,7 @@ from typing import Sequence
 
 import numpy as np
 
-from workbench.capture.keying.checks import check_frame, _check_mask
+from workbench.capture.keying.checks import _check_mask, check_frame
 from workbench.capture.keying.cleaning import grass_area
 from workbench.capture.keying.colour import GRASS, PAINT, PitchColourModel
 from workbench.errors import DataError
@@ -176,7 +176,7 @@ def repair_plate(image: np.ndarray, model: PitchColourModel, max_area_px: float,
 
 
 def background_plate(frames, model: PitchColourModel, frame_ids: Sequence[int] | None = None,
-                     source: str = "plate", band_rows: int = 64, repair_area_px: float | None = None,
+                     source: str = "plate", repair_area_px: float | None = None,
                      image: np.ndarray | None = None, markings: np.ndarray | None = None,
                      off_px: float = 4.0) -> BackgroundPlate:
     """The background plate of a static camera: the temporal median, players who stood painted over.
@@ -195,8 +195,6 @@ def background_plate(frames, model: PitchColourModel, frame_ids: Sequence[int] |
         Their frame indices (kept in the result).
     source : str
         Named in errors.
-    band_rows : int
-        Rows processed at once (memory; the exact median).
     repair_area_px : float, optional
         Largest component repaired (pixels); None: no repair.
     image : ndarray of uint8, shape (H, W, 3), optional

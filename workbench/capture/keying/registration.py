@@ -209,7 +209,7 @@ def _sample_agreement(cur: np.ndarray, samples: np.ndarray, valid: np.ndarray, l
     return agree & valid
 
 
-def _warped_stage1(frame: np.ndarray, plate: "WarpedPlate", params: KeyingParams, n: int = 2, rgba=None):
+def _warped_stage1(frame: np.ndarray, plate: "WarpedPlate", params: KeyingParams, n: int = 2):
     """Whole-image test against the ``n`` nearest plate frames (OpenCV).
 
     Their local ranges and colour codes are warped onto this frame. A pixel within both
@@ -224,7 +224,7 @@ def _warped_stage1(frame: np.ndarray, plate: "WarpedPlate", params: KeyingParams
         raise ValueError("WarpedPlate.ensure(model, tolerance) first")
     Hh, Ww = frame.shape[:2]
     n = min(n, len(plate))
-    rgba = cv2.cvtColor(frame, cv2.COLOR_RGB2RGBA) if rgba is None else rgba
+    rgba = cv2.cvtColor(frame, cv2.COLOR_RGB2RGBA)
     ok = np.full((Hh, Ww), 255, np.uint8)
     paint = np.zeros((Hh, Ww), np.uint8)
     flags = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP

@@ -17,7 +17,15 @@ from workbench.capture.keying.frame import key_frame
 from workbench.capture.keying.geometry import ground_region, marking_agreement, marking_mask, player_height_px
 from workbench.capture.keying.params import KeyingParams
 from workbench.capture.keying.plates import background_plate, temporal_median
-from workbench.capture.keying.registration import _calib_homography, _grey_small, plate_bounds, register_homography, _register_pair, warped_background, WarpedPlate
+from workbench.capture.keying.registration import (
+    WarpedPlate,
+    _calib_homography,
+    _grey_small,
+    _register_pair,
+    plate_bounds,
+    register_homography,
+    warped_background,
+)
 from workbench.errors import DataError
 
 __all__ = ["iter_keyed", "key_session"]
