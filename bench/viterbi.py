@@ -59,8 +59,13 @@ from workbench.library.build import LibraryParams, ShapeLibrary, build_library, 
 from workbench.library.clips import load_clip  # noqa: E402
 from workbench.library.mocap import DEEPMIMIC_CLIPS, resample  # noqa: E402
 from workbench.matching.keypose import detect_keyposes  # noqa: E402
-from workbench.matching.markov import (build_markov_model, dense_log_transitions, library_kld,  # noqa: E402
-                                       log_emission, uniform_log_start)
+from workbench.matching.markov import (  # noqa: E402
+    build_markov_model,
+    dense_log_transitions,
+    library_kld,
+    log_emission,
+    uniform_log_start,
+)
 from workbench.matching.viterbi import path_log_prob, viterbi, viterbi_dense  # noqa: E402
 
 ALL_CLIPS = DEEPMIMIC_CLIPS + ("stand", "jog")
@@ -130,8 +135,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
 
-    from hmmlearn import _hmmc
     import hmmlearn
+    from hmmlearn import _hmmc
 
     S, T = args.states, args.frames
     Th, Td = min(args.hmmlearn_frames, T), min(args.dense_frames, T)

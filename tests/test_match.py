@@ -20,7 +20,8 @@ from workbench.reconstruct.run import ReconstructParams
 from workbench.reconstruct.tracking import track_components
 from workbench.reconstruct.tracks import load_tracks, save_tracks
 from workbench.session import open_session
-from workbench.synth.generate import SessionTruth, SynthParams, synthesize_session
+from workbench.session.truth import SessionTruth
+from workbench.synth.generate import SynthParams, synthesize_session
 from workbench.synth.noise import NoiseParams
 from workbench.synth.rig import RigParams
 from workbench.synth.scene import SceneParams

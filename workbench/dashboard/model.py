@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from workbench.dashboard.events import Observable, subscribe
-from workbench.dashboard.scene import bones, project, proxy_joints, track_colour
+from workbench.dashboard.scene import bones, project, track_colour
 from workbench.dashboard.timeline import Timeline
 from workbench.render.split import matte_source
 from workbench.session.annotations import KEYS, LABELS, agreement, due_frames, next_unannotated, table_one
@@ -228,7 +228,7 @@ class DashboardModel(Observable):
     def track_rows(self, t: int | None = None) -> list[dict]:
         """The track list at frame ``t``: one dict per track (id, kind, colour, frame flags, counts,
         the state matched by the current method, the label given)."""
-        from workbench.reconstruct.tracking import BRIDGED, HELD, MERGED
+        from workbench.reconstruct.tracks import BRIDGED, HELD, MERGED
 
         t = self.frame if t is None else int(t)
         tr = self.tracks
@@ -270,17 +270,15 @@ class DashboardModel(Observable):
         tr = self.tracks
         p = tr.index(track_id)
         yaw = self.shared.track_matrices(track_id)["yaw"][t]
-        try:
-            from workbench.render.proxies import place_proxy
-        except ImportError:
-            return proxy_joints(poses.joints[st], poses.root[st], poses.facing[st], tr.centroid[t, p], yaw)
+        from workbench.render.proxies import place_proxy
+
         fr = place_proxy(poses, [st], tr.centroid[t:t + 1, p], [yaw], anchor="centroid")
         return np.asarray(fr.positions[0], float)
 
     def _proxy_ids(self, t: int) -> list[int]:
         """Player tracks that get a proxy at frame ``t``: not before their first or after their
         last observation (a held position is no player)."""
-        from workbench.reconstruct.tracking import HELD
+        from workbench.reconstruct.tracks import HELD
 
         tr = self.tracks
         return [int(tr.ids[p]) for p in tr.players() if not tr.flags[t, p] & HELD]
@@ -604,5 +602,5 @@ class DashboardModel(Observable):
 
     @property
     def can_undo(self) -> str | None:
-        st = self.shared.undo_stack
-        return st[-1]["description"] if st else None
+        """What :meth:`undo` would undo, or None."""
+        return self.shared.corrections.can_undo()
