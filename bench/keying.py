@@ -22,7 +22,8 @@ the motion-blurred windows skipped: pooled IoU and the median boundary distance 
 per camera kind. When static cameras have given plates, they are keyed a second time with
 ``plate="median"`` (the given plates ignored) and reported apart as
 ``static_without_given_plate`` (``iou``, ``boundary_median_px``, ``ms_per_camera_frame``),
-while ``static_plate`` says which plate ``iou.static`` was keyed with. ``speedup_vs`` is the median over ``--repeats`` of (peer time / our time),
+while ``static_plate`` says which plate ``iou.static`` was keyed with. ``speedup_vs`` is the median
+over ``--repeats`` of (peer time / our time),
 each repeat running the three methods one after the other (order rotated), so the shared
 machine's load hits them alike. The box is 2 shared vCPUs (/work/shared/RECIPES.md):
 compare figures within a run; the load average is printed.

@@ -119,6 +119,7 @@ def _json_last(capsys) -> dict:
     return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
 
 
+@pytest.mark.slow
 def test_reconstruct_json_on_synthetic_and_imported_sessions(session_path, keyed_run, tmp_path, capsys):
     assert main(["reconstruct", str(session_path), "--eval-every", "3", "--json"]) == 0
     d = _json_last(capsys)

@@ -19,8 +19,17 @@ from pipeline_sessions import keyed_session, matched_session, truth_reconstructi
 import workbench
 from workbench.capture.keying import KeyingParams
 from workbench.errors import DataError
-from workbench.pipeline import (STAGES, TABLE, PipelineParams, load_params, resolve, run_pipeline, run_stage, stage,
-                                stage_status)
+from workbench.pipeline import (
+    STAGES,
+    TABLE,
+    PipelineParams,
+    load_params,
+    resolve,
+    run_pipeline,
+    run_stage,
+    stage,
+    stage_status,
+)
 from workbench.reconstruct.run import ReconstructParams
 from workbench.reconstruct.tracks import load_tracks, save_tracks
 from workbench.session import open_session

@@ -9,8 +9,17 @@ from workbench.reconstruct.hull import Hull
 from workbench.reconstruct.mesh import BALL_RADIUS, Component, connected_components, hull_from_scene
 from workbench.reconstruct.track_truth import evaluate_tracks, true_volume_centroids
 from workbench.reconstruct.tracking import track_components
-from workbench.reconstruct.tracks import (BRIDGED, CROWDED, HELD, MERGED, OBSERVED, Tracks, load_component_voxels,
-                                          load_tracks, save_tracks)
+from workbench.reconstruct.tracks import (
+    BRIDGED,
+    CROWDED,
+    HELD,
+    MERGED,
+    OBSERVED,
+    Tracks,
+    load_component_voxels,
+    load_tracks,
+    save_tracks,
+)
 
 V = 0.04
 RATE = 25.0

@@ -12,9 +12,18 @@ from workbench.errors import DataError
 from workbench.reconstruct.hull import Hull
 from workbench.reconstruct.mesh import connected_components
 from workbench.reconstruct.tracking import track_components
-from workbench.reconstruct.tracks import (MERGED, Tracks, changed_track_ids, correct_tracks, corrections,
-                                          load_component_voxels, load_tracks, save_tracks, track_voxels,
-                                          undo_correction)
+from workbench.reconstruct.tracks import (
+    MERGED,
+    Tracks,
+    changed_track_ids,
+    correct_tracks,
+    corrections,
+    load_component_voxels,
+    load_tracks,
+    save_tracks,
+    track_voxels,
+    undo_correction,
+)
 
 V = 0.05
 RATE = 25.0
