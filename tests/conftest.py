@@ -55,7 +55,8 @@ def offscreen():
 
 @pytest.fixture(scope="session")
 def tiny_session(tmp_path_factory):
-    """A factory of small synthetic sessions: ``tiny_session(**options) -> Path`` of the folder.
+    """A factory of small synthetic sessions: ``tiny_session(**options) -> Path`` of the folder,
+    written and recorded (its ``synth`` stage) as ``workbench synth`` writes it.
 
     One build per distinct set of options per test run, shared by every test that asks for it:
     tests that read a session ask for it as is; a test that writes into it (reconstructs,
@@ -90,6 +91,7 @@ def tiny_session(tmp_path_factory):
     def make(players: int = 2, cameras: int = 4, frames: int = 6, size=(320, 180), seed: int = 1,
              footage: bool = False, unusable_rate: float | None = 0.0, params=None, copy: bool = False,
              workers: int = 1, **synth) -> Path:
+        from workbench.pipeline import record_synth
         from workbench.synth.generate import SynthParams, synthesize_session
         from workbench.synth.noise import NoiseParams
         from workbench.synth.rig import RigParams
@@ -104,7 +106,8 @@ def tiny_session(tmp_path_factory):
         key = repr(params)
         if key not in cache:
             out = tmp_path_factory.mktemp("tiny-session") / "session"
-            synthesize_session(out, params, progress=False)
+            session, _ = synthesize_session(out, params, progress=False)
+            record_synth(session, params)  # its synth stage, as `workbench synth` records it
             cache[key] = out
         if not copy:
             return cache[key]
