@@ -7,8 +7,18 @@ import json
 import sys
 from pathlib import Path
 
-from workbench.cli_args import (executor_spec, fraction, int_in, nonnegative_float, nonnegative_int, output_folder, parse_size, port,
-                                 positive_float, positive_int)
+from workbench.cli_args import (
+    executor_spec,
+    fraction,
+    int_in,
+    nonnegative_float,
+    nonnegative_int,
+    output_folder,
+    parse_size,
+    port,
+    positive_float,
+    positive_int,
+)
 from workbench.errors import DataError
 
 __all__ = ["main"]
@@ -16,7 +26,6 @@ __all__ = ["main"]
 
 def _cmd_library(args) -> int:
     from workbench.library.clips import catalog
-
     from workbench.library.user import bvh_catalog, user_specs
 
     user = {s.name: s for s in user_specs()}
@@ -90,13 +99,12 @@ def _cmd_synth(args) -> int:
     import resource
     import time
 
+    from workbench.session.store import check_new_session
     from workbench.synth.generate import SynthParams, synthesize_session
     from workbench.synth.noise import NoiseParams
     from workbench.synth.preview import contact_sheet, summary
     from workbench.synth.rig import RigParams
     from workbench.synth.scene import SceneParams
-
-    from workbench.session.store import check_new_session
 
     check_new_session(args.out, args.overwrite)        # before minutes of rendering
     size = (640, 360) if args.small else args.size
@@ -218,7 +226,8 @@ def _cmd_reconstruct(args) -> int:
         if kind in report:
             r = report[kind]
             print(f"  {kind:12s} hull: {r['truth_volume_kept'] * 100:5.1f}% of the true body volume kept "
-                  f"(median body {r['truth_volume_kept_median_body'] * 100:.1f}%, worst {r['truth_volume_kept_min_body'] * 100:.1f}%), "
+                  f"(median body {r['truth_volume_kept_median_body'] * 100:.1f}%, "
+                  f"worst {r['truth_volume_kept_min_body'] * 100:.1f}%), "
                   f"excess {r['excess_volume_ratio']:.2f}x the true volume, over {r['frames']} frames")
     tr = report["tracks"]
     line = f"  tracks: {tr.get('players', tr.get('n_tracks'))} player tracks"
@@ -260,9 +269,8 @@ def _mattes_arg(args) -> str:
 
 
 def _cmd_measures(args) -> int:
-    from workbench.shape.measures import auc_table, run_measures
-
     from workbench.executor import get_executor
+    from workbench.shape.measures import auc_table, run_measures
 
     d = run_measures(args.out, seed=args.seed, executor=get_executor("local"))
     if args.json:
@@ -303,7 +311,6 @@ def _cmd_evaluate(args) -> int:
     from workbench.evaluate.judge import JudgeParams, judge_session
     from workbench.evaluate.table import format_table_one, table_one
     from workbench.session import open_session
-
     from workbench.session.staleness import require_current
 
     session = open_session(args.session)
@@ -432,8 +439,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     sy = sub.add_parser("synth", help="synthesise a broadcast session with ground truth")
     sy.add_argument("out", help="session folder to create")
-    sy.add_argument("--players", type=int_in(1, MAX_PLAYERS), default=12, help="players (default 12; the paper's rugby scene had 29)")
-    sy.add_argument("--cameras", type=int_in(MIN_CAMERAS, MAX_CAMERAS), default=12, help="cameras (default 12: half static, half operator)")
+    sy.add_argument("--players", type=int_in(1, MAX_PLAYERS), default=12,
+                    help="players (default 12; the paper's rugby scene had 29)")
+    sy.add_argument("--cameras", type=int_in(MIN_CAMERAS, MAX_CAMERAS), default=12,
+                    help="cameras (default 12: half static, half operator)")
     sy.add_argument("--frames", type=positive_int, default=150, help="frames (default 150)")
     sy.add_argument("--rate", type=positive_float, default=25.0, help="frame rate, Hz (default 25)")
     sy.add_argument("--seed", type=nonnegative_int, default=0)
@@ -526,7 +535,8 @@ def build_parser() -> argparse.ArgumentParser:
     ru.add_argument("--from", dest="from_stage", default=None,
                     choices=("keying", "reconstruct", "match", "evaluate", "render"), help="force a rerun from this stage")
     ru.add_argument("--params", default=None, help="TOML or YAML file of stage parameters")
-    ru.add_argument("--out", type=output_folder, default=None, help="folder for the render stage's figures (no renders without it)")
+    ru.add_argument("--out", type=output_folder, default=None,
+                    help="folder for the render stage's figures (no renders without it)")
     _add_mattes_flags(ru)
     ru.add_argument("--tolerance", type=nonnegative_float, default=None, help="CVH tolerance, px")
     ru.add_argument("--executor", type=executor_spec, default="local", help="local (default), serial, dask or dask:ADDRESS")

@@ -100,7 +100,8 @@ def run_demo(out, params: SynthParams = DEMO_SYNTH, progress: bool = True, log=p
         seconds["synth"] = round(time.perf_counter() - ts, 2)
     from workbench.reconstruct.run import ReconstructParams
 
-    report = run_pipeline(session, PipelineParams(reconstruct=ReconstructParams(mattes=mattes)), out=out, executor=get_executor("local", workers),
+    report = run_pipeline(session, PipelineParams(reconstruct=ReconstructParams(mattes=mattes)), out=out,
+                          executor=get_executor("local", workers),
                           progress=progress, log=log)
     seconds.update(report["seconds"])
     seconds["total"] = round(time.perf_counter() - t0, 2)

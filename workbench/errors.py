@@ -77,7 +77,7 @@ class ParameterError(DataError):
     def __reduce__(self):
         return (type(self), (self.source, self.field, self.detail))
 
-    def within(self, source: str | Path, prefix: str = "") -> "ParameterError":
+    def within(self, source: str | Path, prefix: str = "") -> ParameterError:
         """The same error seen from an enclosing source (a file, a table ``prefix``)."""
         return ParameterError(source, prefix + self.field, self.detail)
 

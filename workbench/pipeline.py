@@ -79,7 +79,8 @@ class PipelineParams:
     render: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
-        return {"keying": {**self.keying.as_dict(), "plate": self.plate}, "reconstruct": self.reconstruct.as_dict(), "match": self.match.as_dict(),
+        return {"keying": {**self.keying.as_dict(), "plate": self.plate}, "reconstruct": self.reconstruct.as_dict(),
+                "match": self.match.as_dict(),
                 "judge": dataclasses.asdict(self.judge), "render": dict(self.render)}
 
 
@@ -171,7 +172,8 @@ def load_params(path: str | Path | None = None, overrides: dict | None = None) -
         raise e.within(path or "overrides", table) from None
     except (TypeError, ValueError) as e:
         raise DataError(path or "overrides", str(e)) from None
-    return PipelineParams(keying=keying, plate=plate, reconstruct=rec, match=match, judge=judge, render=dict(doc.get("render", {})))
+    return PipelineParams(keying=keying, plate=plate, reconstruct=rec, match=match, judge=judge,
+                          render=dict(doc.get("render", {})))
 
 
 def _has_truth(session) -> bool:

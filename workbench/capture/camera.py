@@ -104,7 +104,7 @@ class Camera:
 
     @classmethod
     def look_at(cls, position, target, focal_px: float, size=(1920, 1080), dist=None, roll: float = 0.0,
-                name: str = "camera") -> "Camera":
+                name: str = "camera") -> Camera:
         """A camera at ``position`` aimed at ``target`` with square pixels, centred principal point."""
         w, h = size
         K = np.array([[focal_px, 0.0, (w - 1) / 2], [0.0, focal_px, (h - 1) / 2], [0.0, 0.0, 1.0]])
@@ -255,7 +255,7 @@ class CameraSequence:
         return Camera(self.K[frame], self.dist[frame], self.R[frame], self.t[frame], tuple(self.size), self.name)
 
     @classmethod
-    def from_cameras(cls, cams: list[Camera], kind: str = "static", name: str | None = None) -> "CameraSequence":
+    def from_cameras(cls, cams: list[Camera], kind: str = "static", name: str | None = None) -> CameraSequence:
         return cls(name or cams[0].name, kind, np.stack([c.K for c in cams]), np.stack([c.dist for c in cams]),
                    np.stack([c.R for c in cams]), np.stack([c.t for c in cams]), tuple(cams[0].size))
 

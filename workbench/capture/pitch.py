@@ -259,7 +259,7 @@ def _texture(pitch: Pitch, res: float, seed: int) -> PitchTexture:
     origin = np.array([-ex, -ey])
     xs = origin[0] + np.arange(W) * res
     ys = origin[1] + np.arange(H) * res
-    a, b = pitch.length / 2, pitch.width / 2
+    a = pitch.length / 2
 
     # mowing stripes: colour per column
     band = np.floor((xs + a) / pitch.stripe_width).astype(int)

@@ -156,7 +156,7 @@ class Skeleton:
                         perm[i] = cands[0]
         return perm
 
-    def varied(self, variation: "BodyVariation") -> "Skeleton":
+    def varied(self, variation: BodyVariation) -> Skeleton:
         """A copy with limb lengths and girths scaled (synthetic players' bodies).
 
         Lengths scale the joint offsets of a link's children and the link's shapes along
@@ -194,7 +194,7 @@ def _capsule_between(link: int, a: np.ndarray, b: np.ndarray, radius: float) -> 
     return Shape(link, "capsule", 0.5 * (a + b), rot, radius=radius, length=length)
 
 
-def _trunk_fill(sk: "Skeleton", offsets: np.ndarray, shapes: list, girth: float) -> list[Shape]:
+def _trunk_fill(sk: Skeleton, offsets: np.ndarray, shapes: list, girth: float) -> list[Shape]:
     """An abdomen and a neck, which the URDF's collision shapes lack.
 
     The humanoid's pelvis and chest spheres leave a gap of about 8 cm at the waist, and
@@ -249,7 +249,7 @@ class BodyVariation:
         return {"leg": self.legs, "arm": self.arms, "torso": self.torso}[group]
 
     @classmethod
-    def random(cls, rng: np.random.Generator, length=(0.9, 1.1), girth=(1.0, 1.3)) -> "BodyVariation":
+    def random(cls, rng: np.random.Generator, length=(0.9, 1.1), girth=(1.0, 1.3)) -> BodyVariation:
         """Draw a variation: one overall length factor with small per-segment jitter."""
         base = rng.uniform(*length)
         jitter = rng.normal(0.0, 0.02, size=3)
@@ -280,7 +280,7 @@ class LinkFrames:
     def __len__(self) -> int:
         return self.positions.shape[0]
 
-    def frame(self, t: int) -> "LinkFrames":
+    def frame(self, t: int) -> LinkFrames:
         """The single frame ``t`` as a LinkFrames of length 1."""
         return LinkFrames(self.positions[t:t + 1], self.rotations[t:t + 1])
 

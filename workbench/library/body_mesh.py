@@ -142,7 +142,7 @@ class BodyPrimitives:
         return len(self.shape_link)
 
 
-_PRIMS_CACHE: "OrderedDict[tuple, tuple]" = OrderedDict()
+_PRIMS_CACHE: OrderedDict[tuple, tuple] = OrderedDict()
 
 
 def body_primitives(skeleton: Skeleton, segments: int = 16) -> BodyPrimitives:

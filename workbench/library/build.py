@@ -212,7 +212,7 @@ class ShapeLibrary:
             raise
 
     @classmethod
-    def load(cls, path: str | Path) -> "ShapeLibrary":
+    def load(cls, path: str | Path) -> ShapeLibrary:
         path = Path(path)
         try:
             with np.load(path, allow_pickle=False) as z:

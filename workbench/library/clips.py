@@ -16,7 +16,7 @@ Examples
 from __future__ import annotations
 
 import dataclasses
-from functools import lru_cache
+from functools import cache
 
 from workbench.library import derived
 from workbench.library.bundle import data_path
@@ -28,7 +28,7 @@ BUNDLED_CLIPS = DEEPMIMIC_CLIPS + ("stand", "jog")
 """Every clip :func:`load_clip` knows by name (without the ``~m`` mirror suffix)."""
 
 
-@lru_cache(maxsize=None)
+@cache
 def _load_cached(name: str) -> Clip:
     if name in DEEPMIMIC_CLIPS:
         return load_deepmimic(data_path() / "data" / "motions" / f"humanoid3d_{name}.txt", name=name)

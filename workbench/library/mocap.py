@@ -164,7 +164,7 @@ class Clip:
         """Joint (link origin) positions, shape (F, J, 3), world metres."""
         return self.link_frames().positions
 
-    def with_skeleton(self, skeleton: Skeleton) -> "Clip":
+    def with_skeleton(self, skeleton: Skeleton) -> Clip:
         """The same motion on another skeleton with the same links (e.g. a varied body)."""
         if skeleton.names != self.skeleton.names:
             raise ValueError("skeletons differ in their links")

@@ -83,7 +83,7 @@ class BvhSpec:
             object.__setattr__(self, "label", self.name)
 
     @classmethod
-    def coerce(cls, x) -> "BvhSpec":
+    def coerce(cls, x) -> BvhSpec:
         """A spec from a spec, a dict (a parameter file, a session record) or a string
         ``FILE[:START:END[:LABEL]]``."""
         if isinstance(x, cls):
@@ -181,8 +181,9 @@ def add_travel(clip, min_speed: float = 0.15, min_step: float = 0.2, smooth_s: f
     (a crouch, a kick, a spin) are returned unchanged.
 
     (Stepping: the ankles' separation along the facing swings from ``+min_step / 2`` to
-    ``-min_step / 2`` or wider, the feet passing each other.) A walk's turning is removed: the body's facing, smoothed over ``smooth_s`` seconds, is
-    held at its first value (the root rotated back about the vertical) and the root's
+    ``-min_step / 2`` or wider, the feet passing each other.) A walk's turning is removed:
+    the body's facing, smoothed over ``smooth_s`` seconds, is held at its first value (the
+    root rotated back about the vertical) and the root's
     horizontal velocity is turned with it, so a walk that turns round becomes a straight
     walk with the same speed profile (the scene turns its actors along their own paths).
     When the straightened root still travels slower than ``min_speed``, the lower ankle of

@@ -12,10 +12,23 @@ that ``workbench.matching.viterbi`` stays the module.
 """
 
 from workbench.matching.keypose import Hit, detect_keyposes, keypose_score, scissor_hits, side_distances, smooth
-from workbench.matching.markov import (MarkovModel, build_markov_model, dense_log_transitions, library_kld,
-                                       log_emission, markov_model_from_kld)
-from workbench.matching.viterbi import (METHODS, Match, match_sequence, path_log_prob, shape_only_path, smooth_path,
-                                        viterbi_dense)
+from workbench.matching.markov import (
+                                       MarkovModel,
+                                       build_markov_model,
+                                       dense_log_transitions,
+                                       library_kld,
+                                       log_emission,
+                                       markov_model_from_kld,
+)
+from workbench.matching.viterbi import (
+                                       METHODS,
+                                       Match,
+                                       match_sequence,
+                                       path_log_prob,
+                                       shape_only_path,
+                                       smooth_path,
+                                       viterbi_dense,
+)
 
 __all__ = [
     "Hit", "detect_keyposes", "keypose_score", "scissor_hits", "side_distances", "smooth",

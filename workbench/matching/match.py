@@ -112,7 +112,7 @@ class MatchParams:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "MatchParams":
+    def from_dict(cls, d: dict) -> MatchParams:
         d = dict(d)
         lib = d.pop("library", {})
         lib = {k: tuple(v) if isinstance(v, list) else v for k, v in lib.items()}
@@ -314,7 +314,6 @@ def match_session(session, params: MatchParams = MatchParams(), track_ids=None, 
     if params.library.rate_hz != session.rate_hz:
         params = dataclasses.replace(params, library=dataclasses.replace(params.library, rate_hz=float(session.rate_hz)))
     library = build_library(params.library)
-    model = build_markov_model(library, alpha=params.alpha, top_k=params.top_k)
     ids = [int(tracks.ids[p]) for p in players]
     old = _previous(session, params, ids)
     want = set(ids) if track_ids is None or old is None else {int(i) for i in track_ids}
@@ -435,7 +434,7 @@ class Matches:
     """
 
     def __init__(self, session, tracks=None):
-    
+
         if not session.has("matches"):
             raise KeyError(f"session {session.name!r} has no matches (run `workbench match`)")
         self.session = session

@@ -146,7 +146,7 @@ def viterbi(model: MarkovModel, log_E, log_start=None, store: str = "scores") ->
     log_E, log_start = _check(log_E, S, log_start)
     T = len(log_E)
     p = model.pull()
-    (s_rep, s_next, s_skip), (w_rep, w_next, w_skip) = p.band_src, p.band_log
+    (_, s_next, s_skip), (w_rep, w_next, w_skip) = p.band_src, p.band_log
     keep_scores = store == "scores"
     if keep_scores:
         scores = np.empty((T, S + 1))  # row t: frame t's scores, then the dummy source at -inf

@@ -192,7 +192,7 @@ class CVHParams:
         check_range(src, "consensus_min_volume", self.consensus_min_volume, lo=0)
         _check_region(src, self.region)
 
-    def classic(self) -> "CVHParams":
+    def classic(self) -> CVHParams:
         """The classic visual hull with the same grid: tolerance 0, centre test, no consensus."""
         return dataclasses.replace(self, tolerance_px=0.0, radius=False, consensus=False)
 

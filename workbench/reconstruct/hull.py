@@ -57,7 +57,7 @@ class Hull:
         return VoxelGrid(lo * self.voxel, self.voxel, occ)
 
     @classmethod
-    def from_grid(cls, grid: VoxelGrid) -> "Hull":
+    def from_grid(cls, grid: VoxelGrid) -> Hull:
         """The occupied voxels of a lattice-aligned dense grid."""
         base = np.round(grid.origin / grid.voxel).astype(np.int64)
         return cls(grid.voxel, np.argwhere(grid.occupied) + base)

@@ -121,7 +121,7 @@ class Component:
     _footprint: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @classmethod
-    def from_indices(cls, indices, voxel: float, frame: int = 0, label: int = 0, ball: bool = False) -> "Component":
+    def from_indices(cls, indices, voxel: float, frame: int = 0, label: int = 0, ball: bool = False) -> Component:
         """A component made of the given voxels (lattice indices, any order)."""
         ind = np.asarray(indices).reshape(-1, 3)
         if len(ind) == 0:

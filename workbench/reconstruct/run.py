@@ -21,8 +21,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.reconstruct.cvh import (CVHParams, classic_visual_hull, conservative_visual_hull, distance_to_foreground,
-                                       fault_windows, parse_exclusion)
+from workbench.reconstruct.cvh import (
+    CVHParams,
+    classic_visual_hull,
+    conservative_visual_hull,
+    distance_to_foreground,
+    fault_windows,
+    parse_exclusion,
+)
 from workbench.reconstruct.hull import Hull
 from workbench.reconstruct.mesh import connected_components
 from workbench.reconstruct.sources import MATTE_SOURCES, matte_source

@@ -71,8 +71,18 @@ from scipy.optimize import linear_sum_assignment
 
 from workbench.reconstruct.mesh import Component
 from workbench.reconstruct.track_truth import evaluate_tracks, true_volume_centroids  # noqa: F401 - former home
-from workbench.reconstruct.tracks import (BRIDGED, CROWDED, HELD, MERGED, OBSERVED, SCHEMA,  # noqa: F401
-                                          Tracks, load_component_voxels, load_tracks, save_tracks)
+from workbench.reconstruct.tracks import (  # noqa: F401
+    BRIDGED,
+    CROWDED,
+    HELD,
+    MERGED,
+    OBSERVED,
+    SCHEMA,
+    Tracks,
+    load_component_voxels,
+    load_tracks,
+    save_tracks,
+)
 
 __all__ = ["TrackerParams", "track_components"]
 # The type, its I/O (workbench.reconstruct.tracks) and the truth scoring
@@ -265,7 +275,7 @@ def _link(frames: list, dt: float, p: TrackerParams) -> list[_Track]:
                             if d <= p.merge_margin:
                                 cand.append((d, a, b))
                 taken = set()
-                for d, a, b in sorted(cand):
+                for _d, a, b in sorted(cand):
                     if a in taken:
                         continue
                     need = p.merge_fraction * (sum(tracks[x].vref for x in claim[b]) + tracks[a].vref)

@@ -176,7 +176,7 @@ class Tracks:
                         "merged": int((f & MERGED > 0).sum()), "crowded": int((f & CROWDED > 0).sum())})
         return {"n_frames": self.n_frames, "n_tracks": self.n_tracks, "tracks": out}
 
-    def copy(self) -> "Tracks":
+    def copy(self) -> Tracks:
         return Tracks(self.rate_hz, self.ids.copy(), list(self.kinds), self.label.copy(), self.centroid.copy(),
                       self.volume.copy(), self.flags.copy(), self.component_centroid.copy(),
                       self.component_volume.copy(), copy.deepcopy(self.params))
@@ -184,7 +184,7 @@ class Tracks:
     # -- corrections (pure: each returns new Tracks) ------------------------------------
     _COLUMNS = ("label", "centroid", "volume", "flags", "component_centroid", "component_volume")
 
-    def _take(self, cols) -> "Tracks":
+    def _take(self, cols) -> Tracks:
         cols = np.asarray(cols, int)
         out = self.copy()
         out.ids = out.ids[cols]
@@ -199,13 +199,13 @@ class Tracks:
         self.component_volume[frames, p] = np.nan
         self.flags[frames, p] = 0
 
-    def delete(self, p: int) -> "Tracks":
+    def delete(self, p: int) -> Tracks:
         """The tracks without track ``p`` (a phantom, a steward, a duplicate); a component it
         shared is no longer a merge for the others (their centroid becomes the component's)."""
         self._check(p)
         return self._take([q for q in range(self.n_tracks) if q != p])._refresh()
 
-    def merge(self, a: int, b: int) -> "Tracks":
+    def merge(self, a: int, b: int) -> Tracks:
         """Tracks ``a`` and ``b`` are one person: ``a`` takes ``b``'s observations where it has
         none (where both have one, ``a``'s wins), ``b`` is removed; gaps are re-bridged and
         the merge marks recomputed (a component shared only by ``a`` and ``b`` is no longer a
@@ -222,7 +222,7 @@ class Tracks:
         out = out._take([q for q in range(out.n_tracks) if q != b])
         return out._refresh()
 
-    def split(self, p: int, t: int) -> "Tracks":
+    def split(self, p: int, t: int) -> Tracks:
         """Track ``p`` is two people: frames before ``t`` stay ``p``, frames from ``t`` on become
         a new track (appended, with a new id); each part is bridged / held on its own."""
         self._check(p)
@@ -242,7 +242,7 @@ class Tracks:
         out._clear(slice(None, t), q)
         return out._refresh()
 
-    def swap(self, a: int, b: int, t: int) -> "Tracks":
+    def swap(self, a: int, b: int, t: int) -> Tracks:
         """Identities ``a`` and ``b`` were swapped by the tracker at frame ``t``: exchange
         everything the two tracks hold from frame ``t`` on."""
         self._check(a)
@@ -259,7 +259,7 @@ class Tracks:
         if not 0 <= int(p) < self.n_tracks:
             raise IndexError(f"track {p} out of range 0..{self.n_tracks - 1}")
 
-    def _refresh(self) -> "Tracks":
+    def _refresh(self) -> Tracks:
         """Recompute merge marks from shared labels and the bridged / held frames (in place)."""
         T, P = self.label.shape
         obs = self.label >= 0
@@ -308,7 +308,7 @@ class Tracks:
                               "crowded": CROWDED}}
 
     @classmethod
-    def from_json(cls, doc: dict, source: str = "tracks") -> "Tracks":
+    def from_json(cls, doc: dict, source: str = "tracks") -> Tracks:
         """Tracks from their JSON (:meth:`to_json`).
 
         Parameters
@@ -524,7 +524,7 @@ class TrackVoxels:
         return self.component(t, lab)
 
 
-_ACCESSORS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_ACCESSORS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _ACCESSORS_LOCK = threading.Lock()
 
 

@@ -155,7 +155,7 @@ class Canvas:
     map_x: np.ndarray | None
     map_y: np.ndarray | None
 
-    def scaled(self, factor: int) -> "Canvas":
+    def scaled(self, factor: int) -> Canvas:
         """The same canvas sampled ``factor`` times finer (pixel edges scale: ``u' + 0.5 = f (u + 0.5)``)."""
         f = int(factor)
         if f == 1:

@@ -156,7 +156,8 @@ def add_render_commands(sub) -> None:
     rn.add_argument("--layout", choices=LAYOUTS, default="diagonal", help="split layout (default diagonal)")
     rn.add_argument("--crop", choices=["players"], default=None, help="zoom on the players in view")
     rn.add_argument("--size", type=parse_size, default=None, help="output WxH (default the camera's image size)")
-    rn.add_argument("--azimuth", type=float, default=None, help="virtual view: direction to the camera, degrees about +Z from +X (default -90)")
+    rn.add_argument("--azimuth", type=float, default=None,
+                    help="virtual view: direction to the camera, degrees about +Z from +X (default -90)")
     rn.add_argument("--elevation", type=float, default=None, help="virtual view: degrees above the pitch (default 25)")
     rn.add_argument("--distance", type=positive_float, default=None, help="virtual view: metres (default: fit the players)")
     rn.add_argument("--true-camera", action="store_true", dest="true_camera",

@@ -53,7 +53,12 @@ def figure2(session, out: str | Path, t: int | None = None, actor: int | None = 
         the body each hull keeps.
     """
     from workbench.library.body import body_mesh
-    from workbench.reconstruct.cvh import CVHParams, classic_visual_hull, conservative_visual_hull, distance_to_foreground
+    from workbench.reconstruct.cvh import (
+        CVHParams,
+        classic_visual_hull,
+        conservative_visual_hull,
+        distance_to_foreground,
+    )
     from workbench.reconstruct.hull import Hull
     from workbench.reconstruct.run import truth_volume_kept
     from workbench.reconstruct.sources import MATTE_SOURCES

@@ -580,12 +580,12 @@ def export_glb(proxies: Proxies, path, segments: int = 12, pitch: bool = True, n
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    T, P = proxies.n_frames, proxies.n_players
+    T = proxies.n_frames
     sk = proxies.skeleton
     prims = proxies.primitives(segments)
     w = _GLBWriter()
     materials = []
-    for k, tid in enumerate(proxies.track_ids):
+    for tid in proxies.track_ids:
         c = np.asarray(track_colour(tid), float) / 255.0
         materials.append({"name": f"track {int(tid)}", "pbrMetallicRoughness": {
             "baseColorFactor": [*c.tolist(), 1.0], "metallicFactor": 0.0, "roughnessFactor": 0.75}})

@@ -50,8 +50,15 @@ import numpy as np
 from workbench.capture.camera import Camera
 from workbench.errors import DataError
 from workbench.render.camera_view import check_camera, composite, render_in_camera
-from workbench.render.hull_view import (cvh_meshes, label_points, project_labels, proxies_for, session_tracks,
-                                        unmatched_tracks, voxel_surface)
+from workbench.render.hull_view import (
+    cvh_meshes,
+    label_points,
+    project_labels,
+    proxies_for,
+    session_tracks,
+    unmatched_tracks,
+    voxel_surface,
+)
 from workbench.render.style import dim_frame, draw_caption, draw_labels, track_colour
 from workbench.render.virtual_view import pitch_items, virtual_view
 
@@ -399,7 +406,7 @@ def players_crop(camera: Camera, points, aspect: float, margin: float = 0.12, ma
 
 def _player_points(label_points) -> list[np.ndarray]:
     out = []
-    for _, kind, top in label_points:
+    for _, _kind, top in label_points:
         x, y, z = top
         pts = [[x + dx, y + dy, zz] for dx in (-0.5, 0.5) for dy in (-0.5, 0.5) for zz in (0.0, z + 0.5)]
         out.append(np.array(pts))

@@ -7,8 +7,14 @@ import numpy as np
 
 from workbench.capture.camera import Camera
 from workbench.render.camera_view import check_camera, fit_orbit_camera, render_in_camera, scaled_camera
-from workbench.render.hull_view import (cvh_meshes, label_points, project_labels, proxies_for, session_tracks,
-                                        unmatched_tracks)
+from workbench.render.hull_view import (
+    cvh_meshes,
+    label_points,
+    project_labels,
+    proxies_for,
+    session_tracks,
+    unmatched_tracks,
+)
 from workbench.render.style import draw_caption, draw_labels, track_colour
 
 __all__ = ["virtual_view", "pitch_items"]
@@ -78,8 +84,8 @@ def virtual_view(session, frame: int, camera: Camera | None = None, method: str 
     frame : int
     camera : Camera, optional
         The free camera; default an orbit camera at ``azimuth_deg`` / ``elevation_deg``
-        about the players (-90 / 25: from the main stand, like a high broadcast camera), at ``distance`` metres or else the nearest that frames all of
-        them (:func:`~workbench.render.camera_view.fit_orbit_camera`).
+        about the players (-90 / 25: from the main stand, like a high broadcast camera), at
+        ``distance`` metres or else the nearest that frames all of them (:func:`~workbench.render.camera_view.fit_orbit_camera`).
     size : (int, int), optional
         Image (width, height); default 1280 x 720 (or the given camera's).
     show_cvh : bool

@@ -36,8 +36,8 @@ import os
 import sqlite3
 import threading
 import time
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 import numpy as np
 
@@ -104,7 +104,7 @@ class AnnotationStore:
         self._conn().executescript(_SCHEMA)
 
     @classmethod
-    def for_session(cls, session, timeout: float = 15.0) -> "AnnotationStore":
+    def for_session(cls, session, timeout: float = 15.0) -> AnnotationStore:
         """The store of a :class:`~workbench.session.model.Session`."""
         return cls(annotations_path(session), timeout=timeout)
 

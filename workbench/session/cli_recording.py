@@ -68,8 +68,8 @@ def _cmd_import(args) -> int:
 
 
 def _cmd_export_recording(args) -> int:
-    from workbench.session.recording import export_recording
     from workbench.session.model import open_session
+    from workbench.session.recording import export_recording
 
     info = export_recording(open_session(args.session), args.out, mattes=args.mattes, overwrite=args.overwrite)
     if args.json:

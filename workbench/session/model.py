@@ -43,9 +43,10 @@ import json
 import os
 import shutil
 import threading
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 
@@ -53,8 +54,18 @@ from workbench.capture.camera import Camera, CameraSequence
 from workbench.errors import DataError
 from workbench.session import store as _store
 from workbench.session.store import (
-    ARRAYS_DIR, DTYPES, IMAGE_ARRAYS, LAYOUTS, PRODUCTS_DIR, SCHEMA, SESSION_FILE, TMP_RE, VERSIONED_RE,
-    ArrayWriter, StoredArray)
+    ARRAYS_DIR,
+    DTYPES,
+    IMAGE_ARRAYS,
+    LAYOUTS,
+    PRODUCTS_DIR,
+    SCHEMA,
+    SESSION_FILE,
+    TMP_RE,
+    VERSIONED_RE,
+    ArrayWriter,
+    StoredArray,
+)
 
 __all__ = ["Session", "create_session", "open_session"]
 
@@ -167,7 +178,7 @@ class Session:
     def create(cls, path: str | Path, cameras: list[CameraSequence], *, name: str | None = None,
                rate_hz: float = 25.0, n_frames: int | None = None,
                cameras_true: list[CameraSequence] | None = None, meta: dict | None = None,
-               overwrite: bool = False) -> "Session":
+               overwrite: bool = False) -> Session:
         """Create a new session folder and return its :class:`Session`.
 
         Parameters
@@ -224,7 +235,7 @@ class Session:
         return session
 
     @classmethod
-    def open(cls, path: str | Path) -> "Session":
+    def open(cls, path: str | Path) -> Session:
         """Open a session folder, validating it, without reading any array data.
 
         Parameters

@@ -58,10 +58,21 @@ import numpy as np
 
 from workbench.capture.camera import CameraSequence
 from workbench.errors import DataError
-from workbench.session.calibration_io import (CALIBRATION_EXTENSIONS, natural_key, read_calibration_frames,
-                                              read_opencv_calibration, write_opencv_calibration)
-from workbench.session.matte_import import (_open_image, building_session, check_new_session, frame_numbered,
-                                             read_frame, read_matte)
+from workbench.session.calibration_io import (
+    CALIBRATION_EXTENSIONS,
+    natural_key,
+    read_calibration_frames,
+    read_opencv_calibration,
+    write_opencv_calibration,
+)
+from workbench.session.matte_import import (
+    _open_image,
+    building_session,
+    check_new_session,
+    frame_numbered,
+    read_frame,
+    read_matte,
+)
 from workbench.session.video import VideoWriters, video_product
 from workbench.session.world import AXES, UNITS, capture_volume, infer_world
 

@@ -65,7 +65,7 @@ import re
 import secrets
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from itertools import product as _cartesian
 from pathlib import Path
 from typing import Any
@@ -105,7 +105,7 @@ DURABLE = True
 
 def now_iso() -> str:
     """The current UTC time, ISO 8601 to the second."""
-    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+    return datetime.now(UTC).isoformat(timespec="seconds")
 
 
 def check_name(name: str, what: str = "array") -> str:
@@ -758,7 +758,7 @@ def create_zarr_array(array_dir: Path, shape, dtype, chunks):
     return zarr.create_array(
         store=str(array_dir), shape=tuple(int(s) for s in shape), dtype=dt, chunks=tuple(int(c) for c in chunks),
         filters=None, serializer=BytesCodec(), compressors=[ZstdCodec(level=3), Crc32cCodec()],
-        fill_value=False if dt == bool else 0, zarr_format=3,
+        fill_value=False if dt.kind == "b" else 0, zarr_format=3,
         chunk_key_encoding={"name": "default", "separator": "/"},
         config={"write_empty_chunks": True}, overwrite=False)
 

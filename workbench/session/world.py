@@ -110,7 +110,7 @@ class WorldTransform:
     ground: float = 0.0
 
     @classmethod
-    def from_axes(cls, up: str = "z", units: str = "m", ground: float = 0.0) -> "WorldTransform":
+    def from_axes(cls, up: str = "z", units: str = "m", ground: float = 0.0) -> WorldTransform:
         """The transform of a calibration with ``up`` axis, ``units``, and the floor at
         coordinate ``ground`` (calibration units) along the up axis' letter.
 

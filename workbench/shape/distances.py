@@ -250,7 +250,7 @@ class KLDIndex:
     dtype: np.dtype
 
     @classmethod
-    def build(cls, B, eps: float = EPS, dtype=np.float32) -> "KLDIndex":
+    def build(cls, B, eps: float = EPS, dtype=np.float32) -> KLDIndex:
         B = _smooth(_stack(B).astype(np.float64), eps)
         m, d = B.shape
         logB = np.log(B)

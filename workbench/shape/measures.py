@@ -532,7 +532,7 @@ def _matrix_panel(fig, ax, M: np.ndarray, title: str, bounds, xlabel: str, ylabe
     cb.ax.tick_params(labelsize=6)
     ticks = [0.5 * (a + b) - 0.5 for _, a, b in bounds]
     names = [lab for lab, _, _ in bounds]
-    for _, a, b in bounds[1:]:
+    for _, a, _b in bounds[1:]:
         ax.axhline(a - 0.5, color="tab:red", lw=0.6, alpha=0.7)
         ax.axvline(a - 0.5, color="tab:red", lw=0.6, alpha=0.7)
     ax.set_xticks(ticks, names, fontsize=7)

@@ -39,8 +39,14 @@ from workbench.library.body import forward_kinematics
 from workbench.session.truth import TRUTH_PREFIX
 from workbench.session.video import VideoWriters, video_product
 from workbench.synth.noise import (
-    NoiseParams, apply_framing_errors, degrade_calibration, degrade_matte, phantom_placements, phantom_skeleton,
-    unusable_windows)
+    NoiseParams,
+    apply_framing_errors,
+    degrade_calibration,
+    degrade_matte,
+    phantom_placements,
+    phantom_skeleton,
+    unusable_windows,
+)
 from workbench.synth.rig import RigParams, broadcast_rig, views_per_actor
 from workbench.synth.scene import IN_LIBRARY_ACTIONS, ROLE_REFEREE, Scene, SceneParams, synthesize_scene
 
@@ -206,9 +212,10 @@ def render_plate(camera, texture, rgb_noise: float, seed, n: int = PLATE_RENDERS
 
 def _phantoms(rng, n: int, T: int, scene: Scene) -> list[dict]:
     """Phantom bodies: stewards (a varied humanoid standing, facing the pitch) and ghosts."""
+    from scipy.spatial.transform import Rotation
+
     from workbench.library.body import BodyVariation, humanoid_skeleton
     from workbench.library.clips import load_clip
-    from scipy.spatial.transform import Rotation
 
     out = []
     stand = load_clip("stand")
@@ -342,8 +349,8 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
             for name, path in zip(video_names, videos.close()):
                 session.put_file(video_product(name), path, suffix=".avi")
         if params.plates and rgb_cams:
-            from workbench.session.recording import plate_product, png_bytes
             from workbench.capture.pitch import Pitch
+            from workbench.session.recording import plate_product, png_bytes
 
             texture = None
             for c in rgb_cams:

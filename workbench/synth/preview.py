@@ -9,7 +9,6 @@ camera positions and their viewing directions.
 from __future__ import annotations
 
 import json
-
 from pathlib import Path
 
 import numpy as np
@@ -104,7 +103,7 @@ def contact_sheet(session, out: str | Path, frame: int | None = None, n_cameras:
             ball = session.array("truth_ball")[:]
             ax.plot(ball[:, 0], ball[:, 1], color="white", lw=0.6, ls=":")
             ax.plot(ball[t, 0], ball[t, 1], "o", color="white", ms=4, mec="k")
-    for c, cs in enumerate(session.cameras):
+    for cs in session.cameras:
         cam = cs.at(t)
         C = cam.centre
         view = cam.R[2]
@@ -115,8 +114,8 @@ def contact_sheet(session, out: str | Path, frame: int | None = None, n_cameras:
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title("top view at frame %d: paths of the players (red / blue teams), referee (yellow), ball (dotted), "
-                 "static cameras (grey) and operator cameras (purple) with their view directions" % t, fontsize=9)
+    ax.set_title(f"top view at frame {t}: paths of the players (red / blue teams), referee (yellow), ball (dotted), "
+                 "static cameras (grey) and operator cameras (purple) with their view directions", fontsize=9)
     fig.suptitle(f"session {session.name}: {len(actors)} actors, {session.n_cameras} cameras, {T} frames "
                  f"at {session.rate_hz:g} Hz", fontsize=12)
     fig.tight_layout()

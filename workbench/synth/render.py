@@ -178,7 +178,7 @@ def ball_skeleton(radius: float = 0.11) -> Skeleton:
 # Kit colours of the body meshes
 
 
-_FACE_COLOURS: "OrderedDict[tuple, tuple]" = OrderedDict()
+_FACE_COLOURS: OrderedDict[tuple, tuple] = OrderedDict()
 
 
 def face_colours(prims: BodyPrimitives, kit: Kit | None = None, colours: np.ndarray | None = None) -> np.ndarray:
@@ -244,13 +244,13 @@ class PosedBody:
 
     @classmethod
     def from_frames(cls, skeleton: Skeleton, frames: LinkFrames, t: int = 0, kit: Kit = HOME_KIT,
-                    name: str = "") -> "PosedBody":
+                    name: str = "") -> PosedBody:
         """The body at frame ``t`` of ``frames``."""
         return cls(skeleton, np.asarray(frames.positions[t], float), np.asarray(frames.rotations[t], float),
                    kit, None, name)
 
     @classmethod
-    def ball(cls, position, radius: float = 0.11, kit: Kit = BALL_KIT) -> "PosedBody":
+    def ball(cls, position, radius: float = 0.11, kit: Kit = BALL_KIT) -> PosedBody:
         """A ball centred at ``position`` (3,), metres."""
         return cls(ball_skeleton(radius), np.asarray(position, float).reshape(1, 3), np.eye(3)[None], kit,
                    None, "ball")
@@ -577,7 +577,7 @@ def exact_ray_map(camera: Camera, uv: np.ndarray | None = None) -> np.ndarray:
     return camera.undistort_pixels(np.asarray(uv, float))
 
 
-_GRID_CACHE: "OrderedDict[bytes, np.ndarray]" = OrderedDict()
+_GRID_CACHE: OrderedDict[bytes, np.ndarray] = OrderedDict()
 
 
 def _coarse_grid(camera: Camera, step: int) -> np.ndarray:
@@ -640,7 +640,7 @@ def ray_map(camera: Camera, step: int = 8) -> np.ndarray:
     return _upsample(_coarse_grid(camera, step), step, camera.size)
 
 
-_MIP_CACHE: "OrderedDict[int, tuple]" = OrderedDict()
+_MIP_CACHE: OrderedDict[int, tuple] = OrderedDict()
 
 
 def _mip(image: np.ndarray, level: int) -> np.ndarray:
@@ -731,7 +731,7 @@ def _stand_fold_map(camera: Camera, q: np.ndarray, pitch, origin, res: float) ->
     return out
 
 
-_BG_CACHE: "OrderedDict[tuple, tuple]" = OrderedDict()
+_BG_CACHE: OrderedDict[tuple, tuple] = OrderedDict()
 BACKGROUND_CACHE_SIZE = 16
 """How many rendered backgrounds :func:`render_background` keeps (static cameras repeat)."""
 
@@ -1004,7 +1004,7 @@ def render_rgb(camera: Camera, bodies: list, background: np.ndarray, *, matte: n
 
 
 _NOISE_PAD = 48
-_NOISE_CACHE: "OrderedDict[tuple, tuple]" = OrderedDict()
+_NOISE_CACHE: OrderedDict[tuple, tuple] = OrderedDict()
 
 
 def _noise_fields(shape: tuple, sigma: float) -> tuple[np.ndarray, np.ndarray]:

@@ -25,7 +25,6 @@ import numpy as np
 
 from workbench.capture.camera import Camera, CameraSequence, look_at_rotation
 
-
 __all__ = ["RigParams", "broadcast_rig", "views_per_actor"]
 
 

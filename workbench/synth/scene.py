@@ -65,6 +65,12 @@ _TURN_RATE = {"stand": 0.0, "walk": 1.2, "jog": 0.8, "run": 0.5, "kick": 0.0,
 ROLE_PLAYER, ROLE_REFEREE = "player", "referee"
 
 
+def _leg_length(clip) -> float:
+    """Thigh plus shank length of a clip's skeleton (left side), in its own units."""
+    sk = clip.skeleton
+    return float(np.linalg.norm(sk.offsets[sk.index("left_knee")]) + np.linalg.norm(sk.offsets[sk.index("left_ankle")]))
+
+
 @dataclass(frozen=True)
 class SceneParams:
     """Every number of the synthetic match, with the demo's defaults.
@@ -351,9 +357,7 @@ class _Simulator:
                 h = retarget_to_humanoid(src)
                 self.clips[name], self.clips_m[name] = h, mirror(h)
                 self.sources[name], self.sources_m[name] = src, mirror(src)
-                leg = lambda c: np.linalg.norm(c.skeleton.offsets[c.skeleton.index("left_knee")]) + \
-                    np.linalg.norm(c.skeleton.offsets[c.skeleton.index("left_ankle")])
-                self.scales[name] = float(leg(h) / leg(src))
+                self.scales[name] = float(_leg_length(h) / _leg_length(src))
                 self.motion_labels.append((spec.label, name))
         self.play = self._play_centre()
         self.avoid_m = 2.5

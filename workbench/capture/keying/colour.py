@@ -90,7 +90,7 @@ class PitchColourModel:
     _table: np.ndarray | None = field(default=None, repr=False, compare=False)
     _complete: bool = field(default=False, repr=False, compare=False)
 
-    def with_params(self, params: KeyingParams) -> "PitchColourModel":
+    def with_params(self, params: KeyingParams) -> PitchColourModel:
         """The same fit with the thresholds of ``params``."""
         new = dataclasses.replace(self, sigma=params.chroma_sigma, min_brightness=params.min_brightness,
                                   max_brightness=params.max_brightness, line_chroma=params.line_chroma,

@@ -153,7 +153,7 @@ class _Acc:
         self.hist += np.bincount(np.minimum((d / 0.25).astype(np.int64), len(self.BINS) - 1),
                                  minlength=len(self.BINS))
 
-    def merge(self, o: "_Acc"):
+    def merge(self, o: _Acc):
         for k in ("tp", "fp", "fn", "dsum", "dn", "frames", "empty_side"):
             setattr(self, k, getattr(self, k) + getattr(o, k))
         self.hist += o.hist

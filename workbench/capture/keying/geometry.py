@@ -83,7 +83,7 @@ def ground_region(camera, pitch=None, height_m: float = 2.5, margin_px: float = 
     return coarse[rows][:, cols].astype(bool)
 
 
-def marking_agreement(frame: np.ndarray, model: "PitchColourModel", markings: np.ndarray,
+def marking_agreement(frame: np.ndarray, model: PitchColourModel, markings: np.ndarray,
                       close_px: float | None = None) -> float:
     """How well projected markings fit a frame: the fraction of its paint on them.
 

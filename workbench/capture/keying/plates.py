@@ -5,8 +5,8 @@ Part of :mod:`workbench.capture.keying` (paper section 3.1); see its docstring f
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
@@ -65,7 +65,7 @@ class BackgroundPlate:
             cache[scale] = cv2.resize(self.image, (-(-W // scale), -(-H // scale)), interpolation=cv2.INTER_AREA)
         return cache[scale]
 
-    def paint_mask(self, model: "PitchColourModel", fraction: float) -> np.ndarray:
+    def paint_mask(self, model: PitchColourModel, fraction: float) -> np.ndarray:
         """Where the plate shows paint: its median is paint-coloured, or at least ``fraction``
         of its frames were; bool (H, W), cached per (model, fraction)."""
         key = (id(model), float(fraction))

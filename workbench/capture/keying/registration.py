@@ -5,8 +5,8 @@ Part of :mod:`workbench.capture.keying` (paper section 3.1); see its docstring f
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
@@ -106,13 +106,13 @@ class WarpedPlate:
     def __len__(self) -> int:
         return len(self.frames)
 
-    def ensure(self, model: "PitchColourModel", tolerance: float) -> None:
+    def ensure(self, model: PitchColourModel, tolerance: float) -> None:
         """Compute ``bounds`` if they are missing."""
         if self.bounds is None:
             self.bounds = [plate_bounds(f, model, tolerance) for f in self.frames]
 
 
-def plate_bounds(frame: np.ndarray, model: "PitchColourModel", tolerance: float = 8.0
+def plate_bounds(frame: np.ndarray, model: PitchColourModel, tolerance: float = 8.0
                  ) -> tuple[np.ndarray, np.ndarray]:
     """A plate frame's matching bounds: (local minimum - tolerance | codes, local maximum + tolerance).
 
@@ -209,7 +209,7 @@ def _sample_agreement(cur: np.ndarray, samples: np.ndarray, valid: np.ndarray, l
     return agree & valid
 
 
-def _warped_stage1(frame: np.ndarray, plate: "WarpedPlate", params: KeyingParams, n: int = 2):
+def _warped_stage1(frame: np.ndarray, plate: WarpedPlate, params: KeyingParams, n: int = 2):
     """Whole-image test against the ``n`` nearest plate frames (OpenCV).
 
     Their local ranges and colour codes are warped onto this frame. A pixel within both
@@ -241,7 +241,7 @@ def _warped_stage1(frame: np.ndarray, plate: "WarpedPlate", params: KeyingParams
     return ok > 0, paint, n
 
 
-def _warped_stage2(frame, xs, ys, plate: "WarpedPlate", model: "PitchColourModel", params: KeyingParams):
+def _warped_stage2(frame, xs, ys, plate: WarpedPlate, model: PitchColourModel, params: KeyingParams):
     """Per-pixel test of candidates (N,) against every plate frame.
 
     Returns (plate grass, plate paint, matched, no plate, paint fraction, matches), each (N,):
