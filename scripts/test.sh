@@ -6,6 +6,5 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh --test
 # lint and import order first (pyproject.toml [tool.ruff]): a finding fails the command.
-# workbench/ joins the list once it is clean (ruff check --statistics workbench).
-.venv/bin/python -m ruff check tests bench
+.venv/bin/python -m ruff check workbench tests bench
 exec .venv/bin/python -m pytest --durations=15 "$@"
