@@ -176,3 +176,27 @@ def test_hull_from_scene_gives_one_component_per_actor():
         assert 1.5 < c.height < 2.2 and 0.05 < c.volume < 0.4
     d = np.linalg.norm(np.array([c.centroid[:2] for c in people])[:, None] - scene.truth.root[1, :, :2][None], axis=2)
     assert np.all(d.min(0) < 0.2)
+
+
+def test_one_lattice_surface_for_the_viewer_the_mesh_and_the_grid():
+    """The dashboard's lattice surface and a VoxelGrid's mesh are the same surface (component meshes
+    share lattice_block, tested above through component_mesh)."""
+    import trimesh
+
+    from workbench.voxels import VoxelGrid, lattice_block, lattice_surface
+
+    g = np.argwhere(np.ones((13, 13, 13), bool)) - 6
+    ind = np.array([5, -7, 2]) + g[(g ** 2).sum(1) <= 30]  # a solid ball, no ambiguous cells
+    occ, lo = lattice_block(ind, pad=2)
+    assert occ.shape == tuple(ind.max(0) - ind.min(0) + 5) and occ.sum() == len(ind)
+    assert np.array_equal(lo, ind.min(0) - 2)
+    v = 0.02
+    pts, faces = lattice_surface(ind, v)
+    viewer = trimesh.Trimesh(pts, faces, process=True)
+    grid = VoxelGrid(origin=(ind.min(0) * v).astype(float), voxel=v, occupied=occ[2:-2, 2:-2, 2:-2] > 0).mesh()
+    assert viewer.is_watertight and grid.is_watertight
+    assert abs(abs(viewer.volume) - grid.volume) < 1e-9
+    # level 0.5 between a full and an empty centre: the crossing is the voxels' outer face
+    assert np.allclose(pts.min(0), ind.min(0) * v, atol=1e-6)
+    assert np.allclose(pts.max(0), (ind.max(0) + 1) * v, atol=1e-6)
+

@@ -21,6 +21,7 @@ __all__ = ["PALETTE", "track_colour", "proxy_joints", "bones", "project", "voxel
            "side_camera", "rot_z"]
 
 from workbench.render.style import PALETTE  # noqa: E402  (the project's track colours)
+from workbench.voxels import lattice_surface  # noqa: E402
 
 SELECTED = (255, 255, 255)
 """Outline of the selected player's label and proxy (white, over a black edge)."""
@@ -116,27 +117,7 @@ def voxel_mesh(indices: np.ndarray, voxel: float, step: int = 1) -> tuple[np.nda
     faces : ndarray of int64, shape (F, 3)
         Triangles.
     """
-    import pyvista as pv
-
-    ind = np.asarray(indices, np.int64).reshape(-1, 3)
-    if len(ind) == 0:
-        return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.int64)
-    step = max(1, int(step))
-    if step > 1:
-        ind = ind // step
-    lo = ind.min(0) - 1
-    shape = tuple(int(v) for v in ind.max(0) - lo + 2)
-    occ = np.zeros(shape, np.float32)
-    s = ind - lo
-    occ[s[:, 0], s[:, 1], s[:, 2]] = 1.0
-    e = float(voxel) * step
-    grid = pv.ImageData(dimensions=shape, spacing=(e, e, e), origin=tuple((lo + 0.5) * e))
-    grid.point_data["occ"] = occ.ravel(order="F")
-    surf = grid.contour([0.5], scalars="occ", method="flying_edges")
-    if surf.n_points == 0:
-        return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.int64)
-    faces = np.asarray(surf.faces).reshape(-1, 4)[:, 1:]
-    return np.asarray(surf.points, np.float32), faces.astype(np.int64)
+    return lattice_surface(indices, voxel, step)
 
 
 def overview_camera(positions: np.ndarray, azimuth_deg: float = -65.0, elevation_deg: float = 35.0,

@@ -67,7 +67,7 @@ from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 
 from workbench.reconstruct.hull import Hull
-from workbench.voxels import VoxelGrid, isosurface
+from workbench.voxels import VoxelGrid, isosurface, lattice_block
 
 __all__ = ["Component", "connected_components", "label_voxels", "component_mesh", "hull_from_scene",
            "BALL_RADIUS"]
@@ -445,10 +445,7 @@ def component_mesh(component: Component, voxel: float | None = None, smooth: flo
     v = float(component.voxel if voxel is None else voxel)
     pad = 2 + int(np.ceil(3 * smooth))
     ind = component.indices
-    lo = np.array([c.min() for c in ind.T]) - pad
-    occ = np.zeros(tuple(np.array([c.max() for c in ind.T]) - lo + pad + 1), np.float32)
-    s = ind - lo
-    occ[s[:, 0], s[:, 1], s[:, 2]] = 1.0
+    occ, lo = lattice_block(ind, pad=pad)
     if smooth > 0:
         occ = ndimage.gaussian_filter(occ, smooth, mode="constant")
     return isosurface(0.5 - occ, origin=(lo + 0.5) * v, spacing=v, level=0.0)
