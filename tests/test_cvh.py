@@ -17,8 +17,9 @@ from workbench.reconstruct.cvh import (
     inconsistent_cameras,
     project_soa,
 )
+from workbench.synth.bodies import PosedBody
 from workbench.synth.noise import _perturbed, reprojection_rms
-from workbench.synth.render import PosedBody, render_matte
+from workbench.synth.render import render_matte
 
 CENTRE = np.array([0.3, -0.2, 1.0])
 RADIUS = 0.4

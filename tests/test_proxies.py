@@ -81,7 +81,8 @@ def test_place_proxy_rejects_bad_input(poses):
 def test_proxy_silhouette_matches_exact_truth_matte(poses, offscreen, dist):
     """A proxy posed as the truth (same body, same library state) covers the exact matte."""
     from workbench.render.camera_view import render_labels
-    from workbench.synth.render import PosedBody, render_matte
+    from workbench.synth.bodies import PosedBody
+    from workbench.synth.render import render_matte
 
     state = int(poses.clip_start[poses.labels.index("run")] + 9)  # a frame of the run
     pos, yaw = np.array([4.0, -2.0, 0.0]), 0.7
@@ -103,7 +104,7 @@ def test_render_labels_exact_without_distortion(offscreen):
     import trimesh
 
     from workbench.render.camera_view import render_labels
-    from workbench.synth.render import rasterize_polygons
+    from workbench.synth.raster import rasterize_polygons
 
     cam = Camera.look_at([3, -20, 6], [0, 0, 1], focal_px=900, size=(320, 180))
     cam.K[0, 2] += 17.3

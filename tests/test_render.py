@@ -1,4 +1,5 @@
-"""Tests for the synthetic broadcast renderer (workbench.synth.render) and the pitch model."""
+"""Tests for the synthetic broadcast renderer (workbench.synth.render, .raster, .background, .bodies, .kits) and the
+pitch model."""
 
 import numpy as np
 import pytest
@@ -7,19 +8,11 @@ from workbench.capture.camera import Camera
 from workbench.capture.pitch import Pitch, texel_of
 from workbench.library.body_mesh import body_primitives
 from workbench.library.clips import load_clip
-from workbench.synth.render import (
-    AWAY_KIT,
-    PosedBody,
-    ball_skeleton,
-    exact_ray_map,
-    kit_colours,
-    point_sampled_matte,
-    rasterize_polygons,
-    ray_map,
-    render_background,
-    render_matte,
-    render_rgb,
-)
+from workbench.synth.background import exact_ray_map, ray_map, render_background
+from workbench.synth.bodies import PosedBody
+from workbench.synth.kits import AWAY_KIT, ball_skeleton, kit_colours
+from workbench.synth.raster import rasterize_polygons
+from workbench.synth.render import point_sampled_matte, render_matte, render_rgb
 
 DIST = [-0.12, 0.03, 0.0008, -0.0006, 0.0]
 

@@ -22,7 +22,8 @@ def scene(tmp_path_factory):
     from workbench.reconstruct.mesh import Component
     from workbench.reconstruct.tracks import OBSERVED, Tracks, save_tracks
     from workbench.session import create_session
-    from workbench.synth.render import PosedBody, render_matte
+    from workbench.synth.bodies import PosedBody
+    from workbench.synth.render import render_matte
 
     poses = library_poses(LibraryParams(clips=("walk", "run")))
     walk, run = poses.clip_start[poses.labels.index("walk")], poses.clip_start[poses.labels.index("run")]

@@ -79,7 +79,7 @@ class Pitch:
         Rake of the stands (a plane rising from the boards' foot), degrees.
     surround : float
         Width of the band beyond the boards that holds the stands' texture, metres.
-        :func:`~workbench.synth.render.render_background` folds each stand onto it
+        :func:`~workbench.synth.background.render_background` folds each stand onto it
         (height ``z`` at ``z * surround / stand_height`` beyond the boards); seen from
         above, the band is the boards, then a dark crowd.
     """

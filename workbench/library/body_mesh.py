@@ -3,7 +3,7 @@
 Each shape of a :class:`~workbench.library.body.Skeleton` (sphere, capsule, box) becomes a
 closed, outward-oriented triangle mesh in its link's frame; :func:`body_primitives` builds
 them once per skeleton and every pose reuses them. The synthetic renderer
-(:mod:`workbench.synth.render`) rasterises them and the proxies
+(:mod:`workbench.synth.render`, :mod:`workbench.synth.raster`) rasterises them and the proxies
 (:mod:`workbench.render.proxies`) pose them into meshes.
 
 Examples

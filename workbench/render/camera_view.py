@@ -6,7 +6,7 @@ intrinsics go to VTK as an explicit OpenGL projection matrix built from ``K``
 convention of :meth:`Camera.project`, the centre of the top-left pixel at (0, 0)), its
 extrinsics as position / focal point / view-up (``R``, ``t``). Without anti-aliasing a
 rendered silhouette equals the pixel-centre rasterisation of the projected geometry
-exactly (tested against :func:`workbench.synth.render.rasterize_polygons`).
+exactly (tested against :func:`workbench.synth.raster.rasterize_polygons`).
 
 Why PyVista / VTK (and not Open3D) for every render here
     It takes a full 4 x 4 projection matrix (so skew, off-centre principal points and

@@ -96,7 +96,8 @@ def _init_worker(scene: Scene, cams_true, noise: NoiseParams, unusable, phantoms
 
 def frame_bodies(scene: Scene, t: int, phantoms=()) -> tuple[list, list]:
     """Posed bodies of frame t: (actors and ball, phantoms: stewards and mis-keyed ghosts)."""
-    from workbench.synth.render import AWAY_KIT, HOME_KIT, REFEREE_KIT, Kit, PosedBody
+    from workbench.synth.bodies import PosedBody
+    from workbench.synth.kits import AWAY_KIT, HOME_KIT, REFEREE_KIT, Kit
 
     tr = scene.truth
     bodies = []
@@ -121,7 +122,8 @@ def frame_bodies(scene: Scene, t: int, phantoms=()) -> tuple[list, list]:
 
 def render_frame(t: int):
     """Mattes (true and degraded, packed bits) and RGB images of every camera at frame t."""
-    from workbench.synth.render import render_background, render_matte, render_rgb
+    from workbench.synth.background import render_background
+    from workbench.synth.render import render_matte, render_rgb
 
     st = _STATE
     scene, cams, noise = st["scene"], st["cams"], st["noise"]
@@ -181,7 +183,8 @@ def render_plate(camera, texture, rgb_noise: float, seed, n: int = PLATE_RENDERS
     """
     import cv2
 
-    from workbench.synth.render import render_background, render_rgb
+    from workbench.synth.background import render_background
+    from workbench.synth.render import render_rgb
 
     bg = render_background(camera, texture, cache=False)
     renders = [render_rgb(camera, [], bg, noise_sigma=rgb_noise, rng=[*seed, i])
