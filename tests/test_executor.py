@@ -38,3 +38,37 @@ def test_get_executor_specs():
     assert get_executor("local", 3).workers == 3
     with pytest.raises(ValueError, match="executor"):
         get_executor("cluster")
+
+
+def test_dask_without_distributed_says_how_to_install(monkeypatch):
+    import sys
+
+    from workbench.executor import DaskExecutor, ExecutorError
+
+    monkeypatch.setitem(sys.modules, "distributed", None)   # import distributed -> ImportError
+    with pytest.raises(ExecutorError, match=r"pip install 'dask\[distributed\]'"):
+        DaskExecutor()
+
+
+def test_dask_unreachable_scheduler_is_a_clear_error_within_the_timeout():
+    import socket
+    import time
+
+    from workbench.executor import DaskExecutor, ExecutorError
+
+    with socket.socket() as s:       # a free port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    t0 = time.perf_counter()
+    with pytest.raises(ExecutorError, match=rf"cannot reach the Dask scheduler at tcp://127.0.0.1:{port} within 1 s"):
+        DaskExecutor(f"127.0.0.1:{port}", connect_timeout_s=1)
+    assert time.perf_counter() - t0 < 15
+
+
+def test_dask_executor_spec_is_parsed():
+    from workbench.executor import ExecutorError, _scheduler_address
+
+    assert _scheduler_address("10.0.0.5:8786") == "tcp://10.0.0.5:8786"
+    assert _scheduler_address("tls://h:1") == "tls://h:1"
+    with pytest.raises(ExecutorError, match="needs an address"):
+        _scheduler_address(" ")

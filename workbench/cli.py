@@ -364,8 +364,9 @@ def _cmd_run(args) -> int:
         over.setdefault("reconstruct", {}).setdefault("cvh", {})["tolerance_px"] = args.tolerance
     params = load_params(args.params, over)
     log = None if args.json else print
-    report = run_pipeline(session, params, from_stage=args.from_stage, out=args.out,
-                          executor=get_executor(args.executor, args.workers), progress=not args.json, log=log)
+    with get_executor(args.executor, args.workers) as ex:   # a dask client is closed on exit and Ctrl-C
+        report = run_pipeline(session, params, from_stage=args.from_stage, out=args.out, executor=ex,
+                              progress=not args.json, log=log)
     if args.json:
         print(json.dumps({**(report.get("table") or {"stages": report["stages"]}), "mattes": report["mattes"],
                           "timings_s": report["seconds"]}))

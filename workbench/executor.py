@@ -12,9 +12,17 @@ frame's task small: only its index travels.
   a fork). Its workers die with their parent (a parent-death signal on Linux, and a
   watchdog on the parent's pid everywhere), ignore Ctrl-C (the parent handles it and
   stops them), and are stopped at once when the map ends early (an error, Ctrl-C).
-- :class:`DaskExecutor`: a ``dask.distributed`` client (``--executor dask[:ADDRESS]``); the
-  initializer runs on every worker first (``Client.run``). Dask is optional: without it
-  this executor says how to install it.
+- :class:`DaskExecutor`: a ``dask.distributed`` client (``--executor dask[:ADDRESS]``), on a
+  local cluster of worker processes or an existing scheduler. A map's initializer is a
+  ``WorkerPlugin`` (so a worker that joins later is set up too); its state is kept per map,
+  so the maps of many sessions share the workers at once (``workbench batch``). Without
+  dask.distributed, an unreachable scheduler or one without workers, it raises an
+  :class:`ExecutorError` saying what to do.
+
+An initializer keeps its worker state in its module's ``_W`` dict (every stage's does): a
+Dask worker saves and restores that dict when it goes from one session's tasks to
+another's. Every executor is a context manager; :attr:`bar` set to a :class:`TaskBar` makes
+every map update that one bar (a batch's).
 
 Examples
 --------
@@ -34,7 +42,8 @@ from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from typing import Protocol
 
-__all__ = ["Executor", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "get_executor", "default_workers"]
+__all__ = ["Executor", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "ExecutorError", "TaskBar", "get_executor",
+           "default_workers"]
 
 
 def _rendered() -> bool:
@@ -70,7 +79,22 @@ def _bar(total, desc, unit, progress):
     return tqdm(total=total, desc=desc, unit=unit, disable=not progress)
 
 
-class SerialExecutor:
+class _Closing:
+    """Executors are context managers (a Dask one closes its client on exit)."""
+
+    bar = None   # a TaskBar shared by every map (a batch), or None: one bar per map
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class SerialExecutor(_Closing):
     """Runs every task in this process, in order."""
 
     workers = 1
@@ -79,7 +103,7 @@ class SerialExecutor:
         items = list(items)
         if initializer is not None:
             initializer(*initargs)
-        with _bar(len(items), desc, unit, progress) as bar:
+        with _map_bar(self, len(items), desc, unit, progress) as bar:
             for x in items:
                 r = fn(x)
                 bar.update(1)
@@ -141,7 +165,7 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
             pass
 
 
-class ProcessExecutor:
+class ProcessExecutor(_Closing):
     """A local process pool (``fork`` start where the platform has it, else ``spawn``).
 
     Parameters
@@ -156,7 +180,9 @@ class ProcessExecutor:
     def map(self, fn, items, *, initializer=None, initargs=(), desc=None, unit="it", progress=True):
         items = list(items)
         if self.workers <= 1 or len(items) <= 1:
-            yield from SerialExecutor().map(fn, items, initializer=initializer, initargs=initargs, desc=desc,
+            serial = SerialExecutor()
+            serial.bar = self.bar
+            yield from serial.map(fn, items, initializer=initializer, initargs=initargs, desc=desc,
                                             unit=unit, progress=progress)
             return
         ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() and not _rendered() else "spawn")
@@ -164,7 +190,7 @@ class ProcessExecutor:
                                    initargs=(os.getpid(), initializer, initargs))
         finished = False
         try:
-            with _bar(len(items), desc, unit, progress) as bar:
+            with _map_bar(self, len(items), desc, unit, progress) as bar:
                 for r in pool.map(fn, items, chunksize=1):
                     bar.update(1)
                     yield r
@@ -176,49 +202,303 @@ class ProcessExecutor:
                 _stop_workers(pool)
 
 
+#: Seconds a client waits for a scheduler address to answer (``--executor dask:ADDRESS``).
+DASK_CONNECT_TIMEOUT_S = 5.0
+#: Seconds a client waits for a scheduler with no workers to get one.
+DASK_WORKER_WAIT_S = 30.0
+
+
+class ExecutorError(ValueError):
+    """An executor that cannot run: dask missing, a scheduler unreachable or without workers."""
+
+
+def _distributed():
+    """``dask.distributed``, or an :class:`ExecutorError` saying how to install it."""
+    try:
+        import distributed
+    except ImportError:
+        raise ExecutorError("the dask executor needs dask.distributed, which is not installed: "
+                            "pip install 'dask[distributed]' (or use --executor local)") from None
+    return distributed
+
+
+def _scheduler_address(address: str) -> str:
+    """``HOST:PORT`` as ``tcp://HOST:PORT``; a URL as given."""
+    address = address.strip()
+    if not address:
+        raise ExecutorError("dask:ADDRESS needs an address, e.g. dask:tcp://10.0.0.5:8786")
+    return address if "://" in address else f"tcp://{address}"
+
+
 class DaskExecutor:
-    """A ``dask.distributed`` cluster (a local one when no address is given).
+    """A ``dask.distributed`` cluster: a :class:`~distributed.LocalCluster` of worker
+    processes, or an existing scheduler.
+
+    Each map registers a ``WorkerPlugin`` carrying its initializer: it runs on every worker
+    at once, and on every worker that joins the cluster while the map stands (a worker
+    started later, or one the nanny restarts after a crash); it is unregistered when the map
+    ends. A task carries only the map's token and its item; on a worker it makes the map's
+    state active first (:func:`workbench.dask_worker.activate`), so the maps of many sessions can share the
+    workers at once. A task lost with a worker that died is run again by the scheduler
+    (up to ``distributed.scheduler.allowed-failures`` times); :attr:`retries` counts them.
+
+    Use it as a context manager (or call :meth:`close`): the client, and the local cluster,
+    are closed on exit, on an error and on Ctrl-C.
 
     Parameters
     ----------
     address : str, optional
-        Scheduler address, e.g. ``tcp://10.0.0.5:8786``.
+        A scheduler's address (``tcp://10.0.0.5:8786`` or ``10.0.0.5:8786``); default: a new
+        local cluster.
+    workers : int, optional
+        Worker processes of the local cluster (one thread each); default
+        :func:`default_workers`. Ignored with an address.
+    connect_timeout_s : float, optional
+        How long to wait for the scheduler at ``address`` to answer (default
+        :data:`DASK_CONNECT_TIMEOUT_S`).
+
+    Attributes
+    ----------
+    client : distributed.Client
+    cluster : distributed.LocalCluster or None
+    tasks : int
+        Tasks submitted so far.
+    retries : int
+        Tasks run again because their worker died (the scheduler's ``suspicious`` counts).
+    dashboard_link : str or None
+        The Dask dashboard's address.
+    bar : TaskBar or None
+        A progress bar shared by every map (a batch); None: one bar per map.
+
+    Raises
+    ------
+    ExecutorError
+        Without dask.distributed (saying how to install it), when the scheduler does not
+        answer within ``connect_timeout_s``, or when it has no worker within
+        :data:`DASK_WORKER_WAIT_S`.
     """
 
-    def __init__(self, address: str | None = None):
+    def __init__(self, address: str | None = None, workers: int | None = None, *,
+                 connect_timeout_s: float | None = None):
+        _distributed()
+        if connect_timeout_s is None:
+            connect_timeout_s = DASK_CONNECT_TIMEOUT_S
+        import logging
+
+        from distributed import Client, LocalCluster
+
+        from workbench.dask_worker import WorkbenchWorker
+
+        self.cluster = None
+        self.client = None
+        self.tasks = 0
+        self.retries = 0
+        self.bar = None
+        self.address = None if address is None else _scheduler_address(address)
+        if self.address is None:
+            n = int(workers or default_workers())
+            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                        silence_logs=logging.ERROR)
+            try:
+                self.client = Client(self.cluster)
+            except BaseException:
+                self.cluster.close()
+                raise
+        else:
+            try:
+                self.client = Client(self.address, timeout=connect_timeout_s)
+            except (OSError, TimeoutError) as e:
+                raise ExecutorError(f"cannot reach the Dask scheduler at {self.address} within "
+                                    f"{connect_timeout_s:g} s ({type(e).__name__}: {e}); start one with "
+                                    "`dask scheduler` and workers with `dask worker ADDRESS`, or check the "
+                                    "address and the firewall") from None
         try:
-            from dask.distributed import Client
-        except ImportError:
-            raise RuntimeError("the Dask executor needs dask[distributed]: pip install 'dask[distributed]'") from None
-        self.client = Client(address) if address else Client(processes=True)
-        self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+            if not self.client.scheduler_info().get("workers"):
+                try:
+                    self.client.wait_for_workers(1, timeout=DASK_WORKER_WAIT_S)
+                except TimeoutError:
+                    raise ExecutorError(f"the Dask scheduler at {self.address} has no worker after "
+                                        f"{DASK_WORKER_WAIT_S:g} s: start some with `dask worker {self.address}`"
+                                        ) from None
+            self.client.register_plugin(WorkbenchWorker(), name="workbench")
+        except BaseException:
+            self.close()
+            raise
+
+    @property
+    def workers(self) -> int:
+        """Workers the scheduler has now (at least 1)."""
+        if self.client is None:
+            return 1
+        return max(1, len(self.client.scheduler_info().get("workers", {})))
+
+    @property
+    def dashboard_link(self) -> str | None:
+        return None if self.client is None else self.client.dashboard_link
+
+    def close(self) -> None:
+        """Close the client (and the local cluster); safe to call twice."""
+        client, cluster, self.client, self.cluster = self.client, self.cluster, None, None
+        if client is not None:
+            try:
+                client.close(timeout=10)
+            except Exception:  # noqa: BLE001 - closing must not mask what ended the run
+                pass
+        if cluster is not None:
+            try:
+                cluster.close(timeout=10)
+            except Exception:  # noqa: BLE001
+                pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self):
+        if getattr(self, "client", None) is not None:
+            self.close()
 
     def map(self, fn, items, *, initializer=None, initargs=(), desc=None, unit="it", progress=True):
-        from dask.distributed import as_completed
+        import uuid
 
+        from distributed import KilledWorker, as_completed
+
+        from workbench.dask_worker import StageSetup, dask_task, suspicious
+
+        if self.client is None:
+            raise ExecutorError("this Dask executor is closed")
         items = list(items)
+        if not items:
+            return
+        token = None
+        client = self.client
         if initializer is not None:
-            self.client.run(initializer, *initargs)
-        futures = self.client.map(fn, items, pure=False)
-        done = {}
-        order = {f.key: i for i, f in enumerate(futures)}
-        nxt = 0
-        with _bar(len(items), desc, unit, progress) as bar:
-            for f in as_completed(futures):
-                done[order[f.key]] = f.result()
-                bar.update(1)
-                while nxt in done:
-                    yield done.pop(nxt)
-                    nxt += 1
+            token = uuid.uuid4().hex
+            plugin = StageSetup(token, initializer, initargs)
+            client.register_plugin(plugin, name=plugin.name)
+        name = (desc or getattr(fn, "__name__", "task")).replace(" ", "-")
+        keys = [f"{name}-{uuid.uuid4().hex[:12]}-{i}" for i in range(len(items))]
+        futures = []
+        try:
+            futures = client.map(dask_task, [token] * len(items), [fn] * len(items), items, key=keys, pure=False)
+            self.tasks += len(items)
+            order = {f.key: i for i, f in enumerate(futures)}
+            done = {}
+            nxt = 0
+            with _map_bar(self, len(items), desc, unit, progress) as bar:
+                for f in as_completed(futures):
+                    try:
+                        done[order[f.key]] = f.result()
+                    except KilledWorker as e:
+                        raise RuntimeError(f"task {f.key} was lost with every worker that ran it ({e}): it "
+                                           "kills its worker (out of memory?); run it with --executor serial to "
+                                           "see its error") from None
+                    bar.update(1)
+                    while nxt in done:
+                        yield done.pop(nxt)
+                        nxt += 1
+        finally:
+            if self.client is not None:
+                try:
+                    self.retries += int(client.run_on_scheduler(suspicious, keys=keys))
+                except Exception:  # noqa: BLE001 - the count must not mask what ended the map
+                    pass
+                for f in futures:
+                    f.release()
+                if futures:
+                    try:
+                        client.cancel(futures)
+                    except Exception:  # noqa: BLE001
+                        pass
+                if token is not None:
+                    try:
+                        client.unregister_worker_plugin(f"workbench-setup-{token}")
+                    except Exception:  # noqa: BLE001
+                        pass
+
+
+class TaskBar:
+    """One progress bar over the tasks of many maps (a batch): each map adds its tasks to the
+    total as it starts. Thread-safe (the sessions of a batch run in threads).
+
+    Parameters
+    ----------
+    progress : bool
+        False: no bar.
+    desc : str
+    """
+
+    def __init__(self, progress: bool = True, desc: str = "tasks"):
+        from tqdm import tqdm
+
+        self._bar = tqdm(total=0, desc=desc, unit="task", disable=not progress)
+        self._lock = threading.Lock()
+
+    def add(self, n: int) -> None:
+        with self._lock:
+            self._bar.total += n
+            self._bar.refresh()
+
+    def update(self, n: int = 1) -> None:
+        with self._lock:
+            self._bar.update(n)
+
+    def write(self, msg: str) -> None:
+        from tqdm import tqdm
+
+        with self._lock:
+            tqdm.write(msg)
+
+    def close(self) -> None:
+        self._bar.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class _SharedBar:
+    """A map's view of a :class:`TaskBar`."""
+
+    def __init__(self, shared: TaskBar, total: int):
+        self.shared = shared
+        shared.add(total)
+
+    def update(self, n: int = 1) -> None:
+        self.shared.update(n)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        pass
+
+
+def _map_bar(executor, total, desc, unit, progress):
+    """The executor's shared bar if it has one (a batch), else the map's own."""
+    shared = getattr(executor, "bar", None)
+    if shared is not None:
+        return _SharedBar(shared, total)
+    return _bar(total, desc, unit, progress)
 
 
 def get_executor(spec: str | None = None, workers: int | None = None) -> Executor:
-    """An executor from a short spec: 'local' (default), 'serial', 'dask' or 'dask:ADDRESS'."""
+    """An executor from a short spec: 'local' (default), 'serial', 'dask' or 'dask:ADDRESS'.
+
+    ``workers`` is the local pool's processes, or the local Dask cluster's worker processes
+    (ignored with an address). Every executor is a context manager; a Dask one closes its
+    client (and cluster) on exit.
+    """
     spec = (spec or "local").strip()
     if spec == "serial" or (spec == "local" and workers == 1):
         return SerialExecutor()
     if spec == "local":
         return ProcessExecutor(workers)
     if spec == "dask" or spec.startswith("dask:"):
-        return DaskExecutor(spec.partition(":")[2] or None)
+        address = spec.partition(":")[2] or None
+        return DaskExecutor(address, None if address else workers)
     raise ValueError(f"executor is 'local', 'serial', 'dask' or 'dask:ADDRESS', got {spec!r}")

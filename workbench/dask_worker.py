@@ -1,0 +1,145 @@
+"""What runs on a Dask worker for :class:`workbench.executor.DaskExecutor`.
+
+Imported by the executor only once dask.distributed is there (this module imports it), and
+on the workers when they unpickle a task or a plugin. Each map of a Dask executor registers
+a :class:`StageSetup` plugin under a token: the worker records the map's initializer and
+runs it at once, and a worker joining later gets the plugin (and so the set-up) when it
+registers with the scheduler. A task (:func:`dask_task`) carries the token and its item;
+before running, the worker makes the token's state the active one (:func:`activate`).
+
+An initializer keeps its worker state in its module's ``_W`` dict (the convention of every
+stage's initializer): going from one map's tasks to another's, a worker saves the dict of
+the one it leaves and restores the one it comes back to (at most :data:`STATES_KEPT`), so
+the maps of many sessions (``workbench batch``) share the workers without opening their
+sessions again at every switch.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+from collections.abc import Callable
+
+from distributed.diagnostics.plugin import WorkerPlugin
+
+__all__ = ["StageSetup", "WorkbenchWorker", "activate", "dask_task", "worker_setup", "suspicious", "STATES_KEPT"]
+
+#: Setups (sessions) a worker keeps the state of, for going back and forth between them.
+STATES_KEPT = 8
+
+_SETUPS: dict = {}           # token -> (initializer, initargs), registered by a StageSetup plugin
+_SAVED: dict = {}            # token -> a copy of the initializer's module state (its ``_W`` dict)
+_ACTIVE: list = [None]       # [token] whose state the modules hold now
+_TASK_LOCK = threading.RLock()   # one task at a time touches the module state of a worker process
+
+
+def _module_state(initializer) -> dict | None:
+    """The dict an initializer keeps its worker state in (its module's ``_W``), or None."""
+    mod = sys.modules.get(getattr(initializer, "__module__", "") or "")
+    w = getattr(mod, "_W", None)
+    return w if isinstance(w, dict) else None
+
+
+def activate(token: str) -> None:
+    """Make ``token``'s setup the worker's state: restore its saved state, or run its initializer.
+
+    The state of the setup left is saved first (at most :data:`STATES_KEPT` kept, the
+    oldest dropped), so coming back to it does not run its initializer again.
+
+    Raises
+    ------
+    RuntimeError
+        If no plugin registered ``token`` on this worker.
+    """
+    if _ACTIVE[0] == token:
+        return
+    if token not in _SETUPS:
+        raise RuntimeError(f"this Dask worker (pid {os.getpid()}) has no setup {token!r}: its WorkerPlugin "
+                           "did not reach it (was the map cancelled?)")
+    prev = _ACTIVE[0]
+    if prev in _SETUPS:
+        w = _module_state(_SETUPS[prev][0])
+        if w is not None:
+            _SAVED[prev] = dict(w)
+    initializer, initargs = _SETUPS[token]
+    w = _module_state(initializer)
+    _ACTIVE[0] = None
+    if w is not None and token in _SAVED:
+        w.clear()
+        w.update(_SAVED.pop(token))
+    else:
+        initializer(*initargs)
+    _ACTIVE[0] = token
+    while len(_SAVED) > STATES_KEPT:
+        _SAVED.pop(next(iter(_SAVED)))
+
+
+def dask_task(token: str | None, fn: Callable, x):
+    """One task: the map's setup made active (``token``; None: no initializer), then ``fn(x)``."""
+    with _TASK_LOCK:
+        if token is not None:
+            activate(token)
+        return fn(x)
+
+
+def worker_setup() -> dict:
+    """What this worker holds (for ``client.run``): ``pid``, the ``setups`` registered, the
+    ``active`` one, and whether the :class:`WorkbenchWorker` plugin ran (``workbench``)."""
+    return {"pid": os.getpid(), "setups": sorted(_SETUPS), "active": _ACTIVE[0],
+            "workbench": os.environ.get("WORKBENCH_DASK_WORKER") == "1"}
+
+
+def suspicious(dask_scheduler=None, keys=()) -> int:
+    """On the scheduler (``client.run_on_scheduler``): how many times the tasks ``keys`` were
+    lost with a worker that died (each such loss is a retry)."""
+    total = 0
+    for k in keys:
+        ts = dask_scheduler.tasks.get(k)
+        if ts is not None:
+            total += int(ts.suspicious)
+    return total
+
+
+class WorkbenchWorker(WorkerPlugin):
+    """Every worker, also one that joins later: one BLAS thread per worker process (the
+    tasks are the parallelism), and the package imported (a worker that cannot import it
+    fails here, by name)."""
+
+    name = "workbench"
+
+    def setup(self, worker):
+        for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(var, "1")
+        import workbench  # noqa: F401
+
+        os.environ["WORKBENCH_DASK_WORKER"] = "1"
+
+
+class StageSetup(WorkerPlugin):
+    """One map's worker set-up: ``initializer(*initargs)`` registered under ``token`` and run
+    at once on every worker, and on each worker that joins while the plugin stands.
+
+    Parameters
+    ----------
+    token : str
+    initializer : callable
+        An importable module-level function.
+    initargs : tuple
+    """
+
+    def __init__(self, token: str, initializer: Callable, initargs: tuple):
+        self.token, self.initializer, self.initargs = token, initializer, tuple(initargs)
+        self.name = f"workbench-setup-{token}"
+
+    def setup(self, worker):
+        with _TASK_LOCK:
+            _SETUPS[self.token] = (self.initializer, self.initargs)
+            activate(self.token)
+
+    def teardown(self, worker):
+        with _TASK_LOCK:
+            _SETUPS.pop(self.token, None)
+            _SAVED.pop(self.token, None)
+            if _ACTIVE[0] == self.token:
+                _ACTIVE[0] = None
