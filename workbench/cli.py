@@ -575,6 +575,9 @@ def build_parser() -> argparse.ArgumentParser:
     from workbench.cli_tracks import add_tracks_command
 
     add_tracks_command(sub)  # tracks SESSION merge|split|swap|delete|undo|list
+    from workbench.cli_batch import add_batch_command
+
+    add_batch_command(sub)  # batch SESSION_OR_GLOB... on one executor (serial, local, dask)
     return p
 
 

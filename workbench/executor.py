@@ -83,6 +83,8 @@ class _Closing:
     """Executors are context managers (a Dask one closes its client on exit)."""
 
     bar = None   # a TaskBar shared by every map (a batch), or None: one bar per map
+    tasks = 0    # tasks mapped so far
+    retries = 0  # tasks run again (a Dask worker lost); none here
 
     def close(self) -> None:
         pass
@@ -101,6 +103,7 @@ class SerialExecutor(_Closing):
 
     def map(self, fn, items, *, initializer=None, initargs=(), desc=None, unit="it", progress=True):
         items = list(items)
+        self.tasks += len(items)
         if initializer is not None:
             initializer(*initargs)
         with _map_bar(self, len(items), desc, unit, progress) as bar:
@@ -184,7 +187,9 @@ class ProcessExecutor(_Closing):
             serial.bar = self.bar
             yield from serial.map(fn, items, initializer=initializer, initargs=initargs, desc=desc,
                                             unit=unit, progress=progress)
+            self.tasks += serial.tasks
             return
+        self.tasks += len(items)
         ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() and not _rendered() else "spawn")
         pool = ProcessPoolExecutor(min(self.workers, len(items)), mp_context=ctx, initializer=_worker_init,
                                    initargs=(os.getpid(), initializer, initargs))
@@ -294,6 +299,8 @@ class DaskExecutor:
         self.tasks = 0
         self.retries = 0
         self.bar = None
+        self._live: set = set()          # futures of the maps running now (cancel_all)
+        self._cancelled = False
         self.address = None if address is None else _scheduler_address(address)
         if self.address is None:
             n = int(workers or default_workers())
@@ -336,6 +343,17 @@ class DaskExecutor:
     def dashboard_link(self) -> str | None:
         return None if self.client is None else self.client.dashboard_link
 
+    def cancel_all(self) -> None:
+        """Cancel the tasks of every map running now (in any thread), and refuse new maps:
+        a batch interrupted (Ctrl-C). The maps raise; nothing of their stages is committed."""
+        self._cancelled = True
+        live = list(self._live)
+        if live and self.client is not None:
+            try:
+                self.client.cancel(live, force=True)
+            except Exception:  # noqa: BLE001
+                pass
+
     def close(self) -> None:
         """Close the client (and the local cluster); safe to call twice."""
         client, cluster, self.client, self.cluster = self.client, self.cluster, None, None
@@ -367,8 +385,8 @@ class DaskExecutor:
 
         from workbench.dask_worker import StageSetup, dask_task, suspicious
 
-        if self.client is None:
-            raise ExecutorError("this Dask executor is closed")
+        if self.client is None or self._cancelled:
+            raise ExecutorError("this Dask executor is closed" if self.client is None else "the batch was interrupted")
         items = list(items)
         if not items:
             return
@@ -383,6 +401,7 @@ class DaskExecutor:
         futures = []
         try:
             futures = client.map(dask_task, [token] * len(items), [fn] * len(items), items, key=keys, pure=False)
+            self._live.update(futures)
             self.tasks += len(items)
             order = {f.key: i for i, f in enumerate(futures)}
             done = {}
@@ -405,8 +424,7 @@ class DaskExecutor:
                     self.retries += int(client.run_on_scheduler(suspicious, keys=keys))
                 except Exception:  # noqa: BLE001 - the count must not mask what ended the map
                     pass
-                for f in futures:
-                    f.release()
+                self._live.difference_update(futures)
                 if futures:
                     try:
                         client.cancel(futures)

@@ -214,7 +214,7 @@ class Session:
         >>> s.n_frames, s.camera_names
         (4, ['c0'])
         """
-        path = Path(path)
+        path = _store.local_path(path)               # a file:// URL as its folder
         if _store.check_new_session(path, overwrite):
             shutil.rmtree(path)
         cameras = list(cameras)
@@ -241,7 +241,9 @@ class Session:
         Parameters
         ----------
         path : str or path
-            The session folder (or its ``session.json``).
+            The session folder (or its ``session.json``), or a ``file://`` URL of it; another
+            fsspec URL (``memory://``, ``s3://``) is a DataError saying to stage it
+            (:func:`workbench.session.store.staged`).
 
         Returns
         -------
@@ -258,7 +260,7 @@ class Session:
             ``zarr.json`` disagrees with the manifest, a missing chunk file (array, chunk,
             frame and camera), a missing or resized product file. Nothing is written.
         """
-        path = Path(path)
+        path = _store.local_path(path)               # a file:// URL as its folder
         if path.name == SESSION_FILE and path.is_file():
             path = path.parent
         source = path / SESSION_FILE

@@ -959,3 +959,117 @@ def check_new_session(path: str | Path, overwrite: bool = False) -> bool:
         raise FileExistsError(f"{path}: folder is not empty" + ("" if is_session else " and is not a session") +
                               ("; pass overwrite=True to replace the session" if is_session else ""))
     return True
+
+
+# ---------------------------------------------------------------------------------------
+# Session paths as fsspec URLs (shared storage: ``file://``, ``memory://``, object stores)
+
+LOCAL_PROTOCOLS = ("file", "local")
+
+
+def url_protocol(path: str | Path) -> str | None:
+    """The fsspec protocol of ``path`` (``'memory'`` for ``memory://s``), None for a plain path."""
+    text = str(path)
+    m = re.match(r"^([A-Za-z][A-Za-z0-9+.-]*)://", text)
+    return m.group(1).lower() if m else None
+
+
+def local_path(path: str | Path) -> Path:
+    """A session path as a local folder: a plain path as is, a ``file://`` URL as its path.
+
+    Raises
+    ------
+    DataError
+        For a URL of another protocol (``memory://``, ``s3://``...): the session store
+        renames and syncs files, which an object store does not do; such a session runs
+        through a local copy (:func:`staged`, as ``workbench batch`` does).
+    """
+    proto = url_protocol(path)
+    if proto is None:
+        return Path(path)
+    if proto in LOCAL_PROTOCOLS:
+        text = str(path).split("://", 1)[1]
+        return Path(text if text.startswith("/") else "/" + text)
+    raise DataError(path, f"a session on the fsspec protocol {proto!r} is read and written through a local "
+                          "copy: run it with `workbench batch` (workbench.session.store.staged)")
+
+
+def _fs(url: str):
+    try:
+        import fsspec
+    except ImportError:
+        raise DataError(url, "a session URL needs fsspec: pip install fsspec") from None
+    try:
+        fs, root = fsspec.core.url_to_fs(url)
+    except (ImportError, ValueError) as e:
+        raise DataError(url, f"no fsspec filesystem for this URL: {e}") from None
+    return fs, root.rstrip("/")
+
+
+def _remote_files(fs, root: str) -> dict[str, int]:
+    """Relative path -> size of every file under ``root``."""
+    out = {}
+    for p, info in fs.find(root, detail=True).items():
+        if info.get("type", "file") == "file":
+            rel = p[len(root):].lstrip("/") if p.startswith(root) else p.split(root.lstrip("/"), 1)[-1].lstrip("/")
+            out[rel] = int(info.get("size") or 0)
+    return out
+
+
+@contextmanager
+def staged(url: str, stage_dir: str | Path | None = None):
+    """A session at an fsspec URL as a local folder for the time of a ``with`` block.
+
+    The session's files are copied into a new folder under ``stage_dir`` (default the
+    system's temporary folder; on a cluster, a folder every worker sees); the block
+    works on that folder; on a clean exit, the files that are new or changed (size or
+    sha256) are written back, the files gone are removed, and ``session.json`` is written
+    last, so a reader of the URL sees the old session or the new one, never a manifest
+    naming files not yet there. On an error nothing is written back. The local copy is
+    removed in every case.
+
+    Parameters
+    ----------
+    url : str
+        ``memory://...``, ``s3://...``, ``file://...`` (anything fsspec opens).
+    stage_dir : path-like, optional
+
+    Yields
+    ------
+    Path
+        The local session folder.
+
+    Raises
+    ------
+    DataError
+        If the URL holds no ``session.json``, naming it.
+    """
+    import shutil
+    import tempfile
+
+    fs, root = _fs(url)
+    if not fs.exists(f"{root}/{SESSION_FILE}"):
+        raise DataError(f"{url.rstrip('/')}/{SESSION_FILE}", "does not exist: not a session")
+    tmp = Path(tempfile.mkdtemp(prefix="workbench-staged-", dir=stage_dir))
+    local = tmp / (root.rsplit("/", 1)[-1] or "session")
+    try:
+        before = _remote_files(fs, root)
+        for rel in before:
+            dest = local / rel
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            fs.get_file(f"{root}/{rel}", str(dest))
+        yield local
+        after = {str(p.relative_to(local)): p for p in sorted(local.rglob("*")) if p.is_file() and p.name != LOCK_FILE}
+        for rel, p in after.items():
+            if rel == SESSION_FILE:
+                continue
+            if rel in before and before[rel] == p.stat().st_size and \
+                    sha256(fs.cat_file(f"{root}/{rel}")) == sha256(p.read_bytes()):
+                continue
+            fs.put_file(str(p), f"{root}/{rel}")
+        fs.put_file(str(local / SESSION_FILE), f"{root}/{SESSION_FILE}")
+        for rel in before:
+            if rel not in after and rel != LOCK_FILE:
+                fs.rm_file(f"{root}/{rel}")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

@@ -1,0 +1,174 @@
+"""Benchmark of ``workbench batch``: 4 small sessions on serial, a local process pool and a
+Dask LocalCluster of 2 worker processes, in one run.
+
+One session is synthesised (``--players``, ``--cameras``, ``--frames``, ``--size``, mattes
+only) and copied: each executor gets its own 4 fresh copies, so all run every stage
+(reconstruct, match, evaluate) on the same data. One untimed serial run on a fifth copy
+first fills the motion-library cache, so no executor pays for building the library.
+
+* **wall_s**: the batch's wall time per executor (the Dask cluster's start-up is left out,
+  and given as ``dask_startup_s``).
+* **speedup_vs**: ``{"serial": serial wall / this executor's wall}`` (dask and local).
+* **efficiency**: speed-up / workers (target >= 0.8 on 2 workers).
+* **identical**: every session's Table 1 equals the serial run's.
+* **task_s_median**: the median compute time of a task on a Dask worker (from the
+  cluster's task stream): the work ``w`` of one frame or track.
+* **overhead_per_task_s**: ``c``, the wall time per task of ``--noop-tasks`` tasks that do
+  nothing, mapped on the same 2-worker cluster through the executor (submit, schedule, run,
+  gather): the cost the scheduler and client add to each task, which a central scheduler
+  pays one task after another.
+
+**Projection** to P = 8, 32 and 128 workers for a season-sized batch (hundreds of sessions,
+so tasks are never short: no tail effects): each task costs a worker ``w`` and the central
+scheduler ``c`` that does not overlap, so ``T(P) = N w / P + N c`` and
+``E(P) = (N w / P) / T(P) = w / (w + P c)``, with ``w`` and ``c`` as measured here
+(``projected_efficiency``). A full-size frame (1920x1080, 12 cameras) costs far more than
+these small ones, so this ``w`` makes the projection a pessimistic one: the ``w`` that
+keeps E >= 0.8 at P workers is ``4 P c`` (``w_for_0.8_s``).
+
+The box is 2 shared vCPUs (other work runs beside it): compare figures within one run; the
+load average is printed.
+
+    python bench/batch.py [--json] [--players 2] [--cameras 4] [--frames 12] [--size 320x180]
+                          [--noop-tasks 400] [--keep DIR]
+
+``--json`` prints exactly one JSON object as the last line of stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def _noop(x):
+    return x
+
+
+def _synth(folder: Path, args) -> Path:
+    from workbench.pipeline import record_synth
+    from workbench.synth.generate import SynthParams, synthesize_session
+    from workbench.synth.noise import NoiseParams
+    from workbench.synth.rig import RigParams
+    from workbench.synth.scene import SceneParams
+
+    params = SynthParams(scene=SceneParams(n_players=args.players, n_frames=args.frames, seed=args.seed),
+                         rig=RigParams(n_cameras=args.cameras, image_size=tuple(args.size), seed=args.seed),
+                         noise=NoiseParams(seed=args.seed, unusable_rate=0.0), rgb=False, workers=1)
+    out = folder / "template"
+    session, _ = synthesize_session(out, params, progress=False)
+    record_synth(session, params)
+    return out
+
+
+def _copies(template: Path, folder: Path, n: int) -> list[str]:
+    out = []
+    for i in range(n):
+        p = folder / f"match{i + 1}"
+        shutil.copytree(template, p, symlinks=True)
+        out.append(str(p.resolve()))
+    return out
+
+
+def run(args) -> dict:
+    from distributed import get_task_stream
+
+    from workbench.batch import run_batch
+    from workbench.executor import DaskExecutor, ProcessExecutor, SerialExecutor
+
+    root = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench-batch-"))
+    root.mkdir(parents=True, exist_ok=True)
+    try:
+        template = _synth(root, args)
+        run_batch(_copies(template, root / "warm", 1), executor=SerialExecutor(), progress=False, log=None)
+        walls, reps = {}, {}
+        load = [os.getloadavg()[0]]
+        for name in ("serial", "local"):
+            paths = _copies(template, root / name, args.sessions)
+            ex = SerialExecutor() if name == "serial" else ProcessExecutor(args.workers)
+            t0 = time.perf_counter()
+            reps[name] = run_batch(paths, executor=ex, progress=False, log=None)
+            walls[name] = time.perf_counter() - t0
+            load.append(os.getloadavg()[0])
+        t0 = time.perf_counter()
+        with DaskExecutor(workers=args.workers) as ex:
+            startup = time.perf_counter() - t0
+            paths = _copies(template, root / "dask", args.sessions)
+            with get_task_stream(ex.client) as ts:
+                t0 = time.perf_counter()
+                reps["dask"] = run_batch(paths, executor=ex, progress=False, log=None)
+                walls["dask"] = time.perf_counter() - t0
+            load.append(os.getloadavg()[0])
+            durations = [ss["stop"] - ss["start"] for d in ts.data for ss in d.get("startstops", ())
+                         if ss.get("action") == "compute"]
+            list(ex.map(_noop, range(10), progress=False))            # warm
+            t0 = time.perf_counter()
+            list(ex.map(_noop, range(args.noop_tasks), progress=False))
+            c = (time.perf_counter() - t0) / args.noop_tasks
+            workers = ex.workers
+    finally:
+        if not args.keep:
+            shutil.rmtree(root, ignore_errors=True)
+    ref = {Path(p).name: r["table1"] for p, r in reps["serial"]["sessions"].items()}
+    identical = {k: all(r["table1"] == ref[Path(p).name] and "error" not in r for p, r in rep["sessions"].items())
+                 for k, rep in reps.items()}
+    w = statistics.median(durations) if durations else float("nan")
+    speedup = {k: walls["serial"] / walls[k] for k in ("local", "dask")}
+    return {
+        "sessions": args.sessions, "session": {"players": args.players, "cameras": args.cameras,
+                                               "frames": args.frames, "size": list(args.size)},
+        "workers": {"serial": 1, "local": args.workers, "dask": workers},
+        "wall_s": {k: round(v, 2) for k, v in walls.items()},
+        "dask_startup_s": round(startup, 2),
+        "speedup_vs": {"serial": {k: round(v, 3) for k, v in speedup.items()}},
+        "efficiency": {k: round(v / args.workers, 3) for k, v in speedup.items()},
+        "identical": identical,
+        "tasks": {k: rep["tasks"] for k, rep in reps.items()}, "retries": reps["dask"]["retries"],
+        "task_s_median": round(w, 4), "tasks_timed": len(durations),
+        "overhead_per_task_s": round(c, 5), "noop_tasks": args.noop_tasks,
+        "projected_efficiency": {str(P): round(w / (w + P * c), 3) for P in (8, 32, 128)},
+        "w_for_0.8_s": {str(P): round(4 * P * c, 3) for P in (8, 32, 128)},
+        "model": "E(P) = w / (w + P c): w task work, c scheduler overhead per task, not overlapped",
+        "load_average_1min": [round(x, 1) for x in load],
+    }
+
+
+def main(argv=None) -> int:
+    from workbench.cli_args import parse_size
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--json", action="store_true", help="one JSON object as the last line")
+    p.add_argument("--sessions", type=int, default=4)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--players", type=int, default=2)
+    p.add_argument("--cameras", type=int, default=4)
+    p.add_argument("--frames", type=int, default=12)
+    p.add_argument("--size", type=parse_size, default=(320, 180))
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--noop-tasks", type=int, default=400, dest="noop_tasks")
+    p.add_argument("--keep", default=None, help="keep the sessions in this folder")
+    args = p.parse_args(argv)
+    r = run(args)
+    if args.json:
+        print(json.dumps(r))
+        return 0
+    for k in ("serial", "local", "dask"):
+        sp = r["speedup_vs"]["serial"].get(k)
+        extra = "" if sp is None else f"  speedup_vs serial {sp:.2f}  efficiency {r['efficiency'][k]:.2f}"
+        print(f"{k:7s} {r['wall_s'][k]:8.1f} s  ({r['workers'][k]} workers){extra}  identical {r['identical'][k]}")
+    print(f"dask start-up {r['dask_startup_s']} s, task median {r['task_s_median']} s over {r['tasks_timed']}, "
+          f"overhead {1000 * r['overhead_per_task_s']:.2f} ms/task, retries {r['retries']}")
+    print(f"projected efficiency ({r['model']}): {r['projected_efficiency']}")
+    print(f"load average: {r['load_average_1min']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
