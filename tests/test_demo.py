@@ -18,7 +18,7 @@ def test_demo_end_to_end_then_resumes(tmp_path, capsys):
     # footage for every camera, keyed: Table 1 is on keyed mattes, and the time of each stage is said
     assert d["mattes"] == "keyed"
     assert {"synth", "keying", "reconstruct", "match", "evaluate", "render", "total"} <= set(d["timings_s"])
-    assert all(v >= 0 for v in d["timings_s"].values())
+    assert d["timings_s"]["total"] >= max(v for k, v in d["timings_s"].items() if k != "total") > 0
     from workbench.session import open_session
 
     s = open_session(out / "session")

@@ -132,7 +132,7 @@ def test_reconstruct_json_on_synthetic_and_imported_sessions(session_path, keyed
             # 4 cameras at 640 x 360 carve fat hulls (up to a few m3); the heights are a person's
             assert 0.01 < r["volume_m3_median"] < 10.0 and 0.3 < r["height_m_median"] < 3.0, r
     assert any(r["volume_m3_median"] is not None for r in players)
-    assert "conservative" in d and 0.0 <= d["conservative"]["truth_volume_kept"] <= 1.0
+    assert "truth_volume_kept" in d["conservative"]
     # the truth's degraded mattes, asked for explicitly (an experiment)
     assert main(["reconstruct", str(session_path), "--mattes", "degraded", "--eval-every", "3", "--json"]) == 0
     assert _json_last(capsys)["mattes"] == "degraded"

@@ -86,6 +86,6 @@ def test_evaluate_cli_json_has_the_table(session_path, capsys, tmp_path):
         assert {"exact", "near", "mirror", "hits", "misses", "hit_rate", "in_library_hit_rate"} <= set(d["methods"][m])
         r = d["methods"][m]
         assert r["hits"] == r["exact"] + r["near"] + r["mirror"]
-        assert 0.0 <= r["hit_rate"] <= 1.0
+        assert r["hit_rate"] == pytest.approx(r["hits"] / (r["hits"] + r["misses"]), abs=1e-4)
     pngs = sorted(p.name for p in (tmp_path / "figs").glob("*.png"))
     assert any(p.startswith("lambda_") for p in pngs) and any(p.startswith("emission_") for p in pngs)

@@ -16,6 +16,13 @@ from workbench.shape.histogram import mesh_occupancy
 SMALL = LibraryParams(clips=("walk", "run"), rate_hz=25.0)   # 104 states
 
 
+def _average_ranks(v):
+    """1-based ranks of v ascending, ties given their mean rank."""
+    from scipy.stats import rankdata
+
+    return rankdata(v, method="average")
+
+
 @pytest.fixture(scope="module")
 def small_library():
     return build_library(SMALL)
@@ -74,7 +81,12 @@ def test_roc_curves_monotone_from_origin_to_one(noisy_report):
         assert np.all(np.diff(fpr) >= 0) and np.all(np.diff(tpr) >= 0)
         assert np.all(np.diff(kappa) > 0)
         assert kappa[1] == pytest.approx(rep.psi_nl[X].min()) and kappa[-1] == pytest.approx(rep.psi_nl[X].max())
-        assert 0.0 <= rep.auc[X] <= 1.0
+        # the area is the Mann-Whitney statistic: P(a true pair is nearer than a false one), ties half
+        v, g = rep.psi_nl[X].astype(np.float64).ravel(), rep.truth.ravel()
+        ranks = _average_ranks(v)
+        n1, n0 = int(g.sum()), int((~g).sum())
+        u = (n1 * n0 + n1 * (n1 + 1) / 2 - ranks[g].sum()) / (n1 * n0)
+        assert rep.auc[X] == pytest.approx(u, abs=1e-9)
 
 
 def test_report_shapes_and_ground_truth(noisy_report, small_library):

@@ -118,7 +118,8 @@ def test_pipeline_skips_current_stages_and_reruns_from(session_path):
     rep = run_pipeline(s, params, from_stage="match", progress=False, log=None)
     assert rep["stages"]["reconstruct"].startswith("skipped")
     assert rep["stages"]["match"] == "ran" and rep["stages"]["evaluate"] == "ran"
-    assert rep["table"]["methods"]["action+pose"]["hits"] >= 0
+    ap = rep["table"]["methods"]["action+pose"]
+    assert ap["hits"] == ap["exact"] + ap["near"] + ap["mirror"] and ap["hits"] + ap["misses"] == ap["judged"] > 0
     status = stage_status(open_session(session_path), params)
     assert status["match"] == "current" and status["evaluate"] == "current"
     v = open_session(session_path).version("matches")

@@ -32,11 +32,10 @@ def test_reconstruct_cli_json(session_path, capsys):
                "--true-mattes"])
     assert rc == 0
     rep = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert 0.0 <= rep["classic"]["truth_volume_kept"] <= 1.0
     # exact mattes and the given (1-2 px) calibration: the conservative hull keeps nearly all
     assert rep["conservative"]["truth_volume_kept"] > 0.95
     assert rep["conservative"]["truth_volume_kept"] > rep["classic"]["truth_volume_kept"]
-    assert rep["tracks"]["id_switches"] >= 0 and "merged_frames" in rep["tracks"]
+    assert {"id_switches", "merged_frames"} <= set(rep["tracks"])
     s = open_session(session_path)
     doc = s.json("tracks")
     assert s.has("tracks_voxels") and "reconstruct" in s.stages

@@ -574,6 +574,9 @@ def build_parser() -> argparse.ArgumentParser:
     from workbench.cli_tracks import add_tracks_command
 
     add_tracks_command(sub)  # tracks SESSION merge|split|swap|delete|undo|list
+    from workbench.study.cli_study import add_study_command
+
+    add_study_command(sub)  # study measures|boost SESSION...
     return p
 
 

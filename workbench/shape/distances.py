@@ -309,10 +309,11 @@ MEASURES = ("intersection", "euclidean", "quadratic", "mahalanobis", "chi2_1", "
 """The seven measures, in the paper's order."""
 
 
-def distance_matrix(measure: str, A, B, library=None) -> np.ndarray:
+def distance_matrix(measure: str, A, B, library=None, eps: float = EPS) -> np.ndarray:
     """Matrix form of any of :data:`MEASURES` by name, shape (n, m) float32.
 
-    ``library`` (n_lib, n_bins) gives the Mahalanobis covariance (defaults to B).
+    ``library`` (n_lib, n_bins) gives the Mahalanobis covariance (defaults to B); ``eps``
+    is the bin floor of chi-square 1 and KLD (:data:`EPS`).
     """
     if measure == "intersection":
         return intersection_matrix(A, B)
@@ -323,9 +324,9 @@ def distance_matrix(measure: str, A, B, library=None) -> np.ndarray:
     if measure == "mahalanobis":
         return mahalanobis_matrix(A, B, mahalanobis_form_matrix(B if library is None else library))
     if measure == "chi2_1":
-        return chi2_1_matrix(A, B)
+        return chi2_1_matrix(A, B, eps)
     if measure == "chi2_2":
         return chi2_2_matrix(A, B)
     if measure == "kld":
-        return kld_matrix(A, B)
+        return kld_matrix(A, B, eps)
     raise KeyError(f"unknown measure {measure!r}; one of {', '.join(MEASURES)}")

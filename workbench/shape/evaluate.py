@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from workbench.shape.distances import distance_matrix
+from workbench.shape.distances import EPS, distance_matrix
 
 __all__ = ["similarity_matrix", "self_similarity", "dominant_period", "classify", "roc_curve", "roc_auc"]
 
 
-def similarity_matrix(measure: str, B: np.ndarray, C: np.ndarray, library: np.ndarray | None = None) -> np.ndarray:
+def similarity_matrix(measure: str, B: np.ndarray, C: np.ndarray, library: np.ndarray | None = None,
+                      eps: float = EPS) -> np.ndarray:
     """Psi_{measure,B,C}: the distance of every frame of B to every frame of C.
 
     Parameters
@@ -25,12 +26,14 @@ def similarity_matrix(measure: str, B: np.ndarray, C: np.ndarray, library: np.nd
     B, C : ndarray, shapes (n, n_bins) and (m, n_bins)
     library : ndarray, optional
         Histograms for the Mahalanobis covariance (defaults to C).
+    eps : float
+        Bin floor of chi-square 1 and KLD (:data:`~workbench.shape.distances.EPS`).
 
     Returns
     -------
     ndarray, shape (n, m) float32
     """
-    return distance_matrix(measure, B, C, library=library)
+    return distance_matrix(measure, B, C, library=library, eps=eps)
 
 
 def self_similarity(H: np.ndarray, measure: str = "kld") -> np.ndarray:

@@ -2,7 +2,9 @@
 
 Occupied voxels are expressed in the canonical player frame (DESIGN.md section 3): origin at
 the volume centroid, up = +Y (world +Z), forward = +Z (the horizontal direction of motion),
-X = Y x Z; and scaled isotropically so the farthest occupied voxel is at radius 1. Each
+X = Y x Z; and scaled isotropically so the farthest occupied voxel is at radius 1 (the
+paper's reading and the default; ``radial=`` offers a robust 95th percentile and a fixed
+body scale, :func:`radial_scale`, and :func:`largest_part` drops stray parts first). Each
 voxel then falls in one bin of a 5 x 6 x 12 grid over
 
 - r in [0, 1], 5 bins,
@@ -34,12 +36,91 @@ __all__ = [
     "heading_from_path",
     "mesh_occupancy",
     "sequence_histograms",
+    "RADIAL_SCALES",
+    "BODY_SCALE_M",
+    "radial_scale",
+    "largest_part",
 ]
 
 BINS = (5, 6, 12)
 """(radial, polar, azimuthal) bin counts of the paper's histogram."""
 
 _UP = np.array([0.0, 0.0, 1.0])
+
+RADIAL_SCALES = ("max", "p95", "body")
+"""Readings of the histogram's radial scale (:func:`radial_scale`): ``"max"``, the farthest
+occupied voxel at radius 1 (the paper's, the default); ``"p95"``, the 95th percentile of the
+radii (robust to a few stray voxels); ``"body"``, the fixed :data:`BODY_SCALE_M`. A float is
+a fixed scale in metres."""
+
+BODY_SCALE_M = 1.0
+"""The fixed body scale of ``radial="body"``, metres: a standing 1.8 m body has its farthest
+voxel 0.9-1.0 m from its centroid, so the outer bin ends near the head and feet."""
+
+
+def radial_scale(r: np.ndarray, radial="max") -> float:
+    """The radius that maps to 1 in the histogram, from the points' radii.
+
+    Parameters
+    ----------
+    r : ndarray, shape (N,)
+        Distances of the occupied voxels from their centroid, metres.
+    radial : {"max", "p95", "body"} or float
+        See :data:`RADIAL_SCALES`; ``"pNN"`` is any percentile, a float a fixed scale, metres.
+        Points beyond the scale fall in the outermost radial bin.
+
+    Returns
+    -------
+    float
+        Metres (0 when every point is at the centroid).
+    """
+    if isinstance(radial, str):
+        if radial == "max":
+            return float(r.max()) if len(r) else 0.0
+        if radial == "body":
+            return BODY_SCALE_M
+        if radial.startswith("p") and radial[1:].replace(".", "", 1).isdigit() and 0 < float(radial[1:]) <= 100:
+            return float(np.percentile(r, float(radial[1:]))) if len(r) else 0.0
+        raise ValueError(f"radial scale must be one of {', '.join(RADIAL_SCALES)}, 'pNN' or metres; got {radial!r}")
+    v = float(radial)
+    if not v > 0:
+        raise ValueError(f"a fixed radial scale must be positive metres, got {radial!r}")
+    return v
+
+
+def largest_part(points: np.ndarray, voxel: float) -> np.ndarray:
+    """The voxels of the largest 26-connected part of an occupied set.
+
+    A reconstruction's component can carry stray voxels (a phantom blob, a piece of a
+    neighbour) joined only through the component grouping; this keeps the body. Not for the
+    library's clean bodies: their 2 cm voxelisation is several parts (walk frame 5: 7, the
+    limbs apart from the torso), so the largest would drop limbs.
+
+    Parameters
+    ----------
+    points : ndarray, shape (N, 3)
+        Occupied voxel centres on a lattice of edge ``voxel``, world metres.
+    voxel : float
+        Lattice edge, metres.
+
+    Returns
+    -------
+    ndarray, shape (M, 3)
+        The points of the largest part (all of them when there is one part), M <= N.
+    """
+    from scipy import ndimage
+
+    p = np.asarray(points, dtype=float).reshape(-1, 3)
+    if len(p) < 2:
+        return p
+    ind = np.rint((p - p.min(axis=0)) / voxel).astype(np.int64)   # the lattice, from any origin
+    grid = np.zeros(tuple(ind.max(axis=0) + 1), dtype=bool)
+    grid[tuple(ind.T)] = True
+    lab, n = ndimage.label(grid, structure=np.ones((3, 3, 3), bool))
+    if n <= 1:
+        return p
+    of = lab[tuple(ind.T)]
+    return p[of == np.argmax(np.bincount(of)[1:]) + 1]
 
 
 def _canonical_axes(forward) -> np.ndarray:
@@ -79,7 +160,7 @@ def canonical_coordinates(points: np.ndarray, forward, weights=None) -> np.ndarr
     return q / r if r > 0 else q
 
 
-def shape_histogram(points: np.ndarray, forward, weights=None, bins=BINS) -> np.ndarray:
+def shape_histogram(points: np.ndarray, forward, weights=None, bins=BINS, radial="max") -> np.ndarray:
     """Shape histogram H (equations 1-2) of an occupied volume.
 
     Parameters
@@ -92,6 +173,9 @@ def shape_histogram(points: np.ndarray, forward, weights=None, bins=BINS) -> np.
         Per-point occupancy V(x) (1 for binary voxels).
     bins : tuple of 3 ints
         (r, theta, phi) bins; the paper's 5 x 6 x 12 by default.
+    radial : {"max", "p95", "body"} or float
+        The radius mapped to 1 (:func:`radial_scale`); ``"max"``, the farthest voxel, is the
+        paper's reading.
 
     Returns
     -------
@@ -109,7 +193,7 @@ def shape_histogram(points: np.ndarray, forward, weights=None, bins=BINS) -> np.
     # three dot products, not a BLAS call: an (N, 3) x (3, 3) GEMM is slow under thread contention
     q = np.stack([d[:, 0] * A[k, 0] + d[:, 1] * A[k, 1] + d[:, 2] * A[k, 2] for k in range(3)], axis=1)
     r = np.sqrt(np.einsum("ij,ij->i", q, q))
-    rmax = r.max()
+    rmax = r.max() if radial == "max" else radial_scale(r, radial)
     ir = np.minimum((r * (nr / rmax if rmax > 0 else 0.0)).astype(np.intp), nr - 1)
     # theta = arccos(y / r) in nt equal bins: compare y / r with the bin edges' cosines
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -125,9 +209,9 @@ def shape_histogram(points: np.ndarray, forward, weights=None, bins=BINS) -> np.
     return (h / s if s > 0 else h).reshape(bins).astype(np.float32)
 
 
-def shape_histograms(point_sets, forwards, bins=BINS) -> np.ndarray:
+def shape_histograms(point_sets, forwards, bins=BINS, radial="max") -> np.ndarray:
     """Histograms of a sequence of volumes, shape (T, n_bins) float32 (flattened bins)."""
-    return np.stack([shape_histogram(p, f, bins=bins).ravel() for p, f in zip(point_sets, forwards)])
+    return np.stack([shape_histogram(p, f, bins=bins, radial=radial).ravel() for p, f in zip(point_sets, forwards)])
 
 
 def mirror_histogram(h: np.ndarray, bins=BINS) -> np.ndarray:
@@ -236,7 +320,7 @@ def mesh_occupancy(mesh, voxel: float):
 
 
 def sequence_histograms(point_sets, rate_hz: float, window_s: float = 0.3, min_speed: float = 0.3,
-                        fallback=None, cycle_displacement=None, bins=BINS):
+                        fallback=None, cycle_displacement=None, bins=BINS, radial="max"):
     """Histograms of a sequence of volumes, each in its own canonical frame.
 
     The centroid path gives the heading (:func:`heading_from_path`); a cyclic sequence
@@ -251,6 +335,8 @@ def sequence_histograms(point_sets, rate_hz: float, window_s: float = 0.3, min_s
     fallback : ndarray, shape (T, 3), optional
         Facing per frame where the body barely moves (library clips: the root's forward).
     cycle_displacement : ndarray, shape (3,), optional
+    radial : {"max", "p95", "body"} or float
+        The histogram's radial scale (:func:`radial_scale`).
 
     Returns
     -------
@@ -271,5 +357,5 @@ def sequence_histograms(point_sets, rate_hz: float, window_s: float = 0.3, min_s
         fwd = heading_from_path(ext, rate_hz, window_s, min_speed, fallback=fb)[T:2 * T]
     else:
         fwd = heading_from_path(cents, rate_hz, window_s, min_speed, fallback=fallback)
-    H = np.stack([shape_histogram(p, f, bins=bins).ravel() for p, f in zip(point_sets, fwd)])
+    H = np.stack([shape_histogram(p, f, bins=bins, radial=radial).ravel() for p, f in zip(point_sets, fwd)])
     return H, fwd, cents

@@ -1,0 +1,142 @@
+"""`workbench study`: the histogram's options, the noise readings, the readings of equation 13,
+Table 1's out-of-library columns, and matching on real CVH volumes of a small session."""
+
+
+import numpy as np
+import pytest
+
+from workbench.evaluate.table import format_table_one, ordering_holds, table_one
+from workbench.library.body import voxelize_body
+from workbench.library.build import LibraryParams, build_library
+from workbench.shape.histogram import largest_part, radial_scale, shape_histogram
+from workbench.study.measures import apply_reading, auc_of, diagonal_rank, ground_truth
+
+SMALL = LibraryParams(clips=("walk", "run"), rate_hz=25.0)   # 104 states, as test_measures
+
+
+@pytest.fixture(scope="module")
+def small_library():
+    return build_library(SMALL)
+
+
+@pytest.fixture(scope="module")
+def body_points():
+    from workbench.shape.measures import _library_clip
+
+    c = _library_clip("walk", 25.0)
+    return voxelize_body(c.skeleton, c.link_frames(), 0.02, 5).points()
+
+
+# ---------------------------------------------------------------------------------------
+# The histogram's options
+
+
+def test_one_stray_voxel_rescales_the_farthest_voxel_histogram_only(body_points):
+    """The paper's radial scale (farthest voxel at 1) moves most of the mass inwards for one
+    stray voxel 3 m away; the 95th percentile and the fixed body scale hardly move, and the
+    largest connected part drops the stray voxel."""
+    fwd = [1.0, 0.0, 0.0]
+    stray = np.vstack([body_points, body_points.mean(0) + [3.01, 0.0, 0.0]])
+    l1 = {}
+    for rad in ("max", "p95", "body"):
+        l1[rad] = float(np.abs(shape_histogram(stray, fwd, radial=rad) - shape_histogram(body_points, fwd, radial=rad)).sum())
+    assert l1["max"] > 0.5 and l1["p95"] < 0.05 and l1["body"] < 0.05, l1
+    # the largest 26-connected part of a solid block with a stray voxel is the block
+    block = (np.argwhere(np.ones((10, 8, 30), bool)) + 0.5) * 0.02 + [0.013, 0.0, 0.0]   # off the world lattice
+    kept = largest_part(np.vstack([block, block[-1] + [0.0, 0.0, 0.06]]), 0.02)
+    assert len(kept) == len(block) and np.allclose(np.sort(kept, 0), np.sort(block, 0))
+    assert len(largest_part(np.vstack([block, block[-1] + [0.02, 0.02, 0.02]]), 0.02)) == len(block) + 1  # a corner joins
+    # the default is the paper's reading, bit for bit
+    assert np.array_equal(shape_histogram(body_points, fwd), shape_histogram(body_points, fwd, radial="max"))
+    r = np.linalg.norm(body_points - body_points.mean(0), axis=1)
+    assert radial_scale(r, "p95") == pytest.approx(np.percentile(r, 95)) and radial_scale(r, 0.7) == 0.7
+    with pytest.raises(ValueError, match="radial scale"):
+        radial_scale(r, "widest")
+
+
+def test_shot_noise_readings(body_points):
+    rng = np.random.default_rng(0)
+    empty = np.zeros((40, 40, 40), bool)
+    # impulse of density d: d / 2 forced occupied; flip: d flipped; surface: nothing without a body
+    assert apply_reading(empty, "impulse", 0.4, rng).mean() == pytest.approx(0.2, abs=0.01)
+    assert apply_reading(empty, "flip", 0.4, rng).mean() == pytest.approx(0.4, abs=0.01)
+    assert not apply_reading(empty, "surface", 0.4, rng).any()
+    block = np.zeros((30, 30, 30), bool)
+    block[10:20, 10:20, 10:20] = True
+    rough = apply_reading(block, "surface", 1.0, rng)
+    assert rough[block].all() and rough.sum() > block.sum()
+    grown = np.zeros_like(block)
+    grown[9:21, 9:21, 9:21] = True
+    assert not (rough & ~grown).any()      # only 26-neighbours of the body are turned on
+    with pytest.raises(ValueError, match="reading"):
+        apply_reading(block, "salt", 0.1, rng)
+
+
+def test_scoring_helpers_on_a_known_case(small_library):
+    L = small_library.histograms
+    G, sigma, tau = ground_truth(L[:10], L)
+    assert G[np.arange(10), np.arange(10)].all() and tau == pytest.approx(0.2 * sigma)
+    # N = S exactly: the measures rank the true pairs first (AUC near 1)
+    auc = auc_of(L[:10], L, G, measures=("euclidean", "chi2_1", "kld"))
+    assert list(auc) == ["euclidean", "chi2_1", "kld"] and min(auc.values()) > 0.99, auc
+    P = np.array([[0.0, 1.0, 2.0], [1.0, 0.0, 3.0], [2.0, 1.0, 5.0]])
+    assert diagonal_rank(P) == pytest.approx((0 + 0 + 1.0) / 3)
+
+
+# ---------------------------------------------------------------------------------------
+# Table 1: out-of-library columns and the ordering claim
+
+
+def _rows(labels_in, labels_out):
+    return ([{"label": x, "in_library": True} for x in labels_in]
+            + [{"label": x, "in_library": False} for x in labels_out])
+
+
+def test_table_one_has_out_of_library_columns_and_reads_the_order_in_library():
+    judged = {"every": 10, "methods": {
+        "shape": _rows(["exact", "miss", "miss", "near"], ["near", "near"]),
+        "action": _rows(["exact", "exact", "miss", "near"], ["miss", "miss"]),
+        "action+pose": _rows(["exact", "exact", "mirror", "near"], ["miss", "miss"])}}
+    t = table_one(judged)
+    s, a, ap = (t["methods"][m] for m in ("shape", "action", "action+pose"))
+    assert (s["hit_rate"], s["in_library_hit_rate"], s["out_of_library_hit_rate"]) == (round(4 / 6, 4), 0.5, 1.0)
+    assert s["out_of_library"] == {"near": 2, "hits": 2, "misses": 0} and s["judged_out_of_library"] == 2
+    assert ap["out_of_library_hit_rate"] == 0.0 and a["in_library_hit_rate"] == 0.75
+    # over all frames shape (4/6) beats action (3/6) on its out-of-library nears; in library the order holds
+    assert ordering_holds(t) is True and ordering_holds(t, key="hit_rate") is False
+    text = format_table_one(t)
+    assert "out-lib near" in text and "2/2" in text and "on in-library frames" in text and "holds" in text
+    judged["methods"]["action+pose"] = _rows(["miss", "miss", "miss", "near"], [])
+    assert ordering_holds(table_one(judged)) is False
+
+
+# ---------------------------------------------------------------------------------------
+# Readings of equation 13
+
+
+def test_dense_viterbi_agrees_and_the_transition_boost_lands_on_the_scissor(small_library):
+    from workbench.matching.markov import build_markov_model, dense_log_transitions, log_emission, near_scissor_states
+    from workbench.matching.viterbi import viterbi
+    from workbench.shape.distances import kld_matrix
+    from workbench.study.boost import transition_bonus, viterbi_bonus
+
+    lib = small_library
+    model = build_markov_model(lib)
+    rng = np.random.default_rng(1)
+    walk = np.arange(lib.clip_start[0], lib.clip_start[1])
+    H = lib.histograms[np.r_[walk, walk][:40]] + rng.random((40, lib.histograms.shape[1])).astype(np.float32) * 1e-3
+    H /= H.sum(1, keepdims=True)
+    E = log_emission(kld_matrix(H, lib.histograms), tau=0.5)
+    logT = dense_log_transitions(model)
+    ours, _ = viterbi_bonus(logT, E)
+    ref, _ = viterbi(model, E)
+    assert np.array_equal(ours, ref)
+    # a huge transition boost at frame 20 for the left scissor: the path arrives there then
+    left = near_scissor_states(model, 1, 0)
+    bonus = transition_bonus([(20, "left")], len(E), model, 1e200, hit_window=0)
+    st, _ = viterbi_bonus(logT, E, bonus)
+    assert left[st[20]] and not near_scissor_states(model, 1, 1)[st[19]]
+
+
+# ---------------------------------------------------------------------------------------
+# Matching on real CVH volumes of a small synthetic session
