@@ -574,6 +574,9 @@ def build_parser() -> argparse.ArgumentParser:
     from workbench.cli_tracks import add_tracks_command
 
     add_tracks_command(sub)  # tracks SESSION merge|split|swap|delete|undo|list
+    from workbench.capture.cli_calibrate import add_calibrate_command
+
+    add_calibrate_command(sub)  # calibrate SESSION | --image FILE --init FILE
     return p
 
 

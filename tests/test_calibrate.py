@@ -1,0 +1,155 @@
+"""Calibration from the pitch markings: the model asset, initialisation, refinement, tracking, CLI."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from workbench.capture import calibrate as cb
+from workbench.capture.camera import Camera
+from workbench.capture.pitch import Pitch
+from workbench.cli import main
+
+W, H = 640, 360
+# a wide shot from the south stand over the west half, with barrel distortion
+TRUE = Camera.look_at([-20.0, -70.0, 20.0], [-30.0, 0.0, 0.0], 1450 * W / 1920, (W, H),
+                      dist=[-0.05, 0.01, 0.0, 0.0, 0.0])
+# pitch points an operator would click: corner, penalty-area corners, halfway ends, goal-area corner, centre
+CLICKS = np.array([[-52.5, -34.0], [-36.0, -20.16], [-36.0, 20.16], [0.0, -34.0], [0.0, 34.0],
+                   [-47.0, -9.16], [0.0, 0.0]])
+
+
+@pytest.fixture(scope="module")
+def texture():
+    return Pitch().texture(resolution_m=0.05)
+
+
+def _render(cam, texture):
+    from workbench.synth.background import render_background
+
+    return render_background(cam, texture)
+
+
+@pytest.fixture(scope="module")
+def frame(texture):
+    return _render(TRUE, texture)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return cb.pitch_model()
+
+
+def _error_px(true: Camera, est: Camera, model) -> tuple[float, float]:
+    """Median and 95th percentile distance (px) between the model's points as the two cameras project them."""
+    P, _ = model.samples(0.5)
+    v = cb._visible(true, P)
+    e = np.linalg.norm(true.project(P[v])[0] - est.project(P[v])[0], axis=1)
+    return float(np.median(e)), float(np.percentile(e, 95))
+
+
+def _clicks(cam, noise_px=0.0, seed=0):
+    uv = cam.project(np.c_[CLICKS, np.zeros(len(CLICKS))])[0]
+    return uv + np.random.default_rng(seed).normal(0.0, noise_px, uv.shape)
+
+
+def test_asset_agrees_with_pitch():
+    doc = json.loads(cb.PITCH_ASSET.read_text())
+    made = Pitch().named_markings(arc_step=doc["arc_step"])
+    assert set(doc["lines"]) == set(made)
+    for name, pl in made.items():
+        a = np.asarray(doc["lines"][name])
+        assert a.shape == (len(pl), 3), name
+        np.testing.assert_allclose(a[:, :2], pl, atol=1e-6, err_msg=name)
+        assert np.all(a[:, 2] == 0.0)
+    m = cb.pitch_model()
+    assert "centre_spot" not in m.lines and "penalty_arc_east" in m.lines
+    # another size comes from Pitch itself
+    small = cb.pitch_model(100.0, 64.0)
+    np.testing.assert_allclose(small.lines["touchline_south"], [[-50, -32], [50, -32]])
+
+
+def test_initialisation_from_exact_points_is_the_camera():
+    pin = Camera(TRUE.K, np.zeros(5), TRUE.R, TRUE.t, TRUE.size)
+    cam, Hm = cb.initial_camera(_clicks(pin), CLICKS, (W, H))
+    assert cam.K[0, 0] == pytest.approx(pin.K[0, 0], rel=1e-4)
+    np.testing.assert_allclose(cam.centre, pin.centre, atol=1e-2)
+    np.testing.assert_allclose(Hm, cb.camera_homography(pin), rtol=1e-4, atol=1e-6)
+
+
+def test_known_camera_reestimated_from_its_own_lines(frame, model):
+    lines = cb.line_pixels(frame)
+    r = cb.refine_camera(TRUE, lines, model)
+    assert r.ok
+    med, _ = _error_px(TRUE, r.camera, model)
+    assert med <= 0.5, med
+    assert r.residual_px <= 0.5
+
+
+def test_noisy_initialisation_converges(frame, model):
+    cam0, _ = cb.initial_camera(_clicks(TRUE, noise_px=5.0, seed=1), CLICKS, (W, H))
+    before, _ = _error_px(TRUE, cam0, model)
+    r = cb.refine_camera(cam0, cb.line_pixels(frame), model)
+    after, p95 = _error_px(TRUE, r.camera, model)
+    assert before > 2.0                    # the clicks really were off
+    assert after <= 1.0, (before, after)
+    assert r.residual_px < r.initial_residual_px
+
+
+@pytest.mark.parametrize("points, message", [
+    (CLICKS[:3], "has 3 correspondences; a homography needs at least 4"),
+    (np.array([[-52.5, -34.0], [-20.0, -34.0], [0.0, -34.0], [30.0, -34.0], [52.5, -34.0]]), "collinear"),
+    (np.array([[-52.5, -34.0], [0.0, -34.0], [52.5, -34.0], [0.0, 0.0]]), "three of the four pitch points"),
+])
+def test_too_few_or_collinear_points_are_refused(points, message):
+    uv = TRUE.project(np.c_[points, np.zeros(len(points))])[0]
+    with pytest.raises(cb.CalibrationError, match=message):
+        cb.initial_camera(uv, points, (W, H), where="init.json")
+
+
+def test_correspondence_file_errors_name_the_field(tmp_path):
+    p = tmp_path / "init.json"
+    p.write_text(json.dumps({"points": [{"image": [1, 2], "pitch": [3]}]}))
+    with pytest.raises(cb.DataError, match=r"points\[0\]\.pitch"):
+        cb.read_correspondences(p)
+    p.write_text("{")
+    with pytest.raises(cb.DataError, match="is not JSON"):
+        cb.read_correspondences(p)
+
+
+def test_no_markings_keeps_the_camera(texture, model):
+    # zoomed on the grass between the penalty area and the halfway line: no line in view
+    cam = Camera.look_at([-20.0, -45.0, 25.0], [-20.0, -15.0, 0.0], 4000 * W / 1920, (W, H))
+    rgb = _render(cam, texture)
+    r = cb.refine_camera(cam, cb.line_pixels(rgb), model)
+    assert not r.ok and "no markings" in r.reason
+    assert r.camera is cam
+
+
+def test_cli_image(tmp_path, frame, capsys):
+    img = tmp_path / "frame.png"
+    cv2.imwrite(str(img), frame[..., ::-1])
+    init = tmp_path / "init.json"
+    init.write_text(json.dumps({"points": [{"image": u.tolist(), "pitch": x.tolist()}
+                                           for u, x in zip(_clicks(TRUE, 3.0, 2), CLICKS)]}))
+    out = tmp_path / "overlay.png"
+    assert main(["calibrate", "--image", str(img), "--init", str(init), "--json", "--out", str(out)]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["line_residual_px"] < doc["initial_line_residual_px"]
+    assert doc["line_residual_px"] <= 0.5
+    K, R, t = (np.array(doc["camera"][k]) for k in "KRt")
+    Hm = np.array(doc["homography"])
+    est = Camera(K, np.array(doc["camera"]["dist"]), R, t, (W, H))
+    assert _error_px(TRUE, est, cb.pitch_model())[0] <= 1.0
+    np.testing.assert_allclose(Hm @ [0, 0, 1] / (Hm @ [0, 0, 1])[2], np.r_[est.project(np.zeros((1, 3)))[0][0], 1],
+                               atol=2.0)      # the centre spot, up to the lens distortion there
+    overlay = cv2.imread(str(out))
+    assert overlay.shape == (H, W, 3) and not np.array_equal(overlay, cv2.imread(str(img)))
+    # too few points: one line naming the file and field, status 2
+    init.write_text(json.dumps({"points": [{"image": [1, 2], "pitch": [0, 0]}] * 3}))
+    assert main(["calibrate", "--image", str(img), "--init", str(init)]) == 2
+    err = capsys.readouterr().err
+    assert "init.json" in err and "'points'" in err and "at least 4" in err
