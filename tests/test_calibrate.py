@@ -153,3 +153,44 @@ def test_cli_image(tmp_path, frame, capsys):
     assert main(["calibrate", "--image", str(img), "--init", str(init)]) == 2
     err = capsys.readouterr().err
     assert "init.json" in err and "'points'" in err and "at least 4" in err
+
+
+def test_tracking_pans_and_keeps_the_camera_without_markings(texture, model):
+    from workbench.capture.calibrate_track import _rotated, track_camera
+
+    true = [_rotated(TRUE, np.deg2rad(0.4) * t, np.deg2rad(-0.2) * t, 1.0 + 0.01 * t) for t in range(4)]
+    grass = _render(Camera.look_at([-20.0, -45.0, 25.0], [-20.0, -15.0, 0.0], 4000 * W / 1920, (W, H)), texture)
+    images = [_render(c, texture) for c in true[:2]] + [grass] + [_render(true[3], texture)]
+    start = _rotated(TRUE, np.deg2rad(0.3), np.deg2rad(0.2), 0.98)       # about 5 px off
+    tr = track_camera(lambda t: (images[t], None), start, model, kind="operator", n_frames=4)
+    status = [f.status for f in tr.frames]
+    assert status == ["refined", "refined", "kept", "refined"], [f.as_dict() for f in tr.frames]
+    assert "no markings" in tr.frames[2].note
+    np.testing.assert_array_equal(tr.cameras.R[2], tr.cameras.R[1])      # kept: the previous camera
+    for t in (0, 1, 3):
+        assert _error_px(true[t], tr.cameras.at(t), model)[0] <= 1.0, t
+
+
+def test_cli_session(tiny_session, capsys):
+    from workbench.session import open_session
+
+    # the session test_import builds (shared in a full run), copied to write into
+    path = tiny_session(players=2, cameras=6, frames=3, size=(320, 180), seed=3, footage=True, plates=False,
+                        copy=True)
+    given = open_session(path).cameras
+    assert main(["calibrate", str(path), "--cameras", "cam00,cam03", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert set(doc["cameras"]) == {"cam00", "cam03"}
+    for name, r in doc["cameras"].items():
+        assert r["median_px"] <= 1.0 and r["median_px"] < r["given_median_px"], (name, r)
+        assert r["p95_px"] >= r["median_px"] and r["reinitialisations"] == 0
+    s = open_session(path)
+    assert s.has("calibration_given") and s.has("calibration") and "calibrate" in s.stages
+    assert not np.array_equal(s.cameras[0].R, given[0].R)                # the estimate is what the pipeline uses
+    np.testing.assert_array_equal(s.cameras[1].R, given[1].R)            # cam01 was not asked for
+    assert s.json("calibration")["cameras"]["cam03"]["frames"][0]["status"] == "refined"
+    # bad input: an unknown camera in the init file, naming the file and field
+    bad = path.parent / "init.json"
+    bad.write_text(json.dumps({"cameras": {"camX": {"points": []}}}))
+    assert main(["calibrate", str(path), "--init", str(bad)]) == 2
+    assert "cameras.camX" in capsys.readouterr().err

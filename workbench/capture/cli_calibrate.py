@@ -107,7 +107,9 @@ def _cmd_calibrate(args) -> int:
         return _cmd_image(args)
     if args.session is None:
         raise DataError("calibrate", "give a SESSION folder, or --image FILE --init FILE")
-    raise DataError(args.session, "calibrating a whole session is not in this version; use --image FILE --init FILE")
+    from workbench.capture.calibrate_track import run_session_calibration
+
+    return run_session_calibration(args)
 
 
 def add_calibrate_command(sub) -> None:
@@ -124,5 +126,6 @@ def add_calibrate_command(sub) -> None:
     ca.add_argument("--pitch", default="105x68", help="pitch LENGTHxWIDTH in metres (default 105x68)")
     ca.add_argument("--out", help="with --image: write the overlay of the fitted model as this PNG")
     ca.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    ca.add_argument("--cameras", help="session mode: only these cameras, comma-separated names (default all)")
     ca.add_argument("--no-progress", action="store_true", help="no progress bar (session mode)")
     ca.set_defaults(func=_cmd_calibrate)

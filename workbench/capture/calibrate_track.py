@@ -1,0 +1,382 @@
+"""Calibration over a sequence: static cameras once, operator cameras tracked frame to frame.
+
+A static camera is refined in full (:data:`~workbench.capture.calibrate.FREE_FULL`) on its
+first frame and that camera holds for the sequence. An operator camera is refined in full
+on its first frame, then tracked: each frame starts from the previous solution moved on
+at the previous frame's pan, tilt and zoom rates, and refines zoom and rotation only
+(:data:`~workbench.capture.calibrate.FREE_PTZ`; the camera's position and lens stay
+those of the first frame). A frame whose fit leaves the model lines off the line pixels
+is a *lost track*: the camera is re-initialised from a wider search (a grid of pan, tilt
+and zoom offsets about the last good camera, each scored on the distance transform, the
+best refined). A frame with no visible markings keeps the previous camera and says so.
+
+:func:`calibrate_session` runs this for every camera with footage of a session and
+:func:`store_calibration` makes the estimate the calibration the pipeline uses.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from workbench.capture import calibrate as cb
+from workbench.capture.camera import Camera, CameraSequence
+from workbench.errors import DataError
+
+__all__ = ["FrameStatus", "TrackedCamera", "track_camera", "calibrate_session", "reprojection_errors",
+           "store_calibration", "read_session_init", "run_session_calibration", "LOST_RESIDUAL_PX", "LOST_FOUND"]
+
+LOST_RESIDUAL_PX = 1.5
+"""A fit whose median line residual exceeds this (pixels) has lost the track."""
+LOST_FOUND = 0.5
+"""A fit with fewer of its visible model points on a line than this fraction has lost the track."""
+
+
+@dataclass
+class FrameStatus:
+    """What happened at one frame: ``status`` is 'refined', 'reinitialised', 'kept' or 'lost'."""
+
+    frame: int
+    status: str
+    residual_px: float | None
+    found: float
+    note: str = ""
+
+    def as_dict(self) -> dict:
+        return {"frame": self.frame, "status": self.status,
+                "residual_px": None if self.residual_px is None else round(float(self.residual_px), 4),
+                "found": round(float(self.found), 4), "note": self.note}
+
+
+@dataclass
+class TrackedCamera:
+    """A camera's estimate over the sequence and how each frame went."""
+
+    cameras: CameraSequence
+    frames: list = field(default_factory=list)
+
+    @property
+    def reinitialisations(self) -> int:
+        return sum(f.status == "reinitialised" for f in self.frames)
+
+    @property
+    def kept(self) -> int:
+        return sum(f.status in ("kept", "lost") for f in self.frames)
+
+
+def _predict(prev: Camera, prev2: Camera | None) -> Camera:
+    """The previous camera moved on at its last pan/tilt/roll and zoom rates."""
+    if prev2 is None:
+        return prev
+    dR = prev.R @ prev2.R.T
+    R = dR @ prev.R
+    K = prev.K.copy()
+    s = prev.K[0, 0] / prev2.K[0, 0]
+    K[0, 0] *= s
+    K[1, 1] *= s
+    C = prev.centre
+    return Camera(K, prev.dist, R, -R @ C, prev.size, prev.name)
+
+
+def _rotated(cam: Camera, pan: float, tilt: float, zoom: float) -> Camera:
+    """``cam`` turned by ``pan`` and ``tilt`` radians about its own axes and zoomed by ``zoom``."""
+    import cv2
+
+    d = cv2.Rodrigues(np.array([tilt, pan, 0.0]).reshape(3, 1))[0]   # camera axes: x right, y down
+    R = d @ cam.R
+    K = cam.K.copy()
+    K[0, 0] *= zoom
+    K[1, 1] *= zoom
+    return Camera(K, cam.dist, R, -R @ cam.centre, cam.size, cam.name)
+
+
+def _good(r: cb.Refinement) -> bool:
+    return r.ok and r.residual_px is not None and r.residual_px <= LOST_RESIDUAL_PX and r.found >= LOST_FOUND
+
+
+def _wide_search(cam: Camera, lines: cb.LineImage, model: cb.PitchModel) -> cb.Refinement:
+    """Re-initialise about ``cam``: score a grid of pan, tilt, zoom offsets on the distance transform, refine the best."""
+    P, _ = model.samples(0.5)
+    hfov = np.arctan(cam.width / 2 / cam.K[0, 0])
+    cands = []
+    for zoom in (1.0, 0.85, 1.15):
+        for pan in np.linspace(-0.4, 0.4, 5) * hfov:
+            for tilt in np.linspace(-0.3, 0.3, 3) * hfov:
+                c = _rotated(cam, pan, tilt, zoom)
+                v = cb._visible(c, P)
+                if v.sum() < 30:
+                    continue
+                d = cb._sample(lines.distance, c.project(P[v])[0], cb._DIST_CLIP_PX)
+                cands.append((float(np.mean(np.minimum(d, cb._DIST_CLIP_PX))), c))
+    cands.sort(key=lambda x: x[0])
+    best = None
+    for _, c in cands[:3]:
+        r = cb.refine_camera(c, lines, model, free=cb.FREE_PTZ, search_px=(16.0, 8.0, 4.0, 3.0))
+        if r.ok and (best is None or (r.found, -(r.residual_px or 99)) > (best.found, -(best.residual_px or 99))):
+            best = r
+        if best is not None and _good(best):
+            break
+    return best
+
+
+def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "operator", n_frames: int | None = None,
+                 progress=None) -> TrackedCamera:
+    """Calibrate one camera over a sequence.
+
+    Parameters
+    ----------
+    frames : callable
+        ``frames(t) -> (rgb (H, W, 3) uint8, exclude (H, W) bool or None)``: the image at
+        frame ``t`` and the pixels to leave out (players).
+    initial : Camera
+        The camera at frame 0 (from correspondences, or a given calibration).
+    model : PitchModel
+    kind : str
+        'static' (one fit, held) or 'operator' (tracked).
+    n_frames : int
+    progress : callable, optional
+        Called with no argument after each frame.
+
+    Returns
+    -------
+    TrackedCamera
+        Every frame has a camera; a frame whose fit failed says so in its status
+        ('kept' with no markings, 'lost' when even the wide search failed).
+    """
+    T = int(n_frames)
+    cams: list[Camera] = []
+    out = TrackedCamera(None)
+    rgb, ex = frames(0)
+    lines = cb.line_pixels(rgb, ex)
+    r = cb.refine_camera(initial, lines, model, free=cb.FREE_FULL)
+    if r.ok and not _good(r):
+        w = _wide_search(initial, lines, model)
+        if w is not None and (w.found, -(w.residual_px or 99)) > (r.found, -(r.residual_px or 99)):
+            w = cb.refine_camera(w.camera, lines, model, free=cb.FREE_FULL)
+            r = w if w.ok else r
+    first = r.camera
+    out.frames.append(FrameStatus(0, "refined" if r.ok else "kept", r.residual_px, r.found,
+                                  r.reason or ("" if _good(r) else "poor fit at the first frame")))
+    cams.append(first)
+    if progress:
+        progress()
+    if kind == "static":
+        for t in range(1, T):
+            cams.append(first)
+            out.frames.append(FrameStatus(t, "refined", r.residual_px, r.found, "static: the first frame's fit"))
+            if progress:
+                progress()
+    else:
+        last_good, prev2 = first, None
+        for t in range(1, T):
+            rgb, ex = frames(t)
+            lines = cb.line_pixels(rgb, ex)
+            guess = _predict(cams[-1], prev2)
+            r = cb.refine_camera(guess, lines, model, free=cb.FREE_PTZ, search_px=(10.0, 5.0, 3.0))
+            if not r.ok:
+                cams.append(cams[-1])
+                out.frames.append(FrameStatus(t, "kept", None, r.found, r.reason))
+                prev2 = None
+            elif _good(r):
+                cams.append(r.camera)
+                out.frames.append(FrameStatus(t, "refined", r.residual_px, r.found))
+                prev2 = cams[-2]
+                last_good = r.camera
+            else:
+                w = _wide_search(last_good, lines, model)
+                if w is not None and _good(w):
+                    cams.append(w.camera)
+                    out.frames.append(FrameStatus(t, "reinitialised", w.residual_px, w.found,
+                                                  f"track lost (residual {r.residual_px or float('nan'):.2f} px, "
+                                                  f"{r.found:.0%} on a line); re-initialised by a wide search"))
+                    last_good = w.camera
+                else:
+                    cams.append(cams[-1])
+                    out.frames.append(FrameStatus(t, "lost", r.residual_px, r.found,
+                                                  "track lost and the wide search failed; the previous camera is kept"))
+                prev2 = None
+            if progress:
+                progress()
+    out.cameras = CameraSequence.from_cameras(cams, kind=kind, name=initial.name)
+    out.cameras.meta = {"calibrated": "pitch markings"}
+    return out
+
+
+def reprojection_errors(est: CameraSequence, true: CameraSequence, model: cb.PitchModel,
+                        spacing: float = 0.5) -> np.ndarray:
+    """Pixel distances between the model's points as the estimated and true cameras project them.
+
+    Every frame's model points inside the true camera's image count; shape (N,) pixels.
+    """
+    P, _ = model.samples(spacing)
+    out = []
+    for t in range(len(true)):
+        ct, ce = true.at(t), est.at(t)
+        v = cb._visible(ct, P)
+        if v.any():
+            out.append(np.linalg.norm(ct.project(P[v])[0] - ce.project(P[v])[0], axis=1))
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def read_session_init(path: str | Path, session) -> dict:
+    """``{camera index: (frame, image (N, 2), pitch (N, 2))}`` from ``{"cameras": {NAME: {"frame", "points"}}}``."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except OSError as e:
+        raise DataError(path, f"cannot be read: {e.strerror or e}") from None
+    except ValueError as e:
+        raise DataError(path, f"is not JSON: {e}") from None
+    cams = doc.get("cameras") if isinstance(doc, dict) else None
+    if not isinstance(cams, dict):
+        raise DataError(path, "field 'cameras' must map camera names to {\"frame\": F, \"points\": [...]}")
+    out = {}
+    for name, entry in cams.items():
+        if name not in session.camera_names:
+            raise DataError(path, f"field 'cameras.{name}': the session has no such camera "
+                                  f"({', '.join(session.camera_names)})")
+        f = entry.get("frame", 0) if isinstance(entry, dict) else None
+        if f != 0:
+            raise DataError(path, f"field 'cameras.{name}.frame' is {f!r}; tracking starts at frame 0")
+        uv, xy = cb.correspondences_from(entry, path, f"cameras.{name}.points")
+        out[session.camera_index(name)] = (0, uv, xy)
+    return out
+
+
+def calibrate_session(session, init: dict | None = None, model: cb.PitchModel | None = None,
+                      cameras: list | None = None, progress: bool = True) -> dict:
+    """Calibrate every camera with footage of a session from its pitch markings.
+
+    Parameters
+    ----------
+    session : Session
+    init : dict, optional
+        :func:`read_session_init`; cameras it leaves out start from the session's
+        calibration at frame 0.
+    model : PitchModel, optional
+    cameras : list of int, optional
+        Camera indices (default: all with footage).
+    progress : bool
+
+    Returns
+    -------
+    dict
+        ``{camera index: TrackedCamera}``.
+    """
+    from tqdm import tqdm
+
+    model = model or cb.pitch_model()
+    init = init or {}
+    idx = [c for c in (cameras if cameras is not None else range(session.n_cameras)) if session.has_footage(c)]
+    has_mattes = "mattes" in session.array_names
+    bar = tqdm(total=len(idx) * session.n_frames, desc="calibrate", unit="frame", disable=not progress)
+    out = {}
+    try:
+        for c in idx:
+            seq = session.cameras[c]
+            if c in init:
+                _, uv, xy = init[c]
+                cam0, _ = cb.initial_camera(uv, xy, tuple(seq.size), where=f"init: camera {seq.name}")
+                cam0.name = seq.name
+            else:
+                g = seq.at(0)
+                # the principal point prior: the image centre, whatever the given calibration says
+                K = g.K.copy()
+                K[0, 2], K[1, 2] = (g.width - 1) / 2, (g.height - 1) / 2
+                cam0 = Camera(K, g.dist, g.R, g.t, g.size, seq.name)
+
+            def frames(t, c=c):
+                ex = np.asarray(session.matte(t, c)) if has_mattes else None
+                return session.frame(t, c), ex
+
+            bar.set_postfix_str(seq.name)
+            out[c] = track_camera(frames, cam0, model, kind=seq.kind, n_frames=session.n_frames,
+                                  progress=lambda: bar.update(1))
+    finally:
+        bar.close()
+    return out
+
+
+def store_calibration(session, tracked: dict) -> None:
+    """Make the estimate the session's calibration (the pipeline's), beside the true one.
+
+    The calibration it replaces is kept, once, as the ``calibration_given`` JSON product;
+    the per-frame statuses go to the ``calibration`` product; the stage is recorded.
+    """
+    from workbench.session import store as _store
+
+    if not session.has("calibration_given"):
+        session.put_json("calibration_given", {"cameras": [_store.camera_to_json(c) for c in session.cameras]})
+    cams = list(session.cameras)
+    for c, tr in tracked.items():
+        cams[c] = tr.cameras
+    session.cameras = cams
+    session.put_json("calibration", {"method": "pitch markings (workbench.capture.calibrate)",
+                                     "cameras": {session.camera_names[c]: {
+                                         "reinitialisations": tr.reinitialisations, "kept": tr.kept,
+                                         "frames": [f.as_dict() for f in tr.frames]} for c, tr in tracked.items()}})
+    session.record_stage("calibrate", {"model": "pitch_ifab", "cameras": [session.camera_names[c] for c in tracked]},
+                         inputs=[n for n in session.product_names if n.startswith("video_")],
+                         outputs=["calibration"])
+
+
+def run_session_calibration(args) -> int:
+    """``workbench calibrate SESSION [--init FILE] [--json]`` (see :mod:`workbench.capture.cli_calibrate`)."""
+    from workbench.session import open_session
+    from workbench.session.store import check_writable
+
+    session = open_session(args.session)
+    check_writable(session.path)
+    length, width = cb.parse_pitch_size(args.pitch)
+    model = cb.pitch_model(length, width)
+    init = read_session_init(args.init, session) if args.init else None
+    names = getattr(args, "cameras", None)
+    idx = None
+    if names:
+        idx = []
+        for n in names.split(","):
+            if n not in session.camera_names:
+                raise DataError(session.session_file, f"--cameras: the session has no camera {n!r} "
+                                                      f"(field 'cameras': {', '.join(session.camera_names)})")
+            idx.append(session.camera_index(n))
+    if not any(session.has_footage(c) for c in (idx if idx is not None else range(session.n_cameras))):
+        raise DataError(session.session_file, "no camera has footage (no 'frames' array, no 'video_<camera>' "
+                                              "product): calibration reads the pitch markings in the images")
+    given = [session.cameras[c] for c in range(session.n_cameras)]
+    tracked = calibrate_session(session, init, model, idx, progress=not (args.json or args.no_progress))
+    report = {}
+    for c, tr in tracked.items():
+        name = session.camera_names[c]
+        rec = {"kind": tr.cameras.kind, "reinitialisations": tr.reinitialisations, "kept_frames": tr.kept,
+               "median_line_residual_px": _median([f.residual_px for f in tr.frames])}
+        if session.cameras_true is not None:
+            e = reprojection_errors(tr.cameras, session.cameras_true[c], model)
+            g = reprojection_errors(given[c], session.cameras_true[c], model)
+            rec.update(median_px=_stat(e, 50), p95_px=_stat(e, 95),
+                       given_median_px=_stat(g, 50), given_p95_px=_stat(g, 95))
+        report[name] = rec
+    store_calibration(session, tracked)
+    if args.json:
+        print(json.dumps({"session": str(session.path), "cameras": report}))
+    else:
+        for name, r in report.items():
+            vs = (f"; against the truth median {r['median_px']:.2f} px, p95 {r['p95_px']:.2f} px "
+                  f"(the given calibration: {r['given_median_px']:.2f}, {r['given_p95_px']:.2f})"
+                  if "median_px" in r and r["median_px"] is not None else "")
+            lr = r["median_line_residual_px"]
+            print(f"{name} ({r['kind']}): line residual {'n/a' if lr is None else f'{lr:.2f}'} px, "
+                  f"{r['reinitialisations']} re-initialisations, {r['kept_frames']} frames kept{vs}")
+        print("the estimate is now the session's calibration (the given one kept as 'calibration_given')")
+    return 0
+
+
+def _stat(e: np.ndarray, q: float) -> float | None:
+    return round(float(np.percentile(e, q)), 4) if len(e) else None
+
+
+def _median(v) -> float | None:
+    v = [x for x in v if x is not None]
+    return round(float(np.median(v)), 4) if v else None
