@@ -194,3 +194,15 @@ def test_cli_session(tiny_session, capsys):
     bad.write_text(json.dumps({"cameras": {"camX": {"points": []}}}))
     assert main(["calibrate", str(path), "--init", str(bad)]) == 2
     assert "cameras.camX" in capsys.readouterr().err
+
+
+def test_lost_track_is_reinitialised(texture, model):
+    from workbench.capture.calibrate_track import _rotated, track_camera
+
+    # a whip pan of 7 degrees (about 60 px) between two frames: the frame-to-frame fit loses it
+    true = [TRUE, _rotated(TRUE, np.deg2rad(7.0), np.deg2rad(1.0), 1.05)]
+    images = [_render(c, texture) for c in true]
+    tr = track_camera(lambda t: (images[t], None), TRUE, model, kind="operator", n_frames=2)
+    assert [f.status for f in tr.frames] == ["refined", "reinitialised"], [f.as_dict() for f in tr.frames]
+    assert tr.reinitialisations == 1 and "track lost" in tr.frames[1].note
+    assert _error_px(true[1], tr.cameras.at(1), model)[0] <= 1.0

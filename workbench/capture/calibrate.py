@@ -90,6 +90,14 @@ class PitchModel:
         tangents : ndarray, shape (M, 3)
             Unit directions of the line at each point.
         """
+        key = float(spacing)
+        cache = self.__dict__.setdefault("_sample_cache", {})
+        if key not in cache:
+            cache[key] = self._samples(key)
+        P, D = cache[key]
+        return P.copy(), D.copy()
+
+    def _samples(self, spacing: float) -> tuple[np.ndarray, np.ndarray]:
         P, D = [], []
         for pl in self.lines.values():
             pl = np.asarray(pl, float)
@@ -356,11 +364,21 @@ class LineImage:
 
     mask: np.ndarray
     response: np.ndarray
-    distance: np.ndarray
 
     @property
     def count(self) -> int:
         return int(self.mask.sum())
+
+    @property
+    def distance(self) -> np.ndarray:
+        """Distance to the nearest line pixel (H, W) float32, pixels; computed on first use."""
+        d = self.__dict__.get("_distance")
+        if d is None:
+            import cv2
+
+            d = cv2.distanceTransform((~self.mask).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+            self.__dict__["_distance"] = d
+        return d
 
 
 def line_pixels(rgb: np.ndarray, exclude: np.ndarray | None = None, kernel_px: int | None = None,
@@ -390,7 +408,7 @@ def line_pixels(rgb: np.ndarray, exclude: np.ndarray | None = None, kernel_px: i
     H, W = rgb.shape[:2]
     k = int(kernel_px or max(7, round(W / 80)))
     k += 1 - k % 2
-    se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+    se = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k))      # separable: fast; any line narrower than k goes
     luma = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
     tophat = cv2.morphologyEx(luma, cv2.MORPH_TOPHAT, se).astype(np.float32)
     r, g, b = (rgb[..., i].astype(np.int16) for i in range(3))
@@ -398,7 +416,10 @@ def line_pixels(rgb: np.ndarray, exclude: np.ndarray | None = None, kernel_px: i
     whiteish = (np.minimum(np.minimum(r, g), b) > 100) & ((np.maximum(np.maximum(r, g), b)
                                                            - np.minimum(np.minimum(r, g), b)) < 70)
     # the surround of a line is grass: the background the opening leaves is green
-    bg = cv2.morphologyEx(rgb, cv2.MORPH_OPEN, se).astype(np.int16)
+    small = cv2.resize(rgb, (max(W // 2, 1), max(H // 2, 1)), interpolation=cv2.INTER_AREA)
+    kh = max(3, k // 2 + 1 - (k // 2) % 2)
+    bg = cv2.morphologyEx(small, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_RECT, (kh, kh)))
+    bg = cv2.resize(bg, (W, H), interpolation=cv2.INTER_NEAREST).astype(np.int16)
     bg_grass = (bg[..., 1] > bg[..., 0] + 6) & (bg[..., 1] > bg[..., 2] + 6)
     # anything neither grass nor line (players, boards, stands), grown by a little
     other = (~grass & ~whiteish).astype(np.uint8)
@@ -409,8 +430,7 @@ def line_pixels(rgb: np.ndarray, exclude: np.ndarray | None = None, kernel_px: i
         ex = cv2.dilate(np.asarray(exclude, np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (7, 7))) > 0
         mask &= ~ex
     response = np.where(mask, tophat, 0).astype(np.float32)
-    dist = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    return LineImage(mask, response, dist)
+    return LineImage(mask, response)
 
 
 # ---------------------------------------------------------------------------------------

@@ -175,7 +175,10 @@ def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "ope
             rgb, ex = frames(t)
             lines = cb.line_pixels(rgb, ex)
             guess = _predict(cams[-1], prev2)
-            r = cb.refine_camera(guess, lines, model, free=cb.FREE_PTZ, search_px=(10.0, 5.0, 3.0))
+            # the precise fit alone from the prediction; the distance transform's wider basin only if that fails
+            r = cb.refine_camera(guess, lines, model, free=cb.FREE_PTZ, search_px=(8.0, 4.0, 3.0), coarse=False)
+            if r.ok and not _good(r):
+                r = cb.refine_camera(guess, lines, model, free=cb.FREE_PTZ, search_px=(10.0, 5.0, 3.0))
             if not r.ok:
                 cams.append(cams[-1])
                 out.frames.append(FrameStatus(t, "kept", None, r.found, r.reason))
@@ -346,7 +349,7 @@ def run_session_calibration(args) -> int:
         raise DataError(session.session_file, "no camera has footage (no 'frames' array, no 'video_<camera>' "
                                               "product): calibration reads the pitch markings in the images")
     given = [session.cameras[c] for c in range(session.n_cameras)]
-    tracked = calibrate_session(session, init, model, idx, progress=not (args.json or args.no_progress))
+    tracked = calibrate_session(session, init, model, idx, progress=not args.no_progress)
     report = {}
     for c, tr in tracked.items():
         name = session.camera_names[c]
