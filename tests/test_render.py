@@ -279,3 +279,38 @@ def test_pitch_markings_follow_the_laws():
     assert image.dtype == np.uint8 and res == 0.1
     col, row = np.round(texel_of(tex, [[0.0, 34.0]])[0]).astype(int)
     assert image[row, col].min() > 190  # the touchline is white in the texture
+
+
+def test_smeared_matte_equals_the_float_filter():
+    """The integer count of the motion-blur line equals cv2.filter2D of the normalised
+    kernel thresholded at 0.3 (the old path), on the direct and the DFT filter sizes."""
+    import cv2
+
+    from workbench.synth.noise import _blur_line, smear_matte
+
+    rng = np.random.default_rng(3)
+    for length, angle in ((3.5, 0.3), (9.2, 2.9), (13.6, 2.075), (28.05, 1.838), (33.0, 0.7)):
+        H, W = int(rng.integers(60, 240)), int(rng.integers(60, 240))
+        m = np.zeros((H, W), np.uint8)
+        for _ in range(6):
+            cv2.ellipse(m, (int(rng.uniform(0, W)), int(rng.uniform(0, H))), (int(rng.uniform(2, 30)),
+                        int(rng.uniform(2, 30))), float(rng.uniform(0, 180)), 0, 360, 1, -1)
+        m[rng.random((H, W)) < 0.02] ^= 1  # shot noise, also on the borders
+        k = _blur_line(length, angle)
+        ref = cv2.filter2D(m.astype(np.float32), -1, k / k.sum()) > 0.3
+        out = smear_matte(m, length, angle)
+        assert out.dtype == bool and np.array_equal(out, ref), (length, angle)
+
+
+def test_posed_body_memo_follows_the_pose(walker):
+    """Meshes are computed once per pose and shared; a body moved in place is recomputed."""
+    sk, frames, t = walker
+    pos, rot = frames.positions[t].copy(), frames.rotations[t].copy()  # (from_frames views the fixture's)
+    body = PosedBody(sk, pos, rot)
+    prims = body_primitives(sk, 16)
+    v, n = body.mesh(prims)
+    assert body.mesh(prims)[0] is v and not v.flags.writeable
+    body.positions[:, 0] += 1.0  # moved in place
+    v2, _ = body.mesh(prims)
+    assert v2 is not v and np.allclose(v2[:, 0], v[:, 0] + 1.0)
+    assert np.array_equal(PosedBody(sk, pos.copy(), rot).mesh(prims)[0], v2)

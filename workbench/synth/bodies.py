@@ -6,7 +6,7 @@ What every synthetic renderer draws (:func:`~workbench.synth.render.render_matte
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -31,6 +31,13 @@ class PosedBody:
     colours : ndarray of uint8, shape (S, 3), optional
         Flat colour per shape, overriding the kit.
     name : str
+
+    Notes
+    -----
+    A body is drawn by every camera of its frame, so what does not depend on the camera
+    (:meth:`mesh`, :meth:`shape_poses`, a renderer's own per-body geometry through
+    :meth:`memo`) is computed once per body and kept on it, keyed by the primitives and by
+    the bytes of ``positions`` and ``rotations`` (a body moved in place is recomputed).
     """
 
     skeleton: Skeleton
@@ -39,6 +46,7 @@ class PosedBody:
     kit: Kit = HOME_KIT
     colours: np.ndarray | None = None
     name: str = ""
+    _memo: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @classmethod
     def from_frames(cls, skeleton: Skeleton, frames: LinkFrames, t: int = 0, kit: Kit = HOME_KIT,
@@ -56,18 +64,58 @@ class PosedBody:
     def primitives(self, segments: int = 16) -> BodyPrimitives:
         return body_primitives(self.skeleton, segments)
 
+    def memo(self, key, make, *refs):
+        """``make()``, computed once per ``key`` and pose of this body (see the class notes).
+
+        Parameters
+        ----------
+        key : hashable
+            What is computed (with its parameters).
+        make : callable
+            Computes it; its result is shared by every later call, so callers must not
+            modify it.
+        *refs : object
+            Objects the result depends on by identity (primitives, say): kept with it, so
+            their ids are not reused while it lives.
+        """
+        pose = (np.asarray(self.positions).tobytes(), np.asarray(self.rotations).tobytes())
+        hit = self._memo.get(key)
+        if hit is not None and hit[0] == pose and all(a is b for a, b in zip(hit[1], refs)):
+            return hit[2]
+        out = make()
+        self._memo[key] = (pose, refs, out)
+        return out
+
     def shape_poses(self, prims: BodyPrimitives | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """World centres (S, 3) and shape-to-world rotations (S, 3, 3) of the shapes."""
+        """World centres (S, 3) and shape-to-world rotations (S, 3, 3) of the shapes.
+
+        The arrays are shared by later calls on the same pose (read-only)."""
         prims = prims or self.primitives()
-        Rl = self.rotations[prims.shape_link]
-        c = self.positions[prims.shape_link] + np.einsum("sij,sj->si", Rl, prims.shape_centre)
-        return c, Rl @ prims.shape_rotation
+
+        def make():
+            Rl = self.rotations[prims.shape_link]
+            c = self.positions[prims.shape_link] + np.einsum("sij,sj->si", Rl, prims.shape_centre)
+            return _frozen(c, Rl @ prims.shape_rotation)
+
+        return self.memo(("shape_poses", id(prims)), make, prims)
 
     def mesh(self, prims: BodyPrimitives | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """World vertices (V, 3) and outward face normals (F, 3) of the posed templates."""
+        """World vertices (V, 3) and outward face normals (F, 3) of the posed templates.
+
+        The arrays are shared by later calls on the same pose (read-only)."""
         prims = prims or self.primitives()
-        link_v = prims.shape_link[prims.vertex_shape]
-        v = np.einsum("vij,vj->vi", self.rotations[link_v], prims.vertices) + self.positions[link_v]
-        link_f = prims.shape_link[prims.face_shape]
-        n = np.einsum("fij,fj->fi", self.rotations[link_f], prims.face_normals)
-        return v, n
+
+        def make():
+            link_v = prims.shape_link[prims.vertex_shape]
+            v = np.einsum("vij,vj->vi", self.rotations[link_v], prims.vertices) + self.positions[link_v]
+            link_f = prims.shape_link[prims.face_shape]
+            n = np.einsum("fij,fj->fi", self.rotations[link_f], prims.face_normals)
+            return _frozen(v, n)
+
+        return self.memo(("mesh", id(prims)), make, prims)
+
+
+def _frozen(*arrays: np.ndarray) -> tuple:
+    for a in arrays:
+        a.setflags(write=False)
+    return arrays

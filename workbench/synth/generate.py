@@ -50,7 +50,7 @@ from workbench.synth.noise import (
 from workbench.synth.rig import RigParams, broadcast_rig, views_per_actor
 from workbench.synth.scene import IN_LIBRARY_ACTIONS, ROLE_REFEREE, Scene, SceneParams, synthesize_scene
 
-__all__ = ["SynthParams", "synthesize_session", "frame_bodies", "render_frame", "render_plate"]
+__all__ = ["SynthParams", "synthesize_session", "frame_bodies", "render_frame", "render_plate", "render_plate_task"]
 
 PLATE_RENDERS = 5
 """Noisy renders of the empty scene whose per-pixel median is a static camera's plate."""
@@ -128,11 +128,16 @@ def render_frame(t: int):
     st = _STATE
     scene, cams, noise = st["scene"], st["cams"], st["noise"]
     bodies, ghosts = frame_bodies(scene, t, st["phantoms"])
+    # stewards are people (drawn in the footage), the other ghosts matte errors only; the
+    # matte of a union is the union of the mattes, so each set is rasterised once
+    people = [b for b in ghosts if b.name == "steward"]
+    others = [b for b in ghosts if b.name != "steward"]
     true_m, deg_m, rgbs = [], [], []
     for c, cs in enumerate(cams):
         cam = cs.at(t)
         m = render_matte(cam, bodies)
-        g = render_matte(cam, ghosts) if ghosts else np.zeros_like(m)
+        seen = render_matte(cam, people) if people else np.zeros_like(m)
+        g = (seen | render_matte(cam, others)) if others else seen
         blur = None
         for w in st["unusable"]:
             if w["camera"] == c and w["start"] <= t < w["stop"] and w["kind"] == "motion_blur":
@@ -148,8 +153,6 @@ def render_frame(t: int):
                     bg = st["backgrounds"][c] = render_background(cam, st["texture"], cache=False)
             else:
                 bg = render_background(cam, st["texture"], cache=False)
-            people = [b for b in ghosts if b.name == "steward"]  # ghosts are matte errors only
-            seen = render_matte(cam, people) if people else np.zeros_like(m)
             img = render_rgb(cam, bodies + people, bg, matte=m | seen, noise_sigma=st["rgb_noise"],
                              rng=[noise.seed, t, c, 1])
             if blur is not None:
@@ -238,11 +241,9 @@ def _phantoms(rng, n: int, T: int, scene: Scene) -> list[dict]:
 def _motion_blur(img: np.ndarray, length: float, angle: float) -> np.ndarray:
     import cv2
 
-    L = max(3, int(length))
-    k = np.zeros((L, L), np.float32)
-    c = (L - 1) / 2
-    cv2.line(k, (int(c - c * np.cos(angle)), int(c - c * np.sin(angle))),
-             (int(c + c * np.cos(angle)), int(c + c * np.sin(angle))), 1.0, 1)
+    from workbench.synth.noise import _blur_line
+
+    k = _blur_line(length, angle)
     return cv2.filter2D(img, -1, k / k.sum())
 
 
@@ -253,6 +254,11 @@ def _motion_blur(img: np.ndarray, length: float, angle: float) -> np.ndarray:
 def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), progress: bool = True,
                        overwrite: bool = False):
     """Synthesise a scene and write it as a session folder.
+
+    The worker processes start as soon as the scene, the true rig and the pitch texture
+    exist: the static cameras' plates first, then the frames (a few in flight at a time,
+    so memory stays bounded); the main process degrades the calibration and writes the
+    session and its truth while they render, then streams the frames into the session.
 
     Parameters
     ----------
@@ -268,13 +274,17 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
     -------
     session : workbench.session.model.Session
     timings : dict
-        Seconds spent per step.
+        Seconds: ``scene_s`` (scene and true rig), ``session_s`` (the degraded calibration,
+        the session and its truth, written while the workers render), ``render_s`` (from the
+        workers' start to the last plate), ``total_s``.
     """
     from tqdm import tqdm
 
     from workbench.session import create_session
+    from workbench.session.store import check_new_session
 
     t0 = time.perf_counter()
+    check_new_session(out, overwrite)  # before any work: a wrong path fails at once
     timings = {}
     # the pitch texture (~8 s) is made once, here, while the scene is simulated: the forked
     # workers find it in Pitch.texture's cache instead of each making its own
@@ -282,61 +292,66 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
     scene = synthesize_scene(params.scene)
     timings["scene_s"] = time.perf_counter() - t0
     cams_true = broadcast_rig(scene, params.rig)
-    cams, rms = degrade_calibration(cams_true, scene.truth.joints, params.noise)
     rng = np.random.default_rng(params.noise.seed + 3)
     T = scene.n_frames
-    unusable = unusable_windows(rng, cams, T, params.scene.rate_hz, params.noise)
-    cams = apply_framing_errors(cams, unusable)
+    C = len(cams_true)
+    unusable = unusable_windows(rng, cams_true, T, params.scene.rate_hz, params.noise)  # (uses the camera count)
     phantoms = _phantoms(rng, params.noise.phantoms, T, scene)
-    views = views_per_actor(cams_true, scene.truth.root)
-    timings["rig_s"] = time.perf_counter() - t0 - timings["scene_s"]
-
-    tr = scene.truth
-    meta = {
-        "synthetic": True,
-        "scene": params.scene.as_dict(), "rig": params.rig.as_dict(), "noise": params.noise.as_dict(),
-        "calibration_rms_px": [round(float(x), 4) for x in rms],
-        "unusable": unusable,
-        "phantoms": [{"kind": ph["kind"], "start": ph["positions"][0].tolist(), "end": ph["positions"][-1].tolist()}
-                     for ph in phantoms],
-        "truth": {"actors": [a.as_dict() for a in scene.actors], "actions": list(scene.actions),
-                  "in_library_actions": list(IN_LIBRARY_ACTIONS), "clips": tr.clip_names,
-                  "joint_names": list(scene.actors[0].skeleton.names),
-                  "views_min": int(views.min()), "views_mean": round(float(views.mean()), 2)},
-    }
-    session = create_session(out, cams, name=Path(out).name, rate_hz=params.scene.rate_hz, n_frames=T,
-                             cameras_true=cams_true, meta=meta, overwrite=overwrite)
-    for name in tr.ARRAYS:
-        arr = np.asarray(getattr(tr, name))
-        session.put_array(TRUTH_PREFIX + name, arr, layout="frame")
-    session.put_array(TRUTH_PREFIX + "play_centre", scene.play_centre, layout="frame")
-
-    C = len(cams)
     W, H = params.rig.image_size
     workers = params.workers or min(os.cpu_count() or 1, 4)
     rgb_cams = (tuple(range(C)) if params.rgb_cameras is None else tuple(sorted({int(c) for c in params.rgb_cameras}))) \
         if params.rgb else ()
     if any(not 0 <= c < C for c in rgb_cams):
         raise ValueError(f"rgb_cameras {params.rgb_cameras} outside the {C} cameras")
+    plate_cams = [c for c in rgb_cams if cams_true[c].kind == "static"] if params.plates else []
     init = (scene, cams_true, params.noise, unusable, phantoms, rgb_cams, params.rgb_noise)
     if texture is not None:
         texture.join()
     t_render = time.perf_counter()
-    ctx = _pool_context()
-    tmp = Path(tempfile.mkdtemp(prefix=f".{session.path.name}.video-", dir=session.path.parent))
-    video_names = [session.camera_names[c] for c in rgb_cams]
-    videos = VideoWriters(tmp, video_names, (W, H), params.scene.rate_hz) if rgb_cams else None
+    pool = None
+    tmp = None
     try:
+        if workers <= 1:
+            _init_worker(*init)
+            plates = ((c, render_plate_task(c)) for c in plate_cams)
+            results = map(render_frame, range(T))
+        else:
+            pool = ProcessPoolExecutor(workers, mp_context=_pool_context(), initializer=_init_worker, initargs=init)
+            plate_jobs = [(c, pool.submit(render_plate_task, c)) for c in plate_cams]
+            plates = ((c, f.result()) for c, f in plate_jobs)
+            results = _in_order(pool, render_frame, range(T), window=4 * workers)
+
+        # while the workers render: the given (degraded) calibration and the session
+        cams, rms = degrade_calibration(cams_true, scene.truth.joints, params.noise)
+        cams = apply_framing_errors(cams, unusable)
+        views = views_per_actor(cams_true, scene.truth.root)
+        tr = scene.truth
+        meta = {
+            "synthetic": True,
+            "scene": params.scene.as_dict(), "rig": params.rig.as_dict(), "noise": params.noise.as_dict(),
+            "calibration_rms_px": [round(float(x), 4) for x in rms],
+            "unusable": unusable,
+            "phantoms": [{"kind": ph["kind"], "start": ph["positions"][0].tolist(),
+                          "end": ph["positions"][-1].tolist()} for ph in phantoms],
+            "truth": {"actors": [a.as_dict() for a in scene.actors], "actions": list(scene.actions),
+                      "in_library_actions": list(IN_LIBRARY_ACTIONS), "clips": tr.clip_names,
+                      "joint_names": list(scene.actors[0].skeleton.names),
+                      "views_min": int(views.min()), "views_mean": round(float(views.mean()), 2)},
+        }
+        session = create_session(out, cams, name=Path(out).name, rate_hz=params.scene.rate_hz, n_frames=T,
+                                 cameras_true=cams_true, meta=meta, overwrite=overwrite)
+        for name in tr.ARRAYS:
+            arr = np.asarray(getattr(tr, name))
+            session.put_array(TRUTH_PREFIX + name, arr, layout="frame")
+        session.put_array(TRUTH_PREFIX + "play_centre", scene.play_centre, layout="frame")
+        timings["session_s"] = time.perf_counter() - t_render
+
+        tmp = Path(tempfile.mkdtemp(prefix=f".{session.path.name}.video-", dir=session.path.parent))
+        video_names = [session.camera_names[c] for c in rgb_cams]
+        videos = VideoWriters(tmp, video_names, (W, H), params.scene.rate_hz) if rgb_cams else None
         with session.writer("mattes_true", (T, C, H, W), bool) as w_true, \
                 session.writer("mattes", (T, C, H, W), bool) as w_deg:
             bar = tqdm(total=T, desc="render", unit="frame", disable=not progress)
-            if workers <= 1:
-                _init_worker(*init)
-                results = map(render_frame, range(T))
-                pool = None
-            else:
-                pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=init)
-                results = pool.map(render_frame, range(T), chunksize=1)
             try:
                 for t, mt, md, rgb in results:  # in frame order
                     w_true[t] = np.unpackbits(mt, axis=-1, count=W).view(bool)  # 0/1 bytes: a view, not a copy
@@ -346,28 +361,52 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
                     bar.update(1)
             finally:
                 bar.close()
-                if pool is not None:
-                    pool.shutdown(cancel_futures=True)
         if videos is not None:
             for name, path in zip(video_names, videos.close()):
                 session.put_file(video_product(name), path, suffix=".avi")
-        if params.plates and rgb_cams:
-            from workbench.capture.pitch import Pitch
+        if plate_cams:
             from workbench.session.recording import plate_product, png_bytes
 
-            texture = None
-            for c in rgb_cams:
-                if cams_true[c].kind != "static":
-                    continue
-                texture = texture or Pitch().texture()
-                rgb = render_plate(cams_true[c].at(0), texture, params.rgb_noise, [params.noise.seed, T, c, 2])
+            for c, rgb in plates:
                 session.put_file(plate_product(session.camera_names[c]), png_bytes(rgb), suffix=".png")
     finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
     timings["render_s"] = time.perf_counter() - t_render
     session.save()
     timings["total_s"] = time.perf_counter() - t0
     return session, timings
+
+
+def render_plate_task(c: int) -> np.ndarray:
+    """:func:`render_plate` of static camera ``c`` in a worker (its seed as the session's:
+    ``[noise seed, frames, c, 2]``)."""
+    st = _STATE
+    from workbench.capture.pitch import Pitch
+
+    texture = st["texture"] if st["texture"] is not None else Pitch().texture()
+    return render_plate(st["cams"][c].at(0), texture, st["rgb_noise"], [st["noise"].seed, st["scene"].n_frames, c, 2])
+
+
+def _in_order(pool, fn, items, window: int):
+    """``map(fn, items)`` on ``pool``, in order, with at most ``window`` tasks submitted and
+    not yet taken (so finished results waiting for a busy consumer stay few)."""
+    from collections import deque
+
+    items = iter(items)
+    pending = deque()
+    for x in items:
+        pending.append(pool.submit(fn, x))
+        if len(pending) >= window:
+            break
+    while pending:
+        out = pending.popleft().result()
+        for x in items:
+            pending.append(pool.submit(fn, x))
+            break
+        yield out
 
 
 def _texture_thread():

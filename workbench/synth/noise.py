@@ -28,7 +28,7 @@ from scipy.spatial.transform import Rotation
 from workbench.capture.camera import Camera, CameraSequence
 from workbench.library.body import Shape, Skeleton
 
-__all__ = ["NoiseParams", "degrade_calibration", "reprojection_rms", "degrade_matte", "phantom_skeleton",
+__all__ = ["NoiseParams", "degrade_calibration", "reprojection_rms", "degrade_matte", "smear_matte", "phantom_skeleton",
            "phantom_placements", "unusable_windows", "apply_framing_errors"]
 
 
@@ -288,15 +288,57 @@ def degrade_matte(matte: np.ndarray, rng: np.random.Generator, params: NoisePara
         flat = m.reshape(-1)
         flat[idx] = 1 - flat[idx]
     if blur is not None:
-        length, angle = blur
-        L = max(3, int(length))
-        kern = np.zeros((L, L), np.float32)
-        c = (L - 1) / 2
-        cv2.line(kern, (int(c - c * np.cos(angle)), int(c - c * np.sin(angle))),
-                 (int(c + c * np.cos(angle)), int(c + c * np.sin(angle))), 1.0, 1)
-        kern /= kern.sum()
-        m = (cv2.filter2D(m.astype(np.float32), -1, kern) > 0.3).astype(np.uint8)
+        return smear_matte(m, *blur)
     return m.astype(bool)
+
+
+def _blur_line(length: float, angle: float) -> np.ndarray:
+    """The motion-blur kernel: a one-pixel line of ``length`` px at ``angle`` rad through the
+    centre of an L x L float32 square (L = max(3, int(length))), ones on the line."""
+    L = max(3, int(length))
+    kern = np.zeros((L, L), np.float32)
+    c = (L - 1) / 2
+    cv2.line(kern, (int(c - c * np.cos(angle)), int(c - c * np.sin(angle))),
+             (int(c + c * np.cos(angle)), int(c + c * np.sin(angle))), 1.0, 1)
+    return kern
+
+
+def smear_matte(m: np.ndarray, length: float, angle: float) -> np.ndarray:
+    """A matte smeared by motion blur: foreground where more than 0.3 of the blur line is.
+
+    The fraction of the line's n taps (the kernel of :func:`_blur_line`, anchored at its
+    centre, reflected borders) that fall on foreground, over 0.3; counted in integers by
+    summing the n shifted mattes, which is exactly ``cv2.filter2D`` of the matte with the
+    normalised kernel, thresholded at 0.3 (the filter's float error, ~1e-6, is far below the
+    1 / (10 n) between a count's fraction and 0.3), and ~10x faster at 1080p. When 0.3 n is
+    a whole number a count can equal it, where only the float filter itself decides: that
+    case takes the filter.
+
+    Parameters
+    ----------
+    m : ndarray of uint8 or bool, shape (H, W)
+        0 / 1.
+    length, angle : float
+        Blur length, pixels, and direction, radians.
+
+    Returns
+    -------
+    ndarray of bool, shape (H, W)
+    """
+    kern = _blur_line(length, angle)
+    m = np.asarray(m).astype(np.uint8)
+    ys, xs = np.nonzero(kern)
+    n = len(ys)
+    if (3 * n) % 10 == 0:
+        return cv2.filter2D(m.astype(np.float32), -1, kern / kern.sum()) > 0.3
+    L = kern.shape[0]
+    a = L // 2  # filter2D's default anchor; it correlates: out(y, x) = sum k(i, j) m(y + i - a, x + j - a)
+    H, W = m.shape
+    pad = cv2.copyMakeBorder(m, a, L - 1 - a, a, L - 1 - a, cv2.BORDER_REFLECT_101)
+    count = np.zeros((H, W), np.uint8 if n < 256 else np.uint16)
+    for i, j in zip(ys, xs):
+        count += pad[i:i + H, j:j + W]
+    return count > (3 * n) // 10
 
 
 # ---------------------------------------------------------------------------------------

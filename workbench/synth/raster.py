@@ -16,6 +16,8 @@
 
 from __future__ import annotations
 
+from collections import OrderedDict
+
 import numpy as np
 
 from workbench.capture.camera import Camera, distort_normalised
@@ -113,8 +115,29 @@ def _winding_box(points: np.ndarray, starts, size: tuple):
     return np.abs(acc) > 0.5, r0, c0
 
 
+_BOX_CACHE: OrderedDict[bytes, np.ndarray] = OrderedDict()
+
+
 def _image_normalised_box(camera: Camera, margin_px: float = 4.0) -> np.ndarray:
-    """Bounding box (xmin, ymin, xmax, ymax) of the image in undistorted normalised coordinates."""
+    """Bounding box (xmin, ymin, xmax, ymax) of the image in undistorted normalised coordinates.
+
+    Cached per (K, dist, size, margin): every renderer asks for it per camera and body set.
+    """
+    W, H = camera.size
+    key = np.concatenate([np.ravel(camera.K), np.ravel(camera.dist), [W, H, margin_px]]).astype(np.float64).tobytes()
+    hit = _BOX_CACHE.get(key)
+    if hit is not None:
+        _BOX_CACHE.move_to_end(key)
+        return hit
+    box = _normalised_box(camera, margin_px)
+    box.setflags(write=False)
+    _BOX_CACHE[key] = box
+    while len(_BOX_CACHE) > 64:
+        _BOX_CACHE.popitem(last=False)
+    return box
+
+
+def _normalised_box(camera: Camera, margin_px: float) -> np.ndarray:
     W, H = camera.size
     m = margin_px
     s = np.linspace(0.0, 1.0, 33)

@@ -417,6 +417,28 @@ def _composite(img, layer, matte, soft_edges):
     sub_img[ys, xs] = (lo + a * (sub_layer[ys, xs].astype(np.float32) - lo) + 0.5).astype(np.uint8)
 
 
+def _shadow_geometry(body, prims, L, contact: bool, th):
+    """A body's shadow on the ground, the same for every camera: the sun-facing triangles
+    projected along ``L`` onto z = 0 (n, 3, 3), and the contact blob's ring (len(th), 3)
+    or None (not on the ground, or no contact blobs)."""
+    v, n = body.mesh(prims)
+    lit = prims.faces[(n @ L) > 0]
+    G = v - (v[:, 2] / L[2])[:, None] * L
+    G[:, 2] = 0.0
+    tri = G[lit]  # (n, 3, 3)
+    blob = None
+    zmin = v[:, 2].min()
+    if zmin < 0.3 and contact:
+        low = v[v[:, 2] < zmin + 0.2, :2]
+        m = low.mean(axis=0)
+        cov = np.cov(low.T) if len(low) > 2 else np.eye(2) * 1e-4
+        ev, evec = np.linalg.eigh(np.atleast_2d(cov))
+        ax = 2.0 * np.sqrt(np.maximum(ev, 0)) + 0.12
+        ring = m + (np.cos(th)[:, None] * ax[0]) * evec[:, 0] + (np.sin(th)[:, None] * ax[1]) * evec[:, 1]
+        blob = np.concatenate([ring, np.zeros((len(th), 1))], 1)
+    return tri, blob
+
+
 def _draw_shadows(camera, img, bodies, L, strength, contact):
     """Darken ``img`` in place under the bodies: sun shadows and contact blobs."""
     import cv2
@@ -427,20 +449,11 @@ def _draw_shadows(camera, img, bodies, L, strength, contact):
     th = np.linspace(0, 2 * np.pi, 24, endpoint=False)
     for body in bodies:
         prims = body_primitives(body.skeleton, 8)
-        v, n = body.mesh(prims)
-        lit = prims.faces[(n @ L) > 0]
-        G = v - (v[:, 2] / L[2])[:, None] * L
-        G[:, 2] = 0.0
-        tris.append(G[lit])  # (n, 3, 3)
-        zmin = v[:, 2].min()
-        if zmin < 0.3 and contact > 0:
-            low = v[v[:, 2] < zmin + 0.2, :2]
-            m = low.mean(axis=0)
-            cov = np.cov(low.T) if len(low) > 2 else np.eye(2) * 1e-4
-            ev, evec = np.linalg.eigh(np.atleast_2d(cov))
-            ax = 2.0 * np.sqrt(np.maximum(ev, 0)) + 0.12
-            ring = m + (np.cos(th)[:, None] * ax[0]) * evec[:, 0] + (np.sin(th)[:, None] * ax[1]) * evec[:, 1]
-            blobs.append(np.concatenate([ring, np.zeros((len(th), 1))], 1))
+        tri, blob = body.memo(("shadow", L.tobytes(), contact > 0, id(prims)),
+                              lambda b=body, p=prims: _shadow_geometry(b, p, L, contact > 0, th), prims)
+        tris.append(tri)
+        if blob is not None:
+            blobs.append(blob)
         depth.append(float((body.positions[0] @ camera.R.T + camera.t)[2]))
     d = max(float(np.median(depth)), 1.0)
     masks = []
