@@ -375,7 +375,10 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
                         f"the hull is empty in all {T} frames (tolerance {params.cvh.tolerance_px:g} px, min views "
                         f"{params.cvh.min_views}, voxel {params.cvh.voxel:g} m): nothing was committed; check the "
                         f"mattes and --tolerance / --min-views")
-    save_tracks(session, tracks, frames)
+    from workbench.reconstruct.track_class import ClassParams, classes_to_json, classify_tracks, component_tops
+
+    classes = classify_tracks(tracks, component_tops(tracks, frames))
+    save_tracks(session, tracks, frames, classes=classes_to_json(classes, ClassParams()))
     session.put_json("cvh_frames", [{"t": r["t"], "excluded": r["excluded"], "overruled": r["overruled"],
                                      "cameras": r["faults"], "tested": r["tested"],
                                      "hull_voxels": r["hull_voxels"],
@@ -395,6 +398,8 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     sizes = track_measures(tracks, frames)
     for row in report["tracks"]["tracks"]:
         row.update({k: v for k, v in sizes[row["id"]].items() if k != "frames"})
+        row["class"] = classes[row["id"]].category
+    report["tracks"]["classes"] = {c: sum(k.category == c for k in classes.values()) for c in ("player", "ball", "clutter")}
     try:
         from workbench.session.truth import SessionTruth
 

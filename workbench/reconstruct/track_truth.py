@@ -5,6 +5,10 @@ true root positions (and, better, the true volume centroids of :func:`true_volum
 of the scene's actors: MOT identity switches, fragmentation, misses and false positives,
 the recall of the merge marks, and the centroid error split by observed / merged / bridged
 frames. Used by the reconstruction's report when the session has a truth.
+
+:func:`true_track_roles` says what each track truly follows (a player, the referee, a
+steward, a phantom volume, the ball, or nothing), and :func:`evaluate_track_classes`
+scores the track classes (:mod:`workbench.reconstruct.track_class`) against it.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ from scipy.optimize import linear_sum_assignment
 
 from workbench.reconstruct.tracks import BRIDGED, CROWDED, HELD, MERGED, OBSERVED, Tracks
 
-__all__ = ["evaluate_tracks", "true_volume_centroids"]
+__all__ = ["evaluate_tracks", "true_volume_centroids", "true_track_roles", "evaluate_track_classes", "EXPECTED_CLASS"]
 
 
 def true_volume_centroids(scene, frames=None, voxel: float = 0.03) -> np.ndarray:
@@ -257,3 +261,107 @@ def evaluate_tracks(tracks: Tracks, truth_root: np.ndarray, truth_roles=None, *,
             out["ball"] = {"observed_fraction": 0.0, "error_observed_cm": _stats_cm([]),
                            "error_all_cm": _stats_cm([]), "within_50cm": 0.0}
     return out
+
+
+EXPECTED_CLASS = {"player": "player", "referee": "player", "steward": "clutter", "ghost": "clutter", "ball": "ball",
+                  "none": "clutter"}
+"""The class a track should have, by what it truly follows (``none``: no actor, phantom or
+ball within the gate: a fragment or a duplicate, which should get no proxy of its own)."""
+
+
+def true_track_roles(tracks: Tracks, truth_root: np.ndarray, truth_roles=None, phantoms=(), truth_ball=None,
+                     gate_m: float = 1.0) -> dict:
+    """What each track truly follows, by the mean horizontal distance over its observed frames.
+
+    Tracks are assigned one-to-one (Hungarian) to the actors and phantoms (and the ball
+    track to the ball) whose mean distance is within ``gate_m``.
+
+    Parameters
+    ----------
+    tracks : Tracks
+    truth_root : ndarray, shape (T, A, 3)
+        True root positions of the actors, metres.
+    truth_roles : sequence of str, optional
+        Role per actor (``"player"``, ``"referee"``); default all players.
+    phantoms : list of dict
+        The session's ``meta["phantoms"]``: ``kind`` (``"steward"`` or ``"ghost"``),
+        ``start`` and ``end`` positions (metres; a ghost drifts linearly between them).
+    truth_ball : ndarray, shape (T, 3), optional
+    gate_m : float
+        Metres.
+
+    Returns
+    -------
+    dict
+        track id -> ``"player"``, ``"referee"``, ``"steward"``, ``"ghost"``, ``"ball"`` or ``"none"``.
+    """
+    root = np.asarray(truth_root, float)
+    T, A = root.shape[:2]
+    roles = list(truth_roles) if truth_roles is not None else ["player"] * A
+    paths = [root[:, a, :2] for a in range(A)]
+    names = list(roles)
+    s = np.linspace(0.0, 1.0, T)[:, None] if T > 1 else np.zeros((T, 1))
+    for ph in phantoms:
+        a, b = np.asarray(ph["start"], float)[:2], np.asarray(ph["end"], float)[:2]
+        paths.append(a + s * (b - a))
+        names.append(str(ph["kind"]))
+    out = {int(i): "none" for i in tracks.ids}
+    balls = set(tracks.balls().tolist())
+    people = [p for p in range(tracks.n_tracks) if p not in balls]
+    if people and paths:
+        X = np.stack(paths, 1)                                                   # (T, N, 2)
+        C = tracks.centroid[:, people, :2]
+        obs = tracks.observed[:, people]
+        d = np.sqrt(((C[:, :, None] - X[:, None]) ** 2).sum(-1))                 # (T, P, N)
+        w = obs[:, :, None]
+        mean = np.where(w, d, 0).sum(0) / np.maximum(w.sum(0), 1)
+        mean[obs.sum(0) == 0] = np.inf
+        r, c = linear_sum_assignment(np.where(np.isfinite(mean), mean, 1e9))
+        for i, j in zip(r, c):
+            if mean[i, j] <= gate_m:
+                out[int(tracks.ids[people[i]])] = names[j]
+    if truth_ball is not None:
+        B = np.asarray(truth_ball, float)
+        for p in balls:
+            o = tracks.observed[:, p]
+            if o.any() and np.median(np.linalg.norm(tracks.centroid[o, p] - B[o], axis=1)) <= gate_m:
+                out[int(tracks.ids[p])] = "ball"
+    return out
+
+
+def evaluate_track_classes(classes: dict, roles: dict) -> dict:
+    """Score track classes against what the tracks truly follow.
+
+    Parameters
+    ----------
+    classes : dict
+        track id -> :class:`~workbench.reconstruct.track_class.TrackClass` (its ``auto``,
+        the classifier's, is scored, not an override).
+    roles : dict
+        track id -> true role (:func:`true_track_roles`).
+
+    Returns
+    -------
+    dict
+        ``accuracy`` (share of tracks whose class is :data:`EXPECTED_CLASS` of their
+        role), ``correct``, ``n``, ``per_role`` (role -> ``{"n", "correct", "classes":
+        {class: count}}``) and ``wrong`` (``{"id", "role", "class", "expected",
+        "reason"}`` per misclassified track).
+    """
+    per_role: dict = {}
+    wrong = []
+    correct = 0
+    for tid, c in classes.items():
+        role = roles.get(int(tid), "none")
+        want = EXPECTED_CLASS[role]
+        r = per_role.setdefault(role, {"n": 0, "correct": 0, "classes": {}})
+        r["n"] += 1
+        r["classes"][c.auto] = r["classes"].get(c.auto, 0) + 1
+        if c.auto == want:
+            r["correct"] += 1
+            correct += 1
+        else:
+            wrong.append({"id": int(tid), "role": role, "class": c.auto, "expected": want, "reason": c.reason})
+    n = len(classes)
+    return {"accuracy": round(correct / n, 4) if n else None, "correct": correct, "n": n, "per_role": per_role,
+            "wrong": wrong}

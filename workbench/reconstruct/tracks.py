@@ -28,6 +28,19 @@ Corrections
     appends an entry to the document's ``corrections`` log holding what undoes it;
     :func:`undo_correction` restores the document exactly as it was before the last one.
     The log lives in the document: tracks made again by ``reconstruct`` start a new log.
+
+Classes (player, ball, clutter; :mod:`workbench.reconstruct.track_class`)
+    The document's optional ``classes`` field: ``params`` (the
+    :class:`~workbench.reconstruct.track_class.ClassParams`), per track id (string keys)
+    ``auto`` (the classifier's class), ``reason``, ``features``, and ``overrides`` (the
+    analyst's classes, only for the ids set). ``reconstruct`` writes it;
+    :func:`load_track_classes` reads it (classifying on the fly, unsaved, tracks stored
+    without it); :func:`classify_session` classifies again, keeping the overrides;
+    :func:`set_track_class` sets or clears an override as a correction (kind ``class``,
+    logged and undone by :func:`undo_correction` like the others). A correction that
+    changes the tracks classifies the changed tracks again, keeping the overrides of the
+    identities that remain. The class in force is the override, else ``auto``; matching
+    takes only ``player`` tracks, so clutter gets no proxy.
 """
 
 from __future__ import annotations
@@ -42,6 +55,7 @@ import numpy as np
 
 __all__ = ["Tracks", "save_tracks", "load_tracks", "TrackVoxels", "track_voxels", "load_component_voxels",
            "Correction", "correct_tracks", "undo_correction", "corrections", "changed_track_ids", "CORRECTIONS",
+           "load_track_classes", "classify_session", "set_track_class", "player_columns",
            "OBSERVED", "BRIDGED", "MERGED", "HELD", "CROWDED", "SCHEMA"]
 
 OBSERVED = 1
@@ -383,13 +397,18 @@ def _jsonable(obj):
 # In the session
 
 
-def save_tracks(session, tracks: Tracks, frames: list | None = None, name: str = "tracks") -> None:
+def save_tracks(session, tracks: Tracks, frames: list | None = None, name: str = "tracks",
+                classes: dict | None = None) -> None:
     """Store tracks as the JSON product ``name``; with ``frames`` (the components the
     tracks were made from) also the voxels of every component a track uses, as the array
     ``<name>_voxels`` (int32 (N, 3) lattice indices, layout "free"), indexed in the JSON
     by ``voxels.index``: rows ``[frame, label, start, stop]``. A merged component is
-    stored once. Meshes follow from the voxels (:func:`~workbench.reconstruct.mesh.component_mesh`)."""
+    stored once. Meshes follow from the voxels (:func:`~workbench.reconstruct.mesh.component_mesh`).
+    With ``classes`` (:func:`~workbench.reconstruct.track_class.classes_to_json`) the
+    tracks' classes are stored too (the document's ``classes`` field)."""
     doc = tracks.to_json()
+    if classes is not None:
+        doc["classes"] = classes
     if frames is not None:
         tt, pp = np.nonzero(tracks.label >= 0)
         used = sorted({(int(t), int(tracks.label[t, p])) for t, p in zip(tt, pp)})
@@ -459,6 +478,7 @@ class TrackVoxels:
         self.array = str(voxels["array"]) if voxels else None
         self.index: dict = {}
         self._by_frame: dict = {}
+        self._classes = None    # load_track_classes' parse of the classes, once per stored version
         for t, lab, s, e in (voxels or {}).get("index", []):
             self.index[(int(t), int(lab))] = (int(s), int(e))
             self._by_frame.setdefault(int(t), []).append((int(lab), int(s), int(e)))
@@ -613,7 +633,7 @@ class Correction:
     Attributes
     ----------
     kind : str
-        ``merge``, ``split``, ``swap``, ``delete`` or ``undo``.
+        ``merge``, ``split``, ``swap``, ``delete``, ``class`` (:func:`set_track_class`) or ``undo``.
     description : str
         One line for a status bar, e.g. ``"merged track 7 into track 2"``.
     tracks : Tracks
@@ -763,21 +783,30 @@ def correct_tracks(session, kind: str, a: int, b: int | None = None, t: int | No
     doc = new.to_json()
     if doc_old.get("voxels") is not None:
         doc["voxels"] = doc_old["voxels"]
-    log = [dict(e) for e in doc_old.get("corrections", [])]
-    for e in log[:max(0, len(log) - (_UNDO_KEPT - 1))]:
-        e.pop("undo", None)
+    if doc_old.get("classes") is not None:
+        doc["classes"] = _reclassified(session, new, doc_old["classes"])
     entry = {"kind": kind, "a": int(a), "b": None if b is None else int(b), "t": None if t is None else int(t),
              "time": time.strftime("%Y-%m-%dT%H:%M:%S"), "description": what}
-    entry["undo"] = _undo_data(doc_old, {**doc, "corrections": log})
-    doc["corrections"] = log + [entry]
-    session.put_json(name, doc)
+    _log_and_put(session, name, doc_old, doc, entry)
     changed = changed_track_ids(old, new)
-    players = {int(new.ids[p]) for p in new.players()}
+    players = _player_id_set(new, doc.get("classes"))
     return Correction(kind, what, new, changed, [i for i in changed if i in players])
 
 
+def _log_and_put(session, name: str, doc_old: dict, doc: dict, entry: dict) -> None:
+    """Append ``entry`` (with what undoes it) to the log of ``doc_old``, store ``doc`` with the log."""
+    log = [dict(e) for e in doc_old.get("corrections", [])]
+    for e in log[:max(0, len(log) - (_UNDO_KEPT - 1))]:
+        e.pop("undo", None)
+    entry["undo"] = _undo_data(doc_old, {**doc, "corrections": log})
+    doc["corrections"] = log + [entry]
+    session.put_json(name, doc)
+
+
 def undo_correction(session, name: str = "tracks") -> Correction:
-    """Undo the last correction: the document is stored again exactly as it was before it.
+    """Undo the last correction: the document is stored again exactly as it was before it
+    (its ``classes`` made with the current thresholds, if :func:`classify_session` changed
+    them since).
 
     Raises
     ------
@@ -825,8 +854,205 @@ def undo_correction(session, name: str = "tracks") -> Correction:
     for k, v in u["fields"].items():
         out.setdefault(k, v)
     back = Tracks.from_json(out, src)
+    if doc.get("classes") is not None and out.get("classes") is not None:
+        # the classes of the restored tracks, with the restored overrides and the current
+        # thresholds (a re-classification since is not undone: it is not a correction)
+        from workbench.reconstruct.track_class import ClassParams
+
+        out["classes"] = _reclassified(session, back, out["classes"],
+                                       ClassParams.from_dict(doc["classes"].get("params", {})))
     session.put_json(name, out)
     changed = changed_track_ids(cur, back)
-    players = {int(back.ids[p]) for p in back.players()}
+    was = _categories(cur, doc.get("classes"))
+    now = _categories(back, out.get("classes"))
+    changed = sorted(set(changed) | {i for i in set(was) & set(now) if was[i] != now[i]})
+    players = _player_id_set(back, out.get("classes"))
     what = f"undid: {entry.get('description', entry['kind'])}"
     return Correction("undo", what, back, changed, [i for i in changed if i in players])
+
+
+# ---------------------------------------------------------------------------------------
+# Classes: player, ball, clutter (workbench.reconstruct.track_class)
+
+
+def _tops(session, tracks: Tracks):
+    """Components' tops (T, P) metres from the ``cvh_frames`` product, or None without it."""
+    from workbench.reconstruct.track_class import component_tops
+
+    if not session.has("cvh_frames"):
+        return None
+    frames = [[] for _ in range(tracks.n_frames)]
+    for r in session.json("cvh_frames"):
+        if 0 <= int(r.get("t", -1)) < tracks.n_frames:
+            frames[int(r["t"])] = r.get("components", [])
+    return component_tops(tracks, frames)
+
+
+def _reclassified(session, tracks: Tracks, stored: dict | None, params=None, overrides: dict | None = None) -> dict:
+    """The ``classes`` field for ``tracks``: classified again with the stored (or given)
+    parameters, keeping the stored (or given) overrides of the identities that remain."""
+    from workbench.reconstruct.track_class import ClassParams, classes_to_json, classify_tracks
+
+    stored = stored or {}
+    if params is None:
+        params = ClassParams.from_dict(stored.get("params", {}))
+    ids = {int(i) for i in tracks.ids}
+    over = dict(stored.get("overrides", {})) if overrides is None else overrides
+    over = {int(k): v for k, v in over.items() if int(k) in ids and v is not None}
+    return classes_to_json(classify_tracks(tracks, _tops(session, tracks), params, over), params)
+
+
+def _categories(tracks: Tracks, stored: dict | None) -> dict:
+    """track id -> class in force from a stored ``classes`` field; without one every
+    track is its kind (the tracks' meaning before classes)."""
+    if stored is None:
+        return {int(i): k for i, k in zip(tracks.ids, tracks.kinds)}
+    auto, over = stored.get("auto", {}), stored.get("overrides", {})
+    return {int(i): over.get(str(int(i))) or auto.get(str(int(i)), k) for i, k in zip(tracks.ids, tracks.kinds)}
+
+
+def _player_id_set(tracks: Tracks, stored: dict | None) -> set:
+    return {i for i, c in _categories(tracks, stored).items() if c == "player"}
+
+
+def load_track_classes(session, name: str = "tracks") -> dict:
+    """The class of every stored track: track id -> :class:`~workbench.reconstruct.track_class.TrackClass`.
+
+    Read from the document's ``classes`` field; tracks stored without it (or whose
+    field does not cover every identity) are classified on the fly, with the stored
+    overrides, and nothing is saved (:func:`classify_session` saves).
+
+    Raises
+    ------
+    KeyError
+        The session has no product ``name``.
+    DataError
+        The document or its ``classes`` field is damaged (naming the file and field).
+    """
+    from workbench.reconstruct.track_class import ClassParams, classes_from_json, classify_tracks
+
+    acc = track_voxels(session, name)
+    hit = getattr(acc, "_classes", None)         # parsed once per stored version
+    if hit is not None:
+        return dict(hit)
+    tracks = acc.tracks
+    stored = session.json(name).get("classes")
+    ids = [int(i) for i in tracks.ids]
+    got = None
+    if stored is not None:
+        got = classes_from_json(stored, _source(session, name))
+        got = {i: got[i] for i in ids} if set(got) == set(ids) else None
+    if got is None:
+        stored = stored or {}
+        params = ClassParams.from_dict(stored.get("params", {}))
+        over = {int(k): v for k, v in stored.get("overrides", {}).items() if int(k) in set(ids) and v is not None}
+        got = classify_tracks(tracks, _tops(session, tracks), params, over)
+    acc._classes = got
+    return dict(got)
+
+
+def player_columns(tracks: Tracks, classes: dict) -> np.ndarray:
+    """Columns of ``tracks`` whose class (``classes``: :func:`load_track_classes`) is
+    ``player``: the tracks matched and given a proxy."""
+    return np.array([p for p, i in enumerate(tracks.ids) if int(i) in classes and classes[int(i)].is_player], int)
+
+
+def classify_session(session, params=None, name: str = "tracks") -> dict:
+    """Classify the stored tracks again and store the classes, keeping the analyst's overrides.
+
+    Not a correction (nothing to undo: the overrides are kept and the classifier is a
+    function of the tracks and ``params``); saved only when the classes change, as a new
+    version of the tracks (matches made before are then stale).
+
+    Parameters
+    ----------
+    session : Session
+    params : ClassParams, optional
+        The thresholds (default: the stored ones, else the defaults).
+    name : str
+        The tracks product.
+
+    Returns
+    -------
+    dict
+        track id -> :class:`~workbench.reconstruct.track_class.TrackClass`.
+
+    Raises
+    ------
+    ValueError
+        The session has no tracks.
+    DataError
+        The document is damaged (naming its file).
+    """
+    from workbench.reconstruct.track_class import classes_from_json
+
+    if not session.has(name):
+        raise ValueError("this session has no tracks to classify")
+    doc = session.json(name)
+    tracks = Tracks.from_json(doc, _source(session, name))
+    field_ = _reclassified(session, tracks, doc.get("classes"), params)
+    if doc.get("classes") != field_:
+        session.put_json(name, {**doc, "classes": field_})
+    got = classes_from_json(field_, _source(session, name))
+    return {int(i): got[int(i)] for i in tracks.ids}
+
+
+def set_track_class(session, track_id: int, category: str | None, name: str = "tracks") -> Correction:
+    """Set (or, with None, clear) the analyst's class of one track: a correction of kind ``class``.
+
+    Saved at once with its undo in the corrections log (:func:`undo_correction` takes it
+    back); the other tracks are classified again with the stored parameters and keep
+    their overrides. The override survives :func:`classify_session` and corrections
+    that keep the identity.
+
+    Parameters
+    ----------
+    session : Session
+    track_id : int
+        A track identity (:attr:`Tracks.ids`).
+    category : {'player', 'ball', 'clutter'} or None
+        The class; None clears the override (the classifier's class is in force again).
+    name : str
+        The tracks product.
+
+    Returns
+    -------
+    Correction
+        ``changed``: ``[track_id]`` when its class in force changed; ``rematch``: the
+        same when it is now a player (it needs a match). A track that stopped being a
+        player has its match dropped by the next ``workbench match``.
+
+    Raises
+    ------
+    ValueError
+        No tracks, or ``category`` is not a class: nothing is saved.
+    KeyError
+        No track ``track_id``: nothing is saved.
+    """
+    from workbench.reconstruct.track_class import check_category
+
+    if not session.has(name):
+        raise ValueError("this session has no tracks to classify")
+    if category is not None:
+        check_category(category, f"class of track {track_id}")
+    tid = int(track_id)
+    doc_old = session.json(name)
+    old = Tracks.from_json(doc_old, _source(session, name))
+    old.index(tid)
+    before = load_track_classes(session, name)[tid]
+    stored = doc_old.get("classes") or {}
+    over = {int(k): v for k, v in stored.get("overrides", {}).items()}
+    over.pop(tid, None)
+    if category is not None:
+        over[tid] = category
+    doc = {k: v for k, v in doc_old.items() if k != "corrections"}
+    doc["classes"] = _reclassified(session, old, stored, overrides=over)
+    auto = doc["classes"]["auto"][str(tid)]
+    what = (f"track {tid} set to {category} (classifier: {auto})" if category is not None
+            else f"track {tid}: class override cleared (now {auto}, the classifier's)")
+    entry = {"kind": "class", "a": tid, "b": None, "t": None, "class": category,
+             "time": time.strftime("%Y-%m-%dT%H:%M:%S"), "description": what}
+    _log_and_put(session, name, doc_old, doc, entry)
+    now = category or auto
+    changed = [tid] if now != before.category else []
+    return Correction("class", what, old, changed, [tid] if changed and now == "player" else [])

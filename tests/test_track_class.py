@@ -1,0 +1,190 @@
+"""Track classes (workbench.reconstruct.track_class): player, ball or clutter; the analyst's
+override, kept through re-classification and undone like a correction; the CLI."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from workbench.cli import main
+from workbench.reconstruct.hull import Hull
+from workbench.reconstruct.mesh import connected_components
+from workbench.reconstruct.track_class import (
+    ClassParams,
+    classes_to_json,
+    classify_tracks,
+    component_tops,
+    track_features,
+)
+from workbench.reconstruct.tracking import track_components
+from workbench.reconstruct.tracks import (
+    classify_session,
+    correct_tracks,
+    corrections,
+    load_track_classes,
+    player_columns,
+    save_tracks,
+    set_track_class,
+    track_voxels,
+    undo_correction,
+)
+
+V = 0.05
+RATE = 25.0
+T = 30
+
+
+def _cylinder(x, y, r=0.25, h=1.8):
+    n = int(np.ceil(r / V)) + 1
+    i0, j0 = int(np.floor(x / V)), int(np.floor(y / V))
+    ii, jj = np.meshgrid(np.arange(i0 - n, i0 + n + 1), np.arange(j0 - n, j0 + n + 1), indexing="ij")
+    inside = ((ii + 0.5) * V - x) ** 2 + ((jj + 0.5) * V - y) ** 2 <= r * r
+    cols = np.stack([ii[inside], jj[inside]], 1)
+    return np.concatenate([np.column_stack([cols, np.full(len(cols), k)]) for k in range(int(round(h / V)))])
+
+
+# what each body is, where it is at frame t, its radius and height (m), the frames it is seen
+BODIES = {
+    "runner": (lambda s: (-3.0 + 5 * s, 0.0), 0.25, 1.8, range(T)),              # 5 m in 1.2 s
+    "standing player": (lambda s: (10.0, 5.0), 0.25, 1.75, range(T)),          # still, on the pitch
+    "steward": (lambda s: (0.0, 35.6), 0.25, 1.8, range(T)),                   # still, 1.6 m off the pitch
+    "low phantom": (lambda s: (-10.0 + 0.3 * s, -5.0), 0.35, 0.8, range(T)),   # a drifting patch
+    "fragment": (lambda s: (20.0, -8.0), 0.25, 1.8, range(8)),                 # seen for 8 frames
+}
+EXPECTED = {"runner": "player", "standing player": "player", "steward": "clutter", "low phantom": "clutter",
+            "fragment": "clutter"}
+
+
+def _frames():
+    out = []
+    for t in range(T):
+        s = t / (T - 1)
+        parts = [_cylinder(*where(s), r, h) for where, r, h, seen in BODIES.values() if t in seen]
+        out.append(connected_components(Hull(V, np.unique(np.concatenate(parts), axis=0)), frame=t))
+    return out
+
+
+def _names(tracks):
+    """track id -> body name, by the first observed centroid."""
+    out = {}
+    for p in range(tracks.n_tracks):
+        t = int(np.flatnonzero(tracks.label[:, p] >= 0)[0])
+        c = tracks.centroid[t, p, :2]
+        out[int(tracks.ids[p])] = min(BODIES, key=lambda n: np.linalg.norm(np.subtract(BODIES[n][0](t / (T - 1)), c)))
+    return out
+
+
+@pytest.fixture(scope="module")
+def made(tmp_path_factory):
+    """A session folder whose tracks were stored as ``reconstruct`` stores them (classes and
+    the components' summaries), the frames and the tracks."""
+    from workbench.capture.camera import Camera, CameraSequence
+    from workbench.session import create_session
+
+    frames = _frames()
+    tr = track_components(frames, RATE)
+    cams = [CameraSequence.from_cameras([Camera.look_at([0, -30, 10], [0, 0, 0], 500, (64, 48), name="c0")] * T)]
+    path = tmp_path_factory.mktemp("classes") / "s"
+    s = create_session(path, cams, rate_hz=RATE)
+    classes = classify_tracks(tr, component_tops(tr, frames))
+    save_tracks(s, tr, frames, classes=classes_to_json(classes, ClassParams()))
+    s.put_json("cvh_frames", [{"t": t, "components": [c.as_dict() for c in f]} for t, f in enumerate(frames)])
+    return path, frames, tr
+
+
+@pytest.fixture
+def session(made, tmp_path):
+    from workbench.session import open_session
+
+    shutil.copytree(made[0], tmp_path / "s")
+    return open_session(tmp_path / "s")
+
+
+def test_players_stewards_phantoms_and_fragments_are_told_apart(made):
+    _, frames, tr = made
+    names = _names(tr)
+    assert sorted(names.values()) == sorted(BODIES)
+    classes = classify_tracks(tr, component_tops(tr, frames))
+    assert {names[i]: c.category for i, c in classes.items()} == EXPECTED
+    why = {names[i]: c.reason for i, c in classes.items()}
+    assert "steward" in why["steward"] and "too low" in why["low phantom"] and "fragment" in why["fragment"]
+    f = track_features(tr, component_tops(tr, frames))
+    by = {names[i]: x for i, x in f.items()}
+    assert by["runner"].speed_m_s == pytest.approx(5 / 1.16, rel=0.1)
+    assert by["standing player"].speed_m_s < 0.05 and by["standing player"].off_pitch_m == 0.0
+    assert by["steward"].off_pitch_m == pytest.approx(1.6, abs=0.05)
+    assert by["low phantom"].height_m == pytest.approx(0.8, abs=V)
+    # without the components' tops the height rule cannot apply; the others still do
+    blind = {names[i]: c.category for i, c in classify_tracks(tr).items()}
+    assert blind == {**EXPECTED, "low phantom": "player"}
+    # the stored classes are the same, and matching takes the player columns only
+    assert {names[i]: c.category for i, c in load_track_classes(_open(made)).items()} == EXPECTED
+    cols = player_columns(tr, classes)
+    assert sorted(names[int(tr.ids[p])] for p in cols) == ["runner", "standing player"]
+
+
+def _open(made):
+    from workbench.session import open_session
+
+    return open_session(made[0])
+
+
+def test_an_override_survives_reclassification_and_corrections_and_undo_restores(session):
+    names = {v: k for k, v in _names(track_voxels(session).tracks).items()}
+    steward, phantom = names["steward"], names["low phantom"]
+    before = session.file("tracks").read_bytes()
+    r = set_track_class(session, steward, "player")
+    assert r.kind == "class" and r.changed == [steward] and r.rematch == [steward]
+    assert "classifier: clutter" in r.description
+    c = classify_session(session, ClassParams(still_speed_m_s=0.1))   # thresholds change: the override stays
+    assert c[steward].category == "player" and c[steward].auto == "clutter" and c[steward].override == "player"
+    assert load_track_classes(session)[steward].category == "player"
+    # a correction of the tracks keeps the overrides of the identities that remain
+    correct_tracks(session, "delete", phantom)
+    assert load_track_classes(session)[steward].override == "player"
+    assert [e["kind"] for e in corrections(session)] == ["class", "delete"]
+    undo_correction(session)
+    u = undo_correction(session)
+    assert u.changed == [steward] and u.rematch == []
+    got = load_track_classes(session)
+    assert got[steward].category == "clutter" and got[steward].override is None
+    # the document is as it was before the override, but for the re-classification's
+    # thresholds (kept: it is not a correction) and the reasons that quote them
+    doc, was = session.json("tracks"), json.loads(before)
+    assert doc["classes"]["params"]["still_speed_m_s"] == 0.1 and "< 0.1" in doc["classes"]["reason"][str(steward)]
+    for k in ("params", "reason"):
+        doc["classes"][k] = was["classes"][k]
+    assert doc == was
+    with pytest.raises(ValueError, match="unknown class"):
+        set_track_class(session, steward, "referee")
+    with pytest.raises(KeyError):
+        set_track_class(session, 999, "clutter")
+    assert corrections(session) == []
+
+
+def test_cli_classifies_sets_and_undoes(session, capsys):
+    names = {v: k for k, v in _names(track_voxels(session).tracks).items()}
+    steward = names["steward"]
+    assert main(["tracks", str(session.path), "classify", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["counts"] == {"player": 2, "ball": 0, "clutter": 3} and out["set"] == [] and out["truth"] is None
+    row = next(r for r in out["classes"] if r["id"] == steward)
+    assert row["class"] == "clutter" and row["override"] is None and row["features"]["off_pitch_m"] > 1
+    assert main(["tracks", str(session.path), "classify", "--set", f"{steward}=player", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["counts"]["player"] == 3 and out["set"][0]["kind"] == "class" and out["set"][0]["changed"] == [steward]
+    assert main(["tracks", str(session.path), "classify"]) == 0
+    text = capsys.readouterr().out
+    assert f"{steward:4d} player*  clutter" in text and "analyst's class" in text
+    assert main(["tracks", str(session.path), "undo"]) == 0
+    capsys.readouterr()
+    from workbench.session import open_session
+
+    assert load_track_classes(open_session(session.path))[steward].category == "clutter"
+    before = open_session(session.path).file("tracks").read_bytes()
+    assert main(["tracks", str(session.path), "classify", "--set", "999=clutter"]) == 2
+    assert "no track 999" in capsys.readouterr().err
+    assert main(["tracks", str(session.path), "classify", "--set", f"{steward}=referee"]) == 2
+    assert "ID=CLASS" in capsys.readouterr().err
+    assert open_session(session.path).file("tracks").read_bytes() == before
