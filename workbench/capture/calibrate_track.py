@@ -209,14 +209,15 @@ def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "ope
 
 
 def reprojection_errors(est: CameraSequence, true: CameraSequence, model: cb.PitchModel,
-                        spacing: float = 0.5) -> np.ndarray:
+                        spacing: float = 0.5, frames=None) -> np.ndarray:
     """Pixel distances between the model's points as the estimated and true cameras project them.
 
-    Every frame's model points inside the true camera's image count; shape (N,) pixels.
+    Every frame's (or those of ``frames``) model points inside the true camera's image
+    count; shape (N,) pixels.
     """
     P, _ = model.samples(spacing)
     out = []
-    for t in range(len(true)):
+    for t in (range(len(true)) if frames is None else frames):
         ct, ce = true.at(t), est.at(t)
         v = cb._visible(ct, P)
         if v.any():
@@ -358,8 +359,13 @@ def run_session_calibration(args) -> int:
         if session.cameras_true is not None:
             e = reprojection_errors(tr.cameras, session.cameras_true[c], model)
             g = reprojection_errors(given[c], session.cameras_true[c], model)
+            T = len(tr.cameras)
+            tenth = max(T // 10, 1)
+            first = reprojection_errors(tr.cameras, session.cameras_true[c], model, frames=range(tenth))
+            last = reprojection_errors(tr.cameras, session.cameras_true[c], model, frames=range(T - tenth, T))
             rec.update(median_px=_stat(e, 50), p95_px=_stat(e, 95),
-                       given_median_px=_stat(g, 50), given_p95_px=_stat(g, 95))
+                       given_median_px=_stat(g, 50), given_p95_px=_stat(g, 95),
+                       first_tenth_median_px=_stat(first, 50), last_tenth_median_px=_stat(last, 50))
         report[name] = rec
     store_calibration(session, tracked)
     if args.json:

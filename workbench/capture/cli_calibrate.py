@@ -20,7 +20,9 @@ one stays the true one). ``--init`` then holds ``{"cameras": {NAME: {"frame": F,
 [...]}}}``; a camera it does not name starts from the session's calibration at frame 0.
 ``--json`` prints ``{"cameras": {NAME: {"median_px", "p95_px", "reinitialisations",
 ...}}}``, the reprojection error of the pitch model's points against the true camera over
-all frames (when the session has one).
+all frames (when the session has one), beside the given calibration's (``given_median_px``,
+``given_p95_px``) and over the first and last tenth of the frames (``first_tenth_median_px``,
+``last_tenth_median_px``: drift).
 
 Bad input (a missing or garbled file, too few or collinear points, an image that is not
 one) prints one line naming the file and field and exits with status 2.
