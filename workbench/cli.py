@@ -578,6 +578,12 @@ def build_parser() -> argparse.ArgumentParser:
     from workbench.cli_batch import add_batch_command
 
     add_batch_command(sub)  # batch SESSION_OR_GLOB... on one executor (serial, local, dask)
+    from workbench.study.cli_study import add_study_command
+
+    add_study_command(sub)  # study measures|boost SESSION...
+    from workbench.capture.cli_calibrate import add_calibrate_command
+
+    add_calibrate_command(sub)  # calibrate SESSION | --image FILE --init FILE
     return p
 
 
