@@ -299,7 +299,7 @@ def _screenshot(pl) -> np.ndarray:
 
 
 def _set_camera(pl, camera: Camera, K: np.ndarray, size, near: float, far: float) -> None:
-    import vtk
+    from vtkmodules.vtkCommonMath import vtkMatrix4x4  # (``import vtk`` loads every VTK module: seconds)
 
     vc = pl.camera
     C = camera.centre
@@ -307,7 +307,7 @@ def _set_camera(pl, camera: Camera, K: np.ndarray, size, near: float, far: float
     vc.focal_point = tuple(map(float, C + camera.R[2]))
     vc.up = tuple(map(float, -camera.R[1]))
     P = opengl_projection(K, size, near, far)
-    m = vtk.vtkMatrix4x4()
+    m = vtkMatrix4x4()
     for i in range(4):
         for j in range(4):
             m.SetElement(i, j, float(P[i, j]))

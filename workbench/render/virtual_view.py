@@ -8,6 +8,7 @@ import numpy as np
 from workbench.capture.camera import Camera
 from workbench.render.camera_view import check_camera, fit_orbit_camera, render_in_camera, scaled_camera
 from workbench.render.hull_view import (
+    _in_view,
     cvh_meshes,
     label_points,
     project_labels,
@@ -106,8 +107,6 @@ def virtual_view(session, frame: int, camera: Camera | None = None, method: str 
     r = prox.row(t)
     acc = session_tracks(session)
     tracks = acc.tracks if acc is not None else None
-    cvh = cvh_meshes(session, t, voxels=acc, meshes=show_cvh, only=None if show_cvh else unmatched_tracks(tracks, prox)) \
-        if acc is not None else []
     tops = [prox.top(r, p) for p in range(prox.n_players)]
     if camera is None:
         size = tuple(size or (1280, 720))
@@ -128,14 +127,29 @@ def virtual_view(session, frame: int, camera: Camera | None = None, method: str 
         check_camera(camera, f"free camera {camera.name!r}")
         if size is not None:
             camera = scaled_camera(camera, size)
+    # only what the camera may see is meshed and drawn (a follow camera sees a few players):
+    # the hull components and proxies out of view are left out, and the shadow discs are
+    # drawn as one mesh (one colour, drawn before the translucent hulls as they were)
+    cvh = cvh_meshes(session, t, voxels=acc, meshes=show_cvh, camera=camera if show_cvh else None,
+                     only=None if show_cvh else unmatched_tracks(tracks, prox)) if acc is not None else []
     items = pitch_items()
+    discs = []
     for p, tid in enumerate(prox.track_ids):
-        items.append({"mesh": _shadow_disc(prox.positions[r, p, 0, :2]), "color": (30, 60, 28), "opacity": 0.55,
-                      "lighting": False})
-        items.append({"mesh": prox.mesh(r, p), "color": track_colour(tid), "smooth": True})
+        disc = _shadow_disc(prox.positions[r, p, 0, :2])
+        if _in_view(camera, *disc.bounds):
+            discs.append(disc)
+        mesh = prox.mesh(r, p)
+        if _in_view(camera, *mesh.bounds):
+            items.append({"mesh": mesh, "color": track_colour(tid), "smooth": True})
+    if discs:
+        import trimesh
+
+        items.insert(3, {"mesh": trimesh.util.concatenate(discs), "color": (30, 60, 28), "opacity": 0.55,
+                         "lighting": False})
     if show_cvh:
         for d in cvh:
-            items.append({"mesh": d["mesh"], "color": track_colour(d["track_id"], d["kind"]), "opacity": 0.35})
+            if d["mesh"] is not None:
+                items.append({"mesh": d["mesh"], "color": track_colour(d["track_id"], d["kind"]), "opacity": 0.35})
     W, H = camera.size
     sky = _sky(W, H)
     player_meshes = [it["mesh"] for it in items[3:]]
