@@ -4,7 +4,9 @@ Dask LocalCluster of 2 worker processes, in one run.
 One session is synthesised (``--players``, ``--cameras``, ``--frames``, ``--size``, mattes
 only) and copied: each executor gets its own 4 fresh copies, so all run every stage
 (reconstruct, match, evaluate) on the same data. One untimed serial run on a fifth copy
-first fills the motion-library cache, so no executor pays for building the library.
+first fills the motion-library cache, so no executor pays for building the library. The
+hull is carved with ``--voxel`` (default 4 cm, coarser than the paper's 2 cm: the box is
+small and shared).
 
 * **wall_s**: the batch's wall time per executor (the Dask cluster's start-up is left out,
   and given as ``dask_startup_s``).
@@ -30,7 +32,7 @@ The box is 2 shared vCPUs (other work runs beside it): compare figures within on
 load average is printed.
 
     python bench/batch.py [--json] [--players 2] [--cameras 4] [--frames 12] [--size 320x180]
-                          [--noop-tasks 400] [--keep DIR]
+                          [--voxel 0.04] [--noop-tasks 400] [--keep DIR]
 
 ``--json`` prints exactly one JSON object as the last line of stdout.
 """
@@ -78,23 +80,30 @@ def _copies(template: Path, folder: Path, n: int) -> list[str]:
 
 
 def run(args) -> dict:
+    import dataclasses
+
     from distributed import get_task_stream
 
     from workbench.batch import run_batch
     from workbench.executor import DaskExecutor, ProcessExecutor, SerialExecutor
+    from workbench.pipeline import PipelineParams
+
+    pp = PipelineParams()
+    pp = dataclasses.replace(pp, reconstruct=dataclasses.replace(
+        pp.reconstruct, cvh=dataclasses.replace(pp.reconstruct.cvh, voxel=args.voxel)))
 
     root = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench-batch-"))
     root.mkdir(parents=True, exist_ok=True)
     try:
         template = _synth(root, args)
-        run_batch(_copies(template, root / "warm", 1), executor=SerialExecutor(), progress=False, log=None)
+        run_batch(_copies(template, root / "warm", 1), pp, executor=SerialExecutor(), progress=False, log=None)
         walls, reps = {}, {}
         load = [os.getloadavg()[0]]
         for name in ("serial", "local"):
             paths = _copies(template, root / name, args.sessions)
             ex = SerialExecutor() if name == "serial" else ProcessExecutor(args.workers)
             t0 = time.perf_counter()
-            reps[name] = run_batch(paths, executor=ex, progress=False, log=None)
+            reps[name] = run_batch(paths, pp, executor=ex, progress=False, log=None)
             walls[name] = time.perf_counter() - t0
             load.append(os.getloadavg()[0])
         t0 = time.perf_counter()
@@ -103,7 +112,7 @@ def run(args) -> dict:
             paths = _copies(template, root / "dask", args.sessions)
             with get_task_stream(ex.client) as ts:
                 t0 = time.perf_counter()
-                reps["dask"] = run_batch(paths, executor=ex, progress=False, log=None)
+                reps["dask"] = run_batch(paths, pp, executor=ex, progress=False, log=None)
                 walls["dask"] = time.perf_counter() - t0
             load.append(os.getloadavg()[0])
             durations = [ss["stop"] - ss["start"] for d in ts.data for ss in d.get("startstops", ())
@@ -123,7 +132,7 @@ def run(args) -> dict:
     speedup = {k: walls["serial"] / walls[k] for k in ("local", "dask")}
     return {
         "sessions": args.sessions, "session": {"players": args.players, "cameras": args.cameras,
-                                               "frames": args.frames, "size": list(args.size)},
+                                               "frames": args.frames, "size": list(args.size), "voxel_m": args.voxel},
         "workers": {"serial": 1, "local": args.workers, "dask": workers},
         "wall_s": {k: round(v, 2) for k, v in walls.items()},
         "dask_startup_s": round(startup, 2),
@@ -152,6 +161,7 @@ def main(argv=None) -> int:
     p.add_argument("--frames", type=int, default=12)
     p.add_argument("--size", type=parse_size, default=(320, 180))
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--voxel", type=float, default=0.04, help="CVH voxel, m (default 0.04)")
     p.add_argument("--noop-tasks", type=int, default=400, dest="noop_tasks")
     p.add_argument("--keep", default=None, help="keep the sessions in this folder")
     args = p.parse_args(argv)

@@ -1,6 +1,9 @@
 """``workbench batch`` and the Dask executor on a real LocalCluster of 2 worker processes."""
 
+import json
 import logging
+import os
+import signal
 import time
 from pathlib import Path
 
@@ -26,6 +29,39 @@ def _state():
     return dict(_STATE)
 
 
+def _kill_plugin(marker: str, frame: int):
+    """A WorkerPlugin that makes ``reconstruct_frame`` SIGKILL its worker at frame ``frame``,
+    once per marker file (whichever worker gets there first)."""
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class KillOnce(WorkerPlugin):
+        name = "test-kill-once"
+
+        def __init__(self, marker, frame):
+            self.marker, self.frame = marker, frame
+
+        def setup(self, worker):
+            import workbench.reconstruct.run as run
+
+            real = getattr(run, "_real_reconstruct_frame", run.reconstruct_frame)
+            run._real_reconstruct_frame = real
+            marker, frame = self.marker, self.frame
+
+            def reconstruct_frame(t, *a, **k):
+                if (t if isinstance(t, int) else t[0]) == frame:
+                    try:
+                        os.close(os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+                    except FileExistsError:
+                        pass
+                    else:
+                        os.kill(os.getpid(), signal.SIGKILL)     # mid-task: the worker process dies
+                return real(t, *a, **k)
+
+            run.reconstruct_frame = reconstruct_frame
+
+    return KillOnce(marker, frame)
+
+
 @pytest.fixture(scope="module")
 def cluster():
     from distributed import LocalCluster
@@ -34,6 +70,76 @@ def cluster():
                      silence_logs=logging.CRITICAL)
     yield c
     c.close()
+
+
+@pytest.fixture(scope="module")
+def serial_and_dask(tiny_session, cluster, tmp_path_factory):
+    """Two copies of a tiny session through `workbench batch` on the cluster (a worker killed
+    at frame 2 of the first carve), and a third copy through the serial executor."""
+    from distributed import Client
+
+    from workbench.batch import run_batch
+    from workbench.executor import SerialExecutor
+    from workbench.pipeline import load_params
+
+    params = tmp_path_factory.mktemp("params") / "p.toml"
+    params.write_text("[reconstruct.cvh]\nvoxel = 0.05\n")   # coarse voxels: a fast carve, same on both sides
+    ref = tiny_session(copy=True)
+    serial = run_batch([str(ref.resolve())], load_params(params), executor=SerialExecutor(), progress=False, log=None)
+    a, b = tiny_session(copy=True), tiny_session(copy=True)
+    marker = tmp_path_factory.mktemp("kill") / "killed"
+    with Client(cluster.scheduler_address) as c:
+        c.register_plugin(_kill_plugin(str(marker), 2), name="test-kill-once")
+    import contextlib
+    import io
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        status = main(["batch", str(a), str(b), "--executor", f"dask:{cluster.scheduler_address}", "--json",
+                       "--params", str(params)])
+    with Client(cluster.scheduler_address) as c:
+        c.unregister_worker_plugin("test-kill-once")
+    return {"ref": ref, "serial": serial, "a": a, "b": b, "status": status, "killed": marker.exists(),
+            "json": json.loads(out.getvalue().strip().splitlines()[-1])}
+
+
+def test_dask_batch_gives_the_serial_table_one(serial_and_dask):
+    r = serial_and_dask
+    assert r["status"] == 0, r["json"]
+    ref = r["serial"]["sessions"][str(r["ref"].resolve())]
+    assert ref["table1"] is not None and ref["stages_run"] == ["reconstruct", "match", "evaluate"]
+    doc = r["json"]
+    assert doc["executor"].startswith("dask:") and doc["workers"] == 2
+    assert set(doc["sessions"]) == {str(r["a"].resolve()), str(r["b"].resolve())}
+    for entry in doc["sessions"].values():
+        assert entry["stages_run"] == ref["stages_run"]
+        assert entry["table1"] == ref["table1"]       # identical, not close
+        assert entry["seconds"] > 0
+    from workbench.session import open_session
+
+    s_ref = open_session(r["ref"])
+    ref_tracks = s_ref.json("matches")["per_track"]
+    for p in (r["a"], r["b"]):                         # the products under Table 1, too
+        s = open_session(p)
+        assert s.json("cvh_frames") == s_ref.json("cvh_frames")
+        got = s.json("matches")["per_track"]
+        assert set(got) == set(ref_tracks)
+        for tid, doc in got.items():                   # paths, hits, observed: identical; tau to BLAS rounding
+            assert doc["tau"] == pytest.approx(ref_tracks[tid]["tau"], rel=1e-12)
+            assert {k: v for k, v in doc.items() if k != "tau"} == \
+                {k: v for k, v in ref_tracks[tid].items() if k != "tau"}
+    assert doc["tasks"] == 2 * r["serial"]["tasks"]   # frames and tracks of both sessions
+
+
+def test_a_worker_killed_mid_task_is_retried_and_counted(serial_and_dask):
+    r = serial_and_dask
+    assert r["killed"], "the fault plugin never killed a worker"
+    assert r["json"]["retries"] >= 1                  # the lost task(s), counted by the scheduler
+    from workbench.session import open_session
+
+    for p in (r["a"], r["b"]):                         # consistent: opens, every stage recorded
+        s = open_session(p)
+        assert {"reconstruct", "match", "evaluate"} <= set(s.stages)
 
 
 def test_a_late_joining_worker_is_set_up(cluster):
@@ -137,3 +243,16 @@ def test_memory_session_is_staged_and_written_back(tiny_session):
         raise RuntimeError("boom")
     with staged("memory://season-a/m1") as local:            # an error writes nothing back
         assert open_session(local).json("note") == {"written": "on the local copy"}
+
+
+def test_batch_over_memory_sessions(serial_and_dask, cluster):
+    from workbench.batch import run_batch
+    from workbench.executor import DaskExecutor
+
+    r = serial_and_dask
+    _to_memory(r["ref"], "/season-b/m1")                     # a session already run: every stage current
+    with DaskExecutor(cluster.scheduler_address) as ex:
+        rep = run_batch(["memory://season-b/m1"], executor=ex, progress=False, log=None)
+    entry = rep["sessions"]["memory://season-b/m1"]
+    assert "error" not in entry and entry["stages_run"] == []
+    assert entry["table1"] == r["serial"]["sessions"][str(r["ref"].resolve())]["table1"]

@@ -33,11 +33,11 @@ def _cmd_batch(args) -> int:
     params = load_params(args.params)
     log = None if args.json else print
     with get_executor(args.executor, args.workers) as ex:     # a dask client is closed on exit and Ctrl-C
+        workers = ex.workers                                   # at the start (a dead worker may not come back)
         if isinstance(ex, DaskExecutor):
-            print(f"dask: {ex.workers} workers, dashboard {ex.dashboard_link}", file=sys.stderr, flush=True)
+            print(f"dask: {workers} workers, dashboard {ex.dashboard_link}", file=sys.stderr, flush=True)
         rep = run_batch(paths, params, executor=ex, from_stage=args.from_stage, out=args.out,
                         progress=not args.json, log=log)
-        workers = ex.workers
     failed = {p: r["error"] for p, r in rep["sessions"].items() if "error" in r}
     if args.json:
         print(json.dumps({"executor": args.executor, "workers": workers, "sessions": rep["sessions"],
