@@ -137,6 +137,3 @@ def test_dense_viterbi_agrees_and_the_transition_boost_lands_on_the_scissor(smal
     st, _ = viterbi_bonus(logT, E, bonus)
     assert left[st[20]] and not near_scissor_states(model, 1, 1)[st[19]]
 
-
-# ---------------------------------------------------------------------------------------
-# Matching on real CVH volumes of a small synthetic session

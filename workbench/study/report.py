@@ -230,7 +230,7 @@ def conditions_table(result: dict) -> str:
     methods = ("shape", "action", "action+pose")
     for m in methods:
         head += [f"{m} all %", f"{m} in-lib %"]
-    head += ["boost pays (in-lib)"]
+    head += ["out-lib % shape / action / a+p", "boost pays (in-lib)"]
     rows = []
     for c in result["conditions"]:
         r = [c["name"], f"{c.get('judged', '-')} ({c.get('judged_in_library', '-')})"]
@@ -238,6 +238,8 @@ def conditions_table(result: dict) -> str:
             d = c["methods"].get(m, {})
             r += ["-" if d.get("hit_rate") is None else f"{100 * d['hit_rate']:.1f}",
                   "-" if d.get("in_library_hit_rate") is None else f"{100 * d['in_library_hit_rate']:.1f}"]
+        ool = [c["methods"].get(m, {}).get("out_of_library_hit_rate") for m in methods]
+        r.append(" / ".join("-" if v is None else f"{100 * v:.0f}" for v in ool))
         a = c["methods"].get("action", {}).get("in_library_hit_rate")
         b = c["methods"].get("action+pose", {}).get("in_library_hit_rate")
         r.append("-" if a is None or b is None else f"{100 * (b - a):+.1f}")
