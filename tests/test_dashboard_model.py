@@ -561,3 +561,39 @@ def test_serve_refuses_a_password_argument_and_bad_certificates(demo_path, tmp_p
     assert "cert.pem" in capsys.readouterr().err
     assert main(["serve", str(demo_path), "--ssl-certfile", str(tmp_path / "cert.pem")]) == 2
     assert "--ssl-keyfile" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------------- the 3-D views
+
+
+def test_3d_views_change_with_the_frame(model):
+    """Two frames give different 3-D content: the still render (the screenshot taken after a
+    render) and the WebGL actors; a non-player track is dimmed, unpickable, without a proxy."""
+    import base64
+
+    from workbench.dashboard.render import render_overview, render_pose
+    from workbench.dashboard.view3d import DIM, pose_actors, scene_actors
+    from workbench.dashboard.webgl import bone_prisms
+
+    m = model
+    a, b = m.scene_items(2), m.scene_items(9)
+    ia, ib = render_overview(a, (160, 120)), render_overview(b, (160, 120))
+    assert ia.shape == (120, 160, 3) and np.abs(ia.astype(int) - ib).sum() > 1000
+    assert not np.array_equal(render_pose(m.pose_items(t=2), (160, 120)), render_pose(m.pose_items(t=9), (160, 120)))
+    xa, xb = scene_actors(a), scene_actors(b)
+    assert set(xa) == {f"hull:{x['id']}" for x in a["meshes"]} | {f"proxy:{x['id']}" for x in a["proxies"]}
+    hull = next(iter(k for k in xa if k.startswith("hull:")))
+    assert xa[hull]["pos"] != xb[hull]["pos"]                  # the same actor, new vertices
+    P = np.frombuffer(base64.b64decode(xa[hull]["pos"]), np.float32).reshape(-1, 3)
+    src = next(x for x in a["meshes"] if f"hull:{x['id']}" == hull)
+    assert np.allclose(P, src["points"]) and xa[hull]["n"] == src["faces"].size
+    tid = a["proxies"][0]["id"]
+    dimmed = scene_actors(a, kinds={tid: "clutter"})
+    assert f"proxy:{tid}" not in dimmed
+    if f"hull:{tid}" in dimmed:
+        assert dimmed[f"hull:{tid}"]["opacity"] == DIM and dimmed[f"hull:{tid}"]["pick"] == -1
+    names = m.shared.poses(m.matches.library_params).skeleton.names
+    pa = pose_actors(m.pose_items(t=2), names)
+    assert {"pose:left", "pose:right", "hull", "ground"} <= set(pa)
+    pts, faces = bone_prisms(np.array([[0.0, 0, 0], [0, 0, 1]]), np.array([[1, 0]]), 0.1)
+    assert pts.shape == (8, 3) and faces.shape == (12, 3) and np.allclose(np.abs(pts[:, :2]).max(), 0.1)

@@ -55,7 +55,9 @@ class AnnotateView:
             pn.pane.HTML("<b>Annotation</b> <span style='color:#666;font-size:12px'>of the selected player's proxy "
                          "for the method below</span>"),
             self.method, pn.Row(*self.buttons.values()), pn.Row(self.next, self.advance), self.clear, self.state,
-            self.table, self.agree, width=width + 10)
+            width=width + 10)
+        #: Table 1 and the agreement with the judge: placed by the page where they stay visible
+        self.tables = pn.Column(self.table, self.agree, width=width + 10)
 
     def _method(self, e) -> None:
         if e.new in self.model.methods:

@@ -85,13 +85,20 @@ class Dashboard:
         m.connect("data", lambda: self._update_header())
         m.connect("status", self._status)
         m.timeline.connect("playing", self._playing)
-        left = pn.Column(self.camera.panel, pn.Row(self.scene.panel, self.pose.panel), width=740)
-        right = pn.Column(self.tracks.panel, pn.layout.Divider(), self.annotate.panel, width=400)
+        # 1280 to 1920 px: three fixed-width columns that wrap as the window narrows (the
+        # matching panels go below at 1280 px, Table 1 stays beside the camera); the side column holds tracks and annotation
+        # as tabs, Table 1 always visible below them
+        left = pn.Column(self.camera.panel, pn.Row(self.scene.panel, self.pose.panel), width=740,
+                         css_classes=["wb-left"])
+        self.side = pn.Tabs(("Tracks", self.tracks.panel), ("Annotate", self.annotate.panel), dynamic=False,
+                            css_classes=["wb-side-tabs"], width=400)
+        side = pn.Column(self.side, pn.layout.Divider(), self.annotate.tables, width=410, css_classes=["wb-side"])
+        main = pn.FlexBox(left, side, self.matching.panel, flex_wrap="wrap", align_content="flex-start",
+                          align_items="flex-start", sizing_mode="stretch_width", css_classes=["wb-main"])
         self.panel = pn.Column(
             pn.pane.HTML(f"<style>{CSS}</style>", width=0, height=0, margin=0),
-            self.keys, self.header, self.timeline.panel, self.status,
-            pn.Row(left, self.matching.panel, right),
-            css_classes=["wb-dashboard"], styles={"font-family": "sans-serif"})
+            self.keys, self.header, self.timeline.panel, self.status, main,
+            css_classes=["wb-dashboard"], styles={"font-family": "sans-serif"}, sizing_mode="stretch_width")
         m.refresh()                             # every view draws itself
 
     # ------------------------------------------------------------------ the page's own parts

@@ -17,7 +17,7 @@ class CameraView:
     """One camera's frame with the matte, labels and proxies; redrawn on a frame step, a new
     selection, camera or method, and new data."""
 
-    def __init__(self, model, width: int = 720):
+    def __init__(self, model, width: int = 640):
         self.model = model
         self.width = width
         s = model.session

@@ -346,8 +346,9 @@ class DashboardModel(Observable):
 
     # ------------------------------------------------------------------ panel content: 3-D
 
-    def scene_items(self, t: int | None = None, proxies: bool = True) -> dict:
-        """The 3-D view at frame ``t``: hull meshes per track and the proxies.
+    def scene_items(self, t: int | None = None, proxies: bool = True, level: str = "overview") -> dict:
+        """The 3-D view at frame ``t``: hull meshes per track (at ``level``, ``"overview"`` or
+        ``"detail"``) and the proxies.
 
         Returns
         -------
@@ -373,7 +374,7 @@ class DashboardModel(Observable):
                 if tid == self.selected:
                     seen[lab]["selected"] = True
                 continue
-            pts, faces = self.shared.mesh(t, lab, "overview")
+            pts, faces = self.shared.mesh(t, lab, level)
             if len(faces) == 0:
                 continue
             seen[lab] = {"id": tid, "points": pts, "faces": faces, "colour": track_colour(tid),

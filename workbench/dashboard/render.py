@@ -184,6 +184,9 @@ class Renderer3D:
                                   tuple(map(float, camera[2]))]
             pl.camera.view_angle = 30.0
             pl.reset_camera_clipping_range()
+            # actors were added with render=False: without a render, screenshot() returns the
+            # previous frame's image (RECIPES.md)
+            pl.render()
             img = pl.screenshot(return_img=True)
             return np.ascontiguousarray(img[..., :3])
 

@@ -23,8 +23,9 @@ __all__ = ["PALETTE", "track_colour", "proxy_joints", "bones", "project", "voxel
 from workbench.render.style import PALETTE  # noqa: E402  (the project's track colours)
 from workbench.voxels import lattice_surface  # noqa: E402
 
-SELECTED = (255, 255, 255)
-"""Outline of the selected player's label and proxy (white, over a black edge)."""
+SELECTED = (255, 176, 0)
+"""The one selection colour of every panel: the selected player's label outline and proxy in
+the camera view, its proxy in the 3-D view, its row in the track list (amber, over a black edge)."""
 
 
 def track_colour(track_id: int) -> tuple[int, int, int]:

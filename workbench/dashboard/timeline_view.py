@@ -30,7 +30,7 @@ class TimelineView:
         self.play = pn.widgets.Button(name="play", width=84, button_type="primary", description="play / pause (space)")
         self.next = pn.widgets.Button(name="▶", width=44, description="next frame (→)")
         self.last = pn.widgets.Button(name="▶▶|", width=54, description="last frame of the range")
-        self.slider = pn.widgets.IntSlider(name="frame", start=0, end=max(T - 1, 1), value=tl.frame, width=520,
+        self.slider = pn.widgets.IntSlider(name="frame", start=0, end=max(T - 1, 1), value=tl.frame, width=420,
                                            disabled=T < 2, css_classes=["wb-slider"])
         self.loop = pn.widgets.Checkbox(name="loop", value=tl.loop_enabled, width=60)
         self.loop_range = pn.widgets.IntRangeSlider(name="loop range", start=0, end=max(T - 1, 1),
@@ -47,8 +47,9 @@ class TimelineView:
         subscribe(tl, "frame", "timeline", self.sync, model.status)
         tl.connect("playing", lambda playing: self.sync())
         tl.connect("loop", lambda start, stop, enabled: self.sync())
-        self.panel = pn.Row(self.first, self.prev, self.play, self.next, self.last, self.slider, self.info,
-                            self.loop, self.loop_range, sizing_mode="stretch_width", css_classes=["wb-timeline"],
+        self.panel = pn.FlexBox(self.first, self.prev, self.play, self.next, self.last, self.slider, self.info,
+                                self.loop, self.loop_range, flex_wrap="wrap", sizing_mode="stretch_width",
+                                css_classes=["wb-timeline"],
                             styles={"background": "#f3f4f6", "border-radius": "4px", "padding": "2px 4px"})
 
     def _info(self) -> str:
