@@ -28,6 +28,7 @@ pytest.importorskip("playwright.sync_api", reason="playwright is not installed (
 pytestmark = pytest.mark.browser  # needs Debian's Chromium and playwright; `-m 'not browser'` leaves it out
 
 OUT = Path(__file__).resolve().parents[1] / "out" / "dashboard"
+SHOTS = Path("/tmp/dash")          # screenshots at 1280 x 800 and 1920 x 1080, to look at
 
 
 @pytest.fixture(scope="module")
@@ -78,8 +79,8 @@ def page(browser):
 
 
 def _open(page, url, query="", frame=0):
-    page.goto(url + query)
-    wait_frame(page, frame, timeout_ms=60000)
+    page.goto(url + query, timeout=90000)
+    wait_frame(page, frame, timeout_ms=90000)
 
 
 def _text(page, css):
@@ -145,6 +146,7 @@ def test_step_select_annotate_reload(page, url):
                            arg=FIND_ALL_JS, timeout=10000)
     page.keyboard.press("ArrowRight")
     wait_frame(page, 11)
+    page.locator(".bk-tab", has_text="Annotate").click()
     page.locator(".wb-label-miss button").click()  # the button does what the key does
     page.wait_for_function("(f) => eval(f)('.wb-current-label').some(e => e.dataset.label === 'miss')",
                            arg=FIND_ALL_JS, timeout=10000)
@@ -220,7 +222,11 @@ def test_merge_updates_track_list_and_matching(page, url, root):
         "([f, n]) => eval(f)('table.wb-tracks').some(e => e.dataset.count === String(n))",
         arg=[FIND_ALL_JS, n0], timeout=20000)
     _wait_job_done(page)
+    page.wait_for_function(                       # the status line says it is done, not a stale error
+        "(f) => eval(f)('.wb-status-line').some(e => e.dataset.level !== 'danger')", arg=FIND_ALL_JS, timeout=10000)
     assert not page.errors
+    log = (OUT / "server.log").read_text()
+    assert "Traceback" not in log and "KeyError" not in log and "DataError" not in log, log[-3000:]
 
 
 def test_malformed_session_gives_error_page(page, url):
@@ -282,4 +288,94 @@ def test_killing_the_server_loses_no_saved_label(browser, root):
     st = AnnotationStore(root / "kill" / "annotations.sqlite")
     got = {r["t"]: r["label"] for r in st.rows("action+pose")}
     assert got == {0: "exact", 1: "near", 2: "mirror", 3: "miss"}
+    ctx.close()
+
+
+_DIGEST_JS = """([f, sel]) => { const c = eval(f)(sel)[0]; const s = document.createElement('canvas');
+  s.width = c.width; s.height = c.height; const g = s.getContext('2d'); g.drawImage(c, 0, 0);
+  const d = g.getImageData(0, 0, s.width, s.height).data; let h = 0;
+  for (let i = 0; i < d.length; i += 4) h = (Math.imul(h, 16777619) ^ (d[i] | d[i + 1] << 8 | d[i + 2] << 16)) | 0;
+  return [h, c.dataset.frame, c.dataset.azimuth, c.dataset.names || '']; }"""
+
+
+def _gl(page, css):
+    return page.evaluate(_DIGEST_JS, [FIND_ALL_JS, f"canvas.{css}"])
+
+
+def _wait_gl(page, css, frame):
+    page.wait_for_function("([f, sel, t]) => eval(f)(sel).some(c => c.dataset.frame === String(t))",
+                           arg=[FIND_ALL_JS, f"canvas.{css}", frame], timeout=30000)
+
+
+def test_3d_view_frames_rotate_pick_and_url(page, url):
+    """Two frames give different 3-D content; the view rotates; a click selects; the URL
+    keeps the frame, player, camera and method across a reload."""
+    _open(page, url, "?frame=3&player=2&camera=cam01&method=action", frame=3)
+    page.wait_for_function("(f) => eval(f)('.wb-pose-caption').some(e => e.textContent.includes('track 2 '))",
+                           arg=FIND_ALL_JS, timeout=20000)
+    assert "cam01" in _text(page, ".wb-camera-caption") and "(action)" in _text(page, ".wb-pose-caption")
+    _wait_gl(page, "wb-3d", 3)
+    a, pa = _gl(page, "wb-3d"), _gl(page, "wb-pose")
+    assert "proxy:2" in a[3] and "hull:2" in a[3]
+    page.keyboard.press("ArrowRight")
+    wait_frame(page, 4)
+    _wait_gl(page, "wb-3d", 4)
+    _wait_gl(page, "wb-pose", 4)
+    b, pb = _gl(page, "wb-3d"), _gl(page, "wb-pose")
+    assert a[0] != b[0] and pa[0] != pb[0]                     # new content, not only a new attribute
+    box = page.locator("canvas.wb-3d").bounding_box()
+    cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.mouse.move(cx, cy)
+    page.mouse.down()
+    page.mouse.move(cx + 60, cy + 20, steps=4)
+    page.mouse.up()
+    page.wait_for_function("([f, az]) => eval(f)('canvas.wb-3d').some(c => c.dataset.azimuth !== az)",
+                           arg=[FIND_ALL_JS, b[2]], timeout=10000)
+    c = _gl(page, "wb-3d")
+    assert c[0] != b[0] and c[1] == "4"                        # rotated: new pixels, same frame
+    # a click on another player's hull or proxy selects it
+    hit = page.evaluate("""(f) => { const c = eval(f)('canvas.wb-3d')[0];
+        for (let y = 4; y < c.height; y += 6) for (let x = 4; x < c.width; x += 6) {
+          const id = c.wbPick(x, y); if (id >= 0 && id !== 2) return [x, y, id]; }
+        return null; }""", FIND_ALL_JS)
+    assert hit is not None, "no other player under any pixel of the 3-D view"
+    x, y, tid = hit
+    page.mouse.click(box["x"] + x, box["y"] + y)             # the canvas is drawn at its CSS size
+    page.wait_for_function("([f, id]) => eval(f)('.wb-pose-caption').some(e => e.textContent.includes('track ' + id + ' '))",
+                           arg=[FIND_ALL_JS, tid], timeout=20000)
+    page.wait_for_function("(id) => location.search.includes('player=' + id)", arg=tid, timeout=10000)
+    q = page.evaluate("() => location.search")
+    assert "frame=4" in q and "camera=cam01" in q and "method=action&" in q + "&"
+    page.reload()
+    wait_frame(page, 4, timeout_ms=60000)
+    page.wait_for_function("([f, id]) => eval(f)('.wb-pose-caption').some(e => e.textContent.includes('track ' + id + ' '))",
+                           arg=[FIND_ALL_JS, tid], timeout=20000)
+    assert "cam01" in _text(page, ".wb-camera-caption")
+    assert not page.errors
+
+
+_OUTSIDE_JS = """(f) => { const W = window.innerWidth; const out = [];
+  for (const e of eval(f)('button, select, input, canvas, img.wb-image, table, .bk-tab, .noUi-handle')) {
+    const r = e.getBoundingClientRect();
+    if (r.width === 0 && r.height === 0) continue;           // in a tab not shown
+    if (r.right > W + 1 || r.left < -1)
+      out.push((e.className || e.tagName) + ' ' + Math.round(r.left) + '..' + Math.round(r.right));
+  }
+  return [out, document.documentElement.scrollWidth, W]; }"""
+
+
+@pytest.mark.parametrize("size", [(1280, 800), (1920, 1080)])
+def test_layout_shows_every_control(browser, url, size):
+    ctx = browser.new_context(viewport={"width": size[0], "height": size[1]})
+    page = ctx.new_page()
+    _open(page, url)
+    _wait_gl(page, "wb-3d", 0)
+    _wait_gl(page, "wb-pose", 0)
+    out, scroll_w, w = page.evaluate(_OUTSIDE_JS, FIND_ALL_JS)
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(SHOTS / f"dashboard_{size[0]}x{size[1]}.png"))
+    assert not out, f"outside the {w} px viewport: {out}"
+    assert scroll_w <= w, f"the page scrolls sideways: {scroll_w} px wide in a {w} px window"
+    table = page.locator("table.wb-table-one").bounding_box()
+    assert table["x"] + table["width"] <= w and table["y"] < size[1], f"Table 1 not in view: {table}"
     ctx.close()

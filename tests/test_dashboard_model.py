@@ -597,3 +597,54 @@ def test_3d_views_change_with_the_frame(model):
     assert {"pose:left", "pose:right", "hull", "ground"} <= set(pa)
     pts, faces = bone_prisms(np.array([[0.0, 0, 0], [0, 0, 1]]), np.array([[1, 0]]), 0.1)
     assert pts.shape == (8, 3) and faces.shape == (12, 3) and np.allclose(np.abs(pts[:, :2]).max(), 0.1)
+
+
+def test_a_clutter_track_gets_no_proxy_and_is_dimmed(model, monkeypatch):
+    """A track classed as anything but a player (clutter, a steward) gets no proxy in the
+    camera view or the 3-D view, and its hull is dimmed and not pickable."""
+    from workbench.dashboard.view3d import DIM, scene_actors
+
+    m = model
+    tr = m.tracks.copy()
+    t = 3
+    p = next(p for p in tr.players() if tr.label[t, p] >= 0)
+    tid = int(tr.ids[p])
+    tr.kinds[p] = "clutter"
+    monkeypatch.setattr(m.shared, "tracks", lambda: tr)
+    items = m.scene_items(t)
+    assert tid not in {x["id"] for x in items["proxies"]} and items["proxies"]
+    assert tid not in {x["id"] for x in m.camera_overlay(t)["skeletons"]}
+    kinds = {int(i): k for i, k in zip(tr.ids, tr.kinds)}
+    actors = scene_actors(items, kinds)
+    hull = [x for x in items["meshes"] if x["id"] == tid]
+    if hull:
+        assert actors[f"hull:{tid}"]["opacity"] == DIM and actors[f"hull:{tid}"]["pick"] == -1
+
+
+def test_matrices_stay_on_screen_marked_pending_during_a_rematch(model, monkeypatch):
+    """Mid re-match, a track whose stored matrices cannot be read (rewritten under us) or
+    that waits for its re-match shows its last matrices, marked pending: no error."""
+    m = model
+    tid = m.player_ids[0]
+    first = m.shared.track_matrices(tid)
+    assert first is not None and not first["pending"]
+    job = {"state": "running", "pending": [tid], "current": None, "done": 0, "total": 1, "message": "",
+           "elapsed_s": 0.0, "counter": 1}
+    monkeypatch.setattr(m.shared.job, "snapshot", lambda: dict(job))
+    assert m.shared.track_matrices(tid)["pending"]
+    fake = m.matches
+
+    def gone(track_id):
+        raise KeyError(str(track_id))
+
+    m.shared.matching._matrices.clear()
+    monkeypatch.setattr(fake, "kld", gone)              # what a half-written product gives
+    got = m.shared.track_matrices(tid)
+    assert got["pending"] and np.array_equal(got["kld"], first["kld"])
+    rows = {r["id"]: r for r in m.track_rows()}
+    assert rows[tid]["pending"] and "re-match pending" in rows[tid]["matched"]
+    job["state"] = "done"                               # a real failure outside a re-match is not hidden
+    m.shared.matching._matrices.clear()
+    m.shared.matching._last.clear()
+    with pytest.raises(KeyError):
+        m.shared.track_matrices(tid)

@@ -55,7 +55,7 @@ def error_page(title: str, message: str, root: SessionRoot | None = None) -> pn.
 class Dashboard:
     """All panels of one tab over a :class:`DashboardModel`."""
 
-    def __init__(self, shared, root: SessionRoot | None = None, author: str = ""):
+    def __init__(self, shared, root: SessionRoot | None = None, author: str = "", args: dict | None = None):
         from workbench.dashboard.annotate_view import AnnotateView
         from workbench.dashboard.camera_view import CameraView
         from workbench.dashboard.matching_view import MatchingView
@@ -68,6 +68,7 @@ class Dashboard:
         self.model = m = DashboardModel(shared, author=author, prefetch=True)
         m.batch = m.timeline.batch = hold      # one event's panel updates: one message to the browser
         self.root = root
+        restored = self._restore(args or {})   # ?frame=&player=&camera=&method= before the views draw
         # each view subscribes to the model's events it shows
         self.timeline = TimelineView(m)
         self.camera = CameraView(m)
@@ -81,9 +82,17 @@ class Dashboard:
         self.status = pn.pane.HTML("", sizing_mode="stretch_width", css_classes=["wb-status"])
         self.header = pn.pane.HTML(self._header(), sizing_mode="stretch_width", css_classes=["wb-header"])
         self._doc = None
+        self._clock = None                      # playback: when the frame shown was due (perf_counter s)
+        self._status_at = None                  # when the status line was written (time.time s)
         # the page's own parts: the header, the status line, the playback clock
         m.connect("data", lambda: self._update_header())
+        # the frame, player, camera and method go to the URL (a link or a reload restores them)
+        m.timeline.connect("frame", lambda frame, previous: None if m.timeline.playing else self._url())
+        m.timeline.connect("playing", lambda playing: None if playing else self._url())
+        for ev in ("selected", "camera", "method"):
+            m.connect(ev, lambda **info: self._url())
         m.connect("status", self._status)
+        m.connect("job", self._job)
         m.timeline.connect("playing", self._playing)
         # 1280 to 1920 px: three fixed-width columns that wrap as the window narrows (the
         # matching panels go below at 1280 px, Table 1 stays beside the camera); the side column holds tracks and annotation
@@ -100,6 +109,65 @@ class Dashboard:
             self.keys, self.header, self.timeline.panel, self.status, main,
             css_classes=["wb-dashboard"], styles={"font-family": "sans-serif"}, sizing_mode="stretch_width")
         m.refresh()                             # every view draws itself
+        if restored:
+            self._status(restored, "warning")
+
+    # ------------------------------------------------------------------ the URL
+
+    URL_KEYS = ("frame", "player", "camera", "method")
+
+    def _restore(self, args: dict) -> str:
+        """Apply ``frame``, ``player``, ``camera`` and ``method`` of the page's query; returns
+        what could not be applied ("" when all could)."""
+        m = self.model
+        bad = []
+
+        def get(k):
+            v = args.get(k)
+            if not v:
+                return None
+            v = v[0]
+            return (v.decode("utf-8", "replace") if isinstance(v, bytes) else str(v)).strip()
+
+        v = get("frame")
+        if v is not None:
+            if v.isdigit() and int(v) < m.timeline.n_frames:
+                m.timeline.set_frame(int(v))
+            else:
+                bad.append(f"frame {v!r} (0..{m.timeline.n_frames - 1})")
+        v = get("player")
+        if v is not None:
+            if v.lstrip("-").isdigit() and int(v) in m.track_ids:
+                m.select(int(v))
+            else:
+                bad.append(f"player {v!r} (tracks {m.track_ids})")
+        v = get("camera")
+        if v is not None:
+            try:
+                m.set_camera(int(v) if v.isdigit() else v)
+            except (KeyError, ValueError, IndexError):
+                bad.append(f"camera {v!r}")
+        v = get("method")
+        if v is not None:
+            if v in m.methods:
+                m.set_method(v)
+            else:
+                bad.append(f"method {v!r} ({', '.join(m.methods) or 'none matched'})")
+        return ("the link's " + "; ".join(bad) + " cannot be shown: showing the defaults") if bad else ""
+
+    def _url(self) -> None:
+        """Write the tab's frame, player, camera and method into the page's URL (no reload)."""
+        loc = pn.state.location if self._doc is not None else None
+        if loc is None:
+            return
+        m = self.model
+        q = {"frame": m.frame, "camera": m.session.camera_names[m.camera], "method": m.method}
+        if m.selected is not None:
+            q["player"] = m.selected
+        try:
+            loc.update_query(**{k: str(v) for k, v in q.items()})
+        except Exception as e:           # the URL is a convenience: never break a step for it
+            print(f"URL update failed: {type(e).__name__}: {e}", file=sys.stderr)
 
     # ------------------------------------------------------------------ the page's own parts
 
@@ -129,35 +197,55 @@ class Dashboard:
             traceback.print_exc(file=sys.stderr)
             self._status(f"header: {type(e).__name__}: {e}", "danger")
 
+    STATUS_S = 15.0
+    """Seconds a status line stays before it clears (a stale message misleads)."""
+
     def _status(self, text: str, level: str = "info") -> None:
         colour = {"success": "#2e7d32", "warning": "#8a5a00", "danger": "#b00020"}.get(level, "#333")
+        self._status_at = time.time() if text else None
         self.status.object = (f"<div class='wb-status-line' data-level='{level}' style='font-size:13px;"
                               f"color:{colour};min-height:18px'>{html.escape(text)}</div>")
 
+    def _job(self, info: dict) -> None:
+        """A re-match that ends replaces the status line (an error from mid re-match is stale then)."""
+        if info.get("state") == "done":
+            self._status(info.get("message", "re-match done"), "success")
+        elif info.get("state") == "failed":
+            self._status(info.get("message", "re-match failed"), "danger")
+
     # ------------------------------------------------------------------ input
 
-    def _key(self, key: str) -> None:
+    def _key(self, key: str, n: int = 1) -> None:
         from workbench.session.annotations import KEYS
 
         with hold():
             if key in KEYS:
                 self.annotate.label(KEYS[key])
             else:
-                self.model.key(key)
+                self.model.key(key, n)
 
     def _playing(self, playing: bool) -> None:
         if playing and self._doc is not None:
+            self._clock = time.perf_counter()
             self._doc.add_timeout_callback(self._tick, 1)
 
     def _tick(self) -> None:
+        """One playback tick at the session's rate, by the clock: when drawing a frame took
+        longer than a frame's time, the frames due meanwhile are skipped (stale frames are
+        dropped, not queued), so playback keeps the session's pace."""
         tl = self.model.timeline
         if not tl.playing:
             return
-        t0 = time.perf_counter()
-        go = tl.tick()
+        period = 1.0 / tl.rate_hz
+        now = time.perf_counter()
+        due = max(1, int((now - self._clock) / period + 0.5)) if self._clock is not None else 1
+        if due > 25:                                  # far behind (a stall): start the clock again
+            due, self._clock = 1, now
+        self._clock = (self._clock or now) + due * period
+        go = tl.tick(due)
         if go and self._doc is not None:
-            spent = 1000 * (time.perf_counter() - t0)
-            self._doc.add_timeout_callback(self._tick, max(5, int(1000 / tl.rate_hz - spent)))
+            wait = self._clock + period - time.perf_counter()
+            self._doc.add_timeout_callback(self._tick, max(1, int(1000 * wait)))
 
     def start(self) -> None:
         """Attach to the current Bokeh document: playback timer and the poll for outside changes."""
@@ -167,6 +255,8 @@ class Dashboard:
     def _poll(self) -> None:
         # a cheap check every period; the panel updates, when there is something new, run as
         # a next-tick callback of the document, like a user event
+        if self._status_at is not None and time.time() - self._status_at > self.STATUS_S:
+            self._status("")
         if self._doc is not None and self.model.pending():
             self._doc.add_next_tick_callback(self._poll_now)
 
@@ -211,7 +301,7 @@ def make_app(root: SessionRoot, default: str | None = None):
             traceback.print_exc(file=sys.stderr)
             return error_page("This session cannot be opened", f"{type(e).__name__}: {e}", root)
         try:
-            d = Dashboard(shared, root=root, author=f"tab-{id(pn.state.curdoc):x}")
+            d = Dashboard(shared, root=root, author=f"tab-{id(pn.state.curdoc):x}", args=args)
             d.start()
             return d.panel
         except Exception as e:

@@ -35,6 +35,8 @@ class MatchingCache:
         self._matrices = LRU(self.matrices_cache_size)    # {(matches key, track id): dict}
         self._library = LRU(self.library_cache_size)      # {repr(LibraryParams): ShapeLibrary}
         self._judge = LRU(1)                              # {judge version: doc or None}
+        self._good = None                                 # the last entry whose matches could be read
+        self._last = LRU(self.matrices_cache_size)        # {track id: the last matrices read, any version}
 
     def entry(self):
         """(key, Matches or None, note): the stored matches and a line about them.
@@ -69,9 +71,15 @@ class MatchingCache:
                             f"them up to date")
             except Exception as e:     # a malformed or half-updated matches product
                 m, note = None, f"matches cannot be read: {type(e).__name__}: {e}"
+                if self._good is not None and sh.job.running:
+                    # mid re-match: keep showing the previous matches, marked pending, rather
+                    # than an error that the next write will make stale
+                    return (self._good[0], self._good[1], "re-matching: showing the previous matches")
             e = (key, m, note)
             if key is not None:
                 self._matches.put(key, e)
+            if m is not None:
+                self._good = e
             self._matrices.clear()
             return e
 
@@ -83,11 +91,34 @@ class MatchingCache:
             return self._library.get_or_compute(repr(params), lambda: build_library(params))
 
     def track_matrices(self, track_id: int) -> dict | None:
-        """Psi, emissions and lambda of one matched track (cached until the matches change)."""
+        """Psi, emissions and lambda of one matched track (cached until the matches change).
+
+        While the track waits for (or is in) a background re-match, or when its stored
+        matrices cannot be read because a re-match is rewriting them, the last matrices read
+        for it are returned with ``pending`` True (the old match stays on screen, marked),
+        rather than an error: the window between a correction and its re-match shows no
+        ``KeyError`` or ``DataError``. None when the track was never matched.
+        """
+        tid = int(track_id)
         mkey, m, _ = self.shared.matches_entry()
-        if m is None or int(track_id) not in {int(i) for i in m.track_ids}:
-            return None
-        return self._matrices.get_or_compute((mkey, int(track_id)), lambda: _matrices(m, int(track_id)))
+        job = self.shared.job.snapshot()
+        waiting = job["state"] == "running" and (tid in job["pending"] or tid == job["current"])
+        if m is None or tid not in {int(i) for i in m.track_ids}:
+            return self._pending(tid, job["state"] == "running")
+        try:
+            out = self._matrices.get_or_compute((mkey, tid), lambda: _matrices(m, tid))
+        except Exception:              # rewritten under us (a version gone, a column moved)
+            if job["state"] != "running" and self._last.get(tid) is None:
+                raise
+            return self._pending(tid, True)
+        if out["n_frames"] != self.shared.session.n_frames:
+            return self._pending(tid, True)
+        self._last.put(tid, out)
+        return dict(out, pending=True) if waiting else out
+
+    def _pending(self, tid: int, running: bool) -> dict | None:
+        last = self._last.get(tid) if running else None
+        return None if last is None else dict(last, pending=True)
 
     def judge(self) -> dict | None:
         """The automatic judge's rows (``session.json("judge")``), or None."""
@@ -109,7 +140,8 @@ class MatchingCache:
 def _matrices(m, track_id: int) -> dict:
     """The matching matrices of one track of a :class:`Matches` (what :meth:`track_matrices` caches)."""
     out = {"kld": np.asarray(m.kld(track_id), np.float32), "lambda": np.asarray(m.keypose_score(track_id)),
-           "hits": m.hits(track_id), "emission": {}, "paths": {}, "observed": m.observed(track_id)}
+           "hits": m.hits(track_id), "emission": {}, "paths": {}, "observed": m.observed(track_id),
+           "n_frames": int(m.n_frames), "pending": False}
     for meth in m.methods:
         out["paths"][meth] = np.asarray(m.state(meth, track_id), int)
         if meth != "shape":

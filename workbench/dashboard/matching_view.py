@@ -124,7 +124,8 @@ class MatchingView:
         h.xaxis.axis_label = "track frame"
         h.yaxis.axis_label = "nats"
         self.lam_fig = h
-        self.panes = [pn.pane.Bokeh(f) for f in (self.psi_fig, self.em_fig, self.lam_fig)]
+        self.panes = [pn.pane.Bokeh(f, css_classes=[c]) for f, c in
+                      ((self.psi_fig, "wb-psi"), (self.em_fig, "wb-emission"), (self.lam_fig, "wb-lambda"))]
         self.panel = pn.Column(pn.pane.HTML("<b>Matching of the selected player</b>"), self.note, *self.panes,
                                self.cap, width=width + 10)
         self._track = None
@@ -215,5 +216,9 @@ class MatchingView:
             self.em_fig.title.text = (f"Emission crop ({cr['emission_method']}, log e), frames {cr['t0']}-{cr['t1']}, "
                                       f"states {cr['state_labels'][0]}..{cr['state_labels'][-1]}")
         st = m.matched_state(self._track, t)
+        mats = m.shared.track_matrices(self._track)
+        pending = (" · <span class='wb-pending' style='color:#8a5a00'>previous match: re-match pending</span>"
+                   if mats is not None and mats.get("pending") else "")
         self.cap.object = caption(f"frame {t} · track {self._track} matched <b>{m.state_label(st)}</b> "
-                                  f"({m.method}) · hover the matrices for clip and frame", t, "wb-matching-caption")
+                                  f"({m.method}){pending} · hover the matrices for clip and frame", t,
+                                  "wb-matching-caption")

@@ -145,19 +145,21 @@ class DashboardModel(Observable):
             self.method = method
             self._emit("method", name=method)
 
-    def key(self, key: str) -> str | None:
-        """Handle a key press: arrows step, space plays / pauses, 1 / 2 / 3 / 0 label.
+    def key(self, key: str, n: int = 1) -> str | None:
+        """Handle a key press: arrows step (``n`` frames: presses that added up while the
+        browser waited), space plays / pauses, 1 / 2 / 3 / 0 label.
 
         Returns what was done (for tests), or None for an unbound key.
         """
+        n = max(1, int(n))
         if key == "ArrowRight":
             self.timeline.pause()
-            self.timeline.step(1)
-            return "step+1"
+            self.timeline.step(n)
+            return f"step+{n}"
         if key == "ArrowLeft":
             self.timeline.pause()
-            self.timeline.step(-1)
-            return "step-1"
+            self.timeline.step(-n)
+            return f"step-{n}"
         if key in (" ", "Space", "Spacebar"):
             self.timeline.toggle()
             return "toggle"
@@ -235,7 +237,6 @@ class DashboardModel(Observable):
         if tr is None:
             return []
         m = self.matches
-        matched = set() if m is None else {int(i) for i in m.track_ids}
         labels = {(r["track_id"], r["t"]): r["label"] for r in self.shared.annotations.rows(self.method)}
         rows = []
         summ = {d["id"]: d for d in tr.summary()["tracks"]}
@@ -245,10 +246,14 @@ class DashboardModel(Observable):
             state = "observed" if tr.label[t, p] >= 0 else ("bridged" if f & BRIDGED else ("held" if f & HELD else "-"))
             if f & MERGED:
                 state = "merged"
-            st = self.matched_state(tid, t) if tid in matched else None
+            mats = self.shared.track_matrices(tid) if m is not None else None
+            st = self.matched_state(tid, t) if mats is not None else None
+            pending = " (re-match pending)" if mats is not None and mats.get("pending") else ""
             rows.append({"id": tid, "kind": tr.kinds[p], "colour": track_colour(tid), "at_frame": state,
                          "observed": summ[tid]["observed"], "merged": summ[tid]["merged"],
-                         "matched": self.state_label(st) if st is not None else ("-" if m is None else "not matched"),
+                         "matched": (self.state_label(st) + pending) if st is not None else
+                         ("-" if m is None else ("re-match pending" if tid in self.pending_ids else "not matched")),
+                         "pending": bool(pending),
                          "label": labels.get((tid, t)), "selected": tid == self.selected,
                          "position": tr.centroid[t, p].tolist()})
         return rows
@@ -596,6 +601,14 @@ class DashboardModel(Observable):
         self.poll()
         self.status(what + self._job_note(), "success")
         return what
+
+    @property
+    def pending_ids(self) -> set[int]:
+        """Tracks waiting for, or in, the background re-match."""
+        j = self.shared.job.snapshot()
+        if j["state"] != "running":
+            return set()
+        return {int(i) for i in j["pending"]} | ({int(j["current"])} if j["current"] is not None else set())
 
     def _job_note(self) -> str:
         j = self.shared.job.snapshot()

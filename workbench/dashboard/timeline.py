@@ -94,8 +94,10 @@ class Timeline(Observable):
             t = lo + (t - lo) % span
         return self.set_frame(min(max(t, lo), hi))
 
-    def tick(self) -> bool:
-        """One playback step: the next frame; at the end the loop wraps, else playback stops.
+    def tick(self, n: int = 1) -> bool:
+        """One playback step: ``n`` frames on (more than one when the display fell behind the
+        clock: the stale frames are dropped, not queued); at the end the loop wraps, else
+        playback stops.
 
         Returns whether playback goes on.
         """
@@ -103,7 +105,7 @@ class Timeline(Observable):
         if self.frame >= hi and not self.loop_enabled:
             self.pause()
             return False
-        self.step(1)
+        self.step(max(1, int(n)))
         if self.frame >= hi and not self.loop_enabled:
             self.pause()
             return False

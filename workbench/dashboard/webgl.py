@@ -13,7 +13,8 @@ actor again (the scene is never rebuilt), drops the actors no longer sent, and d
   (:meth:`GLView.on_pick`);
 - the ``<canvas>`` (class ``wb-gl`` plus ``css_name``) carries ``data-frame`` once the
   frame's actors have been drawn, and ``data-azimuth`` / ``data-elevation`` /
-  ``data-distance`` of the current orbit (what the browser tests read).
+  ``data-distance`` of the current orbit, ``data-names`` of the actors drawn (what the
+  browser tests read), and a ``wbPick(x, y)`` method (the pick id at a canvas pixel).
 
 Geometry helpers (:func:`mesh_actor`, :func:`bone_prisms`, :func:`frustum_lines`) turn the
 model's arrays into actors. Points are world metres, Z up.
@@ -287,6 +288,7 @@ class GLView(pn.custom.JSComponent):
         gl.depthMask(true); gl.disable(gl.BLEND);
         canvas.dataset.azimuth = orbit.az.toFixed(1); canvas.dataset.elevation = orbit.el.toFixed(1);
         canvas.dataset.distance = orbit.dist.toFixed(2); canvas.dataset.actors = String(actors.size);
+        canvas.dataset.names = [...actors.keys()].sort().join(' ');
         canvas.dataset.frame = String(frame);
       };
       let queued = false;
@@ -356,6 +358,7 @@ class GLView(pn.custom.JSComponent):
         if (canvas.width !== w || canvas.height !== h) { canvas.width = w; canvas.height = h;
           canvas.style.width = w + 'px'; canvas.style.height = h + 'px'; redraw(); } };
       const ro = new ResizeObserver(fit); ro.observe(el);
+      canvas.wbPick = (x, y) => pick(x, y);      // the pick id at canvas pixel (x, y), -1 for none (tests)
       const update = () => { sync(); applyView(); frame = model.frame; redraw(); };
       model.on('actors', update); model.on('static', update); model.on('view', update);
       model.on('frame', update); model.on('background', redraw);

@@ -27,7 +27,13 @@ def data_url(data: bytes, mime: str = "image/jpeg") -> str:
 
 
 class KeyListener(pn.custom.JSComponent):
-    """Sends bound key presses anywhere on the page to Python (``on_key(callback)``)."""
+    """Sends bound key presses anywhere on the page to Python (``on_key(callback)``).
+
+    Arrow keys pressed (or held) while the previous step is still being drawn are not queued:
+    they add up, and go as one step of several frames once Python has answered (an ``ack``
+    message),
+    so the display jumps to where the analyst is rather than replaying every frame.
+    """
 
     keys = param.List(default=BOUND_KEYS)
 
@@ -43,8 +49,22 @@ class KeyListener(pn.custom.JSComponent):
         if (!model.keys.includes(e.key)) return;
         e.preventDefault();
         e.stopPropagation();
-        model.send_msg({key: e.key, t: performance.now()});
+        const d = e.key === 'ArrowRight' ? 1 : (e.key === 'ArrowLeft' ? -1 : 0);
+        if (d !== 0 && inflight) { pending += d; return; }
+        send(e.key, 1);
       };
+      let inflight = false, pending = 0, guard = null;
+      const send = (key, n) => {
+        inflight = key === 'ArrowRight' || key === 'ArrowLeft';
+        clearTimeout(guard);
+        if (inflight) guard = setTimeout(() => release(), 3000);   // no answer: do not hold keys forever
+        model.send_msg({key: key, n: n, t: performance.now()});
+      };
+      const release = () => {
+        inflight = false;
+        if (pending !== 0) { const n = pending; pending = 0; send(n > 0 ? 'ArrowRight' : 'ArrowLeft', Math.abs(n)); }
+      };
+      model.on('msg:custom', (msg) => { if (msg && msg.ack) setTimeout(release, 0); });
       document.addEventListener('keydown', handler, true);
       model.on('remove', () => document.removeEventListener('keydown', handler, true));
       const mark = document.createElement('span');
@@ -58,11 +78,19 @@ class KeyListener(pn.custom.JSComponent):
         self._callbacks = []
 
     def on_key(self, callback) -> None:
+        """``callback(key, n)``: ``n`` > 1 for arrow presses that added up while a step was drawn."""
         self._callbacks.append(callback)
 
     def _handle_msg(self, msg):
-        for cb in self._callbacks:
-            cb(str(msg.get("key", "")))
+        try:
+            n = max(1, int(msg.get("n", 1)))
+        except (TypeError, ValueError):
+            n = 1
+        try:
+            for cb in self._callbacks:
+                cb(str(msg.get("key", "")), n)
+        finally:
+            self._send_msg({"ack": True})      # after the step's panel updates: the next keys may go
 
 
 class FrameImage(pn.custom.JSComponent):
