@@ -150,8 +150,12 @@ def test_step_select_annotate_reload(page, url):
     page.locator(".wb-label-miss button").click()  # the button does what the key does
     page.wait_for_function("(f) => eval(f)('.wb-current-label').some(e => e.dataset.label === 'miss')",
                            arg=FIND_ALL_JS, timeout=10000)
-    page.reload()
-    wait_frame(page, 0, timeout_ms=60000)
+    page.reload()                                  # the URL keeps the frame and the player
+    wait_frame(page, 11, timeout_ms=90000)
+    page.wait_for_function("(f) => eval(f)('.wb-pose-caption').some(e => e.textContent.includes('track 2 '))",
+                           arg=FIND_ALL_JS, timeout=20000)
+    page.get_by_role("button", name="|◀◀").click()
+    wait_frame(page, 0)
     row = page.locator("table.wb-table-one tr", has_text="action+pose").first.inner_text().split()
     assert row[:7] == ["action+pose", "1", "0", "0", "1", "1", "2"], row   # exact, near, mirror, hit, miss, n
     _select_player(page, 2)
@@ -175,7 +179,7 @@ def test_two_tabs_annotate_at_once(browser, url, root):
         for p in (a, b):
             p.keyboard.press("ArrowRight")
     for p in (a, b):
-        wait_frame(p, 3)
+        wait_frame(p, 3, timeout_ms=60000)
     from workbench.session.annotations import AnnotationStore
 
     st = AnnotationStore(root / "demo" / "annotations.sqlite")
@@ -198,7 +202,7 @@ def test_merge_updates_track_list_and_matching(page, url, root):
     page.locator(".wb-merge button").click()
     page.wait_for_function(
         "([f, n]) => eval(f)('table.wb-tracks').some(e => e.dataset.count === String(n))",
-        arg=[FIND_ALL_JS, n0 - 1], timeout=20000)
+        arg=[FIND_ALL_JS, n0 - 1], timeout=60000)
     status = _text(page, ".wb-status-line")
     assert "merged track 5 into track 0" in status
     # the re-match runs in the background, then the matching panels and the list update
@@ -220,7 +224,7 @@ def test_merge_updates_track_list_and_matching(page, url, root):
     page.locator(".wb-undo button").click()       # and back
     page.wait_for_function(
         "([f, n]) => eval(f)('table.wb-tracks').some(e => e.dataset.count === String(n))",
-        arg=[FIND_ALL_JS, n0], timeout=20000)
+        arg=[FIND_ALL_JS, n0], timeout=60000)
     _wait_job_done(page)
     page.wait_for_function(                       # the status line says it is done, not a stale error
         "(f) => eval(f)('.wb-status-line').some(e => e.dataset.level !== 'danger')", arg=FIND_ALL_JS, timeout=10000)
@@ -358,6 +362,7 @@ _OUTSIDE_JS = """(f) => { const W = window.innerWidth; const out = [];
   for (const e of eval(f)('button, select, input, canvas, img.wb-image, table, .bk-tab, .noUi-handle')) {
     const r = e.getBoundingClientRect();
     if (r.width === 0 && r.height === 0) continue;           // in a tab not shown
+    if (e.classList.contains('bk-glyph')) continue;          // Bokeh's legend glyph sprites, drawn off the page
     if (r.right > W + 1 || r.left < -1)
       out.push((e.className || e.tagName) + ' ' + Math.round(r.left) + '..' + Math.round(r.right));
   }

@@ -648,3 +648,35 @@ def test_matrices_stay_on_screen_marked_pending_during_a_rematch(model, monkeypa
     m.shared.matching._last.clear()
     with pytest.raises(KeyError):
         m.shared.track_matrices(tid)
+
+
+def test_timeline_lanes_show_tracks_hits_labels_and_seek(model):
+    from workbench.dashboard.timeline_lanes import LABEL_COLOURS, TimelineLanes, lane_data
+
+    m = model
+    tr = m.tracks
+    d = lane_data(m)
+    assert d["ids"] == m.track_ids
+    top = len(d["ids"]) - 1                                   # the first track's lane is on top
+    p0 = 0
+    obs = int((tr.label[:, p0] >= 0).sum())
+    sp = [(a, b) for a, b, lane, w in zip(d["spans"]["left"], d["spans"]["right"], d["spans"]["lane"],
+                                          d["spans"]["what"]) if lane == top and "observed" in w]
+    assert sum(b - a for a, b in sp) == obs
+    assert sorted(d["hits"]["x"])[:2] == [4.5, 4.5]           # FakeMatches: hits at frames 4 and 11 of every player
+    m.timeline.set_frame(10)
+    m.annotate("near")
+    d = lane_data(m)
+    k = d["ids"].index(m.selected)
+    assert list(zip(d["labels"]["x"], d["labels"]["colour"])) == [(10.5, LABEL_COLOURS["near"])]
+    assert d["labels"]["lane"] == [len(d["ids"]) - 1 - k - 0.2]
+    lanes = TimelineLanes(m)
+    m.refresh()
+    assert lanes.cursor.location == 10.5
+    other = [i for i in m.player_ids if i != m.selected][0]
+
+    class Tap:                                                # a click on another lane, frame 5
+        x, y = 5.7, float(len(d["ids"]) - 1 - d["ids"].index(other))
+
+    lanes._tap(Tap)
+    assert m.selected == other and m.frame == 5 and lanes.cursor.location == 5.5

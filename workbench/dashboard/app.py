@@ -60,6 +60,7 @@ class Dashboard:
         from workbench.dashboard.camera_view import CameraView
         from workbench.dashboard.matching_view import MatchingView
         from workbench.dashboard.model import DashboardModel
+        from workbench.dashboard.timeline_lanes import TimelineLanes
         from workbench.dashboard.timeline_view import TimelineView
         from workbench.dashboard.tracks_view import TracksView
         from workbench.dashboard.view3d import PoseView, SceneView
@@ -71,6 +72,7 @@ class Dashboard:
         restored = self._restore(args or {})   # ?frame=&player=&camera=&method= before the views draw
         # each view subscribes to the model's events it shows
         self.timeline = TimelineView(m)
+        self.lanes = TimelineLanes(m)
         self.camera = CameraView(m)
         self.scene = SceneView(m)
         self.pose = PoseView(m)
@@ -106,7 +108,7 @@ class Dashboard:
                           align_items="flex-start", sizing_mode="stretch_width", css_classes=["wb-main"])
         self.panel = pn.Column(
             pn.pane.HTML(f"<style>{CSS}</style>", width=0, height=0, margin=0),
-            self.keys, self.header, self.timeline.panel, self.status, main,
+            self.keys, self.header, self.timeline.panel, self.lanes.panel, self.status, main,
             css_classes=["wb-dashboard"], styles={"font-family": "sans-serif"}, sizing_mode="stretch_width")
         m.refresh()                             # every view draws itself
         if restored:

@@ -26,7 +26,7 @@ class CameraView:
         self.show_matte = pn.widgets.Checkbox(name="matte", value=True, width=70)
         self.show_labels = pn.widgets.Checkbox(name="labels", value=True, width=70)
         self.show_proxies = pn.widgets.Checkbox(name="proxies", value=True, width=80)
-        self.image = FrameImage(css_name="wb-camera", clickable=True, width=width,
+        self.image = FrameImage(css_name="wb-camera", clickable=True, zoomable=True, width=width,
                                 height=int(round(width * (s.cameras[0].size[1] / s.cameras[0].size[0]))))
         self.cap = pn.pane.HTML("", width=width)
         self.select.param.watch(lambda e: model.set_camera(e.new), "value")
@@ -54,7 +54,8 @@ class CameraView:
         what = "frame" if ov["frame"] is not None else "no footage"
         self.cap.object = caption(
             f"{ov['camera']} ({ov['kind']}) · frame {t} · {what}, matte in magenta, {n_vis} tracks in view, "
-            f"{len(ov['skeletons'])} proxies ({m.method}){sel} · click a player to select", t, "wb-camera-caption")
+            f"{len(ov['skeletons'])} proxies ({m.method}){sel} · click a player to select, wheel to zoom", t,
+            "wb-camera-caption")
         if self.select.value != m.camera:
             self.select.value = m.camera
 

@@ -9,7 +9,18 @@ from __future__ import annotations
 
 import numpy as np
 import panel as pn
-from bokeh.models import ColumnDataSource, CustomJSHover, FixedTicker, HoverTool, LinearColorMapper, Range1d, Span
+from bokeh.events import Tap
+from bokeh.models import (
+    ColorBar,
+    ColumnDataSource,
+    CustomJSHover,
+    CustomJSTickFormatter,
+    FixedTicker,
+    HoverTool,
+    LinearColorMapper,
+    Range1d,
+    Span,
+)
 from bokeh.palettes import Viridis256
 from bokeh.plotting import figure
 
@@ -36,7 +47,7 @@ def _legend_above(fig) -> None:
     """A one-line legend above the plot, where it hides no data."""
     leg = fig.legend[0]
     leg.orientation = "horizontal"
-    leg.label_text_font_size = "9px"
+    leg.label_text_font_size = "11px"
     leg.spacing = 4
     leg.padding = 1
     leg.glyph_width = 14
@@ -61,7 +72,9 @@ class MatchingView:
         self.psi_mapper = LinearColorMapper(palette=PALETTE, low=0, high=1)
         f = _fig("Psi: symmetric KLD of track frames (rows) to library states (columns); bright = similar",
                  width, 310, x_range=Range1d(0, 1), y_range=Range1d(0, 1))
-        f.image(image="image", x=0, y=0, dw="dw", dh="dh", source=self.psi_src, color_mapper=self.psi_mapper)
+        psi_img = f.image(image="image", x=0, y=0, dw="dw", dh="dh", source=self.psi_src, color_mapper=self.psi_mapper)
+        f.add_layout(ColorBar(color_mapper=self.psi_mapper, width=8, title="KLD (nats)", title_text_font_size="10px",
+                              major_label_text_font_size="10px", padding=2), "right")
         f.line("x", "y", source=self.psi_path, color="#ff2fd0", line_width=1.5, alpha=0.9,
                legend_label="matched path (current method)")
         _legend_above(f)
@@ -71,7 +84,7 @@ class MatchingView:
                                   code="const i = Math.floor(value) - src.data.s0[0]; return src.data.labels[i] ?? '';")
         frame_fmt = CustomJSHover(code="return String(Math.floor(value));")
         f.add_tools(HoverTool(tooltips=[("frame", "$y{custom}"), ("state", "$x{custom}"), ("KLD", "@image{0.000}")],
-                              formatters={"$x": state_fmt, "$y": frame_fmt}))
+                              formatters={"$x": state_fmt, "$y": frame_fmt}, renderers=[psi_img]))
         f.yaxis.axis_label = "track frame"
         f.xaxis.axis_label = "library state (clip)"
         self.psi_fig = f
@@ -82,7 +95,9 @@ class MatchingView:
         self.em_mapper = LinearColorMapper(palette=list(reversed(PALETTE)), low=-10, high=0)
         g = _fig("Emission crop (log e) with each method's Viterbi path", width, 290,
                  x_range=Range1d(0, 1), y_range=Range1d(0, 1))
-        g.image(image="image", x="x", y="y", dw="dw", dh="dh", source=self.em_src, color_mapper=self.em_mapper)
+        em_img = g.image(image="image", x="x", y="y", dw="dw", dh="dh", source=self.em_src, color_mapper=self.em_mapper)
+        g.add_layout(ColorBar(color_mapper=self.em_mapper, width=8, title="log e", title_text_font_size="10px",
+                              major_label_text_font_size="10px", padding=2), "right")
         self.em_paths = {}
         for meth, col in METHOD_COLOURS.items():
             src = ColumnDataSource({"x": [], "y": []})
@@ -104,9 +119,13 @@ class MatchingView:
         em_state = CustomJSHover(args={"src": self.em_labels},
                                  code="const i = Math.floor(value) - src.data.s0[0]; return src.data.labels[i] ?? '';")
         g.add_tools(HoverTool(tooltips=[("frame", "$x{custom}"), ("state", "$y{custom}"), ("log e", "@image{0.00}")],
-                              formatters={"$y": em_state, "$x": frame_fmt}))
+                              formatters={"$y": em_state, "$x": frame_fmt}, renderers=[em_img]))
         g.xaxis.axis_label = "track frame"
-        g.yaxis.axis_label = "library state"
+        g.yaxis.axis_label = "library state (clip:frame)"
+        # states as clip:frame, not raw indices
+        g.yaxis.formatter = CustomJSTickFormatter(args={"src": self.em_labels}, code=(
+            "const i = Math.round(tick) - src.data.s0[0]; const l = src.data.labels[i]; return l === undefined ? '' : l;"))
+        g.yaxis.major_label_text_font_size = "10px"
         self.em_fig = g
         # --- lambda
         self.lam_src = ColumnDataSource({"x": [], "y": []})
@@ -124,6 +143,10 @@ class MatchingView:
         h.xaxis.axis_label = "track frame"
         h.yaxis.axis_label = "nats"
         self.lam_fig = h
+        # a click on a plot seeks: Psi's rows and the other two's x axis are track frames
+        f.on_event(Tap, lambda e: self._seek(e.y))
+        g.on_event(Tap, lambda e: self._seek(e.x))
+        h.on_event(Tap, lambda e: self._seek(e.x + 0.5))
         self.panes = [pn.pane.Bokeh(f, css_classes=[c]) for f, c in
                       ((self.psi_fig, "wb-psi"), (self.em_fig, "wb-emission"), (self.lam_fig, "wb-lambda"))]
         self.panel = pn.Column(pn.pane.HTML("<b>Matching of the selected player</b>"), self.note, *self.panes,
@@ -182,6 +205,13 @@ class MatchingView:
             src.data = {"x": [h["frame"] for h in hs], "y": [float(lam[h["frame"]]) for h in hs]}
         self.lam_fig.title.text = f"Key-pose score lambda(t) of track {psi['track_id']}: {len(kp['hits'])} hits"
         self._track = psi["track_id"]
+
+    def _seek(self, frame) -> None:
+        if frame is None or not np.isfinite(frame):
+            return
+        tl = self.model.timeline
+        tl.pause()
+        tl.set_frame(int(min(max(np.floor(frame), 0), tl.n_frames - 1)))
 
     def update_frame(self) -> None:
         """Frame step: move the markers, recrop the emission."""

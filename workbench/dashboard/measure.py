@@ -69,7 +69,10 @@ CONTENT_JS = """
     }
     return n ? String(h) : null;
   };
-  const host = (cls) => findAll('.' + cls)[0];
+  // the plots' panes carry wb-psi / wb-emission / wb-lambda; an older page without them: its
+  // three Bokeh figures in page order
+  const order = ['wb-psi', 'wb-emission', 'wb-lambda'];
+  const host = (cls) => findAll('.' + cls)[0] || findAll('.bk-Figure')[order.indexOf(cls)];
   return {
     camera: () => { const i = findAll('img.wb-camera')[0]; return i && i.complete && i.naturalWidth ? i.src : null; },
     '3d': () => digest(findAll('canvas.wb-3d')),

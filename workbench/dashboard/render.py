@@ -102,14 +102,21 @@ def compose_camera_image(ov: dict, width: int = 800, matte: bool = True, labels:
                              col, th, cv2.LINE_AA)
     if labels:
         font, fs = cv2.FONT_HERSHEY_SIMPLEX, 0.45 if w < 700 else 0.55
-        for lab in sorted(ov["labels"], key=lambda d: d["selected"]):
+        placed = []                     # label boxes drawn so far: a label that would cover one moves up
+        for lab in sorted(ov["labels"], key=lambda d: (not d["selected"], d["id"])):
             if not lab["visible"]:
                 continue
             x, y = (np.asarray(lab["uv"]) * sc).astype(int)
             text = f"{lab['id']}" + ("" if lab["observed"] else "?")
             (tw, th), _ = cv2.getTextSize(text, font, fs, 1)
             pad = 3
-            x0, y0 = x - tw // 2 - pad, y - th - 2 * pad
+            for _ in range(6):
+                x0, y0 = x - tw // 2 - pad, y - th - 2 * pad
+                box = (x0 - 2, y0 - 2, x0 + tw + 2 * pad + 2, y + 2)
+                if not any(box[0] < b[2] and b[0] < box[2] and box[1] < b[3] and b[1] < box[3] for b in placed):
+                    break
+                y -= th + 2 * pad + 4
+            placed.append(box)
             col = lab["colour"]
             if lab["observed"]:
                 cv2.rectangle(img, (x0, y0), (x0 + tw + 2 * pad, y), col, -1)

@@ -64,7 +64,7 @@ class KeyListener(pn.custom.JSComponent):
         inflight = false;
         if (pending !== 0) { const n = pending; pending = 0; send(n > 0 ? 'ArrowRight' : 'ArrowLeft', Math.abs(n)); }
       };
-      model.on('msg:custom', (msg) => { if (msg && msg.ack) setTimeout(release, 0); });
+      model.on('msg:custom', (msg) => { if (msg && msg.ack) release(); });
       document.addEventListener('keydown', handler, true);
       model.on('remove', () => document.removeEventListener('keydown', handler, true));
       const mark = document.createElement('span');
@@ -97,21 +97,28 @@ class FrameImage(pn.custom.JSComponent):
     """An image for one frame: ``image = {"src": data URL, "frame": int, "alt": str}``.
 
     The ``<img>`` (class ``wb-image``, plus ``css_name``) gets ``data-frame`` when the picture
-    of that frame has loaded. Clicks call ``on_click(callback)`` with (x, y) in 0..1.
+    of that frame has loaded. Clicks call ``on_click(callback)`` with (x, y) in 0..1 of the
+    picture. With ``zoomable`` the wheel zooms (1 to 8 times) about the pointer, a drag pans
+    and a double click resets, all in the browser; clicks still map to the picture.
     """
 
     image = param.Dict(default={})
     css_name = param.String(default="")
     clickable = param.Boolean(default=False)
+    zoomable = param.Boolean(default=False, doc="wheel zooms about the pointer, drag pans, double-click resets")
 
     _esm = """
     export function render({ model, el }) {
+      const box = document.createElement('div');
+      box.style.overflow = 'hidden'; box.style.borderRadius = '3px'; box.style.position = 'relative';
       const img = document.createElement('img');
       img.className = 'wb-image ' + model.css_name;
       img.style.width = '100%';
       img.style.display = 'block';
-      img.style.borderRadius = '3px';
+      img.style.transformOrigin = '0 0';
+      img.draggable = false;
       if (model.clickable) img.style.cursor = 'crosshair';
+      box.appendChild(img);
       const show = () => {
         const d = model.image || {};
         if (!d.src) return;
@@ -122,12 +129,33 @@ class FrameImage(pn.custom.JSComponent):
       };
       show();
       model.on('image', show);
+      // zoom and pan in the browser: a CSS transform of the picture (clicks still map to it)
+      const z = {s: 1, x: 0, y: 0};
+      const apply = () => { img.style.transform = `translate(${z.x}px, ${z.y}px) scale(${z.s})`;
+                            img.dataset.zoom = z.s.toFixed(2); };
+      let drag = null;
+      if (model.zoomable) {
+        box.addEventListener('wheel', (e) => {
+          e.preventDefault();
+          const r = box.getBoundingClientRect(), px = e.clientX - r.left, py = e.clientY - r.top;
+          const s1 = Math.max(1, Math.min(8, z.s * Math.exp(-0.0015 * e.deltaY)));
+          z.x = px - (px - z.x) * s1 / z.s; z.y = py - (py - z.y) * s1 / z.s; z.s = s1;
+          if (z.s === 1) { z.x = 0; z.y = 0; }
+          apply(); }, {passive: false});
+        box.addEventListener('pointerdown', (e) => { if (z.s > 1) drag = {x: e.clientX, y: e.clientY, moved: false}; });
+        box.addEventListener('pointermove', (e) => { if (!drag) return;
+          const dx = e.clientX - drag.x, dy = e.clientY - drag.y;
+          if (Math.abs(dx) + Math.abs(dy) > 2) drag.moved = true;
+          drag.x = e.clientX; drag.y = e.clientY; z.x += dx; z.y += dy; apply(); });
+        box.addEventListener('pointerup', () => { setTimeout(() => { drag = null; }, 0); });
+        box.addEventListener('dblclick', () => { z.s = 1; z.x = 0; z.y = 0; apply(); });
+      }
       img.addEventListener('click', (e) => {
-        if (!model.clickable) return;
+        if (!model.clickable || (drag && drag.moved)) return;
         const r = img.getBoundingClientRect();
         model.send_msg({x: (e.clientX - r.left) / r.width, y: (e.clientY - r.top) / r.height});
       });
-      return img;
+      return box;
     }
     """
 
