@@ -56,8 +56,8 @@ class AnnotateView:
                          "for the method below</span>"),
             self.method, pn.Row(*self.buttons.values()), pn.Row(self.next, self.advance), self.clear, self.state,
             width=width + 10)
-        #: Table 1 and the agreement with the judge: placed by the page where they stay visible
-        self.tables = pn.Column(self.table, self.agree, width=width + 10)
+        # Table 1 (self.table) and the agreement with the judge (self.agree) are placed by the
+        # page, where they stay visible
 
     def _method(self, e) -> None:
         if e.new in self.model.methods:

@@ -98,12 +98,13 @@ class Dashboard:
         m.timeline.connect("playing", self._playing)
         # 1280 to 1920 px: three fixed-width columns that wrap as the window narrows (the
         # matching panels go below at 1280 px, Table 1 stays beside the camera); the side column holds tracks and annotation
-        # as tabs, Table 1 always visible below them
+        # as tabs under Table 1, which stays in view
         left = pn.Column(self.camera.panel, pn.Row(self.scene.panel, self.pose.panel), width=740,
                          css_classes=["wb-left"])
         self.side = pn.Tabs(("Tracks", self.tracks.panel), ("Annotate", self.annotate.panel), dynamic=False,
                             css_classes=["wb-side-tabs"], width=400)
-        side = pn.Column(self.side, pn.layout.Divider(), self.annotate.tables, width=410, css_classes=["wb-side"])
+        side = pn.Column(self.annotate.table, self.side, pn.layout.Divider(), self.annotate.agree, width=410,
+                         css_classes=["wb-side"])
         main = pn.FlexBox(left, side, self.matching.panel, flex_wrap="wrap", align_content="flex-start",
                           align_items="flex-start", sizing_mode="stretch_width", css_classes=["wb-main"])
         self.panel = pn.Column(
