@@ -20,7 +20,9 @@ one stays the true one). ``--init`` then holds ``{"cameras": {NAME: {"frame": F,
 [...]}}}``; a camera it does not name starts from the session's calibration at frame 0.
 ``--json`` prints ``{"cameras": {NAME: {"median_px", "p95_px", "reinitialisations",
 ...}}}``, the reprojection error of the pitch model's points against the true camera over
-all frames (when the session has one).
+all frames (when the session has one), beside the given calibration's (``given_median_px``,
+``given_p95_px``) and over the first and last tenth of the frames (``first_tenth_median_px``,
+``last_tenth_median_px``: drift).
 
 Bad input (a missing or garbled file, too few or collinear points, an image that is not
 one) prints one line naming the file and field and exits with status 2.
@@ -107,7 +109,9 @@ def _cmd_calibrate(args) -> int:
         return _cmd_image(args)
     if args.session is None:
         raise DataError("calibrate", "give a SESSION folder, or --image FILE --init FILE")
-    raise DataError(args.session, "calibrating a whole session is not in this version; use --image FILE --init FILE")
+    from workbench.capture.calibrate_track import run_session_calibration
+
+    return run_session_calibration(args)
 
 
 def add_calibrate_command(sub) -> None:
@@ -124,5 +128,6 @@ def add_calibrate_command(sub) -> None:
     ca.add_argument("--pitch", default="105x68", help="pitch LENGTHxWIDTH in metres (default 105x68)")
     ca.add_argument("--out", help="with --image: write the overlay of the fitted model as this PNG")
     ca.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    ca.add_argument("--cameras", help="session mode: only these cameras, comma-separated names (default all)")
     ca.add_argument("--no-progress", action="store_true", help="no progress bar (session mode)")
     ca.set_defaults(func=_cmd_calibrate)
