@@ -1,5 +1,5 @@
-"""`workbench study`: the histogram's options, the noise readings, the readings of equation 13,
-Table 1's out-of-library columns, and matching on real CVH volumes of a small session."""
+"""`workbench study`: the histogram's options, the noise readings, the scoring helpers, Table 1's
+out-of-library columns and the ordering line, the readings of equation 13."""
 
 
 import numpy as np
