@@ -93,18 +93,29 @@ def _rotated(cam: Camera, pan: float, tilt: float, zoom: float) -> Camera:
     return Camera(K, cam.dist, R, -R @ cam.centre, cam.size, cam.name)
 
 
+def _min_line_pixels(rgb: np.ndarray) -> int:
+    """Line pixels an image must show before a wide search is worth it (a 1080p frame: 2000)."""
+    return int(1e-3 * rgb.shape[0] * rgb.shape[1])
+
+
 def _good(r: cb.Refinement) -> bool:
     return r.ok and r.residual_px is not None and r.residual_px <= LOST_RESIDUAL_PX and r.found >= LOST_FOUND
 
 
-def _wide_search(cam: Camera, lines: cb.LineImage, model: cb.PitchModel) -> cb.Refinement:
-    """Re-initialise about ``cam``: score a grid of pan, tilt, zoom offsets on the distance transform, refine the best."""
+def _wide_search(cam: Camera, lines: cb.LineImage, model: cb.PitchModel, reach: float = 1.0) -> cb.Refinement:
+    """Re-initialise about ``cam``: score a grid of pan, tilt, zoom offsets on the distance transform, refine the best.
+
+    ``reach`` scales the grid (1: pan within 0.4 and tilt within 0.3 of the half field of
+    view, zoom by 15 %); after a stretch of frames without a fit the camera may have moved further.
+    """
     P, _ = model.samples(0.5)
     hfov = np.arctan(cam.width / 2 / cam.K[0, 0])
     cands = []
-    for zoom in (1.0, 0.85, 1.15):
-        for pan in np.linspace(-0.4, 0.4, 5) * hfov:
-            for tilt in np.linspace(-0.3, 0.3, 3) * hfov:
+    n = 5 if reach <= 1 else 9
+    zooms = (1.0, 0.85, 1.15) if reach <= 1 else (1.0, 0.8, 0.65, 1.25, 1.5)
+    for zoom in zooms:
+        for pan in np.linspace(-0.4, 0.4, n) * hfov * reach:
+            for tilt in np.linspace(-0.3, 0.3, 3 if reach <= 1 else 5) * hfov * reach:
                 c = _rotated(cam, pan, tilt, zoom)
                 v = cb._visible(c, P)
                 if v.sum() < 30:
@@ -113,13 +124,26 @@ def _wide_search(cam: Camera, lines: cb.LineImage, model: cb.PitchModel) -> cb.R
                 cands.append((float(np.mean(np.minimum(d, cb._DIST_CLIP_PX))), c))
     cands.sort(key=lambda x: x[0])
     best = None
-    for _, c in cands[:3]:
+    for _, c in cands[:4]:                 # the best-scoring starts; the fit that puts most of the model on a line
         r = cb.refine_camera(c, lines, model, free=cb.FREE_PTZ, search_px=(16.0, 8.0, 4.0, 3.0))
+        # a fit that ran off in zoom or turned far from its start matched some other lines
+        zoom = r.camera.K[0, 0] / c.K[0, 0]
+        turn = np.arccos(np.clip((np.trace(r.camera.R @ c.R.T) - 1) / 2, -1.0, 1.0))
+        if not (0.8 < zoom < 1.25 and turn < 0.5 * hfov):
+            continue
         if r.ok and (best is None or (r.found, -(r.residual_px or 99)) > (best.found, -(best.residual_px or 99))):
             best = r
-        if best is not None and _good(best):
-            break
     return best
+
+
+def _search(cam: Camera, lines: cb.LineImage, model: cb.PitchModel, streak: int) -> cb.Refinement | None:
+    """The wide search about ``cam``, then a wider one if that fails (at once after 5 frames without a fit)."""
+    w = _wide_search(cam, lines, model, 1.0) if streak < 5 else None
+    if w is None or not _good(w):
+        w2 = _wide_search(cam, lines, model, 2.5)
+        if w2 is not None and (w is None or _good(w2) or w2.found > w.found):
+            w = w2
+    return w
 
 
 def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "operator", n_frames: int | None = None,
@@ -170,7 +194,7 @@ def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "ope
             if progress:
                 progress()
     else:
-        last_good, prev2 = first, None
+        last_good, prev2, streak = first, None, 0
         for t in range(1, T):
             rgb, ex = frames(t)
             lines = cb.line_pixels(rgb, ex)
@@ -179,18 +203,30 @@ def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "ope
             r = cb.refine_camera(guess, lines, model, free=cb.FREE_PTZ, search_px=(8.0, 4.0, 3.0), coarse=False)
             if r.ok and not _good(r):
                 r = cb.refine_camera(guess, lines, model, free=cb.FREE_PTZ, search_px=(10.0, 5.0, 3.0))
-            if not r.ok:
+            w = None
+            if not r.ok and lines.count >= _min_line_pixels(rgb):
+                # line pixels, but none near the model: the camera moved while it was not fitted
+                w = _search(last_good, lines, model, streak)
+            if w is not None and _good(w):
+                cams.append(w.camera)
+                out.frames.append(FrameStatus(t, "reinitialised", w.residual_px, w.found,
+                                              f"{r.reason.split(';')[0]} after {streak} frame(s) without a fit; "
+                                              "re-initialised by a wide search"))
+                last_good, prev2, streak = w.camera, None, 0
+            elif not r.ok:
                 cams.append(cams[-1])
                 out.frames.append(FrameStatus(t, "kept", None, r.found, r.reason))
                 prev2 = None
+                streak += 1
             elif _good(r):
                 cams.append(r.camera)
                 out.frames.append(FrameStatus(t, "refined", r.residual_px, r.found))
                 prev2 = cams[-2]
-                last_good = r.camera
+                last_good, streak = r.camera, 0
             else:
-                w = _wide_search(last_good, lines, model)
+                w = _search(last_good, lines, model, streak)
                 if w is not None and _good(w):
+                    streak = 0
                     cams.append(w.camera)
                     out.frames.append(FrameStatus(t, "reinitialised", w.residual_px, w.found,
                                                   f"track lost (residual {r.residual_px or float('nan'):.2f} px, "
@@ -200,6 +236,7 @@ def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "ope
                     cams.append(cams[-1])
                     out.frames.append(FrameStatus(t, "lost", r.residual_px, r.found,
                                                   "track lost and the wide search failed; the previous camera is kept"))
+                    streak += 1
                 prev2 = None
             if progress:
                 progress()
