@@ -89,3 +89,42 @@ def test_evaluate_cli_json_has_the_table(session_path, capsys, tmp_path):
         assert 0.0 <= r["hit_rate"] <= 1.0
     pngs = sorted(p.name for p in (tmp_path / "figs").glob("*.png"))
     assert any(p.startswith("lambda_") for p in pngs) and any(p.startswith("emission_") for p in pngs)
+
+
+def test_a_track_classed_clutter_gets_no_match_no_proxy_and_is_counted(session_path, tmp_path):
+    """The analyst classes one player track clutter: the re-match drops it (the others' matches
+    kept), it has no proxy, the judge does not judge it and Table 1 counts it."""
+    import shutil
+
+    from workbench.evaluate.table import format_table_one
+    from workbench.reconstruct.tracks import load_track_classes, set_track_class, undo_correction
+    from workbench.render.proxies import session_proxies
+
+    shutil.copytree(session_path, tmp_path / "s")
+    s = open_session(tmp_path / "s")
+    m0 = load_matches(s)
+    ids = [int(i) for i in m0.track_ids]
+    assert [c.category for c in load_track_classes(s).values()] == ["player"] * len(ids)
+    keep = {i: m0.state("action+pose", i) for i in ids[1:]}
+    c = set_track_class(s, ids[0], "clutter")
+    assert c.changed == [ids[0]] and c.rematch == []
+    r = match_session(s, MatchParams(), track_ids=c.rematch, progress=False)
+    assert r["tracks"] == len(ids) - 1 and r["rematched"] == 0
+    m1 = load_matches(open_session(tmp_path / "s"))
+    assert [int(i) for i in m1.track_ids] == ids[1:]
+    for i in ids[1:]:
+        assert np.array_equal(m1.state("action+pose", i), keep[i])
+    prox = session_proxies(open_session(tmp_path / "s"), "action+pose")
+    assert ids[0] not in [int(i) for i in prox.track_ids] and len(prox.track_ids) == len(ids) - 1
+    judged = judge_session(open_session(tmp_path / "s"), params=JudgeParams(every=10), save=False)
+    assert judged["tracks"]["clutter"] == 1 and judged["tracks"]["clutter_ids"] == [ids[0]]
+    assert all(r["track_id"] != ids[0] for r in judged["methods"]["action+pose"])
+    table = table_one(judged)
+    assert table["tracks"]["matched"] == len(ids) - 1
+    assert "1 clutter (no proxy, not judged)" in format_table_one(table)
+    # undone: the track is a player again and the re-match gives it a match again
+    s = open_session(tmp_path / "s")
+    u = undo_correction(s)
+    assert u.rematch == [ids[0]]
+    match_session(s, MatchParams(), track_ids=u.rematch, progress=False)
+    assert [int(i) for i in load_matches(open_session(tmp_path / "s")).track_ids] == ids

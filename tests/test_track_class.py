@@ -188,3 +188,17 @@ def test_cli_classifies_sets_and_undoes(session, capsys):
     assert main(["tracks", str(session.path), "classify", "--set", f"{steward}=referee"]) == 2
     assert "ID=CLASS" in capsys.readouterr().err
     assert open_session(session.path).file("tracks").read_bytes() == before
+
+
+def test_renders_dim_clutter_and_do_not_label_it(made):
+    from workbench.render.hull_view import cvh_meshes, label_points
+    from workbench.render.style import CLUTTER_COLOUR, PALETTE, track_colour
+
+    s = _open(made)
+    names = _names(made[2])
+    comps = cvh_meshes(s, 5, meshes=False)
+    kinds = {names[d["track_id"]]: d["kind"] for d in comps}
+    assert kinds == EXPECTED
+    assert track_colour(3, "clutter") == CLUTTER_COLOUR and CLUTTER_COLOUR not in PALETTE
+    labelled = {names[tid] for tid, _, _ in label_points(s, 5, None, comps, made[2])}
+    assert labelled == {"runner", "standing player"}

@@ -360,13 +360,27 @@ def judge_method(session, matches, method: str, truth=None, params: JudgeParams 
     return {"rows": rows, "sync": sync}
 
 
+def _track_counts(session, matches) -> dict:
+    """Tracks by class (:func:`~workbench.reconstruct.tracks.load_track_classes`) and how many were matched."""
+    from workbench.reconstruct.tracks import load_track_classes
+
+    classes = load_track_classes(session)
+    counts = {c: sum(k.category == c for k in classes.values()) for c in ("player", "ball", "clutter")}
+    return {"n": len(classes), **counts, "matched": len(matches.track_ids),
+            "clutter_ids": [i for i, k in classes.items() if k.is_clutter]}
+
+
 def judge_session(session, matches=None, methods=None, params: JudgeParams = JudgeParams(), save: bool = True) -> dict:
     """Judge every matched method of a synthetic session; store the rows as ``judge``.
+
+    Only the matched tracks are judged: the tracks classed ``player``
+    (:mod:`workbench.reconstruct.track_class`; clutter and the ball are not matched).
 
     Returns
     -------
     dict
-        ``{"every", "params", "methods": {method: rows}, "sync": {method: [frames]}}``.
+        ``{"every", "params", "methods": {method: rows}, "sync": {method: [frames]},
+        "tracks": {"n", "player", "ball", "clutter", "matched", "clutter_ids"}}``.
     """
     import dataclasses
 
@@ -376,7 +390,8 @@ def judge_session(session, matches=None, methods=None, params: JudgeParams = Jud
     matches = load_matches(session) if matches is None else matches
     truth = SessionTruth(session)
     methods = [m for m in (methods or matches.methods) if m in matches.methods]
-    out = {"every": params.every, "params": dataclasses.asdict(params), "methods": {}, "sync": {}}
+    out = {"every": params.every, "params": dataclasses.asdict(params), "methods": {}, "sync": {},
+           "tracks": _track_counts(session, matches)}
     for m in methods:
         r = judge_method(session, matches, m, truth, params)
         out["methods"][m] = r["rows"]

@@ -38,9 +38,12 @@ def table_one(judged: dict) -> dict:
         ``{"methods": {method: {"exact", "near", "mirror", "hits", "misses", "hit_rate",
         "in_library_hit_rate", "in_library": {...counts}, "judged", "pose_error_cm_median",
         "sync_error_frames_median", "sync_error_frames_mean", "sync_within_2", "scissor_events"}},
-        "every": int}``
+        "every": int, "tracks": {"n", "player", "ball", "clutter", "matched", "clutter_ids"}}``
+        (``tracks`` when the judged rows carry it: the tracks by class)
     """
     out = {"every": judged.get("every"), "methods": {}}
+    if judged.get("tracks") is not None:   # the tracks by class: only the players are matched and judged
+        out["tracks"] = judged["tracks"]
     for m, rows in judged["methods"].items():
         row = _counts(rows)
         inl = [r for r in rows if r["in_library"]]
@@ -80,4 +83,8 @@ def format_table_one(table: dict) -> str:
     n = next(iter(table["methods"].values()), {}).get("judged", 0)
     out.append(f"judged: every {table.get('every')}th frame, {n} player-frames; hits = exact + near + mirror; "
                "pose cm = median over in-library frames; sync fr = median frames to the matched scissor")
+    tr = table.get("tracks")
+    if tr:
+        out.append(f"tracks: {tr['n']}, of which {tr['player']} player (matched: {tr['matched']}), "
+                   f"{tr['clutter']} clutter (no proxy, not judged), {tr['ball']} ball")
     return "\n".join(out)

@@ -1,6 +1,6 @@
 """Action matching over a session: every player track against the library (paper section 5).
 
-Per player track:
+Per player track (a track classed ``player``, :mod:`workbench.reconstruct.track_class`):
 
 1. its volume per frame, from the stored track components (a component shared by
    several tracks, a *merge*, is split between them by the nearest track centroid, in
@@ -40,7 +40,7 @@ from workbench.library.build import LibraryParams, ShapeLibrary, build_library
 from workbench.matching.keypose import detect_keyposes
 from workbench.matching.markov import auto_tau, build_markov_model, library_kld, log_emission
 from workbench.matching.viterbi import METHODS, shape_only_path, smooth_path, viterbi
-from workbench.reconstruct.tracks import load_tracks, track_voxels
+from workbench.reconstruct.tracks import load_track_classes, load_tracks, player_columns, track_voxels
 from workbench.shape.histogram import heading_from_path, shape_histogram
 
 __all__ = ["MatchParams", "track_point_sets", "track_histograms", "match_track", "match_session",
@@ -287,6 +287,10 @@ def match_session(session, params: MatchParams = MatchParams(), track_ids=None, 
                   name: str = "tracks", executor=None) -> dict:
     """Match every player track of a session (or only ``track_ids``) and save the matches.
 
+    The player tracks are the ones classed ``player``
+    (:func:`~workbench.reconstruct.tracks.load_track_classes`): clutter (phantom volumes,
+    stewards) and the ball are not matched, so they get no proxy.
+
     Re-matching some tracks (after a track correction) keeps the stored matches of the
     others when the tracks and parameters they were made with are unchanged.
 
@@ -310,13 +314,15 @@ def match_session(session, params: MatchParams = MatchParams(), track_ids=None, 
 
     t0 = time.perf_counter()
     tracks = load_tracks(session, name)
-    players = tracks.players()
+    players = player_columns(tracks, load_track_classes(session, name))   # clutter and the ball: no match
     if params.library.rate_hz != session.rate_hz:
         params = dataclasses.replace(params, library=dataclasses.replace(params.library, rate_hz=float(session.rate_hz)))
     library = build_library(params.library)
     ids = [int(tracks.ids[p]) for p in players]
     old = _previous(session, params, ids)
     want = set(ids) if track_ids is None or old is None else {int(i) for i in track_ids}
+    if old is not None:   # players without a stored match (e.g. a track the analyst classed player)
+        want |= {i for i in ids if str(i) not in old["doc"]["per_track"]}
     cols = [p for p in players if int(tracks.ids[p]) in want]
     T, S, nb = tracks.n_frames, library.n_states, library.histograms.shape[1]
     P = len(ids)

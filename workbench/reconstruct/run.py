@@ -309,7 +309,8 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
         one was), ``tracks`` (counts, and ``id_switches``, ``merged_frames``,
         ``fragmented``, ``centroid_error_cm`` on synthetic sessions; per track in
         ``tracks["tracks"]`` also ``volume_m3_median`` and ``height_m_median``,
-        :func:`track_measures`), ``timings_s``.
+        :func:`track_measures`, and ``class``, :mod:`~workbench.reconstruct.track_class`;
+        ``tracks["classes"]`` counts them), ``timings_s``.
     """
     from workbench.reconstruct.track_truth import evaluate_tracks
     from workbench.reconstruct.tracking import track_components

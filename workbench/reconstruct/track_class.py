@@ -63,7 +63,9 @@ class ClassParams:
         Median top of the track's component above the pitch (metres, over the frames it is
         alone) below which it is clutter.
     min_volume_m3 : float
-        Median volume of its component (cubic metres, alone) below which it is clutter.
+        Median volume of its component (cubic metres, alone) below which it is clutter:
+        under half a body's own volume (the synthetic bodies' true volumes are 0.049-0.060
+        m3, measured on the matching tests' session; their hulls are bigger still).
     still_speed_m_s : float
         Median horizontal speed (m/s, of the centroid smoothed over ``smooth_s``) below
         which a track is still.
@@ -80,7 +82,7 @@ class ClassParams:
 
     min_lifetime_s: float = 0.4
     min_height_m: float = 1.25
-    min_volume_m3: float = 0.05
+    min_volume_m3: float = 0.02
     still_speed_m_s: float = 0.2
     off_pitch_m: float = 0.3
     pitch_size_m: tuple = (105.0, 68.0)

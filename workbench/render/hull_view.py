@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from workbench.capture.camera import Camera
-from workbench.reconstruct.tracks import track_voxels
+from workbench.reconstruct.tracks import load_track_classes, track_voxels
 from workbench.render.style import track_colour
 
 __all__ = ["session_tracks", "voxel_surface", "cvh_meshes", "unmatched_tracks", "proxies_for", "label_points",
@@ -125,7 +125,8 @@ def cvh_meshes(session, t: int, smooth: float = 0.0, voxels=None, meshes: bool =
     Returns
     -------
     list of dict
-        ``track_id``, ``kind`` ('player' / 'ball'), ``tracks`` (ids sharing it), ``mesh``
+        ``track_id``, ``kind`` ('player' / 'ball' / 'clutter': the class of the track,
+        drawn dimmed, unlabelled), ``tracks`` (ids sharing it), ``mesh``
         (pyvista.PolyData or trimesh, world metres), ``top`` (3,) the highest point above
         its centroid.
     """
@@ -136,7 +137,7 @@ def cvh_meshes(session, t: int, smooth: float = 0.0, voxels=None, meshes: bool =
         return []
     tracks = acc.tracks
     labels = [int(lab) for lab in tracks.label[int(t)]]
-    kinds = tracks.kinds
+    kinds = _kinds(session, tracks)
     ids = [int(i) for i in tracks.ids]
     v = acc.voxel
     wanted = {lab for lab in labels if lab >= 0 and (
@@ -169,6 +170,16 @@ def cvh_meshes(session, t: int, smooth: float = 0.0, voxels=None, meshes: bool =
     return out
 
 
+def _kinds(session, tracks) -> list[str]:
+    """Per track column: ``'ball'``, ``'clutter'`` (its class, :func:`~workbench.reconstruct.tracks.load_track_classes`)
+    or ``'player'``; the tracker's kinds when the classes cannot be read."""
+    try:
+        classes = load_track_classes(session)
+    except KeyError:      # no stored tracks (an accessor made by hand): the tracker's kinds
+        return list(tracks.kinds)
+    return ["clutter" if int(i) in classes and classes[int(i)].is_clutter else k for i, k in zip(tracks.ids, tracks.kinds)]
+
+
 def unmatched_tracks(tracks, proxies) -> set:
     """Player tracks without a proxy (their labels go on their hull component)."""
     have = set() if proxies is None else {int(i) for i in proxies.track_ids}
@@ -191,7 +202,7 @@ def proxies_for(session, t: int, method: str, proxies):
 
 def label_points(session, t: int, proxies, cvh: list, tracks) -> list[tuple]:
     """(track_id, kind, top (3,)) of every labelled track: matched players at their proxy's
-    head, other player tracks at their component's top."""
+    head, other player tracks at their component's top (clutter tracks are not labelled)."""
     pts, done = [], set()
     if proxies is not None and proxies.n_players:
         r = proxies.row(t)
@@ -209,8 +220,9 @@ def label_points(session, t: int, proxies, cvh: list, tracks) -> list[tuple]:
             pts.append((tid, "player", top))
             done.add(tid)
     if tracks is not None:  # bridged player tracks (no component this frame) at their interpolated position
+        kinds = _kinds(session, tracks)
         for p, tid in enumerate(tracks.ids):
-            if int(tid) in done or tracks.kinds[p] != "player":
+            if int(tid) in done or kinds[p] != "player":
                 continue
             cen = np.asarray(tracks.centroid[int(t), p], float)
             if np.all(np.isfinite(cen)):

@@ -22,7 +22,7 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["PALETTE", "BALL_COLOUR", "track_colour", "text_colour", "font", "text_size", "draw_labels",
+__all__ = ["PALETTE", "BALL_COLOUR", "CLUTTER_COLOUR", "track_colour", "text_colour", "font", "text_size", "draw_labels",
            "draw_caption", "dim_frame"]
 
 PALETTE = (
@@ -50,6 +50,8 @@ dark over the dimmed frames of the CVH and proxy views); track id ``i`` takes
 
 BALL_COLOUR = (250, 250, 250)
 """Colour of ball tracks."""
+CLUTTER_COLOUR = (95, 95, 100)
+"""Colour of clutter tracks (phantom volumes, stewards): a dim grey, unlike any of :data:`PALETTE`."""
 
 
 def track_colour(track_id: int, kind: str = "player") -> tuple:
@@ -59,10 +61,14 @@ def track_colour(track_id: int, kind: str = "player") -> tuple:
     ----------
     track_id : int
         The track's identity (``Tracks.ids``), not its column.
-    kind : {'player', 'ball'}
+    kind : {'player', 'ball', 'clutter'}
+        A clutter track (:mod:`workbench.reconstruct.track_class`) is drawn dimmed,
+        :data:`CLUTTER_COLOUR`, whatever its id.
     """
     if kind == "ball":
         return BALL_COLOUR
+    if kind == "clutter":
+        return CLUTTER_COLOUR
     return PALETTE[int(track_id) % len(PALETTE)]
 
 
