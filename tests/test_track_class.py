@@ -51,9 +51,10 @@ BODIES = {
     "steward": (lambda s: (0.0, 35.6), 0.25, 1.8, range(T)),                   # still, 1.6 m off the pitch
     "low phantom": (lambda s: (-10.0 + 0.3 * s, -5.0), 0.35, 0.8, range(T)),   # a drifting patch
     "fragment": (lambda s: (20.0, -8.0), 0.25, 1.8, range(8)),                 # seen for 8 frames
+    "still phantom": (lambda s: (-20.0, 10.0), 0.3, 1.4, range(T)),            # a still column, 1.4 m
 }
 EXPECTED = {"runner": "player", "standing player": "player", "steward": "clutter", "low phantom": "clutter",
-            "fragment": "clutter"}
+            "fragment": "clutter", "still phantom": "clutter"}
 
 
 def _frames():
@@ -108,7 +109,8 @@ def test_players_stewards_phantoms_and_fragments_are_told_apart(made):
     classes = classify_tracks(tr, component_tops(tr, frames))
     assert {names[i]: c.category for i, c in classes.items()} == EXPECTED
     why = {names[i]: c.reason for i, c in classes.items()}
-    assert "steward" in why["steward"] and "too low" in why["low phantom"] and "fragment" in why["fragment"]
+    assert "steward" in why["steward"] and "too low for" in why["low phantom"] and "fragment" in why["fragment"]
+    assert "too low to be standing" in why["still phantom"]
     f = track_features(tr, component_tops(tr, frames))
     by = {names[i]: x for i, x in f.items()}
     assert by["runner"].speed_m_s == pytest.approx(5 / 1.16, rel=0.1)
@@ -117,7 +119,7 @@ def test_players_stewards_phantoms_and_fragments_are_told_apart(made):
     assert by["low phantom"].height_m == pytest.approx(0.8, abs=V)
     # without the components' tops the height rule cannot apply; the others still do
     blind = {names[i]: c.category for i, c in classify_tracks(tr).items()}
-    assert blind == {**EXPECTED, "low phantom": "player"}
+    assert blind == {**EXPECTED, "low phantom": "player", "still phantom": "player"}
     # the stored classes are the same, and matching takes the player columns only
     assert {names[i]: c.category for i, c in load_track_classes(_open(made)).items()} == EXPECTED
     cols = player_columns(tr, classes)
@@ -168,7 +170,7 @@ def test_cli_classifies_sets_and_undoes(session, capsys):
     steward = names["steward"]
     assert main(["tracks", str(session.path), "classify", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["counts"] == {"player": 2, "ball": 0, "clutter": 3} and out["set"] == [] and out["truth"] is None
+    assert out["counts"] == {"player": 2, "ball": 0, "clutter": 4} and out["set"] == [] and out["truth"] is None
     row = next(r for r in out["classes"] if r["id"] == steward)
     assert row["class"] == "clutter" and row["override"] is None and row["features"]["off_pitch_m"] > 1
     assert main(["tracks", str(session.path), "classify", "--set", f"{steward}=player", "--json"]) == 0

@@ -21,7 +21,17 @@ The rules, in order (the first that applies decides; :attr:`TrackClass.reason` s
    outside the touch and goal lines above ``off_pitch_m``): ``clutter``, a steward or a
    photographer. A player who stands still on the pitch stays a player, as does one
    who runs over the touchline;
-6. otherwise ``player`` (players and referee: everyone matched against the library).
+6. still *and* a median top below ``still_height_m``: ``clutter`` (a phantom volume near
+   the play; a player standing still stands upright);
+7. otherwise ``player`` (players and referee: everyone matched against the library).
+
+The thresholds were chosen on the synthetic truth (``workbench tracks SESSION classify``
+scores them where there is one): the players' and referee's median tops were 1.40-1.78 m
+(moving) and 1.74 m (the one standing still all along), their median speeds 0.9-3.5 m/s
+moving and under 0.1 m/s standing; the phantom volumes near the play had tops of 0.94,
+1.02 and 1.42 m at 0.12-0.41 m/s; the steward stood 1.5 m off the pitch at 0.09 m/s
+(the demo scene at seed 0 on keyed mattes, and at seed 1 with four phantoms on the
+degraded mattes; the README has the scores).
 
 The analyst's word wins: an *override* (``workbench tracks SESSION classify --set
 ID=clutter``) is kept through re-classification. Where the classes are stored and how an
@@ -72,6 +82,8 @@ class ClassParams:
     off_pitch_m : float
         Median distance outside the pitch's touch and goal lines (metres) beyond which a
         still track is a steward.
+    still_height_m : float
+        Median top (metres) below which a still track is a phantom volume.
     pitch_size_m : tuple of float
         (length, width) of the pitch, metres, centred on the world origin (DESIGN.md: X
         along the length); 105 x 68 as :class:`~workbench.capture.pitch.Pitch`.
@@ -85,6 +97,7 @@ class ClassParams:
     min_volume_m3: float = 0.02
     still_speed_m_s: float = 0.2
     off_pitch_m: float = 0.3
+    still_height_m: float = 1.55
     pitch_size_m: tuple = (105.0, 68.0)
     smooth_s: float = 0.2
 
@@ -92,7 +105,8 @@ class ClassParams:
         from workbench.errors import ParameterError, check_range
 
         src = "ClassParams"
-        for f in ("min_lifetime_s", "min_height_m", "min_volume_m3", "still_speed_m_s", "off_pitch_m", "smooth_s"):
+        for f in ("min_lifetime_s", "min_height_m", "min_volume_m3", "still_speed_m_s", "off_pitch_m", "still_height_m",
+                  "smooth_s"):
             check_range(src, f, getattr(self, f), lo=0)
         size = self.pitch_size_m
         if not isinstance(size, (tuple, list)) or len(size) != 2:
@@ -307,6 +321,9 @@ def _rule(f: TrackFeatures, p: ClassParams, min_life_s: float) -> tuple[str, str
     if still and f.off_pitch_m is not None and f.off_pitch_m > p.off_pitch_m:
         return "clutter", (f"still ({f.speed_m_s:.2f} m/s < {p.still_speed_m_s:g}) and {f.off_pitch_m:.1f} m off "
                            f"the pitch (> {p.off_pitch_m:g} m): a steward")
+    if still and f.height_m is not None and f.height_m < p.still_height_m:
+        return "clutter", (f"still ({f.speed_m_s:.2f} m/s < {p.still_speed_m_s:g}) and top {f.height_m:.2f} m "
+                           f"(< {p.still_height_m:g} m): too low to be standing, a phantom volume")
     return "player", "a person in the play"
 
 

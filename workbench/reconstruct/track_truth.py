@@ -271,10 +271,14 @@ ball within the gate: a fragment or a duplicate, which should get no proxy of it
 
 def true_track_roles(tracks: Tracks, truth_root: np.ndarray, truth_roles=None, phantoms=(), truth_ball=None,
                      gate_m: float = 1.0) -> dict:
-    """What each track truly follows, by the mean horizontal distance over its observed frames.
+    """What each track truly follows: the most frequent role of its nearest actor or phantom.
 
-    Tracks are assigned one-to-one (Hungarian) to the actors and phantoms (and the ball
-    track to the ball) whose mean distance is within ``gate_m``.
+    In each observed frame the track's nearest actor or phantom within ``gate_m``
+    (horizontally) votes with its role; the track takes the role with most votes over its
+    observed frames (``none`` when no frame has one within the gate, or when frames
+    without one outnumber every role). Roles, not identities: a track whose identity
+    switches between two players is still a player's track. The ball track is the ball's
+    when its median distance to the true ball is within ``gate_m``.
 
     Parameters
     ----------
@@ -307,19 +311,22 @@ def true_track_roles(tracks: Tracks, truth_root: np.ndarray, truth_roles=None, p
         names.append(str(ph["kind"]))
     out = {int(i): "none" for i in tracks.ids}
     balls = set(tracks.balls().tolist())
-    people = [p for p in range(tracks.n_tracks) if p not in balls]
-    if people and paths:
+    if paths:
         X = np.stack(paths, 1)                                                   # (T, N, 2)
-        C = tracks.centroid[:, people, :2]
-        obs = tracks.observed[:, people]
-        d = np.sqrt(((C[:, :, None] - X[:, None]) ** 2).sum(-1))                 # (T, P, N)
-        w = obs[:, :, None]
-        mean = np.where(w, d, 0).sum(0) / np.maximum(w.sum(0), 1)
-        mean[obs.sum(0) == 0] = np.inf
-        r, c = linear_sum_assignment(np.where(np.isfinite(mean), mean, 1e9))
-        for i, j in zip(r, c):
-            if mean[i, j] <= gate_m:
-                out[int(tracks.ids[people[i]])] = names[j]
+        for p in range(tracks.n_tracks):
+            if p in balls:
+                continue
+            o = np.flatnonzero(tracks.observed[:, p])
+            if not len(o):
+                continue
+            d = np.linalg.norm(X[o] - tracks.centroid[o, p, None, :2], axis=-1)   # (n, N)
+            near = np.argmin(d, axis=1)
+            votes: dict = {}
+            for k, j in enumerate(near):
+                r = names[j] if d[k, j] <= gate_m else "none"
+                votes[r] = votes.get(r, 0) + 1
+            best = max(votes, key=lambda r: (votes[r], r != "none"))
+            out[int(tracks.ids[p])] = best
     if truth_ball is not None:
         B = np.asarray(truth_ball, float)
         for p in balls:
