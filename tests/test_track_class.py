@@ -179,6 +179,9 @@ def test_cli_classifies_sets_and_undoes(session, capsys):
     assert main(["tracks", str(session.path), "classify"]) == 0
     text = capsys.readouterr().out
     assert f"{steward:4d} player*  clutter" in text and "analyst's class" in text
+    assert main(["tracks", str(session.path), "list", "--json"]) == 0
+    listed = {r["id"]: r["class"] for r in json.loads(capsys.readouterr().out)["tracks"]}
+    assert listed[steward] == "player" and sorted(listed.values()).count("clutter") == 3
     assert main(["tracks", str(session.path), "undo"]) == 0
     capsys.readouterr()
     from workbench.session import open_session

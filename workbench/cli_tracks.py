@@ -92,18 +92,24 @@ def _list(session, as_json: bool) -> int:
 
         raise DataError(session.session_file, "the session has no tracks (field 'products.tracks'); "
                                               f"run `workbench reconstruct {session.path}` first")
+    from workbench.reconstruct.tracks import load_track_classes
+
     tracks = track_voxels(session).tracks
     log = corrections(session)
     summary = tracks.summary()
+    classes = load_track_classes(session)
+    for r in summary["tracks"]:
+        r["class"] = classes[r["id"]].category
     if as_json:
         print(json.dumps({"session": str(session.path), "tracks_version": session.version("tracks"), **summary,
                           "corrections": log}))
         return 0
     print(f"{summary['n_tracks']} tracks over {summary['n_frames']} frames in {session.name} "
           f"(tracks v{session.version('tracks')})")
-    print(f"{'id':>4s} {'kind':6s} {'observed':>8s} {'bridged':>7s} {'held':>5s} {'merged':>6s}")
+    print(f"{'id':>4s} {'kind':6s} {'observed':>8s} {'bridged':>7s} {'held':>5s} {'merged':>6s}  class")
     for r in summary["tracks"]:
-        print(f"{r['id']:4d} {r['kind']:6s} {r['observed']:8d} {r['bridged']:7d} {r['held']:5d} {r['merged']:6d}")
+        print(f"{r['id']:4d} {r['kind']:6s} {r['observed']:8d} {r['bridged']:7d} {r['held']:5d} {r['merged']:6d}  "
+              f"{r['class']}")
     if log:
         print(f"{len(log)} correction(s):")
         for e in log:
