@@ -116,3 +116,15 @@ def tiny_session(tmp_path_factory):
         return mine
 
     return make
+
+
+@pytest.fixture(scope="session")
+def keyed_template(tmp_path_factory):
+    """The keyed session of :func:`pipeline_sessions.keyed_and_carved`, built and run once per
+    test run: ``(path, report)``. Do not write into it: ``pipeline_sessions.keyed_copy`` gives a module its
+    own copy."""
+    from pipeline_sessions import keyed_and_carved
+
+    path = tmp_path_factory.mktemp("keyed_template") / "s"
+    return path, keyed_and_carved(path)
+

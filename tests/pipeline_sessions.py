@@ -3,10 +3,12 @@
 ``matched_session``: synthetic, no footage (2 cameras, 160 x 90, 60 frames), its
 "reconstruction" the true body volumes tracked by the real tracker, so the matching stages
 see clean shapes and run fast. ``keyed_session``: synthetic with footage for every camera
-(4 cameras, 640 x 360, 6 frames), recorded as ``workbench synth`` records it.
+(4 cameras, 640 x 360, 6 frames), recorded as ``workbench synth`` records it;
+``keyed_and_carved``: that session keyed and carved once by the pipeline (the ``keyed_template``
+fixture of conftest.py builds it once per test run; each module works on its own copy).
 """
 
-from workbench.pipeline import record_synth
+from workbench.pipeline import PipelineParams, record_synth, run_pipeline
 from workbench.reconstruct.mesh import Component
 from workbench.reconstruct.run import ReconstructParams
 from workbench.reconstruct.tracking import track_components
@@ -55,3 +57,24 @@ def keyed_session(out):
     s, _ = synthesize_session(out, params, progress=False)
     record_synth(s, params)         # as `workbench synth` does
     return out
+
+
+def keyed_and_carved(out):
+    """:func:`keyed_session` at ``out``, then its first run: keying then reconstruct (every
+    third frame evaluated), both recorded. Returns the run's report."""
+    from workbench.session import open_session
+
+    keyed_session(out)
+    return run_pipeline(open_session(out), PipelineParams(reconstruct=ReconstructParams(eval_every=3)),
+                        stop_after="reconstruct", progress=False, log=None)
+
+
+def keyed_copy(template, out):
+    """A copy at ``out`` of the ``keyed_template`` session and a deep copy of its first run's
+    report: ``(out, report)``, as if that run had been made on ``out``."""
+    import copy
+    import shutil
+
+    path, report = template
+    shutil.copytree(path, out)
+    return out, copy.deepcopy(report)

@@ -11,12 +11,10 @@ import json
 
 import numpy as np
 import pytest
-from pipeline_sessions import keyed_session
+from pipeline_sessions import keyed_copy
 
 from workbench.cli import main
 from workbench.errors import DataError
-from workbench.pipeline import PipelineParams, run_pipeline
-from workbench.reconstruct.run import ReconstructParams
 from workbench.reconstruct.sources import matte_source
 from workbench.session import open_session
 from workbench.synth.generate import SynthParams, synthesize_session
@@ -24,19 +22,22 @@ from workbench.synth.noise import NoiseParams
 from workbench.synth.rig import RigParams
 from workbench.synth.scene import SceneParams
 
-FAST = ReconstructParams(eval_every=3)  # the matte source stays 'auto'
+
+@pytest.fixture(scope="module")
+def _keyed(keyed_template, tmp_path_factory):
+    """This module's copy of the keyed session and its first run (keying then reconstruct)."""
+    return keyed_copy(keyed_template, tmp_path_factory.mktemp("keyed") / "s")
 
 
 @pytest.fixture(scope="module")
-def session_path(tmp_path_factory):
-    return keyed_session(tmp_path_factory.mktemp("keyed") / "s")
+def session_path(_keyed):
+    return _keyed[0]
 
 
 @pytest.fixture(scope="module")
-def keyed_run(session_path):
+def keyed_run(_keyed):
     """The first run: keying then reconstruct, both recorded."""
-    return run_pipeline(open_session(session_path), PipelineParams(reconstruct=FAST), stop_after="reconstruct",
-                        progress=False, log=None)
+    return _keyed[1]
 
 
 def test_static_cameras_get_a_plate_that_export_and_import_carry(session_path, keyed_run, tmp_path):

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pipeline_sessions import keyed_session, matched_session, truth_reconstruction
+from pipeline_sessions import keyed_copy, matched_session, truth_reconstruction
 
 import workbench
 from workbench.capture.keying import KeyingParams
@@ -38,15 +38,20 @@ FAST = ReconstructParams(eval_every=3)  # the matte source stays 'auto'
 
 
 @pytest.fixture(scope="module")
-def keyed_path(tmp_path_factory):
-    return keyed_session(tmp_path_factory.mktemp("keyed") / "s")
+def _keyed(keyed_template, tmp_path_factory):
+    """This module's copy of the keyed session and its first run (keying then reconstruct)."""
+    return keyed_copy(keyed_template, tmp_path_factory.mktemp("keyed") / "s")
 
 
 @pytest.fixture(scope="module")
-def keyed_run(keyed_path):
+def keyed_path(_keyed):
+    return _keyed[0]
+
+
+@pytest.fixture(scope="module")
+def keyed_run(_keyed):
     """The first run: keying then reconstruct, both recorded."""
-    return run_pipeline(open_session(keyed_path), PipelineParams(reconstruct=FAST), stop_after="reconstruct",
-                        progress=False, log=None)
+    return _keyed[1]
 
 
 @pytest.fixture(scope="module")
