@@ -512,3 +512,39 @@ def test_lazy_colour_table_is_the_full_table():
     for x in (frame, noise, few, frame):
         assert np.array_equal(lazy.classify(x), table[_rgb_index(x)])
     assert not lazy._complete and np.array_equal(lazy.table, table) and lazy._complete
+
+
+def test_operator_boundary_is_refined_by_unmixing():
+    """An operator camera's matte (rules against warped samples) with its boundary pixels
+    unmixed against the warped plate (:func:`refine_boundary`): only pixels next to the
+    boundary change, and the boundary moves to where half the pixel is covered.
+
+    Measured (a pan of 12 px a frame, two 36 x 10 px figures with soft edges, JPEG 92): IoU
+    0.724 by the rules, 0.884 refined (150 pixels changed, all next to the boundary).
+    Floors: 0.84, and 0.1 better.
+    """
+    import dataclasses
+
+    from workbench.capture.keying.frame import refine_boundary
+
+    base = _pitch_frame(h=240, w=400, seed=4)
+    shifts = (0, 12, 24, 36, 48)
+    frames, truths = [], []
+    for k, sx in enumerate(shifts):
+        f = np.ascontiguousarray(base[:, sx:sx + 320])
+        truths.append(_figure(f, 60 + 30 * k - sx, 100, KIT["red"]) | _figure(f, 200 + 20 * k - sx, 60, KIT["yellow"]))
+        frames.append(_jpeg(f))
+    model = fit_pitch_colour_model(frames[0])
+    homs = [np.array([[1.0, 0, -sx], [0, 1.0, 0], [0, 0, 1.0]]) for sx in shifts[1:]]
+    wp = WarpedPlate(frames[1:], homs, [1, 2, 3, 4])
+    rules = key_frame(frames[0], model, plate=wp, params=dataclasses.replace(KeyingParams(), refine_px=0))
+    refined = key_frame(frames[0], model, plate=wp)
+    assert np.array_equal(refine_boundary(frames[0], rules, wp), refined)
+    assert matte_iou(refined, truths[0]) > 0.84
+    assert matte_iou(refined, truths[0]) > matte_iou(rules, truths[0]) + 0.1
+    m8 = rules.astype(np.uint8)
+    band = cv2.dilate(m8, np.ones((3, 3), np.uint8)) > cv2.erode(m8, np.ones((3, 3), np.uint8))
+    changed = rules != refined
+    assert changed.any() and not (changed & ~band).any()
+    with pytest.raises(DataError, match="refine_px"):
+        KeyingParams(refine_px=-1)

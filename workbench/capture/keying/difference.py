@@ -20,8 +20,8 @@ def unmix_key(frame: np.ndarray, plate: np.ndarray, params: KeyingParams = Keyin
 
     In YCrCb with the chroma weighted by ``unmix_chroma`` (compressed footage keeps chroma
     at half resolution), a pixel farther than ``core_diff`` from the plate colour ``P``
-    that is not a shadow (the plate's RGB scaled by 0.3..1.05 within
-    ``shadow_residual``) is *core* foreground. A pixel within 2.5 px of the core is
+    that is not a shadow (the plate's RGB scaled by ``shadow_min_ratio``..1.05
+    within ``shadow_residual``) is *core* foreground. A pixel within 2.5 px of the core is
     unmixed as ``F = alpha Fg + beta P`` (least squares; ``Fg`` the colour of its nearest
     core pixel, ``beta`` absorbing a shadow of the plate) and is foreground when
     ``alpha > alpha_threshold`` and it differs from the plate by ``min_diff``. The
@@ -62,7 +62,7 @@ def unmix_key(frame: np.ndarray, plate: np.ndarray, params: KeyingParams = Keyin
     # compression averages chroma over 2 x 2 pixels: at a shadow's edge a shadowed pixel
     # takes chroma from its lit neighbours, in proportion to the brightness lost
     allow = np.float32(params.shadow_residual ** 2) + np.float32(params.shadow_chroma ** 2) * pp * (1 - a) ** 2
-    shadow = (a > 0.3) & (a < 1.05) & (res2 < allow)
+    shadow = (a > params.shadow_min_ratio) & (a < 1.05) & (res2 < allow)
     ys, xs = ys[~shadow], xs[~shadow]
     if len(ys) == 0:
         return out

@@ -16,7 +16,7 @@ from workbench.capture.keying.plates import BackgroundPlate
 from workbench.capture.keying.registration import WarpedPlate, _warped_stage1, _warped_stage2
 from workbench.errors import DataError
 
-__all__ = ["key_frame"]
+__all__ = ["key_frame", "refine_boundary"]
 
 
 def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | None = None,
@@ -214,7 +214,97 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
     raw = solid | fragile
     matte = clean_matte(raw, params.opening_for(None), params.close_px, params.area_floor(shape),
                         params.hole_ceiling(shape))
+    if warped and params.refine_px > 0:
+        matte = refine_boundary(frame, matte, plate, params) & (region if region is not None else True)
     if details:
         return matte, {"not_grass": not_grass, "settled": settled & not_grass, "candidates": cand_mask,
                        "raw": raw, "trusted": bool(trusted)}
     return matte
+
+
+def refine_boundary(frame: np.ndarray, matte: np.ndarray, plate: WarpedPlate, params: KeyingParams = KeyingParams()
+                    ) -> np.ndarray:
+    """An operator camera's matte with its boundary pixels decided again by unmixing.
+
+    The per-pixel rules of :func:`key_frame` decide a pixel by its colour class and by
+    whether it matches the warped plate; a boundary pixel, half player and half grass,
+    falls either way. Here every pixel within ``refine_px`` of the boundary (either
+    side) is unmixed as ``F = alpha Fg + beta P`` in YCrCb with the chroma weighted by
+    ``unmix_chroma`` (as :func:`unmix_key`): ``P`` the per-channel median of its warped
+    plate samples (:func:`warped_samples`), ``Fg`` the colour of the nearest pixel at
+    least ``refine_px + 1`` inside the matte; it is foreground when ``alpha`` exceeds
+    ``alpha_threshold`` and it differs from ``P`` by ``min_diff``. Pixels with no valid
+    sample, or with no such inner pixel within ``2 refine_px + 1`` (limbs thinner than
+    the band), keep the rules' answer.
+
+    Parameters
+    ----------
+    frame : ndarray of uint8, shape (H, W, 3)
+        RGB.
+    matte : ndarray of bool, shape (H, W)
+        :func:`key_frame` of the frame against ``plate``.
+    plate : WarpedPlate
+    params : KeyingParams
+
+    Returns
+    -------
+    ndarray of bool, shape (H, W)
+        A refined copy.
+    """
+    import cv2
+
+    from workbench.capture.keying.registration import warped_samples
+
+    r = int(params.refine_px)
+    if r <= 0 or len(plate) == 0 or not matte.any():
+        return matte
+    m8 = np.ascontiguousarray(matte, np.uint8)
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    band = cv2.dilate(m8, k) > cv2.erode(m8, k)
+    inner = cv2.erode(m8, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 3, 2 * r + 3)))
+    if not inner.any():
+        return matte
+    # the nearest inner pixel of every pixel, in a box around the band only
+    ys, xs = np.nonzero(band)
+    H, W = matte.shape
+    pad = 2 * r + 2
+    y0, y1, x0, x1 = max(ys.min() - pad, 0), min(ys.max() + pad + 1, H), max(xs.min() - pad, 0), min(xs.max() + pad + 1, W)
+    dist, lab = cv2.distanceTransformWithLabels((inner[y0:y1, x0:x1] == 0).view(np.uint8), cv2.DIST_L2, 3,
+                                                labelType=cv2.DIST_LABEL_PIXEL)
+    iy, ix = np.nonzero(inner[y0:y1, x0:x1])
+    d = dist[ys - y0, xs - x0]
+    near = d <= 2 * r + 1
+    ys, xs = ys[near], xs[near]
+    if not len(ys):
+        return matte
+    lb = lab[ys - y0, xs - x0] - 1                 # labels number the inner pixels in scan order from 1
+    gy, gx = iy[lb] + y0, ix[lb] + x0
+    smp, val = warped_samples(np.stack([xs, ys], axis=1), plate.frames, plate.homographies)
+    nv = val.sum(axis=0)
+    has = nv > 0
+    if not has.any():
+        return matte
+    ys, xs, gy, gx = ys[has], xs[has], gy[has], gx[has]
+    s = np.where(val[:, has, None], smp[:, has].astype(np.float32), np.nan)
+    p_rgb = np.nanmedian(s, axis=0)
+    p_rgb = np.clip(np.round(p_rgb), 0, 255).astype(np.uint8)
+    yc = lambda rgb: cv2.cvtColor(rgb.reshape(-1, 1, 3), cv2.COLOR_RGB2YCrCb).reshape(-1, 3).astype(np.float32)  # noqa: E731
+    sw = np.array([1.0, params.unmix_chroma, params.unmix_chroma], np.float32)
+    centre = np.array([0.0, 128.0, 128.0], np.float32)
+    fv = (yc(frame[ys, xs]) - centre) * sw
+    gv = (yc(frame[gy, gx]) - centre) * sw
+    pv = (yc(p_rgb) - centre) * sw
+    a11 = np.einsum("nk,nk->n", gv, gv)
+    a12 = np.einsum("nk,nk->n", gv, pv)
+    a22 = np.einsum("nk,nk->n", pv, pv) + np.float32(1e-3)
+    b1 = np.einsum("nk,nk->n", gv, fv)
+    b2 = np.einsum("nk,nk->n", pv, fv)
+    det = a11 * a22 - a12 * a12
+    alpha = (b1 * a22 - a12 * b2) / np.maximum(det, np.float32(1e-6))
+    dn2 = np.einsum("nk,nk->n", fv - pv, fv - pv)
+    # the inner pixel must itself stand out from the plate, else the unmixing is meaningless
+    sep = np.einsum("nk,nk->n", gv - pv, gv - pv) > np.float32(params.core_diff ** 2)
+    fg = (alpha > params.alpha_threshold) & (dn2 > np.float32(params.min_diff ** 2))
+    out = matte.copy()
+    out[ys[sep], xs[sep]] = fg[sep]
+    return out

@@ -137,6 +137,27 @@ def player_height_px(camera, height_m: float = 1.8) -> float:
     return float(np.linalg.norm(uv[1] - uv[0]))
 
 
+_MARKING_POINTS: dict = {}
+
+
+def _marking_points(pitch, step_m: float) -> list:
+    """The pitch markings sampled every ``step_m`` along their length, as ground points:
+    a list of (N_i, 3) arrays, one per polyline; cached per (pitch, step)."""
+    key = (pitch, step_m)
+    if key not in _MARKING_POINTS:
+        out = []
+        for pl in pitch.markings(arc_step=step_m):
+            seg = np.diff(pl, axis=0)
+            n = np.maximum(np.ceil(np.linalg.norm(seg, axis=1) / step_m), 1).astype(int)
+            pts = [pl[:1]] + [pl[i] + seg[i] * (np.arange(1, n[i] + 1) / n[i])[:, None] for i in range(len(seg))]
+            P = np.concatenate(pts)
+            out.append(np.concatenate([P, np.zeros((len(P), 1))], axis=1))
+        if len(_MARKING_POINTS) > 8:
+            _MARKING_POINTS.clear()
+        _MARKING_POINTS[key] = out
+    return _MARKING_POINTS[key]
+
+
 def marking_mask(camera, pitch=None, tolerance_px: float = 3.0, step_m: float = 0.25) -> np.ndarray:
     """The image of the painted pitch markings, widened by ``tolerance_px``.
 
@@ -165,32 +186,29 @@ def marking_mask(camera, pitch=None, tolerance_px: float = 3.0, step_m: float = 
     box_lo, box_hi = corners.min(axis=0), corners.max(axis=0)
     pad = 0.15 * (box_hi - box_lo)
     box_lo, box_hi = box_lo - pad, box_hi + pad
-    for pl in pitch.markings(arc_step=step_m):
-        seg = np.diff(pl, axis=0)
-        n = np.maximum(np.ceil(np.linalg.norm(seg, axis=1) / step_m), 1).astype(int)
-        pts = [pl[:1]] + [pl[i] + seg[i] * (np.arange(1, n[i] + 1) / n[i])[:, None] for i in range(len(seg))]
-        P = np.concatenate(pts)
-        X = np.concatenate([P, np.zeros((len(P), 1))], axis=1)
+    for X in _marking_points(pitch, float(step_m)):
         Xc = camera.to_camera(X)
         z = Xc[:, 2]
         ok = z > 0.5
         xy = Xc[:, :2] / np.where(ok, z, 1.0)[:, None]
         ok &= np.all((xy >= box_lo) & (xy <= box_hi), axis=1)
-        if not ok.any():
+        # runs of visible points (pairs of neighbours both visible), drawn in pieces of 8
+        # segments, each with its own width
+        pair = ok[:-1] & ok[1:]
+        if not pair.any():
             continue
-        uv = distort_normalised(xy, camera.dist) @ camera.K[:2, :2].T + camera.K[:2, 2]
+        edges = np.diff(np.concatenate([[0], pair.view(np.int8), [0]]))
+        starts, stops = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
+        sel = np.zeros(len(ok), bool)
+        for a, b in zip(starts, stops):
+            sel[a:b + 1] = True
+        uv = np.zeros((len(ok), 2))
+        uv[sel] = distort_normalised(xy[sel], camera.dist) @ camera.K[:2, :2].T + camera.K[:2, 2]
         width = pitch.line_width * fx / np.maximum(z, 0.5)
         q = np.round(uv * 16).astype(np.int32)
-        # runs of visible points, drawn in pieces of 8 segments, each with its own width
-        i, n = 0, len(uv)
-        while i < n - 1:
-            if not (ok[i] and ok[i + 1]):
-                i += 1
-                continue
-            j = i + 1
-            while j < n - 1 and j - i < 8 and ok[j + 1]:
-                j += 1
-            th = int(np.ceil(width[i:j + 1].max() + 2 * tolerance_px))
-            cv2.polylines(out, [q[i:j + 1].reshape(-1, 1, 2)], False, 1, max(th, 1), lineType=cv2.LINE_8, shift=4)
-            i = j
+        for a, b in zip(starts, stops):           # points a..b
+            for i in range(a, b, 8):
+                j = min(i + 8, b)
+                th = int(np.ceil(width[i:j + 1].max() + 2 * tolerance_px))
+                cv2.polylines(out, [q[i:j + 1].reshape(-1, 1, 2)], False, 1, max(th, 1), lineType=cv2.LINE_8, shift=4)
     return out.astype(bool)

@@ -150,10 +150,21 @@ class KeyingParams:
     min_diff : float
         ... and when it differs from the plate by at least this (grey levels).
     shadow_residual, shadow_chroma : float
-        A pixel whose colour ``c`` is the plate's ``p`` scaled by ``a`` in 0.3..1.05 within
-        a chromatic residual of ``sqrt(shadow_residual^2 + shadow_chroma^2 |p|^2 (1 - a)^2)``
-        (grey levels, RGB) is a shadow, never core (compressed footage averages chroma
-        over 2 x 2 pixels, so at a shadow's edge the error grows with the light lost).
+        A pixel whose colour ``c`` is the plate's ``p`` scaled by ``a`` in
+        ``shadow_min_ratio``..1.05 within a chromatic residual of
+        ``sqrt(shadow_residual^2 + shadow_chroma^2 |p|^2 (1 - a)^2)`` (grey levels, RGB) is a
+        shadow, never core (compressed footage averages chroma over 2 x 2 pixels, so at a
+        shadow's edge the error grows with the light lost).
+    shadow_min_ratio : float
+        The darkest shadow, as a fraction of the plate's brightness. Measured on the demo
+        scene's static cameras (10 frames each, pixels within 7 px of a player that differ
+        from the plate): 23 background pixels darker than 0.5 against 974 between 0.5 and
+        0.7, and 3180 player pixels between 0.3 and 0.5 (dark kit, hair and boots over
+        grass look like a deep shadow). Sun shadows on real grass reach about 0.45 (the
+        tests' shadows), so 0.4. On frames 2, 6, ..., 38 of the demo (not those tuned on),
+        ``shadow_min_ratio`` / ``core_diff`` / ``min_diff`` / ``shadow_residual``:
+        0.3 / 30 / 10 / 6 (before) IoU 0.750; 0.5 / 30 / 10 / 6 0.770; 0.5 / 25 / 12 / 8
+        0.788; 0.4 / 25 / 12 / 8 0.779; 0.4 / 22 / 12 / 8 (now) 0.784.
     roi_diff : float
         Static plates: a block of the frame reduced by ``roi_scale`` whose colour differs
         from the reduced plate by more than this (grey levels, any channel) holds
@@ -174,6 +185,10 @@ class KeyingParams:
         the area the floor encloses) is repaired by inpainting from the floor around, for
         components up to this many squared player heights (bigger ones are painted
         markings or logos and stay).
+    refine_px : int
+        Operator cameras (``operator_key="rules"``): pixels within this distance of the
+        matte's boundary are decided again by unmixing against the warped plate
+        (:func:`~workbench.capture.keying.frame.refine_boundary`); 0: off.
     """
 
     chroma_sigma: float = 5.0
@@ -211,20 +226,23 @@ class KeyingParams:
     max_hole_px: int | None = None
     floor: str = "auto"
     unmix_chroma: float = 0.3
-    core_diff: float = 30.0
+    core_diff: float = 22.0
     alpha_threshold: float = 0.45
-    min_diff: float = 10.0
-    shadow_residual: float = 6.0
+    min_diff: float = 12.0
+    shadow_residual: float = 8.0
+    shadow_min_ratio: float = 0.4
     shadow_chroma: float = 0.15
     roi_diff: float = 4.0
     roi_scale: int = 4
     stood_area: float = 0.5
     operator_key: str = "rules"
+    refine_px: int = 1
 
     def __post_init__(self):
         if self.floor not in FLOORS:
             raise DataError("KeyingParams", f"floor must be one of {', '.join(FLOORS)}, got {self.floor!r}")
-        for name in ("chroma_sigma", "core_diff", "min_diff", "shadow_residual", "shadow_chroma", "roi_diff"):
+        for name in ("chroma_sigma", "core_diff", "min_diff", "shadow_residual", "shadow_chroma", "roi_diff",
+                     "shadow_min_ratio"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                 raise DataError("KeyingParams", f"{name} must be a finite number >= 0, got {v!r}")
@@ -238,6 +256,8 @@ class KeyingParams:
             raise DataError("KeyingParams", f"plate_frames must be an integer >= 1, got {self.plate_frames!r}")
         if self.operator_key not in ("unmix", "rules"):
             raise DataError("KeyingParams", f"operator_key must be 'unmix' or 'rules', got {self.operator_key!r}")
+        if not (isinstance(self.refine_px, (int, np.integer)) and 0 <= self.refine_px <= 8):
+            raise DataError("KeyingParams", f"refine_px must be an integer in 0..8, got {self.refine_px!r}")
         if not (isinstance(self.stood_area, (int, float)) and self.stood_area >= 0):
             raise DataError("KeyingParams", f"stood_area must be >= 0, got {self.stood_area!r}")
 
