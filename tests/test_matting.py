@@ -419,20 +419,21 @@ def standing(tmp_path_factory):
 def test_static_camera_keys_players_who_stand_still(standing):
     """Players standing still all through the sequence (the temporal median holds them) key.
 
-    Measured (960 x 540, players about 16 px tall, 9 frames at 5 Hz): seed 0 IoU 0.72 with
-    the stewards left out and recall 0.85 of the pixels a player covers in every frame
-    (seed 1: 0.63 and 0.80); the keyer before the plate repair and the unmixing had 0.52
-    and 0.82 (seed 1: 0.50, 0.70). Floors: 0.65 and 0.78.
+    Measured (960 x 540, players about 16 px tall, 9 frames at 5 Hz): seed 0 IoU 0.773 with
+    the stewards left out and recall 0.887 of the pixels a player covers in every frame
+    (0.724 and 0.848 before ``shadow_min_ratio`` 0.4 and ``core_diff`` 22; seed 1 then: 0.63
+    and 0.80); the keyer before the plate repair and the unmixing had 0.52 and 0.82 (seed 1:
+    0.50, 0.70). Floors: 0.73 and 0.85.
     """
     s = standing
     tm = {}
     k = key_session(s, cameras=[0], plate="median", timings=tm)       # the synthesised plate ignored
     assert tm["stood_px"]["cam00"] > 100                               # the plate held them, and was repaired
     ev = evaluate_keying(s, k, cameras=[0])
-    assert ev["cameras"]["cam00"]["no_stewards"]["iou"] >= 0.65
+    assert ev["cameras"]["cam00"]["no_stewards"]["iou"] >= 0.73
     always = np.all([s.matte(t, 0, true=True) for t in range(s.n_frames)], axis=0)
     assert always.sum() > 50
-    assert k[:, 0][:, always].mean() >= 0.78
+    assert k[:, 0][:, always].mean() >= 0.85
 
 
 def test_warped_background_pans_and_repairs():
@@ -468,10 +469,10 @@ def test_the_synthesised_plate_is_used(standing):
     codec, so away from the players it is the footage. Keying uses it: nothing painted over,
     players standing still all through key.
 
-    Measured (the standing scene, 960 x 540, players about 16 px tall): IoU 0.722 with the
-    plate, 0.724 with the temporal median and its repair (``plate="median"``); at this size
-    the one-pixel limbs, not the plate, limit both. Floors: 0.68, and within 0.03 of the
-    median's.
+    Measured (the standing scene, 960 x 540, players about 16 px tall): IoU 0.765 with the
+    plate, 0.773 with the temporal median and its repair (``plate="median"``); 0.722 and
+    0.724 before ``shadow_min_ratio`` 0.4 and ``core_diff`` 22. At this size the one-pixel
+    limbs, not the plate, limit both. Floors: 0.72, and within 0.03 of the median's.
     """
     from workbench.capture.pitch import Pitch
     from workbench.session.recording import session_plate
@@ -497,7 +498,7 @@ def test_the_synthesised_plate_is_used(standing):
     given = evaluate_keying(s, k, cameras=[0])["cameras"]["cam00"]["no_stewards"]["iou"]
     km = key_session(s, cameras=[0], plate="median")
     median = evaluate_keying(s, km, cameras=[0])["cameras"]["cam00"]["no_stewards"]["iou"]
-    assert given >= 0.68 and given >= median - 0.03
+    assert given >= 0.72 and given >= median - 0.03
 
 
 def test_lazy_colour_table_is_the_full_table():
