@@ -561,3 +561,122 @@ def test_serve_refuses_a_password_argument_and_bad_certificates(demo_path, tmp_p
     assert "cert.pem" in capsys.readouterr().err
     assert main(["serve", str(demo_path), "--ssl-certfile", str(tmp_path / "cert.pem")]) == 2
     assert "--ssl-keyfile" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------------- the 3-D views
+
+
+def test_3d_views_change_with_the_frame(model):
+    """Two frames give different 3-D content: the still render (the screenshot taken after a
+    render) and the WebGL actors; a non-player track is dimmed, unpickable, without a proxy."""
+    import base64
+
+    from workbench.dashboard.render import render_overview, render_pose
+    from workbench.dashboard.view3d import DIM, pose_actors, scene_actors
+    from workbench.dashboard.webgl import bone_prisms
+
+    m = model
+    a, b = m.scene_items(2), m.scene_items(9)
+    ia, ib = render_overview(a, (160, 120)), render_overview(b, (160, 120))
+    assert ia.shape == (120, 160, 3) and np.abs(ia.astype(int) - ib).sum() > 1000
+    assert not np.array_equal(render_pose(m.pose_items(t=2), (160, 120)), render_pose(m.pose_items(t=9), (160, 120)))
+    xa, xb = scene_actors(a), scene_actors(b)
+    assert set(xa) == {f"hull:{x['id']}" for x in a["meshes"]} | {f"proxy:{x['id']}" for x in a["proxies"]}
+    hull = next(iter(k for k in xa if k.startswith("hull:")))
+    assert xa[hull]["pos"] != xb[hull]["pos"]                  # the same actor, new vertices
+    P = np.frombuffer(base64.b64decode(xa[hull]["pos"]), np.float32).reshape(-1, 3)
+    src = next(x for x in a["meshes"] if f"hull:{x['id']}" == hull)
+    assert np.allclose(P, src["points"]) and xa[hull]["n"] == src["faces"].size
+    tid = a["proxies"][0]["id"]
+    dimmed = scene_actors(a, kinds={tid: "clutter"})
+    assert f"proxy:{tid}" not in dimmed
+    if f"hull:{tid}" in dimmed:
+        assert dimmed[f"hull:{tid}"]["opacity"] == DIM and dimmed[f"hull:{tid}"]["pick"] == -1
+    names = m.shared.poses(m.matches.library_params).skeleton.names
+    pa = pose_actors(m.pose_items(t=2), names)
+    assert {"pose:left", "pose:right", "hull", "ground"} <= set(pa)
+    pts, faces = bone_prisms(np.array([[0.0, 0, 0], [0, 0, 1]]), np.array([[1, 0]]), 0.1)
+    assert pts.shape == (8, 3) and faces.shape == (12, 3) and np.allclose(np.abs(pts[:, :2]).max(), 0.1)
+
+
+def test_a_clutter_track_gets_no_proxy_and_is_dimmed(model, monkeypatch):
+    """A track classed as anything but a player (clutter, a steward) gets no proxy in the
+    camera view or the 3-D view, and its hull is dimmed and not pickable."""
+    from workbench.dashboard.view3d import DIM, scene_actors
+
+    m = model
+    tr = m.tracks.copy()
+    t = 3
+    p = next(p for p in tr.players() if tr.label[t, p] >= 0)
+    tid = int(tr.ids[p])
+    tr.kinds[p] = "clutter"
+    monkeypatch.setattr(m.shared, "tracks", lambda: tr)
+    items = m.scene_items(t)
+    assert tid not in {x["id"] for x in items["proxies"]} and items["proxies"]
+    assert tid not in {x["id"] for x in m.camera_overlay(t)["skeletons"]}
+    kinds = {int(i): k for i, k in zip(tr.ids, tr.kinds)}
+    actors = scene_actors(items, kinds)
+    hull = [x for x in items["meshes"] if x["id"] == tid]
+    if hull:
+        assert actors[f"hull:{tid}"]["opacity"] == DIM and actors[f"hull:{tid}"]["pick"] == -1
+
+
+def test_matrices_stay_on_screen_marked_pending_during_a_rematch(model, monkeypatch):
+    """Mid re-match, a track whose stored matrices cannot be read (rewritten under us) or
+    that waits for its re-match shows its last matrices, marked pending: no error."""
+    m = model
+    tid = m.player_ids[0]
+    first = m.shared.track_matrices(tid)
+    assert first is not None and not first["pending"]
+    job = {"state": "running", "pending": [tid], "current": None, "done": 0, "total": 1, "message": "",
+           "elapsed_s": 0.0, "counter": 1}
+    monkeypatch.setattr(m.shared.job, "snapshot", lambda: dict(job))
+    assert m.shared.track_matrices(tid)["pending"]
+    fake = m.matches
+
+    def gone(track_id):
+        raise KeyError(str(track_id))
+
+    m.shared.matching._matrices.clear()
+    monkeypatch.setattr(fake, "kld", gone)              # what a half-written product gives
+    got = m.shared.track_matrices(tid)
+    assert got["pending"] and np.array_equal(got["kld"], first["kld"])
+    rows = {r["id"]: r for r in m.track_rows()}
+    assert rows[tid]["pending"] and "re-match pending" in rows[tid]["matched"]
+    job["state"] = "done"                               # a real failure outside a re-match is not hidden
+    m.shared.matching._matrices.clear()
+    m.shared.matching._last.clear()
+    with pytest.raises(KeyError):
+        m.shared.track_matrices(tid)
+
+
+def test_timeline_lanes_show_tracks_hits_labels_and_seek(model):
+    from workbench.dashboard.timeline_lanes import LABEL_COLOURS, TimelineLanes, lane_data
+
+    m = model
+    tr = m.tracks
+    d = lane_data(m)
+    assert d["ids"] == m.track_ids
+    top = len(d["ids"]) - 1                                   # the first track's lane is on top
+    p0 = 0
+    obs = int((tr.label[:, p0] >= 0).sum())
+    sp = [(a, b) for a, b, lane, w in zip(d["spans"]["left"], d["spans"]["right"], d["spans"]["lane"],
+                                          d["spans"]["what"]) if lane == top and "observed" in w]
+    assert sum(b - a for a, b in sp) == obs
+    assert sorted(d["hits"]["x"])[:2] == [4.5, 4.5]           # FakeMatches: hits at frames 4 and 11 of every player
+    m.timeline.set_frame(10)
+    m.annotate("near")
+    d = lane_data(m)
+    k = d["ids"].index(m.selected)
+    assert list(zip(d["labels"]["x"], d["labels"]["colour"])) == [(10.5, LABEL_COLOURS["near"])]
+    assert d["labels"]["lane"] == [len(d["ids"]) - 1 - k - 0.2]
+    lanes = TimelineLanes(m)
+    m.refresh()
+    assert lanes.cursor.location == 10.5
+    other = [i for i in m.player_ids if i != m.selected][0]
+
+    class Tap:                                                # a click on another lane, frame 5
+        x, y = 5.7, float(len(d["ids"]) - 1 - d["ids"].index(other))
+
+    lanes._tap(Tap)
+    assert m.selected == other and m.frame == 5 and lanes.cursor.location == 5.5
