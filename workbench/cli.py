@@ -364,8 +364,9 @@ def _cmd_run(args) -> int:
         over.setdefault("reconstruct", {}).setdefault("cvh", {})["tolerance_px"] = args.tolerance
     params = load_params(args.params, over)
     log = None if args.json else print
-    report = run_pipeline(session, params, from_stage=args.from_stage, out=args.out,
-                          executor=get_executor(args.executor, args.workers), progress=not args.json, log=log)
+    with get_executor(args.executor, args.workers) as ex:   # a dask client is closed on exit and Ctrl-C
+        report = run_pipeline(session, params, from_stage=args.from_stage, out=args.out, executor=ex,
+                              progress=not args.json, log=log)
     if args.json:
         print(json.dumps({**(report.get("table") or {"stages": report["stages"]}), "mattes": report["mattes"],
                           "timings_s": report["seconds"]}))
@@ -574,6 +575,15 @@ def build_parser() -> argparse.ArgumentParser:
     from workbench.cli_tracks import add_tracks_command
 
     add_tracks_command(sub)  # tracks SESSION merge|split|swap|delete|undo|list
+    from workbench.cli_batch import add_batch_command
+
+    add_batch_command(sub)  # batch SESSION_OR_GLOB... on one executor (serial, local, dask)
+    from workbench.study.cli_study import add_study_command
+
+    add_study_command(sub)  # study measures|boost SESSION...
+    from workbench.capture.cli_calibrate import add_calibrate_command
+
+    add_calibrate_command(sub)  # calibrate SESSION | --image FILE --init FILE
     return p
 
 
