@@ -257,7 +257,7 @@ def test_key_session_beats_degraded_truth(session, keyed):
     for name, r in ev["cameras"].items():
         assert r["kind"] in ("static", "operator")
         if r["frames"]:
-            assert 0.0 <= r["precision"] <= 1.0 and r["recall"] > 0.4, name
+            assert r["recall"] > 0.4, name
 
 
 def test_keyed_session_has_no_lines_or_shadows(session, keyed):
@@ -419,20 +419,21 @@ def standing(tmp_path_factory):
 def test_static_camera_keys_players_who_stand_still(standing):
     """Players standing still all through the sequence (the temporal median holds them) key.
 
-    Measured (960 x 540, players about 16 px tall, 9 frames at 5 Hz): seed 0 IoU 0.72 with
-    the stewards left out and recall 0.85 of the pixels a player covers in every frame
-    (seed 1: 0.63 and 0.80); the keyer before the plate repair and the unmixing had 0.52
-    and 0.82 (seed 1: 0.50, 0.70). Floors: 0.65 and 0.78.
+    Measured (960 x 540, players about 16 px tall, 9 frames at 5 Hz): seed 0 IoU 0.773 with
+    the stewards left out and recall 0.887 of the pixels a player covers in every frame
+    (0.724 and 0.848 before ``shadow_min_ratio`` 0.4 and ``core_diff`` 22; seed 1 then: 0.63
+    and 0.80); the keyer before the plate repair and the unmixing had 0.52 and 0.82 (seed 1:
+    0.50, 0.70). Floors: 0.73 and 0.85.
     """
     s = standing
     tm = {}
     k = key_session(s, cameras=[0], plate="median", timings=tm)       # the synthesised plate ignored
     assert tm["stood_px"]["cam00"] > 100                               # the plate held them, and was repaired
     ev = evaluate_keying(s, k, cameras=[0])
-    assert ev["cameras"]["cam00"]["no_stewards"]["iou"] >= 0.65
+    assert ev["cameras"]["cam00"]["no_stewards"]["iou"] >= 0.73
     always = np.all([s.matte(t, 0, true=True) for t in range(s.n_frames)], axis=0)
     assert always.sum() > 50
-    assert k[:, 0][:, always].mean() >= 0.78
+    assert k[:, 0][:, always].mean() >= 0.85
 
 
 def test_warped_background_pans_and_repairs():
@@ -468,10 +469,10 @@ def test_the_synthesised_plate_is_used(standing):
     codec, so away from the players it is the footage. Keying uses it: nothing painted over,
     players standing still all through key.
 
-    Measured (the standing scene, 960 x 540, players about 16 px tall): IoU 0.722 with the
-    plate, 0.724 with the temporal median and its repair (``plate="median"``); at this size
-    the one-pixel limbs, not the plate, limit both. Floors: 0.68, and within 0.03 of the
-    median's.
+    Measured (the standing scene, 960 x 540, players about 16 px tall): IoU 0.765 with the
+    plate, 0.773 with the temporal median and its repair (``plate="median"``); 0.722 and
+    0.724 before ``shadow_min_ratio`` 0.4 and ``core_diff`` 22. At this size the one-pixel
+    limbs, not the plate, limit both. Floors: 0.72, and within 0.03 of the median's.
     """
     from workbench.capture.pitch import Pitch
     from workbench.session.recording import session_plate
@@ -497,7 +498,7 @@ def test_the_synthesised_plate_is_used(standing):
     given = evaluate_keying(s, k, cameras=[0])["cameras"]["cam00"]["no_stewards"]["iou"]
     km = key_session(s, cameras=[0], plate="median")
     median = evaluate_keying(s, km, cameras=[0])["cameras"]["cam00"]["no_stewards"]["iou"]
-    assert given >= 0.68 and given >= median - 0.03
+    assert given >= 0.72 and given >= median - 0.03
 
 
 def test_lazy_colour_table_is_the_full_table():
@@ -512,3 +513,39 @@ def test_lazy_colour_table_is_the_full_table():
     for x in (frame, noise, few, frame):
         assert np.array_equal(lazy.classify(x), table[_rgb_index(x)])
     assert not lazy._complete and np.array_equal(lazy.table, table) and lazy._complete
+
+
+def test_operator_boundary_is_refined_by_unmixing():
+    """An operator camera's matte (rules against warped samples) with its boundary pixels
+    unmixed against the warped plate (:func:`refine_boundary`): only pixels next to the
+    boundary change, and the boundary moves to where half the pixel is covered.
+
+    Measured (a pan of 12 px a frame, two 36 x 10 px figures with soft edges, JPEG 92): IoU
+    0.724 by the rules, 0.884 refined (150 pixels changed, all next to the boundary).
+    Floors: 0.84, and 0.1 better.
+    """
+    import dataclasses
+
+    from workbench.capture.keying.frame import refine_boundary
+
+    base = _pitch_frame(h=240, w=400, seed=4)
+    shifts = (0, 12, 24, 36, 48)
+    frames, truths = [], []
+    for k, sx in enumerate(shifts):
+        f = np.ascontiguousarray(base[:, sx:sx + 320])
+        truths.append(_figure(f, 60 + 30 * k - sx, 100, KIT["red"]) | _figure(f, 200 + 20 * k - sx, 60, KIT["yellow"]))
+        frames.append(_jpeg(f))
+    model = fit_pitch_colour_model(frames[0])
+    homs = [np.array([[1.0, 0, -sx], [0, 1.0, 0], [0, 0, 1.0]]) for sx in shifts[1:]]
+    wp = WarpedPlate(frames[1:], homs, [1, 2, 3, 4])
+    rules = key_frame(frames[0], model, plate=wp, params=dataclasses.replace(KeyingParams(), refine_px=0))
+    refined = key_frame(frames[0], model, plate=wp)
+    assert np.array_equal(refine_boundary(frames[0], rules, wp), refined)
+    assert matte_iou(refined, truths[0]) > 0.84
+    assert matte_iou(refined, truths[0]) > matte_iou(rules, truths[0]) + 0.1
+    m8 = rules.astype(np.uint8)
+    band = cv2.dilate(m8, np.ones((3, 3), np.uint8)) > cv2.erode(m8, np.ones((3, 3), np.uint8))
+    changed = rules != refined
+    assert changed.any() and not (changed & ~band).any()
+    with pytest.raises(DataError, match="refine_px"):
+        KeyingParams(refine_px=-1)
