@@ -207,3 +207,53 @@ def test_renders_dim_clutter_and_do_not_label_it(made):
     assert track_colour(3, "clutter") == CLUTTER_COLOUR and CLUTTER_COLOUR not in PALETTE
     labelled = {names[tid] for tid, _, _ in label_points(s, 5, None, comps, made[2])}
     assert labelled == {"runner", "standing player"}
+
+
+def test_scored_against_the_truth_of_a_tiny_synthetic_session_with_a_steward_and_a_phantom(tiny_session, capsys):
+    """A tiny synthetic session (tests/conftest.py) whose hull is the true bodies plus a
+    steward standing on the run-off and a phantom volume drifting near the play, both
+    recorded in its meta as the generator records its phantoms: the classes match what
+    the tracks truly follow, and ``classify --json`` scores them so."""
+    from workbench.reconstruct.track_truth import evaluate_track_classes, true_track_roles
+    from workbench.session import open_session
+    from workbench.session.truth import SessionTruth
+    from workbench.synth.generate import SynthParams
+    from workbench.synth.noise import NoiseParams
+    from workbench.synth.rig import RigParams
+    from workbench.synth.scene import SceneParams
+
+    n = 12
+    path = tiny_session(params=SynthParams(scene=SceneParams(n_players=2, n_frames=n, seed=3),
+                                           rig=RigParams(n_cameras=2, image_size=(160, 90), seed=3),
+                                           noise=NoiseParams(seed=3, unusable_rate=0.0, phantoms=0),
+                                           rgb=False, workers=1), copy=True)
+    s = open_session(path)
+    truth = SessionTruth(s)
+    centre = truth.truth.root[0, :, :2].mean(0)
+    steward = np.array([centre[0], 35.5])
+    ghost0, ghost1 = centre + [6.0, 4.0], centre + [6.1, 4.1]
+    frames = []
+    for t in range(n):
+        parts = [truth.body_voxels(t, a, V) for a in range(len(truth.actors))]
+        g = ghost0 + (ghost1 - ghost0) * t / (n - 1)
+        parts += [_cylinder(*steward, 0.25, 1.8), _cylinder(*g, 0.35, 1.0)]
+        idx = np.unique(np.concatenate(parts), axis=0)
+        frames.append(connected_components(Hull(V, idx), frame=t))
+    tr = track_components(frames, s.rate_hz)
+    s.meta["phantoms"] = [{"kind": "steward", "start": [*steward, 0.0], "end": [*steward, 0.0]},
+                          {"kind": "ghost", "start": [*ghost0, 0.0], "end": [*ghost1, 0.0]}]
+    save_tracks(s, tr, frames)
+    s.put_json("cvh_frames", [{"t": t, "components": [c.as_dict() for c in f]} for t, f in enumerate(frames)])
+    s.save()
+    roles = true_track_roles(tr, truth.truth.root, [a.role for a in truth.actors], s.meta["phantoms"])
+    assert sorted(roles.values()) == sorted([a.role for a in truth.actors] + ["steward", "ghost"])
+    classes = classify_session(s)
+    score = evaluate_track_classes(classes, roles)
+    assert score["accuracy"] == 1.0, score["wrong"]
+    assert {roles[i]: c.category for i, c in classes.items() if roles[i] in ("steward", "ghost")} == \
+        {"steward": "clutter", "ghost": "clutter"}
+    capsys.readouterr()
+    assert main(["tracks", str(path), "classify", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["truth"]["accuracy"] == 1.0 and out["counts"]["clutter"] == 2
+    assert out["truth"]["per_role"]["steward"] == {"n": 1, "correct": 1, "classes": {"clutter": 1}}
