@@ -98,6 +98,15 @@ def _min_line_pixels(rgb: np.ndarray) -> int:
     return int(1e-3 * rgb.shape[0] * rgb.shape[1])
 
 
+REINIT_FOUND = 0.7
+"""A wide search's fit is taken only with at least this fraction of its model points on a line
+(a stricter bar than tracking's: a wrong re-initialisation is worse than a kept camera)."""
+
+
+def _good_reinit(r: cb.Refinement | None) -> bool:
+    return r is not None and _good(r) and r.found >= REINIT_FOUND
+
+
 def _good(r: cb.Refinement) -> bool:
     return r.ok and r.residual_px is not None and r.residual_px <= LOST_RESIDUAL_PX and r.found >= LOST_FOUND
 
@@ -124,7 +133,7 @@ def _wide_search(cam: Camera, lines: cb.LineImage, model: cb.PitchModel, reach: 
                 cands.append((float(np.mean(np.minimum(d, cb._DIST_CLIP_PX))), c))
     cands.sort(key=lambda x: x[0])
     best = None
-    for _, c in cands[:4]:                 # the best-scoring starts; the fit that puts most of the model on a line
+    for _, c in cands[:8]:                 # the best-scoring starts; the fit that puts most of the model on a line
         r = cb.refine_camera(c, lines, model, free=cb.FREE_PTZ, search_px=(16.0, 8.0, 4.0, 3.0))
         # a fit that ran off in zoom or turned far from its start matched some other lines
         zoom = r.camera.K[0, 0] / c.K[0, 0]
@@ -207,7 +216,7 @@ def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "ope
             if not r.ok and lines.count >= _min_line_pixels(rgb):
                 # line pixels, but none near the model: the camera moved while it was not fitted
                 w = _search(last_good, lines, model, streak)
-            if w is not None and _good(w):
+            if _good_reinit(w):
                 cams.append(w.camera)
                 out.frames.append(FrameStatus(t, "reinitialised", w.residual_px, w.found,
                                               f"{r.reason.split(';')[0]} after {streak} frame(s) without a fit; "
@@ -225,7 +234,7 @@ def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "ope
                 last_good, streak = r.camera, 0
             else:
                 w = _search(last_good, lines, model, streak)
-                if w is not None and _good(w):
+                if _good_reinit(w):
                     streak = 0
                     cams.append(w.camera)
                     out.frames.append(FrameStatus(t, "reinitialised", w.residual_px, w.found,
