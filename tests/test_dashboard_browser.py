@@ -209,7 +209,7 @@ def test_merge_updates_track_list_and_matching(page, url, root):
     job = _wait_job_done(page)
     assert "re-matched 1 track" in job
     row = page.locator("tr.wb-track-row[data-track='0']").inner_text().split()
-    assert row[2] == "30", row                    # observed frames: the two halves together
+    assert row[3] == "30", row                    # observed frames: the two halves together
     assert not page.locator("tr.wb-track-row[data-track='5']").count()
     page.wait_for_function(
         "(f) => eval(f)('.wb-matching-caption').some(e => e.textContent.includes('track 0 matched'))",
@@ -384,3 +384,17 @@ def test_layout_shows_every_control(browser, url, size):
     table = page.locator("table.wb-table-one").bounding_box()
     assert table["x"] + table["width"] <= w and table["y"] < size[1], f"Table 1 not in view: {table}"
     ctx.close()
+
+
+def test_a_clutter_track_has_no_proxy(page, url):
+    """The demo's clutter blob (a low lump on the pitch, classed clutter) shows as a dimmed
+    hull without a proxy; the players keep theirs; the track list says its class."""
+    _open(page, url, "?frame=15", frame=15)
+    _wait_gl(page, "wb-3d", 15)
+    blob = page.locator("tr.wb-track-row", has_text="clutter")
+    assert blob.count() == 1
+    tid = blob.first.get_attribute("data-track")
+    names = _gl(page, "wb-3d")[3].split()
+    assert f"hull:{tid}" in names and f"proxy:{tid}" not in names
+    assert sum(n.startswith("proxy:") for n in names) >= 3, names
+    assert not page.errors

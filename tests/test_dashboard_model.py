@@ -599,26 +599,39 @@ def test_3d_views_change_with_the_frame(model):
     assert pts.shape == (8, 3) and faces.shape == (12, 3) and np.allclose(np.abs(pts[:, :2]).max(), 0.1)
 
 
-def test_a_clutter_track_gets_no_proxy_and_is_dimmed(model, monkeypatch):
-    """A track classed as anything but a player (clutter, a steward) gets no proxy in the
-    camera view or the 3-D view, and its hull is dimmed and not pickable."""
+def test_a_clutter_track_gets_no_proxy_and_is_dimmed(model):
+    """The analyst classes a player as clutter (saved, undoable): it gets no proxy in the
+    camera view or the 3-D view, its hull is dimmed and not pickable, its label grey, Table 1
+    leaves it out; undo gives it back."""
+    from workbench.dashboard.tracks_view import TracksView
     from workbench.dashboard.view3d import DIM, scene_actors
 
     m = model
-    tr = m.tracks.copy()
+    view = TracksView(m)
+    m.refresh()
     t = 3
-    p = next(p for p in tr.players() if tr.label[t, p] >= 0)
-    tid = int(tr.ids[p])
-    tr.kinds[p] = "clutter"
-    monkeypatch.setattr(m.shared, "tracks", lambda: tr)
+    tr = m.tracks
+    tid = next(int(tr.ids[p]) for p in range(tr.n_tracks) if tr.label[t, p] >= 0 and int(tr.ids[p]) in m.player_ids)
+    m.select(tid)
+    m.timeline.set_frame(t)
+    m.annotate("exact")
+    assert m.kind_of(tid) == "player" and tid in {x["id"] for x in m.scene_items(t)["proxies"]}
+    assert m.table()[m.method]["n"] == 1
+    view.klass.value = "clutter"                              # the override control
+    assert m.kind_of(tid) == "clutter" and m.class_of(tid).override == "clutter"
+    assert tid not in m.player_ids and m.table()[m.method]["n"] == 0
     items = m.scene_items(t)
     assert tid not in {x["id"] for x in items["proxies"]} and items["proxies"]
-    assert tid not in {x["id"] for x in m.camera_overlay(t)["skeletons"]}
-    kinds = {int(i): k for i, k in zip(tr.ids, tr.kinds)}
+    ov = m.camera_overlay(t)
+    assert tid not in {x["id"] for x in ov["skeletons"]}
+    assert not next(x for x in ov["labels"] if x["id"] == tid)["player"]
+    kinds = {i: m.kind_of(i) for i in m.track_ids}
     actors = scene_actors(items, kinds)
-    hull = [x for x in items["meshes"] if x["id"] == tid]
-    if hull:
-        assert actors[f"hull:{tid}"]["opacity"] == DIM and actors[f"hull:{tid}"]["pick"] == -1
+    assert actors[f"hull:{tid}"]["opacity"] == DIM and actors[f"hull:{tid}"]["pick"] == -1
+    row = [r for r in view.table.object.split("<tr ") if f"data-track='{tid}'" in r][0]
+    assert "clutter*" in row                                  # * : the analyst's class
+    m.undo()
+    assert m.kind_of(tid) == "player" and tid in {x["id"] for x in m.scene_items(t)["proxies"]}
 
 
 def test_matrices_stay_on_screen_marked_pending_during_a_rematch(model, monkeypatch):

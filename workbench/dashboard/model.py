@@ -61,7 +61,7 @@ class DashboardModel(Observable):
         self._seen = (shared.revision, shared.annotations.revision(), shared.job.counter)
         tr = shared.tracks()
         if tr is not None and tr.n_tracks:
-            self.selected = int(tr.ids[tr.players()[0]]) if len(tr.players()) else int(tr.ids[0])
+            self.selected = self.player_ids[0] if self.player_ids else int(tr.ids[0])
         ms = self.methods
         if ms and self.method not in ms:
             self.method = ms[0]
@@ -100,10 +100,34 @@ class DashboardModel(Observable):
         tr = self.tracks
         return [] if tr is None else [int(i) for i in tr.ids]
 
+    def kind_of(self, track_id: int) -> str:
+        """A track's class in force: ``player``, ``ball`` or ``clutter`` (the stored or
+        classified class, the analyst's override first); the tracks' kind when no class
+        can be read."""
+        c = self.shared.classes().get(int(track_id))
+        if c is not None:
+            return c.category
+        tr = self.tracks
+        return tr.kinds[tr.index(int(track_id))] if tr is not None and int(track_id) in self.track_ids else "player"
+
+    def class_of(self, track_id: int):
+        """The :class:`~workbench.reconstruct.track_class.TrackClass` of a track, or None."""
+        return self.shared.classes().get(int(track_id))
+
     @property
     def player_ids(self) -> list[int]:
+        """Tracks whose class is ``player`` (matched, given a proxy, counted in Table 1)."""
         tr = self.tracks
-        return [] if tr is None else [int(tr.ids[p]) for p in tr.players()]
+        if tr is None:
+            return []
+        return [int(tr.ids[p]) for p in self._player_columns()]
+
+    def _player_columns(self) -> list[int]:
+        tr = self.tracks
+        classes = self.shared.classes()
+        if classes and all(int(i) in classes for i in tr.ids):
+            return [p for p, i in enumerate(tr.ids) if classes[int(i)].is_player]
+        return [int(p) for p in tr.players()]
 
     @property
     def every(self) -> int:
@@ -249,7 +273,11 @@ class DashboardModel(Observable):
             mats = self.shared.track_matrices(tid) if m is not None else None
             st = self.matched_state(tid, t) if mats is not None else None
             pending = " (re-match pending)" if mats is not None and mats.get("pending") else ""
-            rows.append({"id": tid, "kind": tr.kinds[p], "colour": track_colour(tid), "at_frame": state,
+            cl = self.class_of(tid)
+            rows.append({"id": tid, "kind": self.kind_of(tid), "colour": track_colour(tid), "at_frame": state,
+                         "class_auto": None if cl is None else cl.auto,
+                         "class_override": None if cl is None else cl.override,
+                         "class_reason": "" if cl is None else str(cl.reason),
                          "observed": summ[tid]["observed"], "merged": summ[tid]["merged"],
                          "matched": (self.state_label(st) + pending) if st is not None else
                          ("-" if m is None else ("re-match pending" if tid in self.pending_ids else "not matched")),
@@ -286,7 +314,7 @@ class DashboardModel(Observable):
         from workbench.reconstruct.tracks import HELD
 
         tr = self.tracks
-        return [int(tr.ids[p]) for p in tr.players() if not tr.flags[t, p] & HELD]
+        return [int(tr.ids[p]) for p in self._player_columns() if not tr.flags[t, p] & HELD]
 
     def skeleton_bones(self) -> np.ndarray:
         m = self.matches
@@ -335,7 +363,7 @@ class DashboardModel(Observable):
             tid = int(tid)
             out["labels"].append({"id": tid, "uv": uv[p].tolist(), "foot": uvf[p].tolist(), "colour": track_colour(tid),
                                   "selected": tid == self.selected, "visible": bool(vis[p]),
-                                  "observed": bool(tr.label[t, p] >= 0)})
+                                  "observed": bool(tr.label[t, p] >= 0), "player": self.kind_of(tid) == "player"})
         if proxies and self.matches is not None:
             B = self.skeleton_bones()
             for tid in self._proxy_ids(t):
@@ -574,7 +602,7 @@ class DashboardModel(Observable):
 
     def table(self) -> dict:
         """Table 1 of the manual labels (current tracks only), methods in the paper's order."""
-        return table_one(self.shared.annotations.rows(), self.methods, track_ids=self.track_ids)
+        return table_one(self.shared.annotations.rows(), self.methods, track_ids=self.player_ids)
 
     def agreement(self) -> dict:
         """Agreement of the manual labels with the automatic judge, per method ({} without a judge)."""
@@ -595,6 +623,18 @@ class DashboardModel(Observable):
             self.select(a)
         self.status(what + self._job_note(), "success")
         return what
+
+    def set_class(self, category: str | None, track_id: int | None = None) -> str:
+        """The analyst's class of a track (default: the selected one): ``player``, ``ball``,
+        ``clutter``, or None for the classifier's. Saved at once, undoable; a new player is
+        re-matched in the background."""
+        tid = self.selected if track_id is None else int(track_id)
+        if tid is None:
+            raise ValueError("select a track first")
+        c = self.shared.set_class(tid, category)
+        self.poll()
+        self.status(c.description + self._job_note(), "success")
+        return c.description
 
     def undo(self) -> str:
         what = self.shared.undo()

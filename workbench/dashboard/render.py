@@ -117,8 +117,8 @@ def compose_camera_image(ov: dict, width: int = 800, matte: bool = True, labels:
                     break
                 y -= th + 2 * pad + 4
             placed.append(box)
-            col = lab["colour"]
-            if lab["observed"]:
+            col = lab["colour"] if lab.get("player", True) else (150, 150, 150)   # clutter: grey, dimmed
+            if lab["observed"] and lab.get("player", True):
                 cv2.rectangle(img, (x0, y0), (x0 + tw + 2 * pad, y), col, -1)
                 tc = text_colour(col)
             else:

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import sys
 import threading
 from pathlib import Path
 
@@ -154,6 +155,41 @@ class SharedSession:
     def tracks(self):
         """The current :class:`~workbench.reconstruct.tracks.Tracks` (shared: not to be modified), or None."""
         return self.hulls.tracks()
+
+    def classes(self) -> dict:
+        """Track id -> :class:`~workbench.reconstruct.track_class.TrackClass` of the current
+        tracks (:func:`~workbench.reconstruct.tracks.load_track_classes`: stored, else
+        classified on the fly; parsed once per tracks version); {} without tracks or when
+        the classes cannot be read (the dashboard then goes by the tracks' kinds)."""
+        s = self.session
+        if not s.has("tracks"):
+            return {}
+        key = s.version("tracks")
+        hit = getattr(self, "_classes", None)
+        if hit is not None and hit[0] == key:
+            return hit[1]
+        try:
+            from workbench.reconstruct.tracks import load_track_classes
+
+            with self.lock:
+                got = load_track_classes(s)
+        except Exception as e:        # damaged field: say so in the log, go by the kinds
+            print(f"track classes of {s.path} cannot be read: {type(e).__name__}: {e}", file=sys.stderr)
+            got = {}
+        self._classes = (key, got)
+        return got
+
+    def set_class(self, track_id: int, category: str | None):
+        """The analyst's class of a track (None: back to the classifier's), saved at once and
+        undoable (:func:`~workbench.reconstruct.tracks.set_track_class`); a track that became
+        a player is re-matched in the background. Returns the correction."""
+        from workbench.reconstruct.tracks import set_track_class
+
+        c = self.edit(lambda s: set_track_class(s, int(track_id), category))
+        self.corrections.last = c.description
+        if c.rematch:
+            self.job.start(c.rematch)
+        return c
 
     def component_voxels(self, t: int, label: int) -> np.ndarray:
         """Lattice voxels (n, 3) of component ``label`` of frame ``t`` (:meth:`TrackHulls.component_voxels`)."""

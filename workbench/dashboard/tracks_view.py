@@ -32,6 +32,10 @@ class TracksView:
         self.delete = pn.widgets.Button(name="delete selected", width=180, button_type="danger",
                                         css_classes=["wb-delete"])
         self.undo = pn.widgets.Button(name="undo", width=180, css_classes=["wb-undo"], disabled=True)
+        # the selected track's class: the classifier's, or the analyst's override (saved, undoable)
+        self.klass = pn.widgets.Select(name="class of the selected track", options={}, width=250,
+                                       css_classes=["wb-class-select"])
+        self.klass.param.watch(self._set_class, "value")
         self.progress = pn.indicators.Progress(value=-1, active=False, width=width - 20, height=12, visible=False,
                                                css_classes=["wb-progress"])
         self.job = pn.pane.HTML("", width=width, css_classes=["wb-job"])
@@ -51,7 +55,7 @@ class TracksView:
             pn.pane.HTML("<b>Tracks</b> <span style='color:#666;font-size:12px'>(bold: selected; ? = no hull "
                          "this frame)</span>"),
             pn.Row(self.players, self.other), self.table,
-            pn.Row(self.merge, self.split), pn.Row(self.swap, self.delete), pn.Row(self.undo),
+            pn.Row(self.merge, self.split), pn.Row(self.swap, self.delete), pn.Row(self.undo), self.klass,
             self.progress, self.job, width=width + 10)
 
     def _pick(self, e) -> None:
@@ -66,6 +70,19 @@ class TracksView:
             m.correct(kind, None, None if b is None else int(b))
         except (ValueError, KeyError, IndexError) as err:
             m.status(f"{kind}: {err}", "danger")
+
+    def _set_class(self, e) -> None:
+        if self._lock or e.new is None:
+            return
+        m = self.model
+        cl = m.class_of(m.selected) if m.selected is not None else None
+        want = None if e.new == "auto" else str(e.new)
+        if cl is not None and want == cl.override:
+            return
+        try:
+            m.set_class(want)
+        except (ValueError, KeyError) as err:
+            m.status(f"class: {err}", "danger")
 
     def _undo(self) -> None:
         try:
@@ -89,17 +106,31 @@ class TracksView:
                 keep = self.other.value if self.other.value in others.values() else None
                 self.other.options = others
                 self.other.value = keep if keep is not None else (next(iter(others.values())) if others else None)
+            sel = next((r for r in rows if r["selected"]), None)
+            if sel is not None and sel["class_auto"] is not None:
+                auto = f"auto ({sel['class_auto']}: {sel['class_reason']})"[:60]
+                kopts = {auto: "auto", "player": "player", "ball": "ball", "clutter": "clutter"}
+                if self.klass.options != kopts:
+                    self.klass.options = kopts
+                self.klass.value = sel["class_override"] or "auto"
+                self.klass.disabled = False
+            else:
+                self.klass.options, self.klass.disabled = {"-": None}, True
         finally:
             self._lock = False
-        head = ("<tr style='background:#eef'><th></th><th>id</th><th>this frame</th><th>obs.</th><th>merged</th>"
+        head = ("<tr style='background:#eef'><th></th><th>id</th><th>class</th><th>this frame</th><th>obs.</th>"
+                "<th>merged</th>"
                 f"<th>matched ({html.escape(m.method)})</th><th>label</th></tr>")
         body = []
         for r in rows:
-            style = "font-weight:bold;background:#fff6cc" if r["selected"] else ""
+            style = "font-weight:bold;background:#fff6cc" if r["selected"] else ("color:#999" if r["kind"] != "player"
+                                                                                  else "")
+            klass = r["kind"] + ("*" if r.get("class_override") else "")
             body.append(
                 f"<tr class='wb-track-row' data-track='{r['id']}' style='{style}'>"
                 f"<td><span style='display:inline-block;width:11px;height:11px;background:{_hex(r['colour'])};"
-                f"border-radius:2px'></span></td><td>{r['id']}</td><td>{r['at_frame']}</td><td>{r['observed']}</td>"
+                f"border-radius:2px'></span></td><td>{r['id']}</td><td class='wb-class'>{klass}</td>"
+                f"<td>{r['at_frame']}</td><td>{r['observed']}</td>"
                 f"<td>{r['merged']}</td><td>{html.escape(str(r['matched']))}</td><td>{r['label'] or ''}</td></tr>")
         n = len(rows)
         self.table.object = (f"<div style='max-height:230px;overflow-y:auto'><table class='wb-tracks' data-count='{n}' "

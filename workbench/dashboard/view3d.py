@@ -174,7 +174,7 @@ class SceneView:
         t = m.frame
         items = m.scene_items(t, level="detail" if self.level.value == "fine" else "overview")
         tr = m.tracks
-        kinds = {} if tr is None else {int(i): k for i, k in zip(tr.ids, tr.kinds)}
+        kinds = {} if tr is None else {int(i): m.kind_of(int(i)) for i in tr.ids}
         frusta = []
         if self.frusta.value:
             s = m.session
