@@ -360,7 +360,9 @@ def test_corrections_saved_at_once_undo_and_rematch_requested(model):
     c = before[1]
     m.correct("split", c)                                     # at the current frame
     new = m.track_ids[-1]
-    assert new not in before and m.started[-1] == sorted([c, new])
+    # the pieces that are players by their class are re-matched (a piece shorter than the
+    # classifier's minimum lifetime is clutter: it gets no match)
+    assert new not in before and m.started[-1] == sorted(i for i in (c, new) if m.kind_of(i) == "player")
     m.correct("swap", a, c, 5)
     assert m.started[-1] == sorted([a, c])
     m.correct("delete", new)
