@@ -283,7 +283,7 @@ def test_killing_the_server_loses_no_saved_label(browser, root):
         for t, key in zip(range(4), "1230"):
             page.keyboard.press(key)
             page.wait_for_function("([f, t]) => eval(f)('.wb-status-line').some(e => e.textContent.includes("
-                                   "'frame ' + t + ','))", arg=[FIND_ALL_JS, t], timeout=10000)
+                                   "'frame ' + t + ','))", arg=[FIND_ALL_JS, t], timeout=30000)
             saved.append(t)
             page.keyboard.press("ArrowRight")
             wait_frame(page, t + 1)

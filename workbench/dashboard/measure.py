@@ -12,9 +12,10 @@ Copies ``SESSION`` to a temporary folder (``--in-place``: serve it as it is), se
   (its data), and the pixels of the 3-D view, the pose view and the Psi, emission and
   lambda plots (each canvas drawn at half size into a 2-D canvas and hashed, on every
   animation frame). Attributes such as ``data-frame`` are not looked at. A panel whose
-  content has not changed after 5 s counts as unchanged for that step;
-- plays for ``--play`` seconds (space) and counts the distinct pictures the camera view
-  and the 3-D view showed: ``play_fps`` is the smaller of the two rates.
+  content has not changed after 15 s counts as unchanged for that step;
+- plays from the first frame (space) for ``--play`` seconds or until playback stops at the
+  last frame, and counts the distinct pictures the camera view and the 3-D view showed:
+  ``play_fps`` is the smaller of the two rates.
 
 The last line of stdout (with ``--json``) is one JSON object: ``step_ms_median``,
 ``step_ms_p95`` (ms, over the steps, each the time of its slowest panel),
@@ -103,26 +104,30 @@ async ([key, timeoutMs]) => {
 """.replace("CONTENT", CONTENT_JS.strip())
 
 _PLAY_JS = """
-async ([seconds]) => {
+async ([seconds, findAllSrc]) => {
   const C = CONTENT;
-  const seen = {camera: new Set(), '3d': new Set()};
+  const findAll = eval(findAllSrc);
+  const playing = () => { const i = findAll('.wb-timeline-info')[0]; return !!i && i.textContent.includes('playing'); };
   let last = {camera: C.camera(), '3d': C['3d']()}, changes = {camera: 0, '3d': 0};
   const press = () => document.dispatchEvent(new KeyboardEvent('keydown', {key: ' ', bubbles: true, composed: true}));
   press();
   const t0 = performance.now();
+  let started = false;
+  // from the key until playback ends (the last frame) or the time is up
   while (performance.now() - t0 < seconds * 1000) {
     await new Promise(r => requestAnimationFrame(r));
     for (const k of ['camera', '3d']) { const v = C[k](); if (v !== null && v !== last[k]) { changes[k]++; last[k] = v; } }
+    if (playing()) started = true; else if (started) break;
   }
   const dt = (performance.now() - t0) / 1000;
-  press();
+  if (playing()) press();
   return {camera: changes.camera / dt, '3d': changes['3d'] / dt, seconds: dt};
 }
 """.replace("CONTENT", CONTENT_JS.strip())
 
 
 def measure(session: str | Path, steps: int = 10, play_s: float = 4.0, viewport=(1600, 1000), log=None,
-            in_place: bool = False, timeout_ms: float = 5000.0) -> dict:
+            in_place: bool = False, timeout_ms: float = 15000.0) -> dict:
     """Serve ``session`` and measure the steps and the playback in Chromium (see the module docstring).
 
     Returns
@@ -157,9 +162,11 @@ def measure(session: str | Path, steps: int = 10, play_s: float = 4.0, viewport=
                 for k in PANELS:
                     per[k].append(ms.get(k))
                 samples.append(max(ms.values()) if ms else timeout_ms)
+            page.get_by_role("button", name="|◀◀").click()          # play from the first frame
+            wait_frame(page, 0, timeout_ms=60000)
             page.wait_for_timeout(500)
             f0 = current_frame(page)
-            play = page.evaluate(_PLAY_JS, [float(play_s)])
+            play = page.evaluate(_PLAY_JS, [float(play_s), FIND_ALL_JS])
             page.wait_for_timeout(800)
             f1 = current_frame(page)
             browser.close()
