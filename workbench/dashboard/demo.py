@@ -160,15 +160,13 @@ def make_demo_session(path: str | Path, n_frames: int = 30, n_cameras: int = 3, 
     if (tracks.label[: n_frames // 2, p] >= 0).any() and (tracks.label[n_frames // 2:, p] >= 0).any():
         tracks = tracks.split(p, n_frames // 2)
     # the components' tops, as the reconstruct stage stores them, so the track classes see
-    # heights; the demo's bodies are voxelised thinner than a real hull (about 0.03 m3), so its
-    # classifier takes a smaller volume for a person; the clutter blob is low: clutter
+    # heights (the clutter blob is low: clutter); then the classes, stored
     s.put_json("cvh_frames", [{"t": t, "components": [{"label": int(c.label), "height": float(c.height)} for c in comps]}
                               for t, comps in enumerate(frames_components)])
     save_tracks(s, tracks, frames_components)
-    from workbench.reconstruct.track_class import ClassParams
     from workbench.reconstruct.tracks import classify_session
 
-    classify_session(s, ClassParams(min_volume_m3=0.015))
+    classify_session(s)
     s.meta["demo"]["match"] = "not run"
     s.save()
     if match:
