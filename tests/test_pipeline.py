@@ -137,6 +137,31 @@ def test_pipeline_skips_current_stages_and_reruns_from(session_path):
     assert rep3["stages"]["match"].startswith("skipped") and rep3["stages"]["evaluate"].startswith("skipped")
     assert rep3["table"] is not None
 
+def test_a_correction_keeps_reconstruct_current_and_makes_match_due(session_path):
+    """An analyst's correction (and its undo) is an edit of the reconstruct stage's output,
+    not a stale one: ``run`` must not carve again (that would throw the correction away);
+    the match stage, which reads the tracks, is due."""
+    from workbench.reconstruct.tracks import correct_tracks, undo_correction
+
+    params = PipelineParams()
+    assert stage_status(open_session(session_path), params)["match"] == "current"  # the test above ran it
+    s = open_session(session_path)
+    victim = int(load_tracks(s).players()[-1])
+    correct_tracks(s, "delete", victim)
+    s = open_session(session_path)
+    st = stage_status(s, params)
+    assert st["reconstruct"] == "current" and st["match"] == "due"
+    rec = s.stages["reconstruct"]
+    assert rec["outputs"]["tracks"] == s.version("tracks")
+    assert rec["edits"][-1]["product"] == "tracks" and rec["edits"][-1]["edit"].startswith("correction")
+    assert victim not in [int(i) for i in load_tracks(s).players()]
+    undo_correction(s)
+    s = open_session(session_path)
+    assert stage_status(s, params)["reconstruct"] == "current"
+    assert [e["edit"].split(":")[0] for e in s.stages["reconstruct"]["edits"][-2:]] == ["correction", "undo"]
+    assert victim in [int(i) for i in load_tracks(s).players()]
+
+
 def test_pipeline_reruns_match_when_tracks_change(session_path):
     s = open_session(session_path)
     tr = load_tracks(s)

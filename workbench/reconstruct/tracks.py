@@ -800,7 +800,7 @@ def _log_and_put(session, name: str, doc_old: dict, doc: dict, entry: dict) -> N
         e.pop("undo", None)
     entry["undo"] = _undo_data(doc_old, {**doc, "corrections": log})
     doc["corrections"] = log + [entry]
-    session.put_json(name, doc)
+    session.put_json(name, doc, edit=f"correction: {entry.get('description', entry.get('kind', '?'))}")
 
 
 def undo_correction(session, name: str = "tracks") -> Correction:
@@ -861,7 +861,7 @@ def undo_correction(session, name: str = "tracks") -> Correction:
 
         out["classes"] = _reclassified(session, back, out["classes"],
                                        ClassParams.from_dict(doc["classes"].get("params", {})))
-    session.put_json(name, out)
+    session.put_json(name, out, edit=f"undo: {entry.get('description', entry['kind'])}")
     changed = changed_track_ids(cur, back)
     was = _categories(cur, doc.get("classes"))
     now = _categories(back, out.get("classes"))
@@ -992,7 +992,7 @@ def classify_session(session, params=None, name: str = "tracks") -> dict:
     tracks = Tracks.from_json(doc, _source(session, name))
     field_ = _reclassified(session, tracks, doc.get("classes"), params)
     if doc.get("classes") != field_:
-        session.put_json(name, {**doc, "classes": field_})
+        session.put_json(name, {**doc, "classes": field_}, edit="classes")
     got = classes_from_json(field_, _source(session, name))
     return {int(i): got[int(i)] for i in tracks.ids}
 

@@ -122,6 +122,10 @@ def _live_writer(folder: Path) -> bool:
     return pid != os.getpid() and _pid_alive(pid)
 
 
+#: Analysts' edits kept in a stage record's ``edits`` (:meth:`Session.put_json`).
+EDITS_KEPT = 50
+
+
 class Session:
     """A session folder and its metadata; arrays and products are read lazily from disk.
 
@@ -655,7 +659,7 @@ class Session:
 
     # ------------------------------------------------------------------ writing products
 
-    def _put_product(self, name: str, data: bytes, suffix: str, kind: str) -> None:
+    def _put_product(self, name: str, data: bytes, suffix: str, kind: str, edit: str | None = None) -> None:
         _store.check_name(name, "product")
         if name in self._arrays or name in self._writing:
             raise ValueError(f"{name!r} is already an array of this session")
@@ -673,15 +677,47 @@ class Session:
                 target.parent.mkdir(exist_ok=True)
                 _store.atomic_write_bytes(target, data)
 
-            self._commit(name, record, self._products, cleanup=target, write=write)
+            before = None if edit is None else self._adopt_edit(name, version, edit, record["time"])
+            try:
+                self._commit(name, record, self._products, cleanup=target, write=write)
+            except BaseException:
+                if before is not None and self._products.get(name) is not record:
+                    self.stages = before          # nothing was committed: the records as they were
+                raise
 
-    def put_json(self, name: str, obj: Any) -> None:
+    def _adopt_edit(self, name: str, version: int, edit: str, time: str) -> dict:
+        """Point every stage record that wrote ``name`` at its new ``version`` (an analyst's
+        edit, kept in the record's ``edits``, the last :data:`EDITS_KEPT`); return the
+        records as they were."""
+        import copy
+
+        before = copy.deepcopy(self.stages)
+        for rec in self.stages.values():
+            if name in rec.get("outputs", {}):
+                rec["outputs"][name] = version
+                entry = {"product": name, "version": version, "edit": edit, "time": time}
+                rec["edits"] = (list(rec.get("edits", [])) + [entry])[-EDITS_KEPT:]
+        return before
+
+    def put_json(self, name: str, obj: Any, edit: str | None = None) -> None:
         """Store a small structured product (tracks, matches, hits) as JSON, atomically.
 
         numpy scalars and arrays are converted; ``NaN`` is written as JSON ``NaN`` (read
         back by Python, not by strict parsers).
+
+        Parameters
+        ----------
+        name : str
+        obj : JSON-like
+        edit : str, optional
+            Set when this version is an analyst's edit of a stage's output (a track
+            correction, a class override, an undo), in a few words. The stage that wrote
+            ``name`` then stays current: its record points at the new version and lists the
+            edit under ``edits``, in the same atomic save, so a ``run`` does not redo the
+            stage and throw the edit away; the stages that read ``name`` become due. Without
+            it a new version makes its producer's record stale (that stage is due again).
         """
-        self._put_product(name, _store.dumps(obj, indent=None), ".json", "json")
+        self._put_product(name, _store.dumps(obj, indent=None), ".json", "json", edit=edit)
 
     def put_file(self, name: str, source: bytes | str | Path, suffix: str | None = None) -> Path:
         """Store an opaque file product (e.g. a PLY mesh), atomically; return its path.
