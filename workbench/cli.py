@@ -246,6 +246,8 @@ def _cmd_reconstruct(args) -> int:
     cf = report.get("camera_faults") or {}
     for w in cf.get("detected", []):
         print(f"  camera fault found: {w['camera']} frames {w['start']}-{w['stop'] - 1}")
+    for w in cf.get("blurred", []):
+        print(f"  motion blur, kept with a wider tolerance: {w['camera']} frames {w['start']}-{w['stop'] - 1}")
     if cf.get("precision") is not None or cf.get("recall") is not None:
         f = lambda x: "-" if x is None else f"{x:.3f}"  # noqa: E731
         print(f"  against the truth's wrong-framing windows: precision {f(cf['precision'])}, recall {f(cf['recall'])} "

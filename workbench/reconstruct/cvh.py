@@ -152,6 +152,24 @@ class CVHParams:
     consensus_min_volume : float
         Smallest region, cubic metres, the consensus considers (a player's consensus
         hull is 0.4-1.2 m^3 at the default tolerance).
+    blur : bool
+        Find motion-blurred cameras from their mattes and widen their tolerance
+        (:func:`~workbench.reconstruct.blur.blurred_cameras`): kept and down-weighted,
+        not left out. On the 29-player benchmark frame a camera smeared 18 px cuts a
+        distant player's torso away (the worst body keeps 0.51 of itself) unless widened.
+    blur_ratio : float
+        A camera is blurred when its matte's chord floor, in metres, is at least this
+        many times the median of the other cameras' (3: blurred cameras 3.6-7.7, sharp
+        ones at most 2.2 on the benchmark frame and the demo).
+    blur_min_px : float
+        ... and at least this many pixels (a smear under 12 px leaves chords under 8 px
+        and cuts nothing a 3 px tolerance does not cover).
+    blur_widen : float
+        Tolerance added to a blurred camera, pixels per pixel of its chord floor (0.75:
+        the floor is about 0.7 of the smear, the lost structures lie within about half
+        the smear of what remains).
+    blur_max_widen_px : float
+        The most a blurred camera's tolerance is widened, pixels.
     """
 
     voxel: float = 0.02
@@ -174,6 +192,11 @@ class CVHParams:
     consensus_min_views: int = 5
     consensus_cell: float = 0.08
     consensus_min_volume: float = 0.1
+    blur: bool = True
+    blur_ratio: float = 3.0
+    blur_min_px: float = 8.0
+    blur_widen: float = 0.75
+    blur_max_widen_px: float = 16.0
 
     def __post_init__(self):
         from workbench.errors import check_range
@@ -190,11 +213,14 @@ class CVHParams:
         check_range(src, "consensus_min_views", self.consensus_min_views, lo=1, integer=True)
         check_range(src, "consensus_cell", self.consensus_cell, lo=0, lo_open=True)
         check_range(src, "consensus_min_volume", self.consensus_min_volume, lo=0)
+        check_range(src, "blur_ratio", self.blur_ratio, lo=0, lo_open=True)
+        for f in ("blur_min_px", "blur_widen", "blur_max_widen_px"):
+            check_range(src, f, getattr(self, f), lo=0, hi=1000)
         _check_region(src, self.region)
 
     def classic(self) -> CVHParams:
-        """The classic visual hull with the same grid: tolerance 0, centre test, no consensus."""
-        return dataclasses.replace(self, tolerance_px=0.0, radius=False, consensus=False)
+        """The classic visual hull with the same grid: tolerance 0, centre test, no consensus, no blur widening."""
+        return dataclasses.replace(self, tolerance_px=0.0, radius=False, consensus=False, blur=False)
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -570,7 +596,9 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
         out (``excluded_cameras``: given and detected; ``detected_cameras``: found by
         :func:`camera_agreement`), each camera's disagreement share (``camera_scores``,
         None where not measured), the voxels kept and what the consensus overruled
-        (``consensus``: :func:`region_consensus`'s summary; None when it is off).
+        (``consensus``: :func:`region_consensus`'s summary; None when it is off) and
+        the motion-blurred cameras kept with a wider tolerance (``blurred_cameras``:
+        :func:`~workbench.reconstruct.blur.blurred_cameras`, camera index -> widening).
     backgrounds : list of ndarray, optional
         Precomputed :func:`background_integral` tables (computed from ``distances``
         otherwise).
@@ -600,6 +628,18 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
         cam.validate(f"cvh: camera {cam.name!r}")
     if distances is None:
         distances = [distance_to_foreground(m) for m in mattes]
+    blurred = {}
+    if params.blur:
+        from workbench.reconstruct.blur import blurred_cameras, widened_distances
+
+        blurred = blurred_cameras(cameras, mattes, params)
+        if blurred:
+            distances = widened_distances(distances, blurred)
+            if backgrounds is not None:
+                backgrounds = [background_integral(distances[i]) if i in blurred else b
+                               for i, b in enumerate(backgrounds)]
+    if stats is not None:
+        stats["blurred_cameras"] = blurred
     if backgrounds is None and params.skip_interior:
         backgrounds = [background_integral(D) for D in distances]
     n_cameras = len(cameras)
@@ -780,7 +820,7 @@ def consensus_probe(cameras: list[Camera], distances: list[np.ndarray], params: 
     """
     levels = max(1, int(round(np.log2(level_voxel / params.voxel))) + 1)
     probe = dataclasses.replace(params, voxel=params.voxel * 2 ** (levels - 1), levels=max(1, params.levels - levels + 1),
-                                max_rejections=1, exclude_cameras=False, consensus=False)
+                                max_rejections=1, exclude_cameras=False, consensus=False, blur=False)
     hull = conservative_visual_hull(cameras, [np.zeros((c.height, c.width), bool) for c in cameras], probe,
                                     distances=distances, backgrounds=backgrounds)
     dist, seen, veto = _camera_vetoes(cameras, distances, hull.points(), hull.voxel, params.tolerance_px)

@@ -189,7 +189,9 @@ def reconstruct_frame(t: int, session=None, params: ReconstructParams | None = N
         out), ``excluded_idx``, ``analyst`` and ``detected`` (indices left out by the
         analyst, and found by the frame's check), ``scores`` (each camera's
         disagreement share, None where not measured), ``overruled`` (the per-region
-        consensus's overrules, camera by name), ``tested`` (voxels tested per level),
+        consensus's overrules, camera by name), ``blurred`` (camera index -> the
+        widening of each motion-blurred camera kept, :func:`~workbench.reconstruct.blur.blurred_cameras`),
+        ``tested`` (voxels tested per level),
         ``seconds``, and on evaluation frames ``eval`` with the
         :func:`truth_volume_kept` figures of both hulls.
     """
@@ -215,7 +217,8 @@ def reconstruct_frame(t: int, session=None, params: ReconstructParams | None = N
            "excluded_idx": list(stats.get("excluded_cameras", [])), "analyst": analyst,
            "detected": list(stats.get("detected_cameras", [])), "scores": stats.get("camera_scores"),
            "overruled": [dict(o, camera=s.camera_names[o["camera"]]) for o in cons.get("overruled", [])],
-           "tested": stats.get("tested_per_level", []), "hull_voxels": len(hull)}
+           "tested": stats.get("tested_per_level", []), "hull_voxels": len(hull),
+           "blurred": {int(c): b for c, b in (stats.get("blurred_cameras") or {}).items()}}
     out["seconds"] = time.perf_counter() - t0
     truth = _truth() if session is None else None
     if truth is not None and p.eval_every and t % p.eval_every == 0:
@@ -359,10 +362,12 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
             r["scores"], r["detected_frame"] = results[r["t"]]["scores"], results[r["t"]]["detected"]
             results[r["t"]] = r
     timings["cvh_s"] = time.perf_counter() - t0
+    blurred = np.zeros((T, C), bool)
     for r in results:
         t = r["t"]
+        blurred[t, list(r["blurred"])] = True
         r["faults"] = _fault_records(session.camera_names, analyst[t], detected[t], shares[t], r["overruled"],
-                                     params.cvh)
+                                     params.cvh, r["blurred"])
 
     t0 = time.perf_counter()
     frames = [r["components"] for r in results]
@@ -387,7 +392,7 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     report.update(_summarise_eval(evals))
     excluded = [(r["t"], n) for r in results for n in r["excluded"]]
     report["excluded_camera_frames"] = len(excluded)
-    report["camera_faults"] = camera_fault_report(session, detected, analyst)
+    report["camera_faults"] = camera_fault_report(session, detected, analyst, blurred)
     # per-region consensus: (camera, region) overrules, and the frames with any
     report["consensus_overrules"] = int(sum(len(r["overruled"]) for r in results))
     report["consensus_frames"] = int(sum(bool(r["overruled"]) for r in results))
@@ -423,9 +428,16 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     return report
 
 
-def _fault_records(names, analyst, detected, shares, overruled, cvh: CVHParams) -> list[dict]:
+def _fault_records(names, analyst, detected, shares, overruled, cvh: CVHParams, blurred=None) -> list[dict]:
     """One frame's camera records for ``cvh_frames``: who was left out or down-weighted, and why."""
     out = []
+    for c, b in sorted((blurred or {}).items()):
+        if analyst[c] or detected[c]:
+            continue
+        out.append({"camera": names[c], "action": "down-weighted", "score": None,
+                    "reason": f"motion blur: its matte's chords along {b['direction_rad']:.2f} rad are at least "
+                              f"{b['floor_px']:g} px, {b['floor_m']:g} m (other cameras {b['others_floor_m']:g} m); "
+                              f"tolerance widened {b['widen_px']:g} px"})
     for c, name in enumerate(names):
         share = None if not np.isfinite(shares[c]) else round(float(shares[c]), 4)
         if analyst[c]:
@@ -448,7 +460,7 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
 
 
-def camera_fault_report(session, detected: np.ndarray, analyst: np.ndarray) -> dict:
+def camera_fault_report(session, detected: np.ndarray, analyst: np.ndarray, blurred: np.ndarray | None = None) -> dict:
     """``reconstruct --json``'s ``camera_faults``: windows found, and how right they are.
 
     Parameters
@@ -456,6 +468,8 @@ def camera_fault_report(session, detected: np.ndarray, analyst: np.ndarray) -> d
     session : Session
     detected, analyst : ndarray of bool, shape (T, C)
         Cameras left out by the check (after the temporal filter) and by the analyst.
+    blurred : ndarray of bool, shape (T, C), optional
+        Cameras kept with a widened tolerance as motion blurred.
 
     Returns
     -------
@@ -466,7 +480,10 @@ def camera_fault_report(session, detected: np.ndarray, analyst: np.ndarray) -> d
         camera-frame against the truth's ``wrong_framing`` windows (a wrongly framed
         camera must be left out), ``unusable_recall`` against every unusable window
         (motion blur too, which may rightly be kept) and ``truth_camera_frames``; these
-        are None without truth.
+        are None without truth; ``blurred`` (windows of the cameras kept as motion
+        blurred, :func:`~workbench.reconstruct.blur.blurred_cameras`) and, on a synthetic
+        session, ``blur_precision`` and ``blur_recall`` per camera-frame against the
+        truth's ``motion_blur`` windows.
     """
     names = session.camera_names
     T, C = detected.shape
@@ -474,21 +491,31 @@ def camera_fault_report(session, detected: np.ndarray, analyst: np.ndarray) -> d
            "analyst": [{"camera": names[c], "start": a, "stop": b} for c in range(C) for a, b in _runs(analyst[:, c])],
            "camera_frames": int(detected.sum()), "precision": None, "recall": None, "unusable_recall": None,
            "truth_camera_frames": None}
+    blurred = np.zeros((T, C), bool) if blurred is None else np.asarray(blurred, bool)
+    rep["blurred"] = [{"camera": names[c], "start": a, "stop": b} for c in range(C) for a, b in _runs(blurred[:, c])]
+    rep["blurred_camera_frames"] = int(blurred.sum())
+    rep["blur_precision"] = rep["blur_recall"] = None
     windows = (getattr(session, "meta", None) or {}).get("unusable")
     if windows is None:
         return rep
     wrong = np.zeros((T, C), bool)
     unusable = np.zeros((T, C), bool)
+    blur = np.zeros((T, C), bool)
     for w in windows:
         c = int(w["camera"])
         unusable[w["start"]:w["stop"], c] = True
         if w.get("kind") == "wrong_framing":
             wrong[w["start"]:w["stop"], c] = True
+        if w.get("kind") == "motion_blur":
+            blur[w["start"]:w["stop"], c] = True
+    rep["blur_precision"] = round(int((blurred & blur).sum()) / int(blurred.sum()), 4) if blurred.any() else None
+    rep["blur_recall"] = round(int((blurred & blur).sum()) / int(blur.sum()), 4) if blur.any() else None
     tp = int((detected & wrong).sum())
     rep["precision"] = round(tp / int(detected.sum()), 4) if detected.any() else None
     rep["recall"] = round(tp / int(wrong.sum()), 4) if wrong.any() else None
     rep["unusable_recall"] = round(int((detected & unusable).sum()) / int(unusable.sum()), 4) if unusable.any() else None
-    rep["truth_camera_frames"] = {"wrong_framing": int(wrong.sum()), "unusable": int(unusable.sum())}
+    rep["truth_camera_frames"] = {"wrong_framing": int(wrong.sum()), "unusable": int(unusable.sum()),
+                                  "motion_blur": int(blur.sum())}
     return rep
 
 
