@@ -326,6 +326,7 @@ def run(args) -> dict:
             "inconsistent_cameras_s": med(s_excl), "tested_per_level": st["tested_per_level"],
             "projections_per_level": st["projections_per_level"],
             "kept": st["kept"], "volume_m3": hull_full.volume(), "excluded_cameras": excluded,
+            "blurred_cameras": {int(c): b for c, b in st.get("blurred_cameras", {}).items()},
             "consensus": st["consensus"],
             "consensus_on": {"with_dt_s": med(s_plain), "kept": st_plain["kept"], "volume_m3": hull_plain.volume(),
                              "tested_per_level": st_plain["tested_per_level"],
@@ -555,6 +556,10 @@ def report(r: dict) -> None:
     print(f"  voxels tested per level {f['tested_per_level']}, voxel-camera projections {f['projections_per_level']}")
     print(f"  kept {f['kept']:,} ({f['volume_m3']:.3f} m^3; consensus on: {nc['kept']:,}, {nc['volume_m3']:.3f} m^3), "
           f"excluded cameras {f['excluded_cameras']}")
+    bl = f.get("blurred_cameras") or {}
+    print("  motion-blurred cameras kept, tolerance widened: "
+          + (", ".join(f"{c}: +{b['widen_px']:g} px (chord floor {b['floor_px']:g} px, {b['floor_m']:g} m vs "
+                       f"{b['others_floor_m']:g} m)" for c, b in bl.items()) or "none"))
     ov = (nc["consensus"] or {}).get("overruled", [])
     cams_ov = sorted({o["camera"] for o in ov})
     print(f"  consensus on: {len(ov)} camera-region overrules (cameras {cams_ov}) of "
