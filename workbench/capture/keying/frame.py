@@ -264,21 +264,31 @@ def refine_boundary(frame: np.ndarray, matte: np.ndarray, plate: WarpedPlate, pa
     inner = cv2.erode(m8, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 3, 2 * r + 3)))
     if not inner.any():
         return matte
-    # the nearest inner pixel of every pixel, in a box around the band only
-    ys, xs = np.nonzero(band)
+    pts = cv2.findNonZero(band.view(np.uint8))
+    if pts is None:
+        return matte
+    pts = pts.reshape(-1, 2)
+    xs, ys = pts[:, 0], pts[:, 1]
+    # the nearest inner pixel within 2 refine_px + 1 of each band pixel: offsets nearest first
     H, W = matte.shape
-    pad = 2 * r + 2
-    y0, y1, x0, x1 = max(ys.min() - pad, 0), min(ys.max() + pad + 1, H), max(xs.min() - pad, 0), min(xs.max() + pad + 1, W)
-    dist, lab = cv2.distanceTransformWithLabels((inner[y0:y1, x0:x1] == 0).view(np.uint8), cv2.DIST_L2, 3,
-                                                labelType=cv2.DIST_LABEL_PIXEL)
-    iy, ix = np.nonzero(inner[y0:y1, x0:x1])
-    d = dist[ys - y0, xs - x0]
-    near = d <= 2 * r + 1
-    ys, xs = ys[near], xs[near]
+    R = 2 * r + 1
+    pad = np.zeros((H + 2 * R, W + 2 * R), np.uint8)
+    pad[R:R + H, R:R + W] = inner
+    offs = sorted(((dy, dx) for dy in range(-R, R + 1) for dx in range(-R, R + 1) if 0 < dy * dy + dx * dx <= R * R),
+                  key=lambda o: (o[0] * o[0] + o[1] * o[1], o))
+    gy = np.full(len(xs), -1, np.int64)
+    gx = np.full(len(xs), -1, np.int64)
+    todo = np.ones(len(xs), bool)
+    for dy, dx in offs:
+        hit = todo & (pad[ys + R + dy, xs + R + dx] > 0)
+        gy[hit], gx[hit] = ys[hit] + dy, xs[hit] + dx
+        todo &= ~hit
+        if not todo.any():
+            break
+    near = gy >= 0
+    ys, xs, gy, gx = ys[near], xs[near], gy[near], gx[near]
     if not len(ys):
         return matte
-    lb = lab[ys - y0, xs - x0] - 1                 # labels number the inner pixels in scan order from 1
-    gy, gx = iy[lb] + y0, ix[lb] + x0
     smp, val = warped_samples(np.stack([xs, ys], axis=1), plate.frames, plate.homographies)
     nv = val.sum(axis=0)
     has = nv > 0
