@@ -186,6 +186,10 @@ def test_cli_session(tiny_session, capsys):
         assert r["p95_px"] >= r["median_px"] and r["reinitialisations"] == 0
     s = open_session(path)
     assert s.has("calibration_given") and s.has("calibration") and "calibrate" in s.stages
+    assert s.stages["calibrate"]["params"]["cameras"] == ["cam00", "cam03"]
+    from workbench.pipeline import PipelineParams, resolve, stage
+
+    assert "calibration" in stage("reconstruct").inputs(s, resolve(s, PipelineParams()))  # the hull is due
     assert not np.array_equal(s.cameras[0].R, given[0].R)                # the estimate is what the pipeline uses
     np.testing.assert_array_equal(s.cameras[1].R, given[1].R)            # cam01 was not asked for
     assert s.json("calibration")["cameras"]["cam03"]["frames"][0]["status"] == "refined"

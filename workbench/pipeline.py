@@ -284,11 +284,17 @@ def _always(session, params) -> bool:
 
 
 #: The stages, in order: name, function, recorded parameters, inputs, outputs.
+def _reconstruct_inputs(session, params) -> list:
+    """The matte source carved and, once ``workbench calibrate`` has replaced the cameras, its
+    ``calibration`` product (a new calibration makes the hull due)."""
+    return [MATTE_SOURCES[params.reconstruct.mattes]] + (["calibration"] if session.has("calibration") else [])
+
+
 TABLE = (
     Stage("keying", _key, lambda s, p: keying_record(p.keying, p.plate), lambda s, p: footage_inputs(s), (KEYED,),
           lambda s, p: p.reconstruct.mattes == "keyed", "keying"),
     Stage("reconstruct", _reconstruct, lambda s, p: p.reconstruct.as_dict(),
-          lambda s, p: [MATTE_SOURCES[p.reconstruct.mattes]], ("tracks", "tracks_voxels", "cvh_frames"), _always,
+          _reconstruct_inputs, ("tracks", "tracks_voxels", "cvh_frames"), _always,
           "reconstruct"),
     Stage("match", _match, lambda s, p: _match_params(s, p).as_dict(), lambda s, p: ["tracks"],
           ("matches", "match_histograms", "match_kld", "match_log_emission", "match_lambda"), _always, "match"),
@@ -360,6 +366,28 @@ def record_synth(session, params) -> dict:
                                           "noise": params.noise.as_dict(), "rgb": params.rgb,
                                           "rgb_cameras": rgb_cams, "plates": params.plates},
                                 outputs=list(session.array_names))
+
+
+def record_calibrate(session, cameras: list) -> dict:
+    """Record the ``calibrate`` stage (``workbench calibrate``, outside the table): the pitch
+    model, the cameras it calibrated and the footage it read; its output is the
+    ``calibration`` product, which the reconstruct stage then reads.
+
+    Parameters
+    ----------
+    session : Session
+        Whose cameras :func:`~workbench.capture.calibrate_track.store_calibration` replaced.
+    cameras : list of str
+        The cameras calibrated.
+
+    Returns
+    -------
+    dict
+        The record (:meth:`~workbench.session.model.Session.record_stage`).
+    """
+    return session.record_stage("calibrate", {"model": "pitch_ifab", "cameras": list(cameras)},
+                                inputs=[n for n in session.product_names if n.startswith("video_")],
+                                outputs=["calibration"])
 
 
 def run_stage(session, name: str, params: PipelineParams = PipelineParams(), *, executor=None, progress: bool = True,

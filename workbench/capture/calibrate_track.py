@@ -354,7 +354,8 @@ def store_calibration(session, tracked: dict) -> None:
     """Make the estimate the session's calibration (the pipeline's), beside the true one.
 
     The calibration it replaces is kept, once, as the ``calibration_given`` JSON product;
-    the per-frame statuses go to the ``calibration`` product; the stage is recorded.
+    the per-frame statuses go to the ``calibration`` product (the command records the
+    stage: :func:`workbench.pipeline.record_calibrate`).
     """
     from workbench.session import store as _store
 
@@ -368,13 +369,13 @@ def store_calibration(session, tracked: dict) -> None:
                                      "cameras": {session.camera_names[c]: {
                                          "reinitialisations": tr.reinitialisations, "kept": tr.kept,
                                          "frames": [f.as_dict() for f in tr.frames]} for c, tr in tracked.items()}})
-    session.record_stage("calibrate", {"model": "pitch_ifab", "cameras": [session.camera_names[c] for c in tracked]},
-                         inputs=[n for n in session.product_names if n.startswith("video_")],
-                         outputs=["calibration"])
 
 
-def run_session_calibration(args) -> int:
-    """``workbench calibrate SESSION [--init FILE] [--json]`` (see :mod:`workbench.capture.cli_calibrate`)."""
+def run_session_calibration(args, record=None) -> int:
+    """``workbench calibrate SESSION [--init FILE] [--json]`` (see :mod:`workbench.capture.cli_calibrate`).
+
+    ``record(session, camera_names)``, if given, records the stage once the estimate is stored
+    (the command passes :func:`workbench.pipeline.record_calibrate`)."""
     from workbench.session import open_session
     from workbench.session.store import check_writable
 
@@ -414,6 +415,8 @@ def run_session_calibration(args) -> int:
                        first_tenth_median_px=_stat(first, 50), last_tenth_median_px=_stat(last, 50))
         report[name] = rec
     store_calibration(session, tracked)
+    if record is not None:
+        record(session, [session.camera_names[c] for c in tracked])
     if args.json:
         print(json.dumps({"session": str(session.path), "cameras": report}))
     else:

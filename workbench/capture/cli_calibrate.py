@@ -102,6 +102,7 @@ def _cmd_image(args) -> int:
 
 def _cmd_calibrate(args) -> int:
     from workbench.errors import DataError
+    from workbench.pipeline import record_calibrate
 
     if args.image is not None:
         if args.session is not None:
@@ -111,7 +112,7 @@ def _cmd_calibrate(args) -> int:
         raise DataError("calibrate", "give a SESSION folder, or --image FILE --init FILE")
     from workbench.capture.calibrate_track import run_session_calibration
 
-    return run_session_calibration(args)
+    return run_session_calibration(args, record=record_calibrate)
 
 
 def add_calibrate_command(sub) -> None:
