@@ -1,5 +1,5 @@
-"""`workbench study`: the histogram's options, the noise readings, the readings of equation 13,
-Table 1's out-of-library columns, and matching on real CVH volumes of a small session."""
+"""`workbench study`: the histogram's options, the noise readings, the scoring helpers, Table 1's
+out-of-library columns and the ordering line, the readings of equation 13."""
 
 
 import numpy as np
@@ -137,6 +137,3 @@ def test_dense_viterbi_agrees_and_the_transition_boost_lands_on_the_scissor(smal
     st, _ = viterbi_bonus(logT, E, bonus)
     assert left[st[20]] and not near_scissor_states(model, 1, 1)[st[19]]
 
-
-# ---------------------------------------------------------------------------------------
-# Matching on real CVH volumes of a small synthetic session

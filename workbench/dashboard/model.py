@@ -61,7 +61,7 @@ class DashboardModel(Observable):
         self._seen = (shared.revision, shared.annotations.revision(), shared.job.counter)
         tr = shared.tracks()
         if tr is not None and tr.n_tracks:
-            self.selected = int(tr.ids[tr.players()[0]]) if len(tr.players()) else int(tr.ids[0])
+            self.selected = self.player_ids[0] if self.player_ids else int(tr.ids[0])
         ms = self.methods
         if ms and self.method not in ms:
             self.method = ms[0]
@@ -100,10 +100,34 @@ class DashboardModel(Observable):
         tr = self.tracks
         return [] if tr is None else [int(i) for i in tr.ids]
 
+    def kind_of(self, track_id: int) -> str:
+        """A track's class in force: ``player``, ``ball`` or ``clutter`` (the stored or
+        classified class, the analyst's override first); the tracks' kind when no class
+        can be read."""
+        c = self.shared.classes().get(int(track_id))
+        if c is not None:
+            return c.category
+        tr = self.tracks
+        return tr.kinds[tr.index(int(track_id))] if tr is not None and int(track_id) in self.track_ids else "player"
+
+    def class_of(self, track_id: int):
+        """The :class:`~workbench.reconstruct.track_class.TrackClass` of a track, or None."""
+        return self.shared.classes().get(int(track_id))
+
     @property
     def player_ids(self) -> list[int]:
+        """Tracks whose class is ``player`` (matched, given a proxy, counted in Table 1)."""
         tr = self.tracks
-        return [] if tr is None else [int(tr.ids[p]) for p in tr.players()]
+        if tr is None:
+            return []
+        return [int(tr.ids[p]) for p in self._player_columns()]
+
+    def _player_columns(self) -> list[int]:
+        tr = self.tracks
+        classes = self.shared.classes()
+        if classes and all(int(i) in classes for i in tr.ids):
+            return [p for p, i in enumerate(tr.ids) if classes[int(i)].is_player]
+        return [int(p) for p in tr.players()]
 
     @property
     def every(self) -> int:
@@ -145,19 +169,21 @@ class DashboardModel(Observable):
             self.method = method
             self._emit("method", name=method)
 
-    def key(self, key: str) -> str | None:
-        """Handle a key press: arrows step, space plays / pauses, 1 / 2 / 3 / 0 label.
+    def key(self, key: str, n: int = 1) -> str | None:
+        """Handle a key press: arrows step (``n`` frames: presses that added up while the
+        browser waited), space plays / pauses, 1 / 2 / 3 / 0 label.
 
         Returns what was done (for tests), or None for an unbound key.
         """
+        n = max(1, int(n))
         if key == "ArrowRight":
             self.timeline.pause()
-            self.timeline.step(1)
-            return "step+1"
+            self.timeline.step(n)
+            return f"step+{n}"
         if key == "ArrowLeft":
             self.timeline.pause()
-            self.timeline.step(-1)
-            return "step-1"
+            self.timeline.step(-n)
+            return f"step-{n}"
         if key in (" ", "Space", "Spacebar"):
             self.timeline.toggle()
             return "toggle"
@@ -235,7 +261,6 @@ class DashboardModel(Observable):
         if tr is None:
             return []
         m = self.matches
-        matched = set() if m is None else {int(i) for i in m.track_ids}
         labels = {(r["track_id"], r["t"]): r["label"] for r in self.shared.annotations.rows(self.method)}
         rows = []
         summ = {d["id"]: d for d in tr.summary()["tracks"]}
@@ -245,10 +270,18 @@ class DashboardModel(Observable):
             state = "observed" if tr.label[t, p] >= 0 else ("bridged" if f & BRIDGED else ("held" if f & HELD else "-"))
             if f & MERGED:
                 state = "merged"
-            st = self.matched_state(tid, t) if tid in matched else None
-            rows.append({"id": tid, "kind": tr.kinds[p], "colour": track_colour(tid), "at_frame": state,
+            mats = self.shared.track_matrices(tid) if m is not None else None
+            st = self.matched_state(tid, t) if mats is not None else None
+            pending = " (re-match pending)" if mats is not None and mats.get("pending") else ""
+            cl = self.class_of(tid)
+            rows.append({"id": tid, "kind": self.kind_of(tid), "colour": track_colour(tid), "at_frame": state,
+                         "class_auto": None if cl is None else cl.auto,
+                         "class_override": None if cl is None else cl.override,
+                         "class_reason": "" if cl is None else str(cl.reason),
                          "observed": summ[tid]["observed"], "merged": summ[tid]["merged"],
-                         "matched": self.state_label(st) if st is not None else ("-" if m is None else "not matched"),
+                         "matched": (self.state_label(st) + pending) if st is not None else
+                         ("-" if m is None else ("re-match pending" if tid in self.pending_ids else "not matched")),
+                         "pending": bool(pending),
                          "label": labels.get((tid, t)), "selected": tid == self.selected,
                          "position": tr.centroid[t, p].tolist()})
         return rows
@@ -281,7 +314,7 @@ class DashboardModel(Observable):
         from workbench.reconstruct.tracks import HELD
 
         tr = self.tracks
-        return [int(tr.ids[p]) for p in tr.players() if not tr.flags[t, p] & HELD]
+        return [int(tr.ids[p]) for p in self._player_columns() if not tr.flags[t, p] & HELD]
 
     def skeleton_bones(self) -> np.ndarray:
         m = self.matches
@@ -330,7 +363,7 @@ class DashboardModel(Observable):
             tid = int(tid)
             out["labels"].append({"id": tid, "uv": uv[p].tolist(), "foot": uvf[p].tolist(), "colour": track_colour(tid),
                                   "selected": tid == self.selected, "visible": bool(vis[p]),
-                                  "observed": bool(tr.label[t, p] >= 0)})
+                                  "observed": bool(tr.label[t, p] >= 0), "player": self.kind_of(tid) == "player"})
         if proxies and self.matches is not None:
             B = self.skeleton_bones()
             for tid in self._proxy_ids(t):
@@ -346,8 +379,9 @@ class DashboardModel(Observable):
 
     # ------------------------------------------------------------------ panel content: 3-D
 
-    def scene_items(self, t: int | None = None, proxies: bool = True) -> dict:
-        """The 3-D view at frame ``t``: hull meshes per track and the proxies.
+    def scene_items(self, t: int | None = None, proxies: bool = True, level: str = "overview") -> dict:
+        """The 3-D view at frame ``t``: hull meshes per track (at ``level``, ``"overview"`` or
+        ``"detail"``) and the proxies.
 
         Returns
         -------
@@ -373,7 +407,7 @@ class DashboardModel(Observable):
                 if tid == self.selected:
                     seen[lab]["selected"] = True
                 continue
-            pts, faces = self.shared.mesh(t, lab, "overview")
+            pts, faces = self.shared.mesh(t, lab, level)
             if len(faces) == 0:
                 continue
             seen[lab] = {"id": tid, "points": pts, "faces": faces, "colour": track_colour(tid),
@@ -568,7 +602,7 @@ class DashboardModel(Observable):
 
     def table(self) -> dict:
         """Table 1 of the manual labels (current tracks only), methods in the paper's order."""
-        return table_one(self.shared.annotations.rows(), self.methods, track_ids=self.track_ids)
+        return table_one(self.shared.annotations.rows(), self.methods, track_ids=self.player_ids)
 
     def agreement(self) -> dict:
         """Agreement of the manual labels with the automatic judge, per method ({} without a judge)."""
@@ -590,11 +624,31 @@ class DashboardModel(Observable):
         self.status(what + self._job_note(), "success")
         return what
 
+    def set_class(self, category: str | None, track_id: int | None = None) -> str:
+        """The analyst's class of a track (default: the selected one): ``player``, ``ball``,
+        ``clutter``, or None for the classifier's. Saved at once, undoable; a new player is
+        re-matched in the background."""
+        tid = self.selected if track_id is None else int(track_id)
+        if tid is None:
+            raise ValueError("select a track first")
+        c = self.shared.set_class(tid, category)
+        self.poll()
+        self.status(c.description + self._job_note(), "success")
+        return c.description
+
     def undo(self) -> str:
         what = self.shared.undo()
         self.poll()
         self.status(what + self._job_note(), "success")
         return what
+
+    @property
+    def pending_ids(self) -> set[int]:
+        """Tracks waiting for, or in, the background re-match."""
+        j = self.shared.job.snapshot()
+        if j["state"] != "running":
+            return set()
+        return {int(i) for i in j["pending"]} | ({int(j["current"])} if j["current"] is not None else set())
 
     def _job_note(self) -> str:
         j = self.shared.job.snapshot()

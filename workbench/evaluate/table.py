@@ -50,9 +50,12 @@ def table_one(judged: dict) -> dict:
         "out_of_library": {"near", "hits", "misses"}, "judged", "judged_in_library",
         "judged_out_of_library", "pose_error_cm_median",
         "sync_error_frames_median", "sync_error_frames_mean", "sync_within_2", "scissor_events"}},
-        "every": int}``
+        "every": int, "tracks": {"n", "player", "ball", "clutter", "matched", "clutter_ids"}}``
+        (``tracks`` when the judged rows carry it: the tracks by class)
     """
     out = {"every": judged.get("every"), "methods": {}}
+    if judged.get("tracks") is not None:   # the tracks by class: only the players are matched and judged
+        out["tracks"] = judged["tracks"]
     for m, rows in judged["methods"].items():
         row = _counts(rows)
         inl = [r for r in rows if r["in_library"]]
@@ -110,6 +113,10 @@ def format_table_one(table: dict) -> str:
     out.append(f"judged: every {table.get('every')}th frame, {n} player-frames ({n_in} in-library); "
                "hits = exact + near + mirror; out-lib: an out-of-library frame is at best near; "
                "pose cm = median over in-library frames; sync fr = median frames to the matched scissor")
+    tr = table.get("tracks")
+    if tr:
+        out.append(f"tracks: {tr['n']}, of which {tr['player']} player (matched: {tr['matched']}), "
+                   f"{tr['clutter']} clutter (no proxy, not judged), {tr['ball']} ball")
     held = ordering_holds(table)
     if held is not None:
         out.append("ordering shape <= action <= action+pose on in-library frames (where the paper's claim is read): "
