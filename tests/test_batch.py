@@ -99,7 +99,8 @@ def serial_and_dask(tiny_session, cluster, tmp_path_factory):
                        "--params", str(params)])
     with Client(cluster.scheduler_address) as c:
         c.unregister_worker_plugin("test-kill-once")
-    return {"ref": ref, "serial": serial, "a": a, "b": b, "status": status, "killed": marker.exists(),
+    return {"ref": ref, "serial": serial, "params": load_params(params), "a": a, "b": b, "status": status,
+            "killed": marker.exists(),
             "json": json.loads(out.getvalue().strip().splitlines()[-1])}
 
 
@@ -252,7 +253,7 @@ def test_batch_over_memory_sessions(serial_and_dask, cluster):
     r = serial_and_dask
     _to_memory(r["ref"], "/season-b/m1")                     # a session already run: every stage current
     with DaskExecutor(cluster.scheduler_address) as ex:
-        rep = run_batch(["memory://season-b/m1"], executor=ex, progress=False, log=None)
+        rep = run_batch(["memory://season-b/m1"], r["params"], executor=ex, progress=False, log=None)
     entry = rep["sessions"]["memory://season-b/m1"]
     assert "error" not in entry and entry["stages_run"] == []
     assert entry["table1"] == r["serial"]["sessions"][str(r["ref"].resolve())]["table1"]
