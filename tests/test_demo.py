@@ -25,7 +25,11 @@ def test_demo_end_to_end_then_resumes(tmp_path, capsys):
     assert s.has_video() and s.stages["reconstruct"]["params"]["mattes"] == "keyed"
     assert s.stages["reconstruct"]["inputs"] == {"mattes_keyed": s.version("mattes_keyed")}
     for m in ("shape", "action", "action+pose"):
-        assert {"exact", "near", "mirror", "hits", "misses", "hit_rate", "in_library_hit_rate"} <= set(d["methods"][m])
+        r = d["methods"][m]
+        assert {"exact", "near", "mirror", "hits", "misses", "hit_rate", "in_library_hit_rate"} <= set(r)
+        # Table 1's out-of-library columns: the judged frames split in two, their hits add up
+        assert r["judged_in_library"] + r["judged_out_of_library"] == r["judged"] > 0, r
+        assert r["in_library"]["hits"] + r["out_of_library"]["hits"] == r["hits"], r
     index = (out / "index.md").read_text()
     named = re.findall(r"^- `([^`]+)`", index, flags=re.M)
     for name in ("figure2_cvh.png", "figure3_psi.png", "figure4_roc.png", "split.png", "overlay.png", "proxies.gif",
@@ -34,7 +38,7 @@ def test_demo_end_to_end_then_resumes(tmp_path, capsys):
     assert any(n.startswith("emission_") for n in named) and any(n.startswith("lambda_") for n in named)
     for name in named:
         assert (out / name).stat().st_size > 0, name
-    assert "Table 1" in index
+    assert "Table 1" in index and "out-lib near" in index and "on in-library frames" in index
     # a second run reuses the session and skips every current stage
     from workbench.demo import demo_synth_params, run_demo
 
