@@ -7,4 +7,6 @@ cd "$(dirname "$0")/.."
 scripts/setup.sh --test
 # lint and import order first (pyproject.toml [tool.ruff]): a finding fails the command.
 .venv/bin/python -m ruff check workbench tests bench
-exec .venv/bin/python -m pytest --durations=15 "$@"
+# two worker processes (pytest-xdist), whole files to a worker (their module fixtures are built
+# once): CI has 2 cores. WORKBENCH_TEST_WORKERS=0 runs in this process; a later -n wins.
+exec .venv/bin/python -m pytest -n "${WORKBENCH_TEST_WORKERS:-2}" --dist loadfile --durations=15 "$@"
