@@ -404,3 +404,53 @@ def test_parse_exclusion():
         parse_exclusion("cam99:1:2", ["cam00", "cam01"], 10)
     with pytest.raises(DataError, match="past the last frame"):
         parse_exclusion("cam00:12:20", ["cam00"], 10)
+
+
+# ---------------------------------------------------------------------------------------
+# A motion-blurred camera among sharp ones: found from its matte, kept with a wider tolerance
+
+
+@pytest.fixture(scope="module")
+def blur_frame(tiny_session):
+    """One 1080p frame of 20 players and 8 cameras, every matte degraded as the synthesiser
+    degrades them, and camera BLUR_CAM's smeared 18 px along 2.8 rad (a whip pan)."""
+    from workbench.session import open_session
+    from workbench.session.truth import SessionTruth
+    from workbench.synth.noise import NoiseParams, degrade_matte
+
+    s = open_session(tiny_session(players=20, cameras=8, frames=1, size=(1920, 1080), seed=0))
+    true = np.asarray(s.array("mattes_true")[0]) != 0
+    cams = [s.camera(c, 0) for c in range(s.n_cameras)]
+    sharp = [degrade_matte(m, np.random.default_rng([7, c]), NoiseParams()) for c, m in enumerate(true)]
+    blurred = list(sharp)
+    blurred[BLUR_CAM] = degrade_matte(true[BLUR_CAM], np.random.default_rng([7, BLUR_CAM]), NoiseParams(),
+                                      blur=(18.0, 2.8))
+    truth = SessionTruth(s)
+    bodies = [truth.body_voxels(0, a, 0.02) for a in range(len(truth.actors))]
+    return cams, true, sharp, blurred, bodies
+
+
+BLUR_CAM = 5
+
+
+@pytest.mark.slow
+def test_a_blurred_camera_is_found_from_its_matte_and_widened_not_dropped(blur_frame):
+    from workbench.reconstruct.blur import blurred_cameras
+    from workbench.reconstruct.run import truth_volume_kept
+
+    cams, true, sharp, blurred, bodies = blur_frame
+    # its mattes still cover the players: most of their true pixels (0.78 measured: the smear
+    # takes what is thin along it), and more foreground than the sharp matte ...
+    assert blurred[BLUR_CAM][true[BLUR_CAM]].mean() > 0.75 and blurred[BLUR_CAM].sum() > sharp[BLUR_CAM].sum()
+    # ... and it is the one camera found blurred, only when blurred
+    assert blurred_cameras(cams, sharp, CVHParams()) == {}
+    found = blurred_cameras(cams, blurred, CVHParams())
+    assert list(found) == [BLUR_CAM] and 4 <= found[BLUR_CAM]["widen_px"] <= CVHParams().blur_max_widen_px
+    assert abs(np.cos(found[BLUR_CAM]["direction_rad"] - 2.8)) > 0.9   # along the smear
+    st: dict = {}
+    hull = conservative_visual_hull(cams, blurred, CVHParams(), stats=st)
+    assert BLUR_CAM not in st["excluded_cameras"] and list(st["blurred_cameras"]) == [BLUR_CAM]
+    kept = truth_volume_kept(hull, bodies)
+    plain = truth_volume_kept(conservative_visual_hull(cams, blurred, CVHParams(blur=False)), bodies)
+    # measured: 0.994 of the truth kept, worst body 0.953; not widened, 0.958 and 0.676
+    assert kept["kept"] >= 0.97 and kept["kept_min"] >= plain["kept_min"] and kept["kept"] >= plain["kept"]
