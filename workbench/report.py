@@ -238,6 +238,12 @@ def follow_animation(session, path: Path, proxies, n_frames: int | None, track_i
         img, _ = virtual_view(session, int(f), camera=cam, proxies=proxies, show_cvh=True)
         images.append(Image.fromarray(img))
     step = (T - 1) / max(len(frames) - 1, 1)
+    # one palette for the whole GIF (median cut over every frame at a quarter of its size),
+    # each frame mapped to it without dithering: a third of the time of a palette per frame,
+    # a smaller file, and no colour flicker from frame to frame
+    small = [np.asarray(im.resize((max(im.width // 4, 1), max(im.height // 4, 1)))) for im in images]
+    palette = Image.fromarray(np.concatenate(small, axis=0)).quantize(256, method=Image.Quantize.MEDIANCUT)
+    images = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in images]
     images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 * step / session.rate_hz),
                    loop=0, optimize=True)
     return path, tid, len(frames)
