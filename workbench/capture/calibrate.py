@@ -194,13 +194,17 @@ def read_correspondences(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         without two finite numbers in ``image`` or ``pitch``.
     """
     path = Path(path)
+    return correspondences_from(read_json(path), path)
+
+
+def read_json(path: Path):
+    """The JSON document in ``path``; DataError naming the file if it cannot be read or parsed."""
     try:
-        doc = json.loads(path.read_text())
+        return json.loads(Path(path).read_text())
     except OSError as e:
         raise DataError(path, f"cannot be read: {e.strerror or e}") from None
     except ValueError as e:
         raise DataError(path, f"is not JSON: {e}") from None
-    return correspondences_from(doc, path)
 
 
 def correspondences_from(doc, where, field: str = "points") -> tuple[np.ndarray, np.ndarray]:

@@ -274,12 +274,7 @@ def reprojection_errors(est: CameraSequence, true: CameraSequence, model: cb.Pit
 def read_session_init(path: str | Path, session) -> dict:
     """``{camera index: (frame, image (N, 2), pitch (N, 2))}`` from ``{"cameras": {NAME: {"frame", "points"}}}``."""
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except OSError as e:
-        raise DataError(path, f"cannot be read: {e.strerror or e}") from None
-    except ValueError as e:
-        raise DataError(path, f"is not JSON: {e}") from None
+    doc = cb.read_json(path)
     cams = doc.get("cameras") if isinstance(doc, dict) else None
     if not isinstance(cams, dict):
         raise DataError(path, "field 'cameras' must map camera names to {\"frame\": F, \"points\": [...]}")
