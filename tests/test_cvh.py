@@ -451,6 +451,7 @@ def test_a_blurred_camera_is_found_from_its_matte_and_widened_not_dropped(blur_f
     hull = conservative_visual_hull(cams, blurred, CVHParams(), stats=st)
     assert BLUR_CAM not in st["excluded_cameras"] and list(st["blurred_cameras"]) == [BLUR_CAM]
     kept = truth_volume_kept(hull, bodies)
-    plain = truth_volume_kept(conservative_visual_hull(cams, blurred, CVHParams(blur=False)), bodies)
-    # measured: 0.994 of the truth kept, worst body 0.953; not widened, 0.958 and 0.676
-    assert kept["kept"] >= 0.97 and kept["kept_min"] >= plain["kept_min"] and kept["kept"] >= plain["kept"]
+    # measured: 0.994 of the truth kept, worst body 0.953; the same hull not widened
+    # (CVHParams(blur=False)) kept 0.958 and 0.676, so these floors fail without the widening
+    # (that second carving is not repeated here: it doubled the test's time)
+    assert kept["kept"] >= 0.97 and kept["kept_min"] >= 0.85, kept
