@@ -235,7 +235,7 @@ def _scheduler_address(address: str) -> str:
     return address if "://" in address else f"tcp://{address}"
 
 
-class DaskExecutor:
+class DaskExecutor(_Closing):
     """A ``dask.distributed`` cluster: a :class:`~distributed.LocalCluster` of worker
     processes, or an existing scheduler.
 
@@ -367,12 +367,6 @@ class DaskExecutor:
                 cluster.close(timeout=10)
             except Exception:  # noqa: BLE001
                 pass
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
     def __del__(self):
         if getattr(self, "client", None) is not None:
