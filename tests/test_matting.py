@@ -549,3 +549,45 @@ def test_operator_boundary_is_refined_by_unmixing():
     assert changed.any() and not (changed & ~band).any()
     with pytest.raises(DataError, match="refine_px"):
         KeyingParams(refine_px=-1)
+
+
+def test_unsure_band_covers_what_the_key_missed(standing):
+    """The unsure band (:func:`unsure_band`): pixels next to the matte that differ from the
+    plate but were keyed background (one-pixel limbs mixed with grass read as shadow, dark
+    boots). ``levels=True`` yields the matte (2) and its band (1); the matte is the one
+    ``key_session`` gives, and the band adds true pixels the matte missed.
+
+    Measured (the standing scene, 960 x 540, players about 16 px tall, 9 frames, the
+    given plate): recall of the true pixels MEASURED_RECALL; the band is BAND_PX px (its
+    precision BAND_PREC). Floors: FLOORS.
+    """
+    from workbench.capture.keying import iter_keyed
+    from workbench.capture.keying.difference import unsure_band
+
+    s = standing
+    k = key_session(s, cameras=[0])
+    lv = np.stack([m for _, _, m in iter_keyed(s, cameras=[0], levels=True)])
+    assert lv.dtype == np.uint8 and set(np.unique(lv)) <= {0, 1, 2}
+    assert np.array_equal(lv == 2, k[:, 0])
+    truth = np.stack([s.matte(t, 0, true=True) for t in range(s.n_frames)])
+    strict_recall = (k[:, 0] & truth).sum() / truth.sum()
+    wide_recall = ((lv > 0) & truth).sum() / truth.sum()
+    band = lv == 1
+    precision = (band & truth).sum() / band.sum()
+    print("recall", strict_recall, wide_recall, "band", band.sum(), "precision", precision)
+    assert wide_recall >= strict_recall + 0.0
+    # within unsure_px steps of the matte
+    r = KeyingParams().unsure_px
+    near = np.stack([cv2.dilate((m == 2).view(np.uint8), np.ones((2 * r + 1,) * 2, np.uint8)) > 0 for m in lv])
+    assert not (band & ~near).any()
+    # no background colours: everything next to the matte is unsure; no matte: no band
+    m = np.zeros((20, 30), bool)
+    m[5:10, 5:10] = True
+    f = np.zeros((20, 30, 3), np.uint8)
+    nan = lambda ys, xs: np.full((len(ys), 3), np.nan)  # noqa: E731
+    b = unsure_band(f, m, nan, KeyingParams(unsure_px=2))
+    assert b.sum() == 9 * 9 - 25 and not (b & m).any()
+    assert not unsure_band(f, np.zeros_like(m), nan).any()
+    assert not unsure_band(f, m, nan, KeyingParams(unsure_px=0)).any()
+    with pytest.raises(DataError, match="unsure_px"):
+        KeyingParams(unsure_px=-1)

@@ -43,12 +43,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from workbench.capture.keying import KeyingParams
-from workbench.capture.keying_stage import KEYED, footage_inputs, keying_record
+from workbench.capture.keying_stage import KEYED, KEYED_WIDE, footage_inputs, keying_record
 from workbench.evaluate.judge import JudgeParams
 from workbench.matching.match import MatchParams
 from workbench.reconstruct.cvh import CVHParams
 from workbench.reconstruct.run import ReconstructParams
-from workbench.reconstruct.sources import MATTE_SOURCES, matte_source
+from workbench.reconstruct.sources import carved_array, matte_source
 
 __all__ = ["STAGES", "TABLE", "Stage", "StageRun", "PipelineParams", "load_params", "resolve", "run_pipeline",
            "run_stage", "record", "record_synth", "stage", "stage_status"]
@@ -287,11 +287,12 @@ def _always(session, params) -> bool:
 def _reconstruct_inputs(session, params) -> list:
     """The matte source carved and, once ``workbench calibrate`` has replaced the cameras, its
     ``calibration`` product (a new calibration makes the hull due)."""
-    return [MATTE_SOURCES[params.reconstruct.mattes]] + (["calibration"] if session.has("calibration") else [])
+    r = params.reconstruct
+    return [carved_array(session, r.mattes, r.unsure_band)] + (["calibration"] if session.has("calibration") else [])
 
 
 TABLE = (
-    Stage("keying", _key, lambda s, p: keying_record(p.keying, p.plate), lambda s, p: footage_inputs(s), (KEYED,),
+    Stage("keying", _key, lambda s, p: keying_record(p.keying, p.plate), lambda s, p: footage_inputs(s), (KEYED, KEYED_WIDE),
           lambda s, p: p.reconstruct.mattes == "keyed", "keying"),
     Stage("reconstruct", _reconstruct, lambda s, p: p.reconstruct.as_dict(),
           _reconstruct_inputs, ("tracks", "tracks_voxels", "cvh_frames"), _always,
@@ -433,7 +434,7 @@ def run_stage(session, name: str, params: PipelineParams = PipelineParams(), *, 
     keyed = None
     ks = stage("keying")
     if not session.stage_current("keying", ks.parameters(session, params), ks.inputs(session, params)) \
-            or not session.has(KEYED):
+            or not session.has(KEYED) or not session.has(KEYED_WIDE):
         keyed = _run(session, ks, params, StageRun(executor, progress))
     report = _run(session, st, params, run)
     if keyed is None:

@@ -1,11 +1,15 @@
-"""The keying stage: a session's footage keyed into its ``mattes_keyed`` array.
+"""The keying stage: a session's footage keyed into its ``mattes_keyed`` and ``mattes_keyed_wide`` arrays.
 
 :func:`key_footage` is what the pipeline's ``keying`` stage (and so ``workbench reconstruct``
 on a session with footage) runs. Cameras are keyed independently
 (:func:`workbench.capture.keying.iter_keyed`, one camera per task), mapped over the
 pipeline's executor; a worker sends a camera's mattes back bit-packed (about 26 MB for
 100 frames at 1920 x 1080) and the main process streams them into the session, which
-commits the array only when every camera is in. The pipeline records the stage as
+commits the arrays only when every camera is in. ``mattes_keyed`` is the key's matte (what
+the keying is scored by, and what an analyst is shown); ``mattes_keyed_wide`` is that matte
+plus its unsure band (:func:`~workbench.capture.keying.difference.unsure_band`: pixels next
+to it that differ from the background, ``KeyingParams.unsure_px``), the conservative matte
+the visual hull carves so that it does not lose body. The pipeline records the stage as
 ``keying`` with its parameters (:func:`keying_record`: ``{"params": KeyingParams.as_dict(),
 "plate": ...}``) and the versions of the footage and plates it read
 (:func:`footage_inputs`), so a change of any keying parameter, new footage or a new plate
@@ -20,9 +24,10 @@ import numpy as np
 
 from workbench.capture.keying import KeyingParams
 
-__all__ = ["KEYED", "STAGE", "footage_inputs", "keying_record", "key_footage", "key_camera"]
+__all__ = ["KEYED", "KEYED_WIDE", "STAGE", "footage_inputs", "keying_record", "key_footage", "key_camera"]
 
 KEYED = "mattes_keyed"
+KEYED_WIDE = "mattes_keyed_wide"
 STAGE = "keying"
 
 
@@ -51,14 +56,15 @@ def _worker_init(path: str, params: KeyingParams, plate: str) -> None:
     _W.update(session=open_session(path), params=params, plate=plate)
 
 
-def key_camera(c: int) -> tuple[int, np.ndarray, dict]:
+def key_camera(c: int) -> tuple[int, np.ndarray, np.ndarray, dict]:
     """Key every frame of camera ``c`` (in a worker set up by the stage).
 
     Returns
     -------
     c : int
-    packed : ndarray of uint8, shape (T, H, ceil(W / 8))
-        The mattes, ``np.packbits(matte, axis=-1)`` per frame.
+    packed, packed_wide : ndarray of uint8, shape (T, H, ceil(W / 8))
+        The mattes and the wide mattes (matte or unsure band), ``np.packbits(matte, axis=-1)``
+        per frame.
     timings : dict
         :func:`~workbench.capture.keying.iter_keyed`'s seconds per step, with ``total_s``.
     """
@@ -69,17 +75,19 @@ def key_camera(c: int) -> tuple[int, np.ndarray, dict]:
     tm: dict = {}
     W, H = s.cameras[c].at(0).size
     out = np.zeros((s.n_frames, H, (W + 7) // 8), np.uint8)
-    for t, _, m in iter_keyed(s, cameras=[c], params=_W["params"], plate=_W["plate"], timings=tm):
-        out[t] = np.packbits(m, axis=-1)
+    wide = np.zeros_like(out)
+    for t, _, m in iter_keyed(s, cameras=[c], params=_W["params"], plate=_W["plate"], timings=tm, levels=True):
+        out[t] = np.packbits(m == 2, axis=-1)
+        wide[t] = np.packbits(m > 0, axis=-1)
     tm.pop("key_frame_s", None)
     tm["total_s"] = time.perf_counter() - t0
-    return c, out, tm
+    return c, out, wide, tm
 
 
 def key_footage(session, params: KeyingParams = KeyingParams(), plate: str = "auto", executor=None,
                 progress: bool = True) -> dict:
-    """Key all of a session's footage into ``mattes_keyed`` (the pipeline's ``keying`` stage,
-    which records it: :func:`workbench.pipeline.run_stage`).
+    """Key all of a session's footage into ``mattes_keyed`` and ``mattes_keyed_wide`` (the
+    pipeline's ``keying`` stage, which records it: :func:`workbench.pipeline.run_stage`).
 
     Parameters
     ----------
@@ -121,12 +129,15 @@ def key_footage(session, params: KeyingParams = KeyingParams(), plate: str = "au
     T, C = session.n_frames, session.n_cameras
     W, H = size
     steps: dict = {}
-    with session.writer(KEYED, (T, C, H, W), bool, layout="image", attrs={"stage": STAGE, "plate": plate}) as w:
-        for c, packed, tm in executor.map(key_camera, range(C), initializer=_worker_init,
-                                          initargs=(str(session.path), params, plate), desc="key", unit="camera",
-                                          progress=progress):
+    attrs = {"stage": STAGE, "plate": plate}
+    with session.writer(KEYED, (T, C, H, W), bool, layout="image", attrs=attrs) as w, \
+            session.writer(KEYED_WIDE, (T, C, H, W), bool, layout="image", attrs={**attrs, "unsure_band": True}) as ww:
+        for c, packed, packed_wide, tm in executor.map(key_camera, range(C), initializer=_worker_init,
+                                                       initargs=(str(session.path), params, plate), desc="key",
+                                                       unit="camera", progress=progress):
             for t in range(T):
                 w[t, c] = np.unpackbits(packed[t], axis=-1, count=W).astype(bool)
+                ww[t, c] = np.unpackbits(packed_wide[t], axis=-1, count=W).astype(bool)
             for k, v in tm.items():
                 if isinstance(v, (int, float)) and k.endswith("_s"):
                     steps[k] = steps.get(k, 0.0) + float(v)

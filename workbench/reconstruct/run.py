@@ -31,7 +31,7 @@ from workbench.reconstruct.cvh import (
 )
 from workbench.reconstruct.hull import Hull
 from workbench.reconstruct.mesh import connected_components
-from workbench.reconstruct.sources import MATTE_SOURCES, matte_source
+from workbench.reconstruct.sources import MATTE_SOURCES, carved_array, matte_source
 
 __all__ = ["ReconstructParams", "reconstruct_session", "reconstruct_frame", "truth_volume_kept", "track_measures"]
 
@@ -47,6 +47,10 @@ class ReconstructParams:
         footage when there is some, else carves the mattes the session was given;
         ``keyed`` the mattes keyed from the footage; ``degraded`` the synthetic truth's
         mattes through the noise model and ``true`` the exact ones (experiments only).
+    unsure_band : bool
+        Keyed mattes: carve the keyed matte plus its unsure band (``mattes_keyed_wide``,
+        :func:`~workbench.reconstruct.sources.carved_array`), the conservative matte, so
+        that limbs the key was unsure of are kept; False carves the keyed matte itself.
     min_volume : float
         Volume floor of a component, cubic metres.
     keep_ball : bool
@@ -63,6 +67,7 @@ class ReconstructParams:
 
     cvh: CVHParams = CVHParams()
     mattes: str = "auto"
+    unsure_band: bool = True
     min_volume: float = 0.01
     keep_ball: bool = True
     eval_every: int = 10
@@ -201,7 +206,7 @@ def reconstruct_frame(t: int, session=None, params: ReconstructParams | None = N
     p = params if params is not None else _W["params"]
     t0 = time.perf_counter()
     cams = [s.camera(c, t) for c in range(s.n_cameras)]
-    arr = s.array(MATTE_SOURCES[p.mattes])
+    arr = s.array(carved_array(s, p.mattes, p.unsure_band))
     mattes = [np.asarray(arr[t, c]) != 0 for c in range(s.n_cameras)]
     dists = [distance_to_foreground(m) for m in mattes]
     stats: dict = {}
@@ -326,7 +331,7 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     from workbench.reconstruct.budget import check_views
 
     check_views(session, params)                                    # before carving
-    src = MATTE_SOURCES[params.mattes]
+    src = carved_array(session, params.mattes, params.unsure_band)
     if not session.has(src):
         raise KeyError(f"session {session.name!r} has no {src!r} array to carve (mattes={params.mattes!r})")
     T = session.n_frames

@@ -4,19 +4,46 @@ A session may hold several sets of mattes: ``mattes_keyed`` (keyed from footage)
 ``mattes`` (imported with a recording, or, on a synthetic session, the truth's silhouettes
 degraded by the noise model) and ``mattes_true`` (synthetic sessions). A reconstruction
 names its source (:attr:`~workbench.reconstruct.run.ReconstructParams.mattes`);
-:func:`matte_source` resolves ``auto`` and checks the session has it.
+:func:`matte_source` resolves ``auto`` and checks the session has it. Keyed mattes come
+with ``mattes_keyed_wide``, the keyed matte plus the pixels next to it the key was unsure
+of: the conservative hull carves that one (:func:`carved_array`), so an unsure limb is
+kept rather than carved away.
 """
 
 from __future__ import annotations
 
 from workbench.errors import DataError
 
-__all__ = ["MATTE_SOURCES", "matte_source"]
+__all__ = ["MATTE_SOURCES", "KEYED_WIDE", "matte_source", "carved_array"]
 
 #: matte source -> the session array it carves. ``given`` and ``degraded`` are both the
 #: ``mattes`` array: mattes imported with a recording, or (synthetic sessions) the truth's
 #: silhouettes degraded by the noise model, an experiment.
 MATTE_SOURCES = {"keyed": "mattes_keyed", "given": "mattes", "degraded": "mattes", "true": "mattes_true"}
+
+#: The keyed mattes with their unsure band (``workbench.capture.keying_stage`` writes both).
+KEYED_WIDE = "mattes_keyed_wide"
+
+
+def carved_array(session, source: str, unsure_band: bool = True) -> str:
+    """The session array a reconstruction from ``source`` carves.
+
+    Parameters
+    ----------
+    session : Session
+    source : str
+        A resolved source (:func:`matte_source`).
+    unsure_band : bool
+        ``keyed``: carve ``mattes_keyed_wide`` (matte plus unsure band) when the session has
+        it; otherwise, and for the other sources, :data:`MATTE_SOURCES`' array.
+
+    Returns
+    -------
+    str
+    """
+    if source == "keyed" and unsure_band and session.has(KEYED_WIDE):
+        return KEYED_WIDE
+    return MATTE_SOURCES[source]
 
 
 def matte_source(session, requested: str = "auto") -> str:

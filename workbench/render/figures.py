@@ -61,7 +61,7 @@ def figure2(session, out: str | Path, t: int | None = None, actor: int | None = 
     )
     from workbench.reconstruct.hull import Hull
     from workbench.reconstruct.run import truth_volume_kept
-    from workbench.reconstruct.sources import MATTE_SOURCES
+    from workbench.reconstruct.sources import MATTE_SOURCES, carved_array
     from workbench.render.offscreen import render_meshes
     from workbench.session.truth import SessionTruth
 
@@ -73,10 +73,12 @@ def figure2(session, out: str | Path, t: int | None = None, actor: int | None = 
     region = ((root[0] - 1.5, root[0] + 1.5), (root[1] - 1.5, root[1] + 1.5), (0.0, 2.56))
     p = dataclasses.replace(params, region=region)
     cams = [session.camera(c, t) for c in range(session.n_cameras)]
+    rec = session.stages.get("reconstruct", {}).get("params", {})
     if mattes is None:
-        carved = session.stages.get("reconstruct", {}).get("params", {}).get("mattes")
+        carved = rec.get("mattes")
         mattes = carved if carved in MATTE_SOURCES and session.has(MATTE_SOURCES[carved]) else "degraded"
-    arr = session.array(MATTE_SOURCES[mattes])
+    # keyed: the matte plus its unsure band, as the reconstruction carved it
+    arr = session.array(carved_array(session, mattes, bool(rec.get("unsure_band", False))))
     ms = [np.asarray(arr[t, c]) != 0 for c in range(session.n_cameras)]
     d = [distance_to_foreground(m) for m in ms]
     hulls = {"classic": classic_visual_hull(cams, ms, p, distances=d),

@@ -8,11 +8,12 @@ from __future__ import annotations
 import numpy as np
 
 from workbench.capture.keying.checks import _check_mask, check_frame
+from workbench.capture.keying.cleaning import _reach_mask
 from workbench.capture.keying.params import KeyingParams
 from workbench.capture.keying.plates import BackgroundPlate
 from workbench.errors import DataError
 
-__all__ = ["unmix_key", "plate_difference_key", "difference_key"]
+__all__ = ["unmix_key", "plate_difference_key", "difference_key", "unsure_band"]
 
 
 def unmix_key(frame: np.ndarray, plate: np.ndarray, params: KeyingParams = KeyingParams()) -> np.ndarray:
@@ -206,3 +207,73 @@ def difference_key(frame: np.ndarray, plate: np.ndarray, params: KeyingParams = 
     return ((res2 > params.diff_chroma ** 2)
             | ((a < params.diff_shadow_ratio) & (npl - nc > params.diff_luma))
             | ((a > params.diff_bright_ratio) & (nc - npl > params.diff_luma)))
+
+
+def unsure_band(frame: np.ndarray, matte: np.ndarray, background_at, params: KeyingParams = KeyingParams(),
+                region: np.ndarray | None = None) -> np.ndarray:
+    """The pixels next to a matte that the key is unsure of: they differ from the background.
+
+    The key decides a pixel that differs from its background by whether it is a
+    shadow, or by unmixing; a thin dark limb over grass mixes with the grass into a
+    shadow's colour, and a kit close to the grass colour differs from it by little, so
+    both fall to the background. A conservative visual hull must not lose body, so it
+    carves with the matte plus this band: the pixels within ``unsure_px`` (8-connected
+    steps through the band) of the matte whose weighted YCrCb colour (chroma weighted by
+    ``unmix_chroma``) differs from the background's by more than ``unsure_diff`` grey
+    levels, or which have no background colour, and that are not a plain shadow of the
+    background (its colour scaled by ``unsure_shadow_ratio``..1.05 within the shadow
+    residual of :func:`unmix_key`): the key's shadows reach down to ``shadow_min_ratio``,
+    and dark kit mixed with grass falls between the two.
+
+    Parameters
+    ----------
+    frame : ndarray of uint8, shape (H, W, 3)
+        RGB.
+    matte : ndarray of bool, shape (H, W)
+        The key's matte (the sure foreground).
+    background_at : callable
+        ``background_at(ys, xs)`` -> ndarray of float, shape (n, 3): the background's RGB
+        at those pixels (NaN where there is none), e.g. a static camera's plate.
+    params : KeyingParams
+    region : ndarray of bool, shape (H, W), optional
+        Nothing outside it is in the band.
+
+    Returns
+    -------
+    ndarray of bool, shape (H, W)
+        The band, disjoint from ``matte``.
+    """
+    import cv2
+
+    r = int(params.unsure_px)
+    out = np.zeros(matte.shape, bool)
+    if r <= 0 or not matte.any():
+        return out
+    m8 = np.ascontiguousarray(matte, np.uint8)
+    near = (cv2.dilate(m8, np.ones((2 * r + 1, 2 * r + 1), np.uint8)) > m8)
+    if region is not None:
+        near &= region
+    ys, xs = np.nonzero(near)
+    if not len(ys):
+        return out
+    p = np.asarray(background_at(ys, xs), np.float32).reshape(-1, 3)
+    known = np.isfinite(p).all(axis=1)
+    p8 = np.clip(np.round(np.nan_to_num(p)), 0, 255).astype(np.uint8)
+    yc = lambda rgb: cv2.cvtColor(np.ascontiguousarray(rgb).reshape(-1, 1, 3), cv2.COLOR_RGB2YCrCb).reshape(-1, 3)  # noqa: E731
+    d = yc(frame[ys, xs]).astype(np.float32) - yc(p8).astype(np.float32)
+    wt = np.array([1.0, params.unmix_chroma ** 2, params.unmix_chroma ** 2], np.float32)
+    differs = (d * d) @ wt > np.float32(params.unsure_diff ** 2)
+    if params.unsure_shadow_ratio > 0:
+        # a plain shadow of the background (no darker than unsure_shadow_ratio) is sure background
+        fr = frame[ys, xs].astype(np.float32)
+        pp = np.einsum("nk,nk->n", p8.astype(np.float32), p8.astype(np.float32)) + np.float32(1.0)
+        a = np.einsum("nk,nk->n", fr, p8.astype(np.float32)) / pp
+        res2 = np.einsum("nk,nk->n", fr, fr) - a * a * pp
+        allow = np.float32(params.shadow_residual ** 2) + np.float32(params.shadow_chroma ** 2) * pp * (1 - a) ** 2
+        differs &= ~((a > params.unsure_shadow_ratio) & (a < 1.05) & (res2 < allow))
+    differs |= ~known
+    cand = np.zeros(matte.shape, bool)
+    cand[ys[differs], xs[differs]] = True
+    if not cand.any():
+        return out
+    return _reach_mask(matte, cand, r)

@@ -10,7 +10,7 @@ import numpy as np
 from workbench.capture.keying.checks import _check_mask, check_frame
 from workbench.capture.keying.cleaning import _reach_mask, clean_matte, grass_area
 from workbench.capture.keying.colour import GRASS, PAINT, PitchColourModel
-from workbench.capture.keying.difference import difference_key, plate_difference_key
+from workbench.capture.keying.difference import difference_key, plate_difference_key, unsure_band
 from workbench.capture.keying.params import KeyingParams
 from workbench.capture.keying.plates import BackgroundPlate
 from workbench.capture.keying.registration import WarpedPlate, _warped_stage1, _warped_stage2
@@ -70,7 +70,9 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
     matte : ndarray of bool, shape (H, W)
     parts : dict, only with ``details``
         ``not_grass``, ``settled`` (agreeing with the plate at first sight),
-        ``candidates`` (tested pixel by pixel), ``raw`` (before clean-up), all (H, W)
+        ``candidates`` (tested pixel by pixel), ``raw`` (before clean-up), ``unsure``
+        (:func:`unsure_band` of the matte: the pixels next to it that differ from the
+        plate; the static path gives only ``raw``, ``trusted`` and ``unsure``), all (H, W)
         bool; ``trusted`` (bool): whether the markings were used.
 
     Raises
@@ -100,7 +102,9 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
         matte = clean_matte(raw, params.opening_for(None), params.close_px, params.area_floor(shape),
                             params.hole_ceiling(shape))
         if details:
-            return matte, {"raw": raw, "trusted": False}
+            img = plate.image
+            return matte, {"raw": raw, "trusted": False,
+                           "unsure": unsure_band(frame, matte, lambda ys, xs: img[ys, xs], params, reg)}
         return matte
     code = model.classify(frame)
     not_grass = code != GRASS
@@ -217,9 +221,30 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
     if warped and params.refine_px > 0:
         matte = refine_boundary(frame, matte, plate, params) & (region if region is not None else True)
     if details:
+        reg = region if region is not None else None
         return matte, {"not_grass": not_grass, "settled": settled & not_grass, "candidates": cand_mask,
-                       "raw": raw, "trusted": bool(trusted)}
+                       "raw": raw, "trusted": bool(trusted),
+                       "unsure": unsure_band(frame, matte, _background_at(plate if warped else None), params, reg)}
     return matte
+
+
+def _background_at(plate: WarpedPlate | None):
+    """``background_at(ys, xs)`` for :func:`unsure_band`: the per-channel median of a warped
+    plate's valid samples (NaN where none, and everywhere without a plate)."""
+    from workbench.capture.keying.registration import warped_samples
+
+    def at(ys, xs):
+        if plate is None:
+            return np.full((len(ys), 3), np.nan, np.float32)
+        smp, val = warped_samples(np.stack([xs, ys], axis=1), plate.frames, plate.homographies)
+        s = np.where(val[..., None], smp.astype(np.float32), np.nan)
+        out = np.full((len(ys), 3), np.nan, np.float32)
+        has = val.any(axis=0)
+        if has.any():
+            out[has] = np.nanmedian(s[:, has], axis=0)
+        return out
+
+    return at
 
 
 def refine_boundary(frame: np.ndarray, matte: np.ndarray, plate: WarpedPlate, params: KeyingParams = KeyingParams()

@@ -185,6 +185,18 @@ class KeyingParams:
         the area the floor encloses) is repaired by inpainting from the floor around, for
         components up to this many squared player heights (bigger ones are painted
         markings or logos and stay).
+    unsure_px : int
+        Reach (8-connected steps, pixels) of the *unsure band* next to the matte
+        (:func:`~workbench.capture.keying.difference.unsure_band`): pixels that differ from
+        the background but were keyed background (thin dark limbs read as shadow, kit close
+        to the floor's colour). The keying stage stores matte plus band as the
+        conservative matte the visual hull carves; 0: no band.
+    unsure_diff : float
+        Weighted YCrCb distance from the background (grey levels) above which a pixel
+        within ``unsure_px`` of the matte is in the unsure band.
+    unsure_shadow_ratio : float
+        ... unless it is a plain shadow of the background no darker than this fraction of
+        its brightness (0: shadows are unsure too).
     refine_px : int
         Operator cameras (``operator_key="rules"``): pixels within this distance of the
         matte's boundary are decided again by unmixing against the warped plate
@@ -237,12 +249,15 @@ class KeyingParams:
     stood_area: float = 0.5
     operator_key: str = "rules"
     refine_px: int = 1
+    unsure_px: int = 6
+    unsure_diff: float = 8.0
+    unsure_shadow_ratio: float = 0.5
 
     def __post_init__(self):
         if self.floor not in FLOORS:
             raise DataError("KeyingParams", f"floor must be one of {', '.join(FLOORS)}, got {self.floor!r}")
         for name in ("chroma_sigma", "core_diff", "min_diff", "shadow_residual", "shadow_chroma", "roi_diff",
-                     "shadow_min_ratio"):
+                     "shadow_min_ratio", "unsure_shadow_ratio"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                 raise DataError("KeyingParams", f"{name} must be a finite number >= 0, got {v!r}")
@@ -258,6 +273,10 @@ class KeyingParams:
             raise DataError("KeyingParams", f"operator_key must be 'unmix' or 'rules', got {self.operator_key!r}")
         if not (isinstance(self.refine_px, (int, np.integer)) and 0 <= self.refine_px <= 8):
             raise DataError("KeyingParams", f"refine_px must be an integer in 0..8, got {self.refine_px!r}")
+        if not (isinstance(self.unsure_px, (int, np.integer)) and 0 <= self.unsure_px <= 64):
+            raise DataError("KeyingParams", f"unsure_px must be an integer in 0..64, got {self.unsure_px!r}")
+        if not (isinstance(self.unsure_diff, (int, float)) and np.isfinite(self.unsure_diff) and self.unsure_diff >= 0):
+            raise DataError("KeyingParams", f"unsure_diff must be a finite number >= 0, got {self.unsure_diff!r}")
         if not (isinstance(self.stood_area, (int, float)) and self.stood_area >= 0):
             raise DataError("KeyingParams", f"stood_area must be >= 0, got {self.stood_area!r}")
 

@@ -92,7 +92,8 @@ def _frames_in_order(session, c: int, wanted: Iterable[int]) -> Iterator[tuple[i
 
 
 def iter_keyed(session, cameras=None, frames=None, params: KeyingParams = KeyingParams(), plate: str = "auto",
-               progress: bool = False, timings: dict | None = None) -> Iterator[tuple[int, int, np.ndarray]]:
+               progress: bool = False, timings: dict | None = None, levels: bool = False
+               ) -> Iterator[tuple[int, int, np.ndarray]]:
     """Key a session's footage, one camera after another; yields ``(t, c, matte)``.
 
     Static cameras: a colour model and a plate from ``plate_frames`` frames spread over
@@ -130,6 +131,10 @@ def iter_keyed(session, cameras=None, frames=None, params: KeyingParams = Keying
         (ECC), ``geometry_s`` (regions, markings, calibration choice), ``key_s``
         (:func:`key_frame`), with ``key_frame_s`` the list of per-frame times,
         ``frames`` keyed and ``calibration_agreement`` per static camera.
+    levels : bool
+        Yield matte levels instead of the matte: uint8, 2 the matte (sure foreground), 1
+        its unsure band (:func:`~workbench.capture.keying.difference.unsure_band`), 0
+        background.
 
     Yields
     ------
@@ -137,6 +142,7 @@ def iter_keyed(session, cameras=None, frames=None, params: KeyingParams = Keying
     c : int
         Camera index.
     matte : ndarray of bool, shape (H, W)
+        (uint8 levels with ``levels``)
     """
     from tqdm import tqdm
 
@@ -157,9 +163,9 @@ def iter_keyed(session, cameras=None, frames=None, params: KeyingParams = Keying
         for c in cams:
             seq = session.cameras[c]
             if seq.kind == "static":
-                gen = _key_static(session, c, sel, params, plate, tm)
+                gen = _key_static(session, c, sel, params, plate, tm, levels)
             else:
-                gen = _key_operator(session, c, sel, params, plate, tm)
+                gen = _key_operator(session, c, sel, params, plate, tm, levels)
             for t, m in gen:
                 bar.update(1)
                 tm["frames"] += 1
@@ -180,7 +186,15 @@ def _given_plate(session, c: int) -> np.ndarray | None:
     return session_plate(session, c)
 
 
-def _key_static(session, c, sel, params, plate_mode, tm):
+def _levels(res, levels: bool):
+    """:func:`key_frame`'s matte, or (``levels``, called with ``details``) its uint8 levels."""
+    if not levels:
+        return res
+    m, parts = res
+    return m.view(np.uint8) * np.uint8(2) + parts["unsure"].view(np.uint8)
+
+
+def _key_static(session, c, sel, params, plate_mode, tm, levels=False):
     T = session.n_frames
     name = session.camera_names[c]
     cam = _static_camera(session.cameras[c])
@@ -239,13 +253,14 @@ def _key_static(session, c, sel, params, plate_mode, tm):
     del imgs
     for t, f in _frames_in_order(session, c, sel):
         t0 = time.perf_counter()
-        m = key_frame(f, model, region, plate=bp, markings=markings, params=params, source=f"{name} frame {t}")
+        m = _levels(key_frame(f, model, region, plate=bp, markings=markings, params=params, source=f"{name} frame {t}",
+                              details=levels), levels)
         tm["key_s"] += time.perf_counter() - t0
         tm.setdefault("key_frame_s", []).append(time.perf_counter() - t0)
         yield t, m
 
 
-def _key_operator(session, c, sel, params, plate_mode, tm):
+def _key_operator(session, c, sel, params, plate_mode, tm, levels=False):
     T = session.n_frames
     name = session.camera_names[c]
     seq = session.cameras[c]
@@ -341,9 +356,11 @@ def _key_operator(session, c, sel, params, plate_mode, tm):
             bp = warped_background(f, wp, model, region, markings, p_t, ph, source=f"{name} frame {t}")
             tm["plate_s"] += time.perf_counter() - t0
             t0 = time.perf_counter()
-            m = key_frame(f, model, region, plate=bp, params=p_t, source=f"{name} frame {t}")
+            m = _levels(key_frame(f, model, region, plate=bp, params=p_t, source=f"{name} frame {t}", details=levels),
+                        levels)
         else:
-            m = key_frame(f, model, region, plate=wp, markings=markings, params=p_t, source=f"{name} frame {t}")
+            m = _levels(key_frame(f, model, region, plate=wp, markings=markings, params=p_t, source=f"{name} frame {t}",
+                                  details=levels), levels)
         tm["key_s"] += time.perf_counter() - t0
         tm.setdefault("key_frame_s", []).append(time.perf_counter() - t0)
         return m
