@@ -369,3 +369,30 @@ def test_json_round_trip_and_session(crossed, tmp_path):
     # a merged component is stored once
     index = s2.json("tracks")["voxels"]["index"]
     assert len(index) == len({(a, b) for a, b, _, _ in index})
+
+
+def test_ghost_volume_beside_a_player_in_a_crowd_starts_no_track():
+    """A faulty camera's ghost volume (a blob 0.1 m^3 about a metre from a player, the kind
+    the fault-heavy 29-player scene leaves beside a dozen players) that later touches the
+    player starts no track, so it never shares the player's component and takes its
+    identity; with the birth volume rule off it becomes a track of its own."""
+    T, rng = 40, np.random.default_rng(3)
+    # a crowd of eight players 1.2 m apart, walking slowly to +x
+    base = np.array([[1.2 * i, 1.2 * (i % 2)] for i in range(8)], float)
+    truth = base[None] + np.arange(T)[:, None, None] / RATE * np.array([1.0, 0.0])
+    truth = truth + rng.normal(0, 0.01, truth.shape)
+
+    def extra(t):
+        if t < 4:
+            return None
+        x, y = truth[t, 3]
+        off = 0.95 if t < 24 else 0.5              # beside player 3, then touching it
+        return sphere((x + 0.1, y - off, 1.0), 0.3)
+
+    frames = frames_of(truth, extra)
+    assert sum(len(f) == 9 for f in frames) >= 15       # the ghost stands alone for a while
+    tr = track_components(frames, RATE)
+    ev = evaluate_tracks(tr, as_root(truth))
+    assert tr.n_tracks == 8 and ev["id_switches"] == 0 and ev["unmatched_tracks"] == []
+    off = track_components(frames, RATE, birth_volume_fraction=0.0)
+    assert off.n_tracks == 9                              # the ghost's own track

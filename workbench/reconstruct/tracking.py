@@ -43,7 +43,15 @@ Births and deaths
     consecutive frames (components present at the start become tracks this way too); its
     chain's frames are its first observations. An unexplained component within
     ``fragment_radius`` of a component at least twice its size (``fragment_fraction``) is a
-    fragment of that player (a detached arm) and starts no chain. Tracks never die: a
+    fragment of that player (a detached arm) and starts no chain. A chain becomes a track
+    only when its components' median volume is at least ``birth_volume_fraction`` (0.5) of
+    the typical component of its frames (the median component volume of each frame, a
+    player's hull in a scene of many players): a faulty camera's ghost volume or a piece
+    carved off a body next to a player (0.01-0.2 m^3 against 0.3 m^3, about 1 m from the
+    player) keeps a chain going but starts no track, where it would otherwise share the
+    player's component whenever the two touch and take the player's identity now and then
+    (16 of the 23 identity switches of a 29-player scene with four wrongly framed cameras).
+    A chain still too small goes on and may become a track later. Tracks never die: a
     track without a component keeps predicting (velocity extrapolated for at most
     ``coast_frames``) and can be picked up again within its growing gate. At the end, tracks observed in fewer than
     ``min_observed`` frames are dropped; the others span the sequence: gaps between
@@ -118,6 +126,7 @@ class TrackerParams:
     merge_velocity_alpha: float = 0.3 # EMA weight of a k-means position's velocity
     fragment_radius: float = 0.5      # m
     fragment_fraction: float = 0.5
+    birth_volume_fraction: float = 0.5  # chain's median volume / its frames' median component volume, at least
     crowd_ratio: float = 1.7
 
 
@@ -243,10 +252,23 @@ def _split_component(c: Component, init: np.ndarray, iterations: int = 10) -> tu
     return out, share
 
 
+def _big_enough(ch: _Track, typical: np.ndarray, fraction: float) -> bool:
+    """Whether a chain's components are big enough to be a player: their median volume is
+    at least ``fraction`` of the median, over the chain's frames, of the frame's median
+    component volume (``typical``, (T,) m^3)."""
+    if fraction <= 0:
+        return True
+    ts = sorted(ch.obs)
+    own = np.median([ch.obs[t][2] for t in ts])
+    ref = np.nanmedian(typical[ts])
+    return not np.isfinite(ref) or own >= fraction * ref
+
+
 def _link(frames: list, dt: float, p: TrackerParams) -> list[_Track]:
     """Link one class of components (players, or balls) through the frames."""
     tracks: list[_Track] = []
     chains: list[_Track] = []
+    typical = np.array([np.median([c.volume for c in f]) if len(f) else np.nan for f in frames])
     for t, comps in enumerate(frames):
         m = len(comps)
         cen = np.array([c.centroid for c in comps], float).reshape(m, 3)
@@ -358,7 +380,10 @@ def _link(frames: list, dt: float, p: TrackerParams) -> list[_Track]:
         chains = []
         for ch in nxt:
             if len(ch.obs) >= p.birth_frames:
-                tracks.append(ch)
+                if _big_enough(ch, typical, p.birth_volume_fraction):
+                    tracks.append(ch)
+                else:   # too small for a player so far: the chain goes on, a later frame may do
+                    chains.append(ch)
             else:
                 chains.append(ch)
     # a sequence shorter than the birth delay: its full-length chains are tracks
@@ -400,7 +425,8 @@ def track_components(frames: list, rate_hz: float, *, track_ball: bool = True, b
     kinds = ["player"] * len(tracks)
     if track_ball:
         bp = dataclasses.replace(p, max_speed=ball_max_speed, max_gate=ball_max_gate, slack=0.5, merges=False,
-                                 w_volume=0.5, min_observed=min(p.min_observed, 3), fragment_fraction=0.0)
+                                 w_volume=0.5, min_observed=min(p.min_observed, 3), fragment_fraction=0.0,
+                                 birth_volume_fraction=0.0)
         balls = _link([[c for c in f if c.ball] for f in frames], dt, bp)
         balls.sort(key=lambda tr: -len(tr.obs))
         balls = balls[:max_ball_tracks]
