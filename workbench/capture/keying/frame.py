@@ -295,9 +295,13 @@ def refine_boundary(frame: np.ndarray, matte: np.ndarray, plate: WarpedPlate, pa
     if not has.any():
         return matte
     ys, xs, gy, gx = ys[has], xs[has], gy[has], gx[has]
-    s = np.where(val[:, has, None], smp[:, has].astype(np.float32), np.nan)
-    p_rgb = np.nanmedian(s, axis=0)
-    p_rgb = np.clip(np.round(p_rgb), 0, 255).astype(np.uint8)
+    # the per-channel median of the valid samples: np.nanmedian's value exactly (the two
+    # middle samples' mean), from a sort of the samples with the invalid ones last
+    s = np.where(val[:, has, None], smp[:, has].astype(np.uint16), np.uint16(256))
+    s.sort(axis=0)
+    nv_h, i_h = nv[has], np.arange(int(has.sum()))
+    mid = s[(nv_h - 1) // 2, i_h].astype(np.float32) + s[nv_h // 2, i_h].astype(np.float32)
+    p_rgb = np.clip(np.round(mid * np.float32(0.5)), 0, 255).astype(np.uint8)
     yc = lambda rgb: cv2.cvtColor(rgb.reshape(-1, 1, 3), cv2.COLOR_RGB2YCrCb).reshape(-1, 3).astype(np.float32)  # noqa: E731
     sw = np.array([1.0, params.unmix_chroma, params.unmix_chroma], np.float32)
     centre = np.array([0.0, 128.0, 128.0], np.float32)

@@ -77,10 +77,12 @@ def ground_region(camera, pitch=None, height_m: float = 2.5, margin_px: float = 
     r = int(np.ceil(margin_px / step_px))
     if r > 0:
         coarse = cv2.dilate(coarse, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
-    # nearest upsampling: grid node (i, j) covers pixels within step/2 of it
+    # nearest upsampling: grid node (i, j) covers pixels within step/2 of it; the columns
+    # first (a gather over the coarse rows), then whole rows copied: a tenth of the time of
+    # gathering every pixel
     rows = np.clip(np.round(np.arange(H) / step_px).astype(int), 0, len(gy) - 1)
     cols = np.clip(np.round(np.arange(W) / step_px).astype(int), 0, len(gx) - 1)
-    return coarse[rows][:, cols].astype(bool)
+    return coarse[:, cols][rows].view(bool)
 
 
 def marking_agreement(frame: np.ndarray, model: PitchColourModel, markings: np.ndarray,
@@ -211,4 +213,4 @@ def marking_mask(camera, pitch=None, tolerance_px: float = 3.0, step_m: float = 
                 j = min(i + 8, b)
                 th = int(np.ceil(width[i:j + 1].max() + 2 * tolerance_px))
                 cv2.polylines(out, [q[i:j + 1].reshape(-1, 1, 2)], False, 1, max(th, 1), lineType=cv2.LINE_8, shift=4)
-    return out.astype(bool)
+    return out.view(bool)           # 0 / 1 bytes: a view, not a copy

@@ -282,6 +282,12 @@ def _key_operator(session, c, sel, params, plate_mode, tm):
             return links[(a, b)]
         if a == b:
             return np.eye(3), 1.0
+        if (b, a) in links:
+            # the link the other way, inverted: half the hub links without an ECC of their own
+            Hr, cc = links[(b, a)]
+            Hm = np.linalg.inv(Hr)
+            links[(a, b)] = (Hm / Hm[2, 2], cc)
+            return links[(a, b)]
         step = stride if b > a else -stride
         if abs(b - a) <= stride:
             Hm, cc = _register_pair(small[a], small[b], _calib_homography(seq, a, b), scale, params.register_eps)
