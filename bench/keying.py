@@ -25,11 +25,14 @@ per camera kind. When static cameras have given plates, they are keyed a second 
 while ``static_plate`` says which plate ``iou.static`` was keyed with. ``speedup_vs`` is the median
 over ``--repeats`` of (peer time / our time),
 each repeat running the three methods one after the other (order rotated), so the shared
-machine's load hits them alike. The box is 2 shared vCPUs (/work/shared/RECIPES.md):
+machine's load hits them alike. ``--workers N`` keys the cameras of each method on N
+processes at once (one camera per task, as the pipeline's keying stage maps them), so
+``ms_per_camera_frame`` is the wall time of N cores; the default 1 is one process (OpenCV's
+own threads aside). The box is 2 shared vCPUs (/work/shared/RECIPES.md):
 compare figures within a run; the load average is printed.
 
     python bench/keying.py [--session PATH] [--frames 40] [--cameras all|static|operator|0,3,7]
-                           [--repeats 1] [--seed 0] [--json]
+                           [--repeats 1] [--workers 1] [--seed 0] [--json]
 
 ``--json`` prints exactly one JSON object as the last line of stdout.
 """
@@ -104,6 +107,34 @@ def run_peer(session, cams, frames, kind: str):
     return secs, out
 
 
+def _camera_task(args):
+    """One method on one camera in a worker process: (seconds, packed mattes (T, 1, H, W/8), timings)."""
+    path, name, c, frames, plate = args
+    session = open_session(path)
+    if name == "ours":
+        return run_ours(session, [c], frames, KeyingParams(), plate=plate)
+    return (*run_peer(session, [c], frames, name), {})
+
+
+def run_parallel(path, name, cams, frames, workers: int, plate: str = "auto"):
+    """A method on every camera, ``workers`` cameras at a time in processes: (wall seconds,
+    packed mattes (T, C, H, W/8) in ``cams`` order, timings summed over the cameras)."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    t0 = time.perf_counter()
+    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context("spawn")
+    with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+        res = list(pool.map(_camera_task, [(path, name, c, frames, plate) for c in cams]))
+    wall = time.perf_counter() - t0
+    tm: dict = {}
+    for _, _, t in res:
+        for k, v in t.items():
+            if isinstance(v, float):
+                tm[k] = tm.get(k, 0.0) + v
+    return wall, np.concatenate([p for _, p, _ in res], axis=1), tm
+
+
 def score(session, cams, frames, packed) -> dict:
     """Per camera and per kind, the stewards left out, motion-blurred windows skipped.
 
@@ -173,7 +204,10 @@ def run(args) -> dict:
     for r in range(args.repeats):
         for name in order[r % 3:] + order[:r % 3]:
             session = open_session(path)              # fresh readers: every method decodes from the start
-            if name == "ours":
+            if args.workers > 1:
+                s, packed, tm = run_parallel(path, name, cams, frames, args.workers)
+                tm_ours = tm if name == "ours" else tm_ours
+            elif name == "ours":
                 s, packed, tm_ours = run_ours(session, cams, frames, params)
             else:
                 s, packed = run_peer(session, cams, frames, name)
@@ -189,7 +223,10 @@ def run(args) -> dict:
     no_given = None
     if given:
         session = open_session(path)
-        s, packed, tm_med = run_ours(session, static, frames, params, plate="median")
+        if args.workers > 1:
+            s, packed, tm_med = run_parallel(path, "ours", static, frames, args.workers, plate="median")
+        else:
+            s, packed, tm_med = run_ours(session, static, frames, params, plate="median")
         sc = score(session, static, frames, packed)
         del packed
         no_given = {"iou": sc["static"]["iou"], "boundary_median_px": sc["static"]["boundary_median_px"],
@@ -199,7 +236,8 @@ def run(args) -> dict:
     ratios = {k: med([a / b for a, b in zip(times[k], times["ours"])]) for k in ("mog2", "knn")}
     return {
         "session": path, "frames": len(frames), "cameras": [session.camera_names[c] for c in cams],
-        "image_size": [W, H], "camera_frames": n, "repeats": args.repeats, "load_average": list(os.getloadavg()),
+        "image_size": [W, H], "camera_frames": n, "repeats": args.repeats, "workers": args.workers,
+        "load_average": list(os.getloadavg()),
         "iou": {k: (results["ours"][k] or {}).get("iou") for k in ("static", "operator")},
         "boundary_median_px": {k: (results["ours"][k] or {}).get("boundary_median_px") for k in ("static", "operator")},
         "static_plate": (f"given ({len(given)} of {len(static)} static cameras have one)" if given
@@ -220,7 +258,8 @@ def run(args) -> dict:
 def report(r: dict) -> None:
     la = ", ".join(f"{x:.1f}" for x in r["load_average"])
     print(f"keying {r['camera_frames']} camera-frames ({r['frames']} frames x {len(r['cameras'])} cameras, "
-          f"{r['image_size'][0]}x{r['image_size'][1]}), {r['repeats']} repeat(s); load average {la}")
+          f"{r['image_size'][0]}x{r['image_size'][1]}), {r['repeats']} repeat(s), {r['workers']} process(es) a "
+          f"method; load average {la}")
     print(f"  {'method':<8}{'ms/camera-frame':>17}{'IoU static':>12}{'IoU operator':>14}{'bnd med static':>16}"
           f"{'bnd med operator':>18}")
     rows = [("ours", r["ms_per_camera_frame"], r["iou"], r["boundary_median_px"])]
@@ -256,11 +295,13 @@ def main(argv=None) -> int:
     p.add_argument("--frames", type=int, default=40, help="frames keyed (from 0; default 40)")
     p.add_argument("--cameras", default="all", help="all (default), static, operator, or a comma list of indices")
     p.add_argument("--repeats", type=int, default=1, help="timed repeats of each method (default 1)")
+    p.add_argument("--workers", type=int, default=1, help="processes keying cameras at once, for every method "
+                                                          "(default 1; 2 is 'on 2 cores')")
     p.add_argument("--seed", type=int, default=0, help="seed of a synthesised session")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     args = p.parse_args(argv)
-    if args.frames < 1 or args.repeats < 1:
-        p.error("--frames and --repeats must be at least 1")
+    if args.frames < 1 or args.repeats < 1 or args.workers < 1:
+        p.error("--frames, --repeats and --workers must be at least 1")
     r = run(args)
     report(r)
     if args.json:
