@@ -120,8 +120,12 @@ def frame_bodies(scene: Scene, t: int, phantoms=()) -> tuple[list, list]:
     return bodies, ghost
 
 
-def render_frame(t: int):
-    """Mattes (true and degraded, packed bits) and RGB images of every camera at frame t."""
+def render_frame(t: int, out: np.ndarray | None = None):
+    """Mattes (true and degraded, packed bits) and RGB images of every camera at frame t.
+
+    With ``out`` (uint8, (C', H, W, 3) for the C' cameras that get footage) the images are
+    written into it and ``None`` is returned in their place (:func:`render_frame_shared`).
+    """
     from workbench.synth.background import render_background
     from workbench.synth.render import render_matte, render_rgb
 
@@ -157,9 +161,26 @@ def render_frame(t: int):
                              rng=[noise.seed, t, c, 1])
             if blur is not None:
                 img = _motion_blur(img, *blur)
+            if out is not None:
+                out[len(rgbs)] = img
+                img = None
             rgbs.append(img)
     pack = lambda ms: np.packbits(np.stack(ms), axis=-1)  # noqa: E731
-    return t, pack(true_m), pack(deg_m), (np.stack(rgbs) if rgbs else None)
+    return t, pack(true_m), pack(deg_m), (np.stack(rgbs) if rgbs and out is None else None)
+
+
+_SHARED: dict = {}
+"""The parent's shared footage slots (``slots``: uint8 (S, C', H, W, 3) over an anonymous
+shared mapping), made before the workers fork, so they inherit it."""
+
+
+def render_frame_shared(job: tuple[int, int]):
+    """:func:`render_frame` of frame ``t`` in a forked worker, its images written into the
+    parent's shared slot ``slot`` instead of being sent back through the pool's pipe (about
+    75 MB a frame for 12 cameras at 1080p: pickled, piped and unpickled, that was a tenth of
+    a second of CPU a frame, most of it in the parent, which also encodes the footage)."""
+    t, slot = job
+    return render_frame(t, out=_SHARED["slots"][slot])
 
 
 def render_plate(camera, texture, rgb_noise: float, seed, n: int = PLATE_RENDERS) -> np.ndarray:
@@ -316,10 +337,26 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
             plates = ((c, render_plate_task(c)) for c in plate_cams)
             results = map(render_frame, range(T))
         else:
-            pool = ProcessPoolExecutor(workers, mp_context=_pool_context(), initializer=_init_worker, initargs=init)
+            ctx = _pool_context()
+            window = 4 * workers
+            shared = rgb_cams and ctx.get_start_method() == "fork"
+            if shared:
+                # window + 1 slots: frame t's slot (t mod S) is written again only by frame
+                # t + S, submitted after the parent has taken frame t (see _in_order)
+                import mmap
+
+                S_ = window + 1
+                buf = mmap.mmap(-1, S_ * len(rgb_cams) * H * W * 3)
+                _SHARED["slots"] = np.frombuffer(buf, np.uint8).reshape(S_, len(rgb_cams), H, W, 3)
+            pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=init)
             plate_jobs = [(c, pool.submit(render_plate_task, c)) for c in plate_cams]
             plates = ((c, f.result()) for c, f in plate_jobs)
-            results = _in_order(pool, render_frame, range(T), window=4 * workers)
+            if shared:
+                slots = _SHARED["slots"]
+                results = ((t, mt, md, slots[t % len(slots)]) for t, mt, md, _ in
+                           _in_order(pool, render_frame_shared, ((t, t % len(slots)) for t in range(T)), window))
+            else:
+                results = _in_order(pool, render_frame, range(T), window=window)
 
         # while the workers render: the given (degraded) calibration and the session
         cams, rms = degrade_calibration(cams_true, scene.truth.joints, params.noise)
@@ -372,6 +409,7 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
+        _SHARED.clear()             # the mapping goes with its last view
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
     timings["render_s"] = time.perf_counter() - t_render
