@@ -6,6 +6,7 @@ import shutil
 
 import numpy as np
 import pytest
+from voxel_shapes import cylinder
 
 from workbench.cli import main
 from workbench.reconstruct.hull import Hull
@@ -35,15 +36,6 @@ RATE = 25.0
 T = 30
 
 
-def _cylinder(x, y, r=0.25, h=1.8):
-    n = int(np.ceil(r / V)) + 1
-    i0, j0 = int(np.floor(x / V)), int(np.floor(y / V))
-    ii, jj = np.meshgrid(np.arange(i0 - n, i0 + n + 1), np.arange(j0 - n, j0 + n + 1), indexing="ij")
-    inside = ((ii + 0.5) * V - x) ** 2 + ((jj + 0.5) * V - y) ** 2 <= r * r
-    cols = np.stack([ii[inside], jj[inside]], 1)
-    return np.concatenate([np.column_stack([cols, np.full(len(cols), k)]) for k in range(int(round(h / V)))])
-
-
 # what each body is, where it is at frame t, its radius and height (m), the frames it is seen
 BODIES = {
     "runner": (lambda s: (-3.0 + 5 * s, 0.0), 0.25, 1.8, range(T)),              # 5 m in 1.2 s
@@ -61,7 +53,7 @@ def _frames():
     out = []
     for t in range(T):
         s = t / (T - 1)
-        parts = [_cylinder(*where(s), r, h) for where, r, h, seen in BODIES.values() if t in seen]
+        parts = [cylinder(*where(s), r, h) for where, r, h, seen in BODIES.values() if t in seen]
         out.append(connected_components(Hull(V, np.unique(np.concatenate(parts), axis=0)), frame=t))
     return out
 
@@ -236,7 +228,7 @@ def test_scored_against_the_truth_of_a_tiny_synthetic_session_with_a_steward_and
     for t in range(n):
         parts = [truth.body_voxels(t, a, V) for a in range(len(truth.actors))]
         g = ghost0 + (ghost1 - ghost0) * t / (n - 1)
-        parts += [_cylinder(*steward, 0.25, 1.8), _cylinder(*g, 0.35, 1.0)]
+        parts += [cylinder(*steward, 0.25, 1.8), cylinder(*g, 0.35, 1.0)]
         idx = np.unique(np.concatenate(parts), axis=0)
         frames.append(connected_components(Hull(V, idx), frame=t))
     tr = track_components(frames, s.rate_hz)

@@ -6,6 +6,7 @@ import shutil
 
 import numpy as np
 import pytest
+from voxel_shapes import cylinder
 
 from workbench.cli import main
 from workbench.errors import DataError
@@ -30,15 +31,6 @@ RATE = 25.0
 T = 24
 
 
-def _cylinder(x, y, r=0.25, h=1.8):
-    n = int(np.ceil(r / V)) + 1
-    i0, j0 = int(np.floor(x / V)), int(np.floor(y / V))
-    ii, jj = np.meshgrid(np.arange(i0 - n, i0 + n + 1), np.arange(j0 - n, j0 + n + 1), indexing="ij")
-    inside = ((ii + 0.5) * V - x) ** 2 + ((jj + 0.5) * V - y) ** 2 <= r * r
-    cols = np.stack([ii[inside], jj[inside]], 1)
-    return np.concatenate([np.column_stack([cols, np.full(len(cols), k)]) for k in range(int(round(h / V)))])
-
-
 def _frames():
     """Two players crossing (merged around frame 12), a third walking with a gap (frames 6-9)."""
     out = []
@@ -47,7 +39,7 @@ def _frames():
         pos = [(-2.5 + 5 * s, 0.0), (2.5 - 5 * s, 0.2)]
         if not 6 <= t <= 9:
             pos.append((6.0, -3 + 2 * s))
-        idx = np.unique(np.concatenate([_cylinder(x, y) for x, y in pos]), axis=0)
+        idx = np.unique(np.concatenate([cylinder(x, y) for x, y in pos]), axis=0)
         out.append(connected_components(Hull(V, idx), frame=t))
     return out
 

@@ -64,6 +64,7 @@ from workbench.voxels import VoxelGrid
 
 __all__ = [
     "MEASURE_NAMES",
+    "MEASURE_STYLES",
     "SEQUENCE_CLIPS",
     "MeasureParams",
     "MeasureReport",
@@ -74,6 +75,7 @@ __all__ = [
     "sequence_volumes",
     "measure_evaluation",
     "write_figure3",
+    "roc_panel",
     "write_figure4",
     "auc_table",
     "run_measures",
@@ -89,6 +91,11 @@ MEASURE_NAMES = {
     "kld": ("Kullback-Leibler", "K"),
 }
 """Display name and the paper's symbol (equations 3-9) of every measure."""
+
+MEASURE_STYLES = {"intersection": ("tab:blue", "-"), "euclidean": ("tab:orange", "--"),
+                  "quadratic": ("tab:green", "-."), "mahalanobis": ("tab:purple", ":"),
+                  "chi2_1": ("tab:brown", "-"), "chi2_2": ("tab:pink", "--"), "kld": ("black", "-")}
+"""Matplotlib colour and line style of every measure, the same in every figure."""
 
 SEQUENCE_CLIPS = ("walk", "jog", "run")
 """The library clips whose states, in order, form S by default."""
@@ -583,6 +590,36 @@ def write_figure3(report: MeasureReport, path) -> Path:
     return path
 
 
+def roc_panel(ax, roc: dict, auc: dict, title: str, fontsize: float = 9) -> None:
+    """Draw ROC curves, best AUC first, on one matplotlib axes (Figure 4's panel).
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+    roc : dict
+        Measure name -> ``(fpr, tpr, thresholds)``, 1-D arrays of equal length (rates in [0, 1]).
+    auc : dict
+        Measure name -> area under that curve, for the legend and the order.
+    title : str
+    fontsize : float
+        The title's size; the legend's is one point less.
+    """
+    for X in sorted(roc, key=lambda x: -auc[x]):
+        fpr, tpr = roc[X][0], roc[X][1]
+        colour, ls = MEASURE_STYLES.get(X, (None, "-"))
+        ax.plot(fpr, tpr, ls, color=colour, lw=2.0 if X == "kld" else 1.4,
+                label=f"{MEASURE_NAMES[X][0]}  (AUC {auc[X]:.3f})")
+    ax.plot([0, 1], [0, 1], color="0.6", ls="--", lw=0.8, label="chance")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1.01)
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+    ax.set_xlabel("false positive rate")
+    ax.set_ylabel("true positive rate")
+    ax.set_title(title, fontsize=fontsize)
+    ax.legend(loc="lower right", fontsize=fontsize - 1, framealpha=0.9)
+
+
 def write_figure4(report: MeasureReport, path) -> Path:
     """Figure 4: ROC curves of the seven measures, ``Psi_{X,N,L}`` against G.
 
@@ -603,26 +640,9 @@ def write_figure4(report: MeasureReport, path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig = figure(figsize=(6.0, 6.0), dpi=120)
-    ax = fig.add_subplot(111)
-    styles = {"intersection": ("tab:blue", "-"), "euclidean": ("tab:orange", "--"),
-              "quadratic": ("tab:green", "-."), "mahalanobis": ("tab:purple", ":"),
-              "chi2_1": ("tab:brown", "-"), "chi2_2": ("tab:pink", "--"), "kld": ("black", "-")}
-    for X in sorted(report.measures, key=lambda x: -report.auc[x]):
-        fpr, tpr, _ = report.roc[X]
-        colour, ls = styles.get(X, (None, "-"))
-        ax.plot(fpr, tpr, ls, color=colour, lw=2.0 if X == "kld" else 1.4,
-                label=f"{MEASURE_NAMES[X][0]}  (AUC {report.auc[X]:.3f})")
-    ax.plot([0, 1], [0, 1], color="0.6", ls="--", lw=0.8, label="chance")
-    ax.set_xlim(0, 1)
-    ax.set_ylim(0, 1.01)
-    ax.set_aspect("equal")
-    ax.grid(alpha=0.3)
-    ax.set_xlabel("false positive rate")
-    ax.set_ylabel("true positive rate")
     n, m = report.truth.shape
-    ax.set_title(f"ROC, noisy N against library L ({n} x {m} pairs, "
-                 f"{int(report.truth.sum())} true matches)", fontsize=9)
-    ax.legend(loc="lower right", fontsize=8, framealpha=0.9)
+    roc_panel(fig.add_subplot(111), report.roc, report.auc,
+              f"ROC, noisy N against library L ({n} x {m} pairs, {int(report.truth.sum())} true matches)")
     fig.tight_layout()
     save_figure(fig, path)
     return path

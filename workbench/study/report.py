@@ -16,10 +16,6 @@ from workbench.shape.distances import MEASURES
 
 __all__ = ["auc_rows", "write_measures_report", "write_boost_report", "conditions_table"]
 
-_STYLE = {"intersection": ("tab:blue", "-"), "euclidean": ("tab:orange", "--"), "quadratic": ("tab:green", "-."),
-          "mahalanobis": ("tab:purple", ":"), "chi2_1": ("tab:brown", "-"), "chi2_2": ("tab:pink", "--"),
-          "kld": ("black", "-")}
-
 
 def _md_table(head: list, rows: list) -> str:
     out = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
@@ -56,31 +52,19 @@ def _figure3_cvh(path: Path, psi_truth: np.ndarray, psi: dict, info: dict) -> Pa
 def _roc_cvh(path: Path, N, L, G, auc: dict) -> Path:
     from workbench.plots import figure, save_figure
     from workbench.shape.evaluate import roc_curve, similarity_matrix
-    from workbench.shape.measures import MEASURE_NAMES
+    from workbench.shape.measures import roc_panel
 
     fig = figure(figsize=(6.0, 6.0), dpi=110)
-    ax = fig.add_subplot(111)
-    for X in sorted(MEASURES, key=lambda x: -auc[x]):
-        fpr, tpr, _ = roc_curve(similarity_matrix(X, N, L, library=L), G)
-        c, ls = _STYLE[X]
-        ax.plot(fpr, tpr, ls, color=c, lw=2.0 if X == "kld" else 1.3, label=f"{MEASURE_NAMES[X][0]}  (AUC {auc[X]:.3f})")
-    ax.plot([0, 1], [0, 1], color="0.6", ls="--", lw=0.8, label="chance")
-    ax.set_xlim(0, 1)
-    ax.set_ylim(0, 1.01)
-    ax.set_aspect("equal")
-    ax.grid(alpha=0.3)
-    ax.set_xlabel("false positive rate")
-    ax.set_ylabel("true positive rate")
-    ax.set_title(f"ROC on CVH volumes: {N.shape[0]} in-library player-frames x {L.shape[0]} states, "
-                 f"{int(G.sum())} true matches", fontsize=8)
-    ax.legend(loc="lower right", fontsize=7, framealpha=0.9)
+    roc = {X: roc_curve(similarity_matrix(X, N, L, library=L), G) for X in MEASURES}
+    roc_panel(fig.add_subplot(111), roc, auc, f"ROC on CVH volumes: {N.shape[0]} in-library player-frames x "
+              f"{L.shape[0]} states, {int(G.sum())} true matches", fontsize=8)
     fig.tight_layout()
     return save_figure(fig, path)
 
 
 def _sweep_figure(path: Path, rows: list) -> Path:
     from workbench.plots import figure, save_figure
-    from workbench.shape.measures import MEASURE_NAMES
+    from workbench.shape.measures import MEASURE_NAMES, MEASURE_STYLES
 
     readings = list(dict.fromkeys(r["reading"] for r in rows))
     offsets = sorted({r["offset_m"] for r in rows})
@@ -92,7 +76,7 @@ def _sweep_figure(path: Path, rows: list) -> Path:
             sel = sorted((r for r in rows if r["reading"] == rd and r["offset_m"] == off), key=lambda r: r["density"])
             d = [r["density"] for r in sel]
             for X in MEASURES:
-                c, ls = _STYLE[X]
+                c, ls = MEASURE_STYLES[X]
                 ax.plot(d, [r["auc"][X] for r in sel], ls, marker="o", ms=3, color=c, lw=1.8 if X == "kld" else 1.1,
                         label=MEASURE_NAMES[X][0])
             ax.axhline(0.5, color="0.7", lw=0.6, ls=":")
@@ -113,7 +97,7 @@ def _sweep_figure(path: Path, rows: list) -> Path:
 
 def _choices_figure(path: Path, result: dict) -> Path:
     from workbench.plots import figure, save_figure
-    from workbench.shape.measures import MEASURE_NAMES
+    from workbench.shape.measures import MEASURE_NAMES, MEASURE_STYLES
 
     fig = figure(figsize=(13.0, 4.2), dpi=100)
     axs = fig.subplots(1, 3)
@@ -123,7 +107,7 @@ def _choices_figure(path: Path, result: dict) -> Path:
         x = np.arange(len(rows))
         w = 0.8 / len(MEASURES)
         for k, X in enumerate(MEASURES):
-            ax.bar(x + (k - 3) * w, [r["auc"][X] for r in rows], w, color=_STYLE[X][0], label=MEASURE_NAMES[X][0])
+            ax.bar(x + (k - 3) * w, [r["auc"][X] for r in rows], w, color=MEASURE_STYLES[X][0], label=MEASURE_NAMES[X][0])
         ax.set_xticks(x, labels, fontsize=7, rotation=20)
         ax.set_ylim(0.3, 1.0)
         ax.axhline(0.5, color="0.6", lw=0.6, ls=":")
@@ -135,7 +119,7 @@ def _choices_figure(path: Path, result: dict) -> Path:
     for rows, ls, name in ((result["choices"]["eps"], "-", "CVH"), (result["section43_eps"], "--", "section 4.3 model")):
         e = [r["eps"] for r in rows]
         for X in ("kld", "chi2_1"):
-            ax.semilogx(e, [r["auc"][X] for r in rows], ls, marker="o", ms=3, color=_STYLE[X][0],
+            ax.semilogx(e, [r["auc"][X] for r in rows], ls, marker="o", ms=3, color=MEASURE_STYLES[X][0],
                         label=f"{MEASURE_NAMES[X][0]} ({name})")
     ax.set_xlabel("eps (added to every bin)", fontsize=8)
     ax.set_ylabel("AUC", fontsize=8)
