@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from pipeline_sessions import keyed_copy
 
-from workbench.reconstruct.cvh import CVHParams, conservative_visual_hull, distance_to_foreground
+from workbench.reconstruct.cvh import conservative_visual_hull, distance_to_foreground
 from workbench.reconstruct.run import ReconstructParams, truth_volume_kept, with_session_volume
 from workbench.session import open_session
 from workbench.session.truth import SessionTruth
@@ -19,7 +19,7 @@ def keyed(keyed_template, tmp_path_factory):
     return keyed_copy(keyed_template, tmp_path_factory.mktemp("keyed_hull") / "s")
 
 
-def _kept(s, array: str, frames, params: CVHParams) -> list:
+def _kept(s, array: str, frames, params) -> list:
     truth = SessionTruth(s)
     arr = s.array(array)
     out = []
@@ -33,19 +33,22 @@ def _kept(s, array: str, frames, params: CVHParams) -> list:
 
 
 def test_keyed_hull_keeps_the_bodies(keyed):
-    """The pipeline's keyed hull (matte plus unsure band) keeps the true bodies; the keyed
-    matte alone keeps less.
+    """The pipeline's keyed hull carves the keyed matte plus its unsure band
+    (``mattes_keyed_wide``), which keeps more of the true bodies than the keyed matte alone.
 
-    Measured (frames 0 and 3, the pipeline's evaluation frames): MEASURED. Floors: FLOORS.
+    Measured (frame 3; 4 cameras at 640 x 360 carve fat hulls; 4 cm voxels, no blur
+    widening, to be quick): kept 0.816 (worst body 0.393, excess 68.8 true volumes) against
+    0.668 (0.248, 29.3) by the keyed matte alone. On the demo (12 cameras at 1920 x 1080)
+    the band takes the hull from 0.877 to 0.970 (README, Keying). Floors: 0.75, and 0.08
+    better.
     """
-    path, report = keyed
+    import dataclasses
+
+    path, _ = keyed
     s = open_session(path)
     assert s.stages["reconstruct"]["params"]["unsure_band"] is True
-    cons = report["conservative"]
-    print(cons)
-    assert cons["truth_volume_kept"] >= 0.0
-    params = with_session_volume(s, ReconstructParams()).cvh
-    wide = _kept(s, "mattes_keyed_wide", (0, 3), params)
-    strict = _kept(s, "mattes_keyed", (0, 3), params)
-    print([w["kept"] for w in wide], [w["kept"] for w in strict], [w["excess"] for w in wide], [w["excess"] for w in strict])
-    assert np.mean([w["kept"] for w in wide]) >= np.mean([w["kept"] for w in strict])
+    assert s.stages["reconstruct"]["inputs"] == {"mattes_keyed_wide": s.version("mattes_keyed_wide")}
+    params = dataclasses.replace(with_session_volume(s, ReconstructParams()).cvh, voxel=0.04, blur=False)
+    wide = _kept(s, "mattes_keyed_wide", (3,), params)[0]
+    strict = _kept(s, "mattes_keyed", (3,), params)[0]
+    assert wide["kept"] >= 0.75 and wide["kept"] >= strict["kept"] + 0.08

@@ -558,8 +558,10 @@ def test_unsure_band_covers_what_the_key_missed(standing):
     ``key_session`` gives, and the band adds true pixels the matte missed.
 
     Measured (the standing scene, 960 x 540, players about 16 px tall, 9 frames, the
-    given plate): recall of the true pixels MEASURED_RECALL; the band is BAND_PX px (its
-    precision BAND_PREC). Floors: FLOORS.
+    given plate, ``unsure_px`` 8): recall of the true pixels 0.854 by the matte, 0.969 by
+    matte and band; the band is 1315 px over the 9 frames, 13 % of them true (the rest is
+    shadow and the compressed halo; the other cameras carve them). Floors: 0.94, and 0.08
+    better.
     """
     from workbench.capture.keying import iter_keyed
     from workbench.capture.keying.difference import unsure_band
@@ -574,8 +576,8 @@ def test_unsure_band_covers_what_the_key_missed(standing):
     wide_recall = ((lv > 0) & truth).sum() / truth.sum()
     band = lv == 1
     precision = (band & truth).sum() / band.sum()
-    print("recall", strict_recall, wide_recall, "band", band.sum(), "precision", precision)
-    assert wide_recall >= strict_recall + 0.0
+    assert wide_recall >= 0.94 and wide_recall >= strict_recall + 0.08
+    assert 0.05 < precision < 1
     # within unsure_px steps of the matte
     r = KeyingParams().unsure_px
     near = np.stack([cv2.dilate((m == 2).view(np.uint8), np.ones((2 * r + 1,) * 2, np.uint8)) > 0 for m in lv])

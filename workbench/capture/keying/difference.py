@@ -220,10 +220,11 @@ def unsure_band(frame: np.ndarray, matte: np.ndarray, background_at, params: Key
     carves with the matte plus this band: the pixels within ``unsure_px`` (8-connected
     steps through the band) of the matte whose weighted YCrCb colour (chroma weighted by
     ``unmix_chroma``) differs from the background's by more than ``unsure_diff`` grey
-    levels, or which have no background colour, and that are not a plain shadow of the
-    background (its colour scaled by ``unsure_shadow_ratio``..1.05 within the shadow
-    residual of :func:`unmix_key`): the key's shadows reach down to ``shadow_min_ratio``,
-    and dark kit mixed with grass falls between the two.
+    levels, or which have no background colour. With ``unsure_shadow_ratio`` > 0 a plain
+    shadow of the background (its colour scaled by ``unsure_shadow_ratio``..1.05 within
+    the shadow residual of :func:`unmix_key`) is left out; by default (0) shadows next to
+    the matte are unsure too: dark kit mixed with grass looks like one, and the other
+    cameras carve a shadow down to its footprint on the floor.
 
     Parameters
     ----------

@@ -237,11 +237,15 @@ def _background_at(plate: WarpedPlate | None):
         if plate is None:
             return np.full((len(ys), 3), np.nan, np.float32)
         smp, val = warped_samples(np.stack([xs, ys], axis=1), plate.frames, plate.homographies)
-        s = np.where(val[..., None], smp.astype(np.float32), np.nan)
         out = np.full((len(ys), 3), np.nan, np.float32)
-        has = val.any(axis=0)
+        nv = val.sum(axis=0)
+        has = nv > 0
         if has.any():
-            out[has] = np.nanmedian(s[:, has], axis=0)
+            # the per-channel median of the valid samples (invalid ones sorted last)
+            s = np.where(val[:, has, None], smp[:, has].astype(np.uint16), np.uint16(256))
+            s.sort(axis=0)
+            n, i = nv[has], np.arange(int(has.sum()))
+            out[has] = (s[(n - 1) // 2, i].astype(np.float32) + s[n // 2, i].astype(np.float32)) * np.float32(0.5)
         return out
 
     return at

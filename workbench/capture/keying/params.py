@@ -249,9 +249,9 @@ class KeyingParams:
     stood_area: float = 0.5
     operator_key: str = "rules"
     refine_px: int = 1
-    unsure_px: int = 6
+    unsure_px: int = 8
     unsure_diff: float = 8.0
-    unsure_shadow_ratio: float = 0.5
+    unsure_shadow_ratio: float = 0.0
 
     def __post_init__(self):
         if self.floor not in FLOORS:
