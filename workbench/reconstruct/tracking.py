@@ -12,9 +12,13 @@ Linking (:func:`track_components`)
         ``cost = |horizontal centroid - prediction| (m) + w_volume * |V - V_ref| / V_ref``
 
     where ``V_ref`` is the track's running single-player volume, gated by a maximum speed
-    (``slack + max_speed * dt * frames since last seen``, capped at ``max_gate``). Pairs are
-    taken cheapest first (``method="greedy"``, the paper's algorithm: transparent, and on
-    players metres apart it agrees with the optimal one-to-one assignment);
+    (``slack + max_speed * dt * frames since last seen``, capped at ``max_gate``), and never
+    to a component under ``min_match_fraction`` (0.25) of ``V_ref``: a piece that small is
+    not the player alone (a hand, or ghost volume split off by a faulty camera's cut), and a
+    track that took it would leave its player's merged component to the other track, then
+    take the wrong part when the two separate (it is left without a component instead, and
+    shares the merged one: see Merges). Pairs are taken cheapest first (``method="greedy"``,
+    the paper's algorithm: transparent, and on players metres apart it agrees with the optimal one-to-one assignment);
     ``method="hungarian"`` uses :func:`scipy.optimize.linear_sum_assignment` on the same gated
     costs instead. Horizontal distance, because a hull's centroid rises and falls with the
     pose (a crouch moves it 0.3 m) and says nothing about identity.
@@ -51,7 +55,10 @@ Births and deaths
     player) keeps a chain going but starts no track, where it would otherwise share the
     player's component whenever the two touch and take the player's identity now and then
     (16 of the 23 identity switches of a 29-player scene with four wrongly framed cameras).
-    A chain still too small goes on and may become a track later. Tracks never die: a
+    A chain still too small goes on and may become a track later; and at the end, a track
+    whose components, where it has one alone, are under ``birth_volume_fraction`` of the
+    tracks' typical one (the median of that figure over the tracks) is dropped as ghost
+    volume too (:func:`_drop_satellites`). Tracks never die: a
     track without a component keeps predicting (velocity extrapolated for at most
     ``coast_frames``) and can be picked up again within its growing gate. At the end, tracks observed in fewer than
     ``min_observed`` frames are dropped; the others span the sequence: gaps between
@@ -126,6 +133,7 @@ class TrackerParams:
     merge_velocity_alpha: float = 0.3 # EMA weight of a k-means position's velocity
     fragment_radius: float = 0.5      # m
     fragment_fraction: float = 0.5
+    min_match_fraction: float = 0.25    # a component under this share of a track's V_ref is not its player alone
     birth_volume_fraction: float = 0.5  # chain's median volume / its frames' median component volume, at least
     crowd_ratio: float = 1.7
 
@@ -169,11 +177,13 @@ def _pairs(cost: np.ndarray, method: str) -> list[tuple[int, int]]:
 
 
 def _cost(pred: np.ndarray, vref: np.ndarray, gate: np.ndarray, cen: np.ndarray, vol: np.ndarray,
-          w_volume: float) -> np.ndarray:
+          w_volume: float, min_fraction: float = 0.0) -> np.ndarray:
     d = np.sqrt(((pred[:, None, :2] - cen[None, :, :2]) ** 2).sum(-1))
     rv = np.minimum(np.abs(vol[None] - vref[:, None]) / np.maximum(vref[:, None], 1e-9), 2.0)
     c = d + w_volume * rv
     c[d > gate[:, None]] = np.inf
+    if min_fraction > 0:
+        c[vol[None] < min_fraction * vref[:, None]] = np.inf
     return c
 
 
@@ -281,7 +291,7 @@ def _link(frames: list, dt: float, p: TrackerParams) -> list[_Track]:
             gap = np.array([t - tr.last_t for tr in tracks])
             gate = np.minimum(p.slack + p.max_speed * dt * gap, p.max_gate)
             vref = np.array([tr.vref for tr in tracks])
-            for a, b in _pairs(_cost(pred, vref, gate, cen, vol, p.w_volume), p.method):
+            for a, b in _pairs(_cost(pred, vref, gate, cen, vol, p.w_volume, p.min_match_fraction), p.method):
                 claim[b] = [a]
                 free[b] = False
             if p.merges and claim:
@@ -389,7 +399,45 @@ def _link(frames: list, dt: float, p: TrackerParams) -> list[_Track]:
     # a sequence shorter than the birth delay: its full-length chains are tracks
     T = len(frames)
     tracks += [ch for ch in chains if len(ch.obs) >= min(p.birth_frames, T) and len(ch.obs) == T]
-    return [tr for tr in tracks if len(tr.obs) >= min(p.min_observed, T)]
+    tracks = [tr for tr in tracks if len(tr.obs) >= min(p.min_observed, T)]
+    return _drop_satellites(tracks, p.birth_volume_fraction)
+
+
+def _alone_volume(tr: _Track) -> float:
+    """Median volume (m^3) of a track's components over the frames it has one alone; NaN if none."""
+    v = [o[2] for o in tr.obs.values() if not o[5]]
+    return float(np.median(v)) if v else float("nan")
+
+
+def _drop_satellites(tracks: list[_Track], fraction: float) -> list[_Track]:
+    """Tracks of ghost volume beside players, dropped at the end of the sequence.
+
+    A track whose components, over the frames it has one alone, have a median volume
+    under ``fraction`` of the median of that figure over all tracks (a player's hull) is
+    not a player: ghost volume or a carved-off piece that stayed beside a player and
+    shared its component now and then. It is dropped; in the frames where it shared a
+    component, the tracks left sharing it with no one else have that component alone
+    (their k-means part's position is kept, the merge flag cleared).
+    """
+    if fraction <= 0 or len(tracks) < 3:
+        return tracks
+    own = np.array([_alone_volume(tr) for tr in tracks])
+    ref = np.nanmedian(own) if np.isfinite(own).any() else np.nan
+    if not np.isfinite(ref):
+        return tracks
+    kept = [tr for tr, v in zip(tracks, own) if not (np.isfinite(v) and v < fraction * ref)]
+    if len(kept) == len(tracks):
+        return kept
+    users: dict = {}
+    for k, tr in enumerate(kept):
+        for t, o in tr.obs.items():
+            if o[5]:
+                users.setdefault((t, o[0]), []).append(k)
+    for (t, _lab), ks in users.items():
+        if len(ks) == 1:
+            lab, c, _v, cc, cv, _m = kept[ks[0]].obs[t]
+            kept[ks[0]].obs[t] = (lab, c, cv, cc, cv, False)
+    return kept
 
 
 def track_components(frames: list, rate_hz: float, *, track_ball: bool = True, ball_max_speed: float = 40.0,
