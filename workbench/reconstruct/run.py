@@ -125,15 +125,20 @@ def truth_volume_kept(hull: Hull, bodies: list[np.ndarray]) -> dict:
         ``kept_min``, ``excess`` (hull voxels outside every body, as a multiple of the
         true volume), ``hull_m3``, ``truth_m3``.
     """
-    hk = _keys(hull.indices)
+    hk = np.unique(_keys(hull.indices))     # sorted once; each body is looked up in it
+
+    def member(k):
+        pos = np.minimum(np.searchsorted(hk, k), max(len(hk) - 1, 0))
+        return hk[pos] == k if len(hk) else np.zeros(len(k), bool)
+
     per = []
     tk = []
     for b in bodies:
         k = _keys(b)
         tk.append(k)
-        per.append(float(np.isin(k, hk).mean()) if len(k) else 1.0)
+        per.append(float(member(k).mean()) if len(k) else 1.0)
     allt = np.unique(np.concatenate(tk)) if tk else np.zeros(0, np.int64)
-    inside = np.isin(allt, hk).sum()
+    inside = member(allt).sum()
     n_true = len(allt)
     v3 = hull.voxel ** 3
     return {"kept": float(inside / n_true) if n_true else 1.0, "kept_per_body": per,
