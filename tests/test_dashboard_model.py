@@ -695,3 +695,47 @@ def test_timeline_lanes_show_tracks_hits_labels_and_seek(model):
 
     lanes._tap(Tap)
     assert m.selected == other and m.frame == 5 and lanes.cursor.location == 5.5
+
+
+def test_review_grid_filters_crops_poses_and_opens(model, monkeypatch):
+    """The review grid: one cell per (player, due frame), filtered by label, judge, disagreement
+    and miss; a crop of the footage by the track's projected box and the matched pose; a
+    click opens that player-frame; hidden, it draws nothing."""
+    from workbench.dashboard.review import ReviewView, filter_rows, player_box, review_rows
+
+    m = model
+    a, b = m.player_ids[0], m.player_ids[1]
+    judge = {"every": 10, "methods": {m.method: [{"track_id": a, "t": 0, "label": "near"},
+                                                  {"track_id": b, "t": 10, "label": "miss"}]}}
+    monkeypatch.setattr(m.shared, "judge", lambda: judge)
+    m.annotate("exact", a, 0)
+    m.annotate("exact", b, 10)
+    rows = review_rows(m)
+    assert len(rows) == 2 * len(m.player_ids)                 # 20 frames, every 10th: frames 0 and 10
+    assert {(r["track_id"], r["t"]) for r in filter_rows(rows, label="exact")} == {(a, 0), (b, 10)}
+    assert {(r["track_id"], r["t"]) for r in filter_rows(rows, show="disagreement")} == {(a, 0), (b, 10)}
+    assert [(r["track_id"], r["t"]) for r in filter_rows(rows, show="miss")] == [(b, 10)]
+    assert [(r["track_id"], r["t"]) for r in filter_rows(rows, judge="near")] == [(a, 0)]
+    assert len(filter_rows(rows, label="unlabelled")) == len(rows) - 2
+    with pytest.raises(ValueError, match="review filter label='hit'"):
+        filter_rows(rows, label="hit")
+    # the projected box holds the track's label point (above the head) and its feet
+    s, tr = m.session, m.tracks
+    cam = s.camera(m.camera, 0)
+    box, vis = player_box(cam, tr.centroid[0, tr.index(a)])
+    assert vis and box[2] > box[0] and box[3] > box[1]
+    ov = m.camera_overlay(0)
+    lab = [d for d in ov["labels"] if d["id"] == a][0]
+    for u, v in (lab["uv"], lab["foot"]):
+        assert box[0] <= u <= box[2] and box[1] <= v <= box[3]
+    rv = ReviewView(m)
+    rv.update()                                               # hidden: nothing drawn
+    assert rv.grid.cells == []
+    rv.set_active(True)
+    assert len(rv.grid.cells) == len(rows) and len({c["crop"] for c in rv.grid.cells}) == len(rows)
+    assert all(c["crop"].startswith("data:image/jpeg") and c["pose"].startswith("data:image/png")
+               for c in rv.grid.cells)
+    rv.show.value = "miss"                                    # a filter changes what the grid shows
+    assert [(c["track_id"], c["t"]) for c in rv.grid.cells] == [(b, 10)]
+    rv.grid._handle_msg({"track_id": b, "t": 10})             # a click opens that player-frame
+    assert m.selected == b and m.frame == 10

@@ -60,6 +60,7 @@ class Dashboard:
         from workbench.dashboard.camera_view import CameraView
         from workbench.dashboard.matching_view import MatchingView
         from workbench.dashboard.model import DashboardModel
+        from workbench.dashboard.review import ReviewView
         from workbench.dashboard.timeline_lanes import TimelineLanes
         from workbench.dashboard.timeline_view import TimelineView
         from workbench.dashboard.tracks_view import TracksView
@@ -79,6 +80,7 @@ class Dashboard:
         self.matching = MatchingView(m)
         self.tracks = TracksView(m)
         self.annotate = AnnotateView(m)
+        self.review = ReviewView(m)
         self.keys = KeyListener(width=0, height=0, margin=0)
         self.keys.on_key(self._key)
         self.status = pn.pane.HTML("", sizing_mode="stretch_width", css_classes=["wb-status"])
@@ -101,8 +103,10 @@ class Dashboard:
         # as tabs under Table 1, which stays in view
         left = pn.Column(self.camera.panel, pn.Row(self.scene.panel, self.pose.panel), width=740,
                          css_classes=["wb-left"])
-        self.side = pn.Tabs(("Tracks", self.tracks.panel), ("Annotate", self.annotate.panel), dynamic=False,
-                            css_classes=["wb-side-tabs"], width=400)
+        self.side = pn.Tabs(("Tracks", self.tracks.panel), ("Annotate", self.annotate.panel),
+                            ("Review", self.review.panel), dynamic=False, css_classes=["wb-side-tabs"], width=400)
+        # the review grid draws only while its tab is shown
+        self.side.param.watch(lambda e: self.review.set_active(e.new == 2), "active")
         side = pn.Column(self.annotate.table, self.side, pn.layout.Divider(), self.annotate.agree, width=410,
                          css_classes=["wb-side"])
         main = pn.FlexBox(left, side, self.matching.panel, flex_wrap="wrap", align_content="flex-start",
