@@ -203,8 +203,11 @@ def test_merge_updates_track_list_and_matching(page, url, root):
     page.wait_for_function(
         "([f, n]) => eval(f)('table.wb-tracks').some(e => e.dataset.count === String(n))",
         arg=[FIND_ALL_JS, n0 - 1], timeout=60000)
+    # the status line says so until the re-match's end replaces it (a few seconds on a loaded
+    # box: it may be gone already); the undo button keeps it
     status = _text(page, ".wb-status-line")
-    assert "merged track 5 into track 0" in status
+    assert "merged track 5 into track 0" in status or "re-matched" in status, status
+    assert "merged track 5 into track 0" in _text(page, ".wb-undo button")
     # the re-match runs in the background, then the matching panels and the list update
     job = _wait_job_done(page)
     assert "re-matched 1 track" in job
@@ -397,4 +400,33 @@ def test_a_clutter_track_has_no_proxy(page, url):
     names = _gl(page, "wb-3d")[3].split()
     assert f"hull:{tid}" in names and f"proxy:{tid}" not in names
     assert sum(n.startswith("proxy:") for n in names) >= 3, names
+    assert not page.errors
+
+
+_CELLS_JS = """(f) => eval(f)('.wb-review-cell').map(c => [Number(c.dataset.track), Number(c.dataset.frame),
+  c.dataset.judge, c.querySelector('img').src.length])"""
+
+
+def test_review_grid_filters_and_opens_a_player_frame(page, url):
+    """The review grid beside Table 1: a filter changes which crops it shows; a click on a
+    cell opens that player-frame."""
+    _open(page, url)
+    page.locator(".bk-tab", has_text="Review").click()
+    page.wait_for_function("(f) => eval(f)('.wb-review-cell').length > 0", arg=FIND_ALL_JS, timeout=60000)
+    every = page.evaluate(_CELLS_JS, FIND_ALL_JS)
+    judged = sorted({c[2] for c in every if c[2]})
+    assert judged, "the demo's judge labelled no cell"
+    assert all(c[3] > 1000 for c in every)                     # each cell shows a crop of the footage
+    pick = judged[-1]
+    page.locator(".wb-review-judge select").select_option(pick)
+    page.wait_for_function("([f, n]) => eval(f)('.wb-review-cell').length !== n", arg=[FIND_ALL_JS, len(every)],
+                           timeout=30000)
+    kept = page.evaluate(_CELLS_JS, FIND_ALL_JS)
+    assert kept and all(c[2] == pick for c in kept)
+    assert {tuple(c[:2]) for c in kept} == {tuple(c[:2]) for c in every if c[2] == pick}
+    tid, t = next((c[0], c[1]) for c in kept if c[1] != 0)
+    page.locator(f".wb-review-cell[data-track='{tid}'][data-frame='{t}']").first.click()
+    wait_frame(page, t, timeout_ms=30000)
+    page.wait_for_function("([f, id]) => eval(f)('.wb-pose-caption').some(e => e.textContent.includes('track ' + id + ' '))",
+                           arg=[FIND_ALL_JS, tid], timeout=20000)
     assert not page.errors

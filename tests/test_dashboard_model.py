@@ -586,9 +586,13 @@ def test_3d_views_change_with_the_frame(model):
     assert set(xa) == {f"hull:{x['id']}" for x in a["meshes"]} | {f"proxy:{x['id']}" for x in a["proxies"]}
     hull = next(iter(k for k in xa if k.startswith("hull:")))
     assert xa[hull]["pos"] != xb[hull]["pos"]                  # the same actor, new vertices
-    P = np.frombuffer(base64.b64decode(xa[hull]["pos"]), np.float32).reshape(-1, 3)
+    # uint16 steps over the points' box (half the bytes of float32), decoded as the browser does
+    q = np.asarray(xa[hull]["q"])
+    P = q[:3] + q[3:] * np.frombuffer(base64.b64decode(xa[hull]["pos"]), np.uint16).reshape(-1, 3)
     src = next(x for x in a["meshes"] if f"hull:{x['id']}" == hull)
-    assert np.allclose(P, src["points"]) and xa[hull]["n"] == src["faces"].size
+    assert np.abs(P - src["points"]).max() <= 0.5 * q[3:].max() + 1e-6 and q[3:].max() < 1e-3
+    idx = np.frombuffer(base64.b64decode(xa[hull]["idx"]), np.uint16 if xa[hull]["i16"] else np.uint32)
+    assert np.array_equal(idx.reshape(-1, 3), src["faces"]) and xa[hull]["n"] == src["faces"].size
     tid = a["proxies"][0]["id"]
     dimmed = scene_actors(a, kinds={tid: "clutter"})
     assert f"proxy:{tid}" not in dimmed

@@ -15,6 +15,7 @@ step) reach the browser as one message.
 from __future__ import annotations
 
 import html
+import os
 import sys
 import time
 import traceback
@@ -25,7 +26,10 @@ from panel.io import hold
 from workbench.dashboard.roots import NotASession, Refused, SessionRoot
 from workbench.errors import DataError
 
-__all__ = ["make_app", "Dashboard", "error_page"]
+__all__ = ["make_app", "Dashboard", "error_page", "TIMING"]
+
+TIMING = bool(os.environ.get("WB_DASH_TIMING"))
+"""``WB_DASH_TIMING=1`` in the server's environment: each key's time goes to the server's log."""
 
 CSS = """
 .wb-header h2 { margin: 2px 0; font-size: 18px; }
@@ -225,11 +229,16 @@ class Dashboard:
     def _key(self, key: str, n: int = 1) -> None:
         from workbench.session.annotations import KEYS
 
+        t0 = time.perf_counter()
         with hold():
             if key in KEYS:
                 self.annotate.label(KEYS[key])
             else:
                 self.model.key(key, n)
+            t1 = time.perf_counter()
+        if TIMING:        # the step's time in Python, and with its message made (on leaving hold)
+            print(f"wb-timing key {key!r} x{n}: views {1000 * (t1 - t0):.1f} ms, with the message "
+                  f"{1000 * (time.perf_counter() - t0):.1f} ms", file=sys.stderr, flush=True)
 
     def _playing(self, playing: bool) -> None:
         if playing and self._doc is not None:

@@ -44,14 +44,21 @@ class CameraView:
     def update(self) -> None:
         m = self.model
         t = m.frame
-        ov = m.camera_overlay(t, proxies=self.show_proxies.value)
+        # the picture under the overlay (the frame scaled, the matte tinted) comes from the
+        # shared cache, made ahead in the background for the next frames
+        ov = m.camera_overlay(t, proxies=self.show_proxies.value, pixels=False)
         self._last = ov
+        base, note = m.shared.camera_base(t, m.camera, self.width, self.show_matte.value)
+        if note and note != "no footage":
+            m.status(note, "warning")
         img = compose_camera_image(ov, self.width, matte=self.show_matte.value, labels=self.show_labels.value,
-                                   proxies=self.show_proxies.value)
+                                   proxies=self.show_proxies.value, base=base.copy())
         self.image.show(encode_jpeg(img, 85), t, alt=f"{ov['camera']} frame {t}")
+        m.shared.prefetch_camera(t, m.camera, self.width, self.show_matte.value,
+                                 ahead=12 if m.timeline.playing else 4)
         n_vis = sum(1 for lab in ov["labels"] if lab["visible"])
         sel = "" if m.selected is None else f" · selected <b>track {m.selected}</b>"
-        what = "frame" if ov["frame"] is not None else "no footage"
+        what = "frame" if not note else note
         self.cap.object = caption(
             f"{ov['camera']} ({ov['kind']}) · frame {t} · {what}, matte in magenta, {n_vis} tracks in view, "
             f"{len(ov['skeletons'])} proxies ({m.method}){sel} · click a player to select, wheel to zoom", t,

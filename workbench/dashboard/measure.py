@@ -10,8 +10,9 @@ Copies ``SESSION`` to a temporary folder (``--in-place``: serve it as it is), se
   after one warm-up step. Each step is timed in the page from the key event until every
   panel's *content* differs from what it showed before the key: the camera view's picture
   (its data), and the pixels of the 3-D view, the pose view and the Psi, emission and
-  lambda plots (each canvas drawn at half size into a 2-D canvas and hashed, on every
-  animation frame). Attributes such as ``data-frame`` are not looked at. A panel whose
+  lambda plots (each canvas drawn at a quarter of its size, half for small ones, into a 2-D
+  canvas and hashed, on every animation frame; each panel's elements are looked up once,
+  not on every frame). Attributes such as ``data-frame`` are not looked at. A panel whose
   content has not changed after 15 s counts as unchanged for that step;
 - plays from the first frame (space) for ``--play`` seconds or until playback stops at the
   last frame, and counts the distinct pictures the camera view and the 3-D view showed:
@@ -62,7 +63,10 @@ CONTENT_JS = """
     let h = 0, n = 0;
     for (const c of canvases) {
       if (!c.width || !c.height) continue;
-      const w = Math.max(1, c.width >> 1), hh = Math.max(1, c.height >> 1);
+      // a quarter of each side (half for small canvases): a moved marker or a new picture
+      // still changes the hash, at a sixteenth of the pixels read on every animation frame
+      const k = c.width >= 160 && c.height >= 160 ? 2 : 1;
+      const w = Math.max(1, c.width >> k), hh = Math.max(1, c.height >> k);
       small.width = w; small.height = hh; g.drawImage(c, 0, 0, w, hh);
       const d = g.getImageData(0, 0, w, hh).data;
       for (let i = 0; i < d.length; i += 4) h = (Math.imul(h, 16777619) ^ (d[i] | (d[i + 1] << 8) | (d[i + 2] << 16))) | 0;
@@ -74,14 +78,26 @@ CONTENT_JS = """
   // three Bokeh figures in page order
   const order = ['wb-psi', 'wb-emission', 'wb-lambda'];
   const host = (cls) => findAll('.' + cls)[0] || findAll('.bk-Figure')[order.indexOf(cls)];
-  return {
-    camera: () => { const i = findAll('img.wb-camera')[0]; return i && i.complete && i.naturalWidth ? i.src : null; },
-    '3d': () => digest(findAll('canvas.wb-3d')),
-    pose: () => digest(findAll('canvas.wb-pose')),
-    psi: () => { const h = host('wb-psi'); return h ? digest(within(h, 'canvas')) : null; },
-    emission: () => { const h = host('wb-emission'); return h ? digest(within(h, 'canvas')) : null; },
-    lambda: () => { const h = host('wb-lambda'); return h ? digest(within(h, 'canvas')) : null; },
+  // each panel's elements are looked up once (walking every shadow root on every animation
+  // frame cost the page more than the dashboard's own drawing), and again only when one of
+  // them has left the page (a panel that rebuilt itself)
+  const find = {
+    camera: () => findAll('img.wb-camera').slice(0, 1),
+    '3d': () => findAll('canvas.wb-3d'),
+    pose: () => findAll('canvas.wb-pose'),
+    psi: () => { const h = host('wb-psi'); return h ? within(h, 'canvas') : []; },
+    emission: () => { const h = host('wb-emission'); return h ? within(h, 'canvas') : []; },
+    lambda: () => { const h = host('wb-lambda'); return h ? within(h, 'canvas') : []; },
   };
+  const els = {};
+  const get = (k) => {
+    let e = els[k];
+    if (!e || !e.length || e.some(x => !x.isConnected)) e = els[k] = find[k]();
+    return e;
+  };
+  const C = {camera: () => { const i = get('camera')[0]; return i && i.complete && i.naturalWidth ? i.src : null; }};
+  for (const k of ['3d', 'pose', 'psi', 'emission', 'lambda']) C[k] = () => digest(get(k));
+  return C;
 })()
 """.replace("FIND_ALL", FIND_ALL_JS.strip())
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from workbench.dashboard.events import Observable, subscribe
+from workbench.dashboard.lru import LRU
 from workbench.dashboard.scene import bones, project, track_colour
 from workbench.dashboard.timeline import Timeline
 from workbench.render.split import matte_source
@@ -32,6 +33,7 @@ __all__ = ["DashboardModel", "METHOD_ORDER"]
 METHOD_ORDER = ("shape", "action", "action+pose", "action+pose+smooth")
 DEFAULT_METHOD = "action+pose"
 POSE_OFFSET_M = 1.1
+_NONE = object()          # a cached "no proxy"
 
 
 class DashboardModel(Observable):
@@ -59,6 +61,9 @@ class DashboardModel(Observable):
         self.selected: int | None = None
         self.method = DEFAULT_METHOD
         self._seen = (shared.revision, shared.annotations.revision(), shared.job.counter)
+        # placed proxies: {(matches key, pending, method, track, frame): (J, 3) or _NONE}; a
+        # frame step needs each twice (the camera view and the 3-D view)
+        self._proxies = LRU(4096)
         tr = shared.tracks()
         if tr is not None and tr.n_tracks:
             self.selected = self.player_ids[0] if self.player_ids else int(tr.ids[0])
@@ -295,18 +300,28 @@ class DashboardModel(Observable):
         ``anchor="centroid"``: the pose's volume centroid on the track's hull centroid,
         facing the track's heading).
         """
+        mkey = self.shared.matches_entry()[0]
+        mats = self.shared.track_matrices(track_id)
+        key = (mkey, None if mats is None else bool(mats.get("pending")), method or self.method, int(track_id), int(t))
+        hit = self._proxies.get(key)
+        if hit is not None:
+            return None if hit is _NONE else hit
         st = self.matched_state(track_id, t, method)
         if st is None:
+            self._proxies.put(key, _NONE)
             return None
         m = self.matches
         poses = self.shared.poses(m.library_params)
         tr = self.tracks
         p = tr.index(track_id)
-        yaw = self.shared.track_matrices(track_id)["yaw"][t]
+        yaw = mats["yaw"][t]
         from workbench.render.proxies import place_proxy
 
         fr = place_proxy(poses, [st], tr.centroid[t:t + 1, p], [yaw], anchor="centroid")
-        return np.asarray(fr.positions[0], float)
+        J = np.asarray(fr.positions[0], float)
+        J.flags.writeable = False          # shared by the views (a cache entry)
+        self._proxies.put(key, J)
+        return J
 
     def _proxy_ids(self, t: int) -> list[int]:
         """Player tracks that get a proxy at frame ``t``: not before their first or after their
@@ -322,7 +337,8 @@ class DashboardModel(Observable):
             return np.zeros((0, 2), int)
         return bones(self.shared.poses(m.library_params).skeleton.parents)
 
-    def camera_overlay(self, t: int | None = None, camera: int | None = None, proxies: bool = True) -> dict:
+    def camera_overlay(self, t: int | None = None, camera: int | None = None, proxies: bool = True,
+                       pixels: bool = True) -> dict:
         """What the camera view draws at frame ``t``.
 
         Returns
@@ -332,21 +348,23 @@ class DashboardModel(Observable):
             (W, H), ``camera`` name and ``kind``, ``labels``: list of ``{"id", "uv",
             "colour", "selected", "visible"}`` (the label sits above the track's
             position), ``skeletons``: list of ``{"id", "uv" (J, 2), "bones" (K, 2),
-            "colour", "selected"}`` (the projected proxies).
+            "colour", "selected"}`` (the projected proxies). With ``pixels`` False,
+            ``frame`` and ``matte`` are None (not read: the view takes its picture from
+            :meth:`SharedSession.camera_base`).
         """
         t = self.frame if t is None else int(t)
         c = self.camera if camera is None else int(camera)
         s = self.session
-        with self.shared.lock:
+        with self.shared.frames_lock:
             frame = None
             try:
-                if s.frames is not None or s.has_video():
+                if pixels and (s.frames is not None or s.has_video()):
                     frame = s.frame(t, c)
             except Exception as e:
                 self.status(f"frame {t} of camera {s.camera_names[c]} cannot be read: {e}", "warning")
             matte = None
             src = matte_source(s)          # the mattes the hull was carved from (keyed by default)
-            if s.has(src):
+            if pixels and s.has(src):
                 arr = s.array(src)
                 matte = np.asarray(arr[t, c]) > (0 if arr.dtype == bool else 127)
         cam = s.camera(c, t)

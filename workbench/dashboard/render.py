@@ -16,7 +16,7 @@ import numpy as np
 from workbench.dashboard.scene import SELECTED, overview_camera, side_camera
 from workbench.render.style import text_colour
 
-__all__ = ["compose_camera_image", "encode_jpeg", "encode_png", "Renderer3D", "renderer", "placeholder"]
+__all__ = ["camera_base", "compose_camera_image", "encode_jpeg", "encode_png", "Renderer3D", "renderer", "placeholder"]
 
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 
@@ -57,8 +57,45 @@ def placeholder(size, text: str, bg=(38, 42, 48)) -> np.ndarray:
     return img
 
 
+def camera_base(frame: np.ndarray | None, matte: np.ndarray | None, size, width: int = 800,
+                matte_alpha: float = 0.4) -> np.ndarray:
+    """The camera view's picture before the overlay: the frame scaled to ``width`` (aspect
+    kept, never enlarged) with the matte tinted in :data:`MATTE_TINT`.
+
+    Parameters
+    ----------
+    frame : ndarray of uint8, shape (H, W, 3), or None
+        None: a grey picture (no footage).
+    matte : ndarray of bool, shape (H, W), or None
+        None: no tint.
+    size : tuple of int
+        The camera's (W, H), pixels.
+
+    Returns
+    -------
+    ndarray of uint8, shape (H', W', 3)
+        A new array (safe to draw on).
+    """
+    import cv2
+
+    W, H = size
+    sc = min(1.0, width / W)
+    w, h = int(round(W * sc)), int(round(H * sc))
+    if frame is not None:
+        img = cv2.resize(frame, (w, h), interpolation=cv2.INTER_AREA) if (w, h) != (W, H) else frame.copy()
+    else:
+        img = np.full((h, w, 3), 60, np.uint8)
+    if matte is not None:
+        m = matte
+        if (w, h) != (W, H):
+            m = cv2.resize(m.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
+        tint = np.array(MATTE_TINT, np.float32)
+        img[m] = (img[m] * (1 - matte_alpha) + tint * matte_alpha).astype(np.uint8)
+    return img
+
+
 def compose_camera_image(ov: dict, width: int = 800, matte: bool = True, labels: bool = True,
-                         proxies: bool = True, matte_alpha: float = 0.4) -> np.ndarray:
+                         proxies: bool = True, matte_alpha: float = 0.4, base: np.ndarray | None = None) -> np.ndarray:
     """The camera view: frame, matte tint, projected proxies and track labels.
 
     Parameters
@@ -67,6 +104,9 @@ def compose_camera_image(ov: dict, width: int = 800, matte: bool = True, labels:
         :meth:`DashboardModel.camera_overlay`.
     width : int
         Output width (the frame is scaled, aspect kept).
+    base : ndarray of uint8, shape (H', W', 3), optional
+        The picture under the overlay, made already (:func:`camera_base` at this width,
+        e.g. cached ahead): drawn on in place; ``ov``'s frame and matte are not read.
 
     Returns
     -------
@@ -76,18 +116,9 @@ def compose_camera_image(ov: dict, width: int = 800, matte: bool = True, labels:
 
     W, H = ov["size"]
     sc = min(1.0, width / W)
-    w, h = int(round(W * sc)), int(round(H * sc))
-    if ov["frame"] is not None:
-        img = ov["frame"]
-        img = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA) if (w, h) != (W, H) else img.copy()
-    else:
-        img = np.full((h, w, 3), 60, np.uint8)
-    if matte and ov["matte"] is not None:
-        m = ov["matte"]
-        if (w, h) != (W, H):
-            m = cv2.resize(m.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
-        tint = np.array(MATTE_TINT, np.float32)
-        img[m] = (img[m] * (1 - matte_alpha) + tint * matte_alpha).astype(np.uint8)
+    w = int(round(W * sc))
+    img = base if base is not None else camera_base(ov["frame"], ov["matte"] if matte else None, ov["size"], width,
+                                                    matte_alpha)
     if proxies:
         for sk in sorted(ov["skeletons"], key=lambda d: d["selected"]):
             uv = np.asarray(sk["uv"]) * sc

@@ -192,7 +192,7 @@ def player_crop(model, track_id: int, t: int, camera: int | None = None, size=CE
     if best is None:
         return placeholder(size, "not in\nview"), ""
     c, box = best
-    with model.shared.lock:
+    with model.shared.frames_lock:
         frame = s.frame(int(t), c)
     H, W = frame.shape[:2]
     x0, y0, x1, y1 = box

@@ -30,13 +30,16 @@ import hashlib
 import os
 import sys
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
 
 from workbench.dashboard.corrections import CORRECTIONS, Corrections, changed_track_ids
 from workbench.dashboard.hulls import TrackHulls
+from workbench.dashboard.lru import LRU
 from workbench.dashboard.matching_cache import MatchingCache
+from workbench.dashboard.prefetch import Prefetcher
 from workbench.dashboard.rematch import RematchJob
 from workbench.errors import DataError
 from workbench.session.annotations import AnnotationStore
@@ -71,8 +74,12 @@ class SharedSession:
 
         self.path = Path(path)
         self.lock = threading.RLock()
+        # the session's video readers are not thread-safe: every frame read takes this lock
+        # (not :attr:`lock`, so a frame decoded ahead in the background holds up no step)
+        self.frames_lock = threading.Lock()
         self._session = open_session(self.path)
         self._stamp = _stamp(self.path)
+        self._checked = time.monotonic()
         self.revision = 0
         self.error = ""
         self.annotations = AnnotationStore.for_session(self._session)
@@ -80,6 +87,9 @@ class SharedSession:
         self.hulls = TrackHulls(self)
         self.matching = MatchingCache(self)
         self.corrections = Corrections(self)
+        self._generation = 0                              # grows when the session is reopened
+        self._bases = LRU(self.base_cache_size)           # camera pictures before the overlay
+        self._base_prefetch = Prefetcher(self.camera_base, name="camera-pictures")
 
     # ------------------------------------------------------------------ the session
 
@@ -93,6 +103,7 @@ class SharedSession:
         from workbench.session import open_session
 
         st = _stamp(self.path)
+        self._checked = time.monotonic()
         if st == self._stamp and not force:
             return False
         with self.lock:
@@ -112,13 +123,21 @@ class SharedSession:
                 self.error = str(e)   # keep the last good state; the tabs show the error
                 return False
             self._session, self._stamp, self.error = s, st, ""
+            self._generation += 1
             self.revision += 1
             return True
 
+    CHECK_S = 0.25
+    """Seconds :attr:`session` trusts its last look at ``session.json`` (a frame step reads
+    the session hundreds of times: one ``stat`` each cost ~70 ms a step on a loaded box).
+    :meth:`refresh` itself (the tabs' poll) always looks."""
+
     @property
     def session(self):
-        """The current :class:`Session` (reopened first if another process changed it)."""
-        self.refresh()
+        """The current :class:`Session` (reopened first if another process changed it, as
+        seen at most :attr:`CHECK_S` ago)."""
+        if time.monotonic() - self._checked >= self.CHECK_S:
+            self.refresh()
         return self._session
 
     def edit(self, write):
@@ -149,6 +168,70 @@ class SharedSession:
     def put_json(self, name: str, doc) -> None:
         """Save a document of the session (:meth:`edit`)."""
         self.edit(lambda s: s.put_json(name, doc))
+
+    # ------------------------------------------------------------------ camera pictures
+
+    base_cache_size = 240
+    """Camera pictures kept (scaled and tinted, before the overlay): about 0.7 MB each at
+    640 px wide, so a 100-frame session's pictures of two cameras."""
+
+    def camera_base(self, t: int, camera: int, width: int, matte: bool = True) -> tuple[np.ndarray, str]:
+        """A camera's frame scaled to ``width`` with its matte tinted
+        (:func:`~workbench.dashboard.render.camera_base`), cached: the camera view draws
+        its labels and proxies on a copy.
+
+        Parameters
+        ----------
+        t, camera : int
+            Frame and camera index.
+        width : int
+            Picture width, pixels.
+        matte : bool
+            Tint the mattes the hull was carved from
+            (:func:`~workbench.render.split.matte_source`).
+
+        Returns
+        -------
+        picture : ndarray of uint8, shape (H', W', 3)
+            Read-only (shared by the tabs).
+        note : str
+            "" or why there is no frame (no footage, or it cannot be read): grey then.
+        """
+        key = (self._generation, int(t), int(camera), int(width), bool(matte))
+        return self._bases.get_or_compute(key, lambda: self._make_base(int(t), int(camera), int(width), bool(matte)))
+
+    def _make_base(self, t: int, c: int, width: int, matte: bool):
+        from workbench.dashboard.render import camera_base
+        from workbench.render.split import matte_source
+
+        s = self.session
+        frame, note, m = None, "", None
+        with self.frames_lock:
+            try:
+                if s.has_footage(c):
+                    frame = s.frame(t, c)
+                else:
+                    note = "no footage"
+            except Exception as e:
+                note = f"frame {t} of camera {s.camera_names[c]} cannot be read: {e}"
+            if matte:
+                src = matte_source(s)
+                if s.has(src):
+                    arr = s.array(src)
+                    m = np.asarray(arr[t, c]) > (0 if arr.dtype == bool else 127)
+        img = camera_base(frame, m, tuple(s.cameras[c].size), width)
+        img.flags.writeable = False
+        return img, note
+
+    def prefetch_camera(self, t: int, camera: int, width: int, matte: bool = True, ahead: int = 6) -> None:
+        """Make the camera pictures of the next ``ahead`` frames (and the one before) in a
+        background thread, replacing any not yet made: playback and steps find them ready."""
+        T = self._session.n_frames
+        frames = [t + k for k in range(1, ahead + 1) if t + k < T] + ([t - 1] if t > 0 else [])
+        todo = [(f, int(camera), int(width), bool(matte)) for f in frames
+                if (self._generation, f, int(camera), int(width), bool(matte)) not in self._bases]
+        if todo:
+            self._base_prefetch.want(todo)
 
     # ------------------------------------------------------------------ tracks and hulls
 

@@ -35,6 +35,23 @@ def _b64(a: np.ndarray, dtype) -> str:
     return base64.b64encode(np.ascontiguousarray(a, dtype=dtype).tobytes()).decode("ascii")
 
 
+def _packed(P: np.ndarray, I: np.ndarray) -> dict:
+    """Points and indices as the browser reads them, in half the bytes of float32 / uint32:
+    points as uint16 steps over their bounding box (``q``: origin x, y, z and step x, y, z,
+    metres; a step is the box / 65535, under a millimetre for a 60 m pitch), indices as
+    uint16 when there are at most 65536 points (``i16``)."""
+    P = np.asarray(P, np.float64).reshape(-1, 3)
+    if len(P):
+        lo, hi = P.min(0), P.max(0)
+        step = np.maximum(hi - lo, 1e-9) / 65535.0
+        Q = np.rint((P - lo) / step).astype(np.uint16)
+    else:
+        lo, step, Q = np.zeros(3), np.ones(3), np.zeros((0, 3), np.uint16)
+    small = len(P) <= 65536
+    return {"pos": _b64(Q, np.uint16), "q": [float(v) for v in lo] + [float(v) for v in step],
+            "idx": _b64(I, np.uint16 if small else np.uint32), "i16": bool(small)}
+
+
 def mesh_actor(points: np.ndarray, faces: np.ndarray, colour, opacity: float = 1.0, pick: int | None = None,
                lit: bool = True) -> dict:
     """A triangle-mesh actor.
@@ -57,14 +74,15 @@ def mesh_actor(points: np.ndarray, faces: np.ndarray, colour, opacity: float = 1
     Returns
     -------
     dict
-        ``kind`` "mesh", ``pos`` / ``idx`` (base64 float32 / uint32), ``n`` (index count),
+        ``kind`` "mesh", ``pos`` / ``idx`` / ``q`` / ``i16`` (base64 uint16 steps over the
+        points' box and uint16 or uint32 indices: :func:`_packed`), ``n`` (index count),
         ``colour``, ``opacity``, ``pick`` (-1: none), ``lit``.
     """
     P = np.asarray(points, np.float32).reshape(-1, 3)
     F = np.asarray(faces, np.int64).reshape(-1, 3)
     if len(F) and (F.min() < 0 or F.max() >= len(P)):
         raise ValueError(f"face indices out of range 0..{len(P) - 1}")
-    return {"kind": "mesh", "pos": _b64(P, np.float32), "idx": _b64(F, np.uint32), "n": int(F.size),
+    return {"kind": "mesh", **_packed(P, F), "n": int(F.size),
             "colour": [int(c) for c in colour[:3]], "opacity": float(opacity), "pick": -1 if pick is None else int(pick),
             "lit": bool(lit)}
 
@@ -73,7 +91,7 @@ def lines_actor(points: np.ndarray, segments: np.ndarray, colour, opacity: float
     """A line-set actor (one pixel wide, not pickable): ``segments`` (K, 2) indices into ``points`` (N, 3)."""
     P = np.asarray(points, np.float32).reshape(-1, 3)
     S = np.asarray(segments, np.int64).reshape(-1, 2)
-    return {"kind": "lines", "pos": _b64(P, np.float32), "idx": _b64(S, np.uint32), "n": int(S.size),
+    return {"kind": "lines", **_packed(P, S), "n": int(S.size),
             "colour": [int(c) for c in colour[:3]], "opacity": float(opacity), "pick": -1, "lit": False}
 
 
@@ -204,6 +222,10 @@ class GLView(pn.custom.JSComponent):
                                -dot(x, e), -dot(y, e), -dot(z, e), 1]); }
     function decode(s, T) { const b = atob(s); const u = new Uint8Array(b.length);
       for (let i = 0; i < b.length; i++) u[i] = b.charCodeAt(i); return new T(u.buffer); }
+    function points(a) { const Q = decode(a.pos, Uint16Array), q = a.q, P = new Float32Array(Q.length);
+      for (let i = 0; i < Q.length; i += 3) { P[i] = q[0] + q[3] * Q[i]; P[i + 1] = q[1] + q[4] * Q[i + 1];
+        P[i + 2] = q[2] + q[5] * Q[i + 2]; } return P; }
+    function indices(a) { return a.i16 ? new Uint32Array(decode(a.idx, Uint16Array)) : decode(a.idx, Uint32Array); }
     function normals(P, I) { const N = new Float32Array(P.length);
       for (let f = 0; f < I.length; f += 3) { const a = 3 * I[f], b = 3 * I[f + 1], c = 3 * I[f + 2];
         const u = [P[b] - P[a], P[b + 1] - P[a + 1], P[b + 2] - P[a + 2]];
@@ -233,13 +255,13 @@ class GLView(pn.custom.JSComponent):
       const put = (name, a) => {
         let g = actors.get(name);
         if (!g) { g = {vbo: gl.createBuffer(), nbo: gl.createBuffer(), ibo: gl.createBuffer()}; actors.set(name, g); }
-        if (g.src !== a.pos + a.idx) {
-          const P = decode(a.pos, Float32Array), I = decode(a.idx, Uint32Array);
+        if (g.pos !== a.pos || g.idx !== a.idx || String(g.q) !== String(a.q)) {
+          const P = points(a), I = indices(a);
           gl.bindBuffer(gl.ARRAY_BUFFER, g.vbo); gl.bufferData(gl.ARRAY_BUFFER, P, gl.DYNAMIC_DRAW);
           gl.bindBuffer(gl.ARRAY_BUFFER, g.nbo);
           gl.bufferData(gl.ARRAY_BUFFER, a.kind === 'mesh' ? normals(P, I) : new Float32Array(P.length), gl.DYNAMIC_DRAW);
           gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, g.ibo); gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, I, gl.DYNAMIC_DRAW);
-          g.src = a.pos + a.idx;
+          g.pos = a.pos; g.idx = a.idx; g.q = a.q;
         }
         Object.assign(g, {kind: a.kind, n: a.n, colour: a.colour, opacity: a.opacity, pick: a.pick, lit: a.lit, live: true});
       };
