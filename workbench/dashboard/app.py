@@ -15,6 +15,7 @@ step) reach the browser as one message.
 from __future__ import annotations
 
 import html
+import os
 import sys
 import time
 import traceback
@@ -25,7 +26,10 @@ from panel.io import hold
 from workbench.dashboard.roots import NotASession, Refused, SessionRoot
 from workbench.errors import DataError
 
-__all__ = ["make_app", "Dashboard", "error_page"]
+__all__ = ["make_app", "Dashboard", "error_page", "TIMING"]
+
+TIMING = bool(os.environ.get("WB_DASH_TIMING"))
+"""``WB_DASH_TIMING=1`` in the server's environment: each key's time goes to the server's log."""
 
 CSS = """
 .wb-header h2 { margin: 2px 0; font-size: 18px; }
@@ -60,6 +64,7 @@ class Dashboard:
         from workbench.dashboard.camera_view import CameraView
         from workbench.dashboard.matching_view import MatchingView
         from workbench.dashboard.model import DashboardModel
+        from workbench.dashboard.review import ReviewView
         from workbench.dashboard.timeline_lanes import TimelineLanes
         from workbench.dashboard.timeline_view import TimelineView
         from workbench.dashboard.tracks_view import TracksView
@@ -79,6 +84,7 @@ class Dashboard:
         self.matching = MatchingView(m)
         self.tracks = TracksView(m)
         self.annotate = AnnotateView(m)
+        self.review = ReviewView(m)
         self.keys = KeyListener(width=0, height=0, margin=0)
         self.keys.on_key(self._key)
         self.status = pn.pane.HTML("", sizing_mode="stretch_width", css_classes=["wb-status"])
@@ -101,8 +107,10 @@ class Dashboard:
         # as tabs under Table 1, which stays in view
         left = pn.Column(self.camera.panel, pn.Row(self.scene.panel, self.pose.panel), width=740,
                          css_classes=["wb-left"])
-        self.side = pn.Tabs(("Tracks", self.tracks.panel), ("Annotate", self.annotate.panel), dynamic=False,
-                            css_classes=["wb-side-tabs"], width=400)
+        self.side = pn.Tabs(("Tracks", self.tracks.panel), ("Annotate", self.annotate.panel),
+                            ("Review", self.review.panel), dynamic=False, css_classes=["wb-side-tabs"], width=400)
+        # the review grid draws only while its tab is shown
+        self.side.param.watch(lambda e: self.review.set_active(e.new == 2), "active")
         side = pn.Column(self.annotate.table, self.side, pn.layout.Divider(), self.annotate.agree, width=410,
                          css_classes=["wb-side"])
         main = pn.FlexBox(left, side, self.matching.panel, flex_wrap="wrap", align_content="flex-start",
@@ -221,11 +229,16 @@ class Dashboard:
     def _key(self, key: str, n: int = 1) -> None:
         from workbench.session.annotations import KEYS
 
+        t0 = time.perf_counter()
         with hold():
             if key in KEYS:
                 self.annotate.label(KEYS[key])
             else:
                 self.model.key(key, n)
+            t1 = time.perf_counter()
+        if TIMING:        # the step's time in Python, and with its message made (on leaving hold)
+            print(f"wb-timing key {key!r} x{n}: views {1000 * (t1 - t0):.1f} ms, with the message "
+                  f"{1000 * (time.perf_counter() - t0):.1f} ms", file=sys.stderr, flush=True)
 
     def _playing(self, playing: bool) -> None:
         if playing and self._doc is not None:
