@@ -252,3 +252,46 @@ def test_batch_over_memory_sessions(serial_and_dask, cluster):
     entry = rep["sessions"]["memory://season-b/m1"]
     assert "error" not in entry and entry["stages_run"] == []
     assert entry["table1"] == r["serial"]["sessions"][str(r["ref"].resolve())]["table1"]
+
+
+def test_ctrl_c_during_a_dask_batch_closes_the_cluster_and_keeps_the_session(tiny_session, tmp_path):
+    """SIGINT to `workbench batch --executor dask` mid-carve: status 130 with one line saying so,
+    every process it started (scheduler, nannies, workers) gone within 30 s, and the session
+    still opens with what it had (its synthesised arrays; no stage half-recorded)."""
+    import subprocess
+    import sys
+
+    import psutil
+
+    from workbench.session import open_session
+
+    s = tiny_session(copy=True)
+    before = json.loads((s / "session.json").read_text())
+    params = tmp_path / "p.toml"
+    params.write_text("[reconstruct.cvh]\nvoxel = 0.01\n")    # fine voxels: the carve outlasts the signal
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.Popen([sys.executable, "-m", "workbench", "batch", str(s), "--executor", "dask", "--workers", "2",
+                             "--params", str(params), "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=env)
+    try:
+        for line in proc.stderr:                       # the dashboard line: the cluster is up
+            if line.startswith("dask:"):
+                break
+        time.sleep(3.0)                                # tasks running on the workers
+        assert proc.poll() is None, "the batch ended before the signal"
+        started = psutil.Process(proc.pid).children(recursive=True)
+        assert started, "no worker processes"
+        proc.send_signal(signal.SIGINT)
+        rc = proc.wait(timeout=60)
+        err = proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert rc == 130, err
+    assert "workbench: interrupted" in err and "Traceback" not in err, err
+    _, alive = psutil.wait_procs(started, timeout=30)
+    assert not alive, [p.cmdline() for p in alive]
+    after = json.loads((s / "session.json").read_text())
+    assert after["stages"].keys() == before["stages"].keys(), after["stages"].keys()
+    sess = open_session(s)
+    assert sess.array("mattes").shape[0] == sess.n_frames
