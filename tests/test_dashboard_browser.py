@@ -430,3 +430,59 @@ def test_review_grid_filters_and_opens_a_player_frame(page, url):
     page.wait_for_function("([f, id]) => eval(f)('.wb-pose-caption').some(e => e.textContent.includes('track ' + id + ' '))",
                            arg=[FIND_ALL_JS, tid], timeout=20000)
     assert not page.errors
+
+
+DEMO = os.environ.get("WB_DEMO_SESSION", "")
+
+
+@pytest.mark.skipif(not DEMO, reason="WB_DEMO_SESSION (a `workbench demo` session folder) is not set")
+def test_split_merge_and_two_undos_on_the_demo_session(browser, tmp_path):
+    """On the full demo session (12 cameras, 100 frames; copied): a split, a merge of the
+    pieces, each re-matched, then two undos back to the start, leave no error in the server
+    log, on the page or in the status line, and the undo history goes 2, 1, 0."""
+    root = tmp_path / "sessions"
+    shutil.copytree(DEMO, root / "demo", symlinks=True, ignore=shutil.ignore_patterns(".session.lock"))
+    log = tmp_path / "server.log"
+    ctx = browser.new_context(viewport={"width": 1600, "height": 1000})
+    page = ctx.new_page()
+    page.errors = []
+    page.on("pageerror", lambda e: page.errors.append(str(e)))
+
+    def count():
+        return int(page.locator("table.wb-tracks").get_attribute("data-count"))
+
+    def wait_count(n):
+        page.wait_for_function("([f, n]) => eval(f)('table.wb-tracks').some(e => e.dataset.count === String(n))",
+                               arg=[FIND_ALL_JS, n], timeout=120000)
+
+    def depth():
+        return int(page.locator(".wb-undo-depth").get_attribute("data-depth"))
+
+    with server(root / "demo", log=log, timeout=300) as (u, _):
+        page.goto(u + "?frame=50", timeout=300000)
+        wait_frame(page, 50, timeout_ms=300000)
+        n0 = count()
+        tid = int(page.locator(".wb-player-select select").evaluate("s => s.options[s.selectedIndex].text").split()[1])
+        page.locator(".wb-split button").click()
+        wait_count(n0 + 1)
+        _wait_job_done(page, 300)
+        newest = page.locator(".wb-undo-history li").first.inner_text()
+        assert f"split track {tid} at frame 50" in newest, newest
+        new = int(newest.rsplit("track", 1)[1].strip(" )"))
+        page.locator(".wb-other-select select").select_option(label=f"track {new}")
+        page.locator(".wb-merge button").click()
+        wait_count(n0)
+        _wait_job_done(page, 300)
+        assert depth() == 2
+        for want_count, want_depth in ((n0 + 1, 1), (n0, 0)):
+            page.locator(".wb-undo button").click()
+            wait_count(want_count)
+            _wait_job_done(page, 300)
+            page.wait_for_function("([f, d]) => eval(f)('.wb-undo-depth').some(e => e.dataset.depth === String(d))",
+                                   arg=[FIND_ALL_JS, want_depth], timeout=30000)
+        page.wait_for_function(
+            "(f) => eval(f)('.wb-status-line').some(e => e.dataset.level !== 'danger')", arg=FIND_ALL_JS, timeout=10000)
+    ctx.close()
+    assert not page.errors, page.errors
+    text = log.read_text()
+    assert "Traceback" not in text and "KeyError" not in text and "DataError" not in text, text[-3000:]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from html import escape as html_escape
 
 import numpy as np
 import pytest
@@ -371,9 +372,19 @@ def test_corrections_saved_at_once_undo_and_rematch_requested(model):
         m.correct("swap", a, a)
     with pytest.raises(ValueError):
         m.shared.correct("nope", a)
+    # undo goes back through every correction, newest first, and the tracks view lists them
+    from workbench.dashboard.tracks_view import TracksView
+
+    view = TracksView(m)
+    m.refresh()
+    h = m.undo_history
+    assert len(h) == 3 and h[0].startswith("deleted") and h[1].startswith("swapped") and h[2].startswith("split")
+    assert "data-depth='3'" in view.history.object and html_escape(h[1]) in view.history.object
+    m.undo()
+    assert m.undo_history == h[1:] and "data-depth='2'" in view.history.object
     while m.can_undo:
         m.undo()
-    assert m.track_ids == before
+    assert m.track_ids == before and m.undo_history == [] and "nothing to undo" in view.history.object
     with pytest.raises(ValueError, match="nothing to undo"):
         m.undo()
 

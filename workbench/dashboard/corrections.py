@@ -34,7 +34,7 @@ class Corrections:
     def __init__(self, shared):
         self.shared = shared
         self.last = ""
-        self._undo = LRU(1)        # {tracks version: description of the undoable correction or None}
+        self._undo = LRU(1)        # {tracks version: descriptions of the undoable corrections, newest first}
 
     def apply(self, kind: str, a: int, b: int | None = None, t: int | None = None) -> str:
         """Apply a track correction, save it at once, and re-match in the background.
@@ -78,17 +78,25 @@ class Corrections:
         self.shared.job.start(c.rematch)
         return c.description
 
-    def can_undo(self) -> str | None:
-        """What the next :meth:`undo` undoes, or None (read once per tracks version)."""
+    def history(self) -> list[str]:
+        """What successive :meth:`undo` calls would undo, newest first: the logged corrections
+        back to the first one without its undo data (the log keeps it for the last 50).
+        Read once per tracks version."""
         s = self.shared.session
         if not s.has("tracks"):
-            return None
+            return []
 
-        def last_undoable():
-            log = s.json("tracks").get("corrections", [])
-            if not log or "undo" not in log[-1]:
-                return None
-            e = log[-1]
-            return str(e.get("description", e["kind"]))
+        def undoable():
+            out = []
+            for e in reversed(s.json("tracks").get("corrections", [])):
+                if "undo" not in e:
+                    break
+                out.append(str(e.get("description", e["kind"])))
+            return out
 
-        return self._undo.get_or_compute(s.version("tracks"), last_undoable)
+        return self._undo.get_or_compute(s.version("tracks"), undoable)
+
+    def can_undo(self) -> str | None:
+        """What the next :meth:`undo` undoes, or None."""
+        h = self.history()
+        return h[0] if h else None

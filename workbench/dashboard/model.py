@@ -676,3 +676,9 @@ class DashboardModel(Observable):
     def can_undo(self) -> str | None:
         """What :meth:`undo` would undo, or None."""
         return self.shared.corrections.can_undo()
+
+    @property
+    def undo_history(self) -> list[str]:
+        """What successive :meth:`undo` calls would undo, newest first (the tracks document's
+        log: it survives restarts, and includes corrections made from the command line)."""
+        return self.shared.corrections.history()

@@ -32,6 +32,8 @@ class TracksView:
         self.delete = pn.widgets.Button(name="delete selected", width=180, button_type="danger",
                                         css_classes=["wb-delete"])
         self.undo = pn.widgets.Button(name="undo", width=180, css_classes=["wb-undo"], disabled=True)
+        # every correction undo can go back through, newest first (the tracks document's log)
+        self.history = pn.pane.HTML("", width=width - 190, css_classes=["wb-undo-history"])
         # the selected track's class: the classifier's, or the analyst's override (saved, undoable)
         self.klass = pn.widgets.Select(name="class of the selected track", options={}, width=250,
                                        css_classes=["wb-class-select"])
@@ -55,7 +57,7 @@ class TracksView:
             pn.pane.HTML("<b>Tracks</b> <span style='color:#666;font-size:12px'>(bold: selected; ? = no hull "
                          "this frame)</span>"),
             pn.Row(self.players, self.other), self.table,
-            pn.Row(self.merge, self.split), pn.Row(self.swap, self.delete), pn.Row(self.undo), self.klass,
+            pn.Row(self.merge, self.split), pn.Row(self.swap, self.delete), pn.Row(self.undo, self.history), self.klass,
             self.progress, self.job, width=width + 10)
 
     def _pick(self, e) -> None:
@@ -143,6 +145,12 @@ class TracksView:
         self.undo.disabled = u is None
         self.undo.name = "undo" if u is None else f"undo: {u[:40]}"
         self.undo.description = u or "nothing to undo"
+        h = m.undo_history
+        items = "".join(f"<li>{html.escape(d)}</li>" for d in h[:8]) + ("<li>…</li>" if len(h) > 8 else "")
+        self.history.object = (f"<div class='wb-undo-depth' data-depth='{len(h)}' style='font-size:11px;color:#555'>"
+                               + (f"{len(h)} to undo, newest first:<ol style='margin:0;padding-left:16px;"
+                                  f"max-height:64px;overflow-y:auto'>{items}</ol>" if h else "nothing to undo")
+                               + "</div>")
 
     def update_job(self, info: dict | None = None) -> None:
         info = info or self.model.shared.job.snapshot()
