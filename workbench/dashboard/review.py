@@ -151,11 +151,13 @@ def _fit(img: np.ndarray, size) -> np.ndarray:
     return out
 
 
-def player_crop(model, track_id: int, t: int, camera: int | None = None, size=CELL) -> tuple[np.ndarray, str]:
+def player_crop(model, track_id: int, t: int, camera: int | None = None, size=CELL,
+                frames: dict | None = None) -> tuple[np.ndarray, str]:
     """The player cut out of a camera's frame by its projected box.
 
     The model's camera when the player is in its view and it has footage, else the camera
-    with footage where the player's box is tallest.
+    with footage where the player's box is tallest. ``frames``: a dict {(t, camera): frame}
+    the frames read are kept in (the players of one frame share one read).
 
     Returns
     -------
@@ -192,8 +194,12 @@ def player_crop(model, track_id: int, t: int, camera: int | None = None, size=CE
     if best is None:
         return placeholder(size, "not in\nview"), ""
     c, box = best
-    with model.shared.frames_lock:
-        frame = s.frame(int(t), c)
+    frame = None if frames is None else frames.get((int(t), c))
+    if frame is None:
+        with model.shared.frames_lock:
+            frame = s.frame(int(t), c)
+        if frames is not None:
+            frames[(int(t), c)] = frame
     H, W = frame.shape[:2]
     x0, y0, x1, y1 = box
     pad = 0.08 * (y1 - y0)
@@ -345,14 +351,14 @@ class ReviewView:
         m.select(track_id)
         m.timeline.set_frame(t)
 
-    def _thumb(self, tid: int, t: int) -> tuple[str, str, str]:
+    def _thumb(self, tid: int, t: int, frames: dict | None = None) -> tuple[str, str, str]:
         from workbench.dashboard.render import encode_jpeg, encode_png
 
         m = self.model
         key = (m.shared.session.version("tracks"), m.method, tid, t, m.camera)
 
         def make():
-            crop, cam = player_crop(m, tid, t, size=CELL)
+            crop, cam = player_crop(m, tid, t, size=CELL, frames=frames)
             names = []
             if m.matches is not None:
                 names = list(m.shared.poses(m.matches.library_params).skeleton.names)
@@ -373,8 +379,9 @@ class ReviewView:
         rows = review_rows(m)
         kept = filter_rows(rows, self.label.value, self.judge.value, self.show.value)
         cells = []
+        frames: dict = {}                # the full frames read for this refill: one read per frame and camera
         for r in kept[:self.MAX_CELLS]:
-            crop, pose, cam = self._thumb(r["track_id"], r["t"])
+            crop, pose, cam = self._thumb(r["track_id"], r["t"], frames)
             lab, jud = r["label"], r["judge"]
             cap = (f"<b>{r['track_id']}</b>@{r['t']} "
                    f"<span style='color:{LABEL_COLOURS.get(lab, '#888')}'>{lab or '-'}</span>"
