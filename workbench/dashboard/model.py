@@ -440,10 +440,17 @@ class DashboardModel(Observable):
                                            "selected": tid == self.selected})
         return out
 
+    PREFETCH_WINDOW = 12
+    """Frames either side of the current one (beyond ``ahead``) whose overview meshes
+    :meth:`prefetch` makes: not the whole sequence, whose meshes a background thread would
+    go on making during the next steps, competing with them for the CPU (on the 2-core box,
+    a step in the server took 3-4 times its time in a quiet process)."""
+
     def prefetch(self, t: int, ahead: int = 3) -> None:
         """Warm the mesh cache in the background: for the next frames and the one before,
         the overview meshes of every component and the selected player's detailed one;
-        then the overview meshes of every other frame, outward from ``t``."""
+        then the overview meshes of the frames within :attr:`PREFETCH_WINDOW` (more ahead
+        while playing), outward from ``t``."""
         tr = self.tracks
         if tr is None:
             return
@@ -454,7 +461,8 @@ class DashboardModel(Observable):
             if sel is not None and tr.label[f, sel] >= 0:
                 tasks.append((f, int(tr.label[f, sel]), "detail"))
             tasks += [(f, int(lab), "overview") for lab in sorted({int(v) for v in tr.label[f] if v >= 0})]
-        for k in range(ahead + 1, T):
+        window = 2 * self.PREFETCH_WINDOW if self.timeline.playing else self.PREFETCH_WINDOW
+        for k in range(ahead + 1, min(T, ahead + 1 + window)):
             for f in ((t + k) % T, (t - k + 1) % T):
                 tasks += [(f, int(lab), "overview") for lab in sorted({int(v) for v in tr.label[f] if v >= 0})]
         self.shared.prefetch_meshes(tasks)
