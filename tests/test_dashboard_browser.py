@@ -203,8 +203,11 @@ def test_merge_updates_track_list_and_matching(page, url, root):
     page.wait_for_function(
         "([f, n]) => eval(f)('table.wb-tracks').some(e => e.dataset.count === String(n))",
         arg=[FIND_ALL_JS, n0 - 1], timeout=60000)
+    # the status line says so until the re-match's end replaces it (a few seconds on a loaded
+    # box: it may be gone already); the undo button keeps it
     status = _text(page, ".wb-status-line")
-    assert "merged track 5 into track 0" in status
+    assert "merged track 5 into track 0" in status or "re-matched" in status, status
+    assert "merged track 5 into track 0" in _text(page, ".wb-undo button")
     # the re-match runs in the background, then the matching panels and the list update
     job = _wait_job_done(page)
     assert "re-matched 1 track" in job
@@ -398,3 +401,88 @@ def test_a_clutter_track_has_no_proxy(page, url):
     assert f"hull:{tid}" in names and f"proxy:{tid}" not in names
     assert sum(n.startswith("proxy:") for n in names) >= 3, names
     assert not page.errors
+
+
+_CELLS_JS = """(f) => eval(f)('.wb-review-cell').map(c => [Number(c.dataset.track), Number(c.dataset.frame),
+  c.dataset.judge, c.querySelector('img').src.length])"""
+
+
+def test_review_grid_filters_and_opens_a_player_frame(page, url):
+    """The review grid beside Table 1: a filter changes which crops it shows; a click on a
+    cell opens that player-frame."""
+    _open(page, url)
+    page.locator(".bk-tab", has_text="Review").click()
+    page.wait_for_function("(f) => eval(f)('.wb-review-cell').length > 0", arg=FIND_ALL_JS, timeout=60000)
+    every = page.evaluate(_CELLS_JS, FIND_ALL_JS)
+    judged = sorted({c[2] for c in every if c[2]})
+    assert judged, "the demo's judge labelled no cell"
+    assert all(c[3] > 1000 for c in every)                     # each cell shows a crop of the footage
+    pick = judged[-1]
+    page.locator(".wb-review-judge select").select_option(pick)
+    page.wait_for_function("([f, n]) => eval(f)('.wb-review-cell').length !== n", arg=[FIND_ALL_JS, len(every)],
+                           timeout=30000)
+    kept = page.evaluate(_CELLS_JS, FIND_ALL_JS)
+    assert kept and all(c[2] == pick for c in kept)
+    assert {tuple(c[:2]) for c in kept} == {tuple(c[:2]) for c in every if c[2] == pick}
+    tid, t = next((c[0], c[1]) for c in kept if c[1] != 0)
+    page.locator(f".wb-review-cell[data-track='{tid}'][data-frame='{t}']").first.click()
+    wait_frame(page, t, timeout_ms=30000)
+    page.wait_for_function("([f, id]) => eval(f)('.wb-pose-caption').some(e => e.textContent.includes('track ' + id + ' '))",
+                           arg=[FIND_ALL_JS, tid], timeout=20000)
+    assert not page.errors
+
+
+DEMO = os.environ.get("WB_DEMO_SESSION", "")
+
+
+@pytest.mark.skipif(not DEMO, reason="WB_DEMO_SESSION (a `workbench demo` session folder) is not set")
+def test_split_merge_and_two_undos_on_the_demo_session(browser, tmp_path):
+    """On the full demo session (12 cameras, 100 frames; copied): a split, a merge of the
+    pieces, each re-matched, then two undos back to the start, leave no error in the server
+    log, on the page or in the status line, and the undo history goes 2, 1, 0."""
+    root = tmp_path / "sessions"
+    shutil.copytree(DEMO, root / "demo", symlinks=True, ignore=shutil.ignore_patterns(".session.lock"))
+    log = tmp_path / "server.log"
+    ctx = browser.new_context(viewport={"width": 1600, "height": 1000})
+    page = ctx.new_page()
+    page.errors = []
+    page.on("pageerror", lambda e: page.errors.append(str(e)))
+
+    def count():
+        return int(page.locator("table.wb-tracks").get_attribute("data-count"))
+
+    def wait_count(n):
+        page.wait_for_function("([f, n]) => eval(f)('table.wb-tracks').some(e => e.dataset.count === String(n))",
+                               arg=[FIND_ALL_JS, n], timeout=120000)
+
+    def depth():
+        return int(page.locator(".wb-undo-depth").get_attribute("data-depth"))
+
+    with server(root / "demo", log=log, timeout=300) as (u, _):
+        page.goto(u + "?frame=50", timeout=300000)
+        wait_frame(page, 50, timeout_ms=300000)
+        n0 = count()
+        tid = int(page.locator(".wb-player-select select").evaluate("s => s.options[s.selectedIndex].text").split()[1])
+        page.locator(".wb-split button").click()
+        wait_count(n0 + 1)
+        _wait_job_done(page, 300)
+        newest = page.locator(".wb-undo-history li").first.inner_text()
+        assert f"split track {tid} at frame 50" in newest, newest
+        new = int(newest.rsplit("track", 1)[1].strip(" )"))
+        page.locator(".wb-other-select select").select_option(label=f"track {new}")
+        page.locator(".wb-merge button").click()
+        wait_count(n0)
+        _wait_job_done(page, 300)
+        assert depth() == 2
+        for want_count, want_depth in ((n0 + 1, 1), (n0, 0)):
+            page.locator(".wb-undo button").click()
+            wait_count(want_count)
+            _wait_job_done(page, 300)
+            page.wait_for_function("([f, d]) => eval(f)('.wb-undo-depth').some(e => e.dataset.depth === String(d))",
+                                   arg=[FIND_ALL_JS, want_depth], timeout=30000)
+        page.wait_for_function(
+            "(f) => eval(f)('.wb-status-line').some(e => e.dataset.level !== 'danger')", arg=FIND_ALL_JS, timeout=10000)
+    ctx.close()
+    assert not page.errors, page.errors
+    text = log.read_text()
+    assert "Traceback" not in text and "KeyError" not in text and "DataError" not in text, text[-3000:]
