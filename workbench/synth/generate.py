@@ -338,8 +338,10 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
             results = map(render_frame, range(T))
         else:
             ctx = _pool_context()
-            window = 4 * workers
-            shared = rgb_cams and ctx.get_start_method() == "fork"
+            shared = bool(rgb_cams) and ctx.get_start_method() == "fork"
+            # in flight: with shared footage a finished frame waiting is small, so two a
+            # worker keep them busy; else four (memory stays bounded either way)
+            window = (2 if shared else 4) * workers
             if shared:
                 # window + 1 slots: frame t's slot (t mod S) is written again only by frame
                 # t + S, submitted after the parent has taken frame t (see _in_order)
