@@ -23,7 +23,7 @@ def test_demo_end_to_end_then_resumes(tmp_path, capsys):
 
     s = open_session(out / "session")
     assert s.has_video() and s.stages["reconstruct"]["params"]["mattes"] == "keyed"
-    assert s.stages["reconstruct"]["inputs"] == {"mattes_keyed_wide": s.version("mattes_keyed_wide")}
+    assert s.stages["reconstruct"]["inputs"] == {"mattes_keyed": s.version("mattes_keyed")}
     for m in ("shape", "action", "action+pose"):
         r = d["methods"][m]
         assert {"exact", "near", "mirror", "hits", "misses", "hit_rate", "in_library_hit_rate"} <= set(r)

@@ -1,4 +1,4 @@
-"""The keyed hull keeps its bodies: the conservative hull carves the keyed matte plus its unsure band.
+"""The keyed hull keeps more of its bodies when it carves the keyed matte plus its unsure band.
 
 On the tiny keyed session of :func:`pipeline_sessions.keyed_session` (3 players, 4 cameras at
 640 x 360, 6 frames), keyed and carved once per test run by the ``keyed_template`` fixture.
@@ -33,8 +33,8 @@ def _kept(s, array: str, frames, params) -> list:
 
 
 def test_keyed_hull_keeps_the_bodies(keyed):
-    """The pipeline's keyed hull carves the keyed matte plus its unsure band
-    (``mattes_keyed_wide``), which keeps more of the true bodies than the keyed matte alone.
+    """Keyed with the unsure band (``unsure_px`` 8), the keyed matte plus its band
+    (``mattes_keyed_wide``) keeps more of the true bodies than the keyed matte alone.
 
     Measured (frame 3; 4 cameras at 640 x 360 carve fat hulls; 4 cm voxels, no blur
     widening, to be quick): kept 0.816 (worst body 0.393, excess 68.8 true volumes) against
@@ -46,8 +46,13 @@ def test_keyed_hull_keeps_the_bodies(keyed):
 
     path, _ = keyed
     s = open_session(path)
-    assert s.stages["reconstruct"]["params"]["unsure_band"] is True
-    assert s.stages["reconstruct"]["inputs"] == {"mattes_keyed_wide": s.version("mattes_keyed_wide")}
+    from workbench.capture.keying import KeyingParams
+    from workbench.capture.keying_stage import key_footage
+    from workbench.executor import get_executor
+
+    key_footage(s, KeyingParams(unsure_px=8), executor=get_executor("serial"), progress=False)
+    s = open_session(path)
+    assert not (np.asarray(s.array("mattes_keyed")) & ~np.asarray(s.array("mattes_keyed_wide"))).any()
     params = dataclasses.replace(with_session_volume(s, ReconstructParams()).cvh, voxel=0.04, blur=False)
     wide = _kept(s, "mattes_keyed_wide", (3,), params)[0]
     strict = _kept(s, "mattes_keyed", (3,), params)[0]

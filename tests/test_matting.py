@@ -568,7 +568,8 @@ def test_unsure_band_covers_what_the_key_missed(standing):
 
     s = standing
     k = key_session(s, cameras=[0])
-    lv = np.stack([m for _, _, m in iter_keyed(s, cameras=[0], levels=True)])
+    p8 = KeyingParams(unsure_px=8)
+    lv = np.stack([m for _, _, m in iter_keyed(s, cameras=[0], params=p8, levels=True)])
     assert lv.dtype == np.uint8 and set(np.unique(lv)) <= {0, 1, 2}
     assert np.array_equal(lv == 2, k[:, 0])
     truth = np.stack([s.matte(t, 0, true=True) for t in range(s.n_frames)])
@@ -579,7 +580,7 @@ def test_unsure_band_covers_what_the_key_missed(standing):
     assert wide_recall >= 0.94 and wide_recall >= strict_recall + 0.08
     assert 0.05 < precision < 1
     # within unsure_px steps of the matte
-    r = KeyingParams().unsure_px
+    r = p8.unsure_px
     near = np.stack([cv2.dilate((m == 2).view(np.uint8), np.ones((2 * r + 1,) * 2, np.uint8)) > 0 for m in lv])
     assert not (band & ~near).any()
     # no background colours: everything next to the matte is unsure; no matte: no band

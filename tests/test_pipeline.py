@@ -75,10 +75,10 @@ def test_footage_is_keyed_first_and_carved(keyed_path, keyed_run):
         f"plate_{n}" for c, n in enumerate(s.camera_names) if s.cameras[c].kind == "static"}
     assert rec["outputs"] == {"mattes_keyed": s.version("mattes_keyed"), "mattes_keyed_wide": s.version("mattes_keyed_wide")}
     assert s.stages["reconstruct"]["params"]["mattes"] == "keyed"
-    # the hull carves the keyed mattes with their unsure band, which holds the keyed mattes
-    assert s.stages["reconstruct"]["inputs"] == {"mattes_keyed_wide": s.version("mattes_keyed_wide")}
+    assert s.stages["reconstruct"]["inputs"] == {"mattes_keyed": s.version("mattes_keyed")}
+    # the wide mattes (matte plus unsure band; no band by default) hold the keyed mattes
     strict, wide = np.asarray(s.array("mattes_keyed")), np.asarray(s.array("mattes_keyed_wide"))
-    assert not (strict & ~wide).any() and wide.sum() > strict.sum()
+    assert not (strict & ~wide).any()
     assert rep["keying"]["camera_frames"] == 24 and rep["keying"]["steps_s"]["key_s"] > 0
     # the keyed mattes are the players (not empty, not everything)
     m = np.asarray(s.array("mattes_keyed")[3, 0])

@@ -50,7 +50,10 @@ class ReconstructParams:
     unsure_band : bool
         Keyed mattes: carve the keyed matte plus its unsure band (``mattes_keyed_wide``,
         :func:`~workbench.reconstruct.sources.carved_array`), the conservative matte, so
-        that limbs the key was unsure of are kept; False carves the keyed matte itself.
+        that limbs the key was unsure of are kept (with ``KeyingParams.unsure_px`` > 0);
+        False (the default) carves the keyed matte itself: on the demo the band keeps
+        0.970 of the true body against 0.877, but Table 1's action+pose in-library hit
+        rate falls from 87.1 % to 74.3 % and the ball's track is lost.
     min_volume : float
         Volume floor of a component, cubic metres.
     keep_ball : bool
@@ -67,7 +70,7 @@ class ReconstructParams:
 
     cvh: CVHParams = CVHParams()
     mattes: str = "auto"
-    unsure_band: bool = True
+    unsure_band: bool = False
     min_volume: float = 0.01
     keep_ball: bool = True
     eval_every: int = 10

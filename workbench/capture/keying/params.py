@@ -189,8 +189,12 @@ class KeyingParams:
         Reach (8-connected steps, pixels) of the *unsure band* next to the matte
         (:func:`~workbench.capture.keying.difference.unsure_band`): pixels that differ from
         the background but were keyed background (thin dark limbs read as shadow, kit close
-        to the floor's colour). The keying stage stores matte plus band as the
-        conservative matte the visual hull carves; 0: no band.
+        to the floor's colour). The keying stage stores matte plus band
+        (``mattes_keyed_wide``), the conservative matte the visual hull carves with
+        ``ReconstructParams.unsure_band``; 0 (the default): no band. 8 takes the demo's
+        keyed hull from 0.877 to 0.970 of the true body, but its fatter hulls lose the
+        ball's track and 13 points of Table 1 (README, Keying), and it costs about 14 ms
+        (static) and 35 ms (operator) more per 1920 x 1080 camera-frame.
     unsure_diff : float
         Weighted YCrCb distance from the background (grey levels) above which a pixel
         within ``unsure_px`` of the matte is in the unsure band.
@@ -249,7 +253,7 @@ class KeyingParams:
     stood_area: float = 0.5
     operator_key: str = "rules"
     refine_px: int = 1
-    unsure_px: int = 8
+    unsure_px: int = 0
     unsure_diff: float = 8.0
     unsure_shadow_ratio: float = 0.0
 
