@@ -235,17 +235,21 @@ def session(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def keyed(session):
-    timings = {}
-    arr = key_session(session, store="mattes_keyed", timings=timings)
-    record(session, "keying")       # the pipeline records the stage (key_session only writes)
-    return arr, timings
+    """The session keyed by the keying stage's own function (its two arrays: the matte, and the
+    matte plus its unsure band) and recorded as the pipeline records that stage."""
+    from workbench.capture.keying_stage import key_footage
+    from workbench.executor import SerialExecutor
+
+    rep = key_footage(session, executor=SerialExecutor(), progress=False)
+    record(session, "keying")
+    return np.asarray(session.array("mattes_keyed")), rep
 
 
 def test_key_session_beats_degraded_truth(session, keyed):
-    arr, timings = keyed
+    arr, rep = keyed
     assert arr.shape == (6, 4, 540, 960) and session.version("mattes_keyed") == 1
-    assert "keying" in session.stages and session.stages["keying"]["outputs"] == {"mattes_keyed": 1}
-    assert timings["frames"] == 24
+    assert session.stages["keying"]["outputs"] == {"mattes_keyed": 1, "mattes_keyed_wide": 1}
+    assert rep["camera_frames"] == 24
     ev = evaluate_keying(session, "mattes_keyed")
     deg = evaluate_keying(session, "mattes")
     s, d = ev["summary"], deg["summary"]
