@@ -295,3 +295,18 @@ def test_ctrl_c_during_a_dask_batch_closes_the_cluster_and_keeps_the_session(tin
     assert after["stages"].keys() == before["stages"].keys(), after["stages"].keys()
     sess = open_session(s)
     assert sess.array("mattes").shape[0] == sess.n_frames
+
+
+def _environ_of_worker():
+    return {k: os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_", "OMP_NUM_THREADS")}
+
+
+def test_local_cluster_workers_start_without_the_malloc_trim_threshold():
+    """distributed's Nanny sets MALLOC_TRIM_THRESHOLD_=65536 by default, which made a task ~3.5
+    times slower on a worker than in the serial run (bench/batch.py): the executor's own cluster
+    starts its workers without it, with one BLAS thread each."""
+    from workbench.executor import DaskExecutor
+
+    with DaskExecutor(workers=1) as ex:
+        envs = ex.client.run(_environ_of_worker)
+    assert envs and all(e == {"MALLOC_TRIM_THRESHOLD_": None, "OMP_NUM_THREADS": "1"} for e in envs.values()), envs

@@ -235,6 +235,30 @@ def _scheduler_address(address: str) -> str:
     return address if "://" in address else f"tcp://{address}"
 
 
+def worker_environ() -> dict:
+    """The environment a local Dask cluster's worker processes start with.
+
+    Distributed's default (``distributed.nanny.pre-spawn-environ``) without its
+    ``MALLOC_TRIM_THRESHOLD_`` (65536): setting that variable fixes glibc's mmap threshold at
+    128 kB, so every larger numpy temporary is mapped and faulted in afresh. On
+    ``bench/batch.py`` (4 sessions, 2 workers, quiet box) a task took 2.1 s on a worker
+    against 0.6 s without it, and the batch was slower than the serial run (efficiency 0.34
+    against 0.92). One BLAS thread a worker stays: the tasks are the parallelism.
+
+    Returns
+    -------
+    dict
+        Variable name -> value.
+    """
+    import dask
+
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
+    env.pop("MALLOC_TRIM_THRESHOLD_", None)
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        env.setdefault(var, 1)
+    return env
+
+
 class DaskExecutor(_Closing):
     """A ``dask.distributed`` cluster: a :class:`~distributed.LocalCluster` of worker
     processes, or an existing scheduler.
@@ -290,6 +314,7 @@ class DaskExecutor(_Closing):
             connect_timeout_s = DASK_CONNECT_TIMEOUT_S
         import logging
 
+        import dask
         from distributed import Client, LocalCluster
 
         from workbench.dask_worker import WorkbenchWorker
@@ -304,8 +329,13 @@ class DaskExecutor(_Closing):
         self.address = None if address is None else _scheduler_address(address)
         if self.address is None:
             n = int(workers or default_workers())
-            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                                        silence_logs=logging.ERROR)
+            if os.environ.get("MALLOC_TRIM_THRESHOLD_") == "65536":
+                # left in this process by an earlier cluster's Nanny (it updates os.environ before
+                # spawning), and it would reach the new workers by inheritance
+                del os.environ["MALLOC_TRIM_THRESHOLD_"]
+            with dask.config.set({"distributed.nanny.pre-spawn-environ": worker_environ()}):
+                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                            dashboard_address=":0", silence_logs=logging.ERROR)
             try:
                 self.client = Client(self.cluster)
             except BaseException:
