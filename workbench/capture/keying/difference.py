@@ -13,7 +13,31 @@ from workbench.capture.keying.params import KeyingParams
 from workbench.capture.keying.plates import BackgroundPlate
 from workbench.errors import DataError
 
-__all__ = ["unmix_key", "plate_difference_key", "difference_key", "unsure_band"]
+__all__ = ["unmix_alpha", "unmix_key", "plate_difference_key", "difference_key", "unsure_band"]
+
+
+def unmix_alpha(fv: np.ndarray, gv: np.ndarray, pv: np.ndarray) -> np.ndarray:
+    """How much of the foreground colour each pixel holds: ``f ~ alpha g + beta p``, least squares.
+
+    Parameters
+    ----------
+    fv, gv, pv : ndarray of float32, shape (N, 3)
+        The pixel's colour, the nearest sure-foreground colour and the background (plate)
+        colour, each weighted the same way (YCrCb about grey, chroma scaled).
+
+    Returns
+    -------
+    ndarray of float32, shape (N,)
+        ``alpha`` of the 2 x 2 normal equations (a small ridge on ``p``'s term; near-singular
+        systems, g close to p, give a large denominator floor and so a small alpha).
+    """
+    a11 = np.einsum("nk,nk->n", gv, gv)
+    a12 = np.einsum("nk,nk->n", gv, pv)
+    a22 = np.einsum("nk,nk->n", pv, pv) + np.float32(1e-3)
+    b1 = np.einsum("nk,nk->n", gv, fv)
+    b2 = np.einsum("nk,nk->n", pv, fv)
+    det = a11 * a22 - a12 * a12
+    return (b1 * a22 - a12 * b2) / np.maximum(det, np.float32(1e-6))
 
 
 def unmix_key(frame: np.ndarray, plate: np.ndarray, params: KeyingParams = KeyingParams()) -> np.ndarray:
@@ -81,14 +105,7 @@ def unmix_key(frame: np.ndarray, plate: np.ndarray, params: KeyingParams = Keyin
         g = np.concatenate([np.zeros((1, 3), np.float32), g])[lab[ny, nx]]
         pv = (py[ny, nx].astype(np.float32) - centre) * sw
         fv = (fy[ny, nx].astype(np.float32) - centre) * sw
-        a11 = np.einsum("nk,nk->n", g, g)
-        a12 = np.einsum("nk,nk->n", g, pv)
-        a22 = np.einsum("nk,nk->n", pv, pv) + np.float32(1e-3)
-        b1 = np.einsum("nk,nk->n", g, fv)
-        b2 = np.einsum("nk,nk->n", pv, fv)
-        det = a11 * a22 - a12 * a12
-        alpha = (b1 * a22 - a12 * b2) / np.maximum(det, np.float32(1e-6))
-        ok = alpha > params.alpha_threshold
+        ok = unmix_alpha(fv, g, pv) > params.alpha_threshold
         out[ny[ok], nx[ok]] = True
     return out
 

@@ -10,7 +10,7 @@ import numpy as np
 from workbench.capture.keying.checks import _check_mask, check_frame
 from workbench.capture.keying.cleaning import _reach_mask, clean_matte, grass_area
 from workbench.capture.keying.colour import GRASS, PAINT, PitchColourModel
-from workbench.capture.keying.difference import difference_key, plate_difference_key, unsure_band
+from workbench.capture.keying.difference import difference_key, plate_difference_key, unmix_alpha, unsure_band
 from workbench.capture.keying.params import KeyingParams
 from workbench.capture.keying.plates import BackgroundPlate
 from workbench.capture.keying.registration import WarpedPlate, _warped_stage1, _warped_stage2
@@ -337,13 +337,7 @@ def refine_boundary(frame: np.ndarray, matte: np.ndarray, plate: WarpedPlate, pa
     fv = (yc(frame[ys, xs]) - centre) * sw
     gv = (yc(frame[gy, gx]) - centre) * sw
     pv = (yc(p_rgb) - centre) * sw
-    a11 = np.einsum("nk,nk->n", gv, gv)
-    a12 = np.einsum("nk,nk->n", gv, pv)
-    a22 = np.einsum("nk,nk->n", pv, pv) + np.float32(1e-3)
-    b1 = np.einsum("nk,nk->n", gv, fv)
-    b2 = np.einsum("nk,nk->n", pv, fv)
-    det = a11 * a22 - a12 * a12
-    alpha = (b1 * a22 - a12 * b2) / np.maximum(det, np.float32(1e-6))
+    alpha = unmix_alpha(fv, gv, pv)
     dn2 = np.einsum("nk,nk->n", fv - pv, fv - pv)
     # the inner pixel must itself stand out from the plate, else the unmixing is meaningless
     sep = np.einsum("nk,nk->n", gv - pv, gv - pv) > np.float32(params.core_diff ** 2)
