@@ -28,11 +28,15 @@ scheduler ``c`` that does not overlap, so ``T(P) = N w / P + N c`` and
 these small ones, so this ``w`` makes the projection a pessimistic one: the ``w`` that
 keeps E >= 0.8 at P workers is ``4 P c`` (``w_for_0.8_s``).
 
+``--address ADDR`` runs the Dask leg on an existing scheduler instead (workers started by
+hand with ``dask worker ADDR``, which get distributed's Nanny environment, see
+:func:`workbench.dask_worker.restore_malloc_thresholds`).
+
 The box is 2 shared vCPUs (other work runs beside it): compare figures within one run; the
 load average is printed.
 
     python bench/batch.py [--json] [--players 2] [--cameras 4] [--frames 12] [--size 320x180]
-                          [--voxel 0.04] [--noop-tasks 400] [--keep DIR]
+                          [--voxel 0.04] [--noop-tasks 400] [--address ADDR] [--keep DIR]
 
 ``--json`` prints exactly one JSON object as the last line of stdout.
 """
@@ -107,7 +111,7 @@ def run(args) -> dict:
             walls[name] = time.perf_counter() - t0
             load.append(os.getloadavg()[0])
         t0 = time.perf_counter()
-        with DaskExecutor(workers=args.workers) as ex:
+        with DaskExecutor(args.address, workers=args.workers) as ex:
             startup = time.perf_counter() - t0
             paths = _copies(template, root / "dask", args.sessions)
             with get_task_stream(ex.client) as ts:
@@ -134,6 +138,7 @@ def run(args) -> dict:
         "sessions": args.sessions, "session": {"players": args.players, "cameras": args.cameras,
                                                "frames": args.frames, "size": list(args.size), "voxel_m": args.voxel},
         "workers": {"serial": 1, "local": args.workers, "dask": workers},
+        "dask_address": args.address,
         "wall_s": {k: round(v, 2) for k, v in walls.items()},
         "dask_startup_s": round(startup, 2),
         "speedup_vs": {"serial": {k: round(v, 3) for k, v in speedup.items()}},
@@ -163,6 +168,9 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--voxel", type=float, default=0.04, help="CVH voxel, m (default 0.04)")
     p.add_argument("--noop-tasks", type=int, default=400, dest="noop_tasks")
+    p.add_argument("--address", default=None,
+                   help="join this Dask scheduler (workers started by hand, `dask worker ADDRESS`) "
+                        "instead of starting a LocalCluster; --workers should then be its worker count")
     p.add_argument("--keep", default=None, help="keep the sessions in this folder")
     args = p.parse_args(argv)
     r = run(args)

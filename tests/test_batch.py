@@ -310,3 +310,54 @@ def test_local_cluster_workers_start_without_the_malloc_trim_threshold():
     with DaskExecutor(workers=1) as ex:
         envs = ex.client.run(_environ_of_worker)
     assert envs and all(e == {"MALLOC_TRIM_THRESHOLD_": None, "OMP_NUM_THREADS": "1"} for e in envs.values()), envs
+
+
+def _page_faults_of_reallocations(n: int = 40, nbytes: int = 2 << 20) -> int:
+    """Minor page faults of allocating, filling and freeing a ``nbytes`` array ``n`` times."""
+    import resource
+
+    import numpy as np
+
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(n):
+        a = np.ones(nbytes // 8)
+        del a
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+
+
+def test_a_worker_started_with_the_nannys_malloc_threshold_gets_it_undone():
+    """A worker started by hand (``dask worker ADDRESS``) has the Nanny's default
+    MALLOC_TRIM_THRESHOLD_=65536: glibc's mmap threshold stays at 128 kB and every 2 MB
+    temporary is mapped and faulted in afresh (~512 page faults each). The workbench's worker
+    plugin sets the thresholds back through mallopt, so the same loop reuses the heap: measured
+    here 20480+ faults before and ~520 after (the first array's pages only)."""
+    from distributed import Client, LocalCluster
+
+    from workbench.dask_worker import MMAP_THRESHOLD_BYTES, worker_setup
+    from workbench.executor import DaskExecutor
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=logging.CRITICAL) as c:        # distributed's defaults, like `dask worker`
+        with Client(c.scheduler_address) as client:
+            assert set(client.run(_environ_of_worker)[w]["MALLOC_TRIM_THRESHOLD_"]
+                       for w in client.scheduler_info()["workers"]) == {"65536"}
+            before = next(iter(client.run(_page_faults_of_reallocations).values()))
+        with DaskExecutor(c.scheduler_address) as ex:        # joins: its WorkbenchWorker plugin runs
+            info = next(iter(ex.client.run(worker_setup).values()))
+            after = next(iter(ex.client.run(_page_faults_of_reallocations).values()))
+    assert info["malloc"]["restored"] and info["malloc"]["mmap_threshold"] == MMAP_THRESHOLD_BYTES, info
+    pages = (2 << 20) // 4096
+    assert before >= 30 * pages, before            # 40 fresh mappings of 512 pages
+    assert after <= 4 * pages, after               # the heap reused: about one array's pages
+
+
+def test_malloc_thresholds_are_left_alone_without_the_nannys_value(monkeypatch):
+    import workbench.dask_worker as dw
+
+    monkeypatch.setattr(dw, "_MALLOC", {})
+    monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "1048576")         # an analyst's own choice
+    assert dw.restore_malloc_thresholds() == {"restored": False,
+                                              "reason": "MALLOC_TRIM_THRESHOLD_ not distributed's default"}
+    monkeypatch.setattr(dw, "_MALLOC", {})
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_")
+    assert dw.restore_malloc_thresholds()["restored"] is False

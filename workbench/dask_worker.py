@@ -16,6 +16,8 @@ sessions again at every switch.
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import os
 import sys
 import threading
@@ -23,7 +25,8 @@ from collections.abc import Callable
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
-__all__ = ["StageSetup", "WorkbenchWorker", "activate", "dask_task", "worker_setup", "suspicious", "STATES_KEPT"]
+__all__ = ["StageSetup", "WorkbenchWorker", "activate", "dask_task", "worker_setup", "suspicious", "STATES_KEPT",
+           "restore_malloc_thresholds"]
 
 #: Setups (sessions) a worker keeps the state of, for going back and forth between them.
 STATES_KEPT = 8
@@ -32,6 +35,61 @@ _SETUPS: dict = {}           # token -> (initializer, initargs), registered by a
 _SAVED: dict = {}            # token -> a copy of the initializer's module state (its ``_W`` dict)
 _ACTIVE: list = [None]       # [token] whose state the modules hold now
 _TASK_LOCK = threading.RLock()   # one task at a time touches the module state of a worker process
+_MALLOC: dict = {}           # what restore_malloc_thresholds did in this process
+
+#: distributed's default ``MALLOC_TRIM_THRESHOLD_`` (``distributed.nanny.pre-spawn-environ``).
+NANNY_TRIM_THRESHOLD = "65536"
+#: glibc's ``mallopt`` parameters (``<malloc.h>``).
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+#: The mmap threshold glibc's dynamic adjustment stops at on 64-bit (``DEFAULT_MMAP_THRESHOLD_MAX``,
+#: 4 MiB * sizeof(long)), and the trim threshold it pairs with it (twice that), in bytes.
+MMAP_THRESHOLD_BYTES = 32 * 1024 * 1024
+TRIM_THRESHOLD_BYTES = 2 * MMAP_THRESHOLD_BYTES
+
+
+def restore_malloc_thresholds() -> dict:
+    """Undo, in this running process, what distributed's ``MALLOC_TRIM_THRESHOLD_=65536`` does.
+
+    A Nanny starts its worker with that variable by default. Setting any malloc threshold
+    turns off glibc's dynamic mmap threshold, which then stays at 128 kB: every larger numpy
+    temporary is mapped afresh and its pages faulted in on first touch, and a pipeline task
+    ran ~3.5 times slower on such a worker than in the serial run (``bench/batch.py``). The
+    executor's own local cluster starts its workers without the variable
+    (:func:`workbench.executor.worker_environ`); a worker an analyst starts by hand
+    (``dask worker ADDRESS``) has it, and gets the thresholds glibc's dynamic adjustment
+    would reach instead (:data:`MMAP_THRESHOLD_BYTES`, :data:`TRIM_THRESHOLD_BYTES`) through
+    ``mallopt``, when the :class:`WorkbenchWorker` plugin sets the worker up.
+
+    Only distributed's own value (:data:`NANNY_TRIM_THRESHOLD`) is undone: a threshold an
+    analyst chose is kept. Idempotent.
+
+    Returns
+    -------
+    dict
+        ``{"restored": bool, "reason": str}``, and with ``restored`` the two thresholds set
+        (``mmap_threshold``, ``trim_threshold``, bytes).
+    """
+    if _MALLOC:
+        return dict(_MALLOC)
+    value = os.environ.get("MALLOC_TRIM_THRESHOLD_")
+    if value != NANNY_TRIM_THRESHOLD:
+        out = {"restored": False, "reason": "MALLOC_TRIM_THRESHOLD_ not distributed's default"
+               if value is not None else "MALLOC_TRIM_THRESHOLD_ not set"}
+    elif not sys.platform.startswith("linux") or not ctypes.util.find_library("c"):
+        out = {"restored": False, "reason": "not glibc"}
+    else:
+        try:
+            libc = ctypes.CDLL(ctypes.util.find_library("c"))
+            ok = (libc.mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES) == 1
+                  and libc.mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES) == 1)
+        except (OSError, AttributeError) as e:      # a libc without mallopt (musl has one that ignores it)
+            out = {"restored": False, "reason": f"mallopt unavailable: {e}"}
+        else:
+            out = ({"restored": True, "reason": "distributed's MALLOC_TRIM_THRESHOLD_",
+                    "mmap_threshold": MMAP_THRESHOLD_BYTES, "trim_threshold": TRIM_THRESHOLD_BYTES}
+                   if ok else {"restored": False, "reason": "mallopt refused"})
+    _MALLOC.update(out)
+    return dict(out)
 
 
 def _module_state(initializer) -> dict | None:
@@ -85,9 +143,11 @@ def dask_task(token: str | None, fn: Callable, x):
 
 def worker_setup() -> dict:
     """What this worker holds (for ``client.run``): ``pid``, the ``setups`` registered, the
-    ``active`` one, and whether the :class:`WorkbenchWorker` plugin ran (``workbench``)."""
+    ``active`` one, whether the :class:`WorkbenchWorker` plugin ran (``workbench``), and
+    what it did to malloc's thresholds (``malloc``: :func:`restore_malloc_thresholds`'s
+    result, or None before the plugin ran)."""
     return {"pid": os.getpid(), "setups": sorted(_SETUPS), "active": _ACTIVE[0],
-            "workbench": os.environ.get("WORKBENCH_DASK_WORKER") == "1"}
+            "workbench": os.environ.get("WORKBENCH_DASK_WORKER") == "1", "malloc": dict(_MALLOC) or None}
 
 
 def suspicious(dask_scheduler=None, keys=()) -> int:
@@ -103,14 +163,16 @@ def suspicious(dask_scheduler=None, keys=()) -> int:
 
 class WorkbenchWorker(WorkerPlugin):
     """Every worker, also one that joins later: one BLAS thread per worker process (the
-    tasks are the parallelism), and the package imported (a worker that cannot import it
-    fails here, by name)."""
+    tasks are the parallelism), glibc's malloc thresholds back from distributed's default
+    (:func:`restore_malloc_thresholds`: a worker started by hand with ``dask worker``), and
+    the package imported (a worker that cannot import it fails here, by name)."""
 
     name = "workbench"
 
     def setup(self, worker):
         for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ.setdefault(var, "1")
+        restore_malloc_thresholds()
         import workbench  # noqa: F401
 
         os.environ["WORKBENCH_DASK_WORKER"] = "1"
