@@ -8,7 +8,7 @@ import math
 
 import panel as pn
 
-from workbench.dashboard.events import subscribe
+from workbench.dashboard.events import subscribe, while_playing
 from workbench.dashboard.timeline_view import caption
 from workbench.session.annotations import HIT_LABELS, LABELS
 
@@ -47,7 +47,10 @@ class AnnotateView:
         self.method.param.watch(self._method, "value")
         self.next.on_click(lambda e: model.next_unannotated())
         self.clear.on_click(lambda e: model.clear_annotation())
-        subscribe(model.timeline, "frame", "annotation", self.update_state, model.status)
+        subscribe(model.timeline, "frame", "annotation", while_playing(model.timeline, self.update_state), model.status)
+        # while playing, at most twice a second; and where playback stops
+        subscribe(model.timeline, "playing", "annotation", lambda: None if model.timeline.playing else self.update_state(),
+                  model.status)
         subscribe(model, ("selected", "method", "data"), "annotation", self.update_methods, model.status)
         subscribe(model, ("selected", "method", "data", "annotations"), "annotation", self.update_state, model.status)
         subscribe(model, ("method", "data", "annotations"), "annotation", self.update_tables, model.status)

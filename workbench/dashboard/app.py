@@ -17,6 +17,7 @@ from __future__ import annotations
 import html
 import os
 import sys
+import threading
 import time
 import traceback
 
@@ -87,10 +88,16 @@ class Dashboard:
         self.review = ReviewView(m)
         self.keys = KeyListener(width=0, height=0, margin=0)
         self.keys.on_key(self._key)
+        self.keys.follow(m.timeline)            # what a key press predicts from, in the browser
+        # the pre-sending of frames to the browser's buffers (:meth:`_fill`)
+        self._filling = False
+        self._fill_lock = threading.Lock()
+        self._fill_slots = threading.Semaphore(self.FILL_IN_FLIGHT)
+        self._making: set = set()
+        self._fill_pause = 0.0                  # after a failure, no pre-sending until then (perf_counter s)
         self.status = pn.pane.HTML("", sizing_mode="stretch_width", css_classes=["wb-status"])
         self.header = pn.pane.HTML(self._header(), sizing_mode="stretch_width", css_classes=["wb-header"])
         self._doc = None
-        self._clock = None                      # playback: when the frame shown was due (perf_counter s)
         self._status_at = None                  # when the status line was written (time.time s)
         # the page's own parts: the header, the status line, the playback clock
         m.connect("data", lambda: self._update_header())
@@ -101,7 +108,6 @@ class Dashboard:
             m.connect(ev, lambda **info: self._url())
         m.connect("status", self._status)
         m.connect("job", self._job)
-        m.timeline.connect("playing", self._playing)
         # 1280 to 1920 px: three fixed-width columns that wrap as the window narrows (the
         # matching panels go below at 1280 px, Table 1 stays beside the camera); the side column holds tracks and annotation
         # as tabs under Table 1, which stays in view
@@ -226,12 +232,21 @@ class Dashboard:
 
     # ------------------------------------------------------------------ input
 
-    def _key(self, key: str, n: int = 1) -> None:
+    def _key(self, key: str, n: int = 1, at: int | None = None) -> None:
         from workbench.session.annotations import KEYS
 
         t0 = time.perf_counter()
+        tl = self.model.timeline
         with hold():
-            if key in KEYS:
+            if at is not None and key in ("at", "end", " "):
+                tl.set_frame(at)                    # where the page's playback is
+                if key == "end":
+                    tl.pause()
+                if key == " ":
+                    self.model.key(key, n)
+            elif key in ("at", "end"):
+                pass
+            elif key in KEYS:
                 self.annotate.label(KEYS[key])
             else:
                 self.model.key(key, n)
@@ -239,34 +254,82 @@ class Dashboard:
         if TIMING:        # the step's time in Python, and with its message made (on leaving hold)
             print(f"wb-timing key {key!r} x{n}: views {1000 * (t1 - t0):.1f} ms, with the message "
                   f"{1000 * (time.perf_counter() - t0):.1f} ms", file=sys.stderr, flush=True)
+        self._kick()
 
-    def _playing(self, playing: bool) -> None:
-        if playing and self._doc is not None:
-            self._clock = time.perf_counter()
-            self._doc.add_timeout_callback(self._tick, 1)
+    # ------------------------------------------------------------------ the browser's frame buffers
 
-    def _tick(self) -> None:
-        """One playback tick at the session's rate, by the clock: when drawing a frame took
-        longer than a frame's time, the frames due meanwhile are skipped (stale frames are
-        dropped, not queued), so playback keeps the session's pace."""
+    FILL_IN_FLIGHT = 2
+    """Frames made by the pre-sending thread and not yet sent by the document's loop."""
+
+    def _kick(self) -> None:
+        """Start the pre-sending of frames the browser does not have yet (:meth:`_fill`),
+        unless it is running."""
+        with self._fill_lock:
+            if self._doc is None or self._filling or time.perf_counter() < self._fill_pause:
+                return
+            self._filling = True
+        threading.Thread(target=self._fill, name="wb-presend", daemon=True).start()
+
+    def _want(self):
+        """(view, frame, gen) the browser's buffers want next, the nearest first; or None."""
         tl = self.model.timeline
-        if not tl.playing:
-            return
-        period = 1.0 / tl.rate_hz
-        now = time.perf_counter()
-        due = max(1, int((now - self._clock) / period + 0.5)) if self._clock is not None else 1
-        if due > 25:                                  # far behind (a stall): start the clock again
-            due, self._clock = 1, now
-        self._clock = (self._clock or now) + due * period
-        go = tl.tick(due)
-        if go and self._doc is not None:
-            wait = self._clock + period - time.perf_counter()
-            self._doc.add_timeout_callback(self._tick, max(1, int(1000 * wait)))
+        views = (self.camera, self.scene, self.pose)
+        order = views[0].feed.order(tl.frame, tl.n_frames, tl.playing)
+        for f in order:
+            for v in views:
+                if f not in v.feed.sent and (v, f, v.feed.gen) not in self._making:
+                    return v, f, v.feed.gen
+        return None
+
+    def _fill(self) -> None:
+        """The pre-sending thread: make the next wanted frames of the camera, 3-D and pose
+        views (:meth:`CameraView.make`... which only read the model) and hand each to the
+        document's loop, which sends it to the browser's buffer (``deliver``); at most
+        :attr:`FILL_IN_FLIGHT` made and not yet sent. Ends when every wanted frame is there
+        (the next step, tick or poll starts it again)."""
+        doc = self._doc
+        try:
+            while True:
+                job = self._want()
+                if job is None:
+                    return
+                if not self._fill_slots.acquire(timeout=10):
+                    return                        # the page is gone (nothing was sent)
+                v, f, gen = job
+                self._making.add(job)
+                try:
+                    t1 = time.perf_counter()
+                    made = v.make(f)
+                    if TIMING:
+                        print(f"wb-timing made {type(v).__name__} frame {f}: {1000 * (time.perf_counter() - t1):.1f} ms",
+                              file=sys.stderr, flush=True)
+                except Exception as e:           # a frame that cannot be made: say so, retry later
+                    traceback.print_exc(file=sys.stderr)
+                    self._making.discard(job)
+                    self._fill_slots.release()
+                    self._fill_pause = time.perf_counter() + 5.0
+                    doc.add_next_tick_callback(
+                        lambda e=e, f=f: self._status(f"pre-sending frame {f}: {type(e).__name__}: {e}", "danger"))
+                    return
+
+                def deliver(v=v, f=f, gen=gen, made=made, job=job):
+                    try:
+                        v.deliver(f, gen, made)
+                    finally:
+                        self._making.discard(job)
+                        self._fill_slots.release()
+                doc.add_next_tick_callback(deliver)
+        except Exception:                        # the document closed under us
+            traceback.print_exc(file=sys.stderr)
+        finally:
+            with self._fill_lock:
+                self._filling = False
 
     def start(self) -> None:
         """Attach to the current Bokeh document: playback timer and the poll for outside changes."""
         self._doc = pn.state.curdoc
         pn.state.add_periodic_callback(self._poll, period=700)
+        self._kick()
 
     def _poll(self) -> None:
         # a cheap check every period; the panel updates, when there is something new, run as
@@ -275,6 +338,7 @@ class Dashboard:
             self._status("")
         if self._doc is not None and self.model.pending():
             self._doc.add_next_tick_callback(self._poll_now)
+        self._kick()                    # after a new selection, camera, method or data: pre-send again
 
     def _poll_now(self) -> None:
         try:

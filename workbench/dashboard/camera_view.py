@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import panel as pn
 
-from workbench.dashboard.events import subscribe
+from workbench.dashboard.events import Gate, subscribe
+from workbench.dashboard.feed import Feed
 from workbench.dashboard.render import compose_camera_image, encode_jpeg
 from workbench.dashboard.timeline_view import caption
 from workbench.dashboard.widgets import FrameImage
@@ -31,31 +32,74 @@ class CameraView:
         self.cap = pn.pane.HTML("", width=width)
         self.select.param.watch(lambda e: model.set_camera(e.new), "value")
         for w in (self.show_matte, self.show_labels, self.show_proxies):
-            w.param.watch(lambda e: self.update(), "value")
+            w.param.watch(lambda e: self.changed(), "value")
         self.image.on_click(self._click)
+        self.image.on_missing(self._missing)
+        self.feed = Feed()
         self._last = None
+        self._gate = Gate(model.timeline)          # the caption, while playing: twice a second
         subscribe(model.timeline, "frame", "camera view", self.update, model.status)
-        subscribe(model, ("selected", "camera", "method", "data"), "camera view", self.update, model.status)
+        subscribe(model.timeline, "playing", "camera view", self.update, model.status)
+        subscribe(model, ("selected", "camera", "method", "data"), "camera view", self.changed, model.status)
         self.panel = pn.Column(
             pn.Row(pn.pane.HTML("<b>Camera view</b>", width=100), self.select, self.show_matte, self.show_labels,
                    self.show_proxies),
             self.image, self.cap, width=width + 10)
 
-    def update(self) -> None:
+    def changed(self) -> None:
+        """What the pictures show changed (selection, camera, method, data, a switch): the
+        browser's pre-sent pictures are stale; redraw."""
+        self.feed.reset()
+        self.update()
+
+    def make(self, t: int) -> tuple[tuple[bytes, str], dict]:
+        """Frame ``t``'s picture, (JPEG bytes, alt text), and what its caption needs (the
+        overlay, the note). Reads the model only: the pre-sending thread calls it."""
         m = self.model
-        t = m.frame
         # the picture under the overlay (the frame scaled, the matte tinted) comes from the
         # shared cache, made ahead in the background for the next frames
         ov = m.camera_overlay(t, proxies=self.show_proxies.value, pixels=False)
-        self._last = ov
         base, note = m.shared.camera_base(t, m.camera, self.width, self.show_matte.value)
-        if note and note != "no footage":
-            m.status(note, "warning")
         img = compose_camera_image(ov, self.width, matte=self.show_matte.value, labels=self.show_labels.value,
                                    proxies=self.show_proxies.value, base=base.copy())
-        self.image.show(encode_jpeg(img, 85), t, alt=f"{ov['camera']} frame {t}")
+        return (encode_jpeg(img, 85), f"{ov['camera']} frame {t}"), {"overlay": ov, "note": note}
+
+    def deliver(self, t: int, gen: int, made) -> None:
+        """Pre-send frame ``t``'s picture (``made`` by :meth:`make` under ``gen``) to the browser's buffer."""
+        if gen != self.feed.gen or t in self.feed.sent:
+            return
+        (jpeg, alt), info = made
+        self.feed.info[t] = info
+        self.image.send_frames(gen, {t: (jpeg, alt)})
+        self.feed.sent.add(t)
+
+    def _missing(self, t: int | None) -> None:
+        """The browser was cued a frame it does not have (None: its buffer is new): send it."""
+        if t is None:
+            self.changed()
+            return
+        self.feed.sent.discard(t)
+        if t == self.model.frame:
+            self.update()
+
+    def update(self) -> None:
+        m = self.model
+        t = m.frame
+        if t in self.feed.sent and t in self.feed.info:
+            self.image.cue(t, self.feed.gen)               # the browser has this picture
+        else:
+            (jpeg, alt), self.feed.info[t] = self.make(t)
+            self.image.show(jpeg, t, alt=alt, gen=self.feed.gen)
+            self.feed.sent.add(t)
+        info = self.feed.info[t]
+        ov, note = info["overlay"], info["note"]
+        self._last = ov
+        if note and note != "no footage":
+            m.status(note, "warning")
         m.shared.prefetch_camera(t, m.camera, self.width, self.show_matte.value,
                                  ahead=12 if m.timeline.playing else 4)
+        if not self._gate():
+            return
         n_vis = sum(1 for lab in ov["labels"] if lab["visible"])
         sel = "" if m.selected is None else f" · selected <b>track {m.selected}</b>"
         what = "frame" if not note else note

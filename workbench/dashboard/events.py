@@ -105,3 +105,62 @@ def subscribe(source: Observable, events, what: str, fn: Callable, report: Calla
 
     for name in ([events] if isinstance(events, str) else events):
         source.connect(name, on_event, last=last)
+
+
+def while_playing(timeline, fn: Callable, every_s: float = 0.5) -> Callable:
+    """``fn`` for a timeline's ``frame`` event that, while it plays, runs at most every
+    ``every_s`` seconds (a side panel need not redraw 25 times a second); connect ``fn``
+    to the ``playing`` event too, for the frame where playback stops.
+
+    Examples
+    --------
+    >>> from workbench.dashboard.timeline import Timeline
+    >>> tl, n = Timeline(10), []
+    >>> f = while_playing(tl, lambda: n.append(tl.frame), every_s=60.0)
+    >>> tl.connect("frame", lambda frame, previous: f())
+    >>> tl.play(); _ = [tl.tick() for _ in range(4)]; tl.pause()
+    >>> n                      # the first frame played only
+    [1]
+    """
+    import time
+
+    last = [-1e9]
+
+    def run():
+        if timeline.playing and time.perf_counter() - last[0] < every_s:
+            return
+        last[0] = time.perf_counter()
+        fn()
+
+    return run
+
+
+class Gate:
+    """While a timeline plays, true at most every ``every_s`` seconds (a caption need not
+    be rewritten 25 times a second: each rewrite lays the page out again in the browser);
+    always true when paused.
+
+    Examples
+    --------
+    >>> from workbench.dashboard.timeline import Timeline
+    >>> tl = Timeline(10)
+    >>> g = Gate(tl, every_s=60.0)
+    >>> g(), g()
+    (True, True)
+    >>> tl.play(); g()          # the last true was just now
+    False
+    """
+
+    def __init__(self, timeline, every_s: float = 0.5):
+        self.timeline = timeline
+        self.every_s = float(every_s)
+        self._last = -1e9
+
+    def __call__(self) -> bool:
+        import time
+
+        now = time.perf_counter()
+        if self.timeline.playing and now - self._last < self.every_s:
+            return False
+        self._last = now
+        return True

@@ -2,7 +2,10 @@
 (the paper's Figure 6), and the key-pose score lambda(t) with the detector's hits.
 
 Bokeh figures whose data sources the model fills; a frame step moves only the frame
-markers and the emission crop.
+markers and the emission crop's window (the track's whole emission matrix is sent once
+per player and method, with each frame's window: a key press moves the markers and the
+window in the browser, :class:`~workbench.dashboard.widgets.BokehCursor`, before the
+server answers).
 """
 
 from __future__ import annotations
@@ -24,8 +27,9 @@ from bokeh.models import (
 from bokeh.palettes import Viridis256
 from bokeh.plotting import figure
 
-from workbench.dashboard.events import subscribe
+from workbench.dashboard.events import Gate, subscribe
 from workbench.dashboard.timeline_view import caption
+from workbench.dashboard.widgets import BokehCursor
 
 __all__ = ["MatchingView", "METHOD_COLOURS"]
 
@@ -78,7 +82,7 @@ class MatchingView:
         f.line("x", "y", source=self.psi_path, color="#ff2fd0", line_width=1.5, alpha=0.9,
                legend_label="matched path (current method)")
         _legend_above(f)
-        self.psi_span = Span(location=0.5, dimension="width", line_color="#ff3b30", line_width=1.5)
+        self.psi_span = Span(location=0.5, dimension="width", line_color="#ff3b30", line_width=1.5, level="overlay")
         f.add_layout(self.psi_span)
         state_fmt = CustomJSHover(args={"src": self.psi_labels},
                                   code="const i = Math.floor(value) - src.data.s0[0]; return src.data.labels[i] ?? '';")
@@ -113,7 +117,8 @@ class MatchingView:
             g.segment(x0="x", y0="y", x1="x1", y1="y", source=src, color=col, alpha=0.35, line_width=1)
             g.scatter("x", "y", source=src, marker="triangle", size=9, color=col, legend_label=f"{side} scissor state")
             self.em_sc[side] = src
-        self.em_span = Span(location=0.5, dimension="height", line_color="black", line_width=1, line_dash="dotted")
+        self.em_span = Span(location=0.5, dimension="height", line_color="black", line_width=1, line_dash="dotted",
+                            level="overlay")
         g.add_layout(self.em_span)
         _legend_above(g)
         em_state = CustomJSHover(args={"src": self.em_labels},
@@ -136,7 +141,7 @@ class MatchingView:
             src = ColumnDataSource({"x": [], "y": []})
             h.scatter("x", "y", source=src, size=9, color=col, legend_label=f"{side} hit")
             self.hit_src[side] = src
-        self.lam_span = Span(location=0, dimension="height", line_color="#ff3b30", line_width=1.5)
+        self.lam_span = Span(location=0, dimension="height", line_color="#ff3b30", line_width=1.5, level="overlay")
         h.add_layout(self.lam_span)
         h.add_tools(HoverTool(tooltips=[("frame", "@x"), ("lambda", "@y{0.00}")]))
         _legend_above(h)
@@ -149,10 +154,16 @@ class MatchingView:
         h.on_event(Tap, lambda e: self._seek(e.x + 0.5))
         self.panes = [pn.pane.Bokeh(f, css_classes=[c]) for f, c in
                       ((self.psi_fig, "wb-psi"), (self.em_fig, "wb-emission"), (self.lam_fig, "wb-lambda"))]
+        self.cursor = BokehCursor(spans=[[self.psi_span.id, 0.5], [self.lam_span.id, 0.0]],
+                                  width=0, height=0, margin=0)
         self.panel = pn.Column(pn.pane.HTML("<b>Matching of the selected player</b>"), self.note, *self.panes,
-                               self.cap, width=width + 10)
+                               self.cap, self.cursor, width=width + 10)
         self._track = None
+        self._table = None                 # per frame: the emission crop's window (t0, t1, s0, s1, low, high)
+        self._titles = None
+        self._gate = Gate(model.timeline)          # the caption and title, while playing: twice a second
         subscribe(model.timeline, "frame", "matching", self.update_frame, model.status)
+        subscribe(model.timeline, "playing", "matching", self.update_frame, model.status)
         subscribe(model, ("selected", "method", "data"), "matching", self.update_track, model.status)
         subscribe(model, ("selected", "method", "data"), "matching", self.update_frame, model.status)
 
@@ -205,6 +216,44 @@ class MatchingView:
             src.data = {"x": [h["frame"] for h in hs], "y": [float(lam[h["frame"]]) for h in hs]}
         self.lam_fig.title.text = f"Key-pose score lambda(t) of track {psi['track_id']}: {len(kp['hits'])} hits"
         self._track = psi["track_id"]
+        self._emission()
+
+    def _emission(self) -> None:
+        """The selected track's whole emission matrix with every method's path and the
+        library's scissor states, and each frame's crop window: a frame step moves the window."""
+        m = self.model
+        full = m.emission_full()
+        if full is None:
+            self._table = self._titles = None
+            self.cursor.emission = {}
+            return
+        E = full["log_e"]
+        T, S = E.shape
+        self.em_src.data = {"image": [np.array(E.T, np.float32, order="C", copy=True)], "x": [0], "y": [0],
+                            "dw": [T], "dh": [S]}
+        self.em_labels.data = {"labels": full["state_labels"], "s0": [0] * len(full["state_labels"])}
+        x = (np.arange(T) + 0.5).tolist()
+        for meth, src in self.em_paths.items():
+            p = full["paths"].get(meth)
+            src.data = {"x": x, "y": (np.asarray(p) + 0.5).tolist()} if p is not None else {"x": [], "y": []}
+        for side, src in self.em_sc.items():
+            sc = [st for st, d in full["scissors"] if d == side]
+            src.data = {"x": [0.25] * len(sc), "y": [st + 0.5 for st in sc], "x1": [T] * len(sc)}
+        table, titles = [], []
+        for t in range(T):
+            cr = m.emission_crop(None, t)
+            crop = cr["log_e"]
+            finite = crop[np.isfinite(crop)]
+            lo = float(np.percentile(finite, 2)) if finite.size else -10.0
+            hi = float(finite.max()) if finite.size else 0.0
+            table.append([cr["t0"], cr["t1"], cr["s0"], cr["s1"], lo, max(hi, lo + 1e-6)])
+            titles.append(f"Emission crop ({cr['emission_method']}, log e), frames {cr['t0']}-{cr['t1']}, "
+                          f"states {cr['state_labels'][0]}..{cr['state_labels'][-1]}")
+        self._table, self._titles = table, titles
+        g = self.em_fig
+        self.cursor.emission = {"x_range": g.x_range.id, "y_range": g.y_range.id, "mapper": self.em_mapper.id,
+                                "span": self.em_span.id, "title": g.title.id,
+                                "scissors": [src.id for src in self.em_sc.values()], "table": table, "titles": titles}
 
     def _seek(self, frame) -> None:
         if frame is None or not np.isfinite(frame):
@@ -222,29 +271,19 @@ class MatchingView:
             return
         self.psi_span.location = t + 0.5
         self.lam_span.location = t
-        cr = m.emission_crop(None, t)
-        if cr is not None:
-            E = cr["log_e"]
-            nt, ns = E.shape
-            finite = E[np.isfinite(E)]
-            lo = float(np.percentile(finite, 2)) if finite.size else -10.0
-            self.em_mapper.low, self.em_mapper.high = lo, float(finite.max()) if finite.size else 0.0
-            self.em_src.data = {"image": [np.array(E.T, np.float32, order="C", copy=True)], "x": [cr["t0"]], "y": [cr["s0"]],
-                                "dw": [nt], "dh": [ns]}
-            self.em_labels.data = {"labels": cr["state_labels"], "s0": [cr["s0"]] * len(cr["state_labels"])}
-            x = (np.arange(cr["t0"], cr["t1"] + 1) + 0.5).tolist()
-            for meth, src in self.em_paths.items():
-                p = cr["paths"].get(meth)
-                src.data = {"x": x, "y": (p + 0.5).tolist()} if p is not None else {"x": [], "y": []}
-            for side, src in self.em_sc.items():
-                sc = [s for s, d in cr["scissors"] if d == side]
-                src.data = {"x": [cr["t0"] + 0.25] * len(sc), "y": [s + 0.5 for s in sc],
-                            "x1": [cr["t1"] + 1] * len(sc)}
-            self.em_fig.x_range.start, self.em_fig.x_range.end = cr["t0"], cr["t1"] + 1
-            self.em_fig.y_range.start, self.em_fig.y_range.end = cr["s0"], cr["s1"] + 1
+        if self._table is not None and 0 <= t < len(self._table):
+            t0, t1, s0, s1, lo, hi = self._table[t]
+            self.em_mapper.low, self.em_mapper.high = lo, hi
+            for src in self.em_sc.values():
+                n = len(src.data["y"])
+                src.data = {"x": [t0 + 0.25] * n, "y": src.data["y"], "x1": [t1 + 1] * n}
+            self.em_fig.x_range.start, self.em_fig.x_range.end = t0, t1 + 1
+            self.em_fig.y_range.start, self.em_fig.y_range.end = s0, s1 + 1
             self.em_span.location = t + 0.5
-            self.em_fig.title.text = (f"Emission crop ({cr['emission_method']}, log e), frames {cr['t0']}-{cr['t1']}, "
-                                      f"states {cr['state_labels'][0]}..{cr['state_labels'][-1]}")
+        if not self._gate():
+            return
+        if self._titles is not None and 0 <= t < len(self._titles):
+            self.em_fig.title.text = self._titles[t]
         st = m.matched_state(self._track, t)
         mats = m.shared.track_matrices(self._track)
         pending = (" · <span class='wb-pending' style='color:#8a5a00'>previous match: re-match pending</span>"

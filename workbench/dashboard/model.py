@@ -526,6 +526,31 @@ class DashboardModel(Observable):
                 "state_labels": [lib.state_label(s) for s in range(s0, s1 + 1)],
                 "clip_start": [int(c) for c in lib.clip_start if s0 <= c <= s1 + 1]}
 
+    def emission_full(self, track_id: int | None = None) -> dict | None:
+        """A matched track's whole emission matrix (the one :meth:`emission_crop` crops) with
+        every method's path and the library's scissor states.
+
+        Returns
+        -------
+        dict
+            ``log_e`` (T, S) float32, ``emission_method``, ``paths`` {method: (T,) states},
+            ``scissors``: list of ``(state, "left" | "right")`` over all S states,
+            ``state_labels`` (S,).
+        """
+        from workbench.library.build import SIDE_LEFT, SIDE_RIGHT
+
+        cr = self.emission_crop(track_id, 0)
+        if cr is None:
+            return None
+        tid, mats = self._track_matrices(track_id)
+        E = mats["emission"][cr["emission_method"]]
+        lib = self.shared.library(self.matches.library_params)
+        side = np.asarray(lib.state_side)
+        sc = [(int(s), "left" if side[s] == SIDE_LEFT else "right") for s in range(E.shape[1])
+              if side[s] in (SIDE_LEFT, SIDE_RIGHT)]
+        return {"track_id": int(tid), "log_e": E, "emission_method": cr["emission_method"], "paths": mats["paths"],
+                "scissors": sc, "state_labels": [lib.state_label(s) for s in range(E.shape[1])]}
+
     def keypose(self, track_id: int | None = None) -> dict | None:
         """lambda(t) (T,) and the detector hits (``frame``, ``side``, ``score``) of a matched track."""
         tid, mats = self._track_matrices(track_id)

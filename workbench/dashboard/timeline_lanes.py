@@ -19,6 +19,7 @@ from bokeh.plotting import figure
 
 from workbench.dashboard.events import subscribe
 from workbench.dashboard.scene import track_colour
+from workbench.dashboard.widgets import BokehCursor
 
 __all__ = ["TimelineLanes", "lane_data", "LABEL_COLOURS"]
 
@@ -141,7 +142,7 @@ class TimelineLanes:
         f.scatter("x", "lane", source=self.labels, marker="circle", size=7, color="colour", line_color="white")
         f.scatter("x", "lane", source=self.disagree, marker="x", size=9, color="black", line_width=2)
         f.scatter("x", "lane", source=self.corr, marker="dash", size=14, angle=np.pi / 2, color="#444", line_width=2)
-        self.cursor = Span(location=0.5, dimension="height", line_color="#ff3b30", line_width=1.5)
+        self.cursor = Span(location=0.5, dimension="height", line_color="#ff3b30", line_width=1.5, level="overlay")
         f.add_layout(self.cursor)
         f.add_tools(HoverTool(renderers=[r], tooltips=[("", "@what")]))
         f.xaxis.axis_label = None
@@ -151,7 +152,9 @@ class TimelineLanes:
         f.on_event(Tap, self._tap)
         self.fig = f
         self.pane = pn.pane.Bokeh(f, sizing_mode="stretch_width", css_classes=["wb-lanes"])
-        self.panel = pn.Column(self.pane, sizing_mode="stretch_width")
+        # a key press moves the cursor in the browser before the server answers
+        self.cursor_js = BokehCursor(spans=[[self.cursor.id, 0.5]], width=0, height=0, margin=0)
+        self.panel = pn.Column(self.pane, self.cursor_js, sizing_mode="stretch_width")
         self._ids: list[int] = []
         subscribe(model.timeline, "frame", "lanes", self.update_frame, model.status)
         subscribe(model, ("data", "annotations", "method"), "lanes", self.update, model.status)

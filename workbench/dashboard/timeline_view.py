@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import panel as pn
 
-from workbench.dashboard.events import subscribe
+from workbench.dashboard.events import Gate, subscribe
 
 __all__ = ["TimelineView", "caption"]
 
@@ -44,7 +44,10 @@ class TimelineView:
         self.slider.param.watch(lambda e: tl.set_frame(e.new), "value_throttled" if False else "value")
         self.loop.param.watch(lambda e: tl.set_loop(*self.loop_range.value, enabled=e.new), "value")
         self.loop_range.param.watch(lambda e: tl.set_loop(*e.new), "value")
-        subscribe(tl, "frame", "timeline", self.sync, model.status)
+        # while playing, the slider and the frame number twice a second (each rewrite lays
+        # the page out again in the browser); every change when paused
+        self._gate = Gate(tl)
+        subscribe(tl, "frame", "timeline", lambda: self.sync() if self._gate() else None, model.status)
         tl.connect("playing", lambda playing: self.sync())
         tl.connect("loop", lambda start, stop, enabled: self.sync())
         self.panel = pn.FlexBox(self.first, self.prev, self.play, self.next, self.last, self.slider, self.info,

@@ -6,7 +6,7 @@ import html
 
 import panel as pn
 
-from workbench.dashboard.events import subscribe
+from workbench.dashboard.events import subscribe, while_playing
 
 __all__ = ["TracksView"]
 
@@ -49,7 +49,10 @@ class TracksView:
         self.swap.on_click(lambda e: self._do("swap"))
         self.delete.on_click(lambda e: self._do("delete"))
         self.undo.on_click(lambda e: self._undo())
-        subscribe(model.timeline, "frame", "tracks", self.update_list, model.status)
+        subscribe(model.timeline, "frame", "tracks", while_playing(model.timeline, self.update_list), model.status)
+        # while playing, at most twice a second; and where playback stops
+        subscribe(model.timeline, "playing", "tracks", lambda: None if model.timeline.playing else self.update_list(),
+                  model.status)
         subscribe(model, ("selected", "method", "data", "annotations"), "tracks", self.update_list, model.status)
         subscribe(model, "data", "job", self.update_job, model.status)
         subscribe(model, "job", "job", self.update_job, model.status, with_info=True)

@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 import panel as pn
 
-from workbench.dashboard.events import subscribe
+from workbench.dashboard.events import Gate, subscribe
+from workbench.dashboard.feed import Feed
 from workbench.dashboard.scene import SELECTED
 from workbench.dashboard.timeline_view import caption
 from workbench.dashboard.webgl import GLView, bone_prisms, frustum_lines, lines_actor, mesh_actor, orbit_view
@@ -107,6 +108,17 @@ def pitch_actor(positions: np.ndarray | None, margin: float = 3.0) -> dict:
     return mesh_actor(quad, [[0, 1, 2], [0, 2, 3]], PITCH, 1.0, lit=False)
 
 
+def deliver_actors(view, t: int, gen: int, made) -> None:
+    """Send frame ``t``'s actors, made under ``gen``, to ``view``'s browser buffer (unless
+    stale or there already) and keep its caption's ``info``."""
+    if gen != view.feed.gen or t in view.feed.sent:
+        return
+    actors, info = made
+    view.feed.info[t] = info
+    view.view.send_frames(gen, {t: actors})
+    view.feed.sent.add(t)
+
+
 class SceneView:
     """The frame's hulls (coarse or fine), proxies, pitch and frusta; actors re-sent on a
     frame step, a new selection or method, new data. A click on a hull or proxy selects it."""
@@ -124,12 +136,16 @@ class SceneView:
         self._token = 0
         self._bounds = None
         self.follow.param.watch(lambda e: (self._aim(), self.update()), "value")
-        self.level.param.watch(lambda e: self.update(), "value")
-        self.frusta.param.watch(lambda e: self.update(), "value")
+        self.level.param.watch(lambda e: self.changed(), "value")
+        self.frusta.param.watch(lambda e: self.changed(), "value")
         self.reset.on_click(lambda e: self._aim(force=True))
         self.view.on_pick(self._pick)
+        self.view.on_missing(self._missing)
+        self.feed = Feed()
+        self._gate = Gate(model.timeline)          # the caption, while playing: twice a second
         subscribe(model.timeline, "frame", "3-D view", self.update, model.status)
-        subscribe(model, ("selected", "method"), "3-D view", self.update, model.status)
+        subscribe(model.timeline, "playing", "3-D view", self.update, model.status)
+        subscribe(model, ("selected", "method"), "3-D view", self.changed, model.status)
         subscribe(model, "data", "3-D view", self._new_data, model.status)
         self.panel = pn.Column(
             pn.pane.HTML("<b>3-D: hulls, proxies, cameras</b>", width=size[0]),
@@ -146,7 +162,7 @@ class SceneView:
         self.view.static = {"pitch": pitch_actor(pos)}
         if self._bounds is None:
             self._aim(force=True)
-        self.update()
+        self.changed()
 
     def _aim(self, force: bool = False) -> None:
         """Point the orbit: at the selected player when following, else over every track."""
@@ -169,9 +185,16 @@ class SceneView:
         self._bounds = (lo, hi)
         self.view.view = orbit_view((c[0], c[1], 0.9), -65, 35, r / np.tan(np.deg2rad(15)) * 0.8, token=self._token)
 
-    def update(self) -> None:
+    def changed(self) -> None:
+        """What the actors show changed (selection, method, data, level, frusta): the
+        browser's pre-sent actors are stale; redraw."""
+        self.feed.reset()
+        self.update()
+
+    def make(self, t: int) -> tuple[dict, tuple]:
+        """Frame ``t``'s actors and its caption's figures. Reads the model only: the
+        pre-sending thread calls it."""
         m = self.model
-        t = m.frame
         items = m.scene_items(t, level="detail" if self.level.value == "fine" else "overview")
         tr = m.tracks
         kinds = {} if tr is None else {int(i): m.kind_of(int(i)) for i in tr.ids}
@@ -183,12 +206,38 @@ class SceneView:
                     frusta.append(frustum_lines(s.camera(c, t), depth=2.5))
                 except Exception:         # a camera without a calibration at this frame: no frustum
                     continue
+        dim = sum(1 for k in kinds.values() if k != "player")
+        return scene_actors(items, kinds, frusta), (len(items["meshes"]), len(items["proxies"]), dim)
+
+    def deliver(self, t: int, gen: int, made) -> None:
+        """Pre-send frame ``t``'s actors (``made`` by :meth:`make` under ``gen``) to the browser's buffer."""
+        deliver_actors(self, t, gen, made)
+
+    def _missing(self, t: int | None) -> None:
+        """The browser was cued a frame it does not have (None: its buffer is new): send it."""
+        if t is None:
+            self.changed()
+            return
+        self.feed.sent.discard(t)
+        if t == self.model.frame:
+            self.update()
+
+    def update(self) -> None:
+        m = self.model
+        t = m.frame
         if self.follow.value:
             self._aim()
-        self.view.show(scene_actors(items, kinds, frusta), t)
-        dim = sum(1 for k in kinds.values() if k != "player")
+        if t in self.feed.sent and t in self.feed.info:
+            self.view.cue(t, self.feed.gen)                # the browser has this frame's actors
+        else:
+            actors, self.feed.info[t] = self.make(t)
+            self.view.show(actors, t, gen=self.feed.gen)
+            self.feed.sent.add(t)
+        if not self._gate():
+            return
+        n_mesh, n_proxy, dim = self.feed.info[t]
         self.cap.object = caption(
-            f"frame {t} · {len(items['meshes'])} hulls ({self.level.value}), {len(items['proxies'])} proxies"
+            f"frame {t} · {n_mesh} hulls ({self.level.value}), {n_proxy} proxies"
             + (f", {dim} non-player tracks dimmed" if dim else "")
             + " · drag: orbit, right-drag: pan, wheel: zoom, click: select", t, "wb-3d-caption")
 
@@ -207,26 +256,63 @@ class PoseView:
                                             f"<span style='color:rgb{LEFT}'>left</span> / "
                                             f"<span style='color:rgb{RIGHT}'>right</span> limbs</span>"),
                                pn.Spacer(height=31), self.view, self.cap, width=size[0] + 10)
+        self.view.on_missing(self._missing)
+        self.feed = Feed()
+        self._gate = Gate(model.timeline)          # the caption, while playing: twice a second
         subscribe(model.timeline, "frame", "pose view", self.update, model.status)
-        subscribe(model, ("selected", "method", "data"), "pose view", self.update, model.status)
+        subscribe(model.timeline, "playing", "pose view", self.update, model.status)
+        subscribe(model, ("selected", "method", "data"), "pose view", self.changed, model.status)
 
-    def update(self) -> None:
+    def changed(self) -> None:
+        """A new player, method or data: the browser's pre-sent actors are stale; redraw."""
+        self.feed.reset()
+        self.update()
+
+    def make(self, t: int) -> tuple[dict, tuple]:
+        """Frame ``t``'s actors, and its caption with the player's heading. Reads the model
+        only: the pre-sending thread calls it."""
         m = self.model
-        t = m.frame
         items = m.pose_items(None, t)
         names = None
         if m.matches is not None:
             names = m.shared.poses(m.matches.library_params).skeleton.names
-        if items is not None and (self._yaw is None or self._yaw[0] != items["track_id"]):
-            # a new player: look from its right side (a gait's scissor shows best); then keep the analyst's orbit
-            self._token += 1
-            self._yaw = (items["track_id"], items["yaw"])
-            self.view.view = orbit_view((0.55 * np.cos(items["yaw"]), 0.55 * np.sin(items["yaw"]), 0.9),
-                                        np.rad2deg(items["yaw"]) - 90, 8, 5.2, token=self._token)
-        self.view.show(pose_actors(items, names), t)
         if items is None:
-            text = f"frame {t} · no player selected"
+            info = (None, f"frame {t} · no player selected")
         else:
             hull = "hull" if items["hull"] is not None else "no hull this frame"
-            text = f"track {items['track_id']} · frame {t} · {hull} | {items['label']} ({items['method']})"
-        self.cap.object = caption(text, t, "wb-pose-caption")
+            info = ((items["track_id"], items["yaw"]),
+                    f"track {items['track_id']} · frame {t} · {hull} | {items['label']} ({items['method']})")
+        return pose_actors(items, names), info
+
+    def deliver(self, t: int, gen: int, made) -> None:
+        """Pre-send frame ``t``'s actors (``made`` by :meth:`make` under ``gen``) to the browser's buffer."""
+        deliver_actors(self, t, gen, made)
+
+    def _missing(self, t: int | None) -> None:
+        """The browser was cued a frame it does not have (None: its buffer is new): send it."""
+        if t is None:
+            self.changed()
+            return
+        self.feed.sent.discard(t)
+        if t == self.model.frame:
+            self.update()
+
+    def update(self) -> None:
+        m = self.model
+        t = m.frame
+        if t in self.feed.sent and t in self.feed.info:
+            self.view.cue(t, self.feed.gen)                # the browser has this frame's actors
+        else:
+            actors, self.feed.info[t] = self.make(t)
+            self.view.show(actors, t, gen=self.feed.gen)
+            self.feed.sent.add(t)
+        player, text = self.feed.info[t]
+        if player is not None and (self._yaw is None or self._yaw[0] != player[0]):
+            # a new player: look from its right side (a gait's scissor shows best); then keep the analyst's orbit
+            self._token += 1
+            self._yaw = player
+            yaw = player[1]
+            self.view.view = orbit_view((0.55 * np.cos(yaw), 0.55 * np.sin(yaw), 0.9),
+                                        np.rad2deg(yaw) - 90, 8, 5.2, token=self._token)
+        if self._gate():
+            self.cap.object = caption(text, t, "wb-pose-caption")

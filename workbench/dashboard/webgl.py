@@ -28,6 +28,8 @@ import numpy as np
 import panel as pn
 import param
 
+from workbench.dashboard.widgets import BUFFER_CAP, HUB_JS
+
 __all__ = ["GLView", "mesh_actor", "lines_actor", "bone_prisms", "frustum_lines", "orbit_view"]
 
 
@@ -196,16 +198,27 @@ class GLView(pn.custom.JSComponent):
     static = param.Dict(default={})
     view = param.Dict(default={})
     frame = param.Integer(default=-1)
+    gen = param.Integer(default=-1, doc="the buffer generation ``actors`` belong to (-1: not kept)")
+    cued = param.Dict(default={}, doc="{frame, gen}: draw that frame's pre-sent actors")
     css_name = param.String(default="")
     background = param.List(default=[247, 247, 245])
 
     _esm = r"""
     const VS = `attribute vec3 p; attribute vec3 n; uniform mat4 mvp; uniform vec3 eye; varying vec3 vn; varying vec3 vd;
-      void main() { vn = n; vd = eye - p; gl_Position = mvp * vec4(p, 1.0); }`;
+      varying vec3 vp; void main() { vn = n; vd = eye - p; vp = p; gl_Position = mvp * vec4(p, 1.0); }`;
     const FS = `precision mediump float; uniform vec4 col; uniform float lit; varying vec3 vn; varying vec3 vd;
       void main() {
         float s = 1.0;
         if (lit > 0.5) { vec3 nn = normalize(vn); vec3 d = normalize(vd);
+          s = 0.38 + 0.62 * abs(dot(nn, d)); }
+        gl_FragColor = vec4(col.rgb * s, col.a); }`;
+    // with OES_standard_derivatives: each face's normal from the screen derivatives of the
+    // position (flat shading), no normals to compute and upload on a frame step
+    const FS_FLAT = `#extension GL_OES_standard_derivatives : enable
+      precision mediump float; uniform vec4 col; uniform float lit; varying vec3 vd; varying vec3 vp;
+      void main() {
+        float s = 1.0;
+        if (lit > 0.5) { vec3 nn = normalize(cross(dFdx(vp), dFdy(vp))); vec3 d = normalize(vd);
           s = 0.38 + 0.62 * abs(dot(nn, d)); }
         gl_FragColor = vec4(col.rgb * s, col.a); }`;
     function mul(a, b) { const o = new Float32Array(16);
@@ -238,13 +251,15 @@ class GLView(pn.custom.JSComponent):
       canvas.className = 'wb-gl ' + model.css_name;
       canvas.style.display = 'block'; canvas.style.borderRadius = '3px'; canvas.style.cursor = 'grab';
       canvas.style.touchAction = 'none';
-      const gl = canvas.getContext('webgl', {preserveDrawingBuffer: true, antialias: true});
+      // no multisampling: without a GPU (software WebGL) it costs more than the rest of a frame step
+      const gl = canvas.getContext('webgl', {preserveDrawingBuffer: true, antialias: false});
       if (!gl) { const d = document.createElement('div'); d.className = 'wb-gl-missing';
         d.textContent = 'this browser has no WebGL: the 3-D view cannot be shown'; return d; }
       gl.getExtension('OES_element_index_uint');
+      const flat = !!gl.getExtension('OES_standard_derivatives');
       const sh = (type, src) => { const s = gl.createShader(type); gl.shaderSource(s, src); gl.compileShader(s); return s; };
       const prog = gl.createProgram();
-      gl.attachShader(prog, sh(gl.VERTEX_SHADER, VS)); gl.attachShader(prog, sh(gl.FRAGMENT_SHADER, FS));
+      gl.attachShader(prog, sh(gl.VERTEX_SHADER, VS)); gl.attachShader(prog, sh(gl.FRAGMENT_SHADER, flat ? FS_FLAT : FS));
       gl.linkProgram(prog);
       const loc = {p: gl.getAttribLocation(prog, 'p'), n: gl.getAttribLocation(prog, 'n'),
         mvp: gl.getUniformLocation(prog, 'mvp'), eye: gl.getUniformLocation(prog, 'eye'),
@@ -258,17 +273,33 @@ class GLView(pn.custom.JSComponent):
         if (g.pos !== a.pos || g.idx !== a.idx || String(g.q) !== String(a.q)) {
           const P = points(a), I = indices(a);
           gl.bindBuffer(gl.ARRAY_BUFFER, g.vbo); gl.bufferData(gl.ARRAY_BUFFER, P, gl.DYNAMIC_DRAW);
-          gl.bindBuffer(gl.ARRAY_BUFFER, g.nbo);
-          gl.bufferData(gl.ARRAY_BUFFER, a.kind === 'mesh' ? normals(P, I) : new Float32Array(P.length), gl.DYNAMIC_DRAW);
+          if (!flat) { gl.bindBuffer(gl.ARRAY_BUFFER, g.nbo);
+            gl.bufferData(gl.ARRAY_BUFFER, a.kind === 'mesh' ? normals(P, I) : new Float32Array(P.length), gl.DYNAMIC_DRAW); }
           gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, g.ibo); gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, I, gl.DYNAMIC_DRAW);
           g.pos = a.pos; g.idx = a.idx; g.q = a.q;
         }
         Object.assign(g, {kind: a.kind, n: a.n, colour: a.colour, opacity: a.opacity, pick: a.pick, lit: a.lit, live: true});
       };
+      // actors pre-sent for frames ahead ({gen, frames: {frame: actors}}): a key press draws
+      // the frame's actors from here at once; an older gen's (another selection...) are dropped
+      HUB
+      const buf = new Map();
+      let gen = -1, current = model.actors || {};
+      const keep = (g, f, a) => {
+        if (g < gen) return false;
+        if (g > gen) { buf.clear(); gen = g; }
+        buf.set(f, a);
+        canvas.dataset.buffered = String(buf.size);
+        if (buf.size > CAP) {
+          const far = [...buf.keys()].sort((x, y) => Math.abs(y - frame) - Math.abs(x - frame));
+          for (const k of far.slice(0, buf.size - CAP)) buf.delete(k);
+        }
+        return true;
+      };
       const sync = () => {
         for (const g of actors.values()) g.live = false;
         for (const [k, a] of Object.entries(model.static || {})) put('static:' + k, a);
-        for (const [k, a] of Object.entries(model.actors || {})) put(k, a);
+        for (const [k, a] of Object.entries(current || {})) put(k, a);
         for (const [k, g] of [...actors.entries()]) if (!g.live) {
           gl.deleteBuffer(g.vbo); gl.deleteBuffer(g.nbo); gl.deleteBuffer(g.ibo); actors.delete(k); }
       };
@@ -289,13 +320,14 @@ class GLView(pn.custom.JSComponent):
       const drawActor = (g, col) => {
         gl.uniform4fv(loc.col, col); gl.uniform1f(loc.lit, g.lit ? 1 : 0);
         gl.bindBuffer(gl.ARRAY_BUFFER, g.vbo); gl.vertexAttribPointer(loc.p, 3, gl.FLOAT, false, 0, 0);
-        gl.bindBuffer(gl.ARRAY_BUFFER, g.nbo); gl.vertexAttribPointer(loc.n, 3, gl.FLOAT, false, 0, 0);
+        if (!flat) { gl.bindBuffer(gl.ARRAY_BUFFER, g.nbo); gl.vertexAttribPointer(loc.n, 3, gl.FLOAT, false, 0, 0); }
         gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, g.ibo);
         gl.drawElements(g.kind === 'mesh' ? gl.TRIANGLES : gl.LINES, g.n, gl.UNSIGNED_INT, 0);
       };
       const setup = () => { const [M, e] = matrix(); gl.useProgram(prog);
         gl.uniformMatrix4fv(loc.mvp, false, M); gl.uniform3fv(loc.eye, e);
-        gl.enableVertexAttribArray(loc.p); gl.enableVertexAttribArray(loc.n); gl.enable(gl.DEPTH_TEST); };
+        gl.enableVertexAttribArray(loc.p); if (!flat && loc.n >= 0) gl.enableVertexAttribArray(loc.n);
+        gl.enable(gl.DEPTH_TEST); };
       const draw = () => {
         const bg = model.background || [247, 247, 245];
         gl.viewport(0, 0, canvas.width, canvas.height);
@@ -381,31 +413,79 @@ class GLView(pn.custom.JSComponent):
           canvas.style.width = w + 'px'; canvas.style.height = h + 'px'; redraw(); } };
       const ro = new ResizeObserver(fit); ro.observe(el);
       canvas.wbPick = (x, y) => pick(x, y);      // the pick id at canvas pixel (x, y), -1 for none (tests)
-      const update = () => { sync(); applyView(); frame = model.frame; redraw(); };
+      let last = 'full';          // the server's last word: actors sent ('full') or a frame cued
+      const update = () => {
+        last = 'full';
+        if (model.gen >= 0 && model.frame >= 0) keep(model.gen, model.frame, model.actors);
+        if (!hub.stale(model.frame)) { current = model.actors; frame = model.frame; }
+        sync(); applyView(); redraw(); };
+      const cue = () => {
+        last = 'cue';
+        const c = model.cued || {};
+        if (c.frame === undefined || hub.stale(c.frame)) return;
+        const a = c.gen === gen ? buf.get(c.frame) : undefined;
+        if (a === undefined) { model.send_msg({missing: c.frame}); return; }
+        if (frame === c.frame && current === a) return;
+        current = a; frame = c.frame; sync(); redraw(); };
+      const seek = (f) => {
+        if (f === null) {                 // the server's last word, if another frame is drawn
+          const sf = last === 'cue' ? (model.cued || {}).frame : model.frame;
+          if (sf !== frame) { if (last === 'cue') cue(); else update(); }
+          return; }
+        const a = buf.get(f); if (a === undefined) return;
+        current = a; frame = f; sync(); redraw(); };
+      hub.subs.add(seek);
+      model.on('msg:custom', (msg) => {
+        if (!msg || !msg.frames) return;
+        for (const [f, a] of Object.entries(msg.frames)) keep(msg.gen, Number(f), a);
+        if (hub.target !== null && hub.target !== frame) seek(hub.target);
+      });
       model.on('actors', update); model.on('static', update); model.on('view', update);
-      model.on('frame', update); model.on('background', redraw);
-      model.on('remove', () => ro.disconnect());
+      model.on('frame', update); model.on('cued', cue); model.on('background', redraw);
+      model.on('remove', () => { ro.disconnect(); hub.subs.delete(seek); });
       fit(); update();
+      model.send_msg({ready: true});     // an empty buffer: the server pre-sends again
       return canvas;
     }
-    """
+    """.replace("HUB", HUB_JS.strip()).replace("CAP", str(BUFFER_CAP))
 
     def __init__(self, **params):
         super().__init__(**params)
-        self._pick, self._orbit = [], []
+        self._pick, self._orbit, self._missing = [], [], []
         self.orbit = None
+        self._n = 0
+
+    def on_missing(self, callback) -> None:
+        """``callback(frame)`` when the browser got a cue (:meth:`cue`) for actors it does not
+        have; ``callback(None)`` when the view was (re)drawn in the page, with an empty buffer."""
+        self._missing.append(callback)
 
     def on_pick(self, callback) -> None:
         """``callback(pick_id)`` when the analyst clicks an actor with a pick id."""
         self._pick.append(callback)
 
     def _handle_msg(self, msg):
+        if "ready" in msg:
+            for cb in self._missing:
+                cb(None)
+        if "missing" in msg:
+            for cb in self._missing:
+                cb(int(msg["missing"]))
         if "pick" in msg:
             for cb in self._pick:
                 cb(int(msg["pick"]))
         if "orbit" in msg:
             self.orbit = dict(msg["orbit"])
 
-    def show(self, actors: dict, frame: int) -> None:
-        """Draw ``actors`` for ``frame`` (one message to the browser)."""
-        self.param.update(actors=actors, frame=int(frame))
+    def show(self, actors: dict, frame: int, gen: int = -1) -> None:
+        """Draw ``actors`` for ``frame`` (one message to the browser; kept in its buffer under ``gen`` >= 0)."""
+        self.param.update(actors=actors, frame=int(frame), gen=int(gen))
+
+    def cue(self, frame: int, gen: int) -> None:
+        """Draw frame ``frame``'s actors from the browser's buffer (sent with :meth:`send_frames`)."""
+        self._n += 1
+        self.param.update(cued={"frame": int(frame), "gen": int(gen), "n": self._n})
+
+    def send_frames(self, gen: int, frames: dict) -> None:
+        """Pre-send actors: ``frames`` {frame: actors} for the browser's buffer under ``gen``."""
+        self._send_msg({"gen": int(gen), "frames": {str(int(f)): a for f, a in frames.items()}})
