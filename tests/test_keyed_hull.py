@@ -10,6 +10,7 @@ from pipeline_sessions import keyed_copy
 
 from workbench.reconstruct.cvh import conservative_visual_hull, distance_to_foreground
 from workbench.reconstruct.run import ReconstructParams, truth_volume_kept, with_session_volume
+from workbench.reconstruct.sources import lean_on_band, strict_parts, strict_vetoes
 from workbench.session import open_session
 from workbench.session.truth import SessionTruth
 
@@ -19,14 +20,23 @@ def keyed(keyed_template, tmp_path_factory):
     return keyed_copy(keyed_template, tmp_path_factory.mktemp("keyed_hull") / "s")
 
 
-def _kept(s, array: str, frames, params) -> list:
+def _kept(s, array: str, frames, params, views=None) -> list:
+    """:func:`truth_volume_kept` of the hull carved from ``array``; with ``views``, that hull
+    through :func:`lean_on_band` against the strict keyed mattes."""
     truth = SessionTruth(s)
     arr = s.array(array)
     out = []
     for t in frames:
         cams = [s.camera(c, t) for c in range(s.n_cameras)]
         ms = [np.asarray(arr[t, c]) != 0 for c in range(s.n_cameras)]
-        hull = conservative_visual_hull(cams, ms, params, distances=[distance_to_foreground(m) for m in ms])
+        stats = {}
+        hull = conservative_visual_hull(cams, ms, params, distances=[distance_to_foreground(m) for m in ms],
+                                        stats=stats)
+        if views is not None:
+            strict = [np.asarray(s.array("mattes_keyed")[t, c]) for c in range(s.n_cameras)]
+            v = strict_vetoes(hull, cams, strict, params, stats["excluded_cameras"], stats["blurred_cameras"])
+            assert v.shape == (len(hull),) and v.max() <= s.n_cameras
+            hull = lean_on_band(hull, v, params, views)
         bodies = [truth.body_voxels(t, a, params.voxel) for a in range(len(truth.actors))]
         out.append(truth_volume_kept(hull, bodies))
     return out
@@ -57,3 +67,63 @@ def test_keyed_hull_keeps_the_bodies(keyed):
     wide = _kept(s, "mattes_keyed_wide", (3,), params)[0]
     strict = _kept(s, "mattes_keyed", (3,), params)[0]
     assert wide["kept"] >= 0.75 and wide["kept"] >= strict["kept"] + 0.08
+    # a voxel that may lean on one camera's band only (the others' strict mattes keep it):
+    # between the two, and thinner than the wide hull. Measured: kept 0.768, excess 48.0
+    # (strict 0.668 / 29.3, wide 0.816 / 68.8)
+    one = _kept(s, "mattes_keyed_wide", (3,), params, views=1)[0]
+    zero = _kept(s, "mattes_keyed_wide", (3,), params, views=0)[0]
+    assert strict["kept"] + 0.04 <= one["kept"] <= wide["kept"] and one["excess"] < wide["excess"]
+    # leaning on no band is the strict hull inside the wide one (the hull of the strict mattes,
+    # up to the blur widening, which is found on the wide mattes)
+    assert abs(zero["kept"] - strict["kept"]) < 0.02     # measured: equal
+
+
+def test_strict_parts_cut_components_to_the_strict_hull():
+    """:func:`strict_parts`: each component keeps its label, frame and ball flag and only
+    its voxels inside the strict hull; one with none inside is kept whole."""
+    from workbench.reconstruct.hull import Hull
+    from workbench.reconstruct.mesh import connected_components
+
+    a = np.array([[i, j, k] for i in range(4) for j in range(4) for k in range(10)], np.int32)
+    b = a + [20, 0, 0]
+    comps = connected_components(Hull(0.02, np.concatenate([a, b])), min_volume=0, frame=7)
+    assert len(comps) == 2
+    inner = a[a[:, 2] < 5]                       # the strict hull: half of the first body
+    cut = strict_parts(comps, Hull(0.02, inner))
+    assert [c.label for c in cut] == [0, 1] and all(c.frame == 7 for c in cut)
+    assert cut[0].n_voxels == len(inner) and np.array_equal(cut[0].indices, inner[np.lexsort(inner.T[::-1])])
+    assert cut[1] is comps[1]
+
+
+def test_no_band_writes_no_wide_mattes_and_deletes_a_stale_one(keyed):
+    """Keyed without a band (the default), the stage writes ``mattes_keyed`` only, and deletes
+    a ``mattes_keyed_wide`` left by a keying with a band: its record then lists
+    ``mattes_keyed`` alone, the stage is current, and the band's hull is not carved."""
+    from workbench.capture.keying import KeyingParams
+    from workbench.pipeline import PipelineParams, record, stage_status
+    from workbench.reconstruct.sources import carved_array
+
+    path, _ = keyed
+    s = open_session(path)
+    band = PipelineParams(keying=KeyingParams(unsure_px=8), reconstruct=ReconstructParams(unsure_band=True))
+    if not s.has("mattes_keyed_wide"):      # this module's copy was not keyed with the band yet
+        from workbench.capture.keying_stage import key_footage
+        from workbench.executor import get_executor
+
+        key_footage(s, band.keying, executor=get_executor("serial"), progress=False)
+    record(s, "keying", band)
+    assert set(s.stages["keying"]["outputs"]) == {"mattes_keyed", "mattes_keyed_wide"}
+    assert stage_status(open_session(path), band)["keying"] == "current"
+    assert carved_array(s, "keyed", True) == "mattes_keyed_wide"
+    # the default keying (the stage's own function)
+    from workbench.capture.keying_stage import key_footage
+    from workbench.executor import get_executor
+
+    rep = key_footage(s, KeyingParams(), executor=get_executor("serial"), progress=False)
+    record(s, "keying", PipelineParams())
+    s = open_session(path)
+    assert not s.has("mattes_keyed_wide") and rep["camera_frames"] == 24
+    assert s.stages["keying"]["outputs"] == {"mattes_keyed": s.version("mattes_keyed")}
+    assert stage_status(s, PipelineParams())["keying"] == "current"
+    assert stage_status(s, band)["keying"] == "due"          # the band asked for: key again
+    assert carved_array(s, "keyed", True) == "mattes_keyed"  # no stale band carved

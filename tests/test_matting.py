@@ -235,8 +235,8 @@ def session(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def keyed(session):
-    """The session keyed by the keying stage's own function (its two arrays: the matte, and the
-    matte plus its unsure band) and recorded as the pipeline records that stage."""
+    """The session keyed by the keying stage's own function (no unsure band by default: the
+    matte only) and recorded as the pipeline records that stage."""
     from workbench.capture.keying_stage import key_footage
     from workbench.executor import SerialExecutor
 
@@ -248,7 +248,7 @@ def keyed(session):
 def test_key_session_beats_degraded_truth(session, keyed):
     arr, rep = keyed
     assert arr.shape == (6, 4, 540, 960) and session.version("mattes_keyed") == 1
-    assert session.stages["keying"]["outputs"] == {"mattes_keyed": 1, "mattes_keyed_wide": 1}
+    assert session.stages["keying"]["outputs"] == {"mattes_keyed": 1} and not session.has("mattes_keyed_wide")
     assert rep["camera_frames"] == 24
     ev = evaluate_keying(session, "mattes_keyed")
     deg = evaluate_keying(session, "mattes")

@@ -73,12 +73,10 @@ def test_footage_is_keyed_first_and_carved(keyed_path, keyed_run):
     assert rec["params"] == json.loads(json.dumps({"params": KeyingParams().as_dict(), "plate": "auto"}))
     assert set(rec["inputs"]) == {f"video_{n}" for n in s.camera_names} | {
         f"plate_{n}" for c, n in enumerate(s.camera_names) if s.cameras[c].kind == "static"}
-    assert rec["outputs"] == {"mattes_keyed": s.version("mattes_keyed"), "mattes_keyed_wide": s.version("mattes_keyed_wide")}
+    # no unsure band by default: no wide mattes written (they would be the keyed mattes)
+    assert rec["outputs"] == {"mattes_keyed": s.version("mattes_keyed")} and not s.has("mattes_keyed_wide")
     assert s.stages["reconstruct"]["params"]["mattes"] == "keyed"
     assert s.stages["reconstruct"]["inputs"] == {"mattes_keyed": s.version("mattes_keyed")}
-    # the wide mattes (matte plus unsure band; no band by default) hold the keyed mattes
-    strict, wide = np.asarray(s.array("mattes_keyed")), np.asarray(s.array("mattes_keyed_wide"))
-    assert not (strict & ~wide).any()
     assert rep["keying"]["camera_frames"] == 24 and rep["keying"]["steps_s"]["key_s"] > 0
     # the keyed mattes are the players (not empty, not everything)
     m = np.asarray(s.array("mattes_keyed")[3, 0])

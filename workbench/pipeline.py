@@ -209,8 +209,10 @@ class Stage:
         record to know whether it is current.
     inputs : callable
         ``inputs(session, params) -> list of str``: the arrays and products it reads.
-    outputs : tuple of str
-        The arrays and products it writes.
+    outputs : tuple of str, or callable
+        The arrays and products it writes, or ``outputs(session, params) -> tuple of str``
+        when that depends on the parameters (``keying`` writes ``mattes_keyed_wide`` only
+        with an unsure band).
     applies : callable
         ``applies(session, params) -> bool``: False when the stage has nothing to do for this
         session (no keying without the ``keyed`` source, no judge without a truth).
@@ -222,7 +224,7 @@ class Stage:
     function: Callable
     parameters: Callable
     inputs: Callable
-    outputs: tuple
+    outputs: tuple | Callable
     applies: Callable
     report_key: str
 
@@ -288,11 +290,18 @@ def _reconstruct_inputs(session, params) -> list:
     """The matte source carved and, once ``workbench calibrate`` has replaced the cameras, its
     ``calibration`` product (a new calibration makes the hull due)."""
     r = params.reconstruct
-    return [carved_array(session, r.mattes, r.unsure_band)] + (["calibration"] if session.has("calibration") else [])
+    src = carved_array(session, r.mattes, r.unsure_band)
+    strict = [KEYED] if src == KEYED_WIDE and (r.unsure_views is not None or r.strict_shapes) else []
+    return [src] + strict + (["calibration"] if session.has("calibration") else [])
+
+
+def _keying_outputs(session, params) -> tuple:
+    """``mattes_keyed``, and ``mattes_keyed_wide`` when the key has an unsure band (``unsure_px`` > 0)."""
+    return (KEYED, KEYED_WIDE) if params.keying.unsure_px > 0 else (KEYED,)
 
 
 TABLE = (
-    Stage("keying", _key, lambda s, p: keying_record(p.keying, p.plate), lambda s, p: footage_inputs(s), (KEYED, KEYED_WIDE),
+    Stage("keying", _key, lambda s, p: keying_record(p.keying, p.plate), lambda s, p: footage_inputs(s), _keying_outputs,
           lambda s, p: p.reconstruct.mattes == "keyed", "keying"),
     Stage("reconstruct", _reconstruct, lambda s, p: p.reconstruct.as_dict(),
           _reconstruct_inputs, ("tracks", "tracks_voxels", "cvh_frames"), _always,
@@ -319,13 +328,18 @@ def _run(session, st: Stage, params: PipelineParams, run: StageRun) -> dict:
     """Run one stage (``params`` resolved) and record it."""
     doc, inputs = st.parameters(session, params), st.inputs(session, params)
     result = st.function(session, params, run)
-    _record(session, st, doc, inputs)
+    _record(session, st, doc, inputs, _outputs(session, st, params))
     return result
 
 
-def _record(session, st: Stage, doc: dict, inputs: list) -> dict:
+def _outputs(session, st: Stage, params: PipelineParams) -> list:
+    """What stage ``st`` writes with ``params``."""
+    return list(st.outputs(session, params) if callable(st.outputs) else st.outputs)
+
+
+def _record(session, st: Stage, doc: dict, inputs: list, outputs: list) -> dict:
     """The one place a stage of the table is recorded."""
-    return session.record_stage(st.name, doc, inputs=inputs, outputs=list(st.outputs))
+    return session.record_stage(st.name, doc, inputs=inputs, outputs=outputs)
 
 
 def record(session, name: str, params: PipelineParams = PipelineParams()) -> dict:
@@ -343,7 +357,8 @@ def record(session, name: str, params: PipelineParams = PipelineParams()) -> dic
     st = stage(name)
     if name in ("keying", "reconstruct"):     # the matte source matters to these only
         params = resolve(session, params)
-    return _record(session, st, st.parameters(session, params), st.inputs(session, params))
+    return _record(session, st, st.parameters(session, params), st.inputs(session, params),
+                   _outputs(session, st, params))
 
 
 def record_synth(session, params) -> dict:
@@ -434,7 +449,7 @@ def run_stage(session, name: str, params: PipelineParams = PipelineParams(), *, 
     keyed = None
     ks = stage("keying")
     if not session.stage_current("keying", ks.parameters(session, params), ks.inputs(session, params)) \
-            or not session.has(KEYED) or not session.has(KEYED_WIDE):
+            or not all(session.has(n) for n in _outputs(session, ks, params)):
         keyed = _run(session, ks, params, StageRun(executor, progress))
     report = _run(session, st, params, run)
     if keyed is None:

@@ -9,7 +9,10 @@ commits the arrays only when every camera is in. ``mattes_keyed`` is the key's m
 the keying is scored by, and what an analyst is shown); ``mattes_keyed_wide`` is that matte
 plus its unsure band (:func:`~workbench.capture.keying.difference.unsure_band`: pixels next
 to it that differ from the background, ``KeyingParams.unsure_px``), the conservative matte
-the visual hull carves so that it does not lose body. The pipeline records the stage as
+the visual hull carves so that it does not lose body. Without a band (``unsure_px`` 0, the
+default) the wide matte would be the matte itself: it is not written, and a
+``mattes_keyed_wide`` left by an earlier keying with a band is deleted, so no stale one is
+carved. The pipeline records the stage as
 ``keying`` with its parameters (:func:`keying_record`: ``{"params": KeyingParams.as_dict(),
 "plate": ...}``) and the versions of the footage and plates it read
 (:func:`footage_inputs`), so a change of any keying parameter, new footage or a new plate
@@ -18,6 +21,7 @@ makes it due again.
 
 from __future__ import annotations
 
+import contextlib
 import time
 
 import numpy as np
@@ -62,9 +66,11 @@ def key_camera(c: int) -> tuple[int, np.ndarray, np.ndarray, dict]:
     Returns
     -------
     c : int
-    packed, packed_wide : ndarray of uint8, shape (T, H, ceil(W / 8))
-        The mattes and the wide mattes (matte or unsure band), ``np.packbits(matte, axis=-1)``
-        per frame.
+    packed : ndarray of uint8, shape (T, H, ceil(W / 8))
+        The mattes, ``np.packbits(matte, axis=-1)`` per frame.
+    packed_wide : ndarray of uint8, shape (T, H, ceil(W / 8)), or None
+        The wide mattes (matte or unsure band), packed the same way; None without a band
+        (``unsure_px`` 0).
     timings : dict
         :func:`~workbench.capture.keying.iter_keyed`'s seconds per step, with ``total_s``.
     """
@@ -75,10 +81,14 @@ def key_camera(c: int) -> tuple[int, np.ndarray, np.ndarray, dict]:
     tm: dict = {}
     W, H = s.cameras[c].at(0).size
     out = np.zeros((s.n_frames, H, (W + 7) // 8), np.uint8)
-    wide = np.zeros_like(out)
-    for t, _, m in iter_keyed(s, cameras=[c], params=_W["params"], plate=_W["plate"], timings=tm, levels=True):
-        out[t] = np.packbits(m == 2, axis=-1)
-        wide[t] = np.packbits(m > 0, axis=-1)
+    band = _W["params"].unsure_px > 0
+    wide = np.zeros_like(out) if band else None
+    for t, _, m in iter_keyed(s, cameras=[c], params=_W["params"], plate=_W["plate"], timings=tm, levels=band):
+        if band:
+            out[t] = np.packbits(m == 2, axis=-1)
+            wide[t] = np.packbits(m > 0, axis=-1)
+        else:
+            out[t] = np.packbits(m, axis=-1)
     tm.pop("key_frame_s", None)
     tm["total_s"] = time.perf_counter() - t0
     return c, out, wide, tm
@@ -86,8 +96,10 @@ def key_camera(c: int) -> tuple[int, np.ndarray, np.ndarray, dict]:
 
 def key_footage(session, params: KeyingParams = KeyingParams(), plate: str = "auto", executor=None,
                 progress: bool = True) -> dict:
-    """Key all of a session's footage into ``mattes_keyed`` and ``mattes_keyed_wide`` (the
-    pipeline's ``keying`` stage, which records it: :func:`workbench.pipeline.run_stage`).
+    """Key all of a session's footage into ``mattes_keyed`` and, with an unsure band
+    (``params.unsure_px`` > 0), ``mattes_keyed_wide`` (the pipeline's ``keying`` stage,
+    which records it: :func:`workbench.pipeline.run_stage`). Without a band an existing
+    ``mattes_keyed_wide`` is deleted (it belonged to another keying).
 
     Parameters
     ----------
@@ -130,17 +142,23 @@ def key_footage(session, params: KeyingParams = KeyingParams(), plate: str = "au
     W, H = size
     steps: dict = {}
     attrs = {"stage": STAGE, "plate": plate}
-    with session.writer(KEYED, (T, C, H, W), bool, layout="image", attrs=attrs) as w, \
-            session.writer(KEYED_WIDE, (T, C, H, W), bool, layout="image", attrs={**attrs, "unsure_band": True}) as ww:
+    band = params.unsure_px > 0
+    with contextlib.ExitStack() as stack:
+        w = stack.enter_context(session.writer(KEYED, (T, C, H, W), bool, layout="image", attrs=attrs))
+        ww = stack.enter_context(session.writer(KEYED_WIDE, (T, C, H, W), bool, layout="image",
+                                                attrs={**attrs, "unsure_band": True})) if band else None
         for c, packed, packed_wide, tm in executor.map(key_camera, range(C), initializer=_worker_init,
                                                        initargs=(str(session.path), params, plate), desc="key",
                                                        unit="camera", progress=progress):
             for t in range(T):
                 w[t, c] = np.unpackbits(packed[t], axis=-1, count=W).astype(bool)
-                ww[t, c] = np.unpackbits(packed_wide[t], axis=-1, count=W).astype(bool)
+                if band:
+                    ww[t, c] = np.unpackbits(packed_wide[t], axis=-1, count=W).astype(bool)
             for k, v in tm.items():
                 if isinstance(v, (int, float)) and k.endswith("_s"):
                     steps[k] = steps.get(k, 0.0) + float(v)
+    if not band and session.has(KEYED_WIDE):
+        session.delete(KEYED_WIDE)
     wall = time.perf_counter() - t0
     return {"seconds": round(wall, 2), "camera_frames": T * C, "ms_per_camera_frame": round(1000 * wall / (T * C), 1),
             "steps_s": {k: round(v, 2) for k, v in steps.items()}}

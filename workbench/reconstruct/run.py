@@ -31,7 +31,16 @@ from workbench.reconstruct.cvh import (
 )
 from workbench.reconstruct.hull import Hull
 from workbench.reconstruct.mesh import connected_components
-from workbench.reconstruct.sources import MATTE_SOURCES, carved_array, matte_source
+from workbench.reconstruct.sources import (
+    KEYED_WIDE,
+    MATTE_SOURCES,
+    carved_array,
+    lean_on_band,
+    matte_source,
+    strict_parts,
+    strict_vetoes,
+)
+from workbench.reconstruct.sources import lattice_keys as _keys
 
 __all__ = ["ReconstructParams", "reconstruct_session", "reconstruct_frame", "truth_volume_kept", "track_measures"]
 
@@ -54,6 +63,17 @@ class ReconstructParams:
         False (the default) carves the keyed matte itself: on the demo the band keeps
         0.970 of the true body against 0.877, but Table 1's action+pose in-library hit
         rate falls from 87.1 % to 74.3 % and the ball's track is lost.
+    unsure_views : int, optional
+        With ``unsure_band``: the most cameras whose band alone may keep a voxel; the
+        strict keyed mattes of the others must keep it
+        (:func:`~workbench.reconstruct.sources.lean_on_band`). None (the default): no
+        limit, the wide mattes are carved as they are.
+    strict_shapes : bool
+        With ``unsure_band``: the tracks' voxels (``tracks_voxels``, what the matching's
+        shape histograms read) are each component's voxels that the strict keyed mattes
+        keep (:func:`~workbench.reconstruct.sources.strict_parts`); the components
+        themselves (tracking, volumes, the truth's kept figures) stay those of the hull
+        carved with the band.
     min_volume : float
         Volume floor of a component, cubic metres.
     keep_ball : bool
@@ -71,6 +91,8 @@ class ReconstructParams:
     cvh: CVHParams = CVHParams()
     mattes: str = "auto"
     unsure_band: bool = False
+    unsure_views: int | None = None
+    strict_shapes: bool = False
     min_volume: float = 0.01
     keep_ball: bool = True
     eval_every: int = 10
@@ -87,6 +109,8 @@ class ReconstructParams:
 
         check_range("ReconstructParams", "mattes", self.mattes, choices=("auto", *MATTE_SOURCES))
         check_range("ReconstructParams", "min_volume", self.min_volume, lo=0)
+        if self.unsure_views is not None:
+            check_range("ReconstructParams", "unsure_views", self.unsure_views, lo=0, integer=True)
         check_range("ReconstructParams", "eval_every", self.eval_every, lo=1, integer=True)
 
     def as_dict(self) -> dict:
@@ -110,11 +134,6 @@ def analyst_exclusions(params: ReconstructParams, camera_names: list[str], n_fra
         name, start, stop = parse_exclusion(spec, list(camera_names), n_frames)
         out[start:stop, list(camera_names).index(name)] = True
     return out
-
-
-def _keys(idx: np.ndarray) -> np.ndarray:
-    idx = np.asarray(idx, np.int64)
-    return ((idx[:, 0] + 2 ** 20) << 42) | ((idx[:, 1] + 2 ** 20) << 21) | (idx[:, 2] + 2 ** 20)
 
 
 def truth_volume_kept(hull: Hull, bodies: list[np.ndarray]) -> dict:
@@ -198,7 +217,8 @@ def reconstruct_frame(t: int, session=None, params: ReconstructParams | None = N
     Returns
     -------
     dict
-        ``components`` (list of Component), ``excluded`` (names of the cameras left
+        ``components`` (list of Component), ``shapes`` (with ``strict_shapes``: the
+        components cut down to the strict hull, else None), ``excluded`` (names of the cameras left
         out), ``excluded_idx``, ``analyst`` and ``detected`` (indices left out by the
         analyst, and found by the frame's check), ``scores`` (each camera's
         disagreement share, None where not measured), ``overruled`` (the per-region
@@ -214,7 +234,8 @@ def reconstruct_frame(t: int, session=None, params: ReconstructParams | None = N
     p = params if params is not None else _W["params"]
     t0 = time.perf_counter()
     cams = [s.camera(c, t) for c in range(s.n_cameras)]
-    arr = s.array(carved_array(s, p.mattes, p.unsure_band))
+    src = carved_array(s, p.mattes, p.unsure_band)
+    arr = s.array(src)
     mattes = [np.asarray(arr[t, c]) != 0 for c in range(s.n_cameras)]
     dists = [distance_to_foreground(m) for m in mattes]
     stats: dict = {}
@@ -224,9 +245,20 @@ def reconstruct_frame(t: int, session=None, params: ReconstructParams | None = N
     else:
         hull = conservative_visual_hull(cams, mattes, p.cvh, distances=dists, stats=stats, exclude=list(exclude),
                                         detect=False)
+    vetoes = None
+    if src == KEYED_WIDE and (p.unsure_views is not None or p.strict_shapes):
+        strict = s.array(MATTE_SOURCES["keyed"])
+        vetoes = strict_vetoes(hull, cams, [np.asarray(strict[t, c]) != 0 for c in range(s.n_cameras)], p.cvh,
+                               stats.get("excluded_cameras", ()), stats.get("blurred_cameras"))
+        if p.unsure_views is not None:
+            keep = vetoes <= p.cvh.max_rejections + p.unsure_views
+            hull, vetoes = lean_on_band(hull, vetoes, p.cvh, p.unsure_views), vetoes[keep]
     comps = connected_components(hull, min_volume=p.min_volume, keep_ball=p.keep_ball, frame=t)
+    shapes = strict_parts(comps, lean_on_band(hull, vetoes, p.cvh, 0)) if vetoes is not None and p.strict_shapes \
+        else None
     cons = stats.get("consensus") or {}
-    out = {"t": t, "components": comps, "excluded": [s.camera_names[i] for i in stats.get("excluded_cameras", [])],
+    out = {"t": t, "components": comps, "shapes": shapes,
+           "excluded": [s.camera_names[i] for i in stats.get("excluded_cameras", [])],
            "excluded_idx": list(stats.get("excluded_cameras", [])), "analyst": analyst,
            "detected": list(stats.get("detected_cameras", [])), "scores": stats.get("camera_scores"),
            "overruled": [dict(o, camera=s.camera_names[o["camera"]]) for o in cons.get("overruled", [])],
@@ -397,7 +429,8 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     from workbench.reconstruct.track_class import ClassParams, classes_to_json, classify_tracks, component_tops
 
     classes = classify_tracks(tracks, component_tops(tracks, frames))
-    save_tracks(session, tracks, frames, classes=classes_to_json(classes, ClassParams()))
+    shapes = [r["components"] if r.get("shapes") is None else r["shapes"] for r in results]
+    save_tracks(session, tracks, shapes, classes=classes_to_json(classes, ClassParams()))
     session.put_json("cvh_frames", [{"t": r["t"], "excluded": r["excluded"], "overruled": r["overruled"],
                                      "cameras": r["faults"], "tested": r["tested"],
                                      "hull_voxels": r["hull_voxels"],

@@ -7,14 +7,21 @@ names its source (:attr:`~workbench.reconstruct.run.ReconstructParams.mattes`);
 :func:`matte_source` resolves ``auto`` and checks the session has it. Keyed mattes come
 with ``mattes_keyed_wide``, the keyed matte plus the pixels next to it the key was unsure
 of: the conservative hull carves that one (:func:`carved_array`), so an unsure limb is
-kept rather than carved away.
+kept rather than carved away. :func:`lean_on_band` limits that: a voxel of the hull carved
+from the wide mattes stays only if the strict mattes of all but ``views`` of the cameras
+keep it (:func:`strict_vetoes`), so a limb one camera's key missed is kept while the band
+of every camera does not fatten every body; :func:`strict_parts` cuts the components down
+to the strict hull, so that the shapes matched are not fattened either.
 """
 
 from __future__ import annotations
 
+import numpy as np
+
 from workbench.errors import DataError
 
-__all__ = ["MATTE_SOURCES", "KEYED_WIDE", "matte_source", "carved_array"]
+__all__ = ["MATTE_SOURCES", "KEYED_WIDE", "matte_source", "carved_array", "strict_vetoes", "lean_on_band", "lattice_keys",
+           "strict_parts"]
 
 #: matte source -> the session array it carves. ``given`` and ``degraded`` are both the
 #: ``mattes`` array: mattes imported with a recording, or (synthetic sessions) the truth's
@@ -86,3 +93,119 @@ def matte_source(session, requested: str = "auto") -> str:
     if not session.has(MATTE_SOURCES[requested]) and requested != "keyed":
         raise DataError(session.path, f"mattes={requested!r}: the session has no {MATTE_SOURCES[requested]!r} array")
     return requested
+
+
+
+def lattice_keys(idx: np.ndarray) -> np.ndarray:
+    """One int64 per voxel of lattice indices ``idx`` (N, 3), each in -2**20 .. 2**20 - 1."""
+    idx = np.asarray(idx, np.int64)
+    return ((idx[:, 0] + 2 ** 20) << 42) | ((idx[:, 1] + 2 ** 20) << 21) | (idx[:, 2] + 2 ** 20)
+
+
+def strict_vetoes(hull, cameras, strict, params, exclude=(), blurred=None) -> np.ndarray:
+    """How many cameras' strict keyed mattes veto each voxel of a hull carved from the wide ones.
+
+    ``hull`` was carved from the keyed mattes plus their unsure band (``mattes_keyed_wide``),
+    so a voxel stays when it projects near the band of every camera. Here each of its
+    voxels is tested again (the finest level's rule of
+    :func:`~workbench.reconstruct.cvh.carve_level`, same tolerance and radius) against the
+    strict keyed mattes of the cameras in use.
+
+    Parameters
+    ----------
+    hull : Hull
+        Carved from the wide mattes (:func:`~workbench.reconstruct.cvh.conservative_visual_hull`).
+    cameras : list of Camera
+        The frame's cameras, all of them (the order of ``strict``).
+    strict : list of ndarray, each (H, W) bool
+        The strict keyed mattes (``mattes_keyed``), one per camera.
+    params : CVHParams
+        The hull's parameters (``voxel``, ``tolerance_px``, ``radius``).
+    exclude : sequence of int
+        Cameras left out of the frame (the hull's ``excluded_cameras``): they do not vote.
+    blurred : dict, optional
+        The hull's ``blurred_cameras``: their strict mattes are widened the same way
+        (:func:`~workbench.reconstruct.blur.widened_distances`).
+
+    Returns
+    -------
+    ndarray of int16, shape (len(hull),)
+        Vetoes per voxel, in the order of ``hull.indices``.
+    """
+    from workbench.reconstruct.blur import widened_distances
+    from workbench.reconstruct.cvh import _centres, carve_level, distance_to_foreground
+
+    if len(strict) != len(cameras):
+        raise DataError("strict_vetoes", f"{len(cameras)} cameras but {len(strict)} strict mattes")
+    if len(hull) == 0:
+        return np.zeros(0, np.int16)
+    out = set(int(i) for i in exclude)
+    use = [c for c in range(len(cameras)) if c not in out]
+    dists = [distance_to_foreground(np.asarray(m, bool)) if c in use else None for c, m in enumerate(strict)]
+    if blurred:
+        dists = widened_distances(dists, {int(c): b for c, b in blurred.items() if int(c) in use})
+    half = params.voxel / 2
+    centres = _centres(hull.indices, params.voxel)
+    vetoes = np.zeros(len(hull), np.int16)
+    for c in use:       # one camera at a time: its verdict (min_views 0: a camera that does not see it abstains)
+        r = carve_level([cameras[c]], [dists[c]], centres, half, params.tolerance_px, 0, params.radius, True, 0,
+                        fine_half_edge=half)
+        vetoes += ~r["keep"]
+    return vetoes
+
+
+def lean_on_band(hull, vetoes: np.ndarray, params, views: int = 1):
+    """The voxels of a hull carved from the wide mattes that lean on at most ``views`` bands.
+
+    A voxel stays when at most ``params.max_rejections + views`` of the cameras in use
+    veto it by their strict keyed mattes (:func:`strict_vetoes`). A limb that one
+    camera's key missed (a dark boot read as shadow in that camera) is kept by the others'
+    strict mattes and that camera's band; a voxel that only the bands of two or more
+    cameras keep (the band's fattening of every body, and of the ball) is carved.
+    ``views`` 0 gives the strict hull inside the wide one.
+
+    Parameters
+    ----------
+    hull : Hull
+    vetoes : ndarray of int, shape (len(hull),)
+        :func:`strict_vetoes` of ``hull``.
+    params : CVHParams
+    views : int
+
+    Returns
+    -------
+    Hull
+        A subset of ``hull``.
+    """
+    from workbench.reconstruct.hull import Hull
+
+    return Hull(hull.voxel, hull.indices[np.asarray(vetoes) <= params.max_rejections + int(views)])
+
+
+def strict_parts(components, strict_hull) -> list:
+    """Each component cut down to its voxels inside ``strict_hull``: what the matching reads
+    (``ReconstructParams.strict_shapes``).
+
+    Parameters
+    ----------
+    components : list of Component
+        One frame's, from the hull carved with the band.
+    strict_hull : Hull
+        The strict hull inside it (:func:`lean_on_band` with ``views`` 0).
+
+    Returns
+    -------
+    list of Component
+        Same frame, labels and ``ball`` flags; a component with no strict voxel is kept whole.
+    """
+    from workbench.reconstruct.mesh import Component
+
+    hk = np.unique(lattice_keys(strict_hull.indices))
+    out = []
+    for c in components:
+        ind = c.indices
+        k = lattice_keys(ind)
+        pos = np.minimum(np.searchsorted(hk, k), max(len(hk) - 1, 0))
+        inside = hk[pos] == k if len(hk) else np.zeros(len(k), bool)
+        out.append(Component.from_indices(ind[inside], c.voxel, c.frame, c.label, c.ball) if inside.any() else c)
+    return out

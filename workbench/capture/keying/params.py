@@ -191,7 +191,8 @@ class KeyingParams:
         the background but were keyed background (thin dark limbs read as shadow, kit close
         to the floor's colour). The keying stage stores matte plus band
         (``mattes_keyed_wide``), the conservative matte the visual hull carves with
-        ``ReconstructParams.unsure_band``; 0 (the default): no band. 8 takes the demo's
+        ``ReconstructParams.unsure_band``; 0 (the default): no band, and no
+        ``mattes_keyed_wide`` written. 8 takes the demo's
         keyed hull from 0.877 to 0.970 of the true body, but its fatter hulls lose the
         ball's track and 13 points of Table 1 (README, Keying), and it costs about 14 ms
         (static) and 35 ms (operator) more per 1920 x 1080 camera-frame.

@@ -415,8 +415,8 @@ def key_session(session, cameras=None, frames=None, params: KeyingParams = Keyin
         Write the mattes (all frames and cameras required) as a session array of this
         name, e.g. ``"mattes_keyed"``, and return the stored array instead of holding the
         stack in memory. Not a stage record: the pipeline's ``keying`` stage
-        (:func:`workbench.capture.keying_stage.key_footage`) writes both its arrays, the
-        matte and the matte plus its unsure band, and only that is what
+        (:func:`workbench.capture.keying_stage.key_footage`) writes its arrays (the
+        matte and, with a band, the matte plus its unsure band), and only that is what
         :func:`workbench.pipeline.record` records as the stage.
     timings : dict, optional
         See :func:`iter_keyed`.
