@@ -105,7 +105,9 @@ def test_agreement_with_judge():
     assert (a["n"], a["agree"], a["hit_agree"]) == (3, 2, 3)
     assert a["rate"] == pytest.approx(2 / 3)
     assert a["confusion"][2][1] == 1                  # manual mirror, judge near
-    assert -1 <= a["kappa"] <= 1
+    # Cohen's kappa by hand: p_o = 2/3; manual exact/mirror/miss and judge exact/near/miss a third
+    # each, so p_e = 1/9 + 1/9 = 2/9 and kappa = (2/3 - 2/9) / (1 - 2/9) = 4/7
+    assert a["kappa"] == pytest.approx(4 / 7)
     assert agreement(rows, None) == {}
 
 

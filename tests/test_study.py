@@ -2,6 +2,8 @@
 out-of-library columns and the ordering line, the readings of equation 13."""
 
 
+import json
+
 import numpy as np
 import pytest
 
@@ -137,3 +139,68 @@ def test_dense_viterbi_agrees_and_the_transition_boost_lands_on_the_scissor(smal
     st, _ = viterbi_bonus(logT, E, bonus)
     assert left[st[20]] and not near_scissor_states(model, 1, 1)[st[19]]
 
+
+
+# ---------------------------------------------------------------------------------------
+# `study conditions`: the condition sessions from one base recipe, cached
+
+
+def test_condition_recipes_differ_where_they_should():
+    from workbench.evaluate.conditions import BASE, CONDITIONS, condition_doc, condition_params
+
+    bvh = "walk.bvh"
+    docs = {n: condition_doc(n, BASE, bvh=bvh) for n in CONDITIONS}
+    base = docs["base"]
+    # the 6- and 8-camera conditions are the base scene and mattes carved from fewer cameras
+    for n, k in (("6 cameras", 6), ("8 cameras", 4)):
+        assert docs[n]["synth"] == base["synth"] and len(docs[n]["reconstruct"]["exclude"]) == k
+    assert docs["1280x720"]["synth"]["rig"]["image_size"] == [1280, 720]
+    assert docs["heavier matte noise"]["synth"]["noise"]["boundary_px"] == [2, 4]
+    p = condition_params("12.5 Hz", **BASE)
+    assert p.scene.rate_hz == 12.5 and p.scene.n_frames == BASE["frames"] // 2      # the same seconds
+    assert docs["BVH motion"]["synth"]["scene"]["motions"] != base["synth"]["scene"]["motions"]
+    assert len({json.dumps(d["synth"], sort_keys=True) for d in docs.values()}) == len(CONDITIONS) - 2
+    with pytest.raises(ValueError, match="needs a BVH file"):
+        condition_params("BVH motion", **BASE)
+
+
+def test_study_conditions_makes_a_session_once_then_reuses_it(tmp_path, monkeypatch):
+    """A tiny base (1 player, 4 cameras at 160 x 90, 4 frames): the first call synthesises the
+    session and hands it to the pipeline; the second finds the same recipe's session and does
+    not synthesise again; another recipe in the same folder is made again. (The pipeline is
+    recorded, not run: the condition sessions' own run is the study's, README.)"""
+    import workbench.pipeline as pipeline
+    from workbench.evaluate.conditions import make_conditions
+    from workbench.session import open_session
+
+    calls = []
+
+    def fake_run(session, params, **kw):
+        calls.append((session.meta["study_condition"], params.reconstruct.exclude, params.judge.every))
+        return {"seconds": {"reconstruct": 0.0}, "reconstruct": None}
+
+    monkeypatch.setattr(pipeline, "run_pipeline", fake_run)
+    base = {"players": 1, "frames": 4, "cameras": 12, "size": (160, 90), "seed": 1, "out_of_library": 0.0}
+    first = make_conditions(tmp_path, ["base", "12.5 Hz", "8 cameras"], base=base, workers=1)
+    assert [m["name"] for m in first] == ["base", "12.5 Hz", "8 cameras"] and all(m["made"] for m in first)
+    assert calls == [("base", (), 1), ("12.5 Hz", (), 1), ("8 cameras", ("cam01", "cam04", "cam07", "cam10"), 1)]
+    s = open_session(first[1]["session"])
+    assert s.n_frames == 2 and s.rate_hz == 12.5 and s.stages["synth"]
+    again = make_conditions(tmp_path, ["base", "12.5 Hz"], base=base, workers=1)
+    assert not any(m["made"] for m in again) and len(calls) == 5
+    other = make_conditions(tmp_path, ["base"], base={**base, "seed": 2}, workers=1)
+    assert other[0]["made"] and open_session(other[0]["session"]).meta["study_condition_doc"]["base"]["seed"] == 2
+
+
+def test_study_conditions_refuses_bad_input(tmp_path, capsys):
+    from workbench.cli import main
+
+    assert main(["study", "conditions", str(tmp_path / "o"), "--conditions", "base,foggy"]) == 2
+    assert "unknown 'foggy'" in capsys.readouterr().err
+    assert main(["study", "conditions", str(tmp_path / "o")]) == 2
+    assert "--bvh FILE is needed" in capsys.readouterr().err
+    assert main(["study", "conditions", str(tmp_path / "o"), "--bvh", str(tmp_path / "none.bvh")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    assert main(["study", "conditions", str(tmp_path / "a"), str(tmp_path / "b"), "--conditions", "base"]) == 2
+    assert "one output folder" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

@@ -401,9 +401,10 @@ def _print_run_summary(report: dict) -> None:
 def _cmd_demo(args) -> int:
     from workbench.demo import demo_synth_params, run_demo
 
-    params = demo_synth_params(players=args.players, frames=args.frames, size=args.size, cameras=args.cameras)
+    params = demo_synth_params(players=args.players, frames=args.frames, size=args.size, cameras=args.cameras,
+                               seed=args.seed)
     report = run_demo(args.out, params, progress=not args.json, log=None if args.json else print, workers=args.workers,
-                      mattes=args.mattes)
+                      mattes=args.mattes, judge_every=args.judge_every)
     if args.json:
         print(json.dumps({**(report.get("table") or {}), "mattes": report["mattes"], "timings_s": report["seconds"],
                           "peak_rss_mb": report["peak_rss_mb"]}))
@@ -555,6 +556,9 @@ def build_parser() -> argparse.ArgumentParser:
     de.add_argument("--frames", type=positive_int, default=100)
     de.add_argument("--cameras", type=int_in(MIN_CAMERAS, MAX_CAMERAS), default=12)
     de.add_argument("--size", type=parse_size, default=(1920, 1080), help="image size WxH (default 1920x1080)")
+    de.add_argument("--seed", type=int, default=0, help="seed of the scene, the rig and the noise (default 0)")
+    de.add_argument("--judge-every", type=positive_int, default=10,
+                    help="the judge scores every n-th frame (default 10, the paper's)")
     de.add_argument("--workers", type=positive_int, default=None)
     de.add_argument("--mattes", default="keyed", choices=("keyed", "degraded", "true"),
                     help="matte source (default keyed: key the footage of all cameras; degraded / true: the "

@@ -44,7 +44,7 @@ DEMO_SYNTH = demo_synth_params()
 
 
 def run_demo(out, params: SynthParams = DEMO_SYNTH, progress: bool = True, log=print, workers: int | None = None,
-             mattes: str = "keyed") -> dict:
+             mattes: str = "keyed", judge_every: int = 10) -> dict:
     """Synthesise (or reuse) the demo session under ``out/session``, run the pipeline, write figures.
 
     Parameters
@@ -58,6 +58,9 @@ def run_demo(out, params: SynthParams = DEMO_SYNTH, progress: bool = True, log=p
     mattes : {'keyed', 'degraded', 'true'}
         Matte source (:func:`~workbench.reconstruct.sources.matte_source`); the truth's mattes
         are for experiments.
+    judge_every : int
+        The judge scores every n-th frame (10, the paper's; a short scene is judged more
+        often to have enough player-frames).
 
     Returns
     -------
@@ -98,9 +101,11 @@ def run_demo(out, params: SynthParams = DEMO_SYNTH, progress: bool = True, log=p
         session.meta["demo_params"] = want
         session.save()
         seconds["synth"] = round(time.perf_counter() - ts, 2)
+    from workbench.evaluate.judge import JudgeParams
     from workbench.reconstruct.run import ReconstructParams
 
-    report = run_pipeline(session, PipelineParams(reconstruct=ReconstructParams(mattes=mattes)), out=out,
+    report = run_pipeline(session, PipelineParams(reconstruct=ReconstructParams(mattes=mattes),
+                                                  judge=JudgeParams(every=judge_every)), out=out,
                           executor=get_executor("local", workers),
                           progress=progress, log=log)
     seconds.update(report["seconds"])

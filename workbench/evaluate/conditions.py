@@ -9,7 +9,14 @@ sessions are made with :func:`condition_params` and the pipeline (``workbench ru
 
 from __future__ import annotations
 
-__all__ = ["CONDITIONS", "condition_params", "condition_reconstruct"]
+import functools
+import json
+import re
+import time
+from pathlib import Path
+
+__all__ = ["CONDITIONS", "BASE", "condition_params", "condition_reconstruct", "condition_doc", "make_condition",
+           "make_conditions"]
 
 CONDITIONS = {
     "base": {},
@@ -29,8 +36,15 @@ players walk a public Mixamo BVH walk, ``test_freebvh.bvh`` of bvhtoolbox 0.1.3,
 ``walk``: in-library action, another motion source than the library's DeepMimic clips)."""
 
 
+BASE = {"players": 2, "frames": 60, "cameras": 12, "size": (1920, 1080), "seed": 4, "out_of_library": 0.0}
+"""The base scene of ``workbench study conditions``: tests/test_cvh_matching.py's (2 players,
+12 cameras at 1920 x 1080, 60 frames at 25 Hz, seed 4, every action in the library), the
+smallest scene on which the paper's methods work on CVH volumes (there: shape 16, action 21,
+action+pose 21 of 24 in-library player-frames, judged every 5th frame)."""
+
+
 def condition_params(name: str, players: int = 5, frames: int = 50, cameras: int = 12, size=(1920, 1080),
-                     seed: int = 3, bvh=None):
+                     seed: int = 3, bvh=None, out_of_library: float = 0.25, workers: int | None = None):
     """The synthesis parameters of a condition (:data:`CONDITIONS`) of a small base scene.
 
     Parameters
@@ -42,6 +56,11 @@ def condition_params(name: str, players: int = 5, frames: int = 50, cameras: int
         sees the same players).
     bvh : path-like, optional
         The BVH file of the ``motion`` condition.
+    out_of_library : float
+        Share of the players' segments that act out-of-library actions
+        (:class:`~workbench.synth.scene.SceneParams`).
+    workers : int, optional
+        The generator's processes.
 
     Returns
     -------
@@ -62,10 +81,11 @@ def condition_params(name: str, players: int = 5, frames: int = 50, cameras: int
         if bvh is None:
             raise ValueError(f"condition {name!r} needs a BVH file (bvh=)")
         motions = (f"{bvh}:::{c['motion']}",)
-    scene = SceneParams(n_players=players, n_frames=n_frames, seed=seed, rate_hz=rate, motions=motions)
+    scene = SceneParams(n_players=players, n_frames=n_frames, seed=seed, rate_hz=rate, motions=motions,
+                        out_of_library=out_of_library)
     rig = RigParams(n_cameras=c.get("cameras", cameras), image_size=tuple(c.get("size", size)), seed=seed)
     noise = NoiseParams(seed=seed, unusable_rate=0.0, **c.get("noise", {}))
-    return SynthParams(scene=scene, rig=rig, noise=noise, rgb=False)
+    return SynthParams(scene=scene, rig=rig, noise=noise, rgb=False, workers=workers)
 
 
 def condition_reconstruct(name: str, mattes: str = "degraded"):
@@ -81,3 +101,123 @@ def condition_reconstruct(name: str, mattes: str = "degraded"):
     if name not in CONDITIONS:
         raise KeyError(f"unknown condition {name!r}; one of {', '.join(CONDITIONS)}")
     return ReconstructParams(mattes=mattes, exclude=tuple(CONDITIONS[name].get("exclude", ())))
+
+
+def condition_doc(name: str, base: dict = BASE, bvh=None) -> dict:
+    """What makes a condition's session (JSON-ready): its synthesis and reconstruction
+    parameters. A cached session is reused only when its ``study_condition_doc`` equals it."""
+    import dataclasses
+
+    params = condition_params(name, bvh=bvh, **base)
+    doc = {"name": name, "base": {k: list(v) if isinstance(v, tuple) else v for k, v in base.items()},
+           "synth": dataclasses.asdict(dataclasses.replace(params, workers=None)),
+           "reconstruct": condition_reconstruct(name).as_dict()}
+    return json.loads(json.dumps(doc, default=str))
+
+
+def _slug(name: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "-", name.lower()).strip("-")
+
+
+def make_condition(out, name: str, base: dict = BASE, bvh=None, workers: int | None = None,
+                   log=None) -> dict:
+    """Synthesise (or reuse) one condition's session under ``out/<slug>`` and run the pipeline on it.
+
+    The session is made by the generator with :func:`condition_params` (mattes only, no
+    footage) and carved on its degraded mattes with :func:`condition_reconstruct`; the
+    pipeline judges every frame. A session whose stored ``study_condition_doc``
+    (:func:`condition_doc`) is the wanted one is reused, and the pipeline then skips its
+    current stages, so a second run costs seconds.
+
+    Parameters
+    ----------
+    out : path-like
+        The folder of the condition sessions.
+    name : str
+        A key of :data:`CONDITIONS`.
+    base : dict
+        The base scene (:data:`BASE`'s keys).
+    bvh : path-like, optional
+        The BVH file of the motion condition.
+    workers : int, optional
+        Processes of the generator and of the pipeline's stages.
+    log : callable, optional
+
+    Returns
+    -------
+    dict
+        ``name``, ``session`` (path), ``made`` (bool: synthesised now), ``seconds``
+        (``synth`` when it ran, then the pipeline's stages) and ``reconstruct`` (the pipeline's
+        reconstruction summary: hull kept, tracks).
+    """
+    from workbench.evaluate.judge import JudgeParams
+    from workbench.executor import get_executor
+    from workbench.pipeline import PipelineParams, record_synth, run_pipeline
+    from workbench.session import open_session
+    from workbench.synth.generate import synthesize_session
+
+    log = log or (lambda *a, **k: None)
+    want = condition_doc(name, base, bvh)
+    path = Path(out) / _slug(name)
+    session, seconds = None, {}
+    if (path / "session.json").exists():
+        try:
+            s = open_session(path)
+            if s.meta.get("study_condition_doc") == want:
+                session = s
+                log(f"[{name}] reusing {path}")
+        except Exception as e:  # noqa: BLE001 - a damaged cached session is made again, and said so
+            log(f"[{name}] {path} cannot be reused ({e}); synthesising again")
+    if session is None:
+        log(f"[{name}] synthesising {path}")
+        t0 = time.perf_counter()
+        params = condition_params(name, bvh=bvh, workers=workers, **base)
+        session, _ = synthesize_session(path, params, progress=False, overwrite=True)
+        record_synth(session, params)
+        session.meta["study_condition"] = name
+        session.meta["study_condition_doc"] = want
+        session.save()
+        seconds["synth"] = round(time.perf_counter() - t0, 2)
+    rep = run_pipeline(session, PipelineParams(reconstruct=condition_reconstruct(name), judge=JudgeParams(every=1)),
+                       executor=get_executor("local", workers), progress=False, log=None)
+    seconds.update(rep.get("seconds", {}))
+    log(f"[{name}] " + ", ".join(f"{k} {v:.0f} s" for k, v in seconds.items()))
+    return {"name": name, "session": str(path), "made": "synth" in seconds, "seconds": seconds,
+            "reconstruct": rep.get("reconstruct")}
+
+
+def make_conditions(out, names=None, base: dict = BASE, bvh=None, workers: int | None = None, executor=None,
+                    log=None) -> list:
+    """Every condition's session (:func:`make_condition`), one task per condition on ``executor``.
+
+    Parameters
+    ----------
+    out : path-like
+    names : sequence of str, optional
+        Keys of :data:`CONDITIONS` (default: all, base first).
+    executor : workbench.executor.Executor, optional
+        Maps the conditions (default serial: each condition's stages map their frames over
+        ``workers`` processes already).
+
+    Returns
+    -------
+    list of dict
+        :func:`make_condition`'s, in the order of ``names``.
+    """
+    from workbench.executor import SerialExecutor
+
+    names = list(names or CONDITIONS)
+    for n in names:
+        if n not in CONDITIONS:
+            raise KeyError(f"unknown condition {n!r}; one of {', '.join(CONDITIONS)}")
+        if "motion" in CONDITIONS[n] and bvh is None:
+            raise ValueError(f"condition {n!r} needs a BVH file (bvh=)")
+    Path(out).mkdir(parents=True, exist_ok=True)
+    task = functools.partial(_make_one, out=str(out), base=base, bvh=None if bvh is None else str(bvh),
+                             workers=workers, log=log)
+    ex = executor or SerialExecutor()
+    return list(ex.map(task, names, desc="conditions", unit="condition", progress=False))
+
+
+def _make_one(name, out, base, bvh, workers, log):
+    return make_condition(out, name, base=base, bvh=bvh, workers=workers, log=log)

@@ -14,7 +14,7 @@ import numpy as np
 
 from workbench.shape.distances import MEASURES
 
-__all__ = ["auc_rows", "write_measures_report", "write_boost_report", "conditions_table"]
+__all__ = ["auc_rows", "write_measures_report", "write_boost_report", "conditions_table", "gain_table"]
 
 
 def _md_table(head: list, rows: list) -> str:
@@ -207,16 +207,18 @@ def write_measures_report(result: dict, out: Path, psi_truth=None, psi=None, cvh
     return files
 
 
-def conditions_table(result: dict) -> str:
+def conditions_table(result: dict, stored_only: bool = False) -> str:
     """The conditions of ``study boost`` as a markdown table (hit rates over all frames and
-    in-library, per method)."""
-    head = ["condition", "frames (in-lib)"]
+    in-library, per method; ``stored_only``: one row per condition, its stored Table 1)."""
+    head = ["condition", "judged (in-lib)"]
     methods = ("shape", "action", "action+pose")
     for m in methods:
         head += [f"{m} all %", f"{m} in-lib %"]
-    head += ["out-lib % shape / action / a+p", "boost pays (in-lib)"]
+    head += ["out-lib % shape / action / a+p", "boost pays (in-lib, points)"]
     rows = []
     for c in result["conditions"]:
+        if stored_only and not str(c.get("variant", "stored")).startswith("stored"):
+            continue
         r = [c["name"], f"{c.get('judged', '-')} ({c.get('judged_in_library', '-')})"]
         for m in methods:
             d = c["methods"].get(m, {})
@@ -224,43 +226,115 @@ def conditions_table(result: dict) -> str:
                   "-" if d.get("in_library_hit_rate") is None else f"{100 * d['in_library_hit_rate']:.1f}"]
         ool = [c["methods"].get(m, {}).get("out_of_library_hit_rate") for m in methods]
         r.append(" / ".join("-" if v is None else f"{100 * v:.0f}" for v in ool))
-        a = c["methods"].get("action", {}).get("in_library_hit_rate")
-        b = c["methods"].get("action+pose", {}).get("in_library_hit_rate")
-        r.append("-" if a is None or b is None else f"{100 * (b - a):+.1f}")
+        r.append(_gain_text(c))
         rows.append(r)
     return _md_table(head, rows)
 
 
+def _gain(c: dict):
+    a = c["methods"].get("action", {}).get("in_library_hit_rate")
+    b = c["methods"].get("action+pose", {}).get("in_library_hit_rate")
+    return None if a is None or b is None else 100 * (b - a)
+
+
+def _gain_text(c: dict) -> str:
+    g = _gain(c)
+    if g is None:
+        return "-"
+    n = c.get("judged_in_library") or 0
+    hits = "" if not n else f" ({g * n / 100:+.0f} of {n})"
+    return f"{g:+.1f}{hits}"
+
+
+def _split(conds: list) -> tuple[list, list, dict]:
+    """(condition names in order, variant names in order, {(condition, variant): row})."""
+    names, variants, cell = [], [], {}
+    for c in conds:
+        v = str(c.get("variant", "stored"))
+        base = c["name"][: -len(", " + v)] if c["name"].endswith(", " + v) else c["name"]
+        v = "stored" if v.startswith("stored") else v
+        if base not in names:
+            names.append(base)
+        if v not in variants:
+            variants.append(v)
+        cell[base, v] = c
+    return names, variants, cell
+
+
+def gain_table(result: dict) -> str:
+    """action+pose minus action, in-library hit-rate points, per condition (rows) and reading
+    of equation 13 (columns)."""
+    names, variants, cell = _split(result["conditions"])
+    rows = []
+    for n in names:
+        r = [n, str(cell.get((n, "stored"), {}).get("judged_in_library", "-"))]
+        for v in variants:
+            g = _gain(cell[n, v]) if (n, v) in cell else None
+            r.append("-" if g is None else f"{g:+.1f}")
+        rows.append(r)
+    return _md_table(["condition", "in-lib judged"] + variants, rows)
+
+
 def write_boost_report(result: dict, out: Path) -> dict:
-    """``boost.md`` and ``boost_conditions.png`` of a ``study boost`` result into ``out``."""
+    """``boost.md``, ``boost_conditions.png`` (the three methods per condition) and
+    ``boost_gain.png`` (the boost's gain per condition and reading) of a ``study boost``
+    result into ``out``."""
     from workbench.plots import figure, save_figure
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    conds = result["conditions"]
-    fig = figure(figsize=(max(6.0, 0.7 * len(conds) + 2), 4.5), dpi=100)
+    names, variants, cell = _split(result["conditions"])
+    fig = figure(figsize=(max(6.0, 1.1 * len(names) + 2), 4.5), dpi=100)
     ax = fig.add_subplot(111)
-    x = np.arange(len(conds))
-    for k, (m, c) in enumerate((("shape", "tab:gray"), ("action", "tab:blue"), ("action+pose", "tab:red"))):
-        v = [np.nan if cd["methods"].get(m, {}).get("in_library_hit_rate") is None
-             else 100 * cd["methods"][m]["in_library_hit_rate"] for cd in conds]
-        ax.bar(x + (k - 1) * 0.27, v, 0.27, color=c, label=m)
-    ax.set_xticks(x, [c["name"] for c in conds], rotation=35, ha="right", fontsize=7)
+    x = np.arange(len(names))
+    for k, (m, col) in enumerate((("shape", "tab:gray"), ("action", "tab:blue"), ("action+pose", "tab:red"))):
+        v = [np.nan if cell.get((n, "stored"), {}).get("methods", {}).get(m, {}).get("in_library_hit_rate") is None
+             else 100 * cell[n, "stored"]["methods"][m]["in_library_hit_rate"] for n in names]
+        ax.bar(x + (k - 1) * 0.27, v, 0.27, color=col, label=m)
+        for xi, vi in zip(x, v):
+            if np.isfinite(vi):
+                ax.text(xi + (k - 1) * 0.27, vi + 1, f"{vi:.0f}", ha="center", fontsize=6)
+    ax.set_xticks(x, [f"{n}\n({cell.get((n, 'stored'), {}).get('judged_in_library', '?')} frames)" for n in names],
+                  rotation=30, ha="right", fontsize=7)
     ax.set_ylabel("in-library hit rate, %")
     ax.set_ylim(0, 112)
     ax.set_yticks(range(0, 101, 20))
     ax.grid(alpha=0.3, axis="y")
     ax.legend(fontsize=7, loc="upper center", ncol=3, frameon=False)
-    ax.set_title("Table 1's methods under each condition (in-library player-frames)", fontsize=9)
+    ax.set_title("Table 1's methods under each condition (stored matching, in-library player-frames)", fontsize=9)
     fig.tight_layout()
     png = save_figure(fig, out / "boost_conditions.png")
+    G = np.array([[np.nan if (n, v) not in cell or _gain(cell[n, v]) is None else _gain(cell[n, v])
+                   for v in variants] for n in names], float).reshape(len(names), len(variants))
+    fig = figure(figsize=(1.0 * len(variants) + 3, 0.45 * len(names) + 2), dpi=100)
+    ax = fig.add_subplot(111)
+    lim = max(5.0, float(np.nanmax(np.abs(G))) if np.isfinite(G).any() else 5.0)
+    im = ax.imshow(G, cmap="RdBu", vmin=-lim, vmax=lim, aspect="auto")
+    for i in range(G.shape[0]):
+        for j in range(G.shape[1]):
+            if np.isfinite(G[i, j]):
+                ax.text(j, i, f"{G[i, j]:+.1f}", ha="center", va="center", fontsize=7)
+    ax.set_xticks(range(len(variants)), variants, rotation=30, ha="right", fontsize=7)
+    ax.set_yticks(range(len(names)), names, fontsize=7)
+    fig.colorbar(im, ax=ax, label="action+pose - action, in-library points")
+    ax.set_title("Where the key-pose boost pays: gain over 'action' per condition and reading of eq. 13", fontsize=8)
+    fig.tight_layout()
+    gain_png = save_figure(fig, out / "boost_gain.png")
+    every = result.get("every", 10)
     lines = ["# Study: when does the key-pose boost pay (paper Table 1, equation 13)", "",
              "Hit rates of the automatic judge (exact + near + mirror over judged player-frames, "
-             + ("every frame" if result.get("every", 10) == 1 else f"every {result.get('every', 10)}th frame")
+             + ("every frame" if every == 1 else f"every {every}th frame")
              + "). The ordering claim (shape < action < action+pose) is read on "
-             "the in-library frames; the paper's hit rate over all frames is shown beside it.", "",
-             conditions_table(result), "", "![conditions](boost_conditions.png)", ""]
+             "the in-library frames; the paper's hit rate over all frames is shown beside it. Consecutive "
+             "frames of one player are far from independent: a cell's noise is nearer that of its "
+             "players x seconds than of its frame count.", "",
+             "## Table 1 per condition (the stored matching, b = the pipeline's)", "",
+             conditions_table(result, stored_only=True), "", "![conditions](boost_conditions.png)", "",
+             "## The boost's gain per reading of equation 13", "",
+             "action+pose minus action, in-library hit-rate points ('stored' is the pipeline's b; 'b=1.0' is "
+             "'action' itself, so 0 by construction).", "", gain_table(result), "", "![gain](boost_gain.png)", "",
+             "## Every row", "", conditions_table(result), ""]
     if result.get("notes"):
         lines += ["## Conditions", ""] + [f"- **{k}**: {v}" for k, v in result["notes"].items()] + [""]
     (out / "boost.md").write_text("\n".join(lines))
-    return {"report": str(out / "boost.md"), "figure": str(png)}
+    return {"report": str(out / "boost.md"), "figure": str(png), "gain_figure": str(gain_png)}
