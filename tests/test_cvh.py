@@ -455,3 +455,59 @@ def test_a_blurred_camera_is_found_from_its_matte_and_widened_not_dropped(blur_f
     # (CVHParams(blur=False)) kept 0.958 and 0.676, so these floors fail without the widening
     # (that second carving is not repeated here: it doubled the test's time)
     assert kept["kept"] >= 0.97 and kept["kept_min"] >= 0.85, kept
+
+
+def test_the_camera_check_reuses_verdicts_and_gets_what_fresh_probes_get(crowd):
+    """camera_agreement looks each probe voxel's verdicts up once (_VerdictCache) across its
+    rounds: the final probe and the scores are those of a probe carved and judged afresh."""
+    from workbench.reconstruct.cvh import _scores, camera_agreement, consensus_probe
+
+    cams, frames = crowd
+    t = CROWD_WINDOW[0] + 2
+    bad = [_wrongly_framed(c, 1.5) if i == CROWD_BAD else c for i, c in enumerate(cams)]
+    D = [distance_to_foreground(m) for m in frames[t]]
+    found, scores, probe = camera_agreement(bad, D, CROWD, exclude=[0])
+    assert CROWD_BAD in found                       # a second round ran, on the cached verdicts
+    use = [i for i in range(len(cams)) if i not in found and i != 0]
+    fresh = consensus_probe([bad[i] for i in use], [D[i] for i in use], CROWD)
+    for f in ("indices", "seen", "veto"):
+        assert np.array_equal(getattr(probe, f), getattr(fresh, f)), f
+    assert np.array_equal(probe.distance, fresh.distance, equal_nan=True)
+    assert np.array_equal(scores, _scores(bad, D, fresh, CROWD, use), equal_nan=True)
+
+
+def test_the_shift_search_matches_a_plain_loop_near_the_image_border():
+    """_alignment_gain's lookups skip the bounds tests for voxels inside the image at every
+    shift; voxels near the border take the tested path. Against a plain loop over shifts."""
+    from workbench.reconstruct.cvh import _alignment_gain
+
+    cam = Camera.look_at(np.array([0.0, -20.0, 8.0]), np.array([0.0, 0.0, 1.0]), focal_px=600, size=(320, 180))
+    rng = np.random.default_rng(1)
+    pts = rng.uniform([-9, -4, 0], [9, 4, 2], (400, 3))         # many project near or off the border
+    uv, z = cam.project(pts)
+    pts = pts[cam.in_image(uv, z)]
+    matte = np.zeros((180, 320), bool)
+    u, v = np.rint(cam.project(pts)[0]).astype(int).T
+    matte[np.clip(v + 7, 0, 179), np.clip(u - 12, 0, 319)] = True   # the image off by (-12, +7) px
+    D = distance_to_foreground(matte)
+    params = CVHParams(voxel=0.08)
+    got = _alignment_gain(cam, D, pts, 0.08, params, max_points=10 ** 6)
+
+    uv, z = cam.project(pts)
+    lim = params.tolerance_px + 600 * 0.04 * np.sqrt(3) / z
+
+    def share(dx, dy):
+        iu, iv = np.rint(uv[:, 0] + dx).astype(int), np.rint(uv[:, 1] + dy).astype(int)
+        ok = (iu >= 0) & (iu < 320) & (iv >= 0) & (iv < 180)
+        if ok.sum() < 0.8 * len(pts):
+            return 1.0
+        return float((D[iv[ok], iu[ok]] > lim[ok]).sum() / ok.sum())
+
+    s0 = share(0, 0)
+    steps = np.arange(-48, 49, 6.0)
+    grid = [(share(dx, dy), dx, dy) for dx in steps for dy in steps]
+    best, bx, by = min(grid, key=lambda g: g[0])   # the first least in scan order
+    arg = (bx, by) if best < s0 else (0.0, 0.0)
+    best = min(min(best, s0), min(share(arg[0] + i, arg[1] + j) for i in range(-4, 5) for j in range(-4, 5)))
+    want = s0 - best if best <= 0.35 * s0 else 0.0
+    assert s0 > 0.5 and got > 0.4 and got == pytest.approx(want, abs=1e-12)

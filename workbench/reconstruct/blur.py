@@ -85,15 +85,16 @@ def chord_floor(matte: np.ndarray, camera: Camera | None = None, samples: int = 
     ys, xs = np.divmod(flat, W)
     th = np.arange(_DIRECTIONS) * np.pi / _DIRECTIONS
     steps = np.arange(1, reach_px + 1)
-    mf = m.reshape(-1)
+    # the matte framed by reach_px of background: a walk off the image meets background
+    # there, with no bounds tests (the same chords as testing the bounds)
+    Wp = W + 2 * reach_px
+    mp = np.pad(m, reach_px).reshape(-1)
+    base = (ys + reach_px) * Wp + (xs + reach_px)                                       # (N,)
     chord = np.ones((_DIRECTIONS, len(flat)), np.int32)
     for sign in (1, -1):
         du = np.rint(sign * steps[None, :] * np.cos(th)[:, None]).astype(np.intp)     # (D, R)
         dv = np.rint(sign * steps[None, :] * np.sin(th)[:, None]).astype(np.intp)
-        u = xs[None, :, None] + du[:, None, :]                                         # (D, N, R)
-        v = ys[None, :, None] + dv[:, None, :]
-        inside = (u >= 0) & (u < W) & (v >= 0) & (v < H)
-        bg = ~(mf[np.clip(v, 0, H - 1) * W + np.clip(u, 0, W - 1)] & inside)
+        bg = ~mp[base[None, :, None] + (dv * Wp + du)[:, None, :]]                      # (D, N, R)
         chord += np.where(bg.any(axis=2), bg.argmax(axis=2), reach_px).astype(np.int32)
     short = (chord < short_px).mean(axis=1)
     j = int(np.argmin(short))

@@ -795,7 +795,8 @@ class ConsensusProbe:
 
 
 def consensus_probe(cameras: list[Camera], distances: list[np.ndarray], params: CVHParams = CVHParams(),
-                    level_voxel: float = 0.08, backgrounds: list[np.ndarray] | None = None) -> ConsensusProbe:
+                    level_voxel: float = 0.08, backgrounds: list[np.ndarray] | None = None,
+                    verdicts=None) -> ConsensusProbe:
     """Carve the consensus hull at ``level_voxel`` (one veto forgiven) and ask every camera.
 
     A single bad camera cannot empty the consensus hull; :func:`inconsistent_cameras`
@@ -813,6 +814,10 @@ def consensus_probe(cameras: list[Camera], distances: list[np.ndarray], params: 
     level_voxel : float
         Probe voxel edge, metres: the finest voxel times a power of two.
     backgrounds : list of ndarray, optional
+    verdicts : callable, optional
+        ``verdicts(indices)`` -> the cameras' (distance, seen, veto) on those probe voxels
+        (:func:`_camera_vetoes`; a :class:`_VerdictCache` of earlier probes of the
+        frame); default: :func:`_camera_vetoes`.
 
     Returns
     -------
@@ -823,8 +828,61 @@ def consensus_probe(cameras: list[Camera], distances: list[np.ndarray], params: 
                                 max_rejections=1, exclude_cameras=False, consensus=False, blur=False)
     hull = conservative_visual_hull(cameras, [np.zeros((c.height, c.width), bool) for c in cameras], probe,
                                     distances=distances, backgrounds=backgrounds)
-    dist, seen, veto = _camera_vetoes(cameras, distances, hull.points(), hull.voxel, params.tolerance_px)
+    if verdicts is None:
+        dist, seen, veto = _camera_vetoes(cameras, distances, hull.points(), hull.voxel, params.tolerance_px)
+    else:
+        dist, seen, veto = verdicts(hull.indices)
     return ConsensusProbe(hull.voxel, hull.indices, seen, veto, dist)
+
+
+class _VerdictCache:
+    """Every camera's :func:`_camera_vetoes` verdict on probe voxels, each voxel computed once.
+
+    :func:`camera_agreement` carves the probe again each time it leaves a camera out;
+    the new probe holds mostly the old one's voxels, and a camera's verdict on a voxel
+    depends on the two alone. So each voxel's verdicts, of every camera of the frame
+    (those left out are still scored), are computed the first time it appears and
+    looked up after: the same arrays as computing them afresh (tested).
+
+    Parameters
+    ----------
+    cameras : list of Camera
+    distances : list of ndarray
+        :func:`distance_to_foreground` per camera.
+    voxel : float
+        The probe voxel edge, metres.
+    tolerance_px : float
+    """
+
+    def __init__(self, cameras, distances, voxel: float, tolerance_px: float):
+        self.cameras, self.distances = cameras, distances
+        self.voxel, self.tolerance_px = voxel, tolerance_px
+        C = len(cameras)
+        self.keys = np.zeros(0, np.int64)
+        self.dist = np.zeros((C, 0), np.float32)
+        self.seen = np.zeros((C, 0), bool)
+        self.veto = np.zeros((C, 0), bool)
+
+    def get(self, indices: np.ndarray, rows=None) -> tuple:
+        """(distance, seen, veto) of cameras ``rows`` (default all; (len(rows), M) each) on voxels ``indices`` (M, 3)."""
+        keys = _cell_keys(indices)
+        pos = np.searchsorted(self.keys, keys)
+        hit = pos < len(self.keys)
+        hit[hit] = self.keys[pos[hit]] == keys[hit]
+        if not hit.all():
+            new, first = np.unique(keys[~hit], return_index=True)
+            idx_new = np.asarray(indices)[np.flatnonzero(~hit)[first]]
+            d, sn, v = _camera_vetoes(self.cameras, self.distances, Hull(self.voxel, idx_new).points(),
+                                      self.voxel, self.tolerance_px)
+            allk = np.concatenate([self.keys, new])
+            o = np.argsort(allk, kind="stable")
+            self.keys = allk[o]
+            self.dist = np.concatenate([self.dist, d], axis=1)[:, o]
+            self.seen = np.concatenate([self.seen, sn], axis=1)[:, o]
+            self.veto = np.concatenate([self.veto, v], axis=1)[:, o]
+            pos = np.searchsorted(self.keys, keys)
+        r = slice(None) if rows is None else np.asarray(rows, np.intp)
+        return self.dist[r][:, pos], self.seen[r][:, pos], self.veto[r][:, pos]
 
 
 def _camera_vetoes(cameras, distances, centres: np.ndarray, voxel: float, tolerance_px: float):
@@ -997,11 +1055,20 @@ def _alignment_gain(cam: Camera, D: np.ndarray, centres: np.ndarray, voxel: floa
         iv = np.rint(iv0[None, :] + dys[:, None]).astype(np.intp)          # (Y, M)
         oku = (iu >= 0) & (iu < W)
         okv = (iv >= 0) & (iv < H)
-        flat = np.clip(iv, 0, H - 1)[None, :, :] * W + np.clip(iu, 0, W - 1)[:, None, :]   # (X, Y, M)
-        ok = oku[:, None, :] & okv[None, :, :]
-        vetoed = (D.reshape(-1)[flat] > lim) & ok
-        n = ok.sum(axis=2)
-        out = vetoed.sum(axis=2) / np.maximum(n, 1)
+        Df = D.reshape(-1)
+        # the voxels inside the image at every shift need no bounds tests (most of them)
+        a = oku.all(axis=0) & okv.all(axis=0)
+        flat = (iv[:, a] * W)[None, :, :] + iu[:, a][:, None, :]                        # (X, Y, Ma)
+        nveto = np.count_nonzero(Df[flat] > lim[a], axis=2)
+        n = np.full(nveto.shape, int(a.sum()))
+        b = ~a
+        if b.any():
+            iub, ivb = iu[:, b], iv[:, b]
+            flat = np.clip(ivb, 0, H - 1)[None, :, :] * W + np.clip(iub, 0, W - 1)[:, None, :]
+            ok = oku[:, b][:, None, :] & okv[:, b][None, :, :]
+            nveto += np.count_nonzero((Df[flat] > lim[b]) & ok, axis=2)
+            n += ok.sum(axis=2)
+        out = nveto / np.maximum(n, 1)
         out[n < 0.8 * n_pts] = 1.0
         return out
 
@@ -1020,14 +1087,16 @@ def _alignment_gain(cam: Camera, D: np.ndarray, centres: np.ndarray, voxel: floa
 _SHIFT_RESIDUAL = 0.35
 
 
-def _scores(cameras, distances, probe: ConsensusProbe, params: CVHParams, use: list[int]) -> np.ndarray:
+def _scores(cameras, distances, probe: ConsensusProbe, params: CVHParams, use: list[int],
+            cache: _VerdictCache | None = None) -> np.ndarray:
     """Each camera's disagreement with the hull of the cameras in use, 1 = the threshold.
 
     ``max(share / exclude_veto_fraction, gain / fault_shift_gain)``: the share of the
     voxels the others agree on (seen, and vetoed by no other camera in use) that it
     vetoes, and how much shifting its image would lower that share
     (:func:`_alignment_gain`). Cameras not in use are judged on the voxels every camera
-    in use keeps. NaN where a camera sees fewer than 10 such voxels.
+    in use keeps. NaN where a camera sees fewer than 10 such voxels. ``cache``: the
+    frame's :class:`_VerdictCache`, for the cameras not in use.
     """
     from workbench.reconstruct.hull import Hull as _Hull
 
@@ -1038,7 +1107,9 @@ def _scores(cameras, distances, probe: ConsensusProbe, params: CVHParams, use: l
     centres = _Hull(probe.voxel, probe.indices).points()
     nveto = probe.veto.sum(axis=0)
     out_cams = [i for i in range(C) if i not in use]
-    if out_cams:
+    if out_cams and cache is not None:
+        _, seen_o, veto_o = cache.get(probe.indices, out_cams)
+    elif out_cams:
         _, seen_o, veto_o = _verdicts([cameras[i] for i in out_cams], [distances[i] for i in out_cams], probe, params)
     for c in range(C):
         if c in use:
@@ -1105,13 +1176,18 @@ def camera_agreement(cameras: list[Camera], distances: list[np.ndarray], params:
     found: list[int] = []
     shares = np.full(C, np.nan)
     probe = None
+    cache = None
     while len(use) > params.min_views:
         sub_b = None if backgrounds is None else [backgrounds[i] for i in use]
-        probe = consensus_probe([cameras[i] for i in use], [distances[i] for i in use], params, level_voxel, sub_b)
+        if cache is None:
+            levels = max(1, int(round(np.log2(level_voxel / params.voxel))) + 1)
+            cache = _VerdictCache(cameras, distances, params.voxel * 2 ** (levels - 1), params.tolerance_px)
+        probe = consensus_probe([cameras[i] for i in use], [distances[i] for i in use], params, level_voxel, sub_b,
+                                verdicts=functools.partial(cache.get, rows=list(use)))
         if len(probe.indices) == 0:
             shares = np.full(C, np.nan)
             break
-        shares = _scores(cameras, distances, probe, params, use)
+        shares = _scores(cameras, distances, probe, params, use, cache)
         s = np.where(np.isfinite(shares[use]), shares[use], -1.0)
         worst = int(np.argmax(s))
         if s[worst] <= 1.0:
