@@ -396,3 +396,36 @@ def test_ghost_volume_beside_a_player_in_a_crowd_starts_no_track():
     assert tr.n_tracks == 8 and ev["id_switches"] == 0 and ev["unmatched_tracks"] == []
     off = track_components(frames, RATE, birth_volume_fraction=0.0)
     assert off.n_tracks == 9                              # the ghost's own track
+
+
+def test_a_track_takes_no_piece_under_a_quarter_of_its_volume():
+    """min_match_fraction: a piece split off beside a player (0.04 m^3 against a 0.35 m^3
+    player) while the player's body touches another's is not the player alone. With the
+    rule, the player's track shares the merged component and both identities hold; with it
+    off, the track takes the piece, the body it left starts a third track and the identities
+    switch (measured: 3 tracks, 1 switch)."""
+    T = 40
+    A = np.column_stack([-2.0 + 4.0 * np.arange(T) / T, np.zeros(T)])     # walking +x
+    B = np.column_stack([2.0 - 4.0 * np.arange(T) / T, np.full(T, 0.45)])  # walking -x, brushing past A
+    truth = np.stack([A, B], 1)
+
+    def piece(t):
+        return sphere((truth[t, 0, 0], -0.5, 1.0), 0.22) if 12 <= t < 28 else None
+
+    frames = frames_of(truth, piece)
+    assert sum(len(f) == 3 for f in frames) >= 10 and min(len(f) for f in frames) == 2  # a piece; a merge
+    small = max(c.volume for f in frames for c in f if c.volume < 0.1)
+    typical = np.median([c.volume for f in frames[:10] for c in f])
+    assert small < 0.25 * typical
+
+    tr = track_components(frames, RATE)
+    ev = evaluate_tracks(tr, as_root(truth))
+    assert tr.n_tracks == 2 and ev["id_switches"] == 0
+    observed = (tr.flags & OBSERVED).astype(bool) & ~(tr.flags & MERGED).astype(bool)
+    assert (tr.volume[observed] >= 0.25 * typical).all()       # never paired with the piece
+
+    off = track_components(frames, RATE, min_match_fraction=0.0)
+    ev_off = evaluate_tracks(off, as_root(truth))
+    took = (off.flags & OBSERVED).astype(bool) & (off.volume < 0.25 * typical)
+    assert took.any()                                          # a track took the piece
+    assert off.n_tracks == 3 and ev_off["id_switches"] >= 1
