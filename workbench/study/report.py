@@ -313,7 +313,8 @@ def write_boost_report(result: dict, out: Path) -> dict:
     for i in range(G.shape[0]):
         for j in range(G.shape[1]):
             if np.isfinite(G[i, j]):
-                ax.text(j, i, f"{G[i, j]:+.1f}", ha="center", va="center", fontsize=7)
+                ax.text(j, i, f"{G[i, j]:+.1f}", ha="center", va="center", fontsize=7,
+                        color="white" if abs(G[i, j]) > 0.6 * lim else "black")
     ax.set_xticks(range(len(variants)), variants, rotation=30, ha="right", fontsize=7)
     ax.set_yticks(range(len(names)), names, fontsize=7)
     fig.colorbar(im, ax=ax, label="action+pose - action, in-library points")
