@@ -210,3 +210,33 @@ def test_lost_track_is_reinitialised(texture, model):
     assert [f.status for f in tr.frames] == ["refined", "reinitialised"], [f.as_dict() for f in tr.frames]
     assert tr.reinitialisations == 1 and "track lost" in tr.frames[1].note
     assert _error_px(true[1], tr.cameras.at(1), model)[0] <= 1.0
+
+
+def _motion_blur(img, length, angle):
+    """``img`` smeared along a ``length`` px line at ``angle`` rad (a panning camera's blur)."""
+    n = int(length) + 3
+    k = np.zeros((n, n), np.float32)
+    c, d = (n - 1) / 2, length / 2 * np.array([np.cos(angle), np.sin(angle)])
+    cv2.line(k, tuple(int(round(v)) for v in (c - d[0], c - d[1])), tuple(int(round(v)) for v in (c + d[0], c + d[1])),
+             1.0, 1)
+    return cv2.filter2D(img, -1, k / k.sum())
+
+
+@pytest.mark.parametrize("blur_px, status", [(8.0, "refined"), (25.0, "interpolated")])
+def test_a_blurred_window_neither_loses_nor_reinitialises_the_camera(texture, model, blur_px, status):
+    from workbench.capture.calibrate_track import _rotated, track_camera
+
+    # the camera pans on through frames 2-6, which are motion blurred: a light blur leaves the
+    # lines along it (a weak fit is kept), a heavy one leaves none (the window is interpolated)
+    true = [_rotated(TRUE, np.deg2rad(0.3) * t, np.deg2rad(-0.1) * t, 1.0 + 0.004 * t) for t in range(9)]
+    rng = np.random.default_rng(0)
+    images = [np.clip(_render(c, texture) + rng.normal(0.0, 3.0, (H, W, 3)), 0, 255).astype(np.uint8) for c in true]
+    images = [_motion_blur(im, blur_px, 2.0) if 2 <= t < 7 else im for t, im in enumerate(images)]
+    tr = track_camera(lambda t: (images[t], None), TRUE, model, kind="operator", n_frames=9)
+    frames = [f.as_dict() for f in tr.frames]
+    # before: 'lost' at frames 2-3 (a weak fit is no fit), held through the window (13 px off at frame 6)
+    assert [f.status for f in tr.frames] == ["refined"] * 2 + [status] * 5 + ["refined"] * 2, frames
+    assert tr.reinitialisations == 0
+    assert all("motion blur" in f.note for f in tr.frames[2:7]), frames
+    err = [_error_px(true[t], tr.cameras.at(t), model)[0] for t in range(9)]
+    assert max(err) <= 3.0 and max(err[7:]) <= 0.5, err

@@ -8,7 +8,11 @@ at the previous frame's pan, tilt and zoom rates, and refines zoom and rotation 
 those of the first frame). A frame whose fit leaves the model lines off the line pixels
 is a *lost track*: the camera is re-initialised from a wider search (a grid of pan, tilt
 and zoom offsets about the last good camera, each scored on the distance transform, the
-best refined). A frame with no visible markings keeps the previous camera and says so.
+best refined), and only when the camera it gives tracks well over the next frames
+(:data:`CONFIRM_FRAMES`). A frame in motion blur (its :func:`sharpness` a fraction of the
+recent frames') is never re-initialised: a weak fit near the prediction is kept, or the
+camera is held and the window interpolated once the track is found after it. A frame with
+no visible markings keeps the previous camera and says so.
 
 :func:`calibrate_session` runs this for every camera with footage of a session and
 :func:`store_calibration` makes the estimate the calibration the pipeline uses.
@@ -27,7 +31,8 @@ from workbench.capture.camera import Camera, CameraSequence
 from workbench.errors import DataError
 
 __all__ = ["FrameStatus", "TrackedCamera", "track_camera", "calibrate_session", "reprojection_errors",
-           "store_calibration", "read_session_init", "run_session_calibration", "LOST_RESIDUAL_PX", "LOST_FOUND"]
+           "store_calibration", "read_session_init", "run_session_calibration", "sharpness", "LOST_RESIDUAL_PX",
+           "LOST_FOUND", "BLUR_RATIO", "WEAK_FOUND", "WEAK_REACH_PX", "CONFIRM_FRAMES"]
 
 LOST_RESIDUAL_PX = 1.5
 """A fit whose median line residual exceeds this (pixels) has lost the track."""
@@ -37,7 +42,7 @@ LOST_FOUND = 0.5
 
 @dataclass
 class FrameStatus:
-    """What happened at one frame: ``status`` is 'refined', 'reinitialised', 'kept' or 'lost'."""
+    """What happened at one frame: ``status`` is 'refined', 'reinitialised', 'kept', 'lost' or 'interpolated'."""
 
     frame: int
     status: str
@@ -64,7 +69,8 @@ class TrackedCamera:
 
     @property
     def kept(self) -> int:
-        return sum(f.status in ("kept", "lost") for f in self.frames)
+        """Frames without a fit of their own ('kept', 'lost' or 'interpolated')."""
+        return sum(f.status in ("kept", "lost", "interpolated") for f in self.frames)
 
 
 def _predict(prev: Camera, prev2: Camera | None) -> Camera:
@@ -155,6 +161,138 @@ def _search(cam: Camera, lines: cb.LineImage, model: cb.PitchModel, streak: int)
     return w
 
 
+def sharpness(rgb: np.ndarray) -> float:
+    """Mean squared Sobel gradient of the half-size luma (grey levels squared per pixel).
+
+    Motion blur takes most of it away: on the demo's blurred windows it falls to a
+    fifth or a tenth of the frames before (a 14 px blur: 4600 -> 1000; 28 px: 6300 -> 500),
+    while pan and zoom change it by a few percent a frame.
+    """
+    import cv2
+
+    g = cv2.cvtColor(np.asarray(rgb, np.uint8), cv2.COLOR_RGB2GRAY)
+    g = cv2.resize(g, (max(g.shape[1] // 2, 1), max(g.shape[0] // 2, 1)), interpolation=cv2.INTER_AREA)
+    g = g.astype(np.float32)
+    gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3)
+    return float(np.mean(gx * gx + gy * gy))
+
+
+BLUR_RATIO = 0.5
+"""A frame is *blurred* when its :func:`sharpness` is below this fraction of the median of
+the last few frames that fitted well."""
+WEAK_FOUND = 0.15
+"""In a blurred frame, a fit from the prediction is kept with this fraction of its model points
+on a line (the blur wipes the lines across its direction; those along it still hold the camera)."""
+WEAK_REACH_PX = 10.0
+"""... and only if it moved the model points at most this far (median, pixels) from the prediction."""
+CONFIRM_FRAMES = 3
+"""A re-initialisation is taken only if the camera it gives is tracked well on this many following
+frames (every one a good fit from the frame before's prediction)."""
+
+
+def _moved_px(a: Camera, b: Camera, model: cb.PitchModel) -> float:
+    """Median distance (px) between the model points two cameras project (those ``a`` sees)."""
+    P, _ = model.samples(1.0)
+    v = cb._visible(a, P)
+    if not v.any():
+        return float("inf")
+    return float(np.median(np.linalg.norm(a.project(P[v])[0] - b.project(P[v])[0], axis=1)))
+
+
+class _Frames:
+    """The frames with their line pixels and sharpness, read once each (re-initialisation looks ahead)."""
+
+    def __init__(self, frames, T: int):
+        self._frames, self.T, self._cache = frames, T, {}
+
+    def __call__(self, t: int):
+        """``(rgb, lines, sharpness)`` of frame ``t``."""
+        if t not in self._cache:
+            rgb, ex = self._frames(t)
+            self._cache[t] = (rgb, cb.line_pixels(rgb, ex), sharpness(rgb))
+        return self._cache[t]
+
+    def forget_before(self, t: int) -> None:
+        for k in [k for k in self._cache if k < t]:
+            del self._cache[k]
+
+
+def _track_step(guess: Camera, lines: cb.LineImage, model: cb.PitchModel) -> cb.Refinement:
+    """The frame-to-frame fit: the precise fit alone from the prediction, the wider basin only if that fails."""
+    r = cb.refine_camera(guess, lines, model, free=cb.FREE_PTZ, search_px=(8.0, 4.0, 3.0), coarse=False)
+    if r.ok and not _good(r):
+        r = cb.refine_camera(guess, lines, model, free=cb.FREE_PTZ, search_px=(10.0, 5.0, 3.0))
+    return r
+
+
+def _confirmed(w: cb.Refinement, t: int, get: _Frames, model: cb.PitchModel, blurred) -> tuple[bool, str]:
+    """Track a re-initialisation forward over :data:`CONFIRM_FRAMES` frames; is every fit good?
+
+    A wrong re-initialisation (the model laid on other lines that happen to match here)
+    does not survive the next frames' fits; the right one does. At the end of the
+    sequence, with fewer frames left, those left decide (none left: the candidate's own
+    fraction on a line, :data:`REINIT_FOUND`)."""
+    cam, prev = w.camera, None
+    n = 0
+    for k in range(1, CONFIRM_FRAMES + 1):
+        if t + k >= get.T:
+            break
+        _, lines, sharp = get(t + k)
+        if blurred(sharp):
+            return False, f"not confirmed: frame {t + k} is blurred"
+        r = _track_step(_predict(cam, prev), lines, model)
+        if not _good(r):
+            return False, (f"not confirmed: at frame {t + k} the fit from it has "
+                           f"{r.found:.0%} on a line (residual {r.residual_px or float('nan'):.2f} px)")
+        cam, prev = r.camera, cam
+        n += 1
+    if n == 0 and w.found < REINIT_FOUND:
+        return False, f"not confirmed: no frame left and only {w.found:.0%} on a line"
+    return True, f"confirmed on the next {n} frame(s)"
+
+
+def _interpolate(a: Camera, b: Camera, u: float) -> Camera:
+    """The camera a fraction ``u`` of the way from ``a`` to ``b``: rotation slerped, focal length log-linear."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    R = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([a.R, b.R])))([u]).as_matrix()[0]
+    K = a.K.copy()
+    K[0, 0] = K[1, 1] = float(np.exp((1 - u) * np.log(a.K[0, 0]) + u * np.log(b.K[0, 0])))
+    C = (1 - u) * a.centre + u * b.centre
+    return Camera(K, a.dist, R, -R @ C, a.size, a.name)
+
+
+def _fill_blur_gaps(cams: list, frames: list, blur: list) -> None:
+    """Frames without a fit through a blurred window, with fitted frames on both sides, get the cameras between.
+
+    The operator's pan, tilt and zoom over a window of a second or two are smooth; the
+    camera interpolated between the last fit before and the first after is nearer than
+    the one held (on the demo's 2 s window of cam07, on the true cameras: at most 17 px
+    against 104 px). A run of unfitted frames with no blurred frame in it (no markings
+    in view) keeps the previous camera, as it says."""
+    fitted = [f.status in ("refined", "reinitialised") for f in frames]
+    T = len(cams)
+    t = 0
+    while t < T:
+        if fitted[t]:
+            t += 1
+            continue
+        a = t
+        while t < T and not fitted[t]:
+            t += 1
+        b = t                                        # frames a .. b-1 without a fit
+        if a == 0 or b >= T or not any(blur[a:b]):
+            continue
+        for k in range(a, b):
+            u = (k - (a - 1)) / (b - (a - 1))
+            cams[k] = _interpolate(cams[a - 1], cams[b], u)
+            f = frames[k]
+            frames[k] = FrameStatus(k, "interpolated", None, f.found,
+                                    f"no fit in or after motion blur; interpolated between frames {a - 1} and {b} "
+                                    f"({f.note})")
+
+
 def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "operator", n_frames: int | None = None,
                  progress=None) -> TrackedCamera:
     """Calibrate one camera over a sequence.
@@ -163,7 +301,8 @@ def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "ope
     ----------
     frames : callable
         ``frames(t) -> (rgb (H, W, 3) uint8, exclude (H, W) bool or None)``: the image at
-        frame ``t`` and the pixels to leave out (players).
+        frame ``t`` and the pixels to leave out (players). It may be asked for a frame
+        ahead of the one being fitted (a re-initialisation is confirmed on the next frames).
     initial : Camera
         The camera at frame 0 (from correspondences, or a given calibration).
     model : PitchModel
@@ -177,13 +316,24 @@ def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "ope
     -------
     TrackedCamera
         Every frame has a camera; a frame whose fit failed says so in its status
-        ('kept' with no markings, 'lost' when even the wide search failed).
+        ('kept' with no markings or in motion blur, 'lost' when even the wide search
+        failed, 'interpolated' for a blurred frame between two fitted ones).
+
+    Notes
+    -----
+    An operator camera's frame is fitted from the prediction (:func:`_predict`). A frame
+    in motion blur (:func:`sharpness` below :data:`BLUR_RATIO` of the recent good frames')
+    is never re-initialised: its fit is kept if it is weak but near the prediction
+    (:data:`WEAK_FOUND`, :data:`WEAK_REACH_PX`), else the camera is held and, once the
+    blur is over and the track found again, interpolated. A sharp frame whose fit fails
+    gets the wide search, and its result is taken only when the next frames confirm it
+    (:data:`CONFIRM_FRAMES`).
     """
     T = int(n_frames)
     cams: list[Camera] = []
     out = TrackedCamera(None)
-    rgb, ex = frames(0)
-    lines = cb.line_pixels(rgb, ex)
+    get = _Frames(frames, T)
+    rgb, lines, sharp0 = get(0)
     r = cb.refine_camera(initial, lines, model, free=cb.FREE_FULL)
     if r.ok and not _good(r):
         w = _wide_search(initial, lines, model)
@@ -203,52 +353,74 @@ def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "ope
             if progress:
                 progress()
     else:
+        sharp_ref = [sharp0] if (sharp0 is not None and _good(r)) else []
+        blur_flags = [False]
+
+        def blurred(s):
+            return s is not None and len(sharp_ref) > 0 and s < BLUR_RATIO * float(np.median(sharp_ref[-5:]))
+
         last_good, prev2, streak = first, None, 0
         for t in range(1, T):
-            rgb, ex = frames(t)
-            lines = cb.line_pixels(rgb, ex)
+            get.forget_before(t)
+            rgb, lines, sharp = get(t)
+            # a view of bare grass is as unsharp as a blur, but shows no line pixels: it keeps the camera
+            blur = blurred(sharp) and lines.count >= _min_line_pixels(rgb)
+            blur_flags.append(blur)
             guess = _predict(cams[-1], prev2)
-            # the precise fit alone from the prediction; the distance transform's wider basin only if that fails
-            r = cb.refine_camera(guess, lines, model, free=cb.FREE_PTZ, search_px=(8.0, 4.0, 3.0), coarse=False)
-            if r.ok and not _good(r):
-                r = cb.refine_camera(guess, lines, model, free=cb.FREE_PTZ, search_px=(10.0, 5.0, 3.0))
-            w = None
-            if not r.ok and lines.count >= _min_line_pixels(rgb):
-                # line pixels, but none near the model: the camera moved while it was not fitted
-                w = _search(last_good, lines, model, streak)
-            if _good_reinit(w):
-                cams.append(w.camera)
-                out.frames.append(FrameStatus(t, "reinitialised", w.residual_px, w.found,
-                                              f"{r.reason.split(';')[0]} after {streak} frame(s) without a fit; "
-                                              "re-initialised by a wide search"))
-                last_good, prev2, streak = w.camera, None, 0
-            elif not r.ok:
-                cams.append(cams[-1])
-                out.frames.append(FrameStatus(t, "kept", None, r.found, r.reason))
-                prev2 = None
-                streak += 1
-            elif _good(r):
+            r = _track_step(guess, lines, model)
+            if _good(r):
                 cams.append(r.camera)
                 out.frames.append(FrameStatus(t, "refined", r.residual_px, r.found))
                 prev2 = cams[-2]
                 last_good, streak = r.camera, 0
-            else:
-                w = _search(last_good, lines, model, streak)
-                if _good_reinit(w):
-                    streak = 0
-                    cams.append(w.camera)
-                    out.frames.append(FrameStatus(t, "reinitialised", w.residual_px, w.found,
-                                                  f"track lost (residual {r.residual_px or float('nan'):.2f} px, "
-                                                  f"{r.found:.0%} on a line); re-initialised by a wide search"))
-                    last_good = w.camera
+                if sharp is not None and not blur:
+                    sharp_ref.append(sharp)
+            elif blur:
+                why = f"motion blur (sharpness {sharp:.0f}, {sharp / np.median(sharp_ref[-5:]):.0%} of the recent frames')"
+                moved = _moved_px(guess, r.camera, model) if r.ok else float("inf")
+                if (r.ok and r.residual_px is not None and r.residual_px <= LOST_RESIDUAL_PX
+                        and r.found >= WEAK_FOUND and moved <= WEAK_REACH_PX):
+                    cams.append(r.camera)
+                    out.frames.append(FrameStatus(t, "refined", r.residual_px, r.found,
+                                                  f"{why}: a weak fit ({r.found:.0%} on a line, {moved:.1f} px "
+                                                  "from the prediction) kept"))
+                    prev2 = cams[-2]
+                    last_good, streak = r.camera, 0
                 else:
                     cams.append(cams[-1])
-                    out.frames.append(FrameStatus(t, "lost", r.residual_px, r.found,
-                                                  "track lost and the wide search failed; the previous camera is kept"))
+                    fit = r.reason or f"{r.found:.0%} on a line"
+                    out.frames.append(FrameStatus(t, "kept", r.residual_px, r.found,
+                                                  f"{why}: no fit near the prediction ({fit}); "
+                                                  "the camera is held, no wide search in a blurred frame"))
+                    prev2 = None
+                    streak += 1
+            elif not r.ok and lines.count < _min_line_pixels(rgb):
+                cams.append(cams[-1])
+                out.frames.append(FrameStatus(t, "kept", None, r.found, r.reason))
+                prev2 = None
+                streak += 1
+            else:
+                # line pixels, but the model is off them: the camera moved while it was not fitted
+                w = _search(last_good, lines, model, streak)
+                ok, why = (_confirmed(w, t, get, model, blurred) if _good_reinit(w)
+                           else (False, "the wide search found no fit"))
+                lost = (r.reason.split(';')[0] if not r.ok else
+                        f"track lost (residual {r.residual_px or float('nan'):.2f} px, {r.found:.0%} on a line)")
+                if ok:
+                    cams.append(w.camera)
+                    out.frames.append(FrameStatus(t, "reinitialised", w.residual_px, w.found,
+                                                  f"{lost} after {streak} frame(s) without a fit; "
+                                                  f"re-initialised by a wide search, {why}"))
+                    last_good, streak = w.camera, 0
+                else:
+                    cams.append(cams[-1])
+                    out.frames.append(FrameStatus(t, "kept" if not r.ok else "lost", r.residual_px, r.found,
+                                                  f"{lost}; {why}; the previous camera is kept"))
                     streak += 1
                 prev2 = None
             if progress:
                 progress()
+        _fill_blur_gaps(cams, out.frames, blur_flags)
     out.cameras = CameraSequence.from_cameras(cams, kind=kind, name=initial.name)
     out.cameras.meta = {"calibrated": "pitch markings"}
     return out
