@@ -1,4 +1,4 @@
-"""The main job end to end on a tiny scene: `workbench demo OUT --json`."""
+"""The main job end to end on a small scene: `workbench demo OUT --json`."""
 
 import json
 import re
@@ -8,13 +8,43 @@ import pytest
 
 from workbench.cli import main
 
+# The test's demo scene: a keyed scene on which matching works (2 players, 12
+# cameras at 960 x 540, 40 frames, seed 0, judged every 2nd frame: 40 player-frames). The
+# scene it replaced (3 players, 8 cameras at 640 x 360, 24 frames, every 10th frame: 9
+# player-frames) had 0 hits for every method (2 of its 8 cameras wrongly framed throughout).
+SCENE = {"players": 2, "frames": 40, "cameras": 12, "size": (960, 540), "seed": 0}
+JUDGE_EVERY = 2
+
 
 @pytest.mark.slow
 def test_demo_end_to_end_then_resumes(tmp_path, capsys):
+    """The demo end to end on keyed footage: its figures, Table 1 with floors, then a rerun
+    that skips every stage.
+
+    Table 1's floors, measured at 3aa9347 (``workbench demo OUT --players 2 --frames 40
+    --cameras 12 --size 960x540 --judge-every 2 --json``, shared box at load 9-10: 118 s of
+    CPU): all 40 judged player-frames in the library; shape 16, action 20, action+pose 20
+    hits (0.40, 0.50, 0.50), action+pose sync error median 1.5 frames. The floors: action+pose
+    in-library >= 0.35 (14 of 40, six hits of slack: consecutive frames of 2 players are not
+    independent, one player's path going wrong for 6 judged frames is within it),
+    action+pose >= action >= shape in library (the paper's ordering, which holds here with
+    a tie), and the sync error <= 3 frames. A change that breaks keying, the hull, the tracks
+    or the matching of this scene takes action+pose to 0-2 hits, as on the old scene.
+    """
     out = tmp_path / "demo"
-    args = ["demo", str(out), "--players", "3", "--frames", "24", "--cameras", "8", "--size", "640x360", "--json"]
+    w, h = SCENE["size"]
+    args = ["demo", str(out), "--players", str(SCENE["players"]), "--frames", str(SCENE["frames"]),
+            "--cameras", str(SCENE["cameras"]), "--size", f"{w}x{h}", "--seed", str(SCENE["seed"]),
+            "--judge-every", str(JUDGE_EVERY), "--json"]
     assert main(args) == 0
     d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    # Table 1's floors (docstring), on the in-library frames where the ordering claim is read
+    t = d["methods"]
+    rates = {m: t[m]["in_library_hit_rate"] for m in ("shape", "action", "action+pose")}
+    assert {m: t[m]["judged_in_library"] for m in rates} == {m: 40 for m in rates}, t
+    assert rates["action+pose"] >= 0.35, rates
+    assert rates["action+pose"] >= rates["action"] >= rates["shape"], rates
+    assert t["action+pose"]["sync_error_frames_median"] <= 3, t["action+pose"]
     # footage for every camera, keyed: Table 1 is on keyed mattes, and the time of each stage is said
     assert d["mattes"] == "keyed"
     assert {"synth", "keying", "reconstruct", "match", "evaluate", "render", "total"} <= set(d["timings_s"])
@@ -42,7 +72,7 @@ def test_demo_end_to_end_then_resumes(tmp_path, capsys):
     # a second run reuses the session and skips every current stage
     from workbench.demo import demo_synth_params, run_demo
 
-    rep = run_demo(out, demo_synth_params(players=3, frames=24, cameras=8, size=(640, 360)), progress=False, log=None)
+    rep = run_demo(out, demo_synth_params(**SCENE), progress=False, log=None, judge_every=JUDGE_EVERY)
     assert all(v.startswith("skipped") or v == "not applicable" for v in rep["stages"].values()), rep["stages"]
     assert rep["stages"]["keying"] == "skipped (current)" and rep["mattes"] == "keyed"
     assert "synth" not in rep["seconds"]

@@ -294,6 +294,7 @@ PROBES = [
     Probe("params-missing", "run {s} --params {tmp}/nowhere.toml", "base", 2, ("nowhere.toml",), issue="2 holds"),
     Probe("library-rate-0", "library walk --selfsim walk --rate 0 --out {tmp}/lib", None, 2, ("--rate",), issue="2"),
     Probe("demo-players-0", "demo {tmp}/demo --players 0", None, 2, ("--players",), issue="2"),
+    Probe("demo-judge-every-0", "demo {tmp}/demo --judge-every 0", None, 2, ("--judge-every",), issue="15"),
     # 3. a data error inside a worker reaches the parent intact
     Probe("match-damaged-chunk", "match {s}", "base", 2, ("tracks_voxels", "chunk", "damaged"),
           prep=_flip_chunk("tracks_voxels"), issue="3"),
