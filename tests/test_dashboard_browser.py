@@ -361,6 +361,34 @@ def test_3d_view_frames_rotate_pick_and_url(page, url):
     assert not page.errors
 
 
+def test_key_press_and_playback_from_the_pre_sent_frames(page, url):
+    """The server pre-sends the frames around the current one: a key press shows the next
+    frame's picture and 3-D actors in the same JavaScript task (before any answer of the
+    server could arrive), and playback runs in the page to the last frame."""
+    _open(page, url)
+    page.wait_for_function("""(f) => { const i = eval(f)('img.wb-camera')[0]; const g = eval(f)('canvas.wb-gl');
+        return i && +(i.dataset.buffered || 0) >= 5 && g.length === 2 && g.every(c => +(c.dataset.buffered || 0) >= 5); }""",
+                           arg=FIND_ALL_JS, timeout=60000)
+    r = page.evaluate("""(f) => { const i = eval(f)('img.wb-camera')[0], g = eval(f)('canvas.wb-gl'); const src = i.src;
+        document.dispatchEvent(new KeyboardEvent('keydown', {key: 'ArrowRight', bubbles: true, composed: true}));
+        return [i.src !== src, g.map(c => c.dataset.seek), window.__wbHub.target]; }""", FIND_ALL_JS)
+    assert r == [True, ["1", "1"], 1], r
+    wait_frame(page, 1)                            # and the server agrees
+    page.wait_for_function("""(f) => eval(f)('img.wb-camera')[0].dataset.buffered >= 30""", arg=FIND_ALL_JS,
+                           timeout=60000)        # the whole 30-frame demo is in the page
+    shown = page.evaluate("""async (f) => { const i = eval(f)('img.wb-camera')[0]; const seen = new Set([i.src]);
+        document.dispatchEvent(new KeyboardEvent('keydown', {key: ' ', bubbles: true, composed: true}));
+        const t0 = performance.now();
+        while (performance.now() - t0 < 4000 && i.dataset.frame !== '29') {
+          await new Promise(r => requestAnimationFrame(r)); seen.add(i.src); }
+        return [seen.size, i.dataset.frame]; }""", FIND_ALL_JS)
+    assert shown[0] >= 3 and shown[1] == "29", shown
+    wait_frame(page, 29)                           # the server heard where playback ended
+    page.wait_for_function("(f) => eval(f)('.wb-timeline-info')[0].shadowRoot.textContent.includes('paused')",
+                           arg=FIND_ALL_JS, timeout=20000)
+    assert not page.errors
+
+
 _OUTSIDE_JS = """(f) => { const W = window.innerWidth; const out = [];
   for (const e of eval(f)('button, select, input, canvas, img.wb-image, table, .bk-tab, .noUi-handle')) {
     const r = e.getBoundingClientRect();

@@ -433,6 +433,7 @@ class GLView(pn.custom.JSComponent):
           if (sf !== frame) { if (last === 'cue') cue(); else update(); }
           return; }
         const a = buf.get(f); if (a === undefined) return;
+        canvas.dataset.seek = String(f);   // drawn from the buffer (at the next animation frame)
         current = a; frame = f; sync(); redraw(); };
       hub.subs.add(seek);
       model.on('msg:custom', (msg) => {
