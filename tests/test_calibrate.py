@@ -240,3 +240,13 @@ def test_a_blurred_window_neither_loses_nor_reinitialises_the_camera(texture, mo
     assert all("motion blur" in f.note for f in tr.frames[2:7]), frames
     err = [_error_px(true[t], tr.cameras.at(t), model)[0] for t in range(9)]
     assert max(err) <= 3.0 and max(err[7:]) <= 0.5, err
+
+
+def test_a_reinitialisation_must_explain_the_line_pixels(frame, model):
+    from workbench.capture.calibrate_track import EXPLAINED_RATIO, _rotated, explained
+
+    # a wrong re-initialisation fits the few lines it sees and leaves the rest unexplained
+    lines = cb.line_pixels(frame)
+    right = explained(TRUE, lines, model)
+    wrong = explained(_rotated(TRUE, np.deg2rad(12.0), np.deg2rad(4.0), 1.6), lines, model)
+    assert right >= 0.8 and wrong < EXPLAINED_RATIO * right, (right, wrong)

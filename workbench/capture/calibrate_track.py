@@ -32,7 +32,8 @@ from workbench.errors import DataError
 
 __all__ = ["FrameStatus", "TrackedCamera", "track_camera", "calibrate_session", "reprojection_errors",
            "store_calibration", "read_session_init", "run_session_calibration", "sharpness", "LOST_RESIDUAL_PX",
-           "LOST_FOUND", "BLUR_RATIO", "WEAK_FOUND", "WEAK_REACH_PX", "CONFIRM_FRAMES"]
+           "LOST_FOUND", "BLUR_RATIO", "WEAK_FOUND", "WEAK_REACH_PX", "CONFIRM_FRAMES", "EXPLAINED_RATIO",
+           "explained"]
 
 LOST_RESIDUAL_PX = 1.5
 """A fit whose median line residual exceeds this (pixels) has lost the track."""
@@ -191,6 +192,28 @@ CONFIRM_FRAMES = 3
 frames (every one a good fit from the frame before's prediction)."""
 
 
+EXPLAINED_RATIO = 0.5
+"""A re-initialisation must explain at least this fraction of what the last good fit explained
+(:func:`explained`): a camera turned to see a corner of the model fits its few lines well
+and leaves most of the line pixels unexplained (on the 150-frame default scene after cam07's
+blur window, 0.06 against 0.70 for the true camera)."""
+
+
+def explained(cam: Camera, lines: cb.LineImage, model: cb.PitchModel, px: int = 4) -> float:
+    """Fraction of the line pixels within ``px`` pixels of the model as ``cam`` projects it."""
+    import cv2
+
+    P, _ = model.samples(0.25)
+    v = cb._visible(cam, P, margin=50.0)
+    h, w = lines.mask.shape
+    near = np.zeros((h, w), np.uint8)
+    ij = np.round(cam.project(P[v])[0]).astype(int)
+    ok = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+    near[ij[ok, 1], ij[ok, 0]] = 1
+    near = cv2.dilate(near, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * px + 1, 2 * px + 1))) > 0
+    return float((lines.mask & near).sum() / max(lines.count, 1))
+
+
 def _moved_px(a: Camera, b: Camera, model: cb.PitchModel) -> float:
     """Median distance (px) between the model points two cameras project (those ``a`` sees)."""
     P, _ = model.samples(1.0)
@@ -226,13 +249,21 @@ def _track_step(guess: Camera, lines: cb.LineImage, model: cb.PitchModel) -> cb.
     return r
 
 
-def _confirmed(w: cb.Refinement, t: int, get: _Frames, model: cb.PitchModel, blurred) -> tuple[bool, str]:
-    """Track a re-initialisation forward over :data:`CONFIRM_FRAMES` frames; is every fit good?
+def _confirmed(w: cb.Refinement, t: int, get: _Frames, model: cb.PitchModel, blurred,
+               reference: float | None = None) -> tuple[bool, str]:
+    """Is a re-initialisation right? It must explain the line pixels and track well forward.
 
-    A wrong re-initialisation (the model laid on other lines that happen to match here)
-    does not survive the next frames' fits; the right one does. At the end of the
-    sequence, with fewer frames left, those left decide (none left: the candidate's own
-    fraction on a line, :data:`REINIT_FOUND`)."""
+    ``reference`` is the fraction of the line pixels the last good fit explained
+    (:func:`explained`); the candidate must reach :data:`EXPLAINED_RATIO` of it. Then it is
+    tracked forward over :data:`CONFIRM_FRAMES` frames: a wrong re-initialisation (the
+    model laid on other lines that happen to match here) does not survive the next
+    frames' fits; the right one does. At the end of the sequence, with fewer frames left,
+    those left decide (none left: the candidate's own fraction on a line, :data:`REINIT_FOUND`)."""
+    if reference is not None:
+        e = explained(w.camera, get(t)[1], model)
+        if e < EXPLAINED_RATIO * reference:
+            return False, (f"not confirmed: it explains {e:.0%} of the line pixels, the last good fit "
+                           f"{reference:.0%}")
     cam, prev = w.camera, None
     n = 0
     for k in range(1, CONFIRM_FRAMES + 1):
@@ -360,6 +391,16 @@ def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "ope
             return s is not None and len(sharp_ref) > 0 and s < BLUR_RATIO * float(np.median(sharp_ref[-5:]))
 
         last_good, prev2, streak = first, None, 0
+        good_frame = [0 if _good(r) else None, None]       # the last sharp good fit's frame, its explained fraction
+        kept_lines = {0: lines}
+
+        def reference():
+            if good_frame[0] is None:
+                return None
+            if good_frame[1] is None:
+                good_frame[1] = explained(cams[good_frame[0]], kept_lines[good_frame[0]], model)
+            return good_frame[1]
+
         for t in range(1, T):
             get.forget_before(t)
             rgb, lines, sharp = get(t)
@@ -375,6 +416,9 @@ def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "ope
                 last_good, streak = r.camera, 0
                 if sharp is not None and not blur:
                     sharp_ref.append(sharp)
+                    good_frame[:] = [t, None]
+                    kept_lines.clear()
+                    kept_lines[t] = lines
             elif blur:
                 why = f"motion blur (sharpness {sharp:.0f}, {sharp / np.median(sharp_ref[-5:]):.0%} of the recent frames')"
                 moved = _moved_px(guess, r.camera, model) if r.ok else float("inf")
@@ -402,7 +446,7 @@ def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "ope
             else:
                 # line pixels, but the model is off them: the camera moved while it was not fitted
                 w = _search(last_good, lines, model, streak)
-                ok, why = (_confirmed(w, t, get, model, blurred) if _good_reinit(w)
+                ok, why = (_confirmed(w, t, get, model, blurred, reference()) if _good_reinit(w)
                            else (False, "the wide search found no fit"))
                 lost = (r.reason.split(';')[0] if not r.ok else
                         f"track lost (residual {r.residual_px or float('nan'):.2f} px, {r.found:.0%} on a line)")
