@@ -37,7 +37,7 @@ class CameraView:
         self.image.on_missing(self._missing)
         self.feed = Feed()
         self._last = None
-        self._gate = Gate(model.timeline)          # the caption, while playing: twice a second
+        self._gate = Gate(model.timeline)          # the caption, while playing: every 2 s
         subscribe(model.timeline, "frame", "camera view", self.update, model.status)
         subscribe(model.timeline, "playing", "camera view", self.update, model.status)
         subscribe(model, ("selected", "camera", "method", "data"), "camera view", self.changed, model.status)

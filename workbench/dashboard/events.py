@@ -107,7 +107,7 @@ def subscribe(source: Observable, events, what: str, fn: Callable, report: Calla
         source.connect(name, on_event, last=last)
 
 
-def while_playing(timeline, fn: Callable, every_s: float = 0.5) -> Callable:
+def while_playing(timeline, fn: Callable, every_s: float = 2.0) -> Callable:
     """``fn`` for a timeline's ``frame`` event that, while it plays, runs at most every
     ``every_s`` seconds (a side panel need not redraw 25 times a second); connect ``fn``
     to the ``playing`` event too, for the frame where playback stops.
@@ -137,7 +137,8 @@ def while_playing(timeline, fn: Callable, every_s: float = 0.5) -> Callable:
 
 class Gate:
     """While a timeline plays, true at most every ``every_s`` seconds (a caption need not
-    be rewritten 25 times a second: each rewrite lays the page out again in the browser);
+    be rewritten 25 times a second: each rewrite lays out every plot of the page again in
+    the browser, Chromium's profiler);
     always true when paused.
 
     Examples
@@ -151,7 +152,7 @@ class Gate:
     False
     """
 
-    def __init__(self, timeline, every_s: float = 0.5):
+    def __init__(self, timeline, every_s: float = 2.0):
         self.timeline = timeline
         self.every_s = float(every_s)
         self._last = -1e9

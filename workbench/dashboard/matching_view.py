@@ -161,7 +161,7 @@ class MatchingView:
         self._track = None
         self._table = None                 # per frame: the emission crop's window (t0, t1, s0, s1, low, high)
         self._titles = None
-        self._gate = Gate(model.timeline)          # the caption and title, while playing: twice a second
+        self._gate = Gate(model.timeline)          # the caption and title, while playing: every 2 s
         subscribe(model.timeline, "frame", "matching", self.update_frame, model.status)
         subscribe(model.timeline, "playing", "matching", self.update_frame, model.status)
         subscribe(model, ("selected", "method", "data"), "matching", self.update_track, model.status)

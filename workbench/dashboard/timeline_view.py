@@ -44,8 +44,8 @@ class TimelineView:
         self.slider.param.watch(lambda e: tl.set_frame(e.new), "value_throttled" if False else "value")
         self.loop.param.watch(lambda e: tl.set_loop(*self.loop_range.value, enabled=e.new), "value")
         self.loop_range.param.watch(lambda e: tl.set_loop(*e.new), "value")
-        # while playing, the slider and the frame number twice a second (each rewrite lays
-        # the page out again in the browser); every change when paused
+        # while playing, the slider and the frame number every 2 s (each rewrite lays
+        # the page out again in the browser; the page writes the frame number); every change when paused
         self._gate = Gate(tl)
         subscribe(tl, "frame", "timeline", lambda: self.sync() if self._gate() else None, model.status)
         tl.connect("playing", lambda playing: self.sync())

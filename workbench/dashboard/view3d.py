@@ -142,7 +142,7 @@ class SceneView:
         self.view.on_pick(self._pick)
         self.view.on_missing(self._missing)
         self.feed = Feed()
-        self._gate = Gate(model.timeline)          # the caption, while playing: twice a second
+        self._gate = Gate(model.timeline)          # the caption, while playing: every 2 s
         subscribe(model.timeline, "frame", "3-D view", self.update, model.status)
         subscribe(model.timeline, "playing", "3-D view", self.update, model.status)
         subscribe(model, ("selected", "method"), "3-D view", self.changed, model.status)
@@ -258,7 +258,7 @@ class PoseView:
                                pn.Spacer(height=31), self.view, self.cap, width=size[0] + 10)
         self.view.on_missing(self._missing)
         self.feed = Feed()
-        self._gate = Gate(model.timeline)          # the caption, while playing: twice a second
+        self._gate = Gate(model.timeline)          # the caption, while playing: every 2 s
         subscribe(model.timeline, "frame", "pose view", self.update, model.status)
         subscribe(model.timeline, "playing", "pose view", self.update, model.status)
         subscribe(model, ("selected", "method", "data"), "pose view", self.changed, model.status)

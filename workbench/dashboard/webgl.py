@@ -238,7 +238,8 @@ class GLView(pn.custom.JSComponent):
     function points(a) { const Q = decode(a.pos, Uint16Array), q = a.q, P = new Float32Array(Q.length);
       for (let i = 0; i < Q.length; i += 3) { P[i] = q[0] + q[3] * Q[i]; P[i + 1] = q[1] + q[4] * Q[i + 1];
         P[i + 2] = q[2] + q[5] * Q[i + 2]; } return P; }
-    function indices(a) { return a.i16 ? new Uint32Array(decode(a.idx, Uint16Array)) : decode(a.idx, Uint32Array); }
+    // uint16 indices are drawn as they come (no copy to uint32 on a frame step)
+    function indices(a) { return a.i16 ? decode(a.idx, Uint16Array) : decode(a.idx, Uint32Array); }
     function normals(P, I) { const N = new Float32Array(P.length);
       for (let f = 0; f < I.length; f += 3) { const a = 3 * I[f], b = 3 * I[f + 1], c = 3 * I[f + 2];
         const u = [P[b] - P[a], P[b + 1] - P[a + 1], P[b + 2] - P[a + 2]];
@@ -276,7 +277,7 @@ class GLView(pn.custom.JSComponent):
           if (!flat) { gl.bindBuffer(gl.ARRAY_BUFFER, g.nbo);
             gl.bufferData(gl.ARRAY_BUFFER, a.kind === 'mesh' ? normals(P, I) : new Float32Array(P.length), gl.DYNAMIC_DRAW); }
           gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, g.ibo); gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, I, gl.DYNAMIC_DRAW);
-          g.pos = a.pos; g.idx = a.idx; g.q = a.q;
+          g.pos = a.pos; g.idx = a.idx; g.q = a.q; g.itype = a.i16 ? gl.UNSIGNED_SHORT : gl.UNSIGNED_INT;
         }
         Object.assign(g, {kind: a.kind, n: a.n, colour: a.colour, opacity: a.opacity, pick: a.pick, lit: a.lit, live: true});
       };
@@ -322,7 +323,7 @@ class GLView(pn.custom.JSComponent):
         gl.bindBuffer(gl.ARRAY_BUFFER, g.vbo); gl.vertexAttribPointer(loc.p, 3, gl.FLOAT, false, 0, 0);
         if (!flat) { gl.bindBuffer(gl.ARRAY_BUFFER, g.nbo); gl.vertexAttribPointer(loc.n, 3, gl.FLOAT, false, 0, 0); }
         gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, g.ibo);
-        gl.drawElements(g.kind === 'mesh' ? gl.TRIANGLES : gl.LINES, g.n, gl.UNSIGNED_INT, 0);
+        gl.drawElements(g.kind === 'mesh' ? gl.TRIANGLES : gl.LINES, g.n, g.itype, 0);
       };
       const setup = () => { const [M, e] = matrix(); gl.useProgram(prog);
         gl.uniformMatrix4fv(loc.mvp, false, M); gl.uniform3fv(loc.eye, e);

@@ -85,14 +85,25 @@ class KeyListener(pn.custom.JSComponent):
       // frame due is shown (the ones whose time passed while drawing are dropped, not
       // queued); the server hears where playback is four times a second (it pre-sends the
       // frames ahead) and where it ended
-      let play = null;
+      let play = null, numbers = null;
+      // the timeline's frame number, written by the page while it plays (the server's
+      // rewrite would lay the page out again); the server's next rewrite replaces it
+      const number = (f) => {
+        if (!numbers || numbers.some(e => !e.isConnected)) {
+          numbers = [];
+          const walk = (root) => { numbers.push(...root.querySelectorAll('.wb-frame-number'));
+            for (const e of root.querySelectorAll('*')) if (e.shadowRoot) walk(e.shadowRoot); };
+          walk(document);
+        }
+        for (const e of numbers) { e.textContent = 'frame ' + f; e.dataset.frame = String(f); }
+      };
       const tick = () => {
         if (!play) return;
         const now = performance.now(), lo = model.lo, hi = model.hi;
         let due = play.f0 + Math.floor((now - play.t0) * model.rate / 1000), end = false;
         if (model.loop) { const span = hi - lo + 1; due = lo + (((due - lo) % span) + span) % span; }
         else if (due >= hi) { due = hi; end = true; }
-        if (due !== local) { local = due; hub.seek(due); hub.target = null; }
+        if (due !== local) { local = due; hub.seek(due); hub.target = null; number(due); }
         if (end) { stop(); model.send_msg({key: 'end', n: 1, at: due}); return; }
         if (now - play.sent > 250) { play.sent = now; model.send_msg({key: 'at', n: 1, at: due}); }
         requestAnimationFrame(tick);
