@@ -130,7 +130,10 @@ def blurred_cameras(cameras: list[Camera], mattes, params) -> dict[int, dict]:
     -------
     dict
         camera index -> ``{"widen_px", "floor_px", "floor_m", "others_floor_m",
-        "direction_rad", "short_share"}`` for each blurred camera.
+        "direction_rad", "short_share", "left_out"}`` for each blurred camera;
+        ``left_out``: its floor is at least ``params.blur_drop_m`` metres (a smear about
+        as long as a player is wide: the hull leaves it out for the frame instead of
+        widening it).
     """
     floors = [chord_floor(m, cam) for cam, m in zip(cameras, mattes)]
     metric = np.array([np.nan if (f is None or f["floor_m"] is None) else f["floor_m"] for f in floors])
@@ -147,7 +150,8 @@ def blurred_cameras(cameras: list[Camera], mattes, params) -> dict[int, dict]:
             out[c] = {"widen_px": round(min(params.blur_widen * f["floor_px"], params.blur_max_widen_px), 2),
                       "floor_px": f["floor_px"], "floor_m": round(float(metric[c]), 4),
                       "others_floor_m": round(ref, 4), "direction_rad": round(f["direction_rad"], 3),
-                      "short_share": round(f["short_share"], 4)}
+                      "short_share": round(f["short_share"], 4),
+                      "left_out": bool(params.blur_drop_m > 0 and metric[c] >= params.blur_drop_m)}
     return out
 
 

@@ -162,14 +162,23 @@ class CVHParams:
         many times the median of the other cameras' (3: blurred cameras 3.6-7.7, sharp
         ones at most 2.2 on the benchmark frame and the demo).
     blur_min_px : float
-        ... and at least this many pixels (a smear under 12 px leaves chords under 8 px
-        and cuts nothing a 3 px tolerance does not cover).
+        ... and at least this many pixels (5: the floor of sharp mattes is 1-6 px but at
+        most 1.8 times the others' in metres; a 12 px smear in a wide camera, whose
+        players are 10 px wide, leaves a floor of 6-8 px, 4.3-6.4 times the others' in
+        metres, and carves distant players' legs away: the fault-heavy scene's camera 3).
     blur_widen : float
         Tolerance added to a blurred camera, pixels per pixel of its chord floor (0.75:
         the floor is about 0.7 of the smear, the lost structures lie within about half
         the smear of what remains).
     blur_max_widen_px : float
         The most a blurred camera's tolerance is widened, pixels.
+    blur_drop_m : float
+        A blurred camera whose chord floor in metres is at least this is left out for the
+        frame instead (0 never): its smear is about as long as a player is wide, so its
+        matte loses distant players' limbs outright, and no widening of what is left
+        brings them back (0.26: the fault-heavy scene's camera 3, 0.26-0.37 m over its
+        window, widened, kept 0.83-0.96 of the truth; cameras kept widened: 0.18-0.27 m
+        there, 0.255 m on the 29-player frame, 0.235 m in the blurred-camera test).
     """
 
     voxel: float = 0.02
@@ -194,9 +203,10 @@ class CVHParams:
     consensus_min_volume: float = 0.1
     blur: bool = True
     blur_ratio: float = 3.0
-    blur_min_px: float = 8.0
+    blur_min_px: float = 5.0
     blur_widen: float = 0.75
     blur_max_widen_px: float = 16.0
+    blur_drop_m: float = 0.26
 
     def __post_init__(self):
         from workbench.errors import check_range
@@ -216,6 +226,7 @@ class CVHParams:
         check_range(src, "blur_ratio", self.blur_ratio, lo=0, lo_open=True)
         for f in ("blur_min_px", "blur_widen", "blur_max_widen_px"):
             check_range(src, f, getattr(self, f), lo=0, hi=1000)
+        check_range(src, "blur_drop_m", self.blur_drop_m, lo=0, hi=100)
         _check_region(src, self.region)
 
     def classic(self) -> CVHParams:
@@ -634,9 +645,9 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
 
         blurred = blurred_cameras(cameras, mattes, params)
         if blurred:
-            distances = widened_distances(distances, blurred)
+            distances = widened_distances(distances, {c: b for c, b in blurred.items() if not b["left_out"]})
             if backgrounds is not None:
-                backgrounds = [background_integral(distances[i]) if i in blurred else b
+                backgrounds = [background_integral(distances[i]) if (i in blurred and not blurred[i]["left_out"]) else b
                                for i, b in enumerate(backgrounds)]
     if stats is not None:
         stats["blurred_cameras"] = blurred
@@ -648,6 +659,16 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
     excluded = sorted({int(i) for i in exclude})
     if any(not 0 <= i < n_cameras for i in excluded):
         raise DataError("cvh", f"exclude: camera indices {excluded} outside 0..{n_cameras - 1}")
+    # blurred cameras whose smear is as wide as a player: left out (kept while at least min_views others are)
+    for c in sorted(c for c, b in blurred.items() if b["left_out"]):
+        if c not in excluded and n_cameras - len(excluded) > params.min_views + 1:
+            excluded = sorted(excluded + [c])
+        else:
+            blurred[c]["left_out"] = False
+            distances = widened_distances(distances, {c: blurred[c]})
+            if backgrounds is not None:
+                backgrounds = list(backgrounds)
+                backgrounds[c] = background_integral(distances[c])
     scores = [float("nan")] * n_cameras
     if (params.exclude_cameras if detect is None else detect) and n_cameras - len(excluded) > params.min_views:
         found, scores, probe = camera_agreement(cameras, distances, params, backgrounds=backgrounds, exclude=excluded)

@@ -399,8 +399,10 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
             shares[r["t"]] = [np.nan if x is None else x for x in r["scores"]]
     if params.cvh.exclude_cameras:
         detected = fault_windows(shares, params.cvh) & ~analyst
+    # (blurred cameras left out, blurred[c]["left_out"], are left out again by the second carve itself)
     redo = [(t, [int(i) for i in np.flatnonzero(analyst[t] | detected[t])]) for t in range(T)
-            if set(np.flatnonzero(analyst[t] | detected[t])) != set(results[t]["excluded_idx"])]
+            if set(np.flatnonzero(analyst[t] | detected[t]))
+            != set(results[t]["excluded_idx"]) - {c for c, b in results[t]["blurred"].items() if b.get("left_out")}]
     if redo:
         for r in executor.map(reconstruct_frame, redo, initializer=_worker_init,
                               initargs=(str(session.path), params), desc="cvh (temporal)", unit="frame",
@@ -486,10 +488,15 @@ def _fault_records(names, analyst, detected, shares, overruled, cvh: CVHParams, 
     for c, b in sorted((blurred or {}).items()):
         if analyst[c] or detected[c]:
             continue
+        why = (f"motion blur: its matte's chords along {b['direction_rad']:.2f} rad are at least "
+               f"{b['floor_px']:g} px, {b['floor_m']:g} m (other cameras {b['others_floor_m']:g} m); ")
+        if b.get("left_out"):
+            out.append({"camera": names[c], "action": "excluded", "score": None,
+                        "reason": why + f"at least {cvh.blur_drop_m:g} m, a smear about as long as a player is wide: "
+                                        "left out"})
+            continue
         out.append({"camera": names[c], "action": "down-weighted", "score": None,
-                    "reason": f"motion blur: its matte's chords along {b['direction_rad']:.2f} rad are at least "
-                              f"{b['floor_px']:g} px, {b['floor_m']:g} m (other cameras {b['others_floor_m']:g} m); "
-                              f"tolerance widened {b['widen_px']:g} px"})
+                    "reason": why + f"tolerance widened {b['widen_px']:g} px"})
     for c, name in enumerate(names):
         share = None if not np.isfinite(shares[c]) else round(float(shares[c]), 4)
         if analyst[c]:
