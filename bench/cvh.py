@@ -557,9 +557,10 @@ def report(r: dict) -> None:
     print(f"  kept {f['kept']:,} ({f['volume_m3']:.3f} m^3; consensus on: {nc['kept']:,}, {nc['volume_m3']:.3f} m^3), "
           f"excluded cameras {f['excluded_cameras']}")
     bl = f.get("blurred_cameras") or {}
-    print("  motion-blurred cameras kept, tolerance widened: "
-          + (", ".join(f"{c}: +{b['widen_px']:g} px (chord floor {b['floor_px']:g} px, {b['floor_m']:g} m vs "
-                       f"{b['others_floor_m']:g} m)" for c, b in bl.items()) or "none"))
+    print("  motion-blurred cameras (kept, tolerance widened; or left out, smear as wide as a player): "
+          + (", ".join((f"{c}: left out" if b.get("left_out") else f"{c}: +{b['widen_px']:g} px")
+                       + f" (chord floor {b['floor_px']:g} px, {b['floor_m']:g} m vs {b['others_floor_m']:g} m)"
+                       for c, b in bl.items()) or "none"))
     ov = (nc["consensus"] or {}).get("overruled", [])
     cams_ov = sorted({o["camera"] for o in ov})
     print(f"  consensus on: {len(ov)} camera-region overrules (cameras {cams_ov}) of "

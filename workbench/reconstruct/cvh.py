@@ -179,6 +179,12 @@ class CVHParams:
         brings them back (0.26: the fault-heavy scene's camera 3, 0.26-0.37 m over its
         window, widened, kept 0.83-0.96 of the truth; cameras kept widened: 0.18-0.27 m
         there, 0.255 m on the 29-player frame, 0.235 m in the blurred-camera test).
+    blur_drop_min_views : int
+        ... only while at least this many other cameras stay in use (10 of 12): with
+        three or four cameras already out, the player-sized ghosts a blurred camera still
+        cuts away cost the tracker more than the limbs it carves (on the fault-heavy
+        scene, leaving camera 3 out beside 3-4 wrongly framed cameras took the identity
+        switches from 2 to 20).
     """
 
     voxel: float = 0.02
@@ -207,6 +213,7 @@ class CVHParams:
     blur_widen: float = 0.75
     blur_max_widen_px: float = 16.0
     blur_drop_m: float = 0.26
+    blur_drop_min_views: int = 10
 
     def __post_init__(self):
         from workbench.errors import check_range
@@ -227,6 +234,7 @@ class CVHParams:
         for f in ("blur_min_px", "blur_widen", "blur_max_widen_px"):
             check_range(src, f, getattr(self, f), lo=0, hi=1000)
         check_range(src, "blur_drop_m", self.blur_drop_m, lo=0, hi=100)
+        check_range(src, "blur_drop_min_views", self.blur_drop_min_views, lo=1, integer=True)
         _check_region(src, self.region)
 
     def classic(self) -> CVHParams:
@@ -645,9 +653,9 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
 
         blurred = blurred_cameras(cameras, mattes, params)
         if blurred:
-            distances = widened_distances(distances, {c: b for c, b in blurred.items() if not b["left_out"]})
+            distances = widened_distances(distances, blurred)
             if backgrounds is not None:
-                backgrounds = [background_integral(distances[i]) if (i in blurred and not blurred[i]["left_out"]) else b
+                backgrounds = [background_integral(distances[i]) if i in blurred else b
                                for i, b in enumerate(backgrounds)]
     if stats is not None:
         stats["blurred_cameras"] = blurred
@@ -659,22 +667,22 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
     excluded = sorted({int(i) for i in exclude})
     if any(not 0 <= i < n_cameras for i in excluded):
         raise DataError("cvh", f"exclude: camera indices {excluded} outside 0..{n_cameras - 1}")
-    # blurred cameras whose smear is as wide as a player: left out (kept while at least min_views others are)
-    for c in sorted(c for c, b in blurred.items() if b["left_out"]):
-        if c not in excluded and n_cameras - len(excluded) > params.min_views + 1:
-            excluded = sorted(excluded + [c])
-        else:
-            blurred[c]["left_out"] = False
-            distances = widened_distances(distances, {c: blurred[c]})
-            if backgrounds is not None:
-                backgrounds = list(backgrounds)
-                backgrounds[c] = background_integral(distances[c])
     scores = [float("nan")] * n_cameras
     if (params.exclude_cameras if detect is None else detect) and n_cameras - len(excluded) > params.min_views:
         found, scores, probe = camera_agreement(cameras, distances, params, backgrounds=backgrounds, exclude=excluded)
         excluded = sorted(set(excluded) | set(found))
         if stats is not None:
             stats["detected_cameras"] = found
+    # a blurred camera whose smear is as wide as a player is left out, while at least
+    # blur_drop_min_views other cameras stay in use (with fewer, the ghost volume its
+    # cut removes costs more than the limbs it carves)
+    for c in sorted(c for c, b in blurred.items() if b["left_out"]):
+        if c in excluded:                           # left out already, for another reason
+            blurred[c]["left_out"] = False
+        elif n_cameras - len(excluded) - 1 >= max(params.blur_drop_min_views, params.min_views):
+            excluded = sorted(excluded + [c])
+        else:
+            blurred[c]["left_out"] = False
     use = [i for i in range(n_cameras) if i not in excluded]
     if probe is not None and len(probe.seen) != len(use):
         probe = None
