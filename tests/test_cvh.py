@@ -513,29 +513,25 @@ def test_the_shift_search_matches_a_plain_loop_near_the_image_border():
     assert s0 > 0.5 and got > 0.4 and got == pytest.approx(want, abs=1e-12)
 
 
-def test_a_camera_smeared_as_wide_as_a_player_is_left_out(blur_frame):
-    """blur_drop_m: the same camera smeared 30 px instead of 18 (a chord floor of about a
-    player's width in metres) has lost distant players' limbs outright: it is left out of the
-    frame, recorded as such, and the hull keeps the players; at 18 px it is kept, widened."""
+def test_blur_drop_m_leaves_a_blurred_camera_out_instead_of_widening_it(blur_frame):
+    """blur_drop_m (0, off, by default): a blurred camera whose chord floor in metres is at
+    least it is left out of the frame, and recorded as such; by default the same camera is
+    kept, widened. Here widening is the better choice: its mattes still cover the players
+    (0.994 of the truth kept widened, 0.939 left out, measured: 8 cameras, and min_views)."""
     from workbench.reconstruct.blur import blurred_cameras
     from workbench.reconstruct.run import truth_volume_kept
-    from workbench.synth.noise import NoiseParams, degrade_matte
 
     cams, true, sharp, blurred, bodies = blur_frame
-    assert blurred_cameras(cams, blurred, CVHParams())[BLUR_CAM]["left_out"] is False
-    smeared = list(sharp)
-    smeared[BLUR_CAM] = degrade_matte(true[BLUR_CAM], np.random.default_rng([7, BLUR_CAM]), NoiseParams(),
-                                      blur=(30.0, 2.8))
-    found = blurred_cameras(cams, smeared, CVHParams())
-    assert list(found) == [BLUR_CAM] and found[BLUR_CAM]["floor_m"] >= CVHParams().blur_drop_m
-    assert found[BLUR_CAM]["left_out"] is True
+    found = blurred_cameras(cams, blurred, CVHParams())
+    assert list(found) == [BLUR_CAM] and found[BLUR_CAM]["left_out"] is False
+    drop = CVHParams(blur_drop_m=0.2)                    # its floor: 0.235 m measured
+    found = blurred_cameras(cams, blurred, drop)
+    assert found[BLUR_CAM]["floor_m"] >= drop.blur_drop_m and found[BLUR_CAM]["left_out"] is True
+    assert blurred_cameras(cams, blurred, CVHParams(blur_drop_m=0.3))[BLUR_CAM]["left_out"] is False
     st: dict = {}
-    hull = conservative_visual_hull(cams, smeared, CVHParams(), stats=st)
+    hull = conservative_visual_hull(cams, blurred, drop, stats=st)
     assert BLUR_CAM in st["excluded_cameras"] and st["blurred_cameras"][BLUR_CAM]["left_out"]
-    assert truth_volume_kept(hull, bodies)["kept"] >= 0.97
-    # with the rule off it is widened and kept, and carves the players
-    st_off: dict = {}
-    kept_off = truth_volume_kept(conservative_visual_hull(cams, smeared, CVHParams(blur_drop_m=0.0), stats=st_off),
-                                 bodies)
-    assert BLUR_CAM not in st_off["excluded_cameras"]
-    assert kept_off["kept_min"] < truth_volume_kept(hull, bodies)["kept_min"]
+    st_w: dict = {}
+    widened = conservative_visual_hull(cams, blurred, CVHParams(), stats=st_w)
+    assert BLUR_CAM not in st_w["excluded_cameras"] and not st_w["blurred_cameras"][BLUR_CAM]["left_out"]
+    assert truth_volume_kept(hull, bodies)["kept"] < truth_volume_kept(widened, bodies)["kept"]

@@ -162,10 +162,11 @@ class CVHParams:
         many times the median of the other cameras' (3: blurred cameras 3.6-7.7, sharp
         ones at most 2.2 on the benchmark frame and the demo).
     blur_min_px : float
-        ... and at least this many pixels (5: the floor of sharp mattes is 1-6 px but at
-        most 1.8 times the others' in metres; a 12 px smear in a wide camera, whose
-        players are 10 px wide, leaves a floor of 6-8 px, 4.3-6.4 times the others' in
-        metres, and carves distant players' legs away: the fault-heavy scene's camera 3).
+        ... and at least this many pixels (a smear under 12 px leaves chords under 8 px
+        and cuts nothing a 3 px tolerance does not cover). Not so in a wide camera whose
+        players are 10 px wide: the fault-heavy scene's camera 3, smeared 12 px, has a
+        floor of 6-8 px, 4.3-6.4 times the others' in metres (sharp mattes: at most 1.8
+        times), and carves distant players' legs away; 5 finds it (see ``blur_drop_m``).
     blur_widen : float
         Tolerance added to a blurred camera, pixels per pixel of its chord floor (0.75:
         the floor is about 0.7 of the smear, the lost structures lie within about half
@@ -173,18 +174,17 @@ class CVHParams:
     blur_max_widen_px : float
         The most a blurred camera's tolerance is widened, pixels.
     blur_drop_m : float
-        A blurred camera whose chord floor in metres is at least this is left out for the
-        frame instead (0 never): its smear is about as long as a player is wide, so its
-        matte loses distant players' limbs outright, and no widening of what is left
-        brings them back (0.26: the fault-heavy scene's camera 3, 0.26-0.37 m over its
-        window, widened, kept 0.83-0.96 of the truth; cameras kept widened: 0.18-0.27 m
-        there, 0.255 m on the 29-player frame, 0.235 m in the blurred-camera test).
-    blur_drop_min_views : int
-        ... only while at least this many other cameras stay in use (10 of 12): with
-        three or four cameras already out, the player-sized ghosts a blurred camera still
-        cuts away cost the tracker more than the limbs it carves (on the fault-heavy
-        scene, leaving camera 3 out beside 3-4 wrongly framed cameras took the identity
-        switches from 2 to 20).
+        A blurred camera whose chord floor in metres is at least this is left out of the
+        frame instead of widened (0, the default: never). Its smear is then about as long
+        as a player is wide, so its matte loses distant players' limbs outright and no
+        widening of what is left brings them back: on the fault-heavy scene, camera 3
+        (0.26-0.37 m over its window; cameras kept widened: 0.18-0.27 m there, 0.255 m on
+        the 29-player frame, 0.235 m in the blurred-camera test) widened 4.5-6 px keeps
+        0.955 of the truth at frame 50, left out 0.990. With ``blur_min_px=5,
+        blur_drop_m=0.26`` the scene's hull keeps 0.9915 of the truth over its 10
+        evaluated frames (worst body 0.90; 0.938 and 0.02 by default), but the tracks
+        have 20 identity switches instead of 2 (two players each swap with a second
+        track in frames 69-99), so it is off.
     """
 
     voxel: float = 0.02
@@ -209,11 +209,10 @@ class CVHParams:
     consensus_min_volume: float = 0.1
     blur: bool = True
     blur_ratio: float = 3.0
-    blur_min_px: float = 5.0
+    blur_min_px: float = 8.0
     blur_widen: float = 0.75
     blur_max_widen_px: float = 16.0
-    blur_drop_m: float = 0.26
-    blur_drop_min_views: int = 10
+    blur_drop_m: float = 0.0
 
     def __post_init__(self):
         from workbench.errors import check_range
@@ -234,7 +233,6 @@ class CVHParams:
         for f in ("blur_min_px", "blur_widen", "blur_max_widen_px"):
             check_range(src, f, getattr(self, f), lo=0, hi=1000)
         check_range(src, "blur_drop_m", self.blur_drop_m, lo=0, hi=100)
-        check_range(src, "blur_drop_min_views", self.blur_drop_min_views, lo=1, integer=True)
         _check_region(src, self.region)
 
     def classic(self) -> CVHParams:
@@ -673,13 +671,11 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
         excluded = sorted(set(excluded) | set(found))
         if stats is not None:
             stats["detected_cameras"] = found
-    # a blurred camera whose smear is as wide as a player is left out, while at least
-    # blur_drop_min_views other cameras stay in use (with fewer, the ghost volume its
-    # cut removes costs more than the limbs it carves)
+    # a blurred camera whose smear is as wide as a player (params.blur_drop_m) is left out
     for c in sorted(c for c, b in blurred.items() if b["left_out"]):
         if c in excluded:                           # left out already, for another reason
             blurred[c]["left_out"] = False
-        elif n_cameras - len(excluded) - 1 >= max(params.blur_drop_min_views, params.min_views):
+        elif n_cameras - len(excluded) - 1 >= params.min_views:
             excluded = sorted(excluded + [c])
         else:
             blurred[c]["left_out"] = False
