@@ -163,13 +163,28 @@ class CVHParams:
         ones at most 2.2 on the benchmark frame and the demo).
     blur_min_px : float
         ... and at least this many pixels (a smear under 12 px leaves chords under 8 px
-        and cuts nothing a 3 px tolerance does not cover).
+        and cuts nothing a 3 px tolerance does not cover). Not so in a wide camera whose
+        players are 10 px wide: the fault-heavy scene's camera 3, smeared 12 px, has a
+        floor of 6-8 px, 4.3-6.4 times the others' in metres (sharp mattes: at most 1.8
+        times), and carves distant players' legs away; 5 finds it (see ``blur_drop_m``).
     blur_widen : float
         Tolerance added to a blurred camera, pixels per pixel of its chord floor (0.75:
         the floor is about 0.7 of the smear, the lost structures lie within about half
         the smear of what remains).
     blur_max_widen_px : float
         The most a blurred camera's tolerance is widened, pixels.
+    blur_drop_m : float
+        A blurred camera whose chord floor in metres is at least this is left out of the
+        frame instead of widened (0, the default: never). Its smear is then about as long
+        as a player is wide, so its matte loses distant players' limbs outright and no
+        widening of what is left brings them back: on the fault-heavy scene, camera 3
+        (0.26-0.37 m over its window; cameras kept widened: 0.18-0.27 m there, 0.255 m on
+        the 29-player frame, 0.235 m in the blurred-camera test) widened 4.5-6 px keeps
+        0.955 of the truth at frame 50, left out 0.990. With ``blur_min_px=5,
+        blur_drop_m=0.26`` the scene's hull keeps 0.9915 of the truth over its 10
+        evaluated frames (worst body 0.90; 0.938 and 0.02 by default), but the tracks
+        have 20 identity switches instead of 2 (two players each swap with a second
+        track in frames 69-99), so it is off.
     """
 
     voxel: float = 0.02
@@ -197,6 +212,7 @@ class CVHParams:
     blur_min_px: float = 8.0
     blur_widen: float = 0.75
     blur_max_widen_px: float = 16.0
+    blur_drop_m: float = 0.0
 
     def __post_init__(self):
         from workbench.errors import check_range
@@ -216,6 +232,7 @@ class CVHParams:
         check_range(src, "blur_ratio", self.blur_ratio, lo=0, lo_open=True)
         for f in ("blur_min_px", "blur_widen", "blur_max_widen_px"):
             check_range(src, f, getattr(self, f), lo=0, hi=1000)
+        check_range(src, "blur_drop_m", self.blur_drop_m, lo=0, hi=100)
         _check_region(src, self.region)
 
     def classic(self) -> CVHParams:
@@ -654,6 +671,14 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
         excluded = sorted(set(excluded) | set(found))
         if stats is not None:
             stats["detected_cameras"] = found
+    # a blurred camera whose smear is as wide as a player (params.blur_drop_m) is left out
+    for c in sorted(c for c, b in blurred.items() if b["left_out"]):
+        if c in excluded:                           # left out already, for another reason
+            blurred[c]["left_out"] = False
+        elif n_cameras - len(excluded) - 1 >= params.min_views:
+            excluded = sorted(excluded + [c])
+        else:
+            blurred[c]["left_out"] = False
     use = [i for i in range(n_cameras) if i not in excluded]
     if probe is not None and len(probe.seen) != len(use):
         probe = None
