@@ -10,7 +10,7 @@ from pipeline_sessions import keyed_copy
 
 from workbench.reconstruct.cvh import conservative_visual_hull, distance_to_foreground
 from workbench.reconstruct.run import ReconstructParams, truth_volume_kept, with_session_volume
-from workbench.reconstruct.sources import lean_on_band, strict_ball, strict_parts, strict_vetoes
+from workbench.reconstruct.sources import lean_on_band, strict_parts, strict_vetoes
 from workbench.session import open_session
 from workbench.session.truth import SessionTruth
 
@@ -127,28 +127,3 @@ def test_no_band_writes_no_wide_mattes_and_deletes_a_stale_one(keyed):
     assert stage_status(s, PipelineParams())["keying"] == "current"
     assert stage_status(s, band)["keying"] == "due"          # the band asked for: key again
     assert carved_array(s, "keyed", True) == "mattes_keyed"  # no stale band carved
-
-
-def test_strict_ball_keeps_the_band_for_bodies_only():
-    """:func:`strict_ball`: a component the strict mattes keep only a ball's volume of (here a
-    ball fattened by the band to 0.064 m^3, beyond the ball rule's 0.04) is cut down to its
-    strict voxels, which the ball rule then takes; a body keeps its band."""
-    from workbench.reconstruct.cvh import CVHParams
-    from workbench.reconstruct.hull import Hull
-    from workbench.reconstruct.mesh import connected_components
-
-    def block(lo, hi):
-        return np.stack(np.meshgrid(*[np.arange(a, b) for a, b in zip(lo, hi)], indexing="ij"), -1).reshape(-1, 3)
-
-    body, ball = block((0, 0, 0), (30, 20, 90)), block((100, 0, 0), (120, 20, 20))
-    ind = np.concatenate([body, ball]).astype(np.int32)
-    strict = np.zeros(len(ind), bool)
-    strict[:len(body)] = (body[:, 0] >= 5) & (body[:, 0] < 25) & (body[:, 2] < 80)
-    strict[len(body):] = ((ball >= [104, 4, 4]) & (ball < [116, 16, 16])).all(1)      # 12^3 voxels: 0.0138 m^3
-    vetoes = np.where(strict, 0, 2).astype(np.int16)
-    wide = connected_components(Hull(0.02, ind), frame=0)
-    assert [c.ball for c in wide] == [False, False]                        # the fat ball is no ball
-    hull, v = strict_ball(Hull(0.02, ind), vetoes, CVHParams())
-    assert len(v) == len(hull) == len(body) + 12 ** 3 and (v[len(body):] == 0).all()
-    comps = connected_components(hull, frame=0)
-    assert [(c.n_voxels, c.ball) for c in comps] == [(len(body), False), (12 ** 3, True)]

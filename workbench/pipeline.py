@@ -291,7 +291,7 @@ def _reconstruct_inputs(session, params) -> list:
     ``calibration`` product (a new calibration makes the hull due)."""
     r = params.reconstruct
     src = carved_array(session, r.mattes, r.unsure_band)
-    strict = [KEYED] if src == KEYED_WIDE and (r.unsure_views is not None or r.strict_shapes or r.strict_ball) else []
+    strict = [KEYED] if src == KEYED_WIDE and (r.unsure_views is not None or r.strict_shapes) else []
     return [src] + strict + (["calibration"] if session.has("calibration") else [])
 
 

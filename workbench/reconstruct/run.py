@@ -37,7 +37,6 @@ from workbench.reconstruct.sources import (
     carved_array,
     lean_on_band,
     matte_source,
-    strict_ball,
     strict_parts,
     strict_vetoes,
 )
@@ -75,11 +74,6 @@ class ReconstructParams:
         keep (:func:`~workbench.reconstruct.sources.strict_parts`); the components
         themselves (tracking, volumes, the truth's kept figures) stay those of the hull
         carved with the band.
-    strict_ball : bool
-        With ``unsure_band``: a component of the band's hull that the strict keyed mattes
-        keep at most a ball's volume of is cut down to that
-        (:func:`~workbench.reconstruct.sources.strict_ball`): the band is for bodies; it
-        would fatten the ball out of the ball's rule and lose its track.
     min_volume : float
         Volume floor of a component, cubic metres.
     keep_ball : bool
@@ -99,7 +93,6 @@ class ReconstructParams:
     unsure_band: bool = False
     unsure_views: int | None = None
     strict_shapes: bool = False
-    strict_ball: bool = False
     min_volume: float = 0.01
     keep_ball: bool = True
     eval_every: int = 10
@@ -253,15 +246,13 @@ def reconstruct_frame(t: int, session=None, params: ReconstructParams | None = N
         hull = conservative_visual_hull(cams, mattes, p.cvh, distances=dists, stats=stats, exclude=list(exclude),
                                         detect=False)
     vetoes = None
-    if src == KEYED_WIDE and (p.unsure_views is not None or p.strict_shapes or p.strict_ball):
+    if src == KEYED_WIDE and (p.unsure_views is not None or p.strict_shapes):
         strict = s.array(MATTE_SOURCES["keyed"])
         vetoes = strict_vetoes(hull, cams, [np.asarray(strict[t, c]) != 0 for c in range(s.n_cameras)], p.cvh,
                                stats.get("excluded_cameras", ()), stats.get("blurred_cameras"))
         if p.unsure_views is not None:
             keep = vetoes <= p.cvh.max_rejections + p.unsure_views
             hull, vetoes = lean_on_band(hull, vetoes, p.cvh, p.unsure_views), vetoes[keep]
-        if p.strict_ball:
-            hull, vetoes = strict_ball(hull, vetoes, p.cvh)
     comps = connected_components(hull, min_volume=p.min_volume, keep_ball=p.keep_ball, frame=t)
     shapes = strict_parts(comps, lean_on_band(hull, vetoes, p.cvh, 0)) if vetoes is not None and p.strict_shapes \
         else None

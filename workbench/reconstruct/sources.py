@@ -20,8 +20,8 @@ import numpy as np
 
 from workbench.errors import DataError
 
-__all__ = ["MATTE_SOURCES", "KEYED_WIDE", "matte_source", "carved_array", "strict_vetoes", "lean_on_band",
-           "lattice_keys", "strict_ball", "strict_parts"]
+__all__ = ["MATTE_SOURCES", "KEYED_WIDE", "matte_source", "carved_array", "strict_vetoes", "lean_on_band", "lattice_keys",
+           "strict_parts"]
 
 #: matte source -> the session array it carves. ``given`` and ``degraded`` are both the
 #: ``mattes`` array: mattes imported with a recording, or (synthetic sessions) the truth's
@@ -180,56 +180,6 @@ def lean_on_band(hull, vetoes: np.ndarray, params, views: int = 1):
     from workbench.reconstruct.hull import Hull
 
     return Hull(hull.voxel, hull.indices[np.asarray(vetoes) <= params.max_rejections + int(views)])
-
-
-def strict_ball(hull, vetoes: np.ndarray, params, ball_max_m3: float = 0.04):
-    """The band kept for bodies only: a component of the band's hull whose strict part is
-    at most ball-sized is cut down to that strict part.
-
-    The unsure band fattens every object by up to ``unsure_px`` pixels in every camera: a
-    ball some 10 px across grows out of the ball's rule
-    (:func:`~workbench.reconstruct.mesh.connected_components`' ``ball_volume``) and its
-    track is lost. A component (26-connected) of ``hull`` holding at most ``ball_max_m3``
-    of voxels that the strict mattes keep (the ball, a blob only the bands hold) keeps
-    those only; a body (more than that strictly kept) keeps its band.
-
-    Parameters
-    ----------
-    hull : Hull
-        Carved with the band.
-    vetoes : ndarray of int, shape (len(hull),)
-        :func:`strict_vetoes` of ``hull``.
-    params : CVHParams
-        ``max_rejections``: strictly kept is at most that many vetoes.
-    ball_max_m3 : float
-        The ball rule's largest volume, cubic metres (``connected_components``' default 0.04).
-
-    Returns
-    -------
-    hull : Hull
-    vetoes : ndarray
-        Both without the voxels dropped.
-    """
-    from workbench.reconstruct.hull import Hull
-    from workbench.reconstruct.mesh import connected_components
-
-    if len(hull) == 0:
-        return hull, vetoes
-    vetoes = np.asarray(vetoes)
-    sure = vetoes <= params.max_rejections
-    hk = lattice_keys(hull.indices)
-    order = np.argsort(hk, kind="stable")
-    sk = hk[order]
-    drop = np.zeros(len(hull), bool)
-    cell = hull.voxel ** 3
-    for c in connected_components(hull, min_volume=0.0, keep_ball=False, max_base=None):
-        if c.n_voxels * cell <= ball_max_m3:
-            continue      # the whole component is ball-sized already
-        at = order[np.searchsorted(sk, lattice_keys(c.indices))]
-        if sure[at].sum() * cell <= ball_max_m3:
-            drop[at[~sure[at]]] = True
-    keep = ~drop
-    return Hull(hull.voxel, hull.indices[keep]), vetoes[keep]
 
 
 def strict_parts(components, strict_hull) -> list:
