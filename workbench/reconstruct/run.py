@@ -62,7 +62,9 @@ class ReconstructParams:
         that limbs the key was unsure of are kept (with ``KeyingParams.unsure_px`` > 0);
         False (the default) carves the keyed matte itself: on the demo the band keeps
         0.970 of the true body against 0.877, but Table 1's action+pose in-library hit
-        rate falls from 87.1 % to 74.3 % and the ball's track is lost.
+        rate falls from 87.1 % to 74.3 % and the ball's track is lost (with
+        ``strict_shapes`` action+pose stays at 87.1 %, but the ball's track is still lost:
+        README, Keying).
     unsure_views : int, optional
         With ``unsure_band``: the most cameras whose band alone may keep a voxel; the
         strict keyed mattes of the others must keep it

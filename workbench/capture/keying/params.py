@@ -194,7 +194,8 @@ class KeyingParams:
         ``ReconstructParams.unsure_band``; 0 (the default): no band, and no
         ``mattes_keyed_wide`` written. 8 takes the demo's
         keyed hull from 0.877 to 0.970 of the true body, but its fatter hulls lose the
-        ball's track and 13 points of Table 1 (README, Keying), and it costs about 14 ms
+        ball's track and 13 points of Table 1 (with ``ReconstructParams.strict_shapes``
+        none of Table 1, the ball's track still lost; README, Keying), and it costs about 14 ms
         (static) and 35 ms (operator) more per 1920 x 1080 camera-frame.
     unsure_diff : float
         Weighted YCrCb distance from the background (grey levels) above which a pixel
