@@ -511,3 +511,27 @@ def test_the_shift_search_matches_a_plain_loop_near_the_image_border():
     best = min(min(best, s0), min(share(arg[0] + i, arg[1] + j) for i in range(-4, 5) for j in range(-4, 5)))
     want = s0 - best if best <= 0.35 * s0 else 0.0
     assert s0 > 0.5 and got > 0.4 and got == pytest.approx(want, abs=1e-12)
+
+
+def test_blur_drop_m_leaves_a_blurred_camera_out_instead_of_widening_it(blur_frame):
+    """blur_drop_m (0, off, by default): a blurred camera whose chord floor in metres is at
+    least it is left out of the frame, and recorded as such; by default the same camera is
+    kept, widened. Here widening is the better choice: its mattes still cover the players
+    (0.994 of the truth kept widened, 0.939 left out, measured: 8 cameras, and min_views)."""
+    from workbench.reconstruct.blur import blurred_cameras
+    from workbench.reconstruct.run import truth_volume_kept
+
+    cams, true, sharp, blurred, bodies = blur_frame
+    found = blurred_cameras(cams, blurred, CVHParams())
+    assert list(found) == [BLUR_CAM] and found[BLUR_CAM]["left_out"] is False
+    drop = CVHParams(blur_drop_m=0.2)                    # its floor: 0.235 m measured
+    found = blurred_cameras(cams, blurred, drop)
+    assert found[BLUR_CAM]["floor_m"] >= drop.blur_drop_m and found[BLUR_CAM]["left_out"] is True
+    assert blurred_cameras(cams, blurred, CVHParams(blur_drop_m=0.3))[BLUR_CAM]["left_out"] is False
+    st: dict = {}
+    hull = conservative_visual_hull(cams, blurred, drop, stats=st)
+    assert BLUR_CAM in st["excluded_cameras"] and st["blurred_cameras"][BLUR_CAM]["left_out"]
+    st_w: dict = {}
+    widened = conservative_visual_hull(cams, blurred, CVHParams(), stats=st_w)
+    assert BLUR_CAM not in st_w["excluded_cameras"] and not st_w["blurred_cameras"][BLUR_CAM]["left_out"]
+    assert truth_volume_kept(hull, bodies)["kept"] < truth_volume_kept(widened, bodies)["kept"]
