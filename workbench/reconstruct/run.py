@@ -37,7 +37,6 @@ from workbench.reconstruct.sources import (
     carved_array,
     lean_on_band,
     matte_source,
-    strict_ball,
     strict_parts,
     strict_vetoes,
 )
@@ -63,7 +62,9 @@ class ReconstructParams:
         that limbs the key was unsure of are kept (with ``KeyingParams.unsure_px`` > 0);
         False (the default) carves the keyed matte itself: on the demo the band keeps
         0.970 of the true body against 0.877, but Table 1's action+pose in-library hit
-        rate falls from 87.1 % to 74.3 % and the ball's track is lost.
+        rate falls from 87.1 % to 74.3 % and the ball's track is lost (with
+        ``strict_shapes`` action+pose stays at 87.1 %, but the ball's track is still lost:
+        README, Keying).
     unsure_views : int, optional
         With ``unsure_band``: the most cameras whose band alone may keep a voxel; the
         strict keyed mattes of the others must keep it
@@ -75,11 +76,6 @@ class ReconstructParams:
         keep (:func:`~workbench.reconstruct.sources.strict_parts`); the components
         themselves (tracking, volumes, the truth's kept figures) stay those of the hull
         carved with the band.
-    strict_ball : bool
-        With ``unsure_band``: a component of the band's hull that the strict keyed mattes
-        keep at most a ball's volume of is cut down to that
-        (:func:`~workbench.reconstruct.sources.strict_ball`): the band is for bodies; it
-        would fatten the ball out of the ball's rule and lose its track.
     min_volume : float
         Volume floor of a component, cubic metres.
     keep_ball : bool
@@ -99,7 +95,6 @@ class ReconstructParams:
     unsure_band: bool = False
     unsure_views: int | None = None
     strict_shapes: bool = False
-    strict_ball: bool = False
     min_volume: float = 0.01
     keep_ball: bool = True
     eval_every: int = 10
@@ -253,15 +248,13 @@ def reconstruct_frame(t: int, session=None, params: ReconstructParams | None = N
         hull = conservative_visual_hull(cams, mattes, p.cvh, distances=dists, stats=stats, exclude=list(exclude),
                                         detect=False)
     vetoes = None
-    if src == KEYED_WIDE and (p.unsure_views is not None or p.strict_shapes or p.strict_ball):
+    if src == KEYED_WIDE and (p.unsure_views is not None or p.strict_shapes):
         strict = s.array(MATTE_SOURCES["keyed"])
         vetoes = strict_vetoes(hull, cams, [np.asarray(strict[t, c]) != 0 for c in range(s.n_cameras)], p.cvh,
                                stats.get("excluded_cameras", ()), stats.get("blurred_cameras"))
         if p.unsure_views is not None:
             keep = vetoes <= p.cvh.max_rejections + p.unsure_views
             hull, vetoes = lean_on_band(hull, vetoes, p.cvh, p.unsure_views), vetoes[keep]
-        if p.strict_ball:
-            hull, vetoes = strict_ball(hull, vetoes, p.cvh)
     comps = connected_components(hull, min_volume=p.min_volume, keep_ball=p.keep_ball, frame=t)
     shapes = strict_parts(comps, lean_on_band(hull, vetoes, p.cvh, 0)) if vetoes is not None and p.strict_shapes \
         else None
@@ -408,8 +401,10 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
             shares[r["t"]] = [np.nan if x is None else x for x in r["scores"]]
     if params.cvh.exclude_cameras:
         detected = fault_windows(shares, params.cvh) & ~analyst
+    # (blurred cameras left out, blurred[c]["left_out"], are left out again by the second carve itself)
     redo = [(t, [int(i) for i in np.flatnonzero(analyst[t] | detected[t])]) for t in range(T)
-            if set(np.flatnonzero(analyst[t] | detected[t])) != set(results[t]["excluded_idx"])]
+            if set(np.flatnonzero(analyst[t] | detected[t]))
+            != set(results[t]["excluded_idx"]) - {c for c, b in results[t]["blurred"].items() if b.get("left_out")}]
     if redo:
         for r in executor.map(reconstruct_frame, redo, initializer=_worker_init,
                               initargs=(str(session.path), params), desc="cvh (temporal)", unit="frame",
@@ -495,10 +490,15 @@ def _fault_records(names, analyst, detected, shares, overruled, cvh: CVHParams, 
     for c, b in sorted((blurred or {}).items()):
         if analyst[c] or detected[c]:
             continue
+        why = (f"motion blur: its matte's chords along {b['direction_rad']:.2f} rad are at least "
+               f"{b['floor_px']:g} px, {b['floor_m']:g} m (other cameras {b['others_floor_m']:g} m); ")
+        if b.get("left_out"):
+            out.append({"camera": names[c], "action": "excluded", "score": None,
+                        "reason": why + f"at least {cvh.blur_drop_m:g} m, a smear about as long as a player is wide: "
+                                        "left out"})
+            continue
         out.append({"camera": names[c], "action": "down-weighted", "score": None,
-                    "reason": f"motion blur: its matte's chords along {b['direction_rad']:.2f} rad are at least "
-                              f"{b['floor_px']:g} px, {b['floor_m']:g} m (other cameras {b['others_floor_m']:g} m); "
-                              f"tolerance widened {b['widen_px']:g} px"})
+                    "reason": why + f"tolerance widened {b['widen_px']:g} px"})
     for c, name in enumerate(names):
         share = None if not np.isfinite(shares[c]) else round(float(shares[c]), 4)
         if analyst[c]:
