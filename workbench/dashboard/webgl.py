@@ -204,8 +204,11 @@ class GLView(pn.custom.JSComponent):
     background = param.List(default=[247, 247, 245])
 
     _esm = r"""
-    const VS = `attribute vec3 p; attribute vec3 n; uniform mat4 mvp; uniform vec3 eye; varying vec3 vn; varying vec3 vd;
-      varying vec3 vp; void main() { vn = n; vd = eye - p; vp = p; gl_Position = mvp * vec4(p, 1.0); }`;
+    // points come as uint16 steps over their box (qo: origin, qs: step, metres): the shader
+    // places them, nothing is converted on a frame step
+    const VS = `attribute vec3 p; attribute vec3 n; uniform mat4 mvp; uniform vec3 eye; uniform vec3 qo; uniform vec3 qs;
+      varying vec3 vn; varying vec3 vd; varying vec3 vp;
+      void main() { vec3 w = qo + qs * p; vn = n; vd = eye - w; vp = w; gl_Position = mvp * vec4(w, 1.0); }`;
     const FS = `precision mediump float; uniform vec4 col; uniform float lit; varying vec3 vn; varying vec3 vd;
       void main() {
         float s = 1.0;
@@ -235,7 +238,7 @@ class GLView(pn.custom.JSComponent):
                                -dot(x, e), -dot(y, e), -dot(z, e), 1]); }
     function decode(s, T) { const b = atob(s); const u = new Uint8Array(b.length);
       for (let i = 0; i < b.length; i++) u[i] = b.charCodeAt(i); return new T(u.buffer); }
-    function points(a) { const Q = decode(a.pos, Uint16Array), q = a.q, P = new Float32Array(Q.length);
+    function points(Q, q) { const P = new Float32Array(Q.length);
       for (let i = 0; i < Q.length; i += 3) { P[i] = q[0] + q[3] * Q[i]; P[i + 1] = q[1] + q[4] * Q[i + 1];
         P[i + 2] = q[2] + q[5] * Q[i + 2]; } return P; }
     // uint16 indices are drawn as they come (no copy to uint32 on a frame step)
@@ -264,20 +267,23 @@ class GLView(pn.custom.JSComponent):
       gl.linkProgram(prog);
       const loc = {p: gl.getAttribLocation(prog, 'p'), n: gl.getAttribLocation(prog, 'n'),
         mvp: gl.getUniformLocation(prog, 'mvp'), eye: gl.getUniformLocation(prog, 'eye'),
-        col: gl.getUniformLocation(prog, 'col'), lit: gl.getUniformLocation(prog, 'lit')};
+        col: gl.getUniformLocation(prog, 'col'), lit: gl.getUniformLocation(prog, 'lit'),
+        qo: gl.getUniformLocation(prog, 'qo'), qs: gl.getUniformLocation(prog, 'qs')};
       const actors = new Map();       // name -> GPU buffers, re-filled in place
       const orbit = {target: [0, 0, 1], az: -65, el: 30, dist: 20, fov: 30};
       let token = null, frame = -1;
       const put = (name, a) => {
         let g = actors.get(name);
         if (!g) { g = {vbo: gl.createBuffer(), nbo: gl.createBuffer(), ibo: gl.createBuffer()}; actors.set(name, g); }
-        if (g.pos !== a.pos || g.idx !== a.idx || String(g.q) !== String(a.q)) {
-          const P = points(a), I = indices(a);
-          gl.bindBuffer(gl.ARRAY_BUFFER, g.vbo); gl.bufferData(gl.ARRAY_BUFFER, P, gl.DYNAMIC_DRAW);
-          if (!flat) { gl.bindBuffer(gl.ARRAY_BUFFER, g.nbo);
+        if (g.src !== a) {
+          if (a._Q === undefined) {     // decoded once (the base64 text dropped), kept with the actor
+            a._Q = decode(a.pos, Uint16Array); a._I = indices(a); delete a.pos; delete a.idx; }
+          const Q = a._Q, I = a._I;
+          gl.bindBuffer(gl.ARRAY_BUFFER, g.vbo); gl.bufferData(gl.ARRAY_BUFFER, Q, gl.DYNAMIC_DRAW);
+          if (!flat) { const P = points(Q, a.q); gl.bindBuffer(gl.ARRAY_BUFFER, g.nbo);
             gl.bufferData(gl.ARRAY_BUFFER, a.kind === 'mesh' ? normals(P, I) : new Float32Array(P.length), gl.DYNAMIC_DRAW); }
           gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, g.ibo); gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, I, gl.DYNAMIC_DRAW);
-          g.pos = a.pos; g.idx = a.idx; g.q = a.q; g.itype = a.i16 ? gl.UNSIGNED_SHORT : gl.UNSIGNED_INT;
+          g.src = a; g.q = a.q; g.itype = a.i16 ? gl.UNSIGNED_SHORT : gl.UNSIGNED_INT;
         }
         Object.assign(g, {kind: a.kind, n: a.n, colour: a.colour, opacity: a.opacity, pick: a.pick, lit: a.lit, live: true});
       };
@@ -320,7 +326,8 @@ class GLView(pn.custom.JSComponent):
         return [mul(P, lookAt(e, orbit.target, [0, 0, 1])), e]; };
       const drawActor = (g, col) => {
         gl.uniform4fv(loc.col, col); gl.uniform1f(loc.lit, g.lit ? 1 : 0);
-        gl.bindBuffer(gl.ARRAY_BUFFER, g.vbo); gl.vertexAttribPointer(loc.p, 3, gl.FLOAT, false, 0, 0);
+        gl.uniform3f(loc.qo, g.q[0], g.q[1], g.q[2]); gl.uniform3f(loc.qs, g.q[3], g.q[4], g.q[5]);
+        gl.bindBuffer(gl.ARRAY_BUFFER, g.vbo); gl.vertexAttribPointer(loc.p, 3, gl.UNSIGNED_SHORT, false, 0, 0);
         if (!flat) { gl.bindBuffer(gl.ARRAY_BUFFER, g.nbo); gl.vertexAttribPointer(loc.n, 3, gl.FLOAT, false, 0, 0); }
         gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, g.ibo);
         gl.drawElements(g.kind === 'mesh' ? gl.TRIANGLES : gl.LINES, g.n, g.itype, 0);
