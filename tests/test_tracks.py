@@ -105,6 +105,28 @@ def test_a_cut_short_document_names_its_field():
         Tracks.from_json({"schema": "other"}, "x")
 
 
+def test_tracks_that_use_no_component_are_stored_and_read_back(made, tmp_path):
+    """A scene whose tracker kept no track (a tiny scene, or clutter only) once wrote
+    ``voxels.voxel: null`` and then failed to read its own document (float(None))."""
+    from workbench.capture.camera import Camera, CameraSequence
+    from workbench.session import create_session, open_session
+
+    frames = made[1]
+    none = Tracks(RATE, [], [], np.zeros((T, 0), np.int32), np.zeros((T, 0, 3)), np.zeros((T, 0)),
+                  np.zeros((T, 0), np.int32), np.zeros((T, 0, 3)), np.zeros((T, 0)))
+    cams = [CameraSequence.from_cameras([Camera.look_at([0, -30, 10], [0, 0, 0], 500, (64, 48), name="c0")] * T)]
+    s = create_session(tmp_path / "empty", cams, rate_hz=RATE)
+    save_tracks(s, none, frames)
+    s.save()
+    acc = track_voxels(open_session(tmp_path / "empty"))
+    assert acc.tracks.n_tracks == 0 and acc.voxel == V and acc.frame(0) == {}
+    bad = dict(s.json("tracks"))
+    bad["voxels"] = dict(bad["voxels"], voxel=None, index=[[0, 0, 0, 1]])
+    s.put_json("tracks", bad)
+    with pytest.raises(DataError, match=r"tracks.*field 'voxels'.*'voxel' is null but the index has rows"):
+        track_voxels(s)
+
+
 # ----------------------------------------------------------------------------- the voxel accessor
 
 

@@ -413,7 +413,10 @@ def save_tracks(session, tracks: Tracks, frames: list | None = None, name: str =
         tt, pp = np.nonzero(tracks.label >= 0)
         used = sorted({(int(t), int(tracks.label[t, p])) for t, p in zip(tt, pp)})
         by_label = [{c.label: c for c in f} for f in frames]
-        parts, index, start, voxel = [], [], 0, None
+        parts, index, start = [], [], 0
+        # the lattice's edge from any component (a scene whose tracks use none still has one;
+        # None only when there is no component at all, and then the index is empty)
+        voxel = next((float(c.voxel) for f in frames for c in f), None)
         for t, lab in used:
             c = by_label[t].get(lab)
             if c is None:
@@ -474,7 +477,9 @@ class TrackVoxels:
         self.version = int(version)
         self.array_version = array_version
         self._stored = stored
-        self.voxel = float(voxels["voxel"]) if voxels else None
+        self.voxel = float(voxels["voxel"]) if voxels and voxels.get("voxel") is not None else None
+        if voxels and self.voxel is None and voxels.get("index"):
+            raise ValueError("'voxel' is null but the index has rows")
         self.array = str(voxels["array"]) if voxels else None
         self.index: dict = {}
         self._by_frame: dict = {}
