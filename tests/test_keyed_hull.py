@@ -98,28 +98,28 @@ def test_strict_parts_cut_components_to_the_strict_hull():
 def test_no_band_writes_no_wide_mattes_and_deletes_a_stale_one(keyed):
     """Keyed without a band (the default), the stage writes ``mattes_keyed`` only, and deletes
     a ``mattes_keyed_wide`` left by a keying with a band: its record then lists
-    ``mattes_keyed`` alone, the stage is current, and the band's hull is not carved."""
+    ``mattes_keyed`` alone, the stage is current, and the band's hull is not carved. The
+    second keying runs on forked workers after the first ran in this process (serially),
+    which hung before the keying workers held what they inherited instead of freeing it."""
     from workbench.capture.keying import KeyingParams
     from workbench.pipeline import PipelineParams, record, stage_status
     from workbench.reconstruct.sources import carved_array
 
     path, _ = keyed
     s = open_session(path)
-    band = PipelineParams(keying=KeyingParams(unsure_px=8), reconstruct=ReconstructParams(unsure_band=True))
-    if not s.has("mattes_keyed_wide"):      # this module's copy was not keyed with the band yet
-        from workbench.capture.keying_stage import key_footage
-        from workbench.executor import get_executor
+    from workbench.capture.keying_stage import key_footage
+    from workbench.executor import get_executor
 
-        key_footage(s, band.keying, executor=get_executor("serial"), progress=False)
+    band = PipelineParams(keying=KeyingParams(unsure_px=8), reconstruct=ReconstructParams(unsure_band=True))
+    key_footage(s, band.keying, executor=get_executor("serial"), progress=False)     # in this process
     record(s, "keying", band)
     assert set(s.stages["keying"]["outputs"]) == {"mattes_keyed", "mattes_keyed_wide"}
     assert stage_status(open_session(path), band)["keying"] == "current"
     assert carved_array(s, "keyed", True) == "mattes_keyed_wide"
-    # the default keying (the stage's own function)
-    from workbench.capture.keying_stage import key_footage
-    from workbench.executor import get_executor
-
-    rep = key_footage(s, KeyingParams(), executor=get_executor("serial"), progress=False)
+    # the default keying (the stage's own function), on forked workers after the serial keying
+    # above ran in this process: a worker that freed the video decoders it inherited hung for good
+    with get_executor("local", 2) as ex:
+        rep = key_footage(s, KeyingParams(), executor=ex, progress=False)
     record(s, "keying", PipelineParams())
     s = open_session(path)
     assert not s.has("mattes_keyed_wide") and rep["camera_frames"] == 24

@@ -51,13 +51,23 @@ def keying_record(params: KeyingParams, plate: str) -> dict:
 
 
 _W: dict = {}
+#: Worker state a forked process inherited from its parent (a serial run there leaves its
+#: session, with open video decoders, in ``_W``): held, never freed in the child. Freeing an
+#: inherited ``cv2.VideoCapture`` joins FFmpeg's slice threads, which do not exist after a
+#: fork, and hangs the worker for good (``sws_freeContext`` -> ``avpriv_slicethread_free``;
+#: seen as a keying test hanging after another keyed serially in the same process).
+_INHERITED: list = []
 
 
 def _worker_init(path: str, params: KeyingParams, plate: str) -> None:
+    import os
+
     from workbench.session import open_session
 
+    if _W.get("pid", os.getpid()) != os.getpid():
+        _INHERITED.append(dict(_W))
     _W.clear()
-    _W.update(session=open_session(path), params=params, plate=plate)
+    _W.update(pid=os.getpid(), session=open_session(path), params=params, plate=plate)
 
 
 def key_camera(c: int) -> tuple[int, np.ndarray, np.ndarray, dict]:
