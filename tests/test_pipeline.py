@@ -256,10 +256,11 @@ def _agree(session, calls, params) -> None:
         st = stage(c["name"])
         assert c["caller"] == "workbench.pipeline", c
         assert c["params"] == st.parameters(session, p), c["name"]
-        assert c["inputs"] == st.inputs(session, p) and c["outputs"] == list(st.outputs), c["name"]
+        outputs = st.outputs(session, p) if callable(st.outputs) else st.outputs   # keying: by its params
+        assert c["inputs"] == st.inputs(session, p) and c["outputs"] == list(outputs), c["name"]
         rec = session.stages[c["name"]]
         assert rec["params"] == json.loads(json.dumps(c["params"])), c["name"]
-        assert set(rec["inputs"]) == set(c["inputs"]) and set(rec["outputs"]) == set(st.outputs), c["name"]
+        assert set(rec["inputs"]) == set(c["inputs"]) and set(rec["outputs"]) == set(outputs), c["name"]
         assert all(session.version(n) == v for n, v in rec["outputs"].items()), c["name"]
 
 
