@@ -366,13 +366,26 @@ def test_key_press_and_playback_from_the_pre_sent_frames(page, url):
     frame's picture and 3-D actors in the same JavaScript task (before any answer of the
     server could arrive), and playback runs in the page to the last frame."""
     _open(page, url)
-    page.wait_for_function("""(f) => { const i = eval(f)('img.wb-camera')[0]; const g = eval(f)('canvas.wb-gl');
-        return i && +(i.dataset.buffered || 0) >= 5 && g.length === 2 && g.every(c => +(c.dataset.buffered || 0) >= 5); }""",
-                           arg=FIND_ALL_JS, timeout=60000)
-    r = page.evaluate("""(f) => { const i = eval(f)('img.wb-camera')[0], g = eval(f)('canvas.wb-gl'); const src = i.src;
-        document.dispatchEvent(new KeyboardEvent('keydown', {key: 'ArrowRight', bubbles: true, composed: true}));
-        return [i.src !== src, g.map(c => c.dataset.seek), window.__wbHub.target]; }""", FIND_ALL_JS)
-    assert r == [True, ["1", "1"], 1], r
+    gens_js = "(f) => [eval(f)('img.wb-camera')[0].dataset.gen, ...eval(f)('canvas.wb-gl').map(c => c.dataset.gen)]"
+    for attempt in range(3):
+        page.wait_for_function("""(f) => { const i = eval(f)('img.wb-camera')[0]; const g = eval(f)('canvas.wb-gl');
+            return i && +(i.dataset.buffered || 0) >= 5 && g.length === 2 && g.every(c => +(c.dataset.buffered || 0) >= 5); }""",
+                               arg=FIND_ALL_JS, timeout=60000)
+        ready = page.evaluate(gens_js, FIND_ALL_JS)
+        r = page.evaluate("""(f) => { const i = eval(f)('img.wb-camera')[0], g = eval(f)('canvas.wb-gl'); const src = i.src;
+            document.dispatchEvent(new KeyboardEvent('keydown', {key: 'ArrowRight', bubbles: true, composed: true}));
+            return [i.src !== src, g.map(c => c.dataset.seek), window.__wbHub.target]; }""", FIND_ALL_JS)
+        if r == [True, ["1", "1"], 1]:
+            break
+        # the one allowed miss: the server began a new generation around the key (a panel drawn
+        # afresh on a loaded box asks for everything again, and the page drops the older
+        # frames); the next frame of a settled generation must show at once
+        page.wait_for_timeout(1500)
+        after = page.evaluate(gens_js, FIND_ALL_JS)
+        assert after != ready and attempt < 2, (r, ready, after)
+        wait_frame(page, 1)
+        page.keyboard.press("ArrowLeft")
+        wait_frame(page, 0)
     wait_frame(page, 1)                            # and the server agrees
     page.wait_for_function("""(f) => eval(f)('img.wb-camera')[0].dataset.buffered >= 30""", arg=FIND_ALL_JS,
                            timeout=60000)        # the whole 30-frame demo is in the page

@@ -294,7 +294,7 @@ class GLView(pn.custom.JSComponent):
       let gen = -1, current = model.actors || {};
       const keep = (g, f, a) => {
         if (g < gen) return false;
-        if (g > gen) { buf.clear(); gen = g; }
+        if (g > gen) { buf.clear(); gen = g; canvas.dataset.gen = String(g); }
         buf.set(f, a);
         canvas.dataset.buffered = String(buf.size);
         if (buf.size > CAP) {

@@ -231,7 +231,7 @@ class FrameImage(pn.custom.JSComponent):
       let gen = -1, shown = null;
       const keep = (g, f, d) => {
         if (g < gen) return false;
-        if (g > gen) { buf.clear(); gen = g; }
+        if (g > gen) { buf.clear(); gen = g; img.dataset.gen = String(g); }
         buf.set(f, d);
         img.dataset.buffered = String(buf.size);
         if (buf.size > CAP) {
