@@ -6,7 +6,7 @@ import numpy as np
 import panel as pn
 
 from workbench.dashboard.events import Gate, subscribe
-from workbench.dashboard.feed import Feed
+from workbench.dashboard.feed import Feed, PreSent
 from workbench.dashboard.render import compose_camera_image, encode_jpeg
 from workbench.dashboard.timeline_view import caption
 from workbench.dashboard.widgets import FrameImage
@@ -14,7 +14,7 @@ from workbench.dashboard.widgets import FrameImage
 __all__ = ["CameraView"]
 
 
-class CameraView:
+class CameraView(PreSent):
     """One camera's frame with the matte, labels and proxies; redrawn on a frame step, a new
     selection, camera or method, and new data."""
 
@@ -72,15 +72,6 @@ class CameraView:
         self.feed.info[t] = info
         self.image.send_frames(gen, {t: (jpeg, alt)})
         self.feed.sent.add(t)
-
-    def _missing(self, t: int | None) -> None:
-        """The browser was cued a frame it does not have (None: its buffer is new): send it."""
-        if t is None:
-            self.changed()
-            return
-        self.feed.sent.discard(t)
-        if t == self.model.frame:
-            self.update()
 
     def update(self) -> None:
         m = self.model

@@ -25,7 +25,7 @@ Examples
 
 from __future__ import annotations
 
-__all__ = ["Feed"]
+__all__ = ["Feed", "PreSent"]
 
 
 class Feed:
@@ -77,3 +77,20 @@ class Feed:
     def next(self, t: int, n_frames: int, playing: bool) -> int | None:
         """The first wanted frame not yet sent, or None."""
         return next((f for f in self.order(t, n_frames, playing) if f not in self.sent), None)
+
+
+class PreSent:
+    """What a view that pre-sends its frames (through ``self.feed``, a :class:`Feed`) does
+    when the browser reports one missing: the camera, 3-D and pose views. The view has
+    ``model`` (its ``frame``), ``changed()`` (a new generation, everything sent again) and
+    ``update()`` (show the current frame); it registers ``self._missing`` with its
+    widget's ``on_missing``."""
+
+    def _missing(self, t: int | None) -> None:
+        """The browser was cued a frame it does not have (None: its buffer is new): send it."""
+        if t is None:
+            self.changed()
+            return
+        self.feed.sent.discard(t)
+        if t == self.model.frame:
+            self.update()

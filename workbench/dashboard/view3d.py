@@ -8,7 +8,7 @@ import numpy as np
 import panel as pn
 
 from workbench.dashboard.events import Gate, subscribe
-from workbench.dashboard.feed import Feed
+from workbench.dashboard.feed import Feed, PreSent
 from workbench.dashboard.scene import SELECTED
 from workbench.dashboard.timeline_view import caption
 from workbench.dashboard.webgl import GLView, bone_prisms, frustum_lines, lines_actor, mesh_actor, orbit_view
@@ -119,7 +119,7 @@ def deliver_actors(view, t: int, gen: int, made) -> None:
     view.feed.sent.add(t)
 
 
-class SceneView:
+class SceneView(PreSent):
     """The frame's hulls (coarse or fine), proxies, pitch and frusta; actors re-sent on a
     frame step, a new selection or method, new data. A click on a hull or proxy selects it."""
 
@@ -213,15 +213,6 @@ class SceneView:
         """Pre-send frame ``t``'s actors (``made`` by :meth:`make` under ``gen``) to the browser's buffer."""
         deliver_actors(self, t, gen, made)
 
-    def _missing(self, t: int | None) -> None:
-        """The browser was cued a frame it does not have (None: its buffer is new): send it."""
-        if t is None:
-            self.changed()
-            return
-        self.feed.sent.discard(t)
-        if t == self.model.frame:
-            self.update()
-
     def update(self) -> None:
         m = self.model
         t = m.frame
@@ -242,7 +233,7 @@ class SceneView:
             + " · drag: orbit, right-drag: pan, wheel: zoom, click: select", t, "wb-3d-caption")
 
 
-class PoseView:
+class PoseView(PreSent):
     """The selected player's hull beside its matched pose, orbitable; re-sent like :class:`SceneView`."""
 
     def __init__(self, model, size=POSE_SIZE):
@@ -287,15 +278,6 @@ class PoseView:
     def deliver(self, t: int, gen: int, made) -> None:
         """Pre-send frame ``t``'s actors (``made`` by :meth:`make` under ``gen``) to the browser's buffer."""
         deliver_actors(self, t, gen, made)
-
-    def _missing(self, t: int | None) -> None:
-        """The browser was cued a frame it does not have (None: its buffer is new): send it."""
-        if t is None:
-            self.changed()
-            return
-        self.feed.sent.discard(t)
-        if t == self.model.frame:
-            self.update()
 
     def update(self) -> None:
         m = self.model
