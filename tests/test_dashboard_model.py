@@ -754,3 +754,18 @@ def test_review_grid_filters_crops_poses_and_opens(model, monkeypatch):
     assert [(c["track_id"], c["t"]) for c in rv.grid.cells] == [(b, 10)]
     rv.grid._handle_msg({"track_id": b, "t": 10})             # a click opens that player-frame
     assert m.selected == b and m.frame == 10
+
+
+def test_pre_sending_stops_quietly_when_the_tab_is_gone():
+    """A tab closed while frames are being made ahead: Bokeh destroys its document's callback
+    manager, and the pre-sending thread's next post must say so (False) instead of raising
+    into the server's log (seen as an AttributeError traceback in the clean-clone suite)."""
+    from bokeh.document import Document
+
+    from workbench.dashboard.app import _post
+
+    doc = Document()
+    ran = []
+    assert _post(doc, lambda: ran.append(1))
+    doc.callbacks.destroy()                    # what Document.destroy does when the session ends
+    assert not _post(doc, lambda: ran.append(2))

@@ -237,7 +237,9 @@ def _cmd_reconstruct(args) -> int:
             line += f", {tr[k]} {label}"
     print(line)
     ce = tr.get("centroid_error_cm")
-    if isinstance(ce, dict) and "all" in ce:
+    if isinstance(ce, dict) and "all" in ce and not (ce["all"].get("3d") or {}).get("n"):
+        print("  centroid error: no track was matched to a true body")
+    elif isinstance(ce, dict) and "all" in ce:
         a = ce["all"]
         print(f"  centroid error (track vs true volume centroid): median {a['3d']['median']:.1f} cm 3-D, "
               f"{a['horizontal']['median']:.1f} cm on the ground; 95th percentile {a['3d']['p95']:.1f} cm")

@@ -39,6 +39,17 @@ table.wb-agree td, table.wb-agree th { padding: 1px 5px; border-bottom: 1px soli
 """
 
 
+def _post(doc, callback) -> bool:
+    """Run ``callback`` on ``doc``'s next tick, from another thread; False when the document
+    is gone (its tab closed or reloaded: Bokeh tears a destroyed document's callback manager
+    down, and adding to it raises AttributeError), so a pre-sending thread stops quietly."""
+    try:
+        doc.add_next_tick_callback(callback)
+    except (AttributeError, RuntimeError):
+        return False
+    return True
+
+
 def error_page(title: str, message: str, root: SessionRoot | None = None) -> pn.viewable.Viewable:
     """A page that says what is wrong (and lists the sessions that can be opened)."""
     items = ""
@@ -308,8 +319,7 @@ class Dashboard:
                     self._making.discard(job)
                     self._fill_slots.release()
                     self._fill_pause = time.perf_counter() + 5.0
-                    doc.add_next_tick_callback(
-                        lambda e=e, f=f: self._status(f"pre-sending frame {f}: {type(e).__name__}: {e}", "danger"))
+                    _post(doc, lambda e=e, f=f: self._status(f"pre-sending frame {f}: {type(e).__name__}: {e}", "danger"))
                     return
 
                 def deliver(v=v, f=f, gen=gen, made=made, job=job):
@@ -318,8 +328,9 @@ class Dashboard:
                     finally:
                         self._making.discard(job)
                         self._fill_slots.release()
-                doc.add_next_tick_callback(deliver)
-        except Exception:                        # the document closed under us
+                if not _post(doc, deliver):
+                    return                        # the tab closed: its document is gone
+        except Exception:                        # anything else: said in the server's log
             traceback.print_exc(file=sys.stderr)
         finally:
             with self._fill_lock:
