@@ -278,7 +278,7 @@ def test_ctrl_c_during_a_dask_batch_closes_the_cluster_and_keeps_the_session(tin
             if line.startswith("dask:"):
                 break
         time.sleep(3.0)                                # tasks running on the workers
-        assert proc.poll() is None, "the batch ended before the signal"
+        assert proc.poll() is None, "the batch ended before the signal: " + proc.stderr.read()[-3000:]
         started = psutil.Process(proc.pid).children(recursive=True)
         assert started, "no worker processes"
         proc.send_signal(signal.SIGINT)
