@@ -71,13 +71,16 @@ def _reach_mask(seed: np.ndarray, mask: np.ndarray, steps: int) -> np.ndarray:
 
 
 def clean_matte(mask: np.ndarray, open_px: int = 0, close_px: int = 0, min_area_px: int = 10,
-                max_hole_px: int = 10) -> np.ndarray:
+                max_hole_px: int = 10, keep_near_px: int = 0) -> np.ndarray:
     """Morphological clean-up of a matte.
 
     Opening (radius ``open_px``) removes specks and one-pixel slivers, closing (radius
     ``close_px``) bridges small gaps; then connected components (8-connected) smaller than
     ``min_area_px`` are removed and holes (background components not touching the image
-    border) up to ``max_hole_px`` are filled.
+    border) up to ``max_hole_px`` are filled. With ``keep_near_px`` > 0, a component of
+    ``mask`` that the clean-up removed comes back when it lies within ``keep_near_px``
+    (chessboard distance) of what was kept: a limb or a boot the key cut off its player by
+    a pixel is his, a speck away from everyone is not.
 
     Parameters
     ----------
@@ -86,6 +89,8 @@ def clean_matte(mask: np.ndarray, open_px: int = 0, close_px: int = 0, min_area_
         Radii of elliptical structuring elements, pixels (0: skip).
     min_area_px, max_hole_px : int
         Areas, pixels.
+    keep_near_px : int
+        Reach within which removed components come back, pixels (0: none).
 
     Returns
     -------
@@ -102,6 +107,9 @@ def clean_matte(mask: np.ndarray, open_px: int = 0, close_px: int = 0, min_area_
         m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, k)
     if not m.any():
         return m.astype(bool)
+    if keep_near_px > 0:
+        kept = clean_matte(m, 0, 0, min_area_px, max_hole_px)
+        return _keep_near(np.asarray(mask, bool), kept, int(keep_near_px))
     # connected components only where there is foreground: blobs of 8 x 8 blocks (grown by
     # one block, so each crop has a background margin and holes cannot touch its edge)
     H, W = m.shape
@@ -122,6 +130,28 @@ def clean_matte(mask: np.ndarray, open_px: int = 0, close_px: int = 0, min_area_
         _clean_crop(part, min_area_px, max_hole_px)
         sub[sel] = part[sel]
     return m.astype(bool)
+
+
+def _keep_near(raw: np.ndarray, kept: np.ndarray, reach: int) -> np.ndarray:
+    """``kept`` plus the components of ``raw & ~kept`` (8-connected) within ``reach`` px of ``kept``."""
+    import cv2
+
+    gone = raw & ~kept
+    pts = cv2.findNonZero(gone.view(np.uint8))
+    if pts is None or not kept.any():
+        return kept
+    x, y, w, h = cv2.boundingRect(pts)
+    H, W = kept.shape
+    sl = (slice(max(y - reach, 0), min(y + h + reach, H)), slice(max(x - reach, 0), min(x + w + reach, W)))
+    g = np.ascontiguousarray(gone[sl]).view(np.uint8)
+    n, lab = cv2.connectedComponents(g, connectivity=8)
+    near = cv2.dilate(np.ascontiguousarray(kept[sl]).view(np.uint8), np.ones((2 * reach + 1,) * 2, np.uint8)) > 0
+    back = np.zeros(n, bool)
+    back[np.unique(lab[near & (g > 0)])] = True
+    back[0] = False
+    out = kept.copy()
+    out[sl] |= back[lab]
+    return out
 
 
 def _clean_crop(sub: np.ndarray, min_area_px: int, max_hole_px: int) -> None:

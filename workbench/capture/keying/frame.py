@@ -26,7 +26,8 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
 
     A static camera's plate (:class:`BackgroundPlate`): :func:`plate_difference_key`
     (every pixel that differs from the plate beyond a shadow's change, its boundary by
-    unmixing), then :func:`clean_matte`. Otherwise the rules (see the module docstring),
+    unmixing), then :func:`clean_matte` (small pieces within ``keep_near_px`` of a kept
+    component stay). Otherwise the rules (see the module docstring),
     per pixel of the ground region that is not grass:
 
     - over a plate that is grass: foreground if it differs from the plate (a static
@@ -100,7 +101,7 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
         reg = _check_mask(region, shape, source, "region") if region is not None else None
         raw = plate_difference_key(frame, plate, params, reg, source)
         matte = clean_matte(raw, params.opening_for(None), params.close_px, params.area_floor(shape),
-                            params.hole_ceiling(shape))
+                            params.hole_ceiling(shape), params.keep_near_px)
         if details:
             img = plate.image
             return matte, {"raw": raw, "trusted": False,

@@ -132,6 +132,13 @@ class KeyingParams:
         1920 x 1080).
     max_hole_px : int or None
         Holes up to this area are filled; None: the same as ``min_area_px``.
+    keep_near_px : int
+        Static cameras: a component of the difference key smaller than ``min_area_px`` stays
+        when it lies within this many pixels of a component that is kept (a far player's
+        boot or forearm the unmixing cut off him by a pixel; :func:`clean_matte`). Measured
+        on the demo scene's static cameras (frames 0, 4, ..., 36, stewards left out): IoU
+        0.771 (0) -> 0.782 (2), 0.781 (3), recall 0.856 -> 0.876; on the operator
+        cameras' rules it cost 0.004, so they do not use it. 0: off.
     floor : {"auto", "grass", "dominant"}
         Where the colour model comes from (:func:`fit_pitch_colour_model`): ``"grass"``
         the dominant green mode, ``"dominant"`` the dominant colour of the floor (an indoor
@@ -242,6 +249,7 @@ class KeyingParams:
     close_px: int = 0
     min_area_px: int | None = None
     max_hole_px: int | None = None
+    keep_near_px: int = 2
     floor: str = "auto"
     unmix_chroma: float = 0.3
     core_diff: float = 22.0
@@ -283,6 +291,8 @@ class KeyingParams:
             raise DataError("KeyingParams", f"unsure_px must be an integer in 0..64, got {self.unsure_px!r}")
         if not (isinstance(self.unsure_diff, (int, float)) and np.isfinite(self.unsure_diff) and self.unsure_diff >= 0):
             raise DataError("KeyingParams", f"unsure_diff must be a finite number >= 0, got {self.unsure_diff!r}")
+        if not (isinstance(self.keep_near_px, (int, np.integer)) and 0 <= self.keep_near_px <= 16):
+            raise DataError("KeyingParams", f"keep_near_px must be an integer in 0..16, got {self.keep_near_px!r}")
         if not (isinstance(self.stood_area, (int, float)) and self.stood_area >= 0):
             raise DataError("KeyingParams", f"stood_area must be >= 0, got {self.stood_area!r}")
 
