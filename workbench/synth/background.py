@@ -16,7 +16,7 @@ import numpy as np
 
 from workbench.capture.camera import Camera
 
-__all__ = ["ray_map", "exact_ray_map", "render_background"]
+__all__ = ["ray_map", "exact_ray_map", "render_background", "warm_texture"]
 
 def exact_ray_map(camera: Camera, uv: np.ndarray | None = None) -> np.ndarray:
     """Undistorted normalised coordinates of pixels, by ``cv2.undistortPoints`` (the reference).
@@ -106,13 +106,20 @@ _MIP_CACHE: OrderedDict[int, tuple] = OrderedDict()
 
 def _mip(image: np.ndarray, level: int) -> np.ndarray:
     """Gaussian pyramid level of a texture (level 0 is the texture); texel i of level L is
-    centred on texel ``i * 2**L`` of level 0 (cv2.pyrDown)."""
+    centred on texel ``i * 2**L`` of level 0 (cv2.pyrDown).
+
+    A 3-channel texture's levels are kept with a fourth (padding) channel, shape
+    (h, w, 4): ``cv2.remap`` samples four channels about 30 % faster than three (its SIMD
+    path), and every filter here is per channel, so the first three are the RGB levels
+    exactly.
+    """
     import cv2
 
     key = id(image)
     hit = _MIP_CACHE.get(key)
     if hit is None or hit[0] is not image:
-        hit = (image, [image])
+        base = cv2.cvtColor(image, cv2.COLOR_RGB2RGBA) if image.ndim == 3 and image.shape[2] == 3 else image
+        hit = (image, [base])
         _MIP_CACHE[key] = hit
         while len(_MIP_CACHE) > 4:
             _MIP_CACHE.popitem(last=False)
@@ -284,8 +291,7 @@ def _render_background(camera, pitch_texture, step, sky, mip, pitch) -> np.ndarr
         ok_c &= np.all((tc >= lo) & (tc <= hi), axis=-1)
     bad_rows = ~ok_c.all(axis=1)
     if not bad_rows.any():
-        return cv2.remap(tex, mp, None, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                         borderValue=tuple(int(c) for c in sky))
+        return _remap(tex, mp, sky)
     # rays going up need a per-pixel test only if their mirrored ground point can fall
     # inside the boards (a camera looking up and away from the pitch)
     mirrored = dz_c >= -1e-3
@@ -317,8 +323,30 @@ def _render_background(camera, pitch_texture, step, sky, mip, pitch) -> np.ndarr
             cv2.copyTo(stand, replace, mb)
         else:
             mb[up] = -1e6
+    return _remap(tex, mp, sky)
+
+
+def warm_texture(pitch_texture, levels: int = 5) -> None:
+    """Build the texture's pyramid levels 0 .. ``levels - 1`` (:func:`_mip`) now: a parent
+    process calls it before forking renderers, which then share the levels (copy-on-write)
+    instead of each building its own."""
+    if hasattr(pitch_texture, "texture") and callable(pitch_texture.texture):
+        pitch_texture = pitch_texture.texture()
+    _mip(pitch_texture[0], levels - 1)
+
+
+def _remap(tex: np.ndarray, mp: np.ndarray, sky) -> np.ndarray:
+    """``cv2.remap`` (bilinear, ``sky`` outside) of a pyramid level from :func:`_mip`; RGB,
+    uint8 (H, W, 3)."""
+    import cv2
+
+    border = tuple(int(c) for c in sky)
+    if tex.ndim == 3 and tex.shape[2] == 4:
+        out = cv2.remap(tex, mp, None, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                        borderValue=border + (255,))
+        return cv2.cvtColor(out, cv2.COLOR_RGBA2RGB)
     return cv2.remap(tex, mp, None, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                     borderValue=tuple(int(c) for c in sky))
+                     borderValue=border)
 
 
 def _mip_level(camera: Camera, Hm: np.ndarray, shape) -> int:

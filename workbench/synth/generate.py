@@ -84,9 +84,18 @@ class SynthParams:
 _STATE: dict = {}
 
 
-def _init_worker(scene: Scene, cams_true, noise: NoiseParams, unusable, phantoms, rgb, rgb_noise: float):
-    """``rgb``: the set of camera indices that get footage (empty: none)."""
+def _init_worker(scene: Scene, cams_true, noise: NoiseParams, unusable, phantoms, rgb, rgb_noise: float,
+                 cv_threads: int | None = None):
+    """``rgb``: the set of camera indices that get footage (empty: none). ``cv_threads``:
+    OpenCV's threads in this process (a pool worker takes 1: the pool already has a
+    process per core, and OpenCV's own threads then cost ~14 % more CPU a frame for the
+    same pixels, measured on the demo's frames)."""
     from workbench.capture.pitch import Pitch
+
+    if cv_threads is not None:
+        import cv2
+
+        cv2.setNumThreads(int(cv_threads))
 
     rgb = set(rgb or ())
     _STATE.update(scene=scene, cams=cams_true, noise=noise, unusable=unusable, phantoms=phantoms, rgb=rgb,
@@ -136,7 +145,11 @@ def render_frame(t: int, out: np.ndarray | None = None):
     # matte of a union is the union of the mattes, so each set is rasterised once
     people = [b for b in ghosts if b.name == "steward"]
     others = [b for b in ghosts if b.name != "steward"]
-    true_m, deg_m, rgbs = [], [], []
+    W, H = cams[0].at(t).size if cams else (0, 0)
+    # packed per camera as made (a stack of 12 full mattes first cost ~50 ms a frame)
+    true_p = np.empty((len(cams), H, -(-W // 8)), np.uint8)
+    deg_p = np.empty_like(true_p)
+    rgbs = []
     for c, cs in enumerate(cams):
         cam = cs.at(t)
         m = render_matte(cam, bodies)
@@ -148,8 +161,8 @@ def render_frame(t: int, out: np.ndarray | None = None):
                 blur = (w["blur_px"], w["angle_rad"])
         rng = np.random.default_rng([noise.seed, t, c])
         d = degrade_matte(m | g, rng, noise, blur=blur)
-        true_m.append(m)
-        deg_m.append(d)
+        true_p[c] = np.packbits(m, axis=-1)
+        deg_p[c] = np.packbits(d, axis=-1)
         if c in st["rgb"]:
             if cs.kind == "static":
                 bg = st["backgrounds"].get(c)
@@ -165,8 +178,7 @@ def render_frame(t: int, out: np.ndarray | None = None):
                 out[len(rgbs)] = img
                 img = None
             rgbs.append(img)
-    pack = lambda ms: np.packbits(np.stack(ms), axis=-1)  # noqa: E731
-    return t, pack(true_m), pack(deg_m), (np.stack(rgbs) if rgbs and out is None else None)
+    return t, true_p, deg_p, (np.stack(rgbs) if rgbs and out is None else None)
 
 
 _SHARED: dict = {}
@@ -328,6 +340,10 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
     init = (scene, cams_true, params.noise, unusable, phantoms, rgb_cams, params.rgb_noise)
     if texture is not None:
         texture.join()
+        from workbench.capture.pitch import Pitch
+        from workbench.synth.background import warm_texture
+
+        warm_texture(Pitch().texture())  # the levels the workers sample, shared when they fork
     t_render = time.perf_counter()
     pool = None
     tmp = None
@@ -350,7 +366,7 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
                 S_ = window + 1
                 buf = mmap.mmap(-1, S_ * len(rgb_cams) * H * W * 3)
                 _SHARED["slots"] = np.frombuffer(buf, np.uint8).reshape(S_, len(rgb_cams), H, W, 3)
-            pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=init)
+            pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=init + (1,))
             plate_jobs = [(c, pool.submit(render_plate_task, c)) for c in plate_cams]
             plates = ((c, f.result()) for c, f in plate_jobs)
             if shared:
