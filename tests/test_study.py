@@ -3,6 +3,7 @@ out-of-library columns and the ordering line, the readings of equation 13."""
 
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -190,6 +191,12 @@ def test_study_conditions_makes_a_session_once_then_reuses_it(tmp_path, monkeypa
     assert not any(m["made"] for m in again) and len(calls) == 5
     other = make_conditions(tmp_path, ["base"], base={**base, "seed": 2}, workers=1)
     assert other[0]["made"] and open_session(other[0]["session"]).meta["study_condition_doc"]["base"]["seed"] == 2
+    # a kept session that cannot be read (a truncated session.json) is made again, and the log says why
+    (Path(other[0]["session"]) / "session.json").write_text('{"version": ')
+    lines = []
+    remade = make_conditions(tmp_path, ["base"], base={**base, "seed": 2}, workers=1, log=lines.append)
+    assert remade[0]["made"] and any("cannot be reused" in line for line in lines), lines
+    assert open_session(remade[0]["session"]).meta["study_condition"] == "base"
 
 
 def test_study_conditions_refuses_bad_input(tmp_path, capsys):

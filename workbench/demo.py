@@ -72,9 +72,8 @@ def run_demo(out, params: SynthParams = DEMO_SYNTH, progress: bool = True, log=p
     import resource
 
     from workbench.executor import get_executor
-    from workbench.pipeline import PipelineParams, record_synth, run_pipeline
-    from workbench.session import open_session
-    from workbench.synth.generate import synthesize_session
+    from workbench.pipeline import PipelineParams, run_pipeline
+    from workbench.synth.cached import synthesize_cached
 
     t0 = time.perf_counter()
     log = log or (lambda *a, **k: None)
@@ -82,25 +81,12 @@ def run_demo(out, params: SynthParams = DEMO_SYNTH, progress: bool = True, log=p
     out.mkdir(parents=True, exist_ok=True)
     spath = out / "session"
     want = json.loads(json.dumps(_synth_doc(params)))
-    session = None
-    if (spath / "session.json").exists():
-        try:
-            s = open_session(spath)
-            if s.meta.get("demo_params") == want:
-                session = s
-                log(f"[synth] reusing {spath}")
-        except Exception as e:  # noqa: BLE001 - a damaged old demo session is re-made, and said so
-            log(f"[synth] {spath} cannot be reused ({e}); synthesising again")
-    seconds = {}
-    if session is None:
-        log(f"[synth] {params.scene.n_players} players, {params.rig.n_cameras} cameras "
-            f"{params.rig.image_size[0]}x{params.rig.image_size[1]}, {params.scene.n_frames} frames")
-        ts = time.perf_counter()
-        session, _ = synthesize_session(spath, params, progress=progress, overwrite=True)
-        record_synth(session, params)
-        session.meta["demo_params"] = want
-        session.save()
-        seconds["synth"] = round(time.perf_counter() - ts, 2)
+    sc, rig = params.scene, params.rig
+    session, synth_s = synthesize_cached(
+        spath, params, "demo_params", want, progress=progress, log=log, label="synth",
+        what=f"{sc.n_players} players, {rig.n_cameras} cameras {rig.image_size[0]}x{rig.image_size[1]}, "
+             f"{sc.n_frames} frames")
+    seconds = {} if synth_s is None else {"synth": synth_s}
     from workbench.evaluate.judge import JudgeParams
     from workbench.reconstruct.run import ReconstructParams
 

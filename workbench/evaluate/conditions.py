@@ -12,7 +12,6 @@ from __future__ import annotations
 import functools
 import json
 import re
-import time
 from pathlib import Path
 
 __all__ = ["CONDITIONS", "BASE", "condition_params", "condition_reconstruct", "condition_doc", "make_condition",
@@ -152,32 +151,16 @@ def make_condition(out, name: str, base: dict = BASE, bvh=None, workers: int | N
     """
     from workbench.evaluate.judge import JudgeParams
     from workbench.executor import get_executor
-    from workbench.pipeline import PipelineParams, record_synth, run_pipeline
-    from workbench.session import open_session
-    from workbench.synth.generate import synthesize_session
+    from workbench.pipeline import PipelineParams, run_pipeline
+    from workbench.synth.cached import synthesize_cached
 
     log = log or (lambda *a, **k: None)
     want = condition_doc(name, base, bvh)
     path = Path(out) / _slug(name)
-    session, seconds = None, {}
-    if (path / "session.json").exists():
-        try:
-            s = open_session(path)
-            if s.meta.get("study_condition_doc") == want:
-                session = s
-                log(f"[{name}] reusing {path}")
-        except Exception as e:  # noqa: BLE001 - a damaged cached session is made again, and said so
-            log(f"[{name}] {path} cannot be reused ({e}); synthesising again")
-    if session is None:
-        log(f"[{name}] synthesising {path}")
-        t0 = time.perf_counter()
-        params = condition_params(name, bvh=bvh, workers=workers, **base)
-        session, _ = synthesize_session(path, params, progress=False, overwrite=True)
-        record_synth(session, params)
-        session.meta["study_condition"] = name
-        session.meta["study_condition_doc"] = want
-        session.save()
-        seconds["synth"] = round(time.perf_counter() - t0, 2)
+    params = condition_params(name, bvh=bvh, workers=workers, **base)
+    session, synth_s = synthesize_cached(path, params, "study_condition_doc", want, meta={"study_condition": name},
+                                         log=log, label=name)
+    seconds = {} if synth_s is None else {"synth": synth_s}
     rep = run_pipeline(session, PipelineParams(reconstruct=condition_reconstruct(name), judge=JudgeParams(every=1)),
                        executor=get_executor("local", workers), progress=False, log=None)
     seconds.update(rep.get("seconds", {}))
