@@ -118,33 +118,43 @@ def write_figures(session, out, camera: str | None = None, frame: int | None = N
     entries.append((Path(ms["figure3"]).name, "Figure 3: Psi similarity matrices of the seven measures for a noisy "
                     "library sequence against the library, beside the ground truth (section 4.3)."))
     entries.append((Path(ms["figure4"]).name, f"Figure 4: ROC curves of the seven measures; AUC {auc}."))
-    synthetic = session.has("truth_root")
-    if synthetic:
-        from workbench.render.figures import figure2
-
-        f2 = figure2(session, out / "figure2_cvh.png", t=t)
-        written["figure2"] = f2["png"]
-        entries.insert(0, ("figure2_cvh.png", f"Figure 2: one player at frame {t}, the classic visual hull beside the "
-                        f"conservative one over the true body (red); kept {f2['kept']['classic'] * 100:.0f}% vs "
-                        f"{f2['kept']['conservative'] * 100:.0f}% of the body."))
-    from workbench.evaluate.figures import write_match_figures
     from workbench.matching.match import load_matches
+    from workbench.render.proxies import session_proxies
 
     m = load_matches(session)   # once: every figure below takes these
-    ids = best_tracks(m, tracks)
-    sub = [p for p in write_match_figures(session, out, matches=m, track_ids=ids)]
-    for p in sub:
-        p = Path(p)
-        tid = p.stem.split("_")[1]
-        if p.name.startswith("emission"):
-            entries.append((p.name, f"Figure 6: track {tid}, crop of the emission matrix (clips the paths visit) "
-                            "with the Viterbi paths without (left) and with (right) the key-pose boost; cyan "
-                            "marks library scissor states."))
-        else:
-            entries.append((p.name, f"Figure 5: track {tid}, the key-pose score lambda(t) with the detector's "
-                            "left / right hits; dotted lines are the truth's scissor poses."))
-    written["figure6"] = [str(p) for p in sub]
-    written.update(_renders(session, m, out, camera, t, entries, animation_frames))
+    proxies = session_proxies(session, "action+pose", matches=m)
+    # the GIF (the longest figure, VTK rendering) is made in a forked process while this
+    # one makes the rest; the fork comes before this process's first render (Mesa's
+    # state does not survive a fork): if it has rendered already, the GIF is made here
+    animation = _Animation(session, out / "proxies.gif", proxies, animation_frames, m)
+    try:
+        synthetic = session.has("truth_root")
+        if synthetic:
+            from workbench.render.figures import figure2
+
+            f2 = figure2(session, out / "figure2_cvh.png", t=t)
+            written["figure2"] = f2["png"]
+            entries.insert(0, ("figure2_cvh.png", f"Figure 2: one player at frame {t}, the classic visual hull beside the "
+                            f"conservative one over the true body (red); kept {f2['kept']['classic'] * 100:.0f}% vs "
+                            f"{f2['kept']['conservative'] * 100:.0f}% of the body."))
+        from workbench.evaluate.figures import write_match_figures
+
+        ids = best_tracks(m, tracks)
+        sub = [p for p in write_match_figures(session, out, matches=m, track_ids=ids)]
+        for p in sub:
+            p = Path(p)
+            tid = p.stem.split("_")[1]
+            if p.name.startswith("emission"):
+                entries.append((p.name, f"Figure 6: track {tid}, crop of the emission matrix (clips the paths visit) "
+                                "with the Viterbi paths without (left) and with (right) the key-pose boost; cyan "
+                                "marks library scissor states."))
+            else:
+                entries.append((p.name, f"Figure 5: track {tid}, the key-pose score lambda(t) with the detector's "
+                                "left / right hits; dotted lines are the truth's scissor poses."))
+        written["figure6"] = [str(p) for p in sub]
+        written.update(_renders(session, proxies, out, camera, t, entries, animation))
+    finally:
+        animation.cancel()
     index = ["# Demo figures", "", f"Session `{session.name}` ({session.n_frames} frames, {session.n_cameras} "
              f"cameras). Each file and what it shows:", ""]
     index += [f"- `{name}`: {text}" for name, text in entries]
@@ -158,14 +168,13 @@ def write_figures(session, out, camera: str | None = None, frame: int | None = N
     return written
 
 
-def _renders(session, matches, out: Path, camera, t: int, entries: list, animation_frames) -> dict:
-    """Split comparison image, a proxy animation (GIF) from a virtual view, the animated GLB
-    (``matches``: the session's, loaded by the caller)."""
-    from workbench.render.proxies import export_glb, session_proxies
+def _renders(session, proxies, out: Path, camera, t: int, entries: list, animation: _Animation) -> dict:
+    """Split comparison image, the proxy animation (GIF, from ``animation``), the animated GLB
+    (``proxies``: the session's action+pose proxies, made by the caller)."""
+    from workbench.render.proxies import export_glb
     from workbench.render.split import pick_camera, render_view
 
     written = {}
-    proxies = session_proxies(session, "action+pose", matches=matches)
     cam = pick_camera(session, t, proxies=proxies) if camera is None else camera
     name = session.camera_names[cam] if isinstance(cam, (int, np.integer)) else str(cam)
     png = out / "split.png"
@@ -178,7 +187,7 @@ def _renders(session, matches, out: Path, camera, t: int, entries: list, animati
     written["overlay"] = str(ov)
     entries.append(("overlay.png", f"The proxies drawn over camera {name}'s frame {t} in its exact view "
                     "(given calibration), zoomed on the players."))
-    gif, tid, n = follow_animation(session, out / "proxies.gif", proxies, animation_frames, matches=matches)
+    gif, tid, n = animation.result()
     written["animation"] = str(gif)
     entries.append(("proxies.gif", f"Track {tid} followed over {n} frames by a virtual camera at 9 m: its matched "
                     "proxy (action + pose) inside its conservative visual hull (translucent), neighbours as they "
@@ -188,6 +197,60 @@ def _renders(session, matches, out: Path, camera, t: int, entries: list, animati
     entries.append(("proxies.glb", "The same proxies as one animated glTF 2.0 binary: open it in Blender or a "
                     "browser glTF viewer (one node per player and link, TRS channels per frame)."))
     return written
+
+
+class _Animation:
+    """:func:`follow_animation` of the demo's GIF, in a process forked now when this process
+    may fork (Linux, and it has not rendered yet: :func:`~workbench.render.offscreen.gl_used`),
+    else made here when :meth:`result` is called. A child that fails or dies is not trusted:
+    the GIF is then made again here (where an error is raised as it would be serially)."""
+
+    def __init__(self, session, path: Path, proxies, n_frames, matches):
+        import multiprocessing as mp
+
+        from workbench.render.offscreen import gl_used
+
+        self.args = (session, Path(path), proxies, n_frames)
+        self.matches = matches
+        self.proc = self.conn = None
+        if "fork" in mp.get_all_start_methods() and not gl_used():
+            ctx = mp.get_context("fork")
+            self.conn, child = ctx.Pipe(duplex=False)
+            self.proc = ctx.Process(target=_animation_child, args=(child, *self.args, matches), daemon=True,
+                                    name="proxies-gif")
+            self.proc.start()
+            child.close()
+
+    def cancel(self) -> None:
+        """Stop the child if it still runs (the figures failed before the GIF was taken)."""
+        if self.proc is not None and self.proc.is_alive():
+            self.proc.terminate()
+            self.proc.join()
+
+    def result(self) -> tuple[Path, int, int]:
+        """(path, track id, frames) of the written GIF."""
+        if self.proc is not None:
+            got = None
+            try:
+                got = self.conn.recv()
+            except EOFError:
+                pass
+            self.proc.join()
+            self.conn.close()
+            if got is not None and got[0] == "ok" and self.proc.exitcode == 0:
+                return self.args[1], got[1], got[2]
+        session, path, proxies, n_frames = self.args
+        return follow_animation(session, path, proxies, n_frames, matches=self.matches)
+
+
+def _animation_child(conn, session, path, proxies, n_frames, matches) -> None:
+    try:
+        _, tid, n = follow_animation(session, path, proxies, n_frames, progress=False, matches=matches)
+        conn.send(("ok", int(tid), int(n)))
+    except BaseException as e:  # noqa: BLE001 - the parent makes the GIF again and raises it there
+        conn.send(("error", repr(e)))
+    finally:
+        conn.close()
 
 
 def follow_animation(session, path: Path, proxies, n_frames: int | None, track_id: int | None = None,

@@ -84,18 +84,9 @@ class SynthParams:
 _STATE: dict = {}
 
 
-def _init_worker(scene: Scene, cams_true, noise: NoiseParams, unusable, phantoms, rgb, rgb_noise: float,
-                 cv_threads: int | None = None):
-    """``rgb``: the set of camera indices that get footage (empty: none). ``cv_threads``:
-    OpenCV's threads in this process (a pool worker takes 1: the pool already has a
-    process per core, and OpenCV's own threads then cost ~14 % more CPU a frame for the
-    same pixels, measured on the demo's frames)."""
+def _init_worker(scene: Scene, cams_true, noise: NoiseParams, unusable, phantoms, rgb, rgb_noise: float):
+    """``rgb``: the set of camera indices that get footage (empty: none)."""
     from workbench.capture.pitch import Pitch
-
-    if cv_threads is not None:
-        import cv2
-
-        cv2.setNumThreads(int(cv_threads))
 
     rgb = set(rgb or ())
     _STATE.update(scene=scene, cams=cams_true, noise=noise, unusable=unusable, phantoms=phantoms, rgb=rgb,
@@ -347,6 +338,7 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
     t_render = time.perf_counter()
     pool = None
     tmp = None
+    cv_threads = None
     try:
         if workers <= 1:
             _init_worker(*init)
@@ -366,7 +358,8 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
                 S_ = window + 1
                 buf = mmap.mmap(-1, S_ * len(rgb_cams) * H * W * 3)
                 _SHARED["slots"] = np.frombuffer(buf, np.uint8).reshape(S_, len(rgb_cams), H, W, 3)
-            pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=init + (1,))
+            cv_threads = _single_threaded_opencv() if ctx.get_start_method() == "fork" else None
+            pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=init)
             plate_jobs = [(c, pool.submit(render_plate_task, c)) for c in plate_cams]
             plates = ((c, f.result()) for c, f in plate_jobs)
             if shared:
@@ -427,6 +420,10 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
+        if cv_threads is not None:
+            import cv2
+
+            cv2.setNumThreads(cv_threads)
         _SHARED.clear()             # the mapping goes with its last view
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -475,6 +472,28 @@ def _texture_thread():
     th = threading.Thread(target=Pitch().texture, name="pitch-texture", daemon=True)
     th.start()
     return th
+
+
+def _single_threaded_opencv() -> int | None:
+    """Turn OpenCV's own threads off in this process before it forks the render workers, so
+    they inherit one thread each (the pool has a process per core already; OpenCV's threads
+    on top cost ~14 % more CPU a frame for the same pixels, measured on the demo's frames).
+    Returns the thread count to restore, or None when nothing was changed.
+
+    Only a process that did not itself come from multiprocessing does it: a forked child
+    may have inherited the pool of threads of its parent without the threads, and
+    ``cv2.setNumThreads`` there waits for ever on their condition variables (seen in a
+    forked worker). The workers never call it, for the same reason.
+    """
+    import multiprocessing as mp
+
+    import cv2
+
+    if mp.parent_process() is not None:
+        return None
+    n = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    return n
 
 
 def _pool_context():
