@@ -419,6 +419,7 @@ def project_soa(cam: Camera, x: np.ndarray, y: np.ndarray, z: np.ndarray):
 _LIPSCHITZ = 1.02
 _LIPSCHITZ_PX = 0.2
 _ROUNDING = 1.42  # rounding to the nearest pixel centre, at this level and at the finest (2 x 0.71)
+_CHUNK = 32768  # voxels a camera tests at a time: ~10 float32 temporaries of them stay in the L2 cache
 
 
 def carve_level(cameras: list[Camera], distances: list[np.ndarray], centres, half_edge: float,
@@ -426,7 +427,7 @@ def carve_level(cameras: list[Camera], distances: list[np.ndarray], centres, hal
                 max_rejections: int = 0, pending: np.ndarray | None = None, seen: np.ndarray | None = None,
                 vetoes: np.ndarray | None = None, backgrounds: list[np.ndarray] | None = None,
                 fine_half_edge: float | None = None, magnification: list[float] | None = None,
-                widen: dict | None = None, widen_exact: bool = False) -> dict:
+                widen: dict | None = None, widen_exact: bool = False, memo: dict | None = None) -> dict:
     """Which voxels of one level survive, and which cameras their descendants still need.
 
     Each voxel carries, from its parent, the cameras still undecided for it
@@ -470,6 +471,10 @@ def carve_level(cameras: list[Camera], distances: list[np.ndarray], centres, hal
         ``widen`` holds every descendant's own widening (voxels no larger than the
         regions' cells). Otherwise it holds the largest over the voxel's cells: coarse
         vetoes use it, deciding a camera passes everything uses none.
+    memo : dict, optional
+        Kept across the carves of one frame (:func:`conservative_visual_hull` and its
+        probes): a camera's coarse verdicts on the top level (``pending`` None), whose
+        lattice every carve of the frame shares, are found once.
 
     Returns
     -------
@@ -502,72 +507,74 @@ def carve_level(cameras: list[Camera], distances: list[np.ndarray], centres, hal
     n_proj = 0
     for ci, (cam, D) in enumerate(zip(cameras, distances)):
         sel = alive if pending is None else alive & pending[ci]
-        i = np.flatnonzero(sel)
-        if len(i) == 0:
+        i_all = np.flatnonzero(sel)
+        if len(i_all) == 0:
             continue
-        n_proj += len(i)
-        u, v, z = project_soa(cam, cx[i], cy[i], cz[i])
+        n_proj += len(i_all)
         H, W = D.shape
         f = max(cam.K[0, 0], cam.K[1, 1])
         Dflat = D.reshape(-1)
         wid = widen.get(ci) if widen else None
-        if exact:
-            inside = (z > 0) & (u >= -0.5) & (u < W - 0.5) & (v >= -0.5) & (v < H - 0.5)
-            seen_now[i] += inside
-            k = np.flatnonzero(inside)
-            iu = np.rint(u[k]).astype(np.intp)
-            iv = np.rint(v[k]).astype(np.intp)
-            d = Dflat[iv * W + iu]
-            limit = tolerance_px + f * R / z[k] if radius else tolerance_px
-            if wid is not None:
-                limit = limit + wid[i[k]]
-            veto = i[k[d > limit]]
-        else:
-            mag = magnification[ci] if magnification is not None else 1.0
-            # a camera may see part of a coarse voxel whose centre is just off the image:
-            # it then counts as seeing it but cannot veto it
-            front = z > R
-            # the bounding sphere's image radius, off axis too: f R / (z - R) bounds it
-            r_px = np.where(front, (mag * f * R) / np.maximum(z - R, 1e-9), np.inf)
-            inside = front & (u >= -0.5 - r_px) & (u < W - 0.5 + r_px) & (v >= -0.5 - r_px) & (v < H - 0.5 + r_px)
-            seen_now[i] += inside
-            # seen by no descendant: decided (abstains)
-            pend_out[ci, i[front & ~inside]] = False
-            whole = front & (u >= r_px) & (u < W - 1 - r_px) & (v >= r_px) & (v < H - 1 - r_px)
-            # only voxels wholly in the image can be decided by their pixels: a voxel that
-            # sticks out of the image cannot be vetoed (its children outside would abstain)
-            k = np.flatnonzero(whole)
-            uk, vk, rk = u[k], v[k], r_px[k]
-            iu = np.rint(uk).astype(np.intp)
-            iv = np.rint(vk).astype(np.intp)
-            d = Dflat[iv * W + iu]
-            # every descendant is vetoed: no point of the disc is within the tolerance
-            tol_k = tolerance_px if wid is None else tolerance_px + wid[i[k]]
-            bad = d > tol_k + _LIPSCHITZ * (rk + _ROUNDING) + _LIPSCHITZ_PX
-            veto = i[k[bad]]
-            pend_out[ci, veto] = False
-            seen_dec[veto] += 1  # a vetoing camera sees every descendant too
-            # every descendant passes: within the tolerance everywhere ...
-            credit = (f * Rf) / (z[k] + R) if (radius and Rf > 0) else 0.0
-            tol_sure = tol_k if widen_exact else tolerance_px
-            sure = d + _LIPSCHITZ * (rk + _ROUNDING) + _LIPSCHITZ_PX <= tol_sure + credit
-            if backgrounds is not None:
-                # ... or wholly on foreground (the box around the grown disc holds no background)
-                m = np.flatnonzero(~sure & (d == 0))
-                if len(m):
-                    S = backgrounds[ci]
-                    SW = W + 1
-                    g = np.ceil(rk[m] + _ROUNDING).astype(np.intp)
-                    top = np.clip(iv[m] - g, 0, H)
-                    bot = np.clip(iv[m] + g + 1, 0, H)
-                    lef = np.clip(iu[m] - g, 0, W)
-                    rig = np.clip(iu[m] + g + 1, 0, W)
-                    Sf = S.reshape(-1)
-                    n_bg = Sf[bot * SW + rig] - Sf[top * SW + rig] - Sf[bot * SW + lef] + Sf[top * SW + lef]
-                    sure[m[n_bg == 0]] = True
-            ks = i[k[sure]]
-            pend_out[ci, ks] = False
-            seen_dec[ks] += 1
+        mag = magnification[ci] if magnification is not None else 1.0
+        vetoed = []
+        # in chunks that stay in the cache: every step is elementwise over the voxels, and
+        # a camera's verdicts do not depend on one another, so the verdicts are the same
+        top = None
+        if memo is not None and not exact and pending is None and wid is None:
+            # the top level's lattice is the same in every carve of the frame: each
+            # camera's verdicts on all of it are found once (the same as on any part)
+            key = ("top", id(cam), id(D), N, half_edge, Rf, mag, tolerance_px, backgrounds is not None, radius,
+                   float(cx[0]), float(cy[0]), float(cz[0]), float(cx[-1]), float(cy[-1]), float(cz[-1]))
+            if key not in memo:
+                memo[key] = (cam, D, _coarse_camera(cam, D, None if backgrounds is None else backgrounds[ci], cx, cy, cz,
+                                                     R, Rf, mag, tolerance_px, None, widen_exact, radius))
+            top = memo[key][2]
+        for s0 in range(0, len(i_all), _CHUNK):
+            i = i_all[s0:s0 + _CHUNK]
+            if exact:
+                u, v, z = project_soa(cam, cx[i], cy[i], cz[i])
+                inside = (z > 0) & (u >= -0.5) & (u < W - 0.5) & (v >= -0.5) & (v < H - 0.5)
+                seen_now[i] += inside
+                if inside.all():
+                    k = slice(None)
+                    ik = i
+                else:
+                    k = np.flatnonzero(inside)
+                    ik = i[k]
+                    u, v, z = u[k], v[k], z[k]
+                iu = np.rint(u).astype(np.intp)
+                iv = np.rint(v).astype(np.intp)
+                iv *= W
+                iv += iu
+                d = Dflat[iv]
+                if radius:
+                    limit = f * R / z
+                    limit += tolerance_px
+                else:
+                    limit = tolerance_px
+                if wid is not None:
+                    limit = limit + wid[ik]
+                vetoed.append(ik[d > limit])
+            else:
+                if top is not None:
+                    inside, abstain, bad, sure = (m[i] for m in top)
+                else:
+                    inside, abstain, bad, sure = _coarse_camera(
+                        cam, D, None if backgrounds is None else backgrounds[ci], cx[i], cy[i], cz[i], R, Rf, mag,
+                        tolerance_px, None if wid is None else wid[i], widen_exact, radius)
+                seen_now[i] += inside
+                # seen by no descendant: decided (abstains)
+                pend_out[ci, i[abstain]] = False
+                # every descendant is vetoed
+                veto = i[bad]
+                pend_out[ci, veto] = False
+                seen_dec[veto] += 1  # a vetoing camera sees every descendant too
+                vetoed.append(veto)
+                # every descendant passes
+                ks = i[sure]
+                pend_out[ci, ks] = False
+                seen_dec[ks] += 1
+        veto = np.concatenate(vetoed) if len(vetoed) > 1 else vetoed[0]
         if len(veto):
             vetoes[veto] += 1
             alive[veto] = vetoes[veto] <= max_rejections
@@ -578,12 +585,107 @@ def carve_level(cameras: list[Camera], distances: list[np.ndarray], centres, hal
     return out
 
 
+def _coarse_camera(cam: Camera, D: np.ndarray, S: np.ndarray | None, x, y, z, R: float, Rf: float, mag: float,
+                   tolerance_px: float, wid, widen_exact: bool, radius: bool) -> tuple:
+    """One camera's verdicts on coarse voxels (the coarse rule of :func:`carve_level`).
+
+    Parameters
+    ----------
+    cam : Camera
+    D : ndarray (H, W) float32
+        Its distance map.
+    S : ndarray (H + 1, W + 1) or None
+        Its :func:`background_integral`.
+    x, y, z : ndarray (M,) float32
+        Voxel centres, world metres.
+    R, Rf : float
+        Bounding-sphere radius of these voxels and of the finest ones, metres.
+    mag : float
+        :func:`_magnification`.
+    tolerance_px : float
+    wid : ndarray (M,) float32 or None
+        Widening of the tolerance per voxel (the consensus).
+    widen_exact, radius : bool
+        As :func:`carve_level`.
+
+    Returns
+    -------
+    inside, abstain, veto, sure : ndarray (M,) bool
+        Seen (by part of the voxel, at least); seen by no descendant; every descendant
+        vetoed; every descendant passes.
+    """
+    u, v, z = project_soa(cam, x, y, z)
+    H, W = D.shape
+    f = max(cam.K[0, 0], cam.K[1, 1])
+    M = len(u)
+    # a camera may see part of a coarse voxel whose centre is just off the image:
+    # it then counts as seeing it but cannot veto it
+    front = z > R
+    # the bounding sphere's image radius, off axis too: f R / (z - R) bounds it
+    r_px = np.where(front, (mag * f * R) / np.maximum(z - R, 1e-9), np.inf)
+    inside = front & (u >= -0.5 - r_px) & (u < W - 0.5 + r_px) & (v >= -0.5 - r_px) & (v < H - 0.5 + r_px)
+    abstain = front & ~inside
+    whole = front & (u >= r_px) & (u < W - 1 - r_px) & (v >= r_px) & (v < H - 1 - r_px)
+    # only voxels wholly in the image can be decided by their pixels: a voxel that
+    # sticks out of the image cannot be vetoed (its children outside would abstain)
+    k = np.flatnonzero(whole)
+    uk, vk, rk = u[k], v[k], r_px[k]
+    iu = np.rint(uk).astype(np.intp)
+    iv = np.rint(vk).astype(np.intp)
+    d = D.reshape(-1)[iv * W + iu]
+    # every descendant is vetoed: no point of the disc is within the tolerance
+    tol_k = tolerance_px if wid is None else tolerance_px + wid[k]
+    veto = np.zeros(M, bool)
+    veto[k[d > tol_k + _LIPSCHITZ * (rk + _ROUNDING) + _LIPSCHITZ_PX]] = True
+    # every descendant passes: within the tolerance everywhere ...
+    credit = (f * Rf) / (z[k] + R) if (radius and Rf > 0) else 0.0
+    tol_sure = tol_k if widen_exact else tolerance_px
+    sure_k = d + _LIPSCHITZ * (rk + _ROUNDING) + _LIPSCHITZ_PX <= tol_sure + credit
+    if S is not None:
+        # ... or wholly on foreground (the box around the grown disc holds no background)
+        m = np.flatnonzero(~sure_k & (d == 0))
+        if len(m):
+            SW = W + 1
+            g = np.ceil(rk[m] + _ROUNDING).astype(np.intp)
+            top = np.clip(iv[m] - g, 0, H)
+            bot = np.clip(iv[m] + g + 1, 0, H)
+            lef = np.clip(iu[m] - g, 0, W)
+            rig = np.clip(iu[m] + g + 1, 0, W)
+            Sf = S.reshape(-1)
+            n_bg = Sf[bot * SW + rig] - Sf[top * SW + rig] - Sf[bot * SW + lef] + Sf[top * SW + lef]
+            sure_k[m[n_bg == 0]] = True
+    sure = np.zeros(M, bool)
+    sure[k[sure_k]] = True
+    return inside, abstain, veto, sure
+
+
 def _top_level(region, edge: float) -> np.ndarray:
     """Lattice indices (N, 3) of the coarsest level's voxels covering the region."""
     lo = np.floor(np.array([r[0] for r in region]) / edge).astype(int)
     hi = np.ceil(np.array([r[1] for r in region]) / edge).astype(int)
     axes = [np.arange(lo[k], hi[k]) for k in range(3)]
     return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3).astype(np.int32)
+
+
+def _children(idx: np.ndarray) -> np.ndarray:
+    """The 8 children (N * 8, 3) of voxels ``idx`` (N, 3), one lattice finer, in :data:`_CHILDREN` order.
+
+    ``(idx[:, None, :] * 2 + _CHILDREN[None]).reshape(-1, 3)``, as one add of rows of 24
+    (a broadcast whose inner dimension is 3 is twice as slow).
+    """
+    idx = np.asarray(idx, np.int32)
+    return (np.tile(idx * 2, (1, 8)) + _CHILDREN.reshape(-1)).reshape(-1, 3)
+
+
+def _repeat8(a: np.ndarray) -> np.ndarray:
+    """``np.repeat(a, 8, axis=1)`` of a bool (C, N) array, four times as fast.
+
+    Each byte times 0x0101010101010101 is eight copies of it (any byte order).
+    """
+    a = np.ascontiguousarray(a, bool)
+    x = a.view(np.uint8).astype(np.uint64)
+    x *= np.uint64(0x0101010101010101)
+    return x.view(np.uint8).reshape(a.shape[0], -1).view(bool)
 
 
 def _centres(idx: np.ndarray, edge: float) -> tuple:
@@ -594,7 +696,7 @@ def _centres(idx: np.ndarray, edge: float) -> tuple:
 def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = CVHParams(),
                              distances: list[np.ndarray] | None = None, stats: dict | None = None,
                              backgrounds: list[np.ndarray] | None = None, exclude=(),
-                             detect: bool | None = None) -> Hull:
+                             detect: bool | None = None, memo: dict | None = None) -> Hull:
     """Carve the (conservative) visual hull of one frame.
 
     Parameters
@@ -625,6 +727,10 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
     detect : bool, optional
         Look for further cameras to leave out (:func:`camera_agreement`); default
         ``params.exclude_cameras``.
+    memo : dict, optional
+        Shared by the carves of this frame (the camera check's probes and the hull):
+        what they have in common is found once (:func:`carve_level`). Only for the
+        same cameras, distance maps and region.
 
     Returns
     -------
@@ -659,6 +765,8 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
         stats["blurred_cameras"] = blurred
     if backgrounds is None and params.skip_interior:
         backgrounds = [background_integral(D) for D in distances]
+    if memo is None:
+        memo = {}
     n_cameras = len(cameras)
     consensus = bool(params.consensus) and params.max_rejections == 0
     probe = None
@@ -667,7 +775,8 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
         raise DataError("cvh", f"exclude: camera indices {excluded} outside 0..{n_cameras - 1}")
     scores = [float("nan")] * n_cameras
     if (params.exclude_cameras if detect is None else detect) and n_cameras - len(excluded) > params.min_views:
-        found, scores, probe = camera_agreement(cameras, distances, params, backgrounds=backgrounds, exclude=excluded)
+        found, scores, probe = camera_agreement(cameras, distances, params, backgrounds=backgrounds, exclude=excluded,
+                                                memo=memo)
         excluded = sorted(set(excluded) | set(found))
         if stats is not None:
             stats["detected_cameras"] = found
@@ -688,7 +797,8 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
         if probe is None or not np.isclose(probe.voxel, params.consensus_cell):
             sub = [cameras[i] for i in use]
             probe = consensus_probe(sub, [distances[i] for i in use], params, level_voxel=params.consensus_cell,
-                                    backgrounds=None if backgrounds is None else [backgrounds[i] for i in use])
+                                    backgrounds=None if backgrounds is None else [backgrounds[i] for i in use],
+                                    memo=memo)
         ids = use
         flags, cinfo = region_consensus(probe, params)
         cell_edge = probe.voxel
@@ -728,7 +838,8 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
         r = carve_level(cameras, distances, _centres(idx, edge), edge / 2, params.tolerance_px, params.min_views,
                         params.radius, exact, params.max_rejections, pending=pending, seen=seen, vetoes=vetoes,
                         backgrounds=backgrounds, fine_half_edge=params.voxel / 2, magnification=mags,
-                        widen=widen if widen is not None else (looked if flags else None), widen_exact=fine)
+                        widen=widen if widen is not None else (looked if flags else None), widen_exact=fine,
+                        memo=memo)
         projections.append(r["projections"])
         keep = r["keep"]
         if exact:
@@ -737,13 +848,13 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
         done = keep & ~r["pending"].any(axis=0)  # every camera decided: all descendants kept
         go = keep & ~done
         accepted = np.concatenate([accepted, idx[done]])
-        idx = (idx[go][:, None, :] * 2 + _CHILDREN[None]).reshape(-1, 3)
-        pending = np.repeat(r["pending"][:, go], 8, axis=1)
+        idx = _children(idx[go])
+        pending = _repeat8(r["pending"][:, go])
         seen = np.repeat(r["seen"][go], 8)
         vetoes = np.repeat(r["vetoes"][go], 8)
         if widen is not None:
             widen = {ci: np.repeat(w[go], 8) for ci, w in widen.items()}
-        accepted = (accepted[:, None, :] * 2 + _CHILDREN[None]).reshape(-1, 3)
+        accepted = _children(accepted)
         edge /= 2
     if stats is not None:
         stats["tested_per_level"] = tested
@@ -821,7 +932,7 @@ class ConsensusProbe:
 
 def consensus_probe(cameras: list[Camera], distances: list[np.ndarray], params: CVHParams = CVHParams(),
                     level_voxel: float = 0.08, backgrounds: list[np.ndarray] | None = None,
-                    verdicts=None) -> ConsensusProbe:
+                    verdicts=None, memo: dict | None = None) -> ConsensusProbe:
     """Carve the consensus hull at ``level_voxel`` (one veto forgiven) and ask every camera.
 
     A single bad camera cannot empty the consensus hull; :func:`inconsistent_cameras`
@@ -843,6 +954,8 @@ def consensus_probe(cameras: list[Camera], distances: list[np.ndarray], params: 
         ``verdicts(indices)`` -> the cameras' (distance, seen, veto) on those probe voxels
         (:func:`_camera_vetoes`; a :class:`_VerdictCache` of earlier probes of the
         frame); default: :func:`_camera_vetoes`.
+    memo : dict, optional
+        The frame's carving memo (:func:`conservative_visual_hull`).
 
     Returns
     -------
@@ -852,7 +965,7 @@ def consensus_probe(cameras: list[Camera], distances: list[np.ndarray], params: 
     probe = dataclasses.replace(params, voxel=params.voxel * 2 ** (levels - 1), levels=max(1, params.levels - levels + 1),
                                 max_rejections=1, exclude_cameras=False, consensus=False, blur=False)
     hull = conservative_visual_hull(cameras, [np.zeros((c.height, c.width), bool) for c in cameras], probe,
-                                    distances=distances, backgrounds=backgrounds)
+                                    distances=distances, backgrounds=backgrounds, memo=memo)
     if verdicts is None:
         dist, seen, veto = _camera_vetoes(cameras, distances, hull.points(), hull.voxel, params.tolerance_px)
     else:
@@ -1038,7 +1151,7 @@ def _grow_cells(cells: np.ndarray) -> np.ndarray:
 
 
 def _alignment_gain(cam: Camera, D: np.ndarray, centres: np.ndarray, voxel: float, params: CVHParams,
-                    reach_px: float = 48.0, max_points: int = 1500) -> float:
+                    reach_px: float = 48.0, max_points: int = 1500, unshifted_only: bool = False) -> float:
     """How much a camera's vetoes of the others' agreed hull drop when its image is shifted.
 
     The voxels (centres (N, 3), edge ``voxel``) are looked up in the camera's distance
@@ -1056,6 +1169,8 @@ def _alignment_gain(cam: Camera, D: np.ndarray, centres: np.ndarray, voxel: floa
         only when the shift removes most of the vetoes (the best share at most
         ``_SHIFT_RESIDUAL`` of the unshifted one: a good camera trimming the excess of a
         sparse scene trades some vetoes for others); NaN with fewer than 10 voxels.
+        With ``unshifted_only``, share(0) itself: a bound on the gain, found with one
+        lookup of the voxels instead of 370.
     """
     if len(centres) < 10:
         return float("nan")
@@ -1098,6 +1213,8 @@ def _alignment_gain(cam: Camera, D: np.ndarray, centres: np.ndarray, voxel: floa
         return out
 
     s0 = float(shares(np.zeros(1), np.zeros(1))[0, 0])
+    if unshifted_only:
+        return s0
     steps = np.arange(-reach_px, reach_px + 1, 6.0)
     grid = shares(steps, steps)
     k = int(np.argmin(grid))              # the first least in scan order (dx-major), as a scan finds it
@@ -1113,7 +1230,7 @@ _SHIFT_RESIDUAL = 0.35
 
 
 def _scores(cameras, distances, probe: ConsensusProbe, params: CVHParams, use: list[int],
-            cache: _VerdictCache | None = None) -> np.ndarray:
+            cache: _VerdictCache | None = None, worst_only: bool = False) -> np.ndarray:
     """Each camera's disagreement with the hull of the cameras in use, 1 = the threshold.
 
     ``max(share / exclude_veto_fraction, gain / fault_shift_gain)``: the share of the
@@ -1122,6 +1239,13 @@ def _scores(cameras, distances, probe: ConsensusProbe, params: CVHParams, use: l
     (:func:`_alignment_gain`). Cameras not in use are judged on the voxels every camera
     in use keeps. NaN where a camera sees fewer than 10 such voxels. ``cache``: the
     frame's :class:`_VerdictCache`, for the cameras not in use.
+
+    ``worst_only``: when the worst camera in use scores above 1, only it is sure to
+    be scored (and any camera that might score as much; the others may be NaN): the
+    shift search, most of the time, is run on the cameras in use in the order of a
+    bound on their score (the share unshifted bounds the gain) until none left can
+    beat the worst found. The worst camera (the first of equals) and its score are
+    those of the full scoring; when it is not above 1 every camera is scored.
     """
     from workbench.reconstruct.hull import Hull as _Hull
 
@@ -1132,6 +1256,7 @@ def _scores(cameras, distances, probe: ConsensusProbe, params: CVHParams, use: l
     centres = _Hull(probe.voxel, probe.indices).points()
     nveto = probe.veto.sum(axis=0)
     out_cams = [i for i in range(C) if i not in use]
+    todo = []
     if out_cams and cache is not None:
         _, seen_o, veto_o = cache.get(probe.indices, out_cams)
     elif out_cams:
@@ -1147,15 +1272,35 @@ def _scores(cameras, distances, probe: ConsensusProbe, params: CVHParams, use: l
             vetoed = veto_o[j, conf]
         if conf.sum() < 10:
             continue
-        share = float(vetoed.mean())
+        todo.append((c, float(vetoed.mean()), conf))
+
+    def score(c, share, conf):
         gain = _alignment_gain(cameras[c], distances[c], centres[conf], probe.voxel, params)
-        out[c] = max(share / params.exclude_veto_fraction, (gain if np.isfinite(gain) else 0.0) / params.fault_shift_gain)
+        return max(share / params.exclude_veto_fraction, (gain if np.isfinite(gain) else 0.0) / params.fault_shift_gain)
+
+    if worst_only:
+        useset = set(use)
+        bound = {c: max(share / params.exclude_veto_fraction,
+                        _alignment_gain(cameras[c], distances[c], centres[conf], probe.voxel, params,
+                                        unshifted_only=True) / params.fault_shift_gain)
+                 for c, share, conf in todo if c in useset}
+        best = -np.inf
+        for c, share, conf in sorted((x for x in todo if x[0] in useset), key=lambda x: -bound[x[0]]):
+            if bound[c] < best:
+                break
+            out[c] = score(c, share, conf)
+            best = max(best, out[c])
+        if best > 1.0:
+            return out
+    for c, share, conf in todo:
+        if np.isnan(out[c]):
+            out[c] = score(c, share, conf)
     return out
 
 
 def camera_agreement(cameras: list[Camera], distances: list[np.ndarray], params: CVHParams = CVHParams(),
                      level_voxel: float = 0.08, backgrounds: list[np.ndarray] | None = None,
-                     exclude=()) -> tuple[list[int], np.ndarray, ConsensusProbe | None]:
+                     exclude=(), memo: dict | None = None) -> tuple[list[int], np.ndarray, ConsensusProbe | None]:
     """Each camera's agreement with the hull of the others; the cameras that disagree.
 
     The consensus hull of the cameras in use is carved at ``level_voxel`` with one veto
@@ -1181,6 +1326,8 @@ def camera_agreement(cameras: list[Camera], distances: list[np.ndarray], params:
         As :func:`consensus_probe`.
     exclude : sequence of int
         Cameras already left out (by the analyst): never in the hull, still scored.
+    memo : dict, optional
+        The frame's carving memo (:func:`conservative_visual_hull`).
 
     Returns
     -------
@@ -1208,11 +1355,12 @@ def camera_agreement(cameras: list[Camera], distances: list[np.ndarray], params:
             levels = max(1, int(round(np.log2(level_voxel / params.voxel))) + 1)
             cache = _VerdictCache(cameras, distances, params.voxel * 2 ** (levels - 1), params.tolerance_px)
         probe = consensus_probe([cameras[i] for i in use], [distances[i] for i in use], params, level_voxel, sub_b,
-                                verdicts=functools.partial(cache.get, rows=list(use)))
+                                verdicts=functools.partial(cache.get, rows=list(use)), memo=memo)
         if len(probe.indices) == 0:
             shares = np.full(C, np.nan)
             break
-        shares = _scores(cameras, distances, probe, params, use, cache)
+        # a camera left out here leaves another round: only the worst need be scored
+        shares = _scores(cameras, distances, probe, params, use, cache, worst_only=len(use) - 1 > params.min_views)
         s = np.where(np.isfinite(shares[use]), shares[use], -1.0)
         worst = int(np.argmax(s))
         if s[worst] <= 1.0:
