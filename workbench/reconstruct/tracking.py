@@ -58,7 +58,10 @@ Births and deaths
     A chain still too small goes on and may become a track later; and at the end, a track
     whose components, where it has one alone, are under ``birth_volume_fraction`` of the
     tracks' typical one (the median of that figure over the tracks) is dropped as ghost
-    volume too (:func:`_drop_satellites`). Tracks never die: a
+    volume too (:func:`_drop_satellites`), and so is one born after a player's track that
+    shares that track's component in at least ``cling_fraction`` of its frames while
+    under ``cling_volume_fraction`` of its size alone (:func:`_clinging`: ghost volume
+    that drifted onto the player and stayed). Tracks never die: a
     track without a component keeps predicting (velocity extrapolated for at most
     ``coast_frames``) and can be picked up again within its growing gate. At the end, tracks observed in fewer than
     ``min_observed`` frames are dropped; the others span the sequence: gaps between
@@ -135,6 +138,8 @@ class TrackerParams:
     fragment_fraction: float = 0.5
     min_match_fraction: float = 0.25    # a component under this share of a track's V_ref is not its player alone
     birth_volume_fraction: float = 0.5  # chain's median volume / its frames' median component volume, at least
+    cling_fraction: float = 0.5         # a later track merged with one other in this share of its frames ...
+    cling_volume_fraction: float = 0.75 # ... and smaller than this share of it alone is its ghost volume (0: off)
     crowd_ratio: float = 1.7
 
 
@@ -400,7 +405,7 @@ def _link(frames: list, dt: float, p: TrackerParams) -> list[_Track]:
     T = len(frames)
     tracks += [ch for ch in chains if len(ch.obs) >= min(p.birth_frames, T) and len(ch.obs) == T]
     tracks = [tr for tr in tracks if len(tr.obs) >= min(p.min_observed, T)]
-    return _drop_satellites(tracks, p.birth_volume_fraction)
+    return _drop_satellites(tracks, p.birth_volume_fraction, p.cling_fraction, p.cling_volume_fraction)
 
 
 def _alone_volume(tr: _Track) -> float:
@@ -409,15 +414,58 @@ def _alone_volume(tr: _Track) -> float:
     return float(np.median(v)) if v else float("nan")
 
 
-def _drop_satellites(tracks: list[_Track], fraction: float) -> list[_Track]:
+def _clinging(tracks: list[_Track], own: np.ndarray, share: float, volume_fraction: float) -> np.ndarray:
+    """Which tracks cling to another: ghost volume that moved onto a player and stayed.
+
+    A track born after another one, that shares that one track's component in at least
+    ``share`` of the frames it is observed in, and whose components where it has one alone
+    are under ``volume_fraction`` of that track's (``own``, :func:`_alone_volume`), is
+    the other's excess: on the fault-heavy scene, with a blurred camera left out, ghost
+    volume born 1.4 m from a player (0.17 m^3 alone, against 0.31-0.35 for the player)
+    drifts onto it and shares its component in 22-23 of its 32 frames, and the k-means
+    split of the merged component puts it on the player as often as the player's own
+    track (18 identity switches). Two players of the same size who run together keep
+    their tracks.
+
+    Returns
+    -------
+    ndarray of bool, shape (len(tracks),)
+    """
+    out = np.zeros(len(tracks), bool)
+    if share <= 0 or volume_fraction <= 0:
+        return out
+    holders: dict = {}
+    for k, tr in enumerate(tracks):
+        for t, o in tr.obs.items():
+            if o[5]:
+                holders.setdefault((t, o[0]), []).append(k)
+    for k, tr in enumerate(tracks):
+        count: dict = {}
+        for t, o in tr.obs.items():
+            if o[5]:
+                for j in holders.get((t, o[0]), ()):
+                    if j != k:
+                        count[j] = count.get(j, 0) + 1
+        for j, n in count.items():
+            if (n >= share * len(tr.obs) and min(tracks[j].obs) < min(tr.obs) and np.isfinite(own[k])
+                    and np.isfinite(own[j]) and own[k] < volume_fraction * own[j]):
+                out[k] = True
+                break
+    return out
+
+
+def _drop_satellites(tracks: list[_Track], fraction: float, cling_share: float = 0.0,
+                     cling_volume: float = 0.0) -> list[_Track]:
     """Tracks of ghost volume beside players, dropped at the end of the sequence.
 
     A track whose components, over the frames it has one alone, have a median volume
     under ``fraction`` of the median of that figure over all tracks (a player's hull) is
     not a player: ghost volume or a carved-off piece that stayed beside a player and
-    shared its component now and then. It is dropped; in the frames where it shared a
-    component, the tracks left sharing it with no one else have that component alone
-    (their k-means part's position is kept, the merge flag cleared).
+    shared its component now and then. Nor is one that clings to a player
+    (:func:`_clinging`, ``cling_share`` and ``cling_volume``; 0: off). It is dropped; in
+    the frames where it shared a component, the tracks left sharing it with no one else
+    have that component alone (their k-means part's position is kept, the merge flag
+    cleared).
     """
     if fraction <= 0 or len(tracks) < 3:
         return tracks
@@ -425,7 +473,10 @@ def _drop_satellites(tracks: list[_Track], fraction: float) -> list[_Track]:
     ref = np.nanmedian(own) if np.isfinite(own).any() else np.nan
     if not np.isfinite(ref):
         return tracks
-    kept = [tr for tr, v in zip(tracks, own) if not (np.isfinite(v) and v < fraction * ref)]
+    small = np.array([np.isfinite(v) and v < fraction * ref for v in own], bool)
+    kept = [tr for tr, v in zip(tracks, small) if not v]
+    own = own[~small]
+    kept = [tr for tr, c in zip(kept, _clinging(kept, own, cling_share, cling_volume)) if not c]
     if len(kept) == len(tracks):
         return kept
     users: dict = {}
