@@ -442,15 +442,35 @@ def test_malformed_session_raises_data_error(tmp_path, demo_path):
 
 
 def test_views_follow_the_model_by_themselves(model):
-    """Views built on a model redraw from its events alone: no page calls them."""
+    """Views built on a model redraw from its events alone: no page calls them. While the
+    page plays, the server rewrites no caption or timeline text (each rewrite lays the page
+    out again), and does where playback stops. The default 3-D view is over the players and
+    leaves cameras out; "fit all" shows every camera's frustum and every track."""
     from workbench.dashboard.annotate_view import AnnotateView
     from workbench.dashboard.timeline_view import TimelineView
     from workbench.dashboard.tracks_view import TracksView
+    from workbench.dashboard.view3d import SceneView
+    from workbench.dashboard.webgl import frustum_lines, project
 
     m = model
-    timeline, tracks, annotate = TimelineView(m), TracksView(m), AnnotateView(m)
+    timeline, tracks, annotate, scene = TimelineView(m), TracksView(m), AnnotateView(m), SceneView(m)
     m.refresh()                                               # a new page: every view draws itself
     assert 'data-frame="0"' in timeline.info.object
+    aspect = scene.size[0] / scene.size[1]
+    ends = np.vstack([frustum_lines(m.session.camera(c, 0), depth=2.5)[0] for c in range(m.session.n_cameras)])
+    inside = lambda v, P: (np.abs(project(v, P, aspect)) <= 1).all(1)       # noqa: E731
+    assert not inside(scene.view.view, ends).all()           # the default orbit: cameras outside
+    scene.fit.clicks += 1                                    # "fit all"
+    centroids = m.tracks.centroid.reshape(-1, 3)
+    assert inside(scene.view.view, ends).all() and inside(scene.view.view, centroids[np.isfinite(centroids).all(1)]).all()
+    info, cap = timeline.info.object, scene.cap.object
+    m.timeline.play()
+    m.timeline.step(2)
+    assert timeline.info.object == info and scene.cap.object == cap     # playing: left to the page
+    m.timeline.pause()
+    assert 'data-frame="2"' in timeline.info.object and "paused" in timeline.info.object
+    assert 'data-frame="2"' in scene.cap.object
+    m.timeline.set_frame(0)
     a, b = m.player_ids[0], m.player_ids[1]
     assert tracks.players.value == a and f"track {a} · frame 0" in annotate.state.object
     m.timeline.step(3)                                        # a frame step ...

@@ -48,7 +48,7 @@ class AnnotateView:
         self.next.on_click(lambda e: model.next_unannotated())
         self.clear.on_click(lambda e: model.clear_annotation())
         subscribe(model.timeline, "frame", "annotation", while_playing(model.timeline, self.update_state), model.status)
-        # while playing, at most every 2 s; and where playback stops
+        # not while playing; where playback stops
         subscribe(model.timeline, "playing", "annotation", lambda: None if model.timeline.playing else self.update_state(),
                   model.status)
         subscribe(model, ("selected", "method", "data"), "annotation", self.update_methods, model.status)

@@ -249,10 +249,12 @@ class Dashboard:
         t0 = time.perf_counter()
         tl = self.model.timeline
         with hold():
-            if at is not None and key in ("at", "end", " "):
+            if at is not None and key in ("at", "end", " ", "play"):
                 tl.set_frame(at)                    # where the page's playback is
                 if key == "end":
                     tl.pause()
+                if key == "play":                   # the page plays from ``at`` already
+                    tl.play()
                 if key == " ":
                     self.model.key(key, n)
             elif key in ("at", "end"):

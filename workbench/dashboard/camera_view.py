@@ -37,7 +37,7 @@ class CameraView(PreSent):
         self.image.on_missing(self._missing)
         self.feed = Feed()
         self._last = None
-        self._gate = Gate(model.timeline)          # the caption, while playing: every 2 s
+        self._gate = Gate(model.timeline)          # the caption: not while playing
         subscribe(model.timeline, "frame", "camera view", self.update, model.status)
         subscribe(model.timeline, "playing", "camera view", self.update, model.status)
         subscribe(model, ("selected", "camera", "method", "data"), "camera view", self.changed, model.status)
@@ -77,7 +77,8 @@ class CameraView(PreSent):
         m = self.model
         t = m.frame
         if t in self.feed.sent and t in self.feed.info:
-            self.image.cue(t, self.feed.gen)               # the browser has this picture
+            if not m.timeline.playing:                     # (while playing the page shows its own)
+                self.image.cue(t, self.feed.gen)           # the browser has this picture
         else:
             (jpeg, alt), self.feed.info[t] = self.make(t)
             self.image.show(jpeg, t, alt=alt, gen=self.feed.gen)

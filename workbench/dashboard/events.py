@@ -107,10 +107,11 @@ def subscribe(source: Observable, events, what: str, fn: Callable, report: Calla
         source.connect(name, on_event, last=last)
 
 
-def while_playing(timeline, fn: Callable, every_s: float = 2.0) -> Callable:
+def while_playing(timeline, fn: Callable, every_s: float = float("inf")) -> Callable:
     """``fn`` for a timeline's ``frame`` event that, while it plays, runs at most every
-    ``every_s`` seconds (a side panel need not redraw 25 times a second); connect ``fn``
-    to the ``playing`` event too, for the frame where playback stops.
+    ``every_s`` seconds (by default not at all: a side panel's rewrite lays the whole page
+    out again in the browser, up to half a second on a loaded box); connect ``fn`` to the
+    ``playing`` event too, for the frame where playback stops.
 
     Examples
     --------
@@ -136,10 +137,11 @@ def while_playing(timeline, fn: Callable, every_s: float = 2.0) -> Callable:
 
 
 class Gate:
-    """While a timeline plays, true at most every ``every_s`` seconds (a caption need not
-    be rewritten 25 times a second: each rewrite lays out every plot of the page again in
-    the browser, Chromium's profiler);
-    always true when paused.
+    """While a timeline plays, true at most every ``every_s`` seconds, by default never (a
+    caption's rewrite lays out every plot of the page again in the browser: 0.2 to 0.5 s
+    of the page's main thread at load 8 in Chromium's performance trace, a freeze of the
+    playback); always true when paused (and so where playback stops, on the timeline's
+    ``playing`` event).
 
     Examples
     --------
@@ -152,7 +154,7 @@ class Gate:
     False
     """
 
-    def __init__(self, timeline, every_s: float = 2.0):
+    def __init__(self, timeline, every_s: float = float("inf")):
         self.timeline = timeline
         self.every_s = float(every_s)
         self._last = -1e9

@@ -161,7 +161,7 @@ class MatchingView:
         self._track = None
         self._table = None                 # per frame: the emission crop's window (t0, t1, s0, s1, low, high)
         self._titles = None
-        self._gate = Gate(model.timeline)          # the caption and title, while playing: every 2 s
+        self._gate = Gate(model.timeline)          # the caption and title: not while playing
         subscribe(model.timeline, "frame", "matching", self.update_frame, model.status)
         subscribe(model.timeline, "playing", "matching", self.update_frame, model.status)
         subscribe(model, ("selected", "method", "data"), "matching", self.update_track, model.status)
@@ -263,9 +263,12 @@ class MatchingView:
         tl.set_frame(int(min(max(np.floor(frame), 0), tl.n_frames - 1)))
 
     def update_frame(self) -> None:
-        """Frame step: move the markers, recrop the emission."""
+        """Frame step: move the markers, recrop the emission (not while the page plays: it
+        moves them itself; where playback stops, the ``playing`` event)."""
         m = self.model
         t = m.frame
+        if m.timeline.playing:
+            return
         if self._track is None:
             self.cap.object = caption(f"frame {t}", t, "wb-matching-caption")
             return

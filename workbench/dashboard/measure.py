@@ -1,7 +1,7 @@
 """The dashboard's latency: time from a frame step until each panel shows the new frame's content.
 
     python -m workbench.dashboard.measure SESSION [--steps 10] [--play 4] [--viewport 1600x1000]
-                                          [--in-place] [--log FILE] [--json]
+                                          [--in-place] [--log FILE] [--trace FILE] [--json]
 
 Copies ``SESSION`` to a temporary folder (``--in-place``: serve it as it is), serves it with
 ``workbench serve`` on a free loopback port, opens it in Debian's Chromium (Playwright) and:
@@ -15,15 +15,19 @@ Copies ``SESSION`` to a temporary folder (``--in-place``: serve it as it is), se
   not on every frame). Attributes such as ``data-frame`` are not looked at. A panel whose
   content has not changed after 15 s counts as unchanged for that step;
 - plays from the first frame (space) for ``--play`` seconds or until playback stops at the
-  last frame, and counts the distinct pictures the camera view and the 3-D view showed:
-  ``play_fps`` is the smaller of the two rates.
+  last frame (the page's play state, ``window.__wbHub.playing``), and counts the distinct
+  pictures the camera view and the 3-D view showed: ``play_fps`` is the smaller of the two
+  rates.
 
 The last line of stdout (with ``--json``) is one JSON object: ``step_ms_median``,
 ``step_ms_p95`` (ms, over the steps, each the time of its slowest panel),
 ``panels_changed`` ({camera, 3d, pose, psi, emission, lambda}: True when the panel's
 content changed on every step), ``play_fps``; and, for the record, ``panel_ms_median``
 per panel, ``samples_ms``, ``load_s``, ``steps``, ``timeline_fps`` (frames the timeline
-advanced a second while playing), ``session``. The box is shared: compare figures within
+advanced a second while playing), ``play_s`` (the seconds counted over),
+``buffered_at_play`` (frames each pre-sent buffer held when playback began: the page plays
+only those), ``session``.
+``--trace FILE`` writes a Chromium performance trace of the playback. The box is shared: compare figures within
 one run.
 """
 
@@ -120,10 +124,11 @@ async ([key, timeoutMs]) => {
 """.replace("CONTENT", CONTENT_JS.strip())
 
 _PLAY_JS = """
-async ([seconds, findAllSrc]) => {
+async ([seconds]) => {
   const C = CONTENT;
-  const findAll = eval(findAllSrc);
-  const playing = () => { const i = findAll('.wb-timeline-info')[0]; return !!i && i.textContent.includes('playing'); };
+  // the page's own play state (its frame hub): the timeline's text is rendered inside a
+  // shadow root, and rewritten only when playback stops
+  const playing = () => !!(window.__wbHub && window.__wbHub.playing);
   let last = {camera: C.camera(), '3d': C['3d']()}, changes = {camera: 0, '3d': 0};
   const press = () => document.dispatchEvent(new KeyboardEvent('keydown', {key: ' ', bubbles: true, composed: true}));
   press();
@@ -142,9 +147,24 @@ async ([seconds, findAllSrc]) => {
 """.replace("CONTENT", CONTENT_JS.strip())
 
 
+TRACE_CATEGORIES = ["devtools.timeline", "disabled-by-default-devtools.timeline",
+                    "disabled-by-default-devtools.timeline.frame", "toplevel", "v8.execute", "blink", "cc", "gpu",
+                    "disabled-by-default-v8.cpu_profiler"]
+"""Chromium trace categories of ``--trace``: the main thread's tasks, the frames, the GPU
+process, and JavaScript samples (what DevTools' performance panel shows)."""
+
+
+_BUFFERED_JS = """(f) => { const n = (e) => e ? +(e.dataset.buffered || 0) : null; const fa = eval(f);
+  return {camera: n(fa('img.wb-camera')[0]), '3d': n(fa('canvas.wb-3d')[0]), pose: n(fa('canvas.wb-pose')[0])}; }"""
+
+
 def measure(session: str | Path, steps: int = 10, play_s: float = 4.0, viewport=(1600, 1000), log=None,
-            in_place: bool = False, timeout_ms: float = 15000.0) -> dict:
+            in_place: bool = False, timeout_ms: float = 15000.0, trace: str | Path | None = None) -> dict:
     """Serve ``session`` and measure the steps and the playback in Chromium (see the module docstring).
+
+    ``trace``: a file for a Chromium performance trace of the playback (JSON, DevTools'
+    performance panel opens it; tracing slows the page, so ``play_fps`` of such a run is
+    lower).
 
     Returns
     -------
@@ -182,7 +202,12 @@ def measure(session: str | Path, steps: int = 10, play_s: float = 4.0, viewport=
             wait_frame(page, 0, timeout_ms=60000)
             page.wait_for_timeout(500)
             f0 = current_frame(page)
-            play = page.evaluate(_PLAY_JS, [float(play_s), FIND_ALL_JS])
+            buffered = page.evaluate(_BUFFERED_JS, FIND_ALL_JS)
+            if trace:
+                browser.start_tracing(page=page, path=str(trace), categories=TRACE_CATEGORIES)
+            play = page.evaluate(_PLAY_JS, [float(play_s)])
+            if trace:
+                browser.stop_tracing()
             page.wait_for_timeout(800)
             f1 = current_frame(page)
             browser.close()
@@ -194,6 +219,7 @@ def measure(session: str | Path, steps: int = 10, play_s: float = 4.0, viewport=
             "samples_ms": [round(s, 1) for s in samples],
             "timeline_fps": round((f1 - f0) / max(play["seconds"], 1e-9), 1),
             "panels_changed": {k: all(v is not None for v in per[k]) for k in PANELS},
+            "play_s": round(play["seconds"], 2), "buffered_at_play": buffered,
             "play_fps": round(min(play["camera"], play["3d"]), 1)}
 
 
@@ -205,6 +231,7 @@ def main(argv=None) -> int:
     p.add_argument("--viewport", default="1600x1000", help="browser window WxH (default 1600x1000)")
     p.add_argument("--in-place", action="store_true", help="serve the session itself, not a copy")
     p.add_argument("--log", default=None, help="server log file")
+    p.add_argument("--trace", default=None, help="write a Chromium performance trace of the playback to this file")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     a = p.parse_args(argv)
     if a.steps < 1:
@@ -217,7 +244,7 @@ def main(argv=None) -> int:
         p.error(f"--viewport must be WxH, e.g. 1600x1000, not {a.viewport!r}")
     if not (Path(a.session) / "session.json").is_file():
         p.error(f"{a.session}: no session.json there (not a session folder)")
-    r = measure(a.session, a.steps, a.play, (vw, vh), log=a.log, in_place=a.in_place)
+    r = measure(a.session, a.steps, a.play, (vw, vh), log=a.log, in_place=a.in_place, trace=a.trace)
     ch = ", ".join(k for k, v in r["panels_changed"].items() if not v)
     print(f"{r['session']}: page loaded in {r['load_s']:.1f} s; step until every panel's content changed: median "
           f"{r['step_ms_median']:.0f} ms, p95 {r['step_ms_p95']:.0f} ms over {r['steps']} steps; playback "

@@ -157,6 +157,7 @@ class TimelineLanes:
         self.panel = pn.Column(self.pane, self.cursor_js, sizing_mode="stretch_width")
         self._ids: list[int] = []
         subscribe(model.timeline, "frame", "lanes", self.update_frame, model.status)
+        subscribe(model.timeline, "playing", "lanes", self.update_frame, model.status)
         subscribe(model, ("data", "annotations", "method"), "lanes", self.update, model.status)
         subscribe(model, "selected", "lanes", self.update_selected, model.status)
 
@@ -202,4 +203,7 @@ class TimelineLanes:
             self.sel.data = {"left": [], "right": [], "bottom": [], "top": []}
 
     def update_frame(self) -> None:
-        self.cursor.location = self.model.frame + 0.5
+        """The cursor to the frame (not while the page plays: it moves the cursor itself;
+        where playback stops, the ``playing`` event)."""
+        if not self.model.timeline.playing:
+            self.cursor.location = self.model.frame + 0.5

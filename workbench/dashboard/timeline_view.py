@@ -27,7 +27,8 @@ class TimelineView:
         T = tl.n_frames
         self.first = pn.widgets.Button(name="|◀◀", width=54, description="first frame of the range")
         self.prev = pn.widgets.Button(name="◀", width=44, description="previous frame (←)")
-        self.play = pn.widgets.Button(name="play", width=84, button_type="primary", description="play / pause (space)")
+        self.play = pn.widgets.Button(name="play", width=84, button_type="primary", description="play / pause (space)",
+                                      css_classes=["wb-play"])
         self.next = pn.widgets.Button(name="▶", width=44, description="next frame (→)")
         self.last = pn.widgets.Button(name="▶▶|", width=54, description="last frame of the range")
         self.slider = pn.widgets.IntSlider(name="frame", start=0, end=max(T - 1, 1), value=tl.frame, width=420,
@@ -44,11 +45,12 @@ class TimelineView:
         self.slider.param.watch(lambda e: tl.set_frame(e.new), "value_throttled" if False else "value")
         self.loop.param.watch(lambda e: tl.set_loop(*self.loop_range.value, enabled=e.new), "value")
         self.loop_range.param.watch(lambda e: tl.set_loop(*e.new), "value")
-        # while playing, the slider and the frame number every 2 s (each rewrite lays
-        # the page out again in the browser; the page writes the frame number); every change when paused
+        # while playing, nothing (each rewrite lays the page out again in the browser, up to
+        # half a second on a loaded box: the page writes the frame number, the play state and
+        # the button's label itself); every change when paused, and where playback stops
         self._gate = Gate(tl)
         subscribe(tl, "frame", "timeline", lambda: self.sync() if self._gate() else None, model.status)
-        tl.connect("playing", lambda playing: self.sync())
+        tl.connect("playing", lambda playing: None if playing else self.sync())
         tl.connect("loop", lambda start, stop, enabled: self.sync())
         self.panel = pn.FlexBox(self.first, self.prev, self.play, self.next, self.last, self.slider, self.info,
                                 self.loop, self.loop_range, flex_wrap="wrap", sizing_mode="stretch_width",
@@ -60,14 +62,14 @@ class TimelineView:
         state = "playing" if tl.playing else "paused"
         return (f'<div style="font-size:14px;padding-top:6px"><b class="wb-frame-number" data-frame="{tl.frame}">'
                 f'frame {tl.frame}</b> / {tl.n_frames - 1} &nbsp; {tl.time_s:.2f} s &nbsp;'
-                f'<span style="color:#666">{state}</span></div>')
+                f'<span class="wb-play-state" style="color:#666">{state}</span></div>')
 
     def sync(self) -> None:
         """Show the timeline's state (after every frame change, play / pause, loop change)."""
         tl = self.model.timeline
         if self.slider.value != tl.frame:
             self.slider.value = tl.frame
-        self.play.name = "pause" if tl.playing else "play"
+        # the label while playing is the page's ("pause"); the server's stays "play"
         if self.loop.value != tl.loop_enabled:
             self.loop.value = tl.loop_enabled
         if tuple(self.loop_range.value) != (tl.loop_start, tl.loop_stop):

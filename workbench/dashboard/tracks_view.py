@@ -50,7 +50,7 @@ class TracksView:
         self.delete.on_click(lambda e: self._do("delete"))
         self.undo.on_click(lambda e: self._undo())
         subscribe(model.timeline, "frame", "tracks", while_playing(model.timeline, self.update_list), model.status)
-        # while playing, at most every 2 s; and where playback stops
+        # not while playing; where playback stops
         subscribe(model.timeline, "playing", "tracks", lambda: None if model.timeline.playing else self.update_list(),
                   model.status)
         subscribe(model, ("selected", "method", "data", "annotations"), "tracks", self.update_list, model.status)

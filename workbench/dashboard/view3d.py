@@ -11,7 +11,7 @@ from workbench.dashboard.events import Gate, subscribe
 from workbench.dashboard.feed import Feed, PreSent
 from workbench.dashboard.scene import SELECTED
 from workbench.dashboard.timeline_view import caption
-from workbench.dashboard.webgl import GLView, bone_prisms, frustum_lines, lines_actor, mesh_actor, orbit_view
+from workbench.dashboard.webgl import GLView, bone_prisms, fit_view, frustum_lines, lines_actor, mesh_actor, orbit_view
 
 __all__ = ["SceneView", "PoseView", "SCENE_SIZE", "POSE_SIZE", "scene_actors", "pose_actors", "LEFT", "RIGHT",
            "DIM"]
@@ -130,7 +130,10 @@ class SceneView(PreSent):
         self.level = pn.widgets.RadioButtonGroup(options=["coarse", "fine"], value="coarse", width=110,
                                                  css_classes=["wb-3d-level"], button_type="light")
         self.frusta = pn.widgets.Checkbox(name="cameras", value=True, width=75)
-        self.reset = pn.widgets.Button(name="reset view", width=80, css_classes=["wb-3d-reset"])
+        self.reset = pn.widgets.Button(name="players", width=64, css_classes=["wb-3d-reset"],
+                                       description="the view over every track (the default)")
+        self.fit = pn.widgets.Button(name="fit all", width=60, css_classes=["wb-3d-fit"],
+                                     description="the view over every track and every camera's frustum")
         self.view = GLView(css_name="wb-3d", width=size[0], height=size[1])
         self.cap = pn.pane.HTML("", width=size[0])
         self._token = 0
@@ -139,17 +142,18 @@ class SceneView(PreSent):
         self.level.param.watch(lambda e: self.changed(), "value")
         self.frusta.param.watch(lambda e: self.changed(), "value")
         self.reset.on_click(lambda e: self._aim(force=True))
+        self.fit.on_click(lambda e: self.fit_all())
         self.view.on_pick(self._pick)
         self.view.on_missing(self._missing)
         self.feed = Feed()
-        self._gate = Gate(model.timeline)          # the caption, while playing: every 2 s
+        self._gate = Gate(model.timeline)          # the caption: not while playing
         subscribe(model.timeline, "frame", "3-D view", self.update, model.status)
         subscribe(model.timeline, "playing", "3-D view", self.update, model.status)
         subscribe(model, ("selected", "method"), "3-D view", self.changed, model.status)
         subscribe(model, "data", "3-D view", self._new_data, model.status)
         self.panel = pn.Column(
             pn.pane.HTML("<b>3-D: hulls, proxies, cameras</b>", width=size[0]),
-            pn.Row(self.level, self.frusta, self.follow, self.reset, width=size[0]),
+            pn.Row(self.level, self.frusta, self.follow, self.reset, self.fit, width=size[0]),
             self.view, self.cap, width=size[0] + 10)
 
     def _pick(self, track_id: int) -> None:
@@ -185,6 +189,22 @@ class SceneView(PreSent):
         self._bounds = (lo, hi)
         self.view.view = orbit_view((c[0], c[1], 0.9), -65, 35, r / np.tan(np.deg2rad(15)) * 0.8, token=self._token)
 
+    def fit_all(self) -> dict:
+        """Point the orbit over every track and every camera's frustum (the cameras stand
+        outside the default view, which is over the players); returns the orbit."""
+        m = self.model
+        tr = m.tracks
+        pts = [np.zeros((0, 3))] if tr is None else [tr.centroid.reshape(-1, 3)]
+        for c in range(m.session.n_cameras):
+            try:
+                pts.append(frustum_lines(m.session.camera(c, m.frame), depth=2.5)[0])
+            except Exception:             # a camera without a calibration at this frame
+                continue
+        self._token += 1
+        v = fit_view(np.vstack(pts), -65, 35, 30.0, aspect=self.size[0] / self.size[1], token=self._token)
+        self.view.view = v
+        return v
+
     def changed(self) -> None:
         """What the actors show changed (selection, method, data, level, frusta): the
         browser's pre-sent actors are stale; redraw."""
@@ -219,7 +239,8 @@ class SceneView(PreSent):
         if self.follow.value:
             self._aim()
         if t in self.feed.sent and t in self.feed.info:
-            self.view.cue(t, self.feed.gen)                # the browser has this frame's actors
+            if not m.timeline.playing:                     # (while playing the page shows its own)
+                self.view.cue(t, self.feed.gen)            # the browser has this frame's actors
         else:
             actors, self.feed.info[t] = self.make(t)
             self.view.show(actors, t, gen=self.feed.gen)
@@ -249,7 +270,7 @@ class PoseView(PreSent):
                                pn.Spacer(height=31), self.view, self.cap, width=size[0] + 10)
         self.view.on_missing(self._missing)
         self.feed = Feed()
-        self._gate = Gate(model.timeline)          # the caption, while playing: every 2 s
+        self._gate = Gate(model.timeline)          # the caption: not while playing
         subscribe(model.timeline, "frame", "pose view", self.update, model.status)
         subscribe(model.timeline, "playing", "pose view", self.update, model.status)
         subscribe(model, ("selected", "method", "data"), "pose view", self.changed, model.status)
@@ -283,7 +304,8 @@ class PoseView(PreSent):
         m = self.model
         t = m.frame
         if t in self.feed.sent and t in self.feed.info:
-            self.view.cue(t, self.feed.gen)                # the browser has this frame's actors
+            if not m.timeline.playing:                     # (while playing the page shows its own)
+                self.view.cue(t, self.feed.gen)            # the browser has this frame's actors
         else:
             actors, self.feed.info[t] = self.make(t)
             self.view.show(actors, t, gen=self.feed.gen)

@@ -30,7 +30,8 @@ import param
 
 from workbench.dashboard.widgets import BUFFER_CAP, HUB_JS
 
-__all__ = ["GLView", "mesh_actor", "lines_actor", "bone_prisms", "frustum_lines", "orbit_view"]
+__all__ = ["GLView", "mesh_actor", "lines_actor", "bone_prisms", "frustum_lines", "orbit_view", "fit_view",
+           "project"]
 
 
 def _b64(a: np.ndarray, dtype) -> str:
@@ -175,6 +176,64 @@ def orbit_view(target, azimuth_deg: float, elevation_deg: float, distance: float
             "distance": float(distance), "fov": float(fov_deg), "token": int(token), "keep_orbit": bool(keep_orbit)}
 
 
+def fit_view(points, azimuth_deg: float = -65.0, elevation_deg: float = 35.0, fov_deg: float = 30.0,
+             aspect: float = 1.0, margin: float = 1.05, token: int = 0) -> dict:
+    """The orbit (:func:`orbit_view`) from which every one of ``points`` is in view: aimed at
+    the centre of their bounding box, at the distance where the sphere around it fits the
+    view's narrower half-angle.
+
+    Parameters
+    ----------
+    points : ndarray, shape (N, 3)
+        World metres (non-finite rows are left out).
+    azimuth_deg, elevation_deg : float
+        Direction of the eye from the target, degrees.
+    fov_deg : float
+        Vertical field of view, degrees (the view's ``fov``).
+    aspect : float
+        Canvas width / height.
+    margin : float
+        Factor on the distance (1: the sphere touches the view's edges).
+
+    Examples
+    --------
+    >>> P = np.array([[0, 0, 0], [40, 0, 10], [-30, 25, 12], [5, -30, 8]], float)
+    >>> v = fit_view(P, aspect=440 / 300)
+    >>> ndc = project(v, P, aspect=440 / 300)
+    >>> bool((np.abs(ndc[:, :2]) <= 1).all() and (ndc[:, 2] > -1).all() and (ndc[:, 2] < 1).all())
+    True
+    """
+    P = np.asarray(points, float).reshape(-1, 3)
+    P = P[np.isfinite(P).all(1)]
+    if len(P) == 0:
+        P = np.zeros((1, 3))
+    c = 0.5 * (P.min(0) + P.max(0))
+    r = max(float(np.linalg.norm(P - c, axis=1).max()), 0.5)
+    half = np.deg2rad(fov_deg) / 2
+    half = min(half, np.arctan(np.tan(half) * max(float(aspect), 1e-6)))
+    return orbit_view(c, azimuth_deg, elevation_deg, margin * r / np.sin(half), fov_deg, token=token)
+
+
+def project(view: dict, points, aspect: float = 1.0) -> np.ndarray:
+    """Normalised device coordinates (N, 3) of world ``points`` in a :class:`GLView` with
+    orbit ``view`` (:func:`orbit_view`): the page's eye, look-at and perspective (near and
+    far planes at 0.02 and 50 times the distance); in view when x, y, z are all in -1..1."""
+    t = np.asarray(view["target"], float)
+    a, e, d = np.deg2rad(view["azimuth"]), np.deg2rad(view["elevation"]), float(view["distance"])
+    eye = t + d * np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+    z = (eye - t) / np.linalg.norm(eye - t)
+    x = np.cross([0.0, 0.0, 1.0], z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    P = np.asarray(points, float).reshape(-1, 3) - eye
+    cam = np.stack([P @ x, P @ y, P @ z], 1)
+    n, f = 0.02 * d, 50.0 * d
+    ft = 1.0 / np.tan(np.deg2rad(view["fov"]) / 2)
+    w = -cam[:, 2]
+    return np.stack([ft / aspect * cam[:, 0] / w, ft * cam[:, 1] / w,
+                     ((f + n) / (n - f) * cam[:, 2] + 2 * f * n / (n - f)) / w], 1)
+
+
 class GLView(pn.custom.JSComponent):
     """A WebGL view of named actors (see the module docstring).
 
@@ -272,12 +331,16 @@ class GLView(pn.custom.JSComponent):
       const actors = new Map();       // name -> GPU buffers, re-filled in place
       const orbit = {target: [0, 0, 1], az: -65, el: 30, dist: 20, fov: 30};
       let token = null, frame = -1;
+      // an actor's base64 text decoded once, when it arrives (not when its frame is shown
+      // while playing: 10 to 20 ms a frame), and dropped
+      const prep = (a) => {
+        if (a && a._Q === undefined && a.pos !== undefined) {
+          a._Q = decode(a.pos, Uint16Array); a._I = indices(a); delete a.pos; delete a.idx; } };
       const put = (name, a) => {
         let g = actors.get(name);
         if (!g) { g = {vbo: gl.createBuffer(), nbo: gl.createBuffer(), ibo: gl.createBuffer()}; actors.set(name, g); }
         if (g.src !== a) {
-          if (a._Q === undefined) {     // decoded once (the base64 text dropped), kept with the actor
-            a._Q = decode(a.pos, Uint16Array); a._I = indices(a); delete a.pos; delete a.idx; }
+          prep(a);
           const Q = a._Q, I = a._I;
           gl.bindBuffer(gl.ARRAY_BUFFER, g.vbo); gl.bufferData(gl.ARRAY_BUFFER, Q, gl.DYNAMIC_DRAW);
           if (!flat) { const P = points(Q, a.q); gl.bindBuffer(gl.ARRAY_BUFFER, g.nbo);
@@ -295,6 +358,7 @@ class GLView(pn.custom.JSComponent):
       const keep = (g, f, a) => {
         if (g < gen) return false;
         if (g > gen) { buf.clear(); gen = g; canvas.dataset.gen = String(g); }
+        for (const x of Object.values(a || {})) prep(x);
         buf.set(f, a);
         canvas.dataset.buffered = String(buf.size);
         if (buf.size > CAP) {
@@ -442,7 +506,9 @@ class GLView(pn.custom.JSComponent):
           return; }
         const a = buf.get(f); if (a === undefined) return;
         canvas.dataset.seek = String(f);   // drawn from the buffer (at the next animation frame)
-        current = a; frame = f; sync(); redraw(); };
+        current = a; frame = f; sync();
+        // while the page plays, seek runs in its animation frame: drawn now, not one frame later
+        if (hub.playing) draw(); else redraw(); };
       hub.subs.add(seek);
       model.on('msg:custom', (msg) => {
         if (!msg || !msg.frames) return;

@@ -86,16 +86,26 @@ class KeyListener(pn.custom.JSComponent):
       // queued); the server hears where playback is four times a second (it pre-sends the
       // frames ahead) and where it ended
       let play = null, numbers = null;
-      // the timeline's frame number, written by the page while it plays (the server's
-      // rewrite would lay the page out again); the server's next rewrite replaces it
-      const number = (f) => {
+      // the timeline's frame number, play state and play button, written by the page while
+      // it plays (the server's rewrites would lay the page out again, a freeze of up to half a
+      // second on a loaded box); the server rewrites them when playback stops
+      const number = (f, state) => {
         if (!numbers || numbers.some(e => !e.isConnected)) {
           numbers = [];
-          const walk = (root) => { numbers.push(...root.querySelectorAll('.wb-frame-number'));
-            for (const e of root.querySelectorAll('*')) if (e.shadowRoot) walk(e.shadowRoot); };
+          const walk = (root) => {
+            numbers.push(...root.querySelectorAll('.wb-frame-number, .wb-play-state'));
+            for (const e of root.querySelectorAll('*')) if (e.shadowRoot) {
+              if (e.classList.contains('wb-play')) numbers.push(...e.shadowRoot.querySelectorAll('button'));
+              walk(e.shadowRoot); } };
           walk(document);
         }
-        for (const e of numbers) { e.textContent = 'frame ' + f; e.dataset.frame = String(f); }
+        for (const e of numbers) {
+          if (e.classList.contains('wb-frame-number')) {
+            if (f !== null) { e.textContent = 'frame ' + f; e.dataset.frame = String(f); } }
+          else if (state !== undefined) {
+            if (e.tagName === 'BUTTON') e.textContent = state === 'playing' ? 'pause' : 'play';
+            else e.textContent = state; }
+        }
       };
       const tick = () => {
         if (!play) return;
@@ -108,11 +118,17 @@ class KeyListener(pn.custom.JSComponent):
         if (now - play.sent > 250) { play.sent = now; model.send_msg({key: 'at', n: 1, at: due}); }
         requestAnimationFrame(tick);
       };
-      const start = () => { if (play) return; const f = model.frame;
+      // f: the frame to play from (the server's when it started playback)
+      const start = (f) => { if (play) return; if (f === undefined) f = model.frame;
         play = {t0: performance.now(), f0: f, sent: performance.now()}; local = f; hub.playing = true;
-        requestAnimationFrame(tick); };
-      const stop = () => { play = null; hub.playing = false; };
-      model.on('playing', () => { if (model.playing) start(); else if (play) stop(); });
+        number(null, 'playing'); requestAnimationFrame(tick); };
+      // where playback stops, every panel shows that frame (the plots' markers, which move
+      // at most five times a second while playing, too)
+      const stop = () => { if (!play) return; play = null; hub.playing = false; number(null, 'paused');
+        hub.seek(local); hub.target = null; };
+      // the server paused (the play button): the page stops where it is, and says where
+      model.on('playing', () => { if (model.playing) start();
+        else if (play) { const at = local; stop(); model.send_msg({key: 'at', n: 1, at: at}); } });
       if (model.playing) start();
       const handler = (e) => {
         if (e.ctrlKey || e.metaKey || e.altKey) return;
@@ -129,6 +145,14 @@ class KeyListener(pn.custom.JSComponent):
           const at = local; stop();
           if (e.key === ' ') { model.send_msg({key: ' ', n: 1, at: at}); return; }
           model.send_msg({key: 'at', n: 1, at: at});
+        } else if (e.key === ' ' && !inflight && pending === 0 && local >= 0) {
+          // space while paused: the page plays at once from its buffers (from the start when
+          // at the end), the server hears where from
+          const lo = model.lo, hi = model.hi;
+          const f = local >= hi && !model.loop ? lo : local;
+          start(f); hub.seek(f); hub.target = null; number(f);
+          model.send_msg({key: 'play', n: 1, at: f});
+          return;
         }
         if (d !== 0) predict(d);
         if (d !== 0 && inflight) { pending += d; return; }
@@ -352,7 +376,8 @@ class BokehCursor(pn.custom.JSComponent):
     sources whose ``x`` / ``x1`` columns mark the window's left and right edges, and
     ``"table"`` per frame ``[t0, t1, s0, s1, low, high]`` (the window's frames and states,
     inclusive, and the colour range) with ``"titles"`` per frame. The server sets the same
-    values when it answers. While the page plays, the markers move five times a second."""
+    values when it answers (the page's changes are not echoed to it). While the page plays,
+    the markers move five times a second, and the emission crop follows where it stops."""
 
     spans = param.List(default=[])
     emission = param.Dict(default={})
@@ -361,31 +386,38 @@ class BokehCursor(pn.custom.JSComponent):
     export function render({ model, el, view }) {
       HUB
       const get = (id) => { const d = view.model.document; return d ? d.get_model_by_id(id) : null; };
+      // every change is the page's own (sync: false): not echoed to the server, which sets
+      // the same values when it answers (and where playback stops)
+      const put = (m, attrs) => m.setv(attrs, {sync: false});
       const column = (src, changes) => {
         const isMap = src.data instanceof Map;
         const out = isMap ? new Map(src.data) : Object.assign({}, src.data);
         for (const [k, v] of Object.entries(changes)) isMap ? out.set(k, v) : (out[k] = v);
-        src.data = out;
+        put(src, {data: out});
       };
-      // while the page plays, the markers move five times a second (each move re-renders a
-      // plot, more than the pictures cost); every step when paused
+      // while the page plays, the markers (overlays: a cheap repaint) move five times a second,
+      // and the emission crop stays (new ranges lay the plot's axes out again and a new colour
+      // range recolours the whole image: 50 to 250 ms each in Chromium's trace at load 8); it
+      // follows where playback stops; every step when paused
       let last = 0;
       const seek = (f) => {
         if (f === null) return;           // the server's values are the ones shown
         const now = performance.now();
         if (hub.playing && now - last < 200) return;
         last = now;
-        for (const [id, off] of model.spans || []) { const s = get(id); if (s) s.location = f + off; }
+        for (const [id, off] of model.spans || []) { const s = get(id); if (s) put(s, {location: f + off}); }
         const e = model.emission || {};
         const row = e.table ? e.table[f] : null;
         if (!row) return;
+        const sp = get(e.span);
+        if (sp) put(sp, {location: f + 0.5});
+        if (hub.playing) return;
         const [t0, t1, s0, s1, lo, hi] = row;
-        const xr = get(e.x_range), yr = get(e.y_range), mp = get(e.mapper), sp = get(e.span), ti = get(e.title);
-        if (mp) mp.setv({low: lo, high: hi});
-        if (xr) xr.setv({start: t0, end: t1 + 1});
-        if (yr) yr.setv({start: s0, end: s1 + 1});
-        if (sp) sp.location = f + 0.5;
-        if (ti && e.titles) ti.text = e.titles[f];
+        const xr = get(e.x_range), yr = get(e.y_range), mp = get(e.mapper), ti = get(e.title);
+        if (mp) put(mp, {low: lo, high: hi});
+        if (xr) put(xr, {start: t0, end: t1 + 1});
+        if (yr) put(yr, {start: s0, end: s1 + 1});
+        if (ti && e.titles) put(ti, {text: e.titles[f]});
         for (const id of e.scissors || []) {
           const src = get(id); if (!src) continue;
           const n = src.get_length ? (src.get_length() || 0) : 0;
