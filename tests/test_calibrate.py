@@ -242,6 +242,31 @@ def test_a_blurred_window_neither_loses_nor_reinitialises_the_camera(texture, mo
     assert max(err) <= 3.0 and max(err[7:]) <= 0.5, err
 
 
+def test_a_camera_lost_as_its_sharpness_drops_for_good_is_found_again(texture, model):
+    from workbench.capture.calibrate_track import _rotated, track_camera
+
+    # frame 2 on: the camera has turned 7 degrees (a whip pan) and its picture is darker to the
+    # end (a change of light: the gradients, so the sharpness, fall to 35 %), so every frame
+    # from 2 reads as blurred. It is held through `max_blur_hold` of them (no wide search in a
+    # blur), then that sharpness is its new reference and the wide search finds it again.
+    # Before the cap it was held to the end, 62 px off.
+    hold = 3
+    turned = _rotated(TRUE, np.deg2rad(7.0), np.deg2rad(1.0), 1.05)
+    rng = np.random.default_rng(1)
+    sharp, dark = (np.clip(_render(c, texture) + rng.normal(0.0, 3.0, (H, W, 3)), 0, 255).astype(np.uint8)
+                   for c in (TRUE, turned))
+    images = [sharp, sharp] + [(dark * 0.6).astype(np.uint8)] * (hold + 4)
+    tr = track_camera(lambda t: (images[t], None), TRUE, model, kind="operator", n_frames=len(images),
+                      max_blur_hold=hold)
+    status = [f.status for f in tr.frames]
+    frames = [f.as_dict() for f in tr.frames]
+    assert status == ["refined"] * 2 + ["interpolated"] * hold + ["reinitialised"] + ["refined"] * 3, frames
+    assert all("motion blur" in f.note for f in tr.frames[2:2 + hold]), frames
+    assert "new reference" in tr.frames[2 + hold].note, frames
+    for t in range(2 + hold, len(images)):
+        assert _error_px(turned, tr.cameras.at(t), model)[0] <= 0.5, (t, frames)
+
+
 def test_a_reinitialisation_must_explain_the_line_pixels(frame, model):
     from workbench.capture.calibrate_track import EXPLAINED_RATIO, _rotated, explained
 

@@ -197,6 +197,40 @@ def test_study_conditions_makes_a_session_once_then_reuses_it(tmp_path, monkeypa
     remade = make_conditions(tmp_path, ["base"], base={**base, "seed": 2}, workers=1, log=lines.append)
     assert remade[0]["made"] and any("cannot be reused" in line for line in lines), lines
     assert open_session(remade[0]["session"]).meta["study_condition"] == "base"
+    # a session the study did not make is never overwritten
+    from workbench.errors import DataError
+
+    s = open_session(remade[0]["session"])
+    del s.meta["study_condition_doc"]
+    s.save()
+    with pytest.raises(DataError, match="study_condition_doc.*not overwritten"):
+        make_conditions(tmp_path, ["base"], base={**base, "seed": 2}, workers=1)
+    assert open_session(remade[0]["session"]).meta["study_condition"] == "base"
+
+
+def test_two_sessions_of_one_condition_keep_a_row_each_in_the_gain_table():
+    from types import SimpleNamespace
+
+    from workbench.study.boost import condition_names
+    from workbench.study.report import gain_table
+
+    # the base of seed 4 and of seed 5: one name, two folders
+    sessions = [SimpleNamespace(meta={"study_condition": "base"}, name="base", path=Path(f"/s{k}/sessions/base"))
+                for k in (4, 5)] + [SimpleNamespace(meta={}, name="other", path=Path("/o"))]
+    names = condition_names(sessions)
+    assert names == ["base (/s4/sessions/base)", "base (/s5/sessions/base)", "other"]
+
+    def rows(name, a, b):
+        m = {"shape": {"in_library_hit_rate": 0.5}, "action": {"in_library_hit_rate": a}}
+        return [{"name": name, "variant": "stored (b=1.2)", "judged_in_library": 10,
+                 "methods": {**m, "action+pose": {"in_library_hit_rate": b}}},
+                {"name": f"{name}, b=2.0", "variant": "b=2.0", "judged_in_library": 10,
+                 "methods": {**m, "action+pose": {"in_library_hit_rate": b + 0.1}}}]
+
+    text = gain_table({"conditions": rows(names[0], 0.5, 0.6) + rows(names[1], 0.7, 0.7)})
+    lines = [ln for ln in text.splitlines() if ln.startswith("| base")]
+    assert len(lines) == 2, text
+    assert "+10.0" in lines[0] and "+20.0" in lines[0] and "+0.0" in lines[1] and "+10.0" in lines[1], text
 
 
 def test_study_conditions_refuses_bad_input(tmp_path, capsys):
@@ -204,6 +238,18 @@ def test_study_conditions_refuses_bad_input(tmp_path, capsys):
 
     assert main(["study", "conditions", str(tmp_path / "o"), "--conditions", "base,foggy"]) == 2
     assert "unknown 'foggy'" in capsys.readouterr().err
+    # an empty list is not "all seven"
+    assert main(["study", "conditions", str(tmp_path / "o"), "--conditions", ","]) == 2
+    assert "--conditions: no condition named" in capsys.readouterr().err
+    # options of one subcommand are not silently dropped by another
+    assert main(["study", "boost", str(tmp_path / "o"), "--seed", "3"]) == 2
+    assert "--seed: options of `study conditions` only" in capsys.readouterr().err
+    assert main(["study", "conditions", str(tmp_path / "o"), "--out", str(tmp_path / "r")]) == 2
+    assert "--out: `study conditions` writes" in capsys.readouterr().err
+    assert main(["study", "conditions", str(tmp_path / "o"), "--seed", "-1"]) == 2
+    assert "--seed" in capsys.readouterr().err
+    assert main(["study", "conditions", str(tmp_path / "o"), "--conditions", "12.5 Hz", "--frames", "1"]) == 2
+    assert "at least 2" in capsys.readouterr().err
     assert main(["study", "conditions", str(tmp_path / "o")]) == 2
     assert "--bvh FILE is needed" in capsys.readouterr().err
     assert main(["study", "conditions", str(tmp_path / "o"), "--bvh", str(tmp_path / "none.bvh")]) == 2

@@ -558,7 +558,7 @@ def build_parser() -> argparse.ArgumentParser:
     de.add_argument("--frames", type=positive_int, default=100)
     de.add_argument("--cameras", type=int_in(MIN_CAMERAS, MAX_CAMERAS), default=12)
     de.add_argument("--size", type=parse_size, default=(1920, 1080), help="image size WxH (default 1920x1080)")
-    de.add_argument("--seed", type=int, default=0, help="seed of the scene, the rig and the noise (default 0)")
+    de.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the scene, the rig and the noise (default 0)")
     de.add_argument("--judge-every", type=positive_int, default=10,
                     help="the judge scores every n-th frame (default 10, the paper's)")
     de.add_argument("--workers", type=positive_int, default=None)

@@ -168,6 +168,17 @@ def sharpness(rgb: np.ndarray) -> float:
     Motion blur takes most of it away: on the demo's blurred windows it falls to a
     fifth or a tenth of the frames before (a 14 px blur: 4600 -> 1000; 28 px: 6300 -> 500),
     while pan and zoom change it by a few percent a frame.
+
+    Parameters
+    ----------
+    rgb : ndarray, shape (H, W, 3), uint8
+        The frame.
+
+    Returns
+    -------
+    float
+        Mean of ``gx**2 + gy**2`` over the (H // 2, W // 2) grey image, grey levels squared
+        (0 for a flat image).
     """
     import cv2
 
@@ -187,6 +198,13 @@ WEAK_FOUND = 0.15
 on a line (the blur wipes the lines across its direction; those along it still hold the camera)."""
 WEAK_REACH_PX = 10.0
 """... and only if it moved the model points at most this far (median, pixels) from the prediction."""
+MAX_BLUR_HOLD = 75
+"""A camera is held through at most this many blurred frames in a row without a fit (3 s at
+25 Hz; a whip pan's blur lasts well under that, the synthetic scenes' windows at most 50
+frames). A blur that lasts longer is taken as the camera's new sharpness (a zoom in, a change
+of light or of what is in shot): the sharpness reference starts again from that frame, which is
+then fitted as a sharp one (the wide search, confirmed). Without this cap a camera lost as its
+sharpness dropped for good would be held to the end."""
 CONFIRM_FRAMES = 3
 """A re-initialisation is taken only if the camera it gives is tracked well on this many following
 frames (every one a good fit from the frame before's prediction)."""
@@ -200,7 +218,23 @@ blur window, 0.06 against 0.70 for the true camera)."""
 
 
 def explained(cam: Camera, lines: cb.LineImage, model: cb.PitchModel, px: int = 4) -> float:
-    """Fraction of the line pixels within ``px`` pixels of the model as ``cam`` projects it."""
+    """Fraction of the line pixels within ``px`` pixels of the model as ``cam`` projects it.
+
+    Parameters
+    ----------
+    cam : Camera
+    lines : workbench.capture.calibrate.LineImage
+        The frame's line pixels (``mask`` (H, W) bool, ``count``).
+    model : workbench.capture.calibrate.PitchModel
+        The pitch markings, sampled every 0.25 m.
+    px : int
+        Reach, pixels: the projected samples are dilated by a disc of this radius.
+
+    Returns
+    -------
+    float
+        In [0, 1]; 0 when the frame has no line pixels.
+    """
     import cv2
 
     P, _ = model.samples(0.25)
@@ -325,7 +359,7 @@ def _fill_blur_gaps(cams: list, frames: list, blur: list) -> None:
 
 
 def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "operator", n_frames: int | None = None,
-                 progress=None) -> TrackedCamera:
+                 progress=None, max_blur_hold: int = MAX_BLUR_HOLD) -> TrackedCamera:
     """Calibrate one camera over a sequence.
 
     Parameters
@@ -342,13 +376,19 @@ def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "ope
     n_frames : int
     progress : callable, optional
         Called with no argument after each frame.
+    max_blur_hold : int
+        Blurred frames in a row without a fit the camera is held through
+        (:data:`MAX_BLUR_HOLD`).
 
     Returns
     -------
     TrackedCamera
-        Every frame has a camera; a frame whose fit failed says so in its status
-        ('kept' with no markings or in motion blur, 'lost' when even the wide search
-        failed, 'interpolated' for a blurred frame between two fitted ones).
+        Every frame has a camera; a frame whose fit failed says so in its status:
+        'kept' (the previous camera held: no markings, motion blur, or a failed fit whose
+        wide search found nothing), 'lost' (a fit was made but was poor, and the wide search
+        found nothing better), 'interpolated' (a frame of a run without a fit that has
+        blurred frames in it, between two fitted frames: its camera interpolated between
+        theirs), 'reinitialised' (a confirmed wide search).
 
     Notes
     -----
@@ -356,7 +396,8 @@ def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "ope
     in motion blur (:func:`sharpness` below :data:`BLUR_RATIO` of the recent good frames')
     is never re-initialised: its fit is kept if it is weak but near the prediction
     (:data:`WEAK_FOUND`, :data:`WEAK_REACH_PX`), else the camera is held and, once the
-    blur is over and the track found again, interpolated. A sharp frame whose fit fails
+    blur is over and the track found again, interpolated; a blur that outlasts
+    ``max_blur_hold`` frames becomes the new sharpness reference. A sharp frame whose fit fails
     gets the wide search, and its result is taken only when the next frames confirm it
     (:data:`CONFIRM_FRAMES`).
     """
@@ -388,9 +429,10 @@ def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "ope
         blur_flags = [False]
 
         def blurred(s):
-            return s is not None and len(sharp_ref) > 0 and s < BLUR_RATIO * float(np.median(sharp_ref[-5:]))
+            return len(sharp_ref) > 0 and s < BLUR_RATIO * float(np.median(sharp_ref[-5:]))
 
         last_good, prev2, streak = first, None, 0
+        held_in_blur = 0                                   # blurred frames in a row without a fit
         good_frame = [0 if _good(r) else None, None]       # the last sharp good fit's frame, its explained fraction
         kept_lines = {0: lines}
 
@@ -406,6 +448,13 @@ def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "ope
             rgb, lines, sharp = get(t)
             # a view of bare grass is as unsharp as a blur, but shows no line pixels: it keeps the camera
             blur = blurred(sharp) and lines.count >= _min_line_pixels(rgb)
+            rebased = ""
+            if blur and held_in_blur >= max_blur_hold:
+                # blurred for longer than a pan lasts: this is how sharp the camera now is
+                rebased = (f"blurred for {held_in_blur} frames without a fit: sharpness {sharp:.0f} "
+                           "taken as the camera's new reference; ")
+                sharp_ref[:] = [sharp]
+                blur, held_in_blur = False, 0
             blur_flags.append(blur)
             guess = _predict(cams[-1], prev2)
             r = _track_step(guess, lines, model)
@@ -413,8 +462,8 @@ def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "ope
                 cams.append(r.camera)
                 out.frames.append(FrameStatus(t, "refined", r.residual_px, r.found))
                 prev2 = cams[-2]
-                last_good, streak = r.camera, 0
-                if sharp is not None and not blur:
+                last_good, streak, held_in_blur = r.camera, 0, 0
+                if not blur:
                     sharp_ref.append(sharp)
                     good_frame[:] = [t, None]
                     kept_lines.clear()
@@ -429,9 +478,10 @@ def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "ope
                                                   f"{why}: a weak fit ({r.found:.0%} on a line, {moved:.1f} px "
                                                   "from the prediction) kept"))
                     prev2 = cams[-2]
-                    last_good, streak = r.camera, 0
+                    last_good, streak, held_in_blur = r.camera, 0, 0
                 else:
                     cams.append(cams[-1])
+                    held_in_blur += 1
                     fit = r.reason or f"{r.found:.0%} on a line"
                     out.frames.append(FrameStatus(t, "kept", r.residual_px, r.found,
                                                   f"{why}: no fit near the prediction ({fit}); "
@@ -453,13 +503,13 @@ def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "ope
                 if ok:
                     cams.append(w.camera)
                     out.frames.append(FrameStatus(t, "reinitialised", w.residual_px, w.found,
-                                                  f"{lost} after {streak} frame(s) without a fit; "
+                                                  f"{rebased}{lost} after {streak} frame(s) without a fit; "
                                                   f"re-initialised by a wide search, {why}"))
                     last_good, streak = w.camera, 0
                 else:
                     cams.append(cams[-1])
                     out.frames.append(FrameStatus(t, "kept" if not r.ok else "lost", r.residual_px, r.found,
-                                                  f"{lost}; {why}; the previous camera is kept"))
+                                                  f"{rebased}{lost}; {why}; the previous camera is kept"))
                     streak += 1
                 prev2 = None
             if progress:

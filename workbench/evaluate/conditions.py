@@ -75,6 +75,9 @@ def condition_params(name: str, players: int = 5, frames: int = 50, cameras: int
     c = CONDITIONS[name]
     rate = c.get("rate_hz", 25.0)
     n_frames = int(round(frames * rate / 25.0))    # the same seconds at every rate
+    if n_frames < 1:
+        raise ValueError(f"frames: {frames} frames at 25 Hz are none at {rate:g} Hz (condition {name!r}); "
+                         f"give at least {next(f for f in range(1, 100_000) if round(f * rate / 25.0) >= 1)}")
     motions = ()
     if "motion" in c:
         if bvh is None:
@@ -189,7 +192,9 @@ def make_conditions(out, names=None, base: dict = BASE, bvh=None, workers: int |
     """
     from workbench.executor import SerialExecutor
 
-    names = list(names or CONDITIONS)
+    names = list(CONDITIONS) if names is None else list(names)
+    if not names:
+        raise ValueError("make_conditions: names is empty (None means every condition)")
     for n in names:
         if n not in CONDITIONS:
             raise KeyError(f"unknown condition {n!r}; one of {', '.join(CONDITIONS)}")

@@ -236,10 +236,36 @@ def boost_session(session, variants=VARIANTS, judge=None, name: str | None = Non
     return rows
 
 
-def _one(path: str) -> list:
+def _one(job: tuple[str, str]) -> list:
     from workbench.session import open_session
 
-    return boost_session(open_session(path))
+    path, name = job
+    return boost_session(open_session(path), name=name)
+
+
+def condition_names(sessions) -> list[str]:
+    """Each session's condition name (``meta['study_condition']``, else its folder's name),
+    made unique: two sessions of one name (the same condition of two seeds, say) are told
+    apart by their folders' paths, so the report's tables keep a row for each.
+
+    Parameters
+    ----------
+    sessions : list of Session
+
+    Returns
+    -------
+    list of str
+        One name per session, in order, no two equal.
+    """
+    names = [s.meta.get("study_condition") or s.name for s in sessions]
+    counts = {n: names.count(n) for n in names}
+    out = [n if counts[n] == 1 else f"{n} ({s.path})" for n, s in zip(names, sessions, strict=True)]
+    seen: dict[str, int] = {}
+    for i, n in enumerate(out):           # the same path given twice: numbered
+        seen[n] = seen.get(n, 0) + 1
+        if seen[n] > 1:
+            out[i] = f"{n} #{seen[n]}"
+    return out
 
 
 def run_study_boost(sessions, out=None, executor=None, log=None) -> dict:
@@ -264,7 +290,8 @@ def run_study_boost(sessions, out=None, executor=None, log=None) -> dict:
                                    "study boost needs a synthetic session (its truth)"))
     ex = executor or SerialExecutor()
     rows = []
-    for r in ex.map(_one, [str(s.path) for s in sessions], desc="boost", unit="session", progress=False):
+    jobs = list(zip([str(s.path) for s in sessions], condition_names(sessions), strict=True))
+    for r in ex.map(_one, jobs, desc="boost", unit="session", progress=False):
         rows.extend(r)
     result = {"conditions": rows, "every": STUDY_EVERY, "variants": {k: dict(v) for k, v in VARIANTS.items()}}
     if out is not None:

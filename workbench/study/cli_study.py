@@ -50,10 +50,19 @@ def _print_auc(d: dict) -> None:
           f"({d['cvh']['n']} in-library CVH player-frames)")
 
 
+CONDITIONS_OPTIONS = ("conditions", "bvh", "players", "frames", "seed", "workers")
+"""The options of ``study conditions``, refused by ``measures`` and ``boost``."""
+
+
 def _cmd_study(args) -> int:
     from workbench.executor import get_executor
 
     log = None if args.json else print
+    given = [f"--{k}" for k in CONDITIONS_OPTIONS if getattr(args, k) is not None]
+    if args.study != "conditions" and given:
+        raise ValueError(f"{', '.join(given)}: options of `study conditions` only, not of `study {args.study}`")
+    if args.study == "conditions" and args.out is not None:
+        raise ValueError("--out: `study conditions` writes its report to OUT/report (OUT is its one argument)")
     if args.study == "measures":
         from workbench.study.measures import run_study_measures
 
@@ -79,7 +88,7 @@ def _cmd_study(args) -> int:
 def _cmd_conditions(args, log) -> int:
     from pathlib import Path
 
-    from workbench.evaluate.conditions import BASE, CONDITIONS, make_conditions
+    from workbench.evaluate.conditions import BASE, CONDITIONS, condition_params, make_conditions
     from workbench.executor import get_executor
     from workbench.session import open_session
     from workbench.study.boost import run_study_boost
@@ -89,6 +98,9 @@ def _cmd_conditions(args, log) -> int:
         raise ValueError("study conditions takes one output folder OUT (its sessions go under OUT/sessions)")
     out = Path(args.sessions[0])
     names = list(CONDITIONS) if args.conditions is None else [n.strip() for n in args.conditions.split(",") if n.strip()]
+    if not names:
+        raise ValueError(f"--conditions: no condition named in {args.conditions!r}; one or more of "
+                         f"{', '.join(CONDITIONS)}")
     bad = [n for n in names if n not in CONDITIONS]
     if bad:
         raise ValueError(f"--conditions: unknown {', '.join(map(repr, bad))}; one of {', '.join(CONDITIONS)}")
@@ -100,6 +112,8 @@ def _cmd_conditions(args, log) -> int:
         raise ValueError(f"--bvh: {args.bvh}: no such file")
     base = {**BASE, **{k: v for k, v in (("players", args.players), ("frames", args.frames), ("seed", args.seed))
                        if v is not None}}
+    for n in names:                     # every condition's recipe is checked before anything is written
+        condition_params(n, bvh=args.bvh, **base)
     made = make_conditions(out / "sessions", names, base=base, bvh=args.bvh, workers=args.workers, log=log)
     d = run_study_boost([open_session(m["session"]) for m in made], out=None,
                         executor=get_executor("local", args.workers), log=log)
@@ -142,7 +156,7 @@ def _condition_note(name: str, base: dict) -> str:
 
 def add_study_command(sub) -> None:
     """Register ``workbench study measures|boost`` on the command line's sub-parsers."""
-    from workbench.cli_args import output_folder, positive_int
+    from workbench.cli_args import nonnegative_int, output_folder, positive_int
 
     st = sub.add_parser("study", help="the paper's claims as studies: measures (section 4.3), boost (Table 1)",
                         description="measures: the seven histogram measures on real CVH noise, the paper's noise "
@@ -159,6 +173,6 @@ def add_study_command(sub) -> None:
     g.add_argument("--bvh", default=None, help="the BVH file the players act in the 'BVH motion' condition")
     g.add_argument("--players", type=positive_int, default=None, help="players of the base scene (default 2)")
     g.add_argument("--frames", type=positive_int, default=None, help="frames of the base scene at 25 Hz (default 60)")
-    g.add_argument("--seed", type=int, default=None, help="seed of the base scene (default 4)")
+    g.add_argument("--seed", type=nonnegative_int, default=None, help="seed of the base scene (default 4)")
     g.add_argument("--workers", type=positive_int, default=None, help="processes (default: the cores)")
     st.set_defaults(func=_cmd_study)

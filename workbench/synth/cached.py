@@ -17,7 +17,9 @@ def synthesize_cached(path, params, key: str, recipe: dict, *, meta: dict | None
                       log=None, label: str = "synth", what: str | None = None):
     """The session at ``path`` if its ``session.meta[key]`` is ``recipe``; else one made afresh.
 
-    A session that cannot be opened (damaged, truncated) is made again, and the log says why.
+    A session that cannot be opened (damaged, truncated) is made again, and the log says why;
+    a readable session without ``meta[key]`` (one an analyst made or imported there) is never
+    overwritten: :class:`~workbench.errors.DataError`.
     A session made here has its ``synth`` stage recorded
     (:func:`workbench.pipeline.record_synth`), and ``recipe`` under ``meta[key]``.
 
@@ -55,11 +57,17 @@ def synthesize_cached(path, params, key: str, recipe: dict, *, meta: dict | None
     if (path / "session.json").exists():
         try:
             session = open_session(path)
-            if session.meta.get(key) == recipe:
-                log(f"[{label}] reusing {path}")
-                return session, None
         except Exception as e:  # noqa: BLE001 - a damaged kept session is made again, and said so
             log(f"[{label}] {path} cannot be reused ({e}); synthesising again")
+        else:
+            if key not in session.meta:
+                from workbench.errors import DataError
+
+                raise DataError(session.session_file, f"holds a session this command did not make (no field "
+                                f"'meta.{key}'); it is not overwritten: give another folder")
+            if session.meta[key] == recipe:
+                log(f"[{label}] reusing {path}")
+                return session, None
     log(f"[{label}] {what or f'synthesising {path}'}")
     t0 = time.perf_counter()
     session, _ = synthesize_session(path, params, progress=progress, overwrite=True)
