@@ -77,10 +77,10 @@ def clean_matte(mask: np.ndarray, open_px: int = 0, close_px: int = 0, min_area_
     Opening (radius ``open_px``) removes specks and one-pixel slivers, closing (radius
     ``close_px``) bridges small gaps; then connected components (8-connected) smaller than
     ``min_area_px`` are removed and holes (background components not touching the image
-    border) up to ``max_hole_px`` are filled. With ``keep_near_px`` > 0, a component of
-    ``mask`` that the clean-up removed comes back when it lies within ``keep_near_px``
-    (chessboard distance) of what was kept: a limb or a boot the key cut off its player by
-    a pixel is his, a speck away from everyone is not.
+    border) up to ``max_hole_px`` are filled. With ``keep_near_px`` > 0, a component smaller
+    than ``min_area_px`` stays when it lies within ``keep_near_px`` (chessboard distance) of
+    one that is not: a limb or a boot the key cut off its player by a pixel is his, a speck
+    away from everyone is not.
 
     Parameters
     ----------
@@ -90,7 +90,7 @@ def clean_matte(mask: np.ndarray, open_px: int = 0, close_px: int = 0, min_area_
     min_area_px, max_hole_px : int
         Areas, pixels.
     keep_near_px : int
-        Reach within which removed components come back, pixels (0: none).
+        Reach within which a small component stays, pixels (0: none).
 
     Returns
     -------
@@ -107,16 +107,13 @@ def clean_matte(mask: np.ndarray, open_px: int = 0, close_px: int = 0, min_area_
         m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, k)
     if not m.any():
         return m.astype(bool)
-    if keep_near_px > 0:
-        kept = clean_matte(m, 0, 0, min_area_px, max_hole_px)
-        return _keep_near(np.asarray(mask, bool), kept, int(keep_near_px))
     # connected components only where there is foreground: blobs of 8 x 8 blocks (grown by
     # one block, so each crop has a background margin and holes cannot touch its edge)
     H, W = m.shape
     b = 8
     occ = cv2.resize(m * np.uint8(255), (-(-W // b), -(-H // b)), interpolation=cv2.INTER_AREA) > 0
     if occ.mean() > 0.25:
-        _clean_crop(m, min_area_px, max_hole_px)
+        _clean_crop(m, min_area_px, max_hole_px, keep_near_px)
         return m.astype(bool)
     occ = cv2.dilate(occ.view(np.uint8), np.ones((3, 3), np.uint8))
     n, lab, st, _ = cv2.connectedComponentsWithStats(occ, connectivity=8)
@@ -127,41 +124,30 @@ def clean_matte(mask: np.ndarray, open_px: int = 0, close_px: int = 0, min_area_
         # only this blob's pixels (another blob's box may overlap this one)
         sel = np.repeat(np.repeat(lab[by:by + bh, bx:bx + bw] == i, b, axis=0), b, axis=1)[:sub.shape[0], :sub.shape[1]]
         part = np.where(sel, sub, 0).astype(np.uint8)
-        _clean_crop(part, min_area_px, max_hole_px)
+        _clean_crop(part, min_area_px, max_hole_px, keep_near_px)
         sub[sel] = part[sel]
     return m.astype(bool)
 
 
-def _keep_near(raw: np.ndarray, kept: np.ndarray, reach: int) -> np.ndarray:
-    """``kept`` plus the components of ``raw & ~kept`` (8-connected) within ``reach`` px of ``kept``."""
-    import cv2
+def _clean_crop(sub: np.ndarray, min_area_px: int, max_hole_px: int, keep_near_px: int = 0) -> None:
+    """Remove small components and fill small holes of a uint8 crop, in place.
 
-    gone = raw & ~kept
-    pts = cv2.findNonZero(gone.view(np.uint8))
-    if pts is None or not kept.any():
-        return kept
-    x, y, w, h = cv2.boundingRect(pts)
-    H, W = kept.shape
-    sl = (slice(max(y - reach, 0), min(y + h + reach, H)), slice(max(x - reach, 0), min(x + w + reach, W)))
-    g = np.ascontiguousarray(gone[sl]).view(np.uint8)
-    n, lab = cv2.connectedComponents(g, connectivity=8)
-    near = cv2.dilate(np.ascontiguousarray(kept[sl]).view(np.uint8), np.ones((2 * reach + 1,) * 2, np.uint8)) > 0
-    back = np.zeros(n, bool)
-    back[np.unique(lab[near & (g > 0)])] = True
-    back[0] = False
-    out = kept.copy()
-    out[sl] |= back[lab]
-    return out
-
-
-def _clean_crop(sub: np.ndarray, min_area_px: int, max_hole_px: int) -> None:
-    """Remove small components and fill small holes of a uint8 crop, in place."""
+    A small component within ``keep_near_px`` (chessboard) of a component that is not
+    small stays. The crops of :func:`clean_matte` have a margin of 8 px, so every kept
+    component within reach of a small one is in its crop.
+    """
     import cv2
 
     if min_area_px > 1:
         n, lab, st, _ = cv2.connectedComponentsWithStats(sub, connectivity=8)
         small = st[:, cv2.CC_STAT_AREA] < min_area_px
         small[0] = False
+        if small.any() and keep_near_px > 0 and n > 1 and not small[1:].all():
+            big = ((~small)[lab] & (lab > 0)).view(np.uint8)
+            near = cv2.dilate(big, np.ones((2 * keep_near_px + 1,) * 2, np.uint8)) > 0
+            back = np.zeros(n, bool)
+            back[np.unique(lab[near & (lab > 0)])] = True
+            small &= ~back
         if small.any():
             sub[small[lab]] = 0
     if max_hole_px > 0:
