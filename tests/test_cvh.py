@@ -514,9 +514,9 @@ def test_the_shift_search_matches_a_plain_loop_near_the_image_border():
 
 
 def test_blur_drop_m_leaves_a_blurred_camera_out_instead_of_widening_it(blur_frame):
-    """blur_drop_m (0, off, by default): a blurred camera whose chord floor in metres is at
-    least it is left out of the frame, and recorded as such; by default the same camera is
-    kept, widened. Here widening is the better choice: its mattes still cover the players
+    """blur_drop_m (0.26 by default): a blurred camera whose chord floor in metres is at
+    least it is left out of the frame, and recorded as such; by default the same camera
+    (0.235 m) is kept, widened. Here widening is the better choice: its mattes still cover the players
     (0.994 of the truth kept widened, 0.939 left out, measured: 8 cameras, and min_views)."""
     from workbench.reconstruct.blur import blurred_cameras
     from workbench.reconstruct.run import truth_volume_kept

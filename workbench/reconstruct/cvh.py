@@ -162,11 +162,13 @@ class CVHParams:
         many times the median of the other cameras' (3: blurred cameras 3.6-7.7, sharp
         ones at most 2.2 on the benchmark frame and the demo).
     blur_min_px : float
-        ... and at least this many pixels (a smear under 12 px leaves chords under 8 px
-        and cuts nothing a 3 px tolerance does not cover). Not so in a wide camera whose
-        players are 10 px wide: the fault-heavy scene's camera 3, smeared 12 px, has a
-        floor of 6-8 px, 4.3-6.4 times the others' in metres (sharp mattes: at most 1.8
-        times), and carves distant players' legs away; 5 finds it (see ``blur_drop_m``).
+        ... and at least this many pixels (5). A smear under 12 px leaves chords under
+        8 px and cuts little a 3 px tolerance does not cover, but not in a wide camera
+        whose players are 10 px wide: the fault-heavy scene's camera 3, smeared 12 px, has
+        a floor of 6-8 px, 4.3-6.4 times the others' in metres (sharp mattes: at most 1.8
+        times), and carves distant players' legs away; 5 finds it, 8 (the default until
+        session 8) does not (see ``blur_drop_m``). On the 29-player benchmark frame and
+        on the demo's keyed mattes 5 finds what 8 finds, the same hull.
     blur_widen : float
         Tolerance added to a blurred camera, pixels per pixel of its chord floor (0.75:
         the floor is about 0.7 of the smear, the lost structures lie within about half
@@ -174,17 +176,17 @@ class CVHParams:
     blur_max_widen_px : float
         The most a blurred camera's tolerance is widened, pixels.
     blur_drop_m : float
-        A blurred camera whose chord floor in metres is at least this is left out of the
-        frame instead of widened (0, the default: never). Its smear is then about as long
+        A blurred camera whose chord floor in metres is at least this (0.26; 0: never) is
+        left out of the frame instead of widened. Its smear is then about as long
         as a player is wide, so its matte loses distant players' limbs outright and no
         widening of what is left brings them back: on the fault-heavy scene, camera 3
         (0.26-0.37 m over its window; cameras kept widened: 0.18-0.27 m there, 0.255 m on
         the 29-player frame, 0.235 m in the blurred-camera test) widened 4.5-6 px keeps
         0.955 of the truth at frame 50, left out 0.990. With ``blur_min_px=5,
         blur_drop_m=0.26`` the scene's hull keeps 0.9915 of the truth over its 10
-        evaluated frames (worst body 0.90; 0.938 and 0.02 by default), but the tracks
-        have 20 identity switches instead of 2 (two players each swap with a second
-        track in frames 69-99), so it is off.
+        evaluated frames (worst body 0.90; 0.938 and 0.02 with 8 and 0), with 2 identity
+        switches since the tracker drops tracks of ghost volume that clings to a player
+        (:func:`~workbench.reconstruct.tracking._clinging`; 20 before).
     """
 
     voxel: float = 0.02
@@ -209,10 +211,10 @@ class CVHParams:
     consensus_min_volume: float = 0.1
     blur: bool = True
     blur_ratio: float = 3.0
-    blur_min_px: float = 8.0
+    blur_min_px: float = 5.0
     blur_widen: float = 0.75
     blur_max_widen_px: float = 16.0
-    blur_drop_m: float = 0.0
+    blur_drop_m: float = 0.26
 
     def __post_init__(self):
         from workbench.errors import check_range
@@ -688,6 +690,29 @@ def _repeat8(a: np.ndarray) -> np.ndarray:
     return x.view(np.uint8).reshape(a.shape[0], -1).view(bool)
 
 
+def _child_centres(parents: np.ndarray, edge: float) -> tuple:
+    """``_centres(_children(parents), edge)`` without the children's indices.
+
+    A child's coordinate along an axis is ``2 p + 0.5`` or ``2 p + 1.5`` lattice steps
+    (``p`` its parent's index), so each parent gives two values an axis, the same float32
+    numbers :func:`_centres` computes, spread over its 8 children in :data:`_CHILDREN`
+    order (x the slowest, z the fastest).
+    """
+    m = len(parents)
+    out = []
+    for k in range(3):
+        col = parents[:, k].astype(np.float64) * 2
+        lo = ((col + 0.5) * edge).astype(np.float32)
+        hi = ((col + 1.5) * edge).astype(np.float32)
+        c = np.empty((m, 2, 2, 2), np.float32)
+        sel = [slice(None)] * 4
+        for half, val in ((0, lo), (1, hi)):
+            sel[1 + k] = half
+            c[tuple(sel)] = val[:, None, None]
+        out.append(c.reshape(-1))
+    return tuple(out)
+
+
 def _centres(idx: np.ndarray, edge: float) -> tuple:
     """Voxel centres as three contiguous float32 arrays (4 um at 60 m, twice as fast as float64)."""
     return tuple(((idx[:, k] + 0.5) * edge).astype(np.float32) for k in range(3))
@@ -825,30 +850,43 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
     accepted = np.zeros((0, 3), np.int32)  # descendants of decided voxels: kept without tests
     tested, projections = [], []
     pending = seen = vetoes = widen = None
+    parents = None  # the finest level's voxels as the children of these (idx is then None)
     for level in range(levels):
         exact = level == levels - 1
-        tested.append(len(idx))
+        tested.append(len(idx) if parents is None else 8 * len(parents))
         # the consensus: overruled cameras' tolerance widened in their regions; looked up
         # down to the regions' cell, then handed down to the children
         fine = edge <= cell_edge * (1 + 1e-9)
         if flags and widen is None:
+            if parents is not None:
+                idx, parents = _children(parents), None
             looked = {ci: _widening(idx, edge, cells, delta, cell_edge) for ci, (cells, delta) in flags.items()}
             if fine:
                 widen = looked
-        r = carve_level(cameras, distances, _centres(idx, edge), edge / 2, params.tolerance_px, params.min_views,
+        centres = _centres(idx, edge) if parents is None else _child_centres(parents, edge)
+        r = carve_level(cameras, distances, centres, edge / 2, params.tolerance_px, params.min_views,
                         params.radius, exact, params.max_rejections, pending=pending, seen=seen, vetoes=vetoes,
                         backgrounds=backgrounds, fine_half_edge=params.voxel / 2, magnification=mags,
                         widen=widen if widen is not None else (looked if flags else None), widen_exact=fine,
                         memo=memo)
+        del centres
         projections.append(r["projections"])
         keep = r["keep"]
         if exact:
-            idx = np.concatenate([idx[keep], accepted])
+            if parents is not None:   # the kept children only
+                j = np.flatnonzero(keep)
+                idx = parents[j >> 3] * 2 + _CHILDREN[j & 7]
+            else:
+                idx = idx[keep]
+            idx = np.concatenate([idx, accepted])
             break
         done = keep & ~r["pending"].any(axis=0)  # every camera decided: all descendants kept
         go = keep & ~done
         accepted = np.concatenate([accepted, idx[done]])
-        idx = _children(idx[go])
+        if level == levels - 2:
+            parents, idx = idx[go], None
+        else:
+            idx = _children(idx[go])
         pending = _repeat8(r["pending"][:, go])
         seen = np.repeat(r["seen"][go], 8)
         vetoes = np.repeat(r["vetoes"][go], 8)
@@ -1051,15 +1089,23 @@ def _camera_vetoes(cameras, distances, centres: np.ndarray, voxel: float, tolera
     if M == 0:
         return dist, seen, veto
     half = voxel / 2
+    X = np.asarray(centres)
+    X = X if X.dtype == np.float32 else X.astype(np.float64, copy=False)
+    cols = [np.ascontiguousarray(X[:, k]) for k in range(3)]
     for c, (cam, D) in enumerate(zip(cameras, distances)):
-        uv, z = cam.project(centres)
-        s = cam.in_image(uv, z)
-        iu = np.rint(uv[s, 0]).astype(np.intp)
-        iv = np.rint(uv[s, 1]).astype(np.intp)
-        r = max(cam.K[0, 0], cam.K[1, 1]) * half * np.sqrt(3) / z[s]
-        seen[c] = s
-        dist[c, s] = D[iv, iu]
-        veto[c, s] = dist[c, s] > tolerance_px + r
+        H, W = D.shape
+        f = max(cam.K[0, 0], cam.K[1, 1]) * half * np.sqrt(3)
+        for s0 in range(0, M, _CHUNK):
+            sl = slice(s0, s0 + _CHUNK)
+            # Camera.project and Camera.in_image, on coordinate arrays, a chunk at a time
+            u, v, z = project_soa(cam, cols[0][sl], cols[1][sl], cols[2][sl])
+            s = (z > 0) & (u >= -0.5) & (u < W - 0.5) & (v >= -0.5) & (v < H - 0.5)
+            k = np.flatnonzero(s)
+            d = D.reshape(-1)[np.rint(v[k]).astype(np.intp) * W + np.rint(u[k]).astype(np.intp)]
+            seen[c, sl] = s
+            k += s0
+            dist[c, k] = d
+            veto[c, k] = d > tolerance_px + f / z[k - s0]
     return dist, seen, veto
 
 
