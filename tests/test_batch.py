@@ -257,7 +257,13 @@ def test_batch_over_memory_sessions(serial_and_dask, cluster):
 def test_ctrl_c_during_a_dask_batch_closes_the_cluster_and_keeps_the_session(tiny_session, tmp_path):
     """SIGINT to `workbench batch --executor dask` mid-carve: status 130 with one line saying so,
     every process it started (scheduler, nannies, workers) gone within 30 s, and the session
-    still opens with what it had (its synthesised arrays; no stage half-recorded)."""
+    still opens with what it had (its synthesised arrays; no stage half-recorded).
+
+    The signal goes once the progress bar (stderr) shows a first frame carved and others still
+    to carve: tasks are running, whatever the box's load (no fixed sleep to outlast, and the
+    paper's 2 cm voxels, which the memory check lets through on a busy box where 1 cm was
+    refused)."""
+    import re
     import subprocess
     import sys
 
@@ -267,23 +273,29 @@ def test_ctrl_c_during_a_dask_batch_closes_the_cluster_and_keeps_the_session(tin
 
     s = tiny_session(copy=True)
     before = json.loads((s / "session.json").read_text())
-    params = tmp_path / "p.toml"
-    params.write_text("[reconstruct.cvh]\nvoxel = 0.01\n")    # fine voxels: the carve outlasts the signal
+    n_frames = open_session(s).n_frames
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
-    proc = subprocess.Popen([sys.executable, "-m", "workbench", "batch", str(s), "--executor", "dask", "--workers", "2",
-                             "--params", str(params), "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=env)
+    proc = subprocess.Popen([sys.executable, "-m", "workbench", "batch", str(s), "--executor", "dask", "--workers", "2"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    err = b""
     try:
-        for line in proc.stderr:                       # the dashboard line: the cluster is up
-            if line.startswith("dask:"):
+        deadline = time.monotonic() + 180
+        carving = None
+        while carving is None and time.monotonic() < deadline:
+            chunk = os.read(proc.stderr.fileno(), 4096)     # the bar's updates end in \r, not \n
+            if not chunk:
                 break
-        time.sleep(3.0)                                # tasks running on the workers
-        assert proc.poll() is None, "the batch ended before the signal: " + proc.stderr.read()[-3000:]
+            err += chunk
+            if b"dask:" in err:                             # the cluster is up; then the bar
+                bars = re.findall(rb"(\d+)/(\d+) \[", err.split(b"dask:", 1)[1])
+                carving = next(((int(d), int(t)) for d, t in bars if 1 <= int(d) < int(t) <= n_frames), None)
+        assert carving is not None and proc.poll() is None, \
+            "the batch ended (or stalled) before a frame was carved: " + err.decode(errors="replace")[-3000:]
         started = psutil.Process(proc.pid).children(recursive=True)
         assert started, "no worker processes"
         proc.send_signal(signal.SIGINT)
         rc = proc.wait(timeout=60)
-        err = proc.stderr.read()
+        err = (err + proc.stderr.read()).decode(errors="replace")
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -4,7 +4,9 @@
 executor. On a Dask executor the sessions run side by side (each in a thread of this
 process, at most ``in_flight`` at a time), so the frames (``reconstruct``) and tracks
 (``match``) of all of them are tasks on the cluster at once: while one session tracks,
-matches its library or judges in this process, the workers carve another's frames. On the
+matches its library or judges in this process, the workers carve another's frames. Earlier
+sessions' tasks go first (a Dask priority per session), so the sessions finish one after
+another and each one's serial steps overlap the next one's tasks. On the
 serial and local executors the sessions run one after another (a local pool is already as
 wide as the machine). Every task of every session moves one progress bar
 (:class:`~workbench.executor.TaskBar`).
@@ -116,16 +118,19 @@ def session_in_flight(executor, n_sessions: int) -> int:
     return max(1, min(n_sessions, max(2, 2 * executor.workers)))
 
 
-def _one(path: str, params: PipelineParams, executor, from_stage, out, log) -> dict:
-    """Run the pipeline over one session; its entry of the batch report."""
+def _one(path: str, params: PipelineParams, executor, from_stage, out, log, priority: int = 0) -> dict:
+    """Run the pipeline over one session; its entry of the batch report. ``priority``: its
+    tasks' on a Dask executor (:meth:`~workbench.executor.DaskExecutor.prioritised`)."""
     from workbench.session import open_session
     from workbench.session.store import LOCAL_PROTOCOLS, check_writable, staged, url_protocol
 
     t0 = time.perf_counter()
     name = Path(path).name
     proto = url_protocol(path)
+    ranked = getattr(executor, "prioritised", None)
     try:
-        with staged(path) if proto not in (None, *LOCAL_PROTOCOLS) else nullcontext(path) as local:
+        with staged(path) if proto not in (None, *LOCAL_PROTOCOLS) else nullcontext(path) as local, \
+                ranked(priority) if ranked is not None else nullcontext():
             session = open_session(local)
             check_writable(session.path)
             rep = run_pipeline(session, params, from_stage=from_stage, out=out, executor=executor, progress=False,
@@ -205,8 +210,9 @@ def run_batch(paths: list[str], params: PipelineParams | None = None, executor=N
             try:
                 while todo or pending:
                     while todo and len(pending) < n:
-                        p = todo.pop(0)
-                        pending[pool.submit(_one, p, params, executor, from_stage, out_of(p), say)] = p
+                        p = todo.pop(0)           # earlier sessions first: they finish one after another
+                        pending[pool.submit(_one, p, params, executor, from_stage, out_of(p), say,
+                                            len(todo))] = p
                     done, _ = wait(pending, return_when=FIRST_COMPLETED)
                     for f in done:
                         results[pending.pop(f)] = f.result()

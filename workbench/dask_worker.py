@@ -3,7 +3,8 @@
 Imported by the executor only once dask.distributed is there (this module imports it), and
 on the workers when they unpickle a task or a plugin. Each map of a Dask executor registers
 a :class:`StageSetup` plugin under a token: the worker records the map's initializer and
-runs it at once, and a worker joining later gets the plugin (and so the set-up) when it
+runs it at once in a thread of its own (after the task it may be running: neither its event
+loop nor the client registering the map wait), and a worker joining later gets the plugin (and so the set-up) when it
 registers with the scheduler. A task (:func:`dask_task`) carries the token and its item;
 before running, the worker makes the token's state the active one (:func:`activate`).
 
@@ -30,11 +31,15 @@ __all__ = ["StageSetup", "WorkbenchWorker", "activate", "dask_task", "worker_set
 
 #: Setups (sessions) a worker keeps the state of, for going back and forth between them.
 STATES_KEPT = 8
+#: Seconds :func:`worker_setup` waits for the set-ups plugins started to finish.
+SETUP_WAIT_S = 60.0
 
 _SETUPS: dict = {}           # token -> (initializer, initargs), registered by a StageSetup plugin
 _SAVED: dict = {}            # token -> a copy of the initializer's module state (its ``_W`` dict)
 _ACTIVE: list = [None]       # [token] whose state the modules hold now
-_TASK_LOCK = threading.RLock()   # one task at a time touches the module state of a worker process
+_TASK_LOCK = threading.RLock()   # one task (or set-up) at a time touches the module state of a worker process
+_REG = threading.Condition()     # guards _SETUPS, _SAVED, _ACTIVE, _PENDING: held only briefly, never over a task
+_PENDING: set = set()        # tokens whose set-up a StageSetup plugin started and that has not finished
 _MALLOC: dict = {}           # what restore_malloc_thresholds did in this process
 
 #: distributed's default ``MALLOC_TRIM_THRESHOLD_`` (``distributed.nanny.pre-spawn-environ``).
@@ -109,28 +114,40 @@ def activate(token: str) -> None:
     ------
     RuntimeError
         If no plugin registered ``token`` on this worker.
+
+    Notes
+    -----
+    Called with ``_TASK_LOCK`` held (a task, or a plugin's set-up).
     """
     if _ACTIVE[0] == token:
         return
-    if token not in _SETUPS:
+    with _REG:
+        entry = _SETUPS.get(token)
+        prev = _ACTIVE[0]
+        prev_entry = _SETUPS.get(prev)
+    if entry is None:
         raise RuntimeError(f"this Dask worker (pid {os.getpid()}) has no setup {token!r}: its WorkerPlugin "
                            "did not reach it (was the map cancelled?)")
-    prev = _ACTIVE[0]
-    if prev in _SETUPS:
-        w = _module_state(_SETUPS[prev][0])
+    if prev_entry is not None:
+        w = _module_state(prev_entry[0])
         if w is not None:
-            _SAVED[prev] = dict(w)
-    initializer, initargs = _SETUPS[token]
+            with _REG:
+                if prev in _SETUPS:            # not torn down meanwhile
+                    _SAVED[prev] = dict(w)
+    initializer, initargs = entry
     w = _module_state(initializer)
-    _ACTIVE[0] = None
-    if w is not None and token in _SAVED:
+    with _REG:
+        _ACTIVE[0] = None
+        saved = _SAVED.pop(token, None) if w is not None else None
+    if saved is not None:
         w.clear()
-        w.update(_SAVED.pop(token))
+        w.update(saved)
     else:
         initializer(*initargs)
-    _ACTIVE[0] = token
-    while len(_SAVED) > STATES_KEPT:
-        _SAVED.pop(next(iter(_SAVED)))
+    with _REG:
+        _ACTIVE[0] = token
+        while len(_SAVED) > STATES_KEPT:
+            _SAVED.pop(next(iter(_SAVED)))
 
 
 def dask_task(token: str | None, fn: Callable, x):
@@ -146,7 +163,10 @@ def worker_setup() -> dict:
     ``active`` one, whether the :class:`WorkbenchWorker` plugin ran (``workbench``), and
     what it did to malloc's thresholds (``malloc``: :func:`restore_malloc_thresholds`'s
     result, or None before the plugin ran)."""
-    return {"pid": os.getpid(), "setups": sorted(_SETUPS), "active": _ACTIVE[0],
+    with _REG:                                 # the set-ups started by plugins finished first
+        _REG.wait_for(lambda: not _PENDING, timeout=SETUP_WAIT_S)
+        setups, active = sorted(_SETUPS), _ACTIVE[0]
+    return {"pid": os.getpid(), "setups": setups, "active": active,
             "workbench": os.environ.get("WORKBENCH_DASK_WORKER") == "1", "malloc": dict(_MALLOC) or None}
 
 
@@ -162,9 +182,10 @@ def suspicious(dask_scheduler=None, keys=()) -> int:
 
 
 class WorkbenchWorker(WorkerPlugin):
-    """Every worker, also one that joins later: one BLAS thread per worker process (the
-    tasks are the parallelism), glibc's malloc thresholds back from distributed's default
-    (:func:`restore_malloc_thresholds`: a worker started by hand with ``dask worker``), and
+    """Every worker, also one that joins later: one BLAS and one OpenCV thread per worker
+    process (the tasks are the parallelism, :func:`workbench.threads.one_library_thread`),
+    glibc's malloc thresholds back from distributed's default (:func:`restore_malloc_thresholds`:
+    a worker started by hand with ``dask worker``), and
     the package imported (a worker that cannot import it fails here, by name)."""
 
     name = "workbench"
@@ -172,6 +193,9 @@ class WorkbenchWorker(WorkerPlugin):
     def setup(self, worker):
         for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ.setdefault(var, "1")
+        from workbench.threads import one_library_thread
+
+        one_library_thread()
         restore_malloc_thresholds()
         import workbench  # noqa: F401
 
@@ -195,12 +219,31 @@ class StageSetup(WorkerPlugin):
         self.name = f"workbench-setup-{token}"
 
     def setup(self, worker):
-        with _TASK_LOCK:
+        # registered at once; the initializer runs in a thread of its own, once the task
+        # running now (another map's) is done: waiting for it here, on the worker's event loop,
+        # held up the worker's messages and the client registering the map (a task's length,
+        # at every stage of every session)
+        with _REG:
             _SETUPS[self.token] = (self.initializer, self.initargs)
-            activate(self.token)
+            _PENDING.add(self.token)
+        threading.Thread(target=self._set_up, name=f"workbench-setup-{self.token[:8]}", daemon=True).start()
+
+    def _set_up(self) -> None:
+        try:
+            with _TASK_LOCK:
+                with _REG:
+                    wanted = self.token in _SETUPS and self.token not in _SAVED
+                if wanted:
+                    activate(self.token)
+        except Exception:  # noqa: BLE001 - the map's first task runs the initializer again and reports it
+            pass
+        finally:
+            with _REG:
+                _PENDING.discard(self.token)
+                _REG.notify_all()
 
     def teardown(self, worker):
-        with _TASK_LOCK:
+        with _REG:                             # not the task lock: a task of another map may be running
             _SETUPS.pop(self.token, None)
             _SAVED.pop(self.token, None)
             if _ACTIVE[0] == self.token:

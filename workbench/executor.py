@@ -40,10 +40,11 @@ import sys
 import threading
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
 from typing import Protocol
 
 __all__ = ["Executor", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "ExecutorError", "TaskBar", "get_executor",
-           "default_workers"]
+           "default_workers", "LOCAL_CLUSTER_CONFIG"]
 
 
 def _rendered() -> bool:
@@ -148,6 +149,9 @@ def _worker_init(parent_pid: int, initializer, initargs) -> None:
         os._exit(1)
     threading.Thread(target=_watch_parent, args=(parent_pid, WATCHDOG_S), daemon=True,
                      name="workbench-parent-watchdog").start()
+    from workbench.threads import one_library_thread
+
+    one_library_thread()
     if initializer is not None:
         initializer(*initargs)
 
@@ -259,6 +263,22 @@ def worker_environ() -> dict:
     return env
 
 
+#: The Dask configuration of the executor's own local cluster (its scheduler, nannies and
+#: workers): the background work every process does whatever the tasks, cut down. With
+#: distributed's defaults an idle 2-worker cluster took 11 % of a core (the worker's
+#: statistical profiler sampling every thread's stack at 100 Hz, the event-loop tick at 50 Hz
+#: in every server, the system monitor at 2 Hz), with these 4 % (``bench/batch.py``'s
+#: ``idle_cpu_share``); on the 2 cores of the bench box that was CPU taken from the tasks. The
+#: dashboard keeps its task stream and progress; only its profile page stays empty. A cluster
+#: started by hand (``--executor dask:ADDRESS``) keeps its own configuration: start one to
+#: profile the workers.
+LOCAL_CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "500ms",
+    "distributed.admin.system-monitor.interval": "2s",
+}
+
+
 class DaskExecutor(_Closing):
     """A ``dask.distributed`` cluster: a :class:`~distributed.LocalCluster` of worker
     processes, or an existing scheduler.
@@ -325,6 +345,7 @@ class DaskExecutor(_Closing):
         self.retries = 0
         self.bar = None
         self._live: set = set()          # futures of the maps running now (cancel_all)
+        self._local = threading.local()  # this thread's task priority (prioritised)
         self._cancelled = False
         self.address = None if address is None else _scheduler_address(address)
         if self.address is None:
@@ -333,14 +354,14 @@ class DaskExecutor(_Closing):
                 # left in this process by an earlier cluster's Nanny (it updates os.environ before
                 # spawning), and it would reach the new workers by inheritance
                 del os.environ["MALLOC_TRIM_THRESHOLD_"]
-            with dask.config.set({"distributed.nanny.pre-spawn-environ": worker_environ()}):
+            with dask.config.set({"distributed.nanny.pre-spawn-environ": worker_environ(), **LOCAL_CLUSTER_CONFIG}):
                 self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                             dashboard_address=":0", silence_logs=logging.ERROR)
-            try:
-                self.client = Client(self.cluster)
-            except BaseException:
-                self.cluster.close()
-                raise
+                try:
+                    self.client = Client(self.cluster)
+                except BaseException:
+                    self.cluster.close()
+                    raise
         else:
             try:
                 self.client = Client(self.address, timeout=connect_timeout_s)
@@ -372,6 +393,28 @@ class DaskExecutor(_Closing):
     @property
     def dashboard_link(self) -> str | None:
         return None if self.client is None else self.client.dashboard_link
+
+    @contextmanager
+    def prioritised(self, priority: int):
+        """Within this block, this thread's maps get Dask priority ``priority`` (higher runs first).
+
+        A batch gives each session its own, earlier sessions higher: a session's later maps
+        (the temporal re-carve, the match) then run ahead of the frames of the sessions after
+        it, so the sessions finish one after another and the serial steps of one (tracking,
+        saving) overlap the tasks of the next, instead of all sessions reaching their serial
+        steps together at the end with the workers idle. The order of the results is not
+        changed, nor are they.
+
+        Parameters
+        ----------
+        priority : int
+        """
+        old = getattr(self._local, "priority", 0)
+        self._local.priority = int(priority)
+        try:
+            yield
+        finally:
+            self._local.priority = old
 
     def cancel_all(self) -> None:
         """Cancel the tasks of every map running now (in any thread), and refuse new maps:
@@ -424,7 +467,8 @@ class DaskExecutor(_Closing):
         keys = [f"{name}-{uuid.uuid4().hex[:12]}-{i}" for i in range(len(items))]
         futures = []
         try:
-            futures = client.map(dask_task, [token] * len(items), [fn] * len(items), items, key=keys, pure=False)
+            futures = client.map(dask_task, [token] * len(items), [fn] * len(items), items, key=keys, pure=False,
+                                 priority=getattr(self._local, "priority", 0))
             self._live.update(futures)
             self.tasks += len(items)
             order = {f.key: i for i, f in enumerate(futures)}
