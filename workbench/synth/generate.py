@@ -136,7 +136,11 @@ def render_frame(t: int, out: np.ndarray | None = None):
     # matte of a union is the union of the mattes, so each set is rasterised once
     people = [b for b in ghosts if b.name == "steward"]
     others = [b for b in ghosts if b.name != "steward"]
-    true_m, deg_m, rgbs = [], [], []
+    W, H = cams[0].at(t).size if cams else (0, 0)
+    # packed per camera as made (a stack of 12 full mattes first cost ~50 ms a frame)
+    true_p = np.empty((len(cams), H, -(-W // 8)), np.uint8)
+    deg_p = np.empty_like(true_p)
+    rgbs = []
     for c, cs in enumerate(cams):
         cam = cs.at(t)
         m = render_matte(cam, bodies)
@@ -148,8 +152,8 @@ def render_frame(t: int, out: np.ndarray | None = None):
                 blur = (w["blur_px"], w["angle_rad"])
         rng = np.random.default_rng([noise.seed, t, c])
         d = degrade_matte(m | g, rng, noise, blur=blur)
-        true_m.append(m)
-        deg_m.append(d)
+        true_p[c] = np.packbits(m, axis=-1)
+        deg_p[c] = np.packbits(d, axis=-1)
         if c in st["rgb"]:
             if cs.kind == "static":
                 bg = st["backgrounds"].get(c)
@@ -165,8 +169,7 @@ def render_frame(t: int, out: np.ndarray | None = None):
                 out[len(rgbs)] = img
                 img = None
             rgbs.append(img)
-    pack = lambda ms: np.packbits(np.stack(ms), axis=-1)  # noqa: E731
-    return t, pack(true_m), pack(deg_m), (np.stack(rgbs) if rgbs and out is None else None)
+    return t, true_p, deg_p, (np.stack(rgbs) if rgbs and out is None else None)
 
 
 _SHARED: dict = {}
@@ -328,9 +331,14 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
     init = (scene, cams_true, params.noise, unusable, phantoms, rgb_cams, params.rgb_noise)
     if texture is not None:
         texture.join()
+        from workbench.capture.pitch import Pitch
+        from workbench.synth.background import warm_texture
+
+        warm_texture(Pitch().texture())  # the levels the workers sample, shared when they fork
     t_render = time.perf_counter()
     pool = None
     tmp = None
+    cv_threads = None
     try:
         if workers <= 1:
             _init_worker(*init)
@@ -350,6 +358,7 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
                 S_ = window + 1
                 buf = mmap.mmap(-1, S_ * len(rgb_cams) * H * W * 3)
                 _SHARED["slots"] = np.frombuffer(buf, np.uint8).reshape(S_, len(rgb_cams), H, W, 3)
+            cv_threads = _single_threaded_opencv() if ctx.get_start_method() == "fork" else None
             pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=init)
             plate_jobs = [(c, pool.submit(render_plate_task, c)) for c in plate_cams]
             plates = ((c, f.result()) for c, f in plate_jobs)
@@ -411,6 +420,10 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
+        if cv_threads is not None:
+            import cv2
+
+            cv2.setNumThreads(cv_threads)
         _SHARED.clear()             # the mapping goes with its last view
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -459,6 +472,28 @@ def _texture_thread():
     th = threading.Thread(target=Pitch().texture, name="pitch-texture", daemon=True)
     th.start()
     return th
+
+
+def _single_threaded_opencv() -> int | None:
+    """Turn OpenCV's own threads off in this process before it forks the render workers, so
+    they inherit one thread each (the pool has a process per core already; OpenCV's threads
+    on top cost ~14 % more CPU a frame for the same pixels, measured on the demo's frames).
+    Returns the thread count to restore, or None when nothing was changed.
+
+    Only a process that did not itself come from multiprocessing does it: a forked child
+    may have inherited the pool of threads of its parent without the threads, and
+    ``cv2.setNumThreads`` there waits for ever on their condition variables (seen in a
+    forked worker). The workers never call it, for the same reason.
+    """
+    import multiprocessing as mp
+
+    import cv2
+
+    if mp.parent_process() is not None:
+        return None
+    n = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    return n
 
 
 def _pool_context():
