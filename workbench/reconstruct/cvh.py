@@ -873,9 +873,12 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
         projections.append(r["projections"])
         keep = r["keep"]
         if exact:
-            if parents is not None:   # the kept children only
+            if parents is not None:   # the kept children only, a column at a time
                 j = np.flatnonzero(keep)
-                idx = parents[j >> 3] * 2 + _CHILDREN[j & 7]
+                p_of, c_of = j >> 3, j & 7
+                idx = np.empty((len(j), 3), np.int32)
+                for k in range(3):
+                    idx[:, k] = (np.ascontiguousarray(parents[:, k]) * 2)[p_of] + _CHILDREN[:, k][c_of]
             else:
                 idx = idx[keep]
             idx = np.concatenate([idx, accepted])
