@@ -72,3 +72,31 @@ def test_dask_executor_spec_is_parsed():
     assert _scheduler_address("tls://h:1") == "tls://h:1"
     with pytest.raises(ExecutorError, match="needs an address"):
         _scheduler_address(" ")
+
+
+
+def test_a_pool_forked_after_opencv_ran_starts_with_one_opencv_thread_and_does_not_hang():
+    """The local pool's workers, forked after this process's OpenCV pool has run and gone idle,
+    get one OpenCV thread each from their parent and never set it themselves (at 0b5df59 they
+    called ``cv2.setNumThreads`` and waited for ever); the parent's count is restored."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = (
+        "import json, time, cv2, numpy as np\n"
+        "from workbench.executor import get_executor\n"
+        "def threads(_):\n"
+        "    return cv2.getNumThreads()\n"
+        "img = np.random.default_rng(0).integers(0, 255, (1500, 1500, 3), dtype=np.uint8)\n"
+        "for _ in range(3): cv2.GaussianBlur(img, (0, 0), 3)\n"
+        "time.sleep(2)\n"
+        "before = cv2.getNumThreads()\n"
+        "workers = list(get_executor('local', 2).map(threads, range(4), progress=False))\n"
+        "print(json.dumps([workers, before, cv2.getNumThreads()]))\n")
+    root = Path(__file__).resolve().parents[1]
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=root)
+    assert r.returncode == 0, r.stderr[-2000:]
+    workers, before, after = json.loads(r.stdout.strip().splitlines()[-1])
+    assert workers == [1, 1, 1, 1] and after == before, r.stdout

@@ -141,8 +141,9 @@ def _watch_parent(parent_pid: int, period_s: float) -> None:
         time.sleep(period_s)
 
 
-def _worker_init(parent_pid: int, initializer, initargs) -> None:
-    """Pool initializer: tie the worker's life to the parent's, then the stage's own initializer."""
+def _worker_init(parent_pid: int, forked: bool, initializer, initargs) -> None:
+    """Pool initializer: tie the worker's life to the parent's, one library thread (OpenCV's
+    only when not ``forked``: :mod:`workbench.threads`), then the stage's own initializer."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)      # Ctrl-C is the parent's to handle
     _set_parent_death_signal()
     if os.getppid() != parent_pid:                    # the parent died before the signal was armed
@@ -151,7 +152,7 @@ def _worker_init(parent_pid: int, initializer, initargs) -> None:
                      name="workbench-parent-watchdog").start()
     from workbench.threads import one_library_thread
 
-    one_library_thread()
+    one_library_thread(opencv=not forked)
     if initializer is not None:
         initializer(*initargs)
 
@@ -195,12 +196,18 @@ class ProcessExecutor(_Closing):
             return
         self.tasks += len(items)
         ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() and not _rendered() else "spawn")
+        forked = ctx.get_start_method() == "fork"
         pool = ProcessPoolExecutor(min(self.workers, len(items)), mp_context=ctx, initializer=_worker_init,
-                                   initargs=(os.getpid(), initializer, initargs))
+                                   initargs=(os.getpid(), forked, initializer, initargs))
         finished = False
         try:
+            from workbench.threads import single_threaded_opencv
+
+            # a fork pool starts all its workers at the first submit, and map submits every item
+            with single_threaded_opencv(forked):
+                results = pool.map(fn, items, chunksize=1)
             with _map_bar(self, len(items), desc, unit, progress) as bar:
-                for r in pool.map(fn, items, chunksize=1):
+                for r in results:
                     bar.update(1)
                     yield r
             finished = True

@@ -25,6 +25,7 @@ What a session gets:
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import tempfile
@@ -49,6 +50,7 @@ from workbench.synth.noise import (
 )
 from workbench.synth.rig import RigParams, broadcast_rig, views_per_actor
 from workbench.synth.scene import IN_LIBRARY_ACTIONS, ROLE_REFEREE, Scene, SceneParams, synthesize_scene
+from workbench.threads import single_threaded_opencv
 
 __all__ = ["SynthParams", "synthesize_session", "frame_bodies", "render_frame", "render_plate", "render_plate_task"]
 
@@ -358,7 +360,10 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
                 S_ = window + 1
                 buf = mmap.mmap(-1, S_ * len(rgb_cams) * H * W * 3)
                 _SHARED["slots"] = np.frombuffer(buf, np.uint8).reshape(S_, len(rgb_cams), H, W, 3)
-            cv_threads = _single_threaded_opencv() if ctx.get_start_method() == "fork" else None
+            cv_threads = contextlib.ExitStack()
+            # the workers inherit one OpenCV thread each (workbench.threads): the pool has a
+            # process per core already, and OpenCV's threads on top cost ~14 % more CPU a frame
+            cv_threads.enter_context(single_threaded_opencv(ctx.get_start_method() == "fork"))
             pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=init)
             plate_jobs = [(c, pool.submit(render_plate_task, c)) for c in plate_cams]
             plates = ((c, f.result()) for c, f in plate_jobs)
@@ -421,9 +426,7 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
         if pool is not None:
             pool.shutdown(cancel_futures=True)
         if cv_threads is not None:
-            import cv2
-
-            cv2.setNumThreads(cv_threads)
+            cv_threads.close()
         _SHARED.clear()             # the mapping goes with its last view
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -472,28 +475,6 @@ def _texture_thread():
     th = threading.Thread(target=Pitch().texture, name="pitch-texture", daemon=True)
     th.start()
     return th
-
-
-def _single_threaded_opencv() -> int | None:
-    """Turn OpenCV's own threads off in this process before it forks the render workers, so
-    they inherit one thread each (the pool has a process per core already; OpenCV's threads
-    on top cost ~14 % more CPU a frame for the same pixels, measured on the demo's frames).
-    Returns the thread count to restore, or None when nothing was changed.
-
-    Only a process that did not itself come from multiprocessing does it: a forked child
-    may have inherited the pool of threads of its parent without the threads, and
-    ``cv2.setNumThreads`` there waits for ever on their condition variables (seen in a
-    forked worker). The workers never call it, for the same reason.
-    """
-    import multiprocessing as mp
-
-    import cv2
-
-    if mp.parent_process() is not None:
-        return None
-    n = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    return n
 
 
 def _pool_context():
