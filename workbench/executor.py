@@ -149,9 +149,6 @@ def _worker_init(parent_pid: int, initializer, initargs) -> None:
         os._exit(1)
     threading.Thread(target=_watch_parent, args=(parent_pid, WATCHDOG_S), daemon=True,
                      name="workbench-parent-watchdog").start()
-    from workbench.threads import one_library_thread
-
-    one_library_thread()
     if initializer is not None:
         initializer(*initargs)
 
