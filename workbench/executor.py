@@ -142,17 +142,19 @@ def _watch_parent(parent_pid: int, period_s: float) -> None:
 
 
 def _worker_init(parent_pid: int, forked: bool, initializer, initargs) -> None:
-    """Pool initializer: tie the worker's life to the parent's, one library thread (OpenCV's
-    only when not ``forked``: :mod:`workbench.threads`), then the stage's own initializer."""
+    """Pool initializer: tie the worker's life to the parent's, one library thread (set here
+    only when not ``forked``; a forked worker inherits it: :mod:`workbench.threads`), then the
+    stage's own initializer."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)      # Ctrl-C is the parent's to handle
     _set_parent_death_signal()
     if os.getppid() != parent_pid:                    # the parent died before the signal was armed
         os._exit(1)
     threading.Thread(target=_watch_parent, args=(parent_pid, WATCHDOG_S), daemon=True,
                      name="workbench-parent-watchdog").start()
-    from workbench.threads import one_library_thread
+    if not forked:                                    # a forked worker inherits its parent's (workbench.threads)
+        from workbench.threads import one_library_thread
 
-    one_library_thread(opencv=not forked)
+        one_library_thread()
     if initializer is not None:
         initializer(*initargs)
 
@@ -201,10 +203,10 @@ class ProcessExecutor(_Closing):
                                    initargs=(os.getpid(), forked, initializer, initargs))
         finished = False
         try:
-            from workbench.threads import single_threaded_opencv
+            from workbench.threads import single_threaded_libraries
 
             # a fork pool starts all its workers at the first submit, and map submits every item
-            with single_threaded_opencv(forked):
+            with single_threaded_libraries(forked):
                 results = pool.map(fn, items, chunksize=1)
             with _map_bar(self, len(items), desc, unit, progress) as bar:
                 for r in results:

@@ -50,7 +50,7 @@ from workbench.synth.noise import (
 )
 from workbench.synth.rig import RigParams, broadcast_rig, views_per_actor
 from workbench.synth.scene import IN_LIBRARY_ACTIONS, ROLE_REFEREE, Scene, SceneParams, synthesize_scene
-from workbench.threads import single_threaded_opencv
+from workbench.threads import single_threaded_libraries
 
 __all__ = ["SynthParams", "synthesize_session", "frame_bodies", "render_frame", "render_plate", "render_plate_task"]
 
@@ -363,7 +363,7 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
             cv_threads = contextlib.ExitStack()
             # the workers inherit one OpenCV thread each (workbench.threads): the pool has a
             # process per core already, and OpenCV's threads on top cost ~14 % more CPU a frame
-            cv_threads.enter_context(single_threaded_opencv(ctx.get_start_method() == "fork"))
+            cv_threads.enter_context(single_threaded_libraries(ctx.get_start_method() == "fork"))
             pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=init)
             plate_jobs = [(c, pool.submit(render_plate_task, c)) for c in plate_cams]
             plates = ((c, f.result()) for c, f in plate_jobs)
