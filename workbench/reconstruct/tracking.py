@@ -414,6 +414,17 @@ def _alone_volume(tr: _Track) -> float:
     return float(np.median(v)) if v else float("nan")
 
 
+def _component_users(tracks) -> dict:
+    """``(frame, component label) -> [indices into tracks]`` of the tracks whose observation
+    at that frame is that component (observations seen in the frame, ``obs[t][5]``)."""
+    users: dict = {}
+    for k, tr in enumerate(tracks):
+        for t, o in tr.obs.items():
+            if o[5]:
+                users.setdefault((t, o[0]), []).append(k)
+    return users
+
+
 def _clinging(tracks: list[_Track], own: np.ndarray, share: float, volume_fraction: float) -> np.ndarray:
     """Which tracks cling to another: ghost volume that moved onto a player and stayed.
 
@@ -434,11 +445,7 @@ def _clinging(tracks: list[_Track], own: np.ndarray, share: float, volume_fracti
     out = np.zeros(len(tracks), bool)
     if share <= 0 or volume_fraction <= 0:
         return out
-    holders: dict = {}
-    for k, tr in enumerate(tracks):
-        for t, o in tr.obs.items():
-            if o[5]:
-                holders.setdefault((t, o[0]), []).append(k)
+    holders = _component_users(tracks)
     for k, tr in enumerate(tracks):
         count: dict = {}
         for t, o in tr.obs.items():
@@ -479,11 +486,7 @@ def _drop_satellites(tracks: list[_Track], fraction: float, cling_share: float =
     kept = [tr for tr, c in zip(kept, _clinging(kept, own, cling_share, cling_volume)) if not c]
     if len(kept) == len(tracks):
         return kept
-    users: dict = {}
-    for k, tr in enumerate(kept):
-        for t, o in tr.obs.items():
-            if o[5]:
-                users.setdefault((t, o[0]), []).append(k)
+    users = _component_users(kept)
     for (t, _lab), ks in users.items():
         if len(ks) == 1:
             lab, c, _v, cc, cv, _m = kept[ks[0]].obs[t]
