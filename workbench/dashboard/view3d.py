@@ -119,7 +119,28 @@ def deliver_actors(view, t: int, gen: int, made) -> None:
     view.feed.sent.add(t)
 
 
-class SceneView(PreSent):
+class GLPreSent(PreSent):
+    """A WebGL view (``self.view``, a :class:`GLView`) whose frames' actors are pre-sent:
+    the 3-D scene and the pose view. The subclass has ``make(t) -> (actors, info)``."""
+
+    def deliver(self, t: int, gen: int, made) -> None:
+        """Pre-send frame ``t``'s actors (``made`` by :meth:`make` under ``gen``) to the browser's buffer."""
+        deliver_actors(self, t, gen, made)
+
+    def _cue_or_show(self, t: int):
+        """Frame ``t`` on screen: cued when the browser holds its actors (not while playing: the
+        page shows its own then), else made and sent now. Returns its ``info``."""
+        if t in self.feed.sent and t in self.feed.info:
+            if not self.model.timeline.playing:
+                self.view.cue(t, self.feed.gen)
+        else:
+            actors, self.feed.info[t] = self.make(t)
+            self.view.show(actors, t, gen=self.feed.gen)
+            self.feed.sent.add(t)
+        return self.feed.info[t]
+
+
+class SceneView(GLPreSent):
     """The frame's hulls (coarse or fine), proxies, pitch and frusta; actors re-sent on a
     frame step, a new selection or method, new data. A click on a hull or proxy selects it."""
 
@@ -229,32 +250,21 @@ class SceneView(PreSent):
         dim = sum(1 for k in kinds.values() if k != "player")
         return scene_actors(items, kinds, frusta), (len(items["meshes"]), len(items["proxies"]), dim)
 
-    def deliver(self, t: int, gen: int, made) -> None:
-        """Pre-send frame ``t``'s actors (``made`` by :meth:`make` under ``gen``) to the browser's buffer."""
-        deliver_actors(self, t, gen, made)
-
     def update(self) -> None:
         m = self.model
         t = m.frame
         if self.follow.value:
             self._aim()
-        if t in self.feed.sent and t in self.feed.info:
-            if not m.timeline.playing:                     # (while playing the page shows its own)
-                self.view.cue(t, self.feed.gen)            # the browser has this frame's actors
-        else:
-            actors, self.feed.info[t] = self.make(t)
-            self.view.show(actors, t, gen=self.feed.gen)
-            self.feed.sent.add(t)
+        n_mesh, n_proxy, dim = self._cue_or_show(t)
         if not self._gate():
             return
-        n_mesh, n_proxy, dim = self.feed.info[t]
         self.cap.object = caption(
             f"frame {t} · {n_mesh} hulls ({self.level.value}), {n_proxy} proxies"
             + (f", {dim} non-player tracks dimmed" if dim else "")
             + " · drag: orbit, right-drag: pan, wheel: zoom, click: select", t, "wb-3d-caption")
 
 
-class PoseView(PreSent):
+class PoseView(GLPreSent):
     """The selected player's hull beside its matched pose, orbitable; re-sent like :class:`SceneView`."""
 
     def __init__(self, model, size=POSE_SIZE):
@@ -296,21 +306,10 @@ class PoseView(PreSent):
                     f"track {items['track_id']} · frame {t} · {hull} | {items['label']} ({items['method']})")
         return pose_actors(items, names), info
 
-    def deliver(self, t: int, gen: int, made) -> None:
-        """Pre-send frame ``t``'s actors (``made`` by :meth:`make` under ``gen``) to the browser's buffer."""
-        deliver_actors(self, t, gen, made)
-
     def update(self) -> None:
         m = self.model
         t = m.frame
-        if t in self.feed.sent and t in self.feed.info:
-            if not m.timeline.playing:                     # (while playing the page shows its own)
-                self.view.cue(t, self.feed.gen)            # the browser has this frame's actors
-        else:
-            actors, self.feed.info[t] = self.make(t)
-            self.view.show(actors, t, gen=self.feed.gen)
-            self.feed.sent.add(t)
-        player, text = self.feed.info[t]
+        player, text = self._cue_or_show(t)
         if player is not None and (self._yaw is None or self._yaw[0] != player[0]):
             # a new player: look from its right side (a gait's scissor shows best); then keep the analyst's orbit
             self._token += 1
