@@ -276,8 +276,9 @@ def worker_environ() -> dict:
 #: workers): the background work every process does whatever the tasks, cut down. With
 #: distributed's defaults an idle 2-worker cluster took 11 % of a core (the worker's
 #: statistical profiler sampling every thread's stack at 100 Hz, the event-loop tick at 50 Hz
-#: in every server, the system monitor at 2 Hz), with these 4 % (``bench/batch.py``'s
-#: ``idle_cpu_share``); on the 2 cores of the bench box that was CPU taken from the tasks. The
+#: in every server, the system monitor at 2 Hz), 3.7 % with the profiler off, a 1 s tick and a
+#: 2 s monitor (measured once by hand on an idle cluster, session 8; the 500 ms tick here was
+#: not measured); on the 2 cores of the bench box that was CPU taken from the tasks. The
 #: dashboard keeps its task stream and progress; only its profile page stays empty. A cluster
 #: started by hand (``--executor dask:ADDRESS``) keeps its own configuration: start one to
 #: profile the workers.
