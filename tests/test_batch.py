@@ -9,9 +9,21 @@ from pathlib import Path
 
 import pytest
 
+import workbench.executor  # noqa: F401 - reads the analyst's MALLOC_TRIM_THRESHOLD_ before a Nanny here writes one
 from workbench.cli import main
 
 pytest.importorskip("distributed")
+
+
+@pytest.fixture
+def environ_kept():
+    """This process's environment as it was, after the test: a Nanny of distributed's defaults
+    writes its pre-spawn variables (MALLOC_TRIM_THRESHOLD_, OMP_NUM_THREADS, PYTHONHASHSEED...)
+    into ``os.environ`` of the process that starts it."""
+    saved = dict(os.environ)
+    yield
+    os.environ.clear()
+    os.environ.update(saved)
 
 _STATE = {}
 
@@ -66,10 +78,13 @@ def _kill_plugin(marker: str, frame: int):
 def cluster():
     from distributed import LocalCluster
 
+    saved = dict(os.environ)                     # its Nannies write theirs (environ_kept)
     c = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
                      silence_logs=logging.CRITICAL)
     yield c
     c.close()
+    os.environ.clear()
+    os.environ.update(saved)
 
 
 @pytest.fixture(scope="module")
@@ -255,14 +270,17 @@ def test_batch_over_memory_sessions(serial_and_dask, cluster):
 
 
 def test_ctrl_c_during_a_dask_batch_closes_the_cluster_and_keeps_the_session(tiny_session, tmp_path):
-    """SIGINT to `workbench batch --executor dask` mid-carve: status 130 with one line saying so,
-    every process it started (scheduler, nannies, workers) gone within 30 s, and the session
-    still opens with what it had (its synthesised arrays; no stage half-recorded).
+    """Ctrl-C (SIGINT to the process group, as a terminal sends it) to `workbench batch
+    --executor dask` mid-carve: status 130 with one line saying so and no traceback (the
+    workers of its own cluster do not get the signal: they start with it blocked), every
+    process it started gone within 30 s, and the session still opens with what it had (its
+    synthesised arrays; no stage half-recorded).
 
     The signal goes once the progress bar (stderr) shows a first frame carved and others still
     to carve: tasks are running, whatever the box's load (no fixed sleep to outlast, and the
     paper's 2 cm voxels, which the memory check lets through on a busy box where 1 cm was
-    refused)."""
+    refused). Should the batch not end within 60 s, its threads' stacks are in the failure
+    (faulthandler, on SIGABRT)."""
     import re
     import subprocess
     import sys
@@ -274,9 +292,9 @@ def test_ctrl_c_during_a_dask_batch_closes_the_cluster_and_keeps_the_session(tin
     s = tiny_session(copy=True)
     before = json.loads((s / "session.json").read_text())
     n_frames = open_session(s).n_frames
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path), "PYTHONFAULTHANDLER": "1"}
     proc = subprocess.Popen([sys.executable, "-m", "workbench", "batch", str(s), "--executor", "dask", "--workers", "2"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, start_new_session=True)
     err = b""
     try:
         deadline = time.monotonic() + 180
@@ -293,8 +311,14 @@ def test_ctrl_c_during_a_dask_batch_closes_the_cluster_and_keeps_the_session(tin
             "the batch ended (or stalled) before a frame was carved: " + err.decode(errors="replace")[-3000:]
         started = psutil.Process(proc.pid).children(recursive=True)
         assert started, "no worker processes"
-        proc.send_signal(signal.SIGINT)
-        rc = proc.wait(timeout=60)
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            rc = proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGABRT)                # faulthandler prints every thread's stack
+            proc.wait(timeout=30)
+            raise AssertionError("the batch had not ended 60 s after Ctrl-C: "
+                                 + (err + proc.stderr.read()).decode(errors="replace")[-6000:]) from None
         err = (err + proc.stderr.read()).decode(errors="replace")
     finally:
         if proc.poll() is None:
@@ -337,7 +361,7 @@ def _page_faults_of_reallocations(n: int = 40, nbytes: int = 2 << 20) -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
 
 
-def test_a_worker_started_with_the_nannys_malloc_threshold_gets_it_undone():
+def test_a_worker_started_with_the_nannys_malloc_threshold_gets_it_undone(environ_kept):
     """A worker started by hand (``dask worker ADDRESS``) has the Nanny's default
     MALLOC_TRIM_THRESHOLD_=65536: glibc's mmap threshold stays at 128 kB and every 2 MB
     temporary is mapped and faulted in afresh (~512 page faults each). The workbench's worker
@@ -373,3 +397,24 @@ def test_malloc_thresholds_are_left_alone_without_the_nannys_value(monkeypatch):
     monkeypatch.setattr(dw, "_MALLOC", {})
     monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_")
     assert dw.restore_malloc_thresholds()["restored"] is False
+
+
+def test_an_analysts_own_malloc_trim_threshold_is_kept(monkeypatch):
+    """A MALLOC_TRIM_THRESHOLD_ the analyst set (read when the executor is imported) is theirs,
+    even at distributed's 65536: a local cluster's workers get it (and keep malloc's thresholds),
+    and one an earlier Nanny left in this process is put back to it, not deleted."""
+    import workbench.dask_worker as dw
+    import workbench.executor as ex
+
+    monkeypatch.setattr(ex, "ANALYST_MALLOC_TRIM", "65536")
+    monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "131072")          # left by a Nanny with another config
+    ex._restore_analyst_malloc_trim()
+    assert os.environ["MALLOC_TRIM_THRESHOLD_"] == "65536"
+    env = ex.worker_environ()
+    assert env["MALLOC_TRIM_THRESHOLD_"] == "65536" and env[ex.KEEP_MALLOC_VAR] == "1"
+    monkeypatch.setattr(dw, "_MALLOC", {})
+    monkeypatch.setenv(ex.KEEP_MALLOC_VAR, "1")                     # as in such a worker
+    assert dw.restore_malloc_thresholds() == {"restored": False, "reason": "MALLOC_TRIM_THRESHOLD_ set by the analyst"}
+    monkeypatch.setattr(ex, "ANALYST_MALLOC_TRIM", None)            # not the analyst's: a Nanny's, removed
+    ex._restore_analyst_malloc_trim()
+    assert "MALLOC_TRIM_THRESHOLD_" not in os.environ and "MALLOC_TRIM_THRESHOLD_" not in ex.worker_environ()

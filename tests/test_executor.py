@@ -100,3 +100,77 @@ def test_a_pool_forked_after_opencv_ran_starts_with_one_opencv_thread_and_does_n
     assert r.returncode == 0, r.stderr[-2000:]
     workers, before, after = json.loads(r.stdout.strip().splitlines()[-1])
     assert workers == [1, 1, 1, 1] and after == before, r.stdout
+
+
+_FORK_SIGINT = """
+import os, signal, sys, time
+from workbench.executor import get_executor
+forks = []
+def at_fork():                        # in the parent, as each worker is forked: Ctrl-C to the group, then
+    forks.append(1)                   # (while the hook still runs) Python's handler, where CPython drops
+    if len(forks) == 2:               # what it raises; the worker just forked is still starting
+        os.killpg(0, signal.SIGINT)
+        sum(range(1000))
+os.register_at_fork(after_in_parent=at_fork)
+def slow(x):
+    time.sleep(0.5)
+    return x
+try:
+    print("results", list(get_executor("local", 2).map(slow, range(6), progress=False)), flush=True)
+except KeyboardInterrupt:
+    print("interrupted", flush=True)
+"""
+
+
+def test_ctrl_c_while_the_pool_forks_is_raised_after_it_and_spares_the_workers():
+    """SIGINT to the process group in the very moment a local pool forks its workers (from an
+    at-fork hook): the map raises KeyboardInterrupt (before, CPython dropped it in the hook and
+    the map ran to its end), and no worker dies of it (before, a worker still starting printed a
+    KeyboardInterrupt traceback and the pool broke)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    r = subprocess.run([sys.executable, "-c", _FORK_SIGINT], capture_output=True, text=True, timeout=120,
+                       cwd=Path(__file__).resolve().parents[1], start_new_session=True)
+    assert r.stdout.strip() == "interrupted", (r.stdout, r.stderr[-2000:])
+    assert "Traceback" not in r.stderr and "Exception ignored" not in r.stderr, r.stderr[-2000:]
+
+
+_DROPPED_SIGINT = """
+import os, signal, sys, time
+from workbench.interrupts import redeliver_dropped_interrupts
+if sys.argv[1] == "hook":
+    redeliver_dropped_interrupts()
+class Finalised:
+    def __del__(self):                # Ctrl-C handled inside a finaliser: CPython drops the exception
+        os.kill(os.getpid(), signal.SIGINT)
+        sum(range(1000))
+try:
+    Finalised()
+    t0 = time.time()
+    while time.time() - t0 < 3:
+        time.sleep(0.01)
+    print("ran on", flush=True)
+except KeyboardInterrupt:
+    print("interrupted %.2f" % (time.time() - t0), flush=True)
+"""
+
+
+@pytest.mark.parametrize("hook", ["hook", "plain"])
+def test_a_ctrl_c_dropped_in_a_finaliser_comes_again(hook):
+    """A KeyboardInterrupt raised in a ``__del__`` is dropped by CPython ("Exception ignored"):
+    with :func:`~workbench.interrupts.redeliver_dropped_interrupts` (the command line's) the
+    main thread is interrupted again at once, and nothing is printed; without it the run goes on."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    r = subprocess.run([sys.executable, "-c", _DROPPED_SIGINT, hook], capture_output=True, text=True, timeout=60,
+                       cwd=Path(__file__).resolve().parents[1])
+    if hook == "plain":               # the CPython behaviour the hook is for
+        assert r.stdout.strip() == "ran on" and "KeyboardInterrupt" in r.stderr, (r.stdout, r.stderr)
+        return
+    out = r.stdout.strip()
+    assert out.startswith("interrupted") and float(out.split()[1]) < 1.0, (r.stdout, r.stderr)
+    assert r.stderr == "", r.stderr

@@ -590,13 +590,36 @@ def test_kill_9_leaves_no_worker_behind(sessions, tmp_path):
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc is Linux's")
 def test_ctrl_c_exits_130_without_a_traceback(sessions, tmp_path):
+    """Ctrl-C (SIGINT to the process group, as a terminal sends it) once the carve's progress
+    bar shows a frame carved and others to go: the pool's workers are up and carving, whatever
+    the box's load (4 cm voxels: the first frame comes in seconds, the other five take about
+    as long again). A Ctrl-C while the pool forks is tests/test_executor.py's."""
+    import re
+
     s = tmp_path / "cc"
     shutil.copytree(sessions["base"], s)
     before = snapshot(s)
-    p, workers = _start_carving(s, start_new_session=True)
-    os.killpg(p.pid, signal.SIGINT)                               # as the terminal does: the whole group
-    _, err = p.communicate(timeout=60)
-    err = err.decode()
+    p = subprocess.Popen([sys.executable, "-m", "workbench.cli", "reconstruct", str(s), "--workers", "2",
+                          "--tolerance", "2.5", "--mattes", "degraded", "--voxel", "0.04"], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.PIPE, env=dict(os.environ, PYTHONPATH=str(ROOT)), start_new_session=True)
+    err = b""
+    try:
+        carving = None
+        while carving is None:
+            chunk = os.read(p.stderr.fileno(), 4096)                  # the bar's updates end in \r
+            if not chunk:
+                break
+            err += chunk
+            bars = re.findall(rb"cvh:[^\r\n]*?(\d+)/(\d+) \[", err)
+            carving = next(((int(d), int(t)) for d, t in bars if 1 <= int(d) < int(t)), None)
+        assert carving is not None and p.poll() is None, "the carve ended before a frame was done: " + err.decode()[-2000:]
+        workers = _children(p.pid)
+        os.killpg(p.pid, signal.SIGINT)                               # as the terminal does: the whole group
+        rest = p.communicate(timeout=60)[1]
+    finally:
+        if p.poll() is None:
+            p.kill()
+    err = (err + rest).decode(errors="replace")
     assert p.returncode == 130, err[-2000:]
     assert "Traceback" not in err and "interrupted" in err
     t0 = time.time()

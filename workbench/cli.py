@@ -608,6 +608,9 @@ def main(argv=None) -> int:
     from workbench.cli_errors import explain, show_warning, want_traceback
 
     warnings.showwarning = show_warning   # "workbench: warning: ...", no source line
+    from workbench.interrupts import redeliver_dropped_interrupts
+
+    redeliver_dropped_interrupts()        # a Ctrl-C CPython drops (in a finaliser, an at-fork hook) comes again
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
         if argv[:2] == ["library", "add"]:  # its own options (workbench/library/cli_library.py)

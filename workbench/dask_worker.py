@@ -66,7 +66,9 @@ def restore_malloc_thresholds() -> dict:
     ``mallopt``, when the :class:`WorkbenchWorker` plugin sets the worker up.
 
     Only distributed's own value (:data:`NANNY_TRIM_THRESHOLD`) is undone: a threshold an
-    analyst chose is kept. Idempotent.
+    analyst chose is kept, also 65536 when the executor's local cluster says it is the
+    analyst's (``WORKBENCH_KEEP_MALLOC_TRIM=1``; set it on a worker started by hand to keep
+    a 65536 of your own). Idempotent.
 
     Returns
     -------
@@ -80,6 +82,8 @@ def restore_malloc_thresholds() -> dict:
     if value != NANNY_TRIM_THRESHOLD:
         out = {"restored": False, "reason": "MALLOC_TRIM_THRESHOLD_ not distributed's default"
                if value is not None else "MALLOC_TRIM_THRESHOLD_ not set"}
+    elif os.environ.get("WORKBENCH_KEEP_MALLOC_TRIM") == "1":
+        out = {"restored": False, "reason": "MALLOC_TRIM_THRESHOLD_ set by the analyst"}
     elif not sys.platform.startswith("linux") or not ctypes.util.find_library("c"):
         out = {"restored": False, "reason": "not glibc"}
     else:

@@ -145,7 +145,9 @@ def _worker_init(parent_pid: int, forked: bool, initializer, initargs) -> None:
     """Pool initializer: tie the worker's life to the parent's, one library thread (set here
     only when not ``forked``; a forked worker inherits it: :mod:`workbench.threads`), then the
     stage's own initializer."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)      # Ctrl-C is the parent's to handle
+    from workbench.interrupts import ignore_sigint
+
+    ignore_sigint()                                   # Ctrl-C is the parent's to handle (blocked since the fork)
     _set_parent_death_signal()
     if os.getppid() != parent_pid:                    # the parent died before the signal was armed
         os._exit(1)
@@ -203,10 +205,13 @@ class ProcessExecutor(_Closing):
                                    initargs=(os.getpid(), forked, initializer, initargs))
         finished = False
         try:
+            from workbench.interrupts import sigint_deferred
             from workbench.threads import single_threaded_libraries
 
-            # a fork pool starts all its workers at the first submit, and map submits every item
-            with single_threaded_libraries(forked):
+            # a fork pool starts all its workers at the first submit, and map submits every item;
+            # a Ctrl-C meanwhile is raised after it (in an at-fork hook CPython drops it, and a
+            # worker not yet ignoring it died of it: workbench.interrupts)
+            with sigint_deferred(spawning=not forked), single_threaded_libraries(forked):
                 results = pool.map(fn, items, chunksize=1)
             with _map_bar(self, len(items), desc, unit, progress) as bar:
                 for r in results:
@@ -248,6 +253,26 @@ def _scheduler_address(address: str) -> str:
     return address if "://" in address else f"tcp://{address}"
 
 
+#: The analyst's own ``MALLOC_TRIM_THRESHOLD_`` (None: not set), read when this module is
+#: imported: before any Nanny of this process wrote distributed's default into ``os.environ``
+#: (a Nanny does, before spawning its worker).
+ANALYST_MALLOC_TRIM = os.environ.get("MALLOC_TRIM_THRESHOLD_")
+#: Set in a local cluster's workers when ``MALLOC_TRIM_THRESHOLD_`` is the analyst's: the
+#: :class:`~workbench.dask_worker.WorkbenchWorker` plugin then keeps malloc's thresholds.
+KEEP_MALLOC_VAR = "WORKBENCH_KEEP_MALLOC_TRIM"
+
+
+def _restore_analyst_malloc_trim() -> None:
+    """``MALLOC_TRIM_THRESHOLD_`` in this process back to the analyst's (or unset), undoing
+    what an earlier cluster's Nanny left there: the new workers inherit this environment."""
+    if os.environ.get("MALLOC_TRIM_THRESHOLD_") == ANALYST_MALLOC_TRIM:
+        return
+    if ANALYST_MALLOC_TRIM is None:
+        del os.environ["MALLOC_TRIM_THRESHOLD_"]
+    else:
+        os.environ["MALLOC_TRIM_THRESHOLD_"] = ANALYST_MALLOC_TRIM
+
+
 def worker_environ() -> dict:
     """The environment a local Dask cluster's worker processes start with.
 
@@ -256,7 +281,9 @@ def worker_environ() -> dict:
     128 kB, so every larger numpy temporary is mapped and faulted in afresh. On
     ``bench/batch.py`` (4 sessions, 2 workers, quiet box) a task took 2.1 s on a worker
     against 0.6 s without it, and the batch was slower than the serial run (efficiency 0.34
-    against 0.92). One BLAS thread a worker stays: the tasks are the parallelism.
+    against 0.92). A value the analyst set in their own environment
+    (:data:`ANALYST_MALLOC_TRIM`) is kept, with :data:`KEEP_MALLOC_VAR`. One BLAS thread a
+    worker stays: the tasks are the parallelism.
 
     Returns
     -------
@@ -267,9 +294,32 @@ def worker_environ() -> dict:
 
     env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
     env.pop("MALLOC_TRIM_THRESHOLD_", None)
+    if ANALYST_MALLOC_TRIM is not None:
+        env["MALLOC_TRIM_THRESHOLD_"] = ANALYST_MALLOC_TRIM
+        env[KEEP_MALLOC_VAR] = "1"
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         env.setdefault(var, 1)
     return env
+
+
+def _sigint_blocked_loop():
+    """A started ``distributed`` event-loop runner whose thread has SIGINT blocked, for a
+    local cluster: the Nannies spawn their workers from it (from threads it starts), so the
+    workers inherit SIGINT blocked and a Ctrl-C at the terminal (the whole process group)
+    reaches only this process, which closes the cluster (:mod:`workbench.interrupts`). Without
+    it a worker died of the signal with a traceback, and its Nanny started another."""
+    from distributed.utils import LoopRunner
+
+    from workbench.interrupts import sigint_deferred
+
+    runner = LoopRunner(asynchronous=False)
+    try:
+        with sigint_deferred(spawning=True):
+            runner.start()
+    except BaseException:
+        runner.stop()
+        raise
+    return runner
 
 
 #: The Dask configuration of the executor's own local cluster (its scheduler, nannies and
@@ -351,6 +401,7 @@ class DaskExecutor(_Closing):
 
         self.cluster = None
         self.client = None
+        self._loop_runner = None
         self.tasks = 0
         self.retries = 0
         self.bar = None
@@ -360,18 +411,18 @@ class DaskExecutor(_Closing):
         self.address = None if address is None else _scheduler_address(address)
         if self.address is None:
             n = int(workers or default_workers())
-            if os.environ.get("MALLOC_TRIM_THRESHOLD_") == "65536":
-                # left in this process by an earlier cluster's Nanny (it updates os.environ before
-                # spawning), and it would reach the new workers by inheritance
-                del os.environ["MALLOC_TRIM_THRESHOLD_"]
-            with dask.config.set({"distributed.nanny.pre-spawn-environ": worker_environ(), **LOCAL_CLUSTER_CONFIG}):
-                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                            dashboard_address=":0", silence_logs=logging.ERROR)
-                try:
+            _restore_analyst_malloc_trim()
+            try:
+                self._loop_runner = _sigint_blocked_loop()
+                with dask.config.set({"distributed.nanny.pre-spawn-environ": worker_environ(),
+                                      **LOCAL_CLUSTER_CONFIG}):
+                    self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                                dashboard_address=":0", silence_logs=logging.ERROR,
+                                                loop=self._loop_runner.loop)
                     self.client = Client(self.cluster)
-                except BaseException:
-                    self.cluster.close()
-                    raise
+            except BaseException:
+                self.close()
+                raise
         else:
             try:
                 self.client = Client(self.address, timeout=connect_timeout_s)
@@ -440,6 +491,7 @@ class DaskExecutor(_Closing):
     def close(self) -> None:
         """Close the client (and the local cluster); safe to call twice."""
         client, cluster, self.client, self.cluster = self.client, self.cluster, None, None
+        runner, self._loop_runner = getattr(self, "_loop_runner", None), None
         if client is not None:
             try:
                 client.close(timeout=10)
@@ -450,9 +502,14 @@ class DaskExecutor(_Closing):
                 cluster.close(timeout=10)
             except Exception:  # noqa: BLE001
                 pass
+        if runner is not None:
+            try:
+                runner.stop()
+            except Exception:  # noqa: BLE001
+                pass
 
     def __del__(self):
-        if getattr(self, "client", None) is not None:
+        if getattr(self, "client", None) is not None or getattr(self, "_loop_runner", None) is not None:
             self.close()
 
     def map(self, fn, items, *, initializer=None, initargs=(), desc=None, unit="it", progress=True):
