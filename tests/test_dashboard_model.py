@@ -457,7 +457,7 @@ def test_views_follow_the_model_by_themselves(model):
     m.refresh()                                               # a new page: every view draws itself
     assert 'data-frame="0"' in timeline.info.object
     aspect = scene.size[0] / scene.size[1]
-    ends = np.vstack([frustum_lines(m.session.camera(c, 0), depth=2.5)[0] for c in range(m.session.n_cameras)])
+    ends = np.vstack([frustum_lines(m.session.camera(c, 0))[0] for c in range(m.session.n_cameras)])
     inside = lambda v, P: (np.abs(project(v, P, aspect)) <= 1).all(1)       # noqa: E731
     assert not inside(scene.view.view, ends).all()           # the default orbit: cameras outside
     scene.fit.clicks += 1                                    # "fit all"
@@ -475,7 +475,7 @@ def test_views_follow_the_model_by_themselves(model):
     assert tracks.players.value == a and f"track {a} · frame 0" in annotate.state.object
     m.timeline.step(3)                                        # a frame step ...
     assert 'data-frame="3"' in timeline.info.object and timeline.slider.value == 3
-    assert "frame 3" in tracks.table.object and tracks.split.name == "split at frame 3"
+    assert "frame 3" in tracks.table.object and tracks.split.label == "split at frame 3"
     assert 'data-frame="3"' in annotate.state.object
     m.select(b)                                               # ... a new selection ...
     assert tracks.players.value == b and b not in tracks.other.options.values()
@@ -789,3 +789,54 @@ def test_pre_sending_stops_quietly_when_the_tab_is_gone():
     assert _post(doc, lambda: ran.append(1))
     doc.callbacks.destroy()                    # what Document.destroy does when the session ends
     assert not _post(doc, lambda: ran.append(2))
+
+
+def test_footage_frames_read_in_any_order_as_the_video_reader_reads_them(tmp_path):
+    """The dashboard's reader of Motion-JPEG footage gives the frames the session's reader
+    gives, in any order (no seek), at a half size when asked, and says what is wrong with a
+    file it cannot index."""
+    from workbench.dashboard.footage import JpegFrames, reduction
+    from workbench.errors import DataError
+    from workbench.session.video import VideoFrames, VideoWriters
+
+    W, H, T = 160, 96, 6
+    yy, xx = np.mgrid[0:H, 0:W]
+    frames = np.stack([np.stack([(xx * 255 // W + 30 * t) % 256, yy * 255 // H, np.full_like(xx, 40 * t)], -1)
+                       for t in range(T)]).astype(np.uint8)
+    out = VideoWriters(tmp_path / "v", ["cam"], (W, H), 25.0)
+    for t in range(T):
+        out.write(frames[t][None])
+    out.close()
+    path = out.paths[0]
+    jf, ref = JpegFrames(path, T), VideoFrames(path, T, (W, H))
+    for t in (4, 0, 5, 2):                                           # out of order
+        a, b = jf.read(t).astype(int), ref.read(t).astype(int)
+        assert a.shape == (H, W, 3) and np.abs(a - b).mean() < 2.0
+        assert np.abs(a - frames[t]).mean() < 6.0                    # and it is frame t
+    assert jf.read(3, reduction((W, H), 80)).shape == (H // 2, W // 2, 3)
+    with pytest.raises(DataError, match="holds 6 video frames, the session has 7"):
+        JpegFrames(path, 7)
+    bad = tmp_path / "bad.avi"
+    bad.write_bytes(b"not a video")
+    with pytest.raises(DataError, match="not a RIFF AVI"):
+        JpegFrames(bad, 1)
+
+
+def test_frusta_reach_the_pitch_the_cameras_look_at(model):
+    """Each camera's frustum goes from the camera to where its optical axis meets the pitch,
+    so it shows from afar where the camera stands and where it points; every camera is one
+    line actor and one mesh actor."""
+    from workbench.dashboard.view3d import SceneView
+    from workbench.dashboard.webgl import frustum_lines
+
+    m = model
+    s = m.session
+    for c in range(s.n_cameras):
+        cam = s.camera(c, 0)
+        P, S = frustum_lines(cam)
+        C = -np.asarray(cam.R).T @ np.asarray(cam.t).reshape(3)
+        assert np.allclose(P[0], C) and abs(P[5][2]) < 1e-6          # the axis ends on the pitch
+        assert np.linalg.norm(P[5] - C) > 5.0 and len(S) == 9
+    actors, _ = SceneView(m).make(0)
+    assert {"frusta", "cameras"} <= set(actors) and not any(k.startswith("frustum:") for k in actors)
+    assert actors["frusta"]["n"] == 2 * 9 * s.n_cameras and actors["cameras"]["n"] == 3 * 6 * s.n_cameras

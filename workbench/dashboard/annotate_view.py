@@ -29,18 +29,18 @@ class AnnotateView:
     def __init__(self, model, width: int = 380):
         self.model = model
         self.width = width
-        self.method = pn.widgets.RadioButtonGroup(name="method", options=model.methods or ["(no matches)"],
+        self.method = pn.widgets.RadioButtonGroup(label="method", options=model.methods or ["(no matches)"],
                                                   value=model.method if model.methods else "(no matches)",
-                                                  button_type="default", width=width, css_classes=["wb-method"])
+                                                  color="default", width=width, css_classes=["wb-method"])
         self.buttons = {}
         for lab in LABELS:
             key, kind = BUTTON[lab]
-            b = pn.widgets.Button(name=f"{key} {lab}", button_type=kind, width=86, css_classes=[f"wb-label-{lab}"])
+            b = pn.widgets.Button(label=f"{key} {lab}", color=kind, width=86, css_classes=[f"wb-label-{lab}"])
             b.on_click(lambda e, lab=lab: self.label(lab))
             self.buttons[lab] = b
-        self.next = pn.widgets.Button(name="next unannotated (n)", width=180, css_classes=["wb-next"])
-        self.advance = pn.widgets.Checkbox(name="go to next after a label", value=False, width=180)
-        self.clear = pn.widgets.Button(name="clear label", width=90)
+        self.next = pn.widgets.Button(label="next unannotated (n)", width=180, css_classes=["wb-next"])
+        self.advance = pn.widgets.Checkbox(label="go to next after a label", value=False, width=180)
+        self.clear = pn.widgets.Button(label="clear label", width=90)
         self.state = pn.pane.HTML("", width=width)
         self.table = pn.pane.HTML("", width=width, css_classes=["wb-table1"])
         self.agree = pn.pane.HTML("", width=width, css_classes=["wb-agreement"])
@@ -97,7 +97,7 @@ class AnnotateView:
         prog = f"<div style='font-size:11px;color:#555'>pass: {st['done']} of {st['due']} due labels{mine}</div>"
         self.state.object = caption(text, t, "wb-annotation-caption") + prog
         for k, b in self.buttons.items():
-            b.button_style = "solid" if k == lab else "outline"
+            b.variant = "solid" if k == lab else "outline"
 
     def update_tables(self) -> None:
         m = self.model

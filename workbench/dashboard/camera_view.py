@@ -23,10 +23,10 @@ class CameraView(PreSent):
         self.width = width
         s = model.session
         opts = {f"{n} ({c.kind})": i for i, (n, c) in enumerate(zip(s.camera_names, s.cameras))}
-        self.select = pn.widgets.Select(name="camera", options=opts, value=model.camera, width=170)
-        self.show_matte = pn.widgets.Checkbox(name="matte", value=True, width=70)
-        self.show_labels = pn.widgets.Checkbox(name="labels", value=True, width=70)
-        self.show_proxies = pn.widgets.Checkbox(name="proxies", value=True, width=80)
+        self.select = pn.widgets.Select(label="camera", options=opts, value=model.camera, width=170)
+        self.show_matte = pn.widgets.Checkbox(label="matte", value=True, width=70)
+        self.show_labels = pn.widgets.Checkbox(label="labels", value=True, width=70)
+        self.show_proxies = pn.widgets.Checkbox(label="proxies", value=True, width=80)
         self.image = FrameImage(css_name="wb-camera", clickable=True, zoomable=True, width=width,
                                 height=int(round(width * (s.cameras[0].size[1] / s.cameras[0].size[0]))))
         self.cap = pn.pane.HTML("", width=width)

@@ -34,9 +34,15 @@ class TrackHulls:
     mesh_cache_size = 4096
     #: entries of the voxel cache (components; a frame's are read together)
     voxel_cache_size = 256
-    #: lattice steps of the two mesh levels, for components up to / above LARGE voxels
-    #: (a hull of several players merged, or a phantom, needs no 2 cm surface)
-    LEVELS = {"overview": (3, 4), "detail": (1, 2)}
+    #: lattice steps of the mesh levels, for components up to / above LARGE voxels (a hull
+    #: of several players merged, or a phantom, needs no 2 cm surface): ``overview`` for the
+    #: 3-D view of the whole pitch (a player is 25-40 px tall in it: an 8 cm step is under
+    #: 2 px), ``pose`` for the one hull of the pose view (4 cm), ``detail`` for the 3-D view's
+    #: "fine" level (the lattice's own voxels). Software WebGL (Chromium without a GPU) draws
+    #: about a million triangles a second on the 2-core box: the overview of 9 players is
+    #: 14 000 triangles at step 4 (25 000 at 3), the pose view's hull 6 000 at step 2 (24 000
+    #: at 1), which is what lets the page play at the session's rate
+    LEVELS = {"overview": (4, 6), "pose": (2, 3), "detail": (1, 2)}
     LARGE = 120_000
 
     def __init__(self, shared):
@@ -88,8 +94,9 @@ class TrackHulls:
 
     def mesh(self, t: int, label: int, level: str = "overview"):
         """(points, faces) of a component's surface at a level of detail, cached
-        (:func:`~workbench.dashboard.scene.voxel_mesh`; ``overview``: 3 or 4 voxels a
-        step, ``detail``: 1 or 2, the coarser for components over :attr:`LARGE` voxels)."""
+        (:func:`~workbench.dashboard.scene.voxel_mesh`; ``overview``: 4 or 6 voxels a
+        step, ``pose``: 2 or 3, ``detail``: 1 or 2, the coarser for components over
+        :attr:`LARGE` voxels: :attr:`LEVELS`)."""
         from workbench.dashboard.scene import voxel_mesh
 
         acc = self.stored()

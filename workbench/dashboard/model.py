@@ -448,7 +448,7 @@ class DashboardModel(Observable):
 
     def prefetch(self, t: int, ahead: int = 3) -> None:
         """Warm the mesh cache in the background: for the next frames and the one before,
-        the overview meshes of every component and the selected player's detailed one;
+        the overview meshes of every component and the selected player's for the pose view;
         then the overview meshes of the frames within :attr:`PREFETCH_WINDOW` (more ahead
         while playing), outward from ``t``."""
         tr = self.tracks
@@ -459,7 +459,7 @@ class DashboardModel(Observable):
         tasks = []
         for f in [(t + k) % T for k in range(1, ahead + 1)] + [(t - 1) % T]:
             if sel is not None and tr.label[f, sel] >= 0:
-                tasks.append((f, int(tr.label[f, sel]), "detail"))
+                tasks.append((f, int(tr.label[f, sel]), "pose"))
             tasks += [(f, int(lab), "overview") for lab in sorted({int(v) for v in tr.label[f] if v >= 0})]
         window = 2 * self.PREFETCH_WINDOW if self.timeline.playing else self.PREFETCH_WINDOW
         for k in range(ahead + 1, min(T, ahead + 1 + window)):
@@ -561,7 +561,7 @@ class DashboardModel(Observable):
         return {"track_id": int(tid), "lambda": mats["lambda"], "hits": hits, "observed": mats["observed"]}
 
     def pose_items(self, track_id: int | None = None, t: int | None = None) -> dict | None:
-        """The selected player's hull (full resolution) and the matched library pose beside it.
+        """The selected player's hull (the ``pose`` mesh level, a 4 cm step) and the matched library pose beside it.
 
         Both are moved to the origin, the pose :data:`POSE_OFFSET_M` ahead of the hull along
         the track's heading (seen from the side, it stands beside the hull); with the
@@ -581,7 +581,7 @@ class DashboardModel(Observable):
         yaw = float(mats["yaw"][t]) if mats is not None else 0.0
         out["yaw"] = yaw
         if lab >= 0:
-            pts, faces = self.shared.mesh(t, lab, "detail")
+            pts, faces = self.shared.mesh(t, lab, "pose")
             if len(faces):
                 out["hull"] = (pts - np.array([c[0], c[1], 0.0], np.float32), faces)
         J = self.proxy(tid, t)

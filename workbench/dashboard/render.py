@@ -67,7 +67,7 @@ def camera_base(frame: np.ndarray | None, matte: np.ndarray | None, size, width:
     frame : ndarray of uint8, shape (H, W, 3), or None
         None: a grey picture (no footage).
     matte : ndarray of bool, shape (H, W), or None
-        None: no tint.
+        None: no tint. Any size (it is scaled to the picture's).
     size : tuple of int
         The camera's (W, H), pixels.
 
@@ -87,7 +87,7 @@ def camera_base(frame: np.ndarray | None, matte: np.ndarray | None, size, width:
         img = np.full((h, w, 3), 60, np.uint8)
     if matte is not None:
         m = matte
-        if (w, h) != (W, H):
+        if m.shape[:2] != (h, w):         # (a frame decoded smaller than the camera's size: its matte is full size)
             m = cv2.resize(m.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
         tint = np.array(MATTE_TINT, np.float32)
         img[m] = (img[m] * (1 - matte_alpha) + tint * matte_alpha).astype(np.uint8)

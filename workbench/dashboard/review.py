@@ -318,11 +318,11 @@ class ReviewView:
     def __init__(self, model, width: int = 390):
         self.model = model
         self.width = width
-        self.label = pn.widgets.Select(name="label", options=list(LABEL_FILTERS), value="any", width=110,
+        self.label = pn.widgets.Select(label="label", options=list(LABEL_FILTERS), value="any", width=110,
                                        css_classes=["wb-review-label"])
-        self.judge = pn.widgets.Select(name="judge", options=list(LABEL_FILTERS), value="any", width=110,
+        self.judge = pn.widgets.Select(label="judge", options=list(LABEL_FILTERS), value="any", width=110,
                                        css_classes=["wb-review-judge"])
-        self.show = pn.widgets.Select(name="show", options=list(SHOW_FILTERS), value="all", width=120,
+        self.show = pn.widgets.Select(label="show", options=list(SHOW_FILTERS), value="all", width=120,
                                       css_classes=["wb-review-show"])
         self.grid = ReviewGrid(css_classes=["wb-review"], width=width)
         self.cap = pn.pane.HTML("", width=width, css_classes=["wb-review-caption"])

@@ -89,6 +89,7 @@ class SharedSession:
         self.corrections = Corrections(self)
         self._generation = 0                              # grows when the session is reopened
         self._bases = LRU(self.base_cache_size)           # camera pictures before the overlay
+        self._jpegs: dict = {}                            # (generation, camera) -> JpegFrames or None
         self._base_prefetch = Prefetcher(self.camera_base, name="camera-pictures")
 
     # ------------------------------------------------------------------ the session
@@ -201,16 +202,25 @@ class SharedSession:
         return self._bases.get_or_compute(key, lambda: self._make_base(int(t), int(camera), int(width), bool(matte)))
 
     def _make_base(self, t: int, c: int, width: int, matte: bool):
+        from workbench.dashboard.footage import reduction
         from workbench.dashboard.render import camera_base
         from workbench.render.split import matte_source
 
         s = self.session
         frame, note, m = None, "", None
+        size = tuple(s.cameras[c].size)
+        jpegs = self._jpeg_frames(s, c)
+        if jpegs is not None:             # any frame at once, decoded at the size shown
+            try:
+                frame = jpegs.read(t, reduction(size, width))
+                size = (frame.shape[1], frame.shape[0])
+            except Exception as e:
+                note = f"frame {t} of camera {s.camera_names[c]} cannot be read: {e}"
         with self.frames_lock:
             try:
-                if s.has_footage(c):
+                if jpegs is None and s.has_footage(c):
                     frame = s.frame(t, c)
-                else:
+                elif jpegs is None:
                     note = "no footage"
             except Exception as e:
                 note = f"frame {t} of camera {s.camera_names[c]} cannot be read: {e}"
@@ -219,9 +229,28 @@ class SharedSession:
                 if s.has(src):
                     arr = s.array(src)
                     m = np.asarray(arr[t, c]) > (0 if arr.dtype == bool else 127)
-        img = camera_base(frame, m, tuple(s.cameras[c].size), width)
+        img = camera_base(frame, m, size, width)
         img.flags.writeable = False
         return img, note
+
+    def _jpeg_frames(self, s, c: int):
+        """Camera ``c``'s footage as a :class:`~workbench.dashboard.footage.JpegFrames` (its
+        bytes verified against the session once), or None: no video (a ``frames`` array, no
+        footage), or not one the index reads (then the session's reader, which seeks)."""
+        from workbench.dashboard.footage import JpegFrames
+        from workbench.session.video import video_product
+
+        key = (self._generation, int(c))
+        if key in self._jpegs:
+            return self._jpegs[key]
+        got = None
+        if not s.has("frames") and s.has_video(c):
+            try:
+                got = JpegFrames(s.file(video_product(s.camera_names[c])), s.n_frames)   # verified here
+            except Exception as e:        # the session's reader says what is wrong, frame by frame
+                print(f"footage of camera {s.camera_names[c]}: read by the session's reader ({e})", file=sys.stderr)
+        self._jpegs[key] = got
+        return got
 
     def prefetch_camera(self, t: int, camera: int, width: int, matte: bool = True, ahead: int = 6) -> None:
         """Make the camera pictures of the next ``ahead`` frames (and the one before) in a

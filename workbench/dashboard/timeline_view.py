@@ -25,16 +25,16 @@ class TimelineView:
         self.model = model
         tl = model.timeline
         T = tl.n_frames
-        self.first = pn.widgets.Button(name="|◀◀", width=54, description="first frame of the range")
-        self.prev = pn.widgets.Button(name="◀", width=44, description="previous frame (←)")
-        self.play = pn.widgets.Button(name="play", width=84, button_type="primary", description="play / pause (space)",
+        self.first = pn.widgets.Button(label="|◀◀", width=54, description="first frame of the range")
+        self.prev = pn.widgets.Button(label="◀", width=44, description="previous frame (←)")
+        self.play = pn.widgets.Button(label="play", width=84, color="primary", description="play / pause (space)",
                                       css_classes=["wb-play"])
-        self.next = pn.widgets.Button(name="▶", width=44, description="next frame (→)")
-        self.last = pn.widgets.Button(name="▶▶|", width=54, description="last frame of the range")
-        self.slider = pn.widgets.IntSlider(name="frame", start=0, end=max(T - 1, 1), value=tl.frame, width=420,
+        self.next = pn.widgets.Button(label="▶", width=44, description="next frame (→)")
+        self.last = pn.widgets.Button(label="▶▶|", width=54, description="last frame of the range")
+        self.slider = pn.widgets.IntSlider(label="frame", start=0, end=max(T - 1, 1), value=tl.frame, width=420,
                                            disabled=T < 2, css_classes=["wb-slider"])
-        self.loop = pn.widgets.Checkbox(name="loop", value=tl.loop_enabled, width=60)
-        self.loop_range = pn.widgets.IntRangeSlider(name="loop range", start=0, end=max(T - 1, 1),
+        self.loop = pn.widgets.Checkbox(label="loop", value=tl.loop_enabled, width=60)
+        self.loop_range = pn.widgets.IntRangeSlider(label="loop range", start=0, end=max(T - 1, 1),
                                                     value=(tl.loop_start, tl.loop_stop), width=260)
         self.info = pn.pane.HTML(self._info(), width=250, css_classes=["wb-timeline-info"])
         self.first.on_click(lambda e: tl.set_frame(tl.range[0]))

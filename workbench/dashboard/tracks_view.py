@@ -23,19 +23,19 @@ class TracksView:
     def __init__(self, model, width: int = 380):
         self.model = model
         self.width = width
-        self.players = pn.widgets.Select(name="selected player", options={}, width=170,
+        self.players = pn.widgets.Select(label="selected player", options={}, width=170,
                                          css_classes=["wb-player-select"])
-        self.other = pn.widgets.Select(name="other track (B)", options={}, width=170, css_classes=["wb-other-select"])
-        self.merge = pn.widgets.Button(name="merge B into selected", width=180, css_classes=["wb-merge"])
-        self.split = pn.widgets.Button(name="split at this frame", width=180, css_classes=["wb-split"])
-        self.swap = pn.widgets.Button(name="swap with B from here", width=180, css_classes=["wb-swap"])
-        self.delete = pn.widgets.Button(name="delete selected", width=180, button_type="danger",
+        self.other = pn.widgets.Select(label="other track (B)", options={}, width=170, css_classes=["wb-other-select"])
+        self.merge = pn.widgets.Button(label="merge B into selected", width=180, css_classes=["wb-merge"])
+        self.split = pn.widgets.Button(label="split at this frame", width=180, css_classes=["wb-split"])
+        self.swap = pn.widgets.Button(label="swap with B from here", width=180, css_classes=["wb-swap"])
+        self.delete = pn.widgets.Button(label="delete selected", width=180, color="danger",
                                         css_classes=["wb-delete"])
-        self.undo = pn.widgets.Button(name="undo", width=180, css_classes=["wb-undo"], disabled=True)
+        self.undo = pn.widgets.Button(label="undo", width=180, css_classes=["wb-undo"], disabled=True)
         # every correction undo can go back through, newest first (the tracks document's log)
         self.history = pn.pane.HTML("", width=width - 190, css_classes=["wb-undo-history"])
         # the selected track's class: the classifier's, or the analyst's override (saved, undoable)
-        self.klass = pn.widgets.Select(name="class of the selected track", options={}, width=250,
+        self.klass = pn.widgets.Select(label="class of the selected track", options={}, width=250,
                                        css_classes=["wb-class-select"])
         self.klass.param.watch(self._set_class, "value")
         self.progress = pn.indicators.Progress(value=-1, active=False, width=width - 20, height=12, visible=False,
@@ -142,11 +142,11 @@ class TracksView:
                              "style='font-size:12px;border-collapse:collapse;width:100%'>"
                              f"{head}{''.join(body)}</table></div>"
                              f"<div style='font-size:11px;color:#666'>{n} tracks · frame {m.frame}</div>")
-        self.split.name = f"split at frame {m.frame}"
-        self.swap.name = f"swap with B from {m.frame}"
+        self.split.label = f"split at frame {m.frame}"
+        self.swap.label = f"swap with B from {m.frame}"
         u = m.can_undo
         self.undo.disabled = u is None
-        self.undo.name = "undo" if u is None else f"undo: {u[:40]}"
+        self.undo.label = "undo" if u is None else f"undo: {u[:40]}"
         self.undo.description = u or "nothing to undo"
         h = m.undo_history
         items = "".join(f"<li>{html.escape(d)}</li>" for d in h[:8]) + ("<li>…</li>" if len(h) > 8 else "")

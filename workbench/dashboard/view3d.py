@@ -11,7 +11,16 @@ from workbench.dashboard.events import Gate, subscribe
 from workbench.dashboard.feed import Feed, PreSent
 from workbench.dashboard.scene import SELECTED
 from workbench.dashboard.timeline_view import caption
-from workbench.dashboard.webgl import GLView, bone_prisms, fit_view, frustum_lines, lines_actor, mesh_actor, orbit_view
+from workbench.dashboard.webgl import (
+    GLView,
+    bone_prisms,
+    camera_marker,
+    fit_view,
+    frustum_lines,
+    lines_actor,
+    mesh_actor,
+    orbit_view,
+)
 
 __all__ = ["SceneView", "PoseView", "SCENE_SIZE", "POSE_SIZE", "scene_actors", "pose_actors", "LEFT", "RIGHT",
            "DIM"]
@@ -24,6 +33,7 @@ DIM = 0.25
 """Opacity of a track that is not a player (clutter, a steward): shown, but dimmed."""
 PITCH = (150, 190, 140)
 FRUSTUM = (90, 90, 110)
+CAMERA = (60, 60, 80)
 
 
 def _pale(colour, k: float = 0.45):
@@ -41,12 +51,15 @@ def scene_actors(items: dict, kinds: dict | None = None, frusta=()) -> dict:
         Track id -> class (``"player"``, ``"ball"``, ``"clutter"``...): tracks that are not
         players are drawn at opacity :data:`DIM`, and pick nothing.
     frusta : iterable of (points, segments)
-        Camera frusta (:func:`~workbench.dashboard.webgl.frustum_lines`).
+        Camera frusta (:func:`~workbench.dashboard.webgl.frustum_lines`): each drawn as
+        lines from the camera to the part of the pitch it looks at, with a solid pyramid at
+        the camera (:func:`~workbench.dashboard.webgl.camera_marker`).
 
     Returns
     -------
     dict
-        ``hull:<id>``, ``proxy:<id>``, ``frustum:<k>`` actors. The selected player's hull
+        ``hull:<id>``, ``proxy:<id>`` actors, and ``frusta`` (lines) and ``cameras`` (the
+        pyramids) of every camera. The selected player's hull
         is in its colour, the others pale; the selected proxy is in :data:`SELECTED`.
     """
     kinds = kinds or {}
@@ -62,8 +75,18 @@ def scene_actors(items: dict, kinds: dict | None = None, frusta=()) -> dict:
         pts, faces = bone_prisms(p["joints"], p["bones"], 0.035 if p["selected"] else 0.025)
         col = SELECTED if p["selected"] else p["colour"]
         out[f"proxy:{p['id']}"] = mesh_actor(pts, faces, col, 1.0, pick=p["id"])
-    for k, (P, S) in enumerate(frusta):
-        out[f"frustum:{k}"] = lines_actor(P, S, FRUSTUM, 0.8)
+    # every camera in one line actor and one mesh actor (a draw call each: software WebGL
+    # pays for every call)
+    lines, segs, marks, faces = [], [], [], []
+    for P, S in frusta:
+        segs.append(np.asarray(S) + sum(len(x) for x in lines))
+        lines.append(np.asarray(P, float))
+        M, F = camera_marker(P)
+        faces.append(F + sum(len(x) for x in marks))
+        marks.append(M)
+    if lines:
+        out["frusta"] = lines_actor(np.vstack(lines), np.vstack(segs), FRUSTUM, 0.35)
+        out["cameras"] = mesh_actor(np.vstack(marks), np.vstack(faces), CAMERA, 1.0)
     return out
 
 
@@ -147,13 +170,15 @@ class SceneView(GLPreSent):
     def __init__(self, model, size=SCENE_SIZE):
         self.model = model
         self.size = size
-        self.follow = pn.widgets.Checkbox(name="follow selected", value=False, width=120)
-        self.level = pn.widgets.RadioButtonGroup(options=["coarse", "fine"], value="coarse", width=110,
-                                                 css_classes=["wb-3d-level"], button_type="light")
-        self.frusta = pn.widgets.Checkbox(name="cameras", value=True, width=75)
-        self.reset = pn.widgets.Button(name="players", width=64, css_classes=["wb-3d-reset"],
+        # the row's widths and margins (5 px a side) add up to less than the view's width:
+        # a wider row wraps, and the pose view's column beside it then covers the last button
+        self.follow = pn.widgets.Checkbox(label="follow", value=False, width=64, css_classes=["wb-3d-follow"])
+        self.level = pn.widgets.RadioButtonGroup(options=["coarse", "fine"], value="coarse", width=100,
+                                                 css_classes=["wb-3d-level"], color="light")
+        self.frusta = pn.widgets.Checkbox(label="cameras", value=True, width=72)
+        self.reset = pn.widgets.Button(label="players", width=64, css_classes=["wb-3d-reset"],
                                        description="the view over every track (the default)")
-        self.fit = pn.widgets.Button(name="fit all", width=60, css_classes=["wb-3d-fit"],
+        self.fit = pn.widgets.Button(label="fit all", width=60, css_classes=["wb-3d-fit"],
                                      description="the view over every track and every camera's frustum")
         self.view = GLView(css_name="wb-3d", width=size[0], height=size[1])
         self.cap = pn.pane.HTML("", width=size[0])
@@ -218,7 +243,7 @@ class SceneView(GLPreSent):
         pts = [np.zeros((0, 3))] if tr is None else [tr.centroid.reshape(-1, 3)]
         for c in range(m.session.n_cameras):
             try:
-                pts.append(frustum_lines(m.session.camera(c, m.frame), depth=2.5)[0])
+                pts.append(frustum_lines(m.session.camera(c, m.frame))[0])
             except Exception:             # a camera without a calibration at this frame
                 continue
         self._token += 1
@@ -244,7 +269,7 @@ class SceneView(GLPreSent):
             s = m.session
             for c in range(s.n_cameras):
                 try:
-                    frusta.append(frustum_lines(s.camera(c, t), depth=2.5))
+                    frusta.append(frustum_lines(s.camera(c, t)))
                 except Exception:         # a camera without a calibration at this frame: no frustum
                     continue
         dim = sum(1 for k in kinds.values() if k != "player")

@@ -16,8 +16,8 @@ actor again (the scene is never rebuilt), drops the actors no longer sent, and d
   ``data-distance`` of the current orbit, ``data-names`` of the actors drawn (what the
   browser tests read), and a ``wbPick(x, y)`` method (the pick id at a canvas pixel).
 
-Geometry helpers (:func:`mesh_actor`, :func:`bone_prisms`, :func:`frustum_lines`) turn the
-model's arrays into actors. Points are world metres, Z up.
+Geometry helpers (:func:`mesh_actor`, :func:`bone_prisms`, :func:`frustum_lines`,
+:func:`camera_marker`) turn the model's arrays into actors. Points are world metres, Z up.
 """
 
 from __future__ import annotations
@@ -30,8 +30,8 @@ import param
 
 from workbench.dashboard.widgets import BUFFER_CAP, HUB_JS
 
-__all__ = ["GLView", "mesh_actor", "lines_actor", "bone_prisms", "frustum_lines", "orbit_view", "fit_view",
-           "project"]
+__all__ = ["GLView", "mesh_actor", "lines_actor", "bone_prisms", "frustum_lines", "look_depth", "camera_marker",
+           "orbit_view", "fit_view", "project"]
 
 
 def _b64(a: np.ndarray, dtype) -> str:
@@ -140,32 +140,82 @@ def bone_prisms(joints: np.ndarray, bones: np.ndarray, radius: float = 0.025) ->
     return pts.reshape(-1, 3).astype(np.float32), faces
 
 
-def frustum_lines(camera, depth: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
-    """A camera's frustum as line segments: its centre and the image corners ``depth`` metres out.
+def look_depth(camera, ground_z: float = 0.0, fallback: float = 30.0, most: float = 400.0) -> float:
+    """How far along its optical axis a camera looks at the pitch: the distance from its
+    centre to where the axis meets the plane z = ``ground_z`` (metres), or ``fallback`` when
+    the axis does not come down to it (a camera looking level or up), at most ``most``.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace as NS
+    >>> R = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], float)     # looking along +y, level
+    >>> look_depth(NS(R=R, t=-R @ [0, -50, 10])), look_depth(NS(R=R, t=-R @ [0, -50, 10]), fallback=7)
+    (30.0, 7.0)
+    >>> a = np.deg2rad(45); R2 = np.array([[1, 0, 0], [0, -np.sin(a), -np.cos(a)], [0, np.cos(a), -np.sin(a)]])
+    >>> round(look_depth(NS(R=R2, t=-R2 @ [0, -10, 10])), 3)                  # 45 degrees down from 10 m
+    14.142
+    """
+    R = np.asarray(camera.R, float)
+    t = np.asarray(camera.t, float).reshape(3)
+    C = -R.T @ t
+    axis = R[2]                                            # the optical axis in the world (R.T @ [0, 0, 1])
+    if axis[2] < -1e-6 and C[2] > ground_z:
+        return float(min(most, (C[2] - ground_z) / -axis[2]))
+    return float(fallback)
+
+
+def frustum_lines(camera, depth: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """A camera's frustum as line segments: its centre, the image corners ``depth`` metres
+    out along the optical axis, and the axis itself.
 
     Parameters
     ----------
     camera : workbench.capture.camera.Camera
         ``K``, ``R``, ``t`` (x_cam = R X + t) and ``size`` (W, H); distortion ignored.
-    depth : float
-        Distance of the image corners along the optical axis, metres.
+    depth : float, optional
+        Distance of the image corners along the optical axis, metres. None: as far as the
+        camera looks at the pitch (:func:`look_depth`), so the frustum reaches from the
+        camera to the part of the pitch it sees, and is as visible from 100 m as from 5.
 
     Returns
     -------
-    points : ndarray, shape (5, 3)
-    segments : ndarray of int, shape (8, 2)
+    points : ndarray, shape (6, 3)
+        The centre, the four corners (image order: top left, top right, bottom right,
+        bottom left) and the point the axis reaches.
+    segments : ndarray of int, shape (9, 2)
     """
     K = np.asarray(camera.K, float)
     R = np.asarray(camera.R, float)
     t = np.asarray(camera.t, float).reshape(3)
     W, H = camera.size
+    if depth is None:
+        depth = look_depth(camera)
     C = -R.T @ t
-    uv = np.array([[0, 0, 1], [W, 0, 1], [W, H, 1], [0, H, 1]], float)
+    uv = np.array([[0, 0, 1], [W, 0, 1], [W, H, 1], [0, H, 1], [K[0, 2], K[1, 2], 1]], float)
     rays = (np.linalg.inv(K) @ uv.T).T                     # camera frame, z = 1
     X = C + depth * (rays @ R)                             # R.T @ ray for each
     P = np.vstack([C, X])
-    S = np.array([[0, 1], [0, 2], [0, 3], [0, 4], [1, 2], [2, 3], [3, 4], [4, 1]])
+    S = np.array([[0, 1], [0, 2], [0, 3], [0, 4], [1, 2], [2, 3], [3, 4], [4, 1], [0, 5]])
     return P, S
+
+
+def camera_marker(frustum_points: np.ndarray, fraction: float = 0.06) -> tuple[np.ndarray, np.ndarray]:
+    """A solid pyramid at a camera (apex at its centre, base toward what it sees), the first
+    ``fraction`` of its frustum (:func:`frustum_lines`): a one-pixel frustum line is faint
+    from a distance, the pyramid shows where the camera stands and where it points.
+
+    Returns
+    -------
+    points : ndarray of float32, shape (5, 3)
+    faces : ndarray of int64, shape (6, 3)
+        Four sides and the base.
+    """
+    P = np.asarray(frustum_points, float).reshape(-1, 3)
+    C = P[0]
+    base = C + float(fraction) * (P[1:5] - C)
+    pts = np.vstack([C, base]).astype(np.float32)
+    faces = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 1], [1, 3, 2], [1, 4, 3]], np.int64)
+    return pts, faces
 
 
 def orbit_view(target, azimuth_deg: float, elevation_deg: float, distance: float, fov_deg: float = 30.0,
