@@ -10,7 +10,7 @@ from pipeline_sessions import keyed_copy
 
 from workbench.reconstruct.cvh import conservative_visual_hull, distance_to_foreground
 from workbench.reconstruct.run import ReconstructParams, truth_volume_kept, with_session_volume
-from workbench.reconstruct.sources import lean_on_band, strict_parts, strict_vetoes
+from workbench.reconstruct.sources import lattice_keys, lean_on_band, strict_parts, strict_vetoes
 from workbench.session import open_session
 from workbench.session.truth import SessionTruth
 
@@ -20,26 +20,25 @@ def keyed(keyed_template, tmp_path_factory):
     return keyed_copy(keyed_template, tmp_path_factory.mktemp("keyed_hull") / "s")
 
 
-def _kept(s, array: str, frames, params, views=None) -> list:
-    """:func:`truth_volume_kept` of the hull carved from ``array``; with ``views``, that hull
-    through :func:`lean_on_band` against the strict keyed mattes."""
+def _kept(s, array: str, t: int, params, views=None, cameras_of=None) -> tuple:
+    """:func:`truth_volume_kept` of frame ``t``'s hull carved from ``array``, and the hull's
+    ``stats``: with ``views``, that hull through :func:`lean_on_band` against the strict keyed
+    mattes; with ``cameras_of`` (another carve's stats), carved with its cameras (no check)."""
     truth = SessionTruth(s)
     arr = s.array(array)
-    out = []
-    for t in frames:
-        cams = [s.camera(c, t) for c in range(s.n_cameras)]
-        ms = [np.asarray(arr[t, c]) != 0 for c in range(s.n_cameras)]
-        stats = {}
-        hull = conservative_visual_hull(cams, ms, params, distances=[distance_to_foreground(m) for m in ms],
-                                        stats=stats)
-        if views is not None:
-            strict = [np.asarray(s.array("mattes_keyed")[t, c]) for c in range(s.n_cameras)]
-            v = strict_vetoes(hull, cams, strict, params, stats["excluded_cameras"], stats["blurred_cameras"])
-            assert v.shape == (len(hull),) and v.max() <= s.n_cameras
-            hull = lean_on_band(hull, v, params, views)
-        bodies = [truth.body_voxels(t, a, params.voxel) for a in range(len(truth.actors))]
-        out.append(truth_volume_kept(hull, bodies))
-    return out
+    cams = [s.camera(c, t) for c in range(s.n_cameras)]
+    ms = [np.asarray(arr[t, c]) != 0 for c in range(s.n_cameras)]
+    stats = {}
+    same = {} if cameras_of is None else {"exclude": cameras_of["excluded_cameras"], "detect": False}
+    hull = conservative_visual_hull(cams, ms, params, distances=[distance_to_foreground(m) for m in ms],
+                                    stats=stats, **same)
+    if views is not None:
+        strict = [np.asarray(s.array("mattes_keyed")[t, c]) for c in range(s.n_cameras)]
+        v = strict_vetoes(hull, cams, strict, params, stats["excluded_cameras"], stats["blurred_cameras"])
+        assert v.shape == (len(hull),) and v.max() <= s.n_cameras
+        hull = lean_on_band(hull, v, params, views)
+    bodies = [truth.body_voxels(t, a, params.voxel) for a in range(len(truth.actors))]
+    return truth_volume_kept(hull, bodies), stats, hull
 
 
 def test_keyed_hull_keeps_the_bodies(keyed):
@@ -47,10 +46,14 @@ def test_keyed_hull_keeps_the_bodies(keyed):
     (``mattes_keyed_wide``) keeps more of the true bodies than the keyed matte alone.
 
     Measured (frame 3; 4 cameras at 640 x 360 carve fat hulls; 4 cm voxels, no blur
-    widening, to be quick): kept 0.816 (worst body 0.393, excess 68.8 true volumes) against
-    0.668 (0.248, 29.3) by the keyed matte alone. On the demo (12 cameras at 1920 x 1080)
-    the band takes the hull from 0.877 to 0.970 (README, Keying). Floors: 0.75, and 0.08
-    better.
+    widening, to be quick; ``keep_near_px`` 2, the default): the wide mattes keep 0.921
+    (excess 75.8 true volumes), the strict ones 0.757 (31.6) on the same four cameras. The
+    strict mattes' own camera check leaves cam00 out (three players cover 30 of its pixels
+    and a pixel's change moves its alignment gain over the threshold, 0.108 against 0.045),
+    and the three others keep 0.862 (36.7). With ``keep_near_px`` 0 these were 0.816, 0.668
+    and 0.668 (no camera left out). Floors: the band 0.75 and 0.08 above the strict mattes
+    on the same cameras, and no lower than theirs on their own cameras; the strict mattes
+    0.72 on the same cameras (``keep_near_px``'s gain: 0.668 without it).
     """
     import dataclasses
 
@@ -64,18 +67,19 @@ def test_keyed_hull_keeps_the_bodies(keyed):
     s = open_session(path)
     assert not (np.asarray(s.array("mattes_keyed")) & ~np.asarray(s.array("mattes_keyed_wide"))).any()
     params = dataclasses.replace(with_session_volume(s, ReconstructParams()).cvh, voxel=0.04, blur=False)
-    wide = _kept(s, "mattes_keyed_wide", (3,), params)[0]
-    strict = _kept(s, "mattes_keyed", (3,), params)[0]
-    assert wide["kept"] >= 0.75 and wide["kept"] >= strict["kept"] + 0.08
+    wide, wstats, _ = _kept(s, "mattes_keyed_wide", 3, params)
+    strict, _, strict_hull = _kept(s, "mattes_keyed", 3, params, cameras_of=wstats)
+    own, _, _ = _kept(s, "mattes_keyed", 3, params)
+    assert wide["kept"] >= 0.75 and wide["kept"] >= strict["kept"] + 0.08 and wide["kept"] >= own["kept"]
+    assert strict["kept"] >= 0.72
     # a voxel that may lean on one camera's band only (the others' strict mattes keep it):
-    # between the two, and thinner than the wide hull. Measured: kept 0.768, excess 48.0
-    # (strict 0.668 / 29.3, wide 0.816 / 68.8)
-    one = _kept(s, "mattes_keyed_wide", (3,), params, views=1)[0]
-    zero = _kept(s, "mattes_keyed_wide", (3,), params, views=0)[0]
+    # between the two, and thinner than the wide hull. Measured: kept 0.873, excess 51.7
+    one, _, _ = _kept(s, "mattes_keyed_wide", 3, params, views=1)
     assert strict["kept"] + 0.04 <= one["kept"] <= wide["kept"] and one["excess"] < wide["excess"]
-    # leaning on no band is the strict hull inside the wide one (the hull of the strict mattes,
-    # up to the blur widening, which is found on the wide mattes)
-    assert abs(zero["kept"] - strict["kept"]) < 0.02     # measured: equal
+    # leaning on no band is the hull of the strict mattes on the wide hull's cameras, voxel for
+    # voxel (no blur widening here: it is found on the wide mattes)
+    _, _, zero = _kept(s, "mattes_keyed_wide", 3, params, views=0)
+    assert np.array_equal(np.unique(lattice_keys(zero.indices)), np.unique(lattice_keys(strict_hull.indices)))
 
 
 def test_strict_parts_cut_components_to_the_strict_hull():

@@ -48,7 +48,7 @@ from workbench.evaluate.judge import JudgeParams
 from workbench.matching.match import MatchParams
 from workbench.reconstruct.cvh import CVHParams
 from workbench.reconstruct.run import ReconstructParams
-from workbench.reconstruct.sources import carved_array, matte_source
+from workbench.reconstruct.sources import carved_array, matte_source, reads_strict
 
 __all__ = ["STAGES", "TABLE", "Stage", "StageRun", "PipelineParams", "load_params", "resolve", "run_pipeline",
            "run_stage", "record", "record_synth", "stage", "stage_status"]
@@ -291,7 +291,7 @@ def _reconstruct_inputs(session, params) -> list:
     ``calibration`` product (a new calibration makes the hull due)."""
     r = params.reconstruct
     src = carved_array(session, r.mattes, r.unsure_band)
-    strict = [KEYED] if src == KEYED_WIDE and (r.unsure_views is not None or r.strict_shapes) else []
+    strict = [KEYED] if reads_strict(session, r) else []
     return [src] + strict + (["calibration"] if session.has("calibration") else [])
 
 

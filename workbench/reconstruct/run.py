@@ -32,11 +32,12 @@ from workbench.reconstruct.cvh import (
 from workbench.reconstruct.hull import Hull
 from workbench.reconstruct.mesh import connected_components
 from workbench.reconstruct.sources import (
-    KEYED_WIDE,
     MATTE_SOURCES,
     carved_array,
     lean_on_band,
+    leaning,
     matte_source,
+    reads_strict,
     strict_parts,
     strict_vetoes,
 )
@@ -248,12 +249,12 @@ def reconstruct_frame(t: int, session=None, params: ReconstructParams | None = N
         hull = conservative_visual_hull(cams, mattes, p.cvh, distances=dists, stats=stats, exclude=list(exclude),
                                         detect=False)
     vetoes = None
-    if src == KEYED_WIDE and (p.unsure_views is not None or p.strict_shapes):
+    if reads_strict(s, p):
         strict = s.array(MATTE_SOURCES["keyed"])
         vetoes = strict_vetoes(hull, cams, [np.asarray(strict[t, c]) != 0 for c in range(s.n_cameras)], p.cvh,
                                stats.get("excluded_cameras", ()), stats.get("blurred_cameras"))
         if p.unsure_views is not None:
-            keep = vetoes <= p.cvh.max_rejections + p.unsure_views
+            keep = leaning(vetoes, p.cvh, p.unsure_views)
             hull, vetoes = lean_on_band(hull, vetoes, p.cvh, p.unsure_views), vetoes[keep]
     comps = connected_components(hull, min_volume=p.min_volume, keep_ball=p.keep_ball, frame=t)
     shapes = strict_parts(comps, lean_on_band(hull, vetoes, p.cvh, 0)) if vetoes is not None and p.strict_shapes \

@@ -19,9 +19,10 @@ from __future__ import annotations
 import numpy as np
 
 from workbench.errors import DataError
+from workbench.reconstruct.cvh import _cell_keys as lattice_keys
 
-__all__ = ["MATTE_SOURCES", "KEYED_WIDE", "matte_source", "carved_array", "strict_vetoes", "lean_on_band", "lattice_keys",
-           "strict_parts"]
+__all__ = ["MATTE_SOURCES", "KEYED_WIDE", "matte_source", "carved_array", "reads_strict", "strict_vetoes",
+           "leaning", "lean_on_band", "lattice_keys", "strict_parts"]
 
 #: matte source -> the session array it carves. ``given`` and ``degraded`` are both the
 #: ``mattes`` array: mattes imported with a recording, or (synthetic sessions) the truth's
@@ -95,11 +96,25 @@ def matte_source(session, requested: str = "auto") -> str:
     return requested
 
 
+def reads_strict(session, params) -> bool:
+    """Whether a reconstruction with ``params`` reads the strict keyed mattes (``mattes_keyed``)
+    besides the array it carves: it carves the wide ones (:func:`carved_array`) and limits
+    the band (``unsure_views``, :func:`lean_on_band`) or cuts the shapes to the strict hull
+    (``strict_shapes``, :func:`strict_parts`). The reconstruction (``run.reconstruct_frame``)
+    and the pipeline's record of its inputs ask this one question.
 
-def lattice_keys(idx: np.ndarray) -> np.ndarray:
-    """One int64 per voxel of lattice indices ``idx`` (N, 3), each in -2**20 .. 2**20 - 1."""
-    idx = np.asarray(idx, np.int64)
-    return ((idx[:, 0] + 2 ** 20) << 42) | ((idx[:, 1] + 2 ** 20) << 21) | (idx[:, 2] + 2 ** 20)
+    Parameters
+    ----------
+    session : Session
+    params : ReconstructParams
+        With ``mattes`` resolved (:func:`matte_source`).
+
+    Returns
+    -------
+    bool
+    """
+    return (carved_array(session, params.mattes, params.unsure_band) == KEYED_WIDE
+            and (params.unsure_views is not None or params.strict_shapes))
 
 
 def strict_vetoes(hull, cameras, strict, params, exclude=(), blurred=None) -> np.ndarray:
@@ -154,6 +169,24 @@ def strict_vetoes(hull, cameras, strict, params, exclude=(), blurred=None) -> np
     return vetoes
 
 
+def leaning(vetoes: np.ndarray, params, views: int = 1) -> np.ndarray:
+    """Which voxels lean on at most ``views`` bands: at most ``params.max_rejections + views``
+    of the cameras in use veto them by their strict keyed mattes (:func:`lean_on_band`'s rule).
+
+    Parameters
+    ----------
+    vetoes : ndarray of int, shape (N,)
+        :func:`strict_vetoes`.
+    params : CVHParams
+    views : int
+
+    Returns
+    -------
+    ndarray of bool, shape (N,)
+    """
+    return np.asarray(vetoes) <= params.max_rejections + int(views)
+
+
 def lean_on_band(hull, vetoes: np.ndarray, params, views: int = 1):
     """The voxels of a hull carved from the wide mattes that lean on at most ``views`` bands.
 
@@ -162,7 +195,11 @@ def lean_on_band(hull, vetoes: np.ndarray, params, views: int = 1):
     camera's key missed (a dark boot read as shadow in that camera) is kept by the others'
     strict mattes and that camera's band; a voxel that only the bands of two or more
     cameras keep (the band's fattening of every body, and of the ball) is carved.
-    ``views`` 0 gives the strict hull inside the wide one.
+    ``views`` 0 gives the strict hull inside the wide one: the hull of the strict mattes
+    carved with the wide hull's cameras (its ``excluded_cameras``; voxel for voxel, tested
+    in ``tests/test_keyed_hull.py``). The strict mattes' own camera check may leave out
+    other cameras (a camera where three players cover 30 pixels flips on a pixel's
+    change), and then their own hull differs.
 
     Parameters
     ----------
@@ -179,7 +216,7 @@ def lean_on_band(hull, vetoes: np.ndarray, params, views: int = 1):
     """
     from workbench.reconstruct.hull import Hull
 
-    return Hull(hull.voxel, hull.indices[np.asarray(vetoes) <= params.max_rejections + int(views)])
+    return Hull(hull.voxel, hull.indices[leaning(vetoes, params, views)])
 
 
 def strict_parts(components, strict_hull) -> list:

@@ -19,17 +19,27 @@ __all__ = ["unmix_alpha", "unmix_key", "plate_difference_key", "difference_key",
 def unmix_alpha(fv: np.ndarray, gv: np.ndarray, pv: np.ndarray) -> np.ndarray:
     """How much of the foreground colour each pixel holds: ``f ~ alpha g + beta p``, least squares.
 
+    A boundary pixel's colour is a mix of the player's and the background's in proportion to
+    how much of the pixel the player covers (the renderer's soft edges, a lens); ``alpha`` is
+    that proportion, and ``beta`` the background's share, free so that a shadow on the plate
+    (``beta`` < 1) is not read as foreground.
+
     Parameters
     ----------
     fv, gv, pv : ndarray of float32, shape (N, 3)
-        The pixel's colour, the nearest sure-foreground colour and the background (plate)
-        colour, each weighted the same way (YCrCb about grey, chroma scaled).
+        The pixel's colour ``f``, the nearest sure-foreground colour ``g`` and the background
+        (plate) colour ``p``, each in YCrCb about grey (128 subtracted from the chroma) with
+        the chroma scaled by ``KeyingParams.unmix_chroma``: grey levels, weighted.
 
     Returns
     -------
     ndarray of float32, shape (N,)
-        ``alpha`` of the 2 x 2 normal equations (a small ridge on ``p``'s term; near-singular
-        systems, g close to p, give a large denominator floor and so a small alpha).
+        ``alpha``, dimensionless: the foreground fraction of each pixel (0 the plate's colour,
+        1 the foreground's), from the 2 x 2 normal equations of ``(alpha, beta)``; not
+        clipped, so it may fall outside [0, 1] where ``f`` is not between ``g`` and ``p``.
+        A small ridge (1e-3) on ``p``'s term and a floor (1e-6) under the determinant keep a
+        near-singular system (``g`` close to ``p``) finite, with a small ``alpha``.
+        ``unmix_key`` thresholds it at ``KeyingParams.alpha_threshold``.
     """
     a11 = np.einsum("nk,nk->n", gv, gv)
     a12 = np.einsum("nk,nk->n", gv, pv)

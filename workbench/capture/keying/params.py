@@ -138,9 +138,9 @@ class KeyingParams:
         boot or forearm the unmixing cut off him by a pixel; :func:`clean_matte`). Measured
         on the demo scene's static cameras (frames 0, 4, ..., 36, stewards left out): IoU
         0.771 (0) -> 0.782 (2), 0.781 (3), recall 0.856 -> 0.876; on the operator
-        cameras' rules it cost 0.004, so they do not use it. 0: off (the default for now: with 2,
-        ``tests/test_keyed_hull.py``'s band-against-strict margins, measured on the old
-        mattes, fail; README, Keying).
+        cameras' rules it cost 0.004, so they do not use it. 0: off. 2 (the default) takes
+        the demo's keyed hull from 0.876 to 0.918 of the true body and Table 1's action+pose
+        in-library hit rate from 87.1 % to 98.6 %, with the same tracks (README, Keying).
     floor : {"auto", "grass", "dominant"}
         Where the colour model comes from (:func:`fit_pitch_colour_model`): ``"grass"``
         the dominant green mode, ``"dominant"`` the dominant colour of the floor (an indoor
@@ -251,7 +251,7 @@ class KeyingParams:
     close_px: int = 0
     min_area_px: int | None = None
     max_hole_px: int | None = None
-    keep_near_px: int = 0
+    keep_near_px: int = 2
     floor: str = "auto"
     unmix_chroma: float = 0.3
     core_diff: float = 22.0
