@@ -257,3 +257,46 @@ def test_study_conditions_refuses_bad_input(tmp_path, capsys):
     assert main(["study", "conditions", str(tmp_path / "a"), str(tmp_path / "b"), "--conditions", "base"]) == 2
     assert "one output folder" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_the_camera_conditions_copy_the_base_synthesis_instead_of_making_it_again(tmp_path, monkeypatch):
+    """The 8-camera condition is the base scene carved from fewer cameras: its session is the
+    base session's synthesis, copied (the generator runs once), holding the bytes a synthesis
+    of its own parameters writes, and none of the base's pipeline results."""
+    import hashlib
+
+    import workbench.pipeline as pipeline
+    import workbench.synth.generate as generate
+    from workbench.evaluate.conditions import condition_params, make_conditions
+    from workbench.session import open_session
+
+    def fake_run(session, params, **kw):      # the base's pipeline leaves a result behind
+        if session.meta["study_condition"] == "base":
+            session.put_array("cvh_stand_in", np.arange(4))
+            session.record_stage("cvh", {}, outputs=["cvh_stand_in"])
+        return {"seconds": {"reconstruct": 0.0}, "reconstruct": None}
+
+    made = []
+    real = generate.synthesize_session
+    monkeypatch.setattr(generate, "synthesize_session", lambda out, *a, **k: made.append(out) or real(out, *a, **k))
+    monkeypatch.setattr(pipeline, "run_pipeline", fake_run)
+    base = {"players": 1, "frames": 4, "cameras": 12, "size": (160, 90), "seed": 1, "out_of_library": 0.0}
+    got = make_conditions(tmp_path / "c", ["8 cameras", "base"], base=base, workers=1)
+    assert [m["name"] for m in got] == ["8 cameras", "base"] and len(made) == 1
+    assert got[0]["made"] and got[0]["derived"] and not got[1]["derived"] and "derive" in got[0]["seconds"]
+    s = open_session(got[0]["session"])
+    assert s.meta["study_condition"] == "8 cameras" and s.name == "8-cameras" and set(s.stages) == {"synth"}
+    assert not s.has("cvh_stand_in") and open_session(got[1]["session"]).has("cvh_stand_in")
+    direct, _ = real(tmp_path / "direct", condition_params("8 cameras", workers=1, **base), progress=False)
+
+    def digest(session, name):
+        return hashlib.sha256(np.ascontiguousarray(session.array(name)[:]).tobytes()).hexdigest()
+
+    assert sorted(direct.array_names) == sorted(s.array_names)
+    for name in direct.array_names:
+        assert digest(s, name) == digest(direct, name), name
+    docs = [json.loads((p / "session.json").read_text()) for p in (Path(got[0]["session"]), direct.path)]
+    assert docs[0]["cameras"] == docs[1]["cameras"] and docs[0]["cameras_true"] == docs[1]["cameras_true"]
+    # a second run reuses both; the pipeline's own results are its to redo
+    again = make_conditions(tmp_path / "c", ["base", "8 cameras"], base=base, workers=1)
+    assert not any(m["made"] for m in again) and len(made) == 1

@@ -148,28 +148,39 @@ def make_condition(out, name: str, base: dict = BASE, bvh=None, workers: int | N
     Returns
     -------
     dict
-        ``name``, ``session`` (path), ``made`` (bool: synthesised now), ``seconds``
-        (``synth`` when it ran, then the pipeline's stages) and ``reconstruct`` (the pipeline's
-        reconstruction summary: hull kept, tracks).
+        ``name``, ``session`` (path), ``made`` (bool: made now), ``derived`` (bool: made now by
+        copying the base session's synthesis, :func:`~workbench.synth.cached.derive_cached`: a
+        condition with the base's synthesis parameters, the 6- and 8-camera ones, when
+        ``out/base`` holds the base session), ``seconds`` (``synth`` or ``derive`` when it ran,
+        then the pipeline's stages) and ``reconstruct`` (the pipeline's reconstruction summary:
+        hull kept, tracks).
     """
     from workbench.evaluate.judge import JudgeParams
     from workbench.executor import get_executor
     from workbench.pipeline import PipelineParams, run_pipeline
-    from workbench.synth.cached import synthesize_cached
+    from workbench.synth.cached import derive_cached, synthesize_cached
 
     log = log or (lambda *a, **k: None)
     want = condition_doc(name, base, bvh)
     path = Path(out) / _slug(name)
     params = condition_params(name, bvh=bvh, workers=workers, **base)
-    session, synth_s = synthesize_cached(path, params, "study_condition_doc", want, meta={"study_condition": name},
-                                         log=log, label=name)
-    seconds = {} if synth_s is None else {"synth": synth_s}
+    made = None
+    if name != "base" and want["synth"] == condition_doc("base", base, bvh)["synth"]:
+        # the base scene carved from fewer cameras: the base session's synthesis, copied
+        made = derive_cached(path, Path(out) / _slug("base"), params, "study_condition_doc", want,
+                             meta={"study_condition": name}, log=log, label=name)
+    derived = made is not None
+    if made is None:
+        made = synthesize_cached(path, params, "study_condition_doc", want, meta={"study_condition": name},
+                                 log=log, label=name)
+    session, synth_s = made
+    seconds = {} if synth_s is None else {("derive" if derived else "synth"): synth_s}
     rep = run_pipeline(session, PipelineParams(reconstruct=condition_reconstruct(name), judge=JudgeParams(every=1)),
                        executor=get_executor("local", workers), progress=False, log=None)
     seconds.update(rep.get("seconds", {}))
     log(f"[{name}] " + ", ".join(f"{k} {v:.0f} s" for k, v in seconds.items()))
-    return {"name": name, "session": str(path), "made": "synth" in seconds, "seconds": seconds,
-            "reconstruct": rep.get("reconstruct")}
+    return {"name": name, "session": str(path), "made": synth_s is not None,
+            "derived": derived and synth_s is not None, "seconds": seconds, "reconstruct": rep.get("reconstruct")}
 
 
 def make_conditions(out, names=None, base: dict = BASE, bvh=None, workers: int | None = None, executor=None,
@@ -204,6 +215,15 @@ def make_conditions(out, names=None, base: dict = BASE, bvh=None, workers: int |
     task = functools.partial(_make_one, out=str(out), base=base, bvh=None if bvh is None else str(bvh),
                              workers=workers, log=log)
     ex = executor or SerialExecutor()
+    base_synth = condition_doc("base", base, bvh)["synth"]
+    shares = [n for n in names if n != "base" and condition_doc(n, base, bvh)["synth"] == base_synth]
+    if "base" in names and shares:
+        # the base first, alone: the conditions that share its synthesis copy its session
+        # (make_condition) instead of synthesising the same scene again
+        first = dict(zip(["base"], ex.map(task, ["base"], desc="conditions", unit="condition", progress=False)))
+        rest = [n for n in names if n != "base"]
+        first.update(zip(rest, ex.map(task, rest, desc="conditions", unit="condition", progress=False)))
+        return [first[n] for n in names]
     return list(ex.map(task, names, desc="conditions", unit="condition", progress=False))
 
 

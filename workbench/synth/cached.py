@@ -2,15 +2,18 @@
 
 The demo (:mod:`workbench.demo`) and the conditions study (:mod:`workbench.evaluate.conditions`)
 each keep a synthetic session in a folder of their own and make it again only when its recipe
-changed or the folder cannot be read.
+changed or the folder cannot be read. :func:`derive_cached` makes one by copying the synthesis of
+another session made from the same synthesis parameters (the study's 6- and 8-camera conditions
+are the base scene carved from fewer cameras), instead of synthesising the same scene again.
 """
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
-__all__ = ["synthesize_cached"]
+__all__ = ["synthesize_cached", "derive_cached", "synth_record"]
 
 
 def synthesize_cached(path, params, key: str, recipe: dict, *, meta: dict | None = None, progress: bool = False,
@@ -49,11 +52,29 @@ def synthesize_cached(path, params, key: str, recipe: dict, *, meta: dict | None
         Wall seconds the generator took; None when the session was reused.
     """
     from workbench.pipeline import record_synth
-    from workbench.session import open_session
     from workbench.synth.generate import synthesize_session
 
     log = log or (lambda *a, **k: None)
     path = Path(path)
+    kept = _kept(path, key, recipe, log, label)
+    if kept is not None:
+        return kept, None
+    log(f"[{label}] {what or f'synthesising {path}'}")
+    t0 = time.perf_counter()
+    session, _ = synthesize_session(path, params, progress=progress, overwrite=True)
+    record_synth(session, params)
+    session.meta.update(meta or {})
+    session.meta[key] = recipe
+    session.save()
+    return session, round(time.perf_counter() - t0, 2)
+
+
+def _kept(path: Path, key: str, recipe: dict, log, label: str):
+    """The session at ``path`` if it is readable and ``meta[key] == recipe``; None when it is
+    missing, unreadable (said in the log) or of another recipe; DataError when it is a session
+    without ``meta[key]`` (never overwritten)."""
+    from workbench.session import open_session
+
     if (path / "session.json").exists():
         try:
             session = open_session(path)
@@ -67,12 +88,93 @@ def synthesize_cached(path, params, key: str, recipe: dict, *, meta: dict | None
                                 f"'meta.{key}'); it is not overwritten: give another folder")
             if session.meta[key] == recipe:
                 log(f"[{label}] reusing {path}")
-                return session, None
-    log(f"[{label}] {what or f'synthesising {path}'}")
+                return session
+    return None
+
+
+def synth_record(params) -> dict:
+    """The ``synth`` stage parameters :func:`workbench.pipeline.record_synth` records for a
+    session made from ``params`` (normalised as a stage record's are: JSON types)."""
+    import json
+
+    from workbench.session.store import jsonable
+
+    rgb_cams = (list(range(params.rig.n_cameras)) if params.rgb_cameras is None
+                else sorted({int(c) for c in params.rgb_cameras})) if params.rgb else []
+    doc = {"scene": params.scene.as_dict(), "rig": params.rig.as_dict(), "noise": params.noise.as_dict(),
+           "rgb": params.rgb, "rgb_cameras": rgb_cams, "plates": params.plates}
+    return json.loads(json.dumps(doc, default=jsonable))
+
+
+def derive_cached(path, source, params, key: str, recipe: dict, *, meta: dict | None = None, log=None,
+                  label: str = "synth"):
+    """The session at ``path`` made from the synthesis of the session at ``source``, when both
+    come from the same synthesis parameters; else None (the caller synthesises).
+
+    A kept session at ``path`` with ``meta[key] == recipe`` is reused (as
+    :func:`synthesize_cached` does). Otherwise, when ``source`` holds a readable session whose
+    recorded ``synth`` stage has exactly the parameters ``params`` would record
+    (:func:`synth_record`) and whose synthesised arrays are current, the folder is copied and
+    everything but the synthesis is dropped from the copy: the other stages' records and the
+    arrays and products that are not the synth stage's outputs, footage (``video_*``) or plates
+    (``plate_*``). The scene, its truth, calibrations and mattes are then the bytes a synthesis
+    of ``params`` would write (the generator is deterministic in its parameters), at the cost of
+    a copy.
+
+    Parameters
+    ----------
+    path : path-like
+        The session folder (replaced when made).
+    source : path-like
+        A session made by :func:`synthesize_cached` (or ``workbench synth``) from the same
+        synthesis parameters.
+    params : workbench.synth.generate.SynthParams
+    key, recipe, meta, log, label
+        As :func:`synthesize_cached`'s.
+
+    Returns
+    -------
+    tuple of (Session, float or None) or None
+        The session and the wall seconds the copy took (None: reused); None when ``source``
+        cannot be used.
+    """
+    import shutil
+
+    from workbench.session import open_session
+
+    log = log or (lambda *a, **k: None)
+    path, source = Path(path), Path(source)
+    kept = _kept(path, key, recipe, log, label)
+    if kept is not None:
+        return kept, None
+    if path.resolve() == source.resolve() or not (source / "session.json").exists():
+        return None
+    try:
+        src = open_session(source)
+    except Exception:  # noqa: BLE001 - an unreadable source is not used; the caller synthesises
+        return None
+    rec = src.stages.get("synth")
+    if rec is None or rec.get("params") != synth_record(params) or not src.stage_current("synth", rec["params"]):
+        return None
+    log(f"[{label}] the synthesis of {source} (same synthesis parameters), copied")
     t0 = time.perf_counter()
-    session, _ = synthesize_session(path, params, progress=progress, overwrite=True)
-    record_synth(session, params)
-    session.meta.update(meta or {})
-    session.meta[key] = recipe
-    session.save()
-    return session, round(time.perf_counter() - t0, 2)
+    tmp = path.with_name(f".{path.name}.derive-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    try:
+        shutil.copytree(source, tmp, symlinks=True, ignore=shutil.ignore_patterns(".session.lock", ".*.tmp*"))
+        session = open_session(tmp)
+        keep = set(rec.get("outputs", {}))
+        for name in list(session.array_names) + list(session.product_names):
+            if name not in keep and not name.startswith(("video_", "plate_")):
+                session.delete(name)
+        session.stages = {"synth": session.stages["synth"]}
+        session.name = path.name
+        session.meta.update(meta or {})
+        session.meta[key] = recipe
+        session.save()
+        shutil.rmtree(path, ignore_errors=True)
+        tmp.rename(path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return open_session(path), round(time.perf_counter() - t0, 2)
