@@ -197,6 +197,20 @@ def test_study_conditions_makes_a_session_once_then_reuses_it(tmp_path, monkeypa
     remade = make_conditions(tmp_path, ["base"], base={**base, "seed": 2}, workers=1, log=lines.append)
     assert remade[0]["made"] and any("cannot be reused" in line for line in lines), lines
     assert open_session(remade[0]["session"]).meta["study_condition"] == "base"
+    # a synthesis interrupted while it renders (session.json written, no synth stage, no recipe)
+    # is made again, and the log says so
+    import workbench.synth.generate as generate
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as m:
+        m.setattr(generate, "render_frame", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            make_conditions(tmp_path, ["base"], base={**base, "seed": 3}, workers=1)
+    lines = []
+    resumed = make_conditions(tmp_path, ["base"], base={**base, "seed": 3}, workers=1, log=lines.append)
+    assert resumed[0]["made"] and any("interrupted synthesis" in line for line in lines), lines
     # a session the study did not make is never overwritten
     from workbench.errors import DataError
 

@@ -20,8 +20,9 @@ def synthesize_cached(path, params, key: str, recipe: dict, *, meta: dict | None
                       log=None, label: str = "synth", what: str | None = None):
     """The session at ``path`` if its ``session.meta[key]`` is ``recipe``; else one made afresh.
 
-    A session that cannot be opened (damaged, truncated) is made again, and the log says why;
-    a readable session without ``meta[key]`` (one an analyst made or imported there) is never
+    A session that cannot be opened (damaged, truncated) or whose synthesis was interrupted (a
+    synthetic session with no ``synth`` stage recorded) is made again, and the log says why;
+    a finished session without ``meta[key]`` (one an analyst made or imported there) is never
     overwritten: :class:`~workbench.errors.DataError`.
     A session made here has its ``synth`` stage recorded
     (:func:`workbench.pipeline.record_synth`), and ``recipe`` under ``meta[key]``.
@@ -71,8 +72,8 @@ def synthesize_cached(path, params, key: str, recipe: dict, *, meta: dict | None
 
 def _kept(path: Path, key: str, recipe: dict, log, label: str):
     """The session at ``path`` if it is readable and ``meta[key] == recipe``; None when it is
-    missing, unreadable (said in the log) or of another recipe; DataError when it is a session
-    without ``meta[key]`` (never overwritten)."""
+    missing, unreadable or an interrupted synthesis (both said in the log) or of another recipe;
+    DataError when it is a finished session without ``meta[key]`` (never overwritten)."""
     from workbench.session import open_session
 
     if (path / "session.json").exists():
@@ -81,6 +82,12 @@ def _kept(path: Path, key: str, recipe: dict, log, label: str):
         except Exception as e:  # noqa: BLE001 - a damaged kept session is made again, and said so
             log(f"[{label}] {path} cannot be reused ({e}); synthesising again")
         else:
+            if key not in session.meta and session.meta.get("synthetic") and "synth" not in session.stages:
+                # the generator writes session.json before it renders and the synth stage is
+                # recorded only at its end: this is a synthesis that was interrupted (Ctrl-C)
+                log(f"[{label}] {path} holds an interrupted synthesis (no 'synth' stage recorded); "
+                    "synthesising again")
+                return None
             if key not in session.meta:
                 from workbench.errors import DataError
 
