@@ -399,35 +399,46 @@ def test_ghost_volume_beside_a_player_in_a_crowd_starts_no_track():
 
 
 
-def test_ghost_volume_that_drifts_onto_a_player_and_clings_leaves_no_track():
-    """Ghost volume big enough to start a track (0.18 m^3 beside 0.35 m^3 players, as a
-    blurred camera left out leaves on the fault-heavy scene) born 1.4 m from a player
-    drifts onto it and then shares its component: with the cling rule the ghost's track
-    is dropped and the player has its component alone; without it the ghost keeps a
-    track that shares the player's component in most frames (on the fault-heavy scene,
-    18 identity switches)."""
+def _clinging_ghost_scene(n: int, follow: int):
+    """``n`` players walking +x (0.35 m^3 each) and ghost volume (0.18 m^3) born at frame 4
+    1.4 m beside player ``follow``, drifting onto it; (frames, truth)."""
     T, rng = 36, np.random.default_rng(3)
-    base = np.array([[1.2 * i, 1.2 * (i % 2)] for i in range(6)], float)
+    base = np.array([[1.2 * i, 1.2 * (i % 2)] for i in range(n)], float)
     truth = base[None] + np.arange(T)[:, None, None] / RATE * np.array([1.0, 0.0])
     truth = truth + rng.normal(0, 0.01, truth.shape)
 
     def ghost(t):
         if t < 4:
             return None
-        x, y = truth[t, 2]
-        return sphere((x, y - max(1.4 - 0.1 * (t - 4), 0.35), 1.0), 0.35)   # drifting onto player 2
+        x, y = truth[t, follow]
+        return sphere((x, y - max(1.4 - 0.1 * (t - 4), 0.35), 1.0), 0.35)   # drifting onto the player
 
-    frames = frames_of(truth, ghost)
+    return frames_of(truth, ghost), truth
+
+
+def test_ghost_volume_that_drifts_onto_a_player_and_clings_leaves_no_track():
+    """Ghost volume big enough to start a track (0.18 m^3 beside 0.35 m^3 players, as a
+    blurred camera left out leaves on the fault-heavy scene) born 1.4 m from a player
+    drifts onto it and then shares its component: with the cling rule the ghost's track
+    is dropped and the player has its component alone; without it the ghost keeps a
+    track that shares the player's component in most frames (on the fault-heavy scene,
+    18 identity switches). The rule holds with one player only, and with the size rule
+    off (``birth_volume_fraction`` 0), which once turned it off as well."""
+    frames, truth = _clinging_ghost_scene(6, 2)
+    T = len(frames)
     vols = [c.volume for c in frames[6]]
     assert len(vols) == 7 and 0.45 < min(vols) / np.median(vols) < 0.75   # about half a player
-    tr = track_components(frames, RATE)
-    ev = evaluate_tracks(tr, as_root(truth))
-    assert tr.n_tracks == 6 and ev["id_switches"] == 0 and ev["unmatched_tracks"] == []
-    assert not (tr.flags & MERGED).any()
+    for n, follow, kw in [(6, 2, {}), (1, 0, {}), (6, 2, {"birth_volume_fraction": 0.0})]:
+        fr, tru = (frames, truth) if n == 6 else _clinging_ghost_scene(n, follow)
+        tr = track_components(fr, RATE, **kw)
+        ev = evaluate_tracks(tr, as_root(tru))
+        assert tr.n_tracks == n and ev["id_switches"] == 0 and ev["unmatched_tracks"] == [], (n, kw)
+        assert not (tr.flags & MERGED).any(), (n, kw)
     off = track_components(frames, RATE, cling_fraction=0.0)
     ghost_track = [p for p in range(off.n_tracks) if p not in evaluate_tracks(off, as_root(truth))["identity"]]
     assert off.n_tracks == 7 and len(ghost_track) == 1                     # the birth rule let it through
     assert (off.flags[:, ghost_track[0]] & MERGED > 0).sum() >= 0.5 * T
+
 
 def test_a_track_takes_no_piece_under_a_quarter_of_its_volume():
     """min_match_fraction: a piece split off beside a player (0.04 m^3 against a 0.35 m^3

@@ -416,7 +416,8 @@ def _alone_volume(tr: _Track) -> float:
 
 def _component_users(tracks) -> dict:
     """``(frame, component label) -> [indices into tracks]`` of the tracks whose observation
-    at that frame is that component (observations seen in the frame, ``obs[t][5]``)."""
+    at that frame is that component, for the components shared by more than one track (the
+    observation's merged flag, ``obs[t][5]``)."""
     users: dict = {}
     for k, tr in enumerate(tracks):
         for t, o in tr.obs.items():
@@ -468,21 +469,24 @@ def _drop_satellites(tracks: list[_Track], fraction: float, cling_share: float =
     A track whose components, over the frames it has one alone, have a median volume
     under ``fraction`` of the median of that figure over all tracks (a player's hull) is
     not a player: ghost volume or a carved-off piece that stayed beside a player and
-    shared its component now and then. Nor is one that clings to a player
-    (:func:`_clinging`, ``cling_share`` and ``cling_volume``; 0: off). It is dropped; in
+    shared its component now and then (``fraction`` 0: off; it needs 3 tracks or more, some
+    seen alone). Nor is one that clings to a player (:func:`_clinging`, ``cling_share`` and
+    ``cling_volume``; 0: off; it needs 2 tracks, whatever ``fraction``). It is dropped; in
     the frames where it shared a component, the tracks left sharing it with no one else
     have that component alone (their k-means part's position is kept, the merge flag
     cleared).
     """
-    if fraction <= 0 or len(tracks) < 3:
+    if len(tracks) < 2:
         return tracks
     own = np.array([_alone_volume(tr) for tr in tracks])
-    ref = np.nanmedian(own) if np.isfinite(own).any() else np.nan
-    if not np.isfinite(ref):
-        return tracks
-    small = np.array([np.isfinite(v) and v < fraction * ref for v in own], bool)
-    kept = [tr for tr, v in zip(tracks, small) if not v]
-    own = own[~small]
+    kept = tracks
+    # the size rule needs a typical player: 3 tracks or more, some seen alone
+    if fraction > 0 and len(tracks) >= 3 and np.isfinite(own).any():
+        ref = np.nanmedian(own)
+        small = np.array([np.isfinite(v) and v < fraction * ref for v in own], bool)
+        kept = [tr for tr, v in zip(tracks, small) if not v]
+        own = own[~small]
+    # the cling rule compares a track with the one it clings to: it holds for two tracks too
     kept = [tr for tr, c in zip(kept, _clinging(kept, own, cling_share, cling_volume)) if not c]
     if len(kept) == len(tracks):
         return kept
