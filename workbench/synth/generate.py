@@ -283,8 +283,9 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
 
     The worker processes start as soon as the scene, the true rig and the pitch texture
     exist: the static cameras' plates first, then the frames (a few in flight at a time,
-    so memory stays bounded); the main process degrades the calibration and writes the
-    session and its truth while they render, then streams the frames into the session.
+    so memory stays bounded). The main process degrades the calibration and writes the
+    session and its truth while the pitch texture is made in a thread (with footage) or
+    while the workers render (without), then streams the frames into the session.
 
     Parameters
     ----------
@@ -301,8 +302,9 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
     session : workbench.session.model.Session
     timings : dict
         Seconds: ``scene_s`` (scene and true rig), ``session_s`` (the degraded calibration,
-        the session and its truth, written while the workers render), ``render_s`` (from the
-        workers' start to the last plate), ``total_s``.
+        the session and its truth, written while the pitch texture is made, or without
+        footage while the workers render), ``render_s`` (from the workers' start to the last
+        plate), ``total_s``.
     """
     from tqdm import tqdm
 
@@ -331,7 +333,40 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
         raise ValueError(f"rgb_cameras {params.rgb_cameras} outside the {C} cameras")
     plate_cams = [c for c in rgb_cams if cams_true[c].kind == "static"] if params.plates else []
     init = (scene, cams_true, params.noise, unusable, phantoms, rgb_cams, params.rgb_noise)
+
+    def make_session():
+        """The given (degraded) calibration, the session and its truth."""
+        t_s = time.perf_counter()
+        cams, rms = degrade_calibration(cams_true, scene.truth.joints, params.noise)
+        cams = apply_framing_errors(cams, unusable)
+        views = views_per_actor(cams_true, scene.truth.root)
+        tr = scene.truth
+        meta = {
+            "synthetic": True,
+            "scene": params.scene.as_dict(), "rig": params.rig.as_dict(), "noise": params.noise.as_dict(),
+            "calibration_rms_px": [round(float(x), 4) for x in rms],
+            "unusable": unusable,
+            "phantoms": [{"kind": ph["kind"], "start": ph["positions"][0].tolist(),
+                          "end": ph["positions"][-1].tolist()} for ph in phantoms],
+            "truth": {"actors": [a.as_dict() for a in scene.actors], "actions": list(scene.actions),
+                      "in_library_actions": list(IN_LIBRARY_ACTIONS), "clips": tr.clip_names,
+                      "joint_names": list(scene.actors[0].skeleton.names),
+                      "views_min": int(views.min()), "views_mean": round(float(views.mean()), 2)},
+        }
+        made = create_session(out, cams, name=Path(out).name, rate_hz=params.scene.rate_hz, n_frames=T,
+                              cameras_true=cams_true, meta=meta, overwrite=overwrite)
+        for name in tr.ARRAYS:
+            arr = np.asarray(getattr(tr, name))
+            made.put_array(TRUTH_PREFIX + name, arr, layout="frame")
+        made.put_array(TRUTH_PREFIX + "play_centre", scene.play_centre, layout="frame")
+        timings["session_s"] = time.perf_counter() - t_s
+        return made
+
+    session = None
     if texture is not None:
+        # the pitch texture's thread keeps one core busy until it is done; the session is
+        # written on the other meanwhile (else while the workers render, below)
+        session = make_session()
         texture.join()
         from workbench.capture.pitch import Pitch
         from workbench.synth.background import warm_texture
@@ -374,30 +409,8 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
             else:
                 results = _in_order(pool, render_frame, range(T), window=window)
 
-        # while the workers render: the given (degraded) calibration and the session
-        cams, rms = degrade_calibration(cams_true, scene.truth.joints, params.noise)
-        cams = apply_framing_errors(cams, unusable)
-        views = views_per_actor(cams_true, scene.truth.root)
-        tr = scene.truth
-        meta = {
-            "synthetic": True,
-            "scene": params.scene.as_dict(), "rig": params.rig.as_dict(), "noise": params.noise.as_dict(),
-            "calibration_rms_px": [round(float(x), 4) for x in rms],
-            "unusable": unusable,
-            "phantoms": [{"kind": ph["kind"], "start": ph["positions"][0].tolist(),
-                          "end": ph["positions"][-1].tolist()} for ph in phantoms],
-            "truth": {"actors": [a.as_dict() for a in scene.actors], "actions": list(scene.actions),
-                      "in_library_actions": list(IN_LIBRARY_ACTIONS), "clips": tr.clip_names,
-                      "joint_names": list(scene.actors[0].skeleton.names),
-                      "views_min": int(views.min()), "views_mean": round(float(views.mean()), 2)},
-        }
-        session = create_session(out, cams, name=Path(out).name, rate_hz=params.scene.rate_hz, n_frames=T,
-                                 cameras_true=cams_true, meta=meta, overwrite=overwrite)
-        for name in tr.ARRAYS:
-            arr = np.asarray(getattr(tr, name))
-            session.put_array(TRUTH_PREFIX + name, arr, layout="frame")
-        session.put_array(TRUTH_PREFIX + "play_centre", scene.play_centre, layout="frame")
-        timings["session_s"] = time.perf_counter() - t_render
+        if session is None:  # while the workers render
+            session = make_session()
 
         tmp = Path(tempfile.mkdtemp(prefix=f".{session.path.name}.video-", dir=session.path.parent))
         video_names = [session.camera_names[c] for c in rgb_cams]
