@@ -267,6 +267,27 @@ def test_a_camera_lost_as_its_sharpness_drops_for_good_is_found_again(texture, m
         assert _error_px(turned, tr.cameras.at(t), model)[0] <= 0.5, (t, frames)
 
 
+def test_the_blur_hold_counts_blurred_frames_in_a_row(texture, model):
+    from workbench.capture.calibrate_track import _rotated, track_camera
+
+    # as above, but a frame of bare grass (no line pixels: not blurred, nothing to fit) splits
+    # the blurred frames 2-3 from 5-10: the hold of 3 counts from frame 5, so the sharpness is
+    # re-based at frame 8, not at frame 6 (the count once ran on across the grass frame)
+    hold = 3
+    turned = _rotated(TRUE, np.deg2rad(7.0), np.deg2rad(1.0), 1.05)
+    rng = np.random.default_rng(1)
+    sharp, dark = (np.clip(_render(c, texture) + rng.normal(0.0, 3.0, (H, W, 3)), 0, 255).astype(np.uint8)
+                   for c in (TRUE, turned))
+    dark = (dark * 0.6).astype(np.uint8)
+    grass = np.full_like(sharp, np.median(sharp.reshape(-1, 3), axis=0).astype(np.uint8))
+    images = [sharp, sharp, dark, dark, grass] + [dark] * 6
+    tr = track_camera(lambda t: (images[t], None), TRUE, model, kind="operator", n_frames=len(images),
+                      max_blur_hold=hold)
+    frames = [f.as_dict() for f in tr.frames]
+    rebased = [f.frame for f in tr.frames if "new reference" in f.note]
+    assert rebased == [8], frames
+
+
 def test_a_reinitialisation_must_explain_the_line_pixels(frame, model):
     from workbench.capture.calibrate_track import EXPLAINED_RATIO, _rotated, explained
 

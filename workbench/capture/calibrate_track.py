@@ -455,6 +455,8 @@ def track_camera(frames, initial: Camera, model: cb.PitchModel, kind: str = "ope
                            "taken as the camera's new reference; ")
                 sharp_ref[:] = [sharp]
                 blur, held_in_blur = False, 0
+            if not blur:
+                held_in_blur = 0                           # "in a row": any frame that is not blurred ends it
             blur_flags.append(blur)
             guess = _predict(cams[-1], prev2)
             r = _track_step(guess, lines, model)
