@@ -94,8 +94,10 @@ def chord_floor(matte: np.ndarray, camera: Camera | None = None, samples: int = 
     for sign in (1, -1):
         du = np.rint(sign * steps[None, :] * np.cos(th)[:, None]).astype(np.intp)     # (D, R)
         dv = np.rint(sign * steps[None, :] * np.sin(th)[:, None]).astype(np.intp)
-        bg = ~mp[base[None, :, None] + (dv * Wp + du)[:, None, :]]                      # (D, N, R)
-        chord += np.where(bg.any(axis=2), bg.argmax(axis=2), reach_px).astype(np.int32)
+        fg = mp[base[None, :, None] + (dv * Wp + du)[:, None, :]]                       # (D, N, R)
+        # steps before the first background pixel: the first False, or reach_px if none
+        first = fg.argmin(axis=2)
+        chord += np.where(fg[:, :, 0] & (first == 0), reach_px, first).astype(np.int32)
     short = (chord < short_px).mean(axis=1)
     j = int(np.argmin(short))
     out = {"direction_rad": float(th[j]), "short_share": float(short[j]),
@@ -110,7 +112,7 @@ def chord_floor(matte: np.ndarray, camera: Camera | None = None, samples: int = 
     return out
 
 
-def blurred_cameras(cameras: list[Camera], mattes, params) -> dict[int, dict]:
+def blurred_cameras(cameras: list[Camera], mattes, params, floors: list | None = None) -> dict[int, dict]:
     """The cameras of a frame whose mattes look motion blurred, and how much to widen them.
 
     A camera is blurred when its chord floor (:func:`chord_floor`) is at least
@@ -125,6 +127,8 @@ def blurred_cameras(cameras: list[Camera], mattes, params) -> dict[int, dict]:
     params : CVHParams
         ``blur_min_px``, ``blur_ratio``, ``blur_widen`` (pixels of tolerance per pixel
         of floor) and ``blur_max_widen_px``.
+    floors : list of dict or None, optional
+        :func:`chord_floor` of each camera's matte, already measured (default: measured here).
 
     Returns
     -------
@@ -135,7 +139,8 @@ def blurred_cameras(cameras: list[Camera], mattes, params) -> dict[int, dict]:
         as long as a player is wide: the hull leaves it out for the frame instead of
         widening it).
     """
-    floors = [chord_floor(m, cam) for cam, m in zip(cameras, mattes)]
+    if floors is None:
+        floors = [chord_floor(m, cam) for cam, m in zip(cameras, mattes)]
     metric = np.array([np.nan if (f is None or f["floor_m"] is None) else f["floor_m"] for f in floors])
     out = {}
     for c, f in enumerate(floors):

@@ -278,30 +278,36 @@ def distance_to_foreground(matte: np.ndarray) -> np.ndarray:
     m = np.asarray(matte)
     if m.ndim != 2:
         raise ValueError(f"a matte must be 2-D (H, W), got shape {m.shape}")
-    fg = m != 0
-    if not fg.any():
+    bg = np.equal(m, 0)            # 1 on background: the transform's distance to the nearest 0
+    if bg.all():
         return np.full(m.shape, np.inf, dtype=np.float32)
     # the 5x5 chamfer mask: within 0.4 px of the exact distance below 20 px, twice as fast
-    return cv2.distanceTransform((~fg).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5)
+    return cv2.distanceTransform(bg.view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5)
 
 
-def background_integral(distance: np.ndarray) -> np.ndarray:
-    """Summed-area table of a camera's background pixels, for the interior test.
+def background_integral(distance: np.ndarray, tolerance_px: float = 0.0) -> np.ndarray:
+    """Summed-area table of a camera's pixels beyond the tolerance, for the interior test.
 
     Parameters
     ----------
     distance : ndarray of float32, shape (H, W)
         :func:`distance_to_foreground` of the matte (0 on foreground).
+    tolerance_px : float
+        Pixels farther than this from the foreground are counted (0: the background).
+        The carving's tolerance, or less: a coarse voxel whose projected disc, grown by
+        the rounding allowance, holds none of them projects every descendant within the
+        tolerance of the foreground in that camera, so every descendant passes there
+        (whatever its radius credit or widening, which only add to the tolerance) and
+        that camera need not test them. With the tolerance (not 0) the test also decides
+        the voxels along the silhouettes' edges, where the hull's surface is.
 
     Returns
     -------
     ndarray of int32, shape (H + 1, W + 1)
-        ``cv2.integral`` of ``distance > 0``: the background pixels of any axis-aligned box
-        in four lookups. A coarse voxel whose projected disc, grown by the rounding
-        allowance, holds none is wholly foreground in that camera: every descendant
-        passes there whatever the tolerance, so that camera need not test them.
+        ``cv2.integral`` of ``distance > tolerance_px``: the count in any axis-aligned box
+        in four lookups.
     """
-    return cv2.integral((np.asarray(distance) > 0).view(np.uint8))
+    return cv2.integral((np.asarray(distance) > tolerance_px).view(np.uint8))
 
 
 def _magnification(cam: Camera) -> float:
@@ -525,11 +531,17 @@ def carve_level(cameras: list[Camera], distances: list[np.ndarray], centres, hal
         if memo is not None and not exact and pending is None and wid is None:
             # the top level's lattice is the same in every carve of the frame: each
             # camera's verdicts on all of it are found once (the same as on any part)
-            key = ("top", id(cam), id(D), N, half_edge, Rf, mag, tolerance_px, backgrounds is not None, radius,
-                   float(cx[0]), float(cy[0]), float(cz[0]), float(cx[-1]), float(cy[-1]), float(cz[-1]))
+            # (the projections once for every carve, the verdicts once per radius credit)
+            lattice = (id(cam), id(D), N, half_edge, mag,
+                       float(cx[0]), float(cy[0]), float(cz[0]), float(cx[-1]), float(cy[-1]), float(cz[-1]))
+            key = ("top",) + lattice + (Rf, tolerance_px, backgrounds is not None, radius)
             if key not in memo:
+                pkey = ("top-projection",) + lattice
+                if pkey not in memo:
+                    memo[pkey] = (cam, D, _coarse_projection(cam, D, cx, cy, cz, R, mag))
                 memo[key] = (cam, D, _coarse_camera(cam, D, None if backgrounds is None else backgrounds[ci], cx, cy, cz,
-                                                     R, Rf, mag, tolerance_px, None, widen_exact, radius))
+                                                     R, Rf, mag, tolerance_px, None, widen_exact, radius,
+                                                     projection=memo[pkey][2]))
             top = memo[key][2]
         for s0 in range(0, len(i_all), _CHUNK):
             i = i_all[s0:s0 + _CHUNK]
@@ -587,8 +599,44 @@ def carve_level(cameras: list[Camera], distances: list[np.ndarray], centres, hal
     return out
 
 
+def _coarse_projection(cam: Camera, D: np.ndarray, x, y, z, R: float, mag: float) -> tuple:
+    """The part of :func:`_coarse_camera` that does not depend on the tolerance or the radius credit.
+
+    Parameters
+    ----------
+    cam, D, x, y, z, R, mag
+        As :func:`_coarse_camera`.
+
+    Returns
+    -------
+    tuple
+        ``inside``, ``abstain`` (bool (M,)), ``k`` (intp (K,): the voxels wholly in the
+        image), their rounded pixel ``iu``, ``iv`` (intp (K,)), bounding radius ``rk``
+        (float32 (K,), pixels), depth ``zk`` (float32 (K,), metres) and distance ``d``
+        (float32 (K,), pixels).
+    """
+    u, v, z = project_soa(cam, x, y, z)
+    H, W = D.shape
+    f = max(cam.K[0, 0], cam.K[1, 1])
+    # a camera may see part of a coarse voxel whose centre is just off the image:
+    # it then counts as seeing it but cannot veto it
+    front = z > R
+    # the bounding sphere's image radius, off axis too: f R / (z - R) bounds it
+    r_px = np.where(front, (mag * f * R) / np.maximum(z - R, 1e-9), np.inf)
+    inside = front & (u >= -0.5 - r_px) & (u < W - 0.5 + r_px) & (v >= -0.5 - r_px) & (v < H - 0.5 + r_px)
+    abstain = front & ~inside
+    whole = front & (u >= r_px) & (u < W - 1 - r_px) & (v >= r_px) & (v < H - 1 - r_px)
+    # only voxels wholly in the image can be decided by their pixels: a voxel that
+    # sticks out of the image cannot be vetoed (its children outside would abstain)
+    k = np.flatnonzero(whole)
+    iu = np.rint(u[k]).astype(np.intp)
+    iv = np.rint(v[k]).astype(np.intp)
+    d = D.reshape(-1)[iv * W + iu]
+    return inside, abstain, k, iu, iv, r_px[k], z[k], d
+
+
 def _coarse_camera(cam: Camera, D: np.ndarray, S: np.ndarray | None, x, y, z, R: float, Rf: float, mag: float,
-                   tolerance_px: float, wid, widen_exact: bool, radius: bool) -> tuple:
+                   tolerance_px: float, wid, widen_exact: bool, radius: bool, projection: tuple | None = None) -> tuple:
     """One camera's verdicts on coarse voxels (the coarse rule of :func:`carve_level`).
 
     Parameters
@@ -616,36 +664,23 @@ def _coarse_camera(cam: Camera, D: np.ndarray, S: np.ndarray | None, x, y, z, R:
         Seen (by part of the voxel, at least); seen by no descendant; every descendant
         vetoed; every descendant passes.
     """
-    u, v, z = project_soa(cam, x, y, z)
+    inside, abstain, k, iu, iv, rk, zk, d = (_coarse_projection(cam, D, x, y, z, R, mag) if projection is None
+                                              else projection)
     H, W = D.shape
     f = max(cam.K[0, 0], cam.K[1, 1])
-    M = len(u)
-    # a camera may see part of a coarse voxel whose centre is just off the image:
-    # it then counts as seeing it but cannot veto it
-    front = z > R
-    # the bounding sphere's image radius, off axis too: f R / (z - R) bounds it
-    r_px = np.where(front, (mag * f * R) / np.maximum(z - R, 1e-9), np.inf)
-    inside = front & (u >= -0.5 - r_px) & (u < W - 0.5 + r_px) & (v >= -0.5 - r_px) & (v < H - 0.5 + r_px)
-    abstain = front & ~inside
-    whole = front & (u >= r_px) & (u < W - 1 - r_px) & (v >= r_px) & (v < H - 1 - r_px)
-    # only voxels wholly in the image can be decided by their pixels: a voxel that
-    # sticks out of the image cannot be vetoed (its children outside would abstain)
-    k = np.flatnonzero(whole)
-    uk, vk, rk = u[k], v[k], r_px[k]
-    iu = np.rint(uk).astype(np.intp)
-    iv = np.rint(vk).astype(np.intp)
-    d = D.reshape(-1)[iv * W + iu]
+    M = len(inside)
     # every descendant is vetoed: no point of the disc is within the tolerance
     tol_k = tolerance_px if wid is None else tolerance_px + wid[k]
     veto = np.zeros(M, bool)
     veto[k[d > tol_k + _LIPSCHITZ * (rk + _ROUNDING) + _LIPSCHITZ_PX]] = True
     # every descendant passes: within the tolerance everywhere ...
-    credit = (f * Rf) / (z[k] + R) if (radius and Rf > 0) else 0.0
+    credit = (f * Rf) / (zk + R) if (radius and Rf > 0) else 0.0
     tol_sure = tol_k if widen_exact else tolerance_px
     sure_k = d + _LIPSCHITZ * (rk + _ROUNDING) + _LIPSCHITZ_PX <= tol_sure + credit
     if S is not None:
-        # ... or wholly on foreground (the box around the grown disc holds no background)
-        m = np.flatnonzero(~sure_k & (d == 0))
+        # ... or wholly within the tolerance of the foreground (the box around the grown
+        # disc holds no pixel beyond it: S counts those beyond ``tolerance_px`` or less)
+        m = np.flatnonzero(~sure_k & (d <= tolerance_px))
         if len(m):
             SW = W + 1
             g = np.ceil(rk[m] + _ROUNDING).astype(np.intp)
@@ -718,6 +753,59 @@ def _centres(idx: np.ndarray, edge: float) -> tuple:
     return tuple(((idx[:, k] + 0.5) * edge).astype(np.float32) for k in range(3))
 
 
+def _prepare(cameras: list[Camera], mattes, params: CVHParams, distances=None, backgrounds=None) -> tuple:
+    """Each camera's distance map, chord floor and interior table, the cameras side by side.
+
+    The three are per image and independent of the other cameras, and OpenCV and numpy
+    release the GIL on whole images, so up to ``cv2.getNumThreads()`` threads compute
+    them (one in a worker process of a pool, whose libraries run on one thread:
+    :mod:`workbench.threads`; the results are the same either way).
+
+    Parameters
+    ----------
+    cameras : list of Camera
+    mattes : sequence of ndarray, each (H, W) bool
+    params : CVHParams
+        ``blur`` (chord floors wanted), ``skip_interior`` and ``tolerance_px`` (the tables).
+    distances, backgrounds : list of ndarray, optional
+        Given ones are kept, not computed.
+
+    Returns
+    -------
+    distances : list of ndarray (H, W) float32
+        :func:`distance_to_foreground` per camera.
+    floors : list of dict or None, or None
+        :func:`~workbench.reconstruct.blur.chord_floor` per camera (None without ``blur``).
+    backgrounds : list of ndarray or None
+        :func:`background_integral` per camera (None without ``skip_interior``).
+    """
+    from workbench.reconstruct.blur import chord_floor
+
+    need_d = distances is None
+    need_s = backgrounds is None and params.skip_interior
+
+    def one(c: int) -> tuple:
+        D = distance_to_foreground(mattes[c]) if need_d else distances[c]
+        fl = chord_floor(mattes[c], cameras[c]) if params.blur else None
+        S = background_integral(D, params.tolerance_px) if need_s else None
+        return D, fl, S
+
+    n = len(cameras)
+    threads = min(n, max(1, cv2.getNumThreads()))
+    if threads > 1 and (need_d or need_s or params.blur):
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(threads) as pool:
+            out = list(pool.map(one, range(n)))
+    else:
+        out = [one(c) for c in range(n)]
+    distances = [o[0] for o in out]
+    floors = [o[1] for o in out] if params.blur else None
+    if need_s:
+        backgrounds = [o[2] for o in out]
+    return distances, floors, backgrounds
+
+
 def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = CVHParams(),
                              distances: list[np.ndarray] | None = None, stats: dict | None = None,
                              backgrounds: list[np.ndarray] | None = None, exclude=(),
@@ -774,22 +862,19 @@ def conservative_visual_hull(cameras: list[Camera], mattes, params: CVHParams = 
             raise DataError("cvh", f"camera {cam.name!r}: matte shape {np.asarray(m).shape} does not match the "
                                    f"image size {cam.width}x{cam.height}")
         cam.validate(f"cvh: camera {cam.name!r}")
-    if distances is None:
-        distances = [distance_to_foreground(m) for m in mattes]
+    distances, floors, backgrounds = _prepare(cameras, mattes, params, distances, backgrounds)
     blurred = {}
     if params.blur:
         from workbench.reconstruct.blur import blurred_cameras, widened_distances
 
-        blurred = blurred_cameras(cameras, mattes, params)
+        blurred = blurred_cameras(cameras, mattes, params, floors=floors)
         if blurred:
             distances = widened_distances(distances, blurred)
             if backgrounds is not None:
-                backgrounds = [background_integral(distances[i]) if i in blurred else b
+                backgrounds = [background_integral(distances[i], params.tolerance_px) if i in blurred else b
                                for i, b in enumerate(backgrounds)]
     if stats is not None:
         stats["blurred_cameras"] = blurred
-    if backgrounds is None and params.skip_interior:
-        backgrounds = [background_integral(D) for D in distances]
     if memo is None:
         memo = {}
     n_cameras = len(cameras)
@@ -956,7 +1041,8 @@ class ConsensusProbe:
     voxel : float
         Edge, metres.
     indices : ndarray of int32, shape (M, 3)
-        Lattice indices of the consensus voxels (one veto forgiven).
+        Lattice indices of the consensus voxels (one veto forgiven), in the order of
+        :func:`_cell_keys` (x, then y, then z).
     seen, veto : ndarray of bool, shape (C, M)
         Per camera: whether the voxel centre projects into its image, and whether it
         vetoes the voxel (the conservative rule at this voxel).
@@ -1007,6 +1093,9 @@ def consensus_probe(cameras: list[Camera], distances: list[np.ndarray], params: 
                                 max_rejections=1, exclude_cameras=False, consensus=False, blur=False)
     hull = conservative_visual_hull(cameras, [np.zeros((c.height, c.width), bool) for c in cameras], probe,
                                     distances=distances, backgrounds=backgrounds, memo=memo)
+    # in lattice order: the carving's order follows which coarse voxels it decided whole,
+    # and the camera check's fixed subsets (_alignment_gain) must not depend on that
+    hull.indices = hull.indices[np.argsort(_cell_keys(hull.indices), kind="stable")]
     if verdicts is None:
         dist, seen, veto = _camera_vetoes(cameras, distances, hull.points(), hull.voxel, params.tolerance_px)
     else:
@@ -1393,7 +1482,7 @@ def camera_agreement(cameras: list[Camera], distances: list[np.ndarray], params:
     C = len(cameras)
     use = [i for i in range(C) if i not in set(exclude)]
     if backgrounds is None and params.skip_interior and len(use) > params.min_views:
-        backgrounds = [background_integral(D) for D in distances]  # once, not once a probe
+        backgrounds = [background_integral(D, params.tolerance_px) for D in distances]  # once, not a probe
     found: list[int] = []
     shares = np.full(C, np.nan)
     probe = None
