@@ -314,3 +314,41 @@ def test_posed_body_memo_follows_the_pose(walker):
     v2, _ = body.mesh(prims)
     assert v2 is not v and np.allclose(v2[:, 0], v[:, 0] + 1.0)
     assert np.array_equal(PosedBody(sk, pos.copy(), rot).mesh(prims)[0], v2)
+
+
+def test_the_proxy_gif_process_is_not_forked_beside_threads_and_is_not_waited_on_for_ever(monkeypatch, tmp_path):
+    import os
+    import threading
+    import time
+
+    import workbench.render.offscreen as offscreen
+    from workbench import report
+
+    parent = os.getpid()
+    made_here = []
+
+    def fake_follow(session, path, proxies, n_frames, progress=True, matches=None):
+        if os.getpid() != parent:
+            time.sleep(120)          # a child that never answers
+        made_here.append(n_frames)
+        return path, 3, n_frames
+
+    monkeypatch.setattr(report, "follow_animation", fake_follow)
+    monkeypatch.setattr(offscreen, "gl_used", lambda: False)
+    monkeypatch.setattr(report._Animation, "timeout_s", 1.0)
+    # a stuck child is stopped after timeout_s and the GIF is made here
+    t0 = time.perf_counter()
+    anim = report._Animation(None, tmp_path / "p.gif", None, 5, None)
+    assert anim.proc is not None
+    assert anim.result() == (tmp_path / "p.gif", 3, 5) and made_here == [5]
+    assert time.perf_counter() - t0 < 30 and not anim.proc.is_alive()
+    # beside another thread (a Dask batch's session threads) nothing is forked
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait, daemon=True)
+    other.start()
+    try:
+        anim = report._Animation(None, tmp_path / "q.gif", None, 7, None)
+        assert anim.proc is None and anim.result() == (tmp_path / "q.gif", 3, 7) and made_here == [5, 7]
+    finally:
+        stop.set()
+        other.join()

@@ -201,19 +201,25 @@ def _renders(session, proxies, out: Path, camera, t: int, entries: list, animati
 
 class _Animation:
     """:func:`follow_animation` of the demo's GIF, in a process forked now when this process
-    may fork (Linux, and it has not rendered yet: :func:`~workbench.render.offscreen.gl_used`),
-    else made here when :meth:`result` is called. A child that fails or dies is not trusted:
-    the GIF is then made again here (where an error is raised as it would be serially)."""
+    may fork (Linux, one thread only — a lock another thread holds at the fork would stay held
+    in the child, as in a Dask batch's session threads — and it has not rendered yet:
+    :func:`~workbench.render.offscreen.gl_used`), else made here when :meth:`result` is called.
+    A child that fails, dies or takes longer than ``timeout_s`` is not trusted: it is stopped,
+    the log says why, and the GIF is made again here (where an error is raised as it would be
+    serially)."""
+
+    timeout_s = 900.0
 
     def __init__(self, session, path: Path, proxies, n_frames, matches):
         import multiprocessing as mp
+        import threading
 
         from workbench.render.offscreen import gl_used
 
         self.args = (session, Path(path), proxies, n_frames)
         self.matches = matches
         self.proc = self.conn = None
-        if "fork" in mp.get_all_start_methods() and not gl_used():
+        if "fork" in mp.get_all_start_methods() and threading.active_count() == 1 and not gl_used():
             ctx = mp.get_context("fork")
             self.conn, child = ctx.Pipe(duplex=False)
             self.proc = ctx.Process(target=_animation_child, args=(child, *self.args, matches), daemon=True,
@@ -230,15 +236,23 @@ class _Animation:
     def result(self) -> tuple[Path, int, int]:
         """(path, track id, frames) of the written GIF."""
         if self.proc is not None:
+            import logging
+
             got = None
             try:
-                got = self.conn.recv()
+                if self.conn.poll(self.timeout_s):
+                    got = self.conn.recv()
+                else:
+                    got = ("error", f"no answer in {self.timeout_s:.0f} s")
             except EOFError:
-                pass
+                got = ("error", f"the process ended without an answer (exit code {self.proc.exitcode})")
+            if self.proc.is_alive() and got[0] != "ok":
+                self.proc.terminate()
             self.proc.join()
             self.conn.close()
-            if got is not None and got[0] == "ok" and self.proc.exitcode == 0:
+            if got[0] == "ok" and self.proc.exitcode == 0:
                 return self.args[1], got[1], got[2]
+            logging.getLogger(__name__).warning("the proxy GIF's process failed (%s); making it here", got[1])
         session, path, proxies, n_frames = self.args
         return follow_animation(session, path, proxies, n_frames, matches=self.matches)
 
