@@ -88,6 +88,42 @@ def test_lru_drops_the_least_recently_used_and_keeps_its_bound():
         LRU(0)
 
 
+def test_lru_computes_a_key_once_while_threads_ask_for_it():
+    """A thread asking for a key another thread is computing waits for its value (the
+    pre-sending thread and the mesh prefetch ask for the same meshes); a failed computation
+    leaves the key to the next thread."""
+    import threading
+    import time
+
+    from workbench.dashboard.lru import LRU
+
+    c, calls, got = LRU(4), [], []
+
+    def slow():
+        calls.append(1)
+        time.sleep(0.2)
+        return "V"
+
+    threads = [threading.Thread(target=lambda: got.append(c.get_or_compute("k", slow))) for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(5)
+    assert got == ["V"] * 3 and calls == [1]
+
+    def fails():
+        time.sleep(0.1)
+        raise RuntimeError("no")
+
+    errors = []
+    t = threading.Thread(target=lambda: errors.append(pytest.raises(RuntimeError, c.get_or_compute, "f", fails)))
+    t.start()
+    time.sleep(0.02)
+    assert c.get_or_compute("f", lambda: "after") == "after"      # computed by the waiting thread
+    t.join(5)
+    assert len(errors) == 1
+
+
 def test_shared_session_caches_are_bounded_lrus(demo_path, tmp_path):
     """Every cache of a shared session is the one LRU helper, bounded; meshes are computed once."""
     import shutil

@@ -56,6 +56,7 @@ class LRU:
         self.maxsize = int(maxsize)
         self._data: OrderedDict = OrderedDict()
         self._lock = threading.Lock()
+        self._inflight: dict = {}         # key -> Event set when its computation ends
 
     def get(self, key: Hashable, default: Any = None) -> Any:
         """The value of ``key`` (now the most recently used), or ``default``."""
@@ -77,14 +78,33 @@ class LRU:
     def get_or_compute(self, key: Hashable, compute: Callable[[], Any]) -> Any:
         """The cached value of ``key``, or ``compute()`` stored under it.
 
-        ``compute`` runs outside the lock (two threads may compute the same key; the last
-        one stored wins, as both are equal).
+        ``compute`` runs outside the lock, once per key at a time: a thread that asks for a
+        key another thread is computing waits for that value instead of computing it again
+        (the pre-sending thread and the mesh prefetch ask for the same meshes; on the 2-core
+        box a second computation only slows the first). If that computation fails, the
+        waiting thread computes the value itself.
         """
-        v = self.get(key, _MISSING)
-        if v is _MISSING:
-            v = compute()
-            self.put(key, v)
-        return v
+        while True:
+            with self._lock:
+                v = self._data.get(key, _MISSING)
+                if v is not _MISSING:
+                    self._data.move_to_end(key)
+                    return v
+                ev = self._inflight.get(key)
+                mine = ev is None
+                if mine:
+                    ev = self._inflight[key] = threading.Event()
+            if not mine:
+                ev.wait()
+                continue
+            try:
+                v = compute()
+                self.put(key, v)
+                return v
+            finally:
+                with self._lock:
+                    self._inflight.pop(key, None)
+                ev.set()
 
     def clear(self) -> None:
         with self._lock:
