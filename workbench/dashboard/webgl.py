@@ -566,7 +566,10 @@ class GLView(pn.custom.JSComponent):
         if (hub.target !== null && hub.target !== frame) seek(hub.target);
       });
       model.on('actors', update); model.on('static', update); model.on('view', update);
-      model.on('frame', update); model.on('cued', cue); model.on('background', redraw);
+      // 'gen' too: a frame shown afresh under a new generation changes the actors and gen
+      // (not the frame), and a handler that ran before gen changed kept it under the old one,
+      // which the new generation's first pre-sent frame then dropped (99 of 100 frames buffered)
+      model.on('frame', update); model.on('gen', update); model.on('cued', cue); model.on('background', redraw);
       model.on('remove', () => { ro.disconnect(); hub.subs.delete(seek); });
       fit(); update();
       model.send_msg({ready: true});     // an empty buffer: the server pre-sends again
