@@ -182,6 +182,26 @@ def test_decided_cameras_keep_the_dense_rule(scene, skip):
         assert np.isin(key(hull.indices), key(dense)).all()
 
 
+def test_carving_on_several_threads_gives_what_one_thread_gives(scene, monkeypatch):
+    # voxel ranges carved side by side, and each camera's maps made side by side: the
+    # same voxels in the same order, the same camera check
+    import workbench.reconstruct.cvh as cvh
+
+    cams, mattes = scene
+    rng = np.random.default_rng(3)
+    cams = [dataclasses.replace(c, K=c.K + np.diag([rng.normal(0, 9), rng.normal(0, 9), 0])) for c in cams]
+    out = {}
+    for threads in (1, 3):
+        monkeypatch.setattr(cvh, "_carve_threads", lambda n=threads: n)
+        monkeypatch.setattr(cvh, "_MIN_RANGE", 64)
+        st = {}
+        hull = conservative_visual_hull(cams, mattes, PARAMS, stats=st)
+        out[threads] = (hull.indices, st["camera_scores"], st["projections_per_level"], st["excluded_cameras"])
+    assert len(out[1][0]) > 1000
+    assert np.array_equal(out[1][0], out[3][0])
+    assert out[1][1:] == out[3][1:]
+
+
 # ---------------------------------------------------------------------------------------
 # Per-region consensus: one camera rolled by 2 degrees
 

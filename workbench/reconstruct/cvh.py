@@ -373,9 +373,10 @@ def project_soa(cam: Camera, x: np.ndarray, y: np.ndarray, z: np.ndarray):
     xn, yn, depth = out
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         inv = np.divide(1.0, depth, dtype=depth.dtype)
-        bad = np.abs(depth) <= 1e-12
-        if bad.any():
-            inv[bad] = np.float32(1e12) if depth.dtype == np.float32 else 1e12
+        if len(depth) and not depth.min() > 1e-12:   # one pass when every point is in front (most calls)
+            bad = np.abs(depth) <= 1e-12
+            if bad.any():
+                inv[bad] = np.float32(1e12) if depth.dtype == np.float32 else 1e12
         xn *= inv
         yn *= inv
         if np.any(cam.dist):
@@ -512,91 +513,151 @@ def carve_level(cameras: list[Camera], distances: list[np.ndarray], centres, hal
         pend_out = np.ones((C, N), bool) if pending is None else pending.copy()
     R = half_edge * np.sqrt(3.0)
     Rf = (fine_half_edge if fine_half_edge is not None else 0.0) * np.sqrt(3.0)
-    n_proj = 0
-    for ci, (cam, D) in enumerate(zip(cameras, distances)):
-        sel = alive if pending is None else alive & pending[ci]
-        i_all = np.flatnonzero(sel)
-        if len(i_all) == 0:
-            continue
-        n_proj += len(i_all)
-        H, W = D.shape
-        f = max(cam.K[0, 0], cam.K[1, 1])
-        Dflat = D.reshape(-1)
-        wid = widen.get(ci) if widen else None
-        mag = magnification[ci] if magnification is not None else 1.0
-        vetoed = []
-        # in chunks that stay in the cache: every step is elementwise over the voxels, and
-        # a camera's verdicts do not depend on one another, so the verdicts are the same
-        top = None
-        if memo is not None and not exact and pending is None and wid is None:
-            # the top level's lattice is the same in every carve of the frame: each
-            # camera's verdicts on all of it are found once (the same as on any part)
-            # (the projections once for every carve, the verdicts once per radius credit)
-            lattice = (id(cam), id(D), N, half_edge, mag,
+    mags = [1.0] * C if magnification is None else list(magnification)
+    # the top level's lattice is the same in every carve of the frame: each camera's
+    # verdicts on all of it are found once (the same as on any part): the projections
+    # once for every carve, the verdicts once per radius credit
+    tops = [None] * C
+    if memo is not None and not exact and pending is None:
+        for ci, (cam, D) in enumerate(zip(cameras, distances)):
+            if widen and widen.get(ci) is not None:
+                continue
+            lattice = (id(cam), id(D), N, half_edge, mags[ci],
                        float(cx[0]), float(cy[0]), float(cz[0]), float(cx[-1]), float(cy[-1]), float(cz[-1]))
             key = ("top",) + lattice + (Rf, tolerance_px, backgrounds is not None, radius)
             if key not in memo:
                 pkey = ("top-projection",) + lattice
                 if pkey not in memo:
-                    memo[pkey] = (cam, D, _coarse_projection(cam, D, cx, cy, cz, R, mag))
+                    memo[pkey] = (cam, D, _coarse_projection(cam, D, cx, cy, cz, R, mags[ci]))
                 memo[key] = (cam, D, _coarse_camera(cam, D, None if backgrounds is None else backgrounds[ci], cx, cy, cz,
-                                                     R, Rf, mag, tolerance_px, None, widen_exact, radius,
+                                                     R, Rf, mags[ci], tolerance_px, None, widen_exact, radius,
                                                      projection=memo[pkey][2]))
-            top = memo[key][2]
-        for s0 in range(0, len(i_all), _CHUNK):
-            i = i_all[s0:s0 + _CHUNK]
-            if exact:
-                u, v, z = project_soa(cam, cx[i], cy[i], cz[i])
-                inside = (z > 0) & (u >= -0.5) & (u < W - 0.5) & (v >= -0.5) & (v < H - 0.5)
-                seen_now[i] += inside
-                if inside.all():
-                    k = slice(None)
-                    ik = i
+            tops[ci] = memo[key][2]
+    # a voxel whose inherited seeing cameras are min_views already is kept or not by its
+    # vetoes alone: its count need not grow
+    need = seen_now < min_views
+
+    def carve_range(lo: int, hi: int) -> int:
+        """Carve voxels lo..hi-1 (views of the level's arrays); the projections made."""
+        sl = slice(lo, hi)
+        x, y, zc = cx[sl], cy[sl], cz[sl]
+        al, vt, sn, nd = alive[sl], vetoes[sl], seen_now[sl], need[sl]
+        if 2 * np.count_nonzero(nd) > len(nd):   # most still need counting (coarse levels): count all
+            nd = None
+        sd = None if exact else seen_dec[sl]
+        po = None if exact else pend_out[:, sl]
+        n_proj = 0
+        for ci, (cam, D) in enumerate(zip(cameras, distances)):
+            sel = al if pending is None else al & pending[ci, sl]
+            i_all = np.flatnonzero(sel)
+            if len(i_all) == 0:
+                continue
+            n_proj += len(i_all)
+            H, W = D.shape
+            f = max(cam.K[0, 0], cam.K[1, 1])
+            Dflat = D.reshape(-1)
+            flat_f32 = H * W < 2 ** 24   # row * W + column exact in float32
+            wid = widen.get(ci) if widen else None
+            if wid is not None:
+                wid = wid[sl]
+            top = None if tops[ci] is None else [m[sl] for m in tops[ci]]
+            vetoed = []
+            # in chunks that stay in the cache: every step is elementwise over the voxels, and
+            # a camera's verdicts do not depend on one another, so the verdicts are the same
+            for s0 in range(0, len(i_all), _CHUNK):
+                i = i_all[s0:s0 + _CHUNK]
+                if exact:
+                    u, v, z = project_soa(cam, x[i], y[i], zc[i])
+                    inside = (z > 0) & (u >= -0.5) & (u < W - 0.5) & (v >= -0.5) & (v < H - 0.5)
+                    _count_seen(sn, nd, i, inside)
+                    if inside.all():
+                        ik = i
+                    else:
+                        k = np.flatnonzero(inside)
+                        ik = i[k]
+                        u, v, z = u[k], v[k], z[k]
+                    if flat_f32:
+                        ru = np.rint(u)
+                        rv = np.rint(v)
+                        rv *= W
+                        rv += ru
+                        d = Dflat[rv.astype(np.intp)]
+                    else:
+                        iu = np.rint(u).astype(np.intp)
+                        iv = np.rint(v).astype(np.intp)
+                        iv *= W
+                        iv += iu
+                        d = Dflat[iv]
+                    if radius:
+                        limit = f * R / z
+                        limit += tolerance_px
+                    else:
+                        limit = tolerance_px
+                    if wid is not None:
+                        limit = limit + wid[ik]
+                    vetoed.append(ik[d > limit])
                 else:
-                    k = np.flatnonzero(inside)
-                    ik = i[k]
-                    u, v, z = u[k], v[k], z[k]
-                iu = np.rint(u).astype(np.intp)
-                iv = np.rint(v).astype(np.intp)
-                iv *= W
-                iv += iu
-                d = Dflat[iv]
-                if radius:
-                    limit = f * R / z
-                    limit += tolerance_px
-                else:
-                    limit = tolerance_px
-                if wid is not None:
-                    limit = limit + wid[ik]
-                vetoed.append(ik[d > limit])
-            else:
-                if top is not None:
-                    inside, abstain, bad, sure = (m[i] for m in top)
-                else:
-                    inside, abstain, bad, sure = _coarse_camera(
-                        cam, D, None if backgrounds is None else backgrounds[ci], cx[i], cy[i], cz[i], R, Rf, mag,
-                        tolerance_px, None if wid is None else wid[i], widen_exact, radius)
-                seen_now[i] += inside
-                # seen by no descendant: decided (abstains)
-                pend_out[ci, i[abstain]] = False
-                # every descendant is vetoed
-                veto = i[bad]
-                pend_out[ci, veto] = False
-                seen_dec[veto] += 1  # a vetoing camera sees every descendant too
-                vetoed.append(veto)
-                # every descendant passes
-                ks = i[sure]
-                pend_out[ci, ks] = False
-                seen_dec[ks] += 1
-        veto = np.concatenate(vetoed) if len(vetoed) > 1 else vetoed[0]
-        if len(veto):
-            vetoes[veto] += 1
-            alive[veto] = vetoes[veto] <= max_rejections
+                    if top is not None:
+                        inside, abstain, bad, sure = (m[i] for m in top)
+                    else:
+                        inside, abstain, bad, sure = _coarse_camera(
+                            cam, D, None if backgrounds is None else backgrounds[ci], x[i], y[i], zc[i], R, Rf,
+                            mags[ci], tolerance_px, None if wid is None else wid[i], widen_exact, radius)
+                    _count_seen(sn, nd, i, inside)
+                    # seen by no descendant: decided (abstains)
+                    po[ci, i[abstain]] = False
+                    # every descendant is vetoed
+                    veto = i[bad]
+                    po[ci, veto] = False
+                    sd[veto] += 1  # a vetoing camera sees every descendant too
+                    vetoed.append(veto)
+                    # every descendant passes
+                    ks = i[sure]
+                    po[ci, ks] = False
+                    sd[ks] += 1
+            veto = np.concatenate(vetoed) if len(vetoed) > 1 else vetoed[0]
+            if len(veto):
+                vt[veto] += 1
+                al[veto] = vt[veto] <= max_rejections
+        return n_proj
+
+    # each voxel's verdicts depend on it alone: disjoint ranges of voxels carve side by
+    # side (the same arrays as one range), on as many threads as OpenCV may use
+    threads = min(_carve_threads(), max(1, N // _MIN_RANGE))
+    if threads > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        bounds = np.linspace(0, N, threads + 1).astype(int)
+        with ThreadPoolExecutor(threads) as pool:
+            n_proj = sum(pool.map(carve_range, bounds[:-1], bounds[1:]))
+    else:
+        n_proj = carve_range(0, N)
     keep = (seen_now >= min_views) & (vetoes <= max_rejections)
     out = {"keep": keep, "projections": n_proj}
     if not exact:
         out.update(pending=pend_out, seen=seen_dec, vetoes=vetoes)
     return out
+
+
+_MIN_RANGE = 65536  # voxels: a level with fewer than twice as many carves on one thread
+
+
+def _carve_threads() -> int:
+    """Threads a level may carve on: OpenCV's thread count (1 in a pool's worker, :mod:`workbench.threads`)."""
+    return max(1, int(cv2.getNumThreads()))
+
+
+def _count_seen(seen: np.ndarray, need: np.ndarray | None, i: np.ndarray, inside: np.ndarray) -> None:
+    """``seen[i] += inside`` where ``need[i]`` (voxels not yet seen by min_views cameras; None: all), in place."""
+    if need is None:
+        seen[i] += inside
+        return
+    nd = need[i]
+    if nd.all():
+        seen[i] += inside
+    elif nd.any():
+        j = np.flatnonzero(nd)
+        seen[i[j]] += inside[j]
 
 
 def _coarse_projection(cam: Camera, D: np.ndarray, x, y, z, R: float, mag: float) -> tuple:
@@ -757,7 +818,7 @@ def _prepare(cameras: list[Camera], mattes, params: CVHParams, distances=None, b
     """Each camera's distance map, chord floor and interior table, the cameras side by side.
 
     The three are per image and independent of the other cameras, and OpenCV and numpy
-    release the GIL on whole images, so up to ``cv2.getNumThreads()`` threads compute
+    release the GIL on whole images, so up to :func:`_carve_threads` threads compute
     them (one in a worker process of a pool, whose libraries run on one thread:
     :mod:`workbench.threads`; the results are the same either way).
 
@@ -791,7 +852,7 @@ def _prepare(cameras: list[Camera], mattes, params: CVHParams, distances=None, b
         return D, fl, S
 
     n = len(cameras)
-    threads = min(n, max(1, cv2.getNumThreads()))
+    threads = min(n, _carve_threads())
     if threads > 1 and (need_d or need_s or params.blur):
         from concurrent.futures import ThreadPoolExecutor
 
