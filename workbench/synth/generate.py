@@ -431,10 +431,10 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
             for name, path in zip(video_names, videos.close()):
                 session.put_file(video_product(name), path, suffix=".avi")
         if plate_cams:
-            from workbench.session.recording import plate_product, png_bytes
+            from workbench.session.recording import plate_product
 
-            for c, rgb in plates:
-                session.put_file(plate_product(session.camera_names[c]), png_bytes(rgb), suffix=".png")
+            for c, png in plates:
+                session.put_file(plate_product(session.camera_names[c]), png, suffix=".png")
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
@@ -449,14 +449,18 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
     return session, timings
 
 
-def render_plate_task(c: int) -> np.ndarray:
+def render_plate_task(c: int) -> bytes:
     """:func:`render_plate` of static camera ``c`` in a worker (its seed as the session's:
-    ``[noise seed, frames, c, 2]``)."""
+    ``[noise seed, frames, c, 2]``), as the PNG file the session stores
+    (:func:`~workbench.session.recording.png_bytes`: encoded here, while the other worker
+    renders, rather than by the main process at the end)."""
     st = _STATE
     from workbench.capture.pitch import Pitch
+    from workbench.session.recording import png_bytes
 
     texture = st["texture"] if st["texture"] is not None else Pitch().texture()
-    return render_plate(st["cams"][c].at(0), texture, st["rgb_noise"], [st["noise"].seed, st["scene"].n_frames, c, 2])
+    return png_bytes(render_plate(st["cams"][c].at(0), texture, st["rgb_noise"],
+                                  [st["noise"].seed, st["scene"].n_frames, c, 2]))
 
 
 def _in_order(pool, fn, items, window: int):
