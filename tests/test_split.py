@@ -101,6 +101,33 @@ def test_split_regions():
         split_regions((400, 300), "stripes")
 
 
+def test_the_cvh_band_holds_the_focused_player_whole():
+    """Nine players in a row across a camera's view, crowded: with a focus, the CVH band (2)
+    spans that player's whole extent along the bands' coordinate, and the players clear of it
+    share the other bands (each gets one where they are enough); the focus last in the row
+    still gets a whole band."""
+    from workbench.render.split import _extents_in_view, player_cuts
+
+    cam = Camera.look_at([0, -40, 12], [0, 0, 0], 1500, (960, 540))
+    xs = [-12, -9, -8.6, -6, -5.7, -2, 2, 6, 10]
+    boxes = [np.array([[x + dx, dy, z] for dx in (-0.5, 0.5) for dy in (-0.5, 0.5) for z in (0.0, 2.3)])
+             for x in xs]
+    ext = {i: (lo, hi, med) for i, lo, hi, med in _extents_in_view(cam, boxes)}
+    assert len(ext) == len(xs)
+    for focus in (4, 6, 8):
+        cuts = player_cuts(cam, boxes, focus=focus)
+        assert len(cuts) == 3 and all(np.diff(cuts) > 0), cuts
+        lo, hi, _ = ext[focus]
+        assert cuts[1] < lo and hi < cuts[2], (focus, cuts, lo, hi)          # whole in the CVH band
+        band = {i: int(np.searchsorted(cuts, m, side="right")) for i, (_, _, m) in ext.items()}
+        assert band[focus] == 2
+        left = [band[i] for i, (_, _, m) in ext.items() if m < cuts[1]]
+        right = [band[i] for i, (_, _, m) in ext.items() if m > cuts[2]]
+        assert set(left) == ({0, 1} if len(left) >= 2 else {1}) and set(right) <= {3}, (focus, band)
+        assert len(right) == {4: 4, 6: 2, 8: 0}[focus] and len(left) == {4: 1, 6: 6, 8: 8}[focus], (focus, band)
+    assert player_cuts(cam, boxes[:2]) is None and len(player_cuts(cam, boxes[:2], focus=1)) == 3
+
+
 def test_split_image_regions_come_from_their_sources(session, scene, offscreen):
     from workbench.render.camera_view import render_labels
     from workbench.render.split import cvh_meshes, split_view

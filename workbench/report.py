@@ -111,23 +111,29 @@ def write_figures(session, out, camera: str | None = None, frame: int | None = N
     t = session.n_frames // 2 if frame is None else int(frame)
     written: dict = {}
     entries: list[tuple[str, str]] = []
-    # the section 4.3 evaluation maps over processes: before this process renders anything
-    ms = measures(out)
-    written["figure3"], written["figure4"] = ms.get("figure3"), ms.get("figure4")
-    auc = ", ".join(f"{k} {v:.3f}" for k, v in ms["auc"].items())
-    entries.append((Path(ms["figure3"]).name, "Figure 3: Psi similarity matrices of the seven measures for a noisy "
-                    "library sequence against the library, beside the ground truth (section 4.3)."))
-    entries.append((Path(ms["figure4"]).name, f"Figure 4: ROC curves of the seven measures; AUC {auc}."))
     from workbench.matching.match import load_matches
+    from workbench.render.offscreen import OffscreenUnavailable, check_offscreen
     from workbench.render.proxies import session_proxies
 
     m = load_matches(session)   # once: every figure below takes these
     proxies = session_proxies(session, "action+pose", matches=m)
+    try:
+        check_offscreen()       # the GL probe (a subprocess), once: the forked GIF process inherits it
+    except OffscreenUnavailable:
+        pass                    # not remembered: the first render raises it
     # the GIF (the longest figure, VTK rendering) is made in a forked process while this
-    # one makes the rest; the fork comes before this process's first render (Mesa's
-    # state does not survive a fork): if it has rendered already, the GIF is made here
+    # one makes the rest, the section 4.3 figures first (their evaluation's serial parts leave
+    # a core to the GIF); the fork comes before this process's first render (Mesa's state
+    # does not survive a fork): if it has rendered already, the GIF is made here
     animation = _Animation(session, out / "proxies.gif", proxies, animation_frames, m)
     try:
+        # the section 4.3 evaluation maps over processes: before this process renders anything
+        ms = measures(out)
+        written["figure3"], written["figure4"] = ms.get("figure3"), ms.get("figure4")
+        auc = ", ".join(f"{k} {v:.3f}" for k, v in ms["auc"].items())
+        entries.append((Path(ms["figure3"]).name, "Figure 3: Psi similarity matrices of the seven measures for a "
+                        "noisy library sequence against the library, beside the ground truth (section 4.3)."))
+        entries.append((Path(ms["figure4"]).name, f"Figure 4: ROC curves of the seven measures; AUC {auc}."))
         synthetic = session.has("truth_root")
         if synthetic:
             from workbench.render.figures import figure2
@@ -175,13 +181,15 @@ def _renders(session, proxies, out: Path, camera, t: int, entries: list, animati
     from workbench.render.split import pick_camera, render_view
 
     written = {}
-    cam = pick_camera(session, t, proxies=proxies) if camera is None else camera
+    focus = animation.track_id      # the GIF's player: its hull whole in the split's CVH band
+    cam = pick_camera(session, t, proxies=proxies, focus=focus) if camera is None else camera
     name = session.camera_names[cam] if isinstance(cam, (int, np.integer)) else str(cam)
     png = out / "split.png"
-    render_view(session, cam, t, "split", proxies=proxies, path=png)
+    render_view(session, cam, t, "split", proxies=proxies, path=png, focus=focus)
     written["split"] = str(png)
     entries.append(("split.png", f"Figure 1 style split comparison, camera {name}, frame {t}: original image, "
-                    "matte, conservative visual hull and the matched proxies (action + pose), labelled by track."))
+                    f"matte, conservative visual hull (track {focus}'s player whole in its band) and the matched "
+                    "proxies (action + pose), labelled by track."))
     ov = out / "overlay.png"
     render_view(session, cam, t, "overlay", proxies=proxies, crop="players", path=ov)
     written["overlay"] = str(ov)
@@ -212,6 +220,7 @@ class _Animation:
 
         self.args = (session, Path(path), proxies, n_frames)
         self.matches = matches
+        self.track_id = best_tracks(matches, 1)[0] if len(matches.track_ids) else None  # follow_animation's
         self.proc = self.conn = None
         if "fork" in mp.get_all_start_methods() and not gl_used():
             ctx = mp.get_context("fork")

@@ -174,7 +174,20 @@ def split_regions(size, layout: str = "diagonal", cuts=None) -> np.ndarray:
     raise ValueError(f"layout must be one of {LAYOUTS}, not {layout!r}")
 
 
-def player_cuts(camera: Camera, points, n_regions: int = 4, min_band: float = 0.06):
+def _extents_in_view(camera: Camera, points) -> list:
+    """(index, lo, hi, median) along ``s = x / W + y / H`` of each box wholly in view."""
+    W, H = camera.size
+    iv = []
+    for i, P in enumerate(points):
+        uv, z = camera.project(np.asarray(P, float))
+        if np.all(z > 0) and np.all(camera.in_image(uv, z)):
+            s = (uv[:, 0] + 0.5) / W + (uv[:, 1] + 0.5) / H
+            iv.append((i, float(s.min()), float(s.max()), float(np.median(s))))
+    return iv
+
+
+def player_cuts(camera: Camera, points, n_regions: int = 4, min_band: float = 0.06, focus: int | None = None,
+                focus_region: int = 2):
     """Diagonal cuts that fall between players, so each band shows whole players.
 
     Players wholly in view are sorted along ``s = x / W + y / H`` (the bands' coordinate)
@@ -184,6 +197,10 @@ def player_cuts(camera: Camera, points, n_regions: int = 4, min_band: float = 0.
     such cuts (every band gets at least one player), the one with the largest summed
     clearance (each capped at 0.05) wins, ties going to the most even split.
 
+    With ``focus``, that player (wholly in view) is in band ``focus_region`` (2, the
+    CVH's), whole: the band is its extent and ``min_band / 2`` either side, and the players
+    clear of it on each side are shared out, as above, among the bands on that side.
+
     Parameters
     ----------
     camera : Camera
@@ -192,34 +209,35 @@ def player_cuts(camera: Camera, points, n_regions: int = 4, min_band: float = 0.
         Per player, world points of its box.
     min_band : float
         Bands keep at least this width in s.
+    focus : int, optional
+        Index into ``points`` of the player band ``focus_region`` shows.
+    focus_region : int
+        0 .. n_regions - 1.
 
     Returns
     -------
     tuple of 3 float or None
-        None when fewer than ``n_regions`` players are wholly in view.
+        None when fewer than ``n_regions`` players are wholly in view (and no focus in view).
     """
     from itertools import combinations
 
-    W, H = camera.size
-    iv = []
-    for P in points:
-        uv, z = camera.project(np.asarray(P, float))
-        if np.all(z > 0) and np.all(camera.in_image(uv, z)):
-            s = (uv[:, 0] + 0.5) / W + (uv[:, 1] + 0.5) / H
-            iv.append((float(s.min()), float(s.max()), float(np.median(s))))
+    iv = _extents_in_view(camera, points)
     n = len(iv)
-    if n < n_regions:
+    iv.sort(key=lambda r: r[3])
+    f = next((k for k, r in enumerate(iv) if r[0] == focus), None) if focus is not None else None
+    if n < n_regions and f is None:
         return None
-    iv.sort(key=lambda r: r[2])
-    lo = np.array([r[0] for r in iv])
-    hi = np.array([r[1] for r in iv])
-    med = np.array([r[2] for r in iv])
+    lo = np.array([r[1] for r in iv])
+    hi = np.array([r[2] for r in iv])
+    med = np.array([r[3] for r in iv])
     left_hi = np.maximum.accumulate(hi)                  # max hi of players 0..i-1 -> index i-1
     right_lo = np.minimum.accumulate(lo[::-1])[::-1]     # min lo of players i..n-1 -> index i
     clear = right_lo[1:] - left_hi[:-1]                  # cut i (1..n-1) -> index i-1
     where = np.where(clear > 0, 0.5 * (right_lo[1:] + left_hi[:-1]), 0.5 * (med[1:] + med[:-1]))
-    best, best_key = None, None
     ideal = np.arange(1, n_regions) * n / n_regions
+    if f is not None:
+        return _focus_cuts(lo, hi, med, f, n_regions, min_band, focus_region)
+    best, best_key = None, None
     for combo in combinations(range(1, n), n_regions - 1):
         c = np.array(combo)
         key = (float(np.minimum(clear[c - 1], 0.05).sum()), -float(np.abs(c - ideal).sum()))
@@ -234,6 +252,53 @@ def player_cuts(camera: Camera, points, n_regions: int = 4, min_band: float = 0.
         lo_k = (cuts[-1] if cuts else 0.0) + min_band
         cuts.append(float(min(max(v, lo_k), 2.0 - min_band * (n_regions - 1 - k))))
     return tuple(cuts)
+
+
+def _group_cuts(lo, hi, med, bands: int, s0: float, s1: float, min_band: float) -> list:
+    """``bands - 1`` increasing cuts in (s0, s1) between sorted players (extents lo..hi,
+    medians med), each band keeping ``min_band``: between the groups with the most clearance
+    (capped at 0.05 a cut), ties to equal counts; equal widths when the players are fewer
+    than the bands."""
+    from itertools import combinations
+
+    n = len(med)
+    if bands <= 1:
+        return []
+    if n < bands:
+        return [s0 + (s1 - s0) * (k + 1) / bands for k in range(bands - 1)]
+    left_hi = np.maximum.accumulate(hi)
+    right_lo = np.minimum.accumulate(lo[::-1])[::-1]
+    clear = right_lo[1:] - left_hi[:-1]
+    where = np.where(clear > 0, 0.5 * (right_lo[1:] + left_hi[:-1]), 0.5 * (med[1:] + med[:-1]))
+    ideal = np.arange(1, bands) * n / bands
+    best, best_key = np.round(ideal).astype(int), None
+    if n <= 40:
+        for combo in combinations(range(1, n), bands - 1):
+            c = np.array(combo)
+            key = (float(np.minimum(clear[c - 1], 0.05).sum()), -float(np.abs(c - ideal).sum()))
+            if best_key is None or key > best_key:
+                best, best_key = c, key
+    cuts = []
+    for k, i in enumerate(best):
+        v = float(where[i - 1])
+        cuts.append(min(max(v, (cuts[-1] if cuts else s0) + min_band), s1 - min_band * (bands - 1 - k)))
+    return cuts
+
+
+def _focus_cuts(lo, hi, med, f: int, n_regions: int, min_band: float, region: int) -> tuple:
+    """:func:`player_cuts` with sorted player ``f`` wholly in band ``region``: that band is
+    its extent and ``min_band / 2`` either side; the players clear of it on each side share
+    the bands there (:func:`_group_cuts`)."""
+    a = max(lo[f] - 0.5 * min_band, min_band * region)
+    b = min(hi[f] + 0.5 * min_band, 2.0 - min_band * (n_regions - 1 - region))
+    others = np.array([k for k in range(len(med)) if k != f], int)
+    left = others[med[others] < a] if len(others) else others
+    right = others[med[others] > b] if len(others) else others
+    cuts = _group_cuts(lo[left], np.minimum(hi[left], a), med[left], region, 0.0, a, min_band)
+    cuts.append(a)
+    cuts.append(b)
+    cuts += _group_cuts(np.maximum(lo[right], b), hi[right], med[right], n_regions - 1 - region, b, 2.0, min_band)
+    return tuple(float(v) for v in cuts)
 
 
 def _separators(size, layout: str, width: float, cuts=None) -> np.ndarray:
@@ -413,12 +478,16 @@ def _player_points(label_points) -> list[np.ndarray]:
     return out
 
 
-def pick_camera(session, frame: int, method: str = "action+pose", proxies=None) -> int:
+def pick_camera(session, frame: int, method: str = "action+pose", proxies=None, focus: int | None = None) -> int:
     """The session camera that shows the players best at ``frame`` (for a split image).
 
     Each player wholly in view scores ``min(h / (H / 4), 1)`` with ``h`` its projected
     height (pixels) and ``H`` the image height; the camera with the highest sum wins. Only
-    cameras with footage compete when some have it.
+    cameras with footage compete when some have it. With ``focus`` (a track id), cameras
+    that show that player wholly come first, and of those the ones with more players clear
+    of it along the split's diagonal, up to two before it and one after (so that the CVH
+    band, the third of four, holds it whole with a player in each other band:
+    :func:`player_cuts`).
 
     Returns
     -------
@@ -433,18 +502,29 @@ def pick_camera(session, frame: int, method: str = "action+pose", proxies=None) 
     except KeyError:
         prox = None
     cvh = cvh_meshes(session, t, voxels=acc, meshes=False, only=unmatched_tracks(tracks, prox)) if acc else []
-    pts = _player_points(label_points(session, t, prox, cvh, tracks))
-    best, best_score = 0, -1.0
+    labelled = label_points(session, t, prox, cvh, tracks)
+    pts = _player_points(labelled)
+    fi = next((k for k, (tid, _, _) in enumerate(labelled) if tid == focus), None) if focus is not None else None
+    best, best_score = 0, (-1, -1.0)
     cams = list(range(session.n_cameras))
     footage = [c for c in cams if session.has_footage(c)]
     for c in footage or cams:  # a split image wants the original frame: cameras with footage first
         cam = session.camera(c, t)
         H = cam.size[1]
-        score = 0.0
+        size = 0.0
         for P in pts:
             uv, z = cam.project(P)
             if np.all(z > 0) and np.all(cam.in_image(uv, z)):
-                score += min((uv[:, 1].max() - uv[:, 1].min()) / (H / 4), 1.0)
+                size += min((uv[:, 1].max() - uv[:, 1].min()) / (H / 4), 1.0)
+        framed = 0
+        if fi is not None:
+            iv = _extents_in_view(cam, pts)
+            me = next((r for r in iv if r[0] == fi), None)
+            if me is not None:  # players clear of the focus's band (player_cuts' pad) on either side
+                left = sum(r[2] < me[1] - 0.03 for r in iv)
+                right = sum(r[1] > me[2] + 0.03 for r in iv)
+                framed = 1 + min(left, 2) + min(right, 1)
+        score = (framed, size)
         if score > best_score:
             best, best_score = c, score
     return best
@@ -533,7 +613,7 @@ def _camera_parts(session, camera, t: int, method: str, size, proxies, true_came
 
 def split_view(session, camera, frame: int, method: str = "action+pose", size=None, proxies=None,
                layout: str = "diagonal", labels: bool = True, captions: bool = True, true_camera: bool = False,
-               smooth: float = 0.0, crop=None, cuts="players") -> SplitImage:
+               smooth: float = 0.0, crop=None, cuts="players", focus: int | None = None) -> SplitImage:
     """The split comparison image of Figure 1 for one camera and frame, with its parts.
 
     Parameters
@@ -563,6 +643,9 @@ def split_view(session, camera, frame: int, method: str = "action+pose", size=No
         that each band holds whole players (:func:`player_cuts`; equal areas when fewer
         than four players are in view), ``'equal'`` four bands of equal area, or explicit
         values of ``s = x / W + y / H``.
+    focus : int, optional
+        A track id: with ``cuts='players'``, that player is wholly in the CVH band (its hull
+        shown whole, the band's edges past it; :func:`player_cuts`).
 
     Returns
     -------
@@ -575,7 +658,8 @@ def split_view(session, camera, frame: int, method: str = "action+pose", size=No
         session, camera, frame, method, size, proxies, true_camera, REGION_NAMES, smooth, crop)
     size = tuple(cam.size)
     if cuts == "players" and layout == "diagonal":
-        cut_values = player_cuts(cam, _player_points(points))
+        fi = next((k for k, (tid, _, _) in enumerate(points) if tid == focus), None) if focus is not None else None
+        cut_values = player_cuts(cam, _player_points(points), focus=fi)
     elif cuts in ("players", "equal"):
         cut_values = None
     else:
@@ -625,7 +709,7 @@ def split_view(session, camera, frame: int, method: str = "action+pose", size=No
 
 def render_view(session, camera, frame: int, kind: str = "split", method: str = "action+pose", size=None,
                 proxies=None, layout: str = "diagonal", true_camera: bool = False, crop=None, path=None,
-                **virtual) -> np.ndarray:
+                focus: int | None = None, **virtual) -> np.ndarray:
     """Render one view of a session frame off screen.
 
     Parameters
@@ -653,6 +737,8 @@ def render_view(session, camera, frame: int, kind: str = "split", method: str = 
         in view, :func:`players_crop`), rendered exactly in the crop.
     path : path-like, optional
         Also write the image as PNG.
+    focus : int, optional
+        ``'split'``: the track whose player the CVH band holds whole (:func:`split_view`).
     **virtual
         ``azimuth_deg``, ``elevation_deg``, ``distance``, ``show_cvh`` for ``'virtual'``.
 
@@ -676,7 +762,7 @@ def render_view(session, camera, frame: int, kind: str = "split", method: str = 
                               proxies, **virtual)
     elif kind == "split":
         img = split_view(session, camera, frame, method, size, proxies, layout, true_camera=true_camera,
-                         crop=crop).image
+                         crop=crop, focus=focus).image
     else:
         parts, cam, where, (anchors, texts, colours), _, _ = _camera_parts(
             session, camera, frame, method, size, proxies, true_camera, (kind,), 0.0, crop)
