@@ -352,3 +352,24 @@ def test_the_proxy_gif_process_is_not_forked_beside_threads_and_is_not_waited_on
     finally:
         stop.set()
         other.join()
+
+
+def test_the_gif_process_forks_with_progress_bars_on():
+    """A run with progress bars has tqdm's monitor thread besides its own; the render stage
+    stops it so that the GIF's process may still be forked (a second thread forbids the fork)."""
+    import io
+    import threading
+    from types import SimpleNamespace
+
+    from tqdm import tqdm
+
+    from workbench.report import _Animation
+
+    bar = tqdm(total=1, disable=False, file=io.StringIO())
+    bar.update(1)
+    bar.close()
+    anim = _Animation(SimpleNamespace(), "/nonexistent/proxies.gif", None, 1, None)
+    try:
+        assert anim.proc is not None and threading.active_count() == 1
+    finally:
+        anim.cancel()

@@ -226,8 +226,9 @@ class _Animation:
 
         self.args = (session, Path(path), proxies, n_frames)
         self.matches = matches
-        self.track_id = best_tracks(matches, 1)[0] if len(matches.track_ids) else None  # follow_animation's
+        self.track_id = best_tracks(matches, 1)[0] if matches is not None and len(matches.track_ids) else None
         self.proc = self.conn = None
+        _stop_tqdm_monitor()        # the one thread a run with progress bars has besides this one
         if "fork" in mp.get_all_start_methods() and threading.active_count() == 1 and not gl_used():
             ctx = mp.get_context("fork")
             self.conn, child = ctx.Pipe(duplex=False)
@@ -264,6 +265,19 @@ class _Animation:
             logging.getLogger(__name__).warning("the proxy GIF's process failed (%s); making it here", got[1])
         session, path, proxies, n_frames = self.args
         return follow_animation(session, path, proxies, n_frames, matches=self.matches)
+
+
+def _stop_tqdm_monitor() -> None:
+    """Stop tqdm's monitor thread (started by the first progress bar, it wakes every 10 s and
+    then takes tqdm's lock), so that this process has one thread and may fork; tqdm starts a
+    new one with its next bar."""
+    import sys
+
+    tq = sys.modules.get("tqdm.std")
+    mon = getattr(getattr(tq, "tqdm", None), "monitor", None)
+    if mon is not None:
+        mon.exit()                  # sets its event and joins it
+        tq.tqdm.monitor = None
 
 
 def _animation_child(conn, session, path, proxies, n_frames, matches) -> None:
