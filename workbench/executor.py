@@ -307,7 +307,8 @@ def _sigint_blocked_loop():
     local cluster: the Nannies spawn their workers from it (from threads it starts), so the
     workers inherit SIGINT blocked and a Ctrl-C at the terminal (the whole process group)
     reaches only this process, which closes the cluster (:mod:`workbench.interrupts`). Without
-    it a worker died of the signal with a traceback, and its Nanny started another."""
+    it the workers died of the signal (SIGINT sent to both at be8b4ca: neither came back, and
+    ``client.run`` waited on them for over 11 minutes)."""
     from distributed.utils import LoopRunner
 
     from workbench.interrupts import sigint_deferred
