@@ -131,3 +131,28 @@ def test_no_band_writes_no_wide_mattes_and_deletes_a_stale_one(keyed):
     assert stage_status(s, PipelineParams())["keying"] == "current"
     assert stage_status(s, band)["keying"] == "due"          # the band asked for: key again
     assert carved_array(s, "keyed", True) == "mattes_keyed"  # no stale band carved
+
+
+def test_keyed_mattes_are_carved_with_the_region_consensus(keyed):
+    """:func:`keyed_cvh` turns the per-region consensus on for keyed mattes only, and the hull
+    carved so holds the hull without it and keeps at least as much of the true bodies (on
+    the tiny scene's 4 cameras with ``consensus_min_views`` 3, so that a lone veto counts)."""
+    import dataclasses
+
+    from workbench.reconstruct.sources import KEYED_CONSENSUS, keyed_cvh
+
+    path, _ = keyed
+    s = open_session(path)
+    base = dataclasses.replace(with_session_volume(s, ReconstructParams()).cvh, voxel=0.04, blur=False,
+                               consensus_min_views=3)
+    on = keyed_cvh(base, "keyed")
+    assert on.consensus and on.consensus_dominance == KEYED_CONSENSUS["consensus_dominance"]
+    assert on.consensus_fraction == KEYED_CONSENSUS["consensus_fraction"]
+    assert keyed_cvh(base, "degraded") == base and keyed_cvh(base, "keyed", False) == base
+    assert keyed_cvh(dataclasses.replace(base, max_rejections=1), "keyed").consensus is False
+    assert ReconstructParams().keyed_consensus
+    without, wstats, hull0 = _kept(s, "mattes_keyed", 3, base)
+    with_, _, hull1 = _kept(s, "mattes_keyed", 3, on, cameras_of=wstats)
+    k0, k1 = set(map(tuple, hull0.indices.tolist())), set(map(tuple, hull1.indices.tolist()))
+    assert k0 <= k1
+    assert with_["kept"] >= without["kept"] and with_["kept_min"] >= without["kept_min"]

@@ -34,6 +34,7 @@ from workbench.reconstruct.mesh import connected_components
 from workbench.reconstruct.sources import (
     MATTE_SOURCES,
     carved_array,
+    keyed_cvh,
     lean_on_band,
     leaning,
     matte_source,
@@ -84,6 +85,11 @@ class ReconstructParams:
         Frames between truth evaluations (the classic hull is carved on those only).
     tracker : dict
         Keyword arguments of :func:`~workbench.reconstruct.tracking.track_components`.
+    keyed_consensus : bool
+        Keyed mattes: carve with the per-region camera consensus on
+        (:func:`~workbench.reconstruct.sources.keyed_cvh`), so a key that lost most of a far
+        player in one camera (kit close to the grass) does not carve him away. False: the
+        ``cvh`` parameters as given.
     exclude : tuple of str
         The analyst's camera exclusions, ``CAMERA[:START[:STOP]]`` each
         (:func:`~workbench.reconstruct.cvh.parse_exclusion`: ``cam03:10:40`` leaves cam03
@@ -100,6 +106,7 @@ class ReconstructParams:
     keep_ball: bool = True
     eval_every: int = 10
     tracker: dict = field(default_factory=dict)
+    keyed_consensus: bool = True
     exclude: tuple = ()
 
     def __post_init__(self):
@@ -371,6 +378,7 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     timings = {}
     params = dataclasses.replace(params, mattes=matte_source(session, params.mattes))
     params = with_session_volume(session, params)
+    params = dataclasses.replace(params, cvh=keyed_cvh(params.cvh, params.mattes, params.keyed_consensus))
     from workbench.reconstruct.budget import check_views
 
     check_views(session, params)                                    # before carving

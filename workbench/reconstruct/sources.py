@@ -21,7 +21,8 @@ import numpy as np
 from workbench.errors import DataError
 from workbench.reconstruct.cvh import _cell_keys as lattice_keys
 
-__all__ = ["MATTE_SOURCES", "KEYED_WIDE", "matte_source", "carved_array", "reads_strict", "strict_vetoes",
+__all__ = ["MATTE_SOURCES", "KEYED_WIDE", "KEYED_CONSENSUS", "matte_source", "carved_array", "keyed_cvh",
+           "reads_strict", "strict_vetoes",
            "leaning", "lean_on_band", "lattice_keys", "strict_parts"]
 
 #: matte source -> the session array it carves. ``given`` and ``degraded`` are both the
@@ -52,6 +53,51 @@ def carved_array(session, source: str, unsure_band: bool = True) -> str:
     if source == "keyed" and unsure_band and session.has(KEYED_WIDE):
         return KEYED_WIDE
     return MATTE_SOURCES[source]
+
+
+#: The per-region consensus keyed mattes are carved with (:func:`keyed_cvh`): on, and a camera
+#: overruled in a region where it vetoes alone more than a quarter of it, and at least 1.5
+#: times as much as any other camera.
+KEYED_CONSENSUS = {"consensus": True, "consensus_dominance": 1.5, "consensus_fraction": 0.25}
+
+
+def keyed_cvh(cvh, source: str, keyed_consensus: bool = True):
+    """The CVH parameters a reconstruction from ``source`` carves with.
+
+    A key loses a far player (15-40 px tall) camera by camera: kit close to the grass,
+    dark legs read as shadow. Where one camera's matte lost most of him, that camera alone
+    vetoes him, and the conservative hull follows it. Keyed mattes are therefore carved
+    with the per-region camera consensus (:func:`~workbench.reconstruct.cvh.region_consensus`,
+    :data:`KEYED_CONSENSUS`): in a region (a player) where one camera alone vetoes a good
+    share that every other seeing camera keeps, that camera's tolerance is widened there.
+    Its dominance is 1.5, not the default 2: a far player two cameras cut (on the demo,
+    frame 0, actor 5: cam05 vetoes 50 % of his region alone, cam01 29 %) is given back by
+    the worse one. Its share is 0.25, not 0.15: at 0.15 good tele cameras that trim a fifth
+    of a player's excess (cam10, cam11, frames 43-46) are overruled, widened 8-13 px, and the
+    player's hull takes in the ball at his feet (the ball's track is lost). On the demo's
+    keyed mattes (frames 0, 10, ..., 90) this takes the true body kept from 0.917 to 0.933,
+    the worst body from 0.136 to 0.722, for excess 4.39 -> 4.56 true volumes (README, Keying).
+
+    Parameters
+    ----------
+    cvh : CVHParams
+    source : str
+        A resolved matte source (:func:`matte_source`).
+    keyed_consensus : bool
+        ``ReconstructParams.keyed_consensus``; False returns ``cvh`` as given.
+
+    Returns
+    -------
+    CVHParams
+        ``cvh``, with :data:`KEYED_CONSENSUS` for keyed mattes (a dominance set lower is kept).
+    """
+    import dataclasses
+
+    if source != "keyed" or not keyed_consensus or cvh.max_rejections != 0:
+        return cvh
+    return dataclasses.replace(cvh, consensus=True,
+                               consensus_dominance=min(cvh.consensus_dominance, KEYED_CONSENSUS["consensus_dominance"]),
+                               consensus_fraction=max(cvh.consensus_fraction, KEYED_CONSENSUS["consensus_fraction"]))
 
 
 def matte_source(session, requested: str = "auto") -> str:
