@@ -75,8 +75,9 @@ def keyed_cvh(cvh, source: str, keyed_consensus: bool = True):
     the worse one. Its share is 0.25, not 0.15: at 0.15 good tele cameras that trim a fifth
     of a player's excess (cam10, cam11, frames 43-46) are overruled, widened 8-13 px, and the
     player's hull takes in the ball at his feet (the ball's track is lost). On the demo's
-    keyed mattes (frames 0, 10, ..., 90) this takes the true body kept from 0.917 to 0.933,
-    the worst body from 0.136 to 0.722, for excess 4.39 -> 4.56 true volumes (README, Keying).
+    keyed mattes (evaluated frames 0, 10, ..., 90) this takes the true body kept from 0.918
+    to 0.933, the worst body from 0.136 to 0.722, for excess 4.40 -> 4.57 true volumes, with
+    0 identity switches and Table 1's action+pose unchanged (README, Keying).
 
     Parameters
     ----------
