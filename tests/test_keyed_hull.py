@@ -151,8 +151,10 @@ def test_keyed_mattes_are_carved_with_the_region_consensus(keyed):
     assert keyed_cvh(base, "degraded") == base and keyed_cvh(base, "keyed", False) == base
     assert keyed_cvh(dataclasses.replace(base, max_rejections=1), "keyed").consensus is False
     assert ReconstructParams().keyed_consensus
-    without, wstats, hull0 = _kept(s, "mattes_keyed", 3, base)
-    with_, _, hull1 = _kept(s, "mattes_keyed", 3, on, cameras_of=wstats)
+    # frame 0: all four cameras in use, and cam03 alone vetoes 28 % of a region (overruled)
+    without, wstats, hull0 = _kept(s, "mattes_keyed", 0, base)
+    with_, ostats, hull1 = _kept(s, "mattes_keyed", 0, on, cameras_of=wstats)
+    assert wstats["consensus"] is None and ostats["consensus"]["overruled"]
     k0, k1 = set(map(tuple, hull0.indices.tolist())), set(map(tuple, hull1.indices.tolist()))
     assert k0 <= k1
     assert with_["kept"] >= without["kept"] and with_["kept_min"] >= without["kept_min"]
