@@ -356,20 +356,21 @@ def test_the_proxy_gif_process_is_not_forked_beside_threads_and_is_not_waited_on
 
 def test_the_gif_process_forks_with_progress_bars_on():
     """A run with progress bars has tqdm's monitor thread besides its own; the render stage
-    stops it so that the GIF's process may still be forked (a second thread forbids the fork)."""
-    import io
-    import threading
-    from types import SimpleNamespace
+    stops it so that the GIF's process may still be forked (a second thread forbids the fork).
+    In a fresh interpreter: other tests' threads would forbid it here."""
+    import subprocess
+    import sys
 
-    from tqdm import tqdm
-
-    from workbench.report import _Animation
-
-    bar = tqdm(total=1, disable=False, file=io.StringIO())
-    bar.update(1)
-    bar.close()
-    anim = _Animation(SimpleNamespace(), "/nonexistent/proxies.gif", None, 1, None)
-    try:
-        assert anim.proc is not None and threading.active_count() == 1
-    finally:
-        anim.cancel()
+    code = """
+import io, threading
+from tqdm import tqdm
+from workbench.report import _Animation
+bar = tqdm(total=1, file=io.StringIO()); bar.update(1); bar.close()
+assert any(t.name == "tqdm_monitor" for t in threading.enumerate())
+anim = _Animation(None, "/nonexistent/proxies.gif", None, 1, None)
+print(anim.proc is not None, threading.active_count())
+anim.cancel()
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.split() == ["True", "1"], r.stdout
