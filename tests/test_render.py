@@ -316,9 +316,8 @@ def test_posed_body_memo_follows_the_pose(walker):
     assert np.array_equal(PosedBody(sk, pos.copy(), rot).mesh(prims)[0], v2)
 
 
-def test_the_proxy_gif_process_is_not_forked_beside_threads_and_is_not_waited_on_for_ever(monkeypatch, tmp_path):
+def test_the_proxy_gif_process_is_not_waited_on_for_ever(monkeypatch, tmp_path):
     import os
-    import threading
     import time
 
     import workbench.render.offscreen as offscreen
@@ -335,6 +334,7 @@ def test_the_proxy_gif_process_is_not_forked_beside_threads_and_is_not_waited_on
 
     monkeypatch.setattr(report, "follow_animation", fake_follow)
     monkeypatch.setattr(offscreen, "gl_used", lambda: False)
+    monkeypatch.setattr(report, "_may_fork", lambda: True)     # whatever other tests left running here
     monkeypatch.setattr(report._Animation, "timeout_s", 1.0)
     # a stuck child is stopped after timeout_s and the GIF is made here
     t0 = time.perf_counter()
@@ -342,35 +342,38 @@ def test_the_proxy_gif_process_is_not_forked_beside_threads_and_is_not_waited_on
     assert anim.proc is not None
     assert anim.result() == (tmp_path / "p.gif", 3, 5) and made_here == [5]
     assert time.perf_counter() - t0 < 30 and not anim.proc.is_alive()
-    # beside another thread (a Dask batch's session threads) nothing is forked
-    stop = threading.Event()
-    other = threading.Thread(target=stop.wait, daemon=True)
-    other.start()
-    try:
-        anim = report._Animation(None, tmp_path / "q.gif", None, 7, None)
-        assert anim.proc is None and anim.result() == (tmp_path / "q.gif", 3, 7) and made_here == [5, 7]
-    finally:
-        stop.set()
-        other.join()
 
 
-def test_the_gif_process_forks_with_progress_bars_on():
-    """A run with progress bars has tqdm's monitor thread besides its own; the render stage
-    stops it so that the GIF's process may still be forked (a second thread forbids the fork).
-    In a fresh interpreter: other tests' threads would forbid it here."""
+def test_the_gif_process_forks_beside_daemon_threads_only():
+    """A demo run has zarr's I/O threads and tqdm's monitor (daemon threads) besides its own:
+    the GIF's process is forked. A non-daemon thread (a Dask batch's session threads), or a
+    call from a thread that is not the main one, forbids the fork. In a fresh interpreter:
+    other tests' threads would decide it here."""
     import subprocess
     import sys
 
     code = """
-import io, threading
+import io, tempfile, threading
+import zarr
 from tqdm import tqdm
 from workbench.report import _Animation
 bar = tqdm(total=1, file=io.StringIO()); bar.update(1); bar.close()
-assert any(t.name == "tqdm_monitor" for t in threading.enumerate())
+zarr.open_array(tempfile.mkdtemp() + "/a.zarr", mode="w", shape=(2,), dtype="f4")[:] = 1
+names = {t.name for t in threading.enumerate()}
+assert "tqdm_monitor" in names and "zarr_io" in names, names
 anim = _Animation(None, "/nonexistent/proxies.gif", None, 1, None)
-print(anim.proc is not None, threading.active_count())
+print(anim.proc is not None)
 anim.cancel()
+stop = threading.Event()
+worker = threading.Thread(target=stop.wait)
+worker.start()
+print(_Animation(None, "/nonexistent/proxies.gif", None, 1, None).proc is not None)
+stop.set(); worker.join()
+got = []
+t = threading.Thread(target=lambda: got.append(_Animation(None, "/nonexistent/p.gif", None, 1, None).proc))
+t.start(); t.join()
+print(got[0] is not None)
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert r.stdout.split() == ["True", "1"], r.stdout
+    assert r.stdout.split() == ["True", "False", "False"], r.stdout

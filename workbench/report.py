@@ -209,8 +209,9 @@ def _renders(session, proxies, out: Path, camera, t: int, entries: list, animati
 
 class _Animation:
     """:func:`follow_animation` of the demo's GIF, in a process forked now when this process
-    may fork (Linux, one thread only — a lock another thread holds at the fork would stay held
-    in the child, as in a Dask batch's session threads — and it has not rendered yet:
+    may fork (Linux; :func:`_may_fork`: from the main thread with no other non-daemon thread
+    running — a Dask batch renders in its session threads, and a lock another thread holds at
+    the fork would stay held in the child — and it has not rendered yet:
     :func:`~workbench.render.offscreen.gl_used`), else made here when :meth:`result` is called.
     A child that fails, dies or takes longer than ``timeout_s`` is not trusted: it is stopped,
     the log says why, and the GIF is made again here (where an error is raised as it would be
@@ -220,7 +221,6 @@ class _Animation:
 
     def __init__(self, session, path: Path, proxies, n_frames, matches):
         import multiprocessing as mp
-        import threading
 
         from workbench.render.offscreen import gl_used
 
@@ -228,8 +228,7 @@ class _Animation:
         self.matches = matches
         self.track_id = best_tracks(matches, 1)[0] if matches is not None and len(matches.track_ids) else None
         self.proc = self.conn = None
-        _stop_tqdm_monitor()        # the one thread a run with progress bars has besides this one
-        if "fork" in mp.get_all_start_methods() and threading.active_count() == 1 and not gl_used():
+        if "fork" in mp.get_all_start_methods() and _may_fork() and not gl_used():
             ctx = mp.get_context("fork")
             self.conn, child = ctx.Pipe(duplex=False)
             self.proc = ctx.Process(target=_animation_child, args=(child, *self.args, matches), daemon=True,
@@ -267,17 +266,16 @@ class _Animation:
         return follow_animation(session, path, proxies, n_frames, matches=self.matches)
 
 
-def _stop_tqdm_monitor() -> None:
-    """Stop tqdm's monitor thread (started by the first progress bar, it wakes every 10 s and
-    then takes tqdm's lock), so that this process has one thread and may fork; tqdm starts a
-    new one with its next bar."""
-    import sys
+def _may_fork() -> bool:
+    """Whether this process may fork a worker now: it runs in the main thread and every other
+    thread is a daemon thread (zarr's I/O loop and asyncio threads, tqdm's monitor: idle
+    helpers that the libraries re-create or do not need in a child). A non-daemon thread (the
+    session threads of a Dask batch, a thread pool) may be working, so may hold a lock the
+    child would inherit held."""
+    import threading
 
-    tq = sys.modules.get("tqdm.std")
-    mon = getattr(getattr(tq, "tqdm", None), "monitor", None)
-    if mon is not None:
-        mon.exit()                  # sets its event and joins it
-        tq.tqdm.monitor = None
+    me = threading.current_thread()
+    return me is threading.main_thread() and all(t.daemon for t in threading.enumerate() if t is not me)
 
 
 def _animation_child(conn, session, path, proxies, n_frames, matches) -> None:
