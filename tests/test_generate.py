@@ -45,7 +45,10 @@ def test_session_contents(small):
 
 
 def test_same_seed_same_session(small, tmp_path):
+    from workbench.synth import background
+
     session, _ = synthesize_session(tmp_path / "again", _params(), progress=False)
+    assert not background._MIP_CACHE          # the texture's pyramid (~160 MB at 1080p) is not kept
     a = open_session(tmp_path / "again")
     assert np.array_equal(a.array("mattes")[:], small.array("mattes")[:])
     assert np.array_equal(a.array("truth_joints")[:], small.array("truth_joints")[:])

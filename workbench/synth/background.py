@@ -16,7 +16,7 @@ import numpy as np
 
 from workbench.capture.camera import Camera
 
-__all__ = ["ray_map", "exact_ray_map", "render_background", "warm_texture"]
+__all__ = ["ray_map", "exact_ray_map", "render_background", "warm_texture", "clear_mip_cache"]
 
 def exact_ray_map(camera: Camera, uv: np.ndarray | None = None) -> np.ndarray:
     """Undistorted normalised coordinates of pixels, by ``cv2.undistortPoints`` (the reference).
@@ -324,6 +324,12 @@ def _render_background(camera, pitch_texture, step, sky, mip, pitch) -> np.ndarr
         else:
             mb[up] = -1e6
     return _remap(tex, mp, sky)
+
+
+def clear_mip_cache() -> None:
+    """Drop the kept pyramid levels (:func:`_mip`): a parent that warmed them for its
+    renderers (:func:`warm_texture`) frees them when the renderers are done."""
+    _MIP_CACHE.clear()
 
 
 def warm_texture(pitch_texture, levels: int = 5) -> None:

@@ -96,6 +96,16 @@ def _init_worker(scene: Scene, cams_true, noise: NoiseParams, unusable, phantoms
                   texture=Pitch().texture() if rgb else None, backgrounds={})
 
 
+def _init_spawned_worker(*init):
+    """:func:`_init_worker` in a worker that was spawned, not forked (no ``fork`` start method):
+    it inherits no thread counts, so it sets one OpenCV and BLAS thread itself
+    (:func:`workbench.threads.one_library_thread`)."""
+    from workbench.threads import one_library_thread
+
+    one_library_thread()
+    _init_worker(*init)
+
+
 def frame_bodies(scene: Scene, t: int, phantoms=()) -> tuple[list, list]:
     """Posed bodies of frame t: (actors and ball, phantoms: stewards and mis-keyed ghosts)."""
     from workbench.synth.bodies import PosedBody
@@ -399,7 +409,9 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
             # the workers inherit one OpenCV thread each (workbench.threads): the pool has a
             # process per core already, and OpenCV's threads on top cost ~14 % more CPU a frame
             cv_threads.enter_context(single_threaded_libraries(ctx.get_start_method() == "fork"))
-            pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=init)
+            forked = ctx.get_start_method() == "fork"
+            pool = ProcessPoolExecutor(workers, mp_context=ctx, initargs=init,
+                                       initializer=_init_worker if forked else _init_spawned_worker)
             plate_jobs = [(c, pool.submit(render_plate_task, c)) for c in plate_cams]
             plates = ((c, f.result()) for c, f in plate_jobs)
             if shared:
@@ -441,6 +453,9 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
         if cv_threads is not None:
             cv_threads.close()
         _SHARED.clear()             # the mapping goes with its last view
+        from workbench.synth.background import clear_mip_cache
+
+        clear_mip_cache()           # the texture's levels (~160 MB at the demo's size) go too
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
     timings["render_s"] = time.perf_counter() - t_render
