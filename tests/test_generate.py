@@ -97,3 +97,39 @@ def test_info_on_a_damaged_session_is_a_clear_error(tmp_path, capsys):
     assert main(["info", str(tmp_path / "bad")]) == 2
     err = capsys.readouterr().err
     assert "session.json" in err and "line" in err
+
+
+_SYNTH_FORK_SIGINT = """
+import os, signal, sys
+from workbench.synth.generate import SynthParams, synthesize_session
+from workbench.synth.rig import RigParams
+from workbench.synth.scene import SceneParams
+forks = []
+def at_fork():                        # in the parent, as each render worker is forked: Ctrl-C to the group
+    forks.append(1)
+    if len(forks) == 2:
+        os.killpg(0, signal.SIGINT)
+        sum(range(1000))
+os.register_at_fork(after_in_parent=at_fork)
+params = SynthParams(scene=SceneParams(n_players=1, n_frames=6, seed=0),
+                     rig=RigParams(n_cameras=2, image_size=(160, 90), seed=0), rgb=True, workers=2)
+try:
+    synthesize_session(sys.argv[1], params, progress=False)
+    print("finished", flush=True)
+except KeyboardInterrupt:
+    print("interrupted", flush=True)
+"""
+
+
+def test_ctrl_c_while_the_render_workers_fork_interrupts_the_synthesis(tmp_path):
+    """SIGINT to the process group in the moment the synthesis forks its render workers: the
+    synthesis raises KeyboardInterrupt (CPython drops one raised in the at-fork hook, and a worker
+    still starting died of it), and no worker prints a traceback."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    r = subprocess.run([sys.executable, "-c", _SYNTH_FORK_SIGINT, str(tmp_path / "s")], capture_output=True,
+                       text=True, timeout=300, cwd=Path(__file__).resolve().parents[1], start_new_session=True)
+    assert r.stdout.strip() == "interrupted", (r.stdout, r.stderr[-2000:])
+    assert "Traceback" not in r.stderr and "Exception ignored" not in r.stderr, r.stderr[-2000:]

@@ -96,14 +96,23 @@ def _init_worker(scene: Scene, cams_true, noise: NoiseParams, unusable, phantoms
                   texture=Pitch().texture() if rgb else None, backgrounds={})
 
 
+def _init_forked_worker(*init):
+    """:func:`_init_worker` in a forked render worker: Ctrl-C is the parent's to handle
+    (:func:`workbench.interrupts.ignore_sigint`; it was blocked from the fork)."""
+    from workbench.interrupts import ignore_sigint
+
+    ignore_sigint()
+    _init_worker(*init)
+
+
 def _init_spawned_worker(*init):
-    """:func:`_init_worker` in a worker that was spawned, not forked (no ``fork`` start method):
-    it inherits no thread counts, so it sets one OpenCV and BLAS thread itself
+    """:func:`_init_forked_worker` in a worker that was spawned, not forked (no ``fork`` start
+    method): it inherits no thread counts, so it sets one OpenCV and BLAS thread itself
     (:func:`workbench.threads.one_library_thread`)."""
     from workbench.threads import one_library_thread
 
     one_library_thread()
-    _init_worker(*init)
+    _init_forked_worker(*init)
 
 
 def frame_bodies(scene: Scene, t: int, phantoms=()) -> tuple[list, list]:
@@ -410,9 +419,17 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
             # process per core already, and OpenCV's threads on top cost ~14 % more CPU a frame
             cv_threads.enter_context(single_threaded_libraries(ctx.get_start_method() == "fork"))
             forked = ctx.get_start_method() == "fork"
-            pool = ProcessPoolExecutor(workers, mp_context=ctx, initargs=init,
-                                       initializer=_init_worker if forked else _init_spawned_worker)
-            plate_jobs = [(c, pool.submit(render_plate_task, c)) for c in plate_cams]
+            from workbench.interrupts import sigint_deferred
+
+            # a fork pool forks its workers at the first submit: with Ctrl-C held off meanwhile
+            # (CPython drops one raised in an at-fork hook, and a worker not yet ignoring it
+            # dies of it: workbench.interrupts), raised once they are up
+            with sigint_deferred(spawning=not forked):
+                pool = ProcessPoolExecutor(workers, mp_context=ctx, initargs=init,
+                                           initializer=_init_forked_worker if forked else _init_spawned_worker)
+                plate_jobs = [(c, pool.submit(render_plate_task, c)) for c in plate_cams]
+                if not plate_jobs:
+                    pool.submit(os.getpid)
             plates = ((c, f.result()) for c, f in plate_jobs)
             if shared:
                 slots = _SHARED["slots"]
