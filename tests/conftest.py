@@ -3,6 +3,7 @@ motion library ($WORKBENCH_LIBRARY) to an empty one (set at import, before any L
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -11,6 +12,15 @@ from pathlib import Path
 import pytest
 
 os.environ["WORKBENCH_LIBRARY"] = tempfile.mkdtemp(prefix="workbench-test-library-")
+
+# A suite started in the background by a shell without job control (`scripts/test.sh &` in a
+# script, nohup) inherits SIGINT *ignored*, and so does every process its tests start: the
+# Ctrl-C tests (test_misuse, test_executor, test_batch) then send a signal nobody receives and
+# fail (five of them at 61cd1fa, locally; CI starts the suite in the foreground and passed). They
+# test how the workbench answers Ctrl-C, so they need it delivered: with a Python handler here,
+# exec'd children start with the default disposition (Python's KeyboardInterrupt).
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 PUBLIC_BVH = Path(__file__).resolve().parent.parent / ".cache" / "bvh" / "bvhtoolbox-0.1.3" / "tests" / "example_files"
 
