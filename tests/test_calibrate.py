@@ -242,8 +242,20 @@ def test_a_blurred_window_neither_loses_nor_reinitialises_the_camera(texture, mo
     assert max(err) <= 3.0 and max(err[7:]) <= 0.5, err
 
 
+def _turned_and_darker(texture):
+    """(turned camera, the true camera's sharp frame, the turned camera's frame at 60 % light):
+    a whip pan of 7 degrees followed by a change of light, whose sharpness reads as blurred."""
+    from workbench.capture.calibrate_track import _rotated
+
+    turned = _rotated(TRUE, np.deg2rad(7.0), np.deg2rad(1.0), 1.05)
+    rng = np.random.default_rng(1)
+    sharp, dark = (np.clip(_render(c, texture) + rng.normal(0.0, 3.0, (H, W, 3)), 0, 255).astype(np.uint8)
+                   for c in (TRUE, turned))
+    return turned, sharp, (dark * 0.6).astype(np.uint8)
+
+
 def test_a_camera_lost_as_its_sharpness_drops_for_good_is_found_again(texture, model):
-    from workbench.capture.calibrate_track import _rotated, track_camera
+    from workbench.capture.calibrate_track import track_camera
 
     # frame 2 on: the camera has turned 7 degrees (a whip pan) and its picture is darker to the
     # end (a change of light: the gradients, so the sharpness, fall to 35 %), so every frame
@@ -251,11 +263,8 @@ def test_a_camera_lost_as_its_sharpness_drops_for_good_is_found_again(texture, m
     # blur), then that sharpness is its new reference and the wide search finds it again.
     # Before the cap it was held to the end, 62 px off.
     hold = 3
-    turned = _rotated(TRUE, np.deg2rad(7.0), np.deg2rad(1.0), 1.05)
-    rng = np.random.default_rng(1)
-    sharp, dark = (np.clip(_render(c, texture) + rng.normal(0.0, 3.0, (H, W, 3)), 0, 255).astype(np.uint8)
-                   for c in (TRUE, turned))
-    images = [sharp, sharp] + [(dark * 0.6).astype(np.uint8)] * (hold + 4)
+    turned, sharp, dark = _turned_and_darker(texture)
+    images = [sharp, sharp] + [dark] * (hold + 4)
     tr = track_camera(lambda t: (images[t], None), TRUE, model, kind="operator", n_frames=len(images),
                       max_blur_hold=hold)
     status = [f.status for f in tr.frames]
@@ -268,17 +277,13 @@ def test_a_camera_lost_as_its_sharpness_drops_for_good_is_found_again(texture, m
 
 
 def test_the_blur_hold_counts_blurred_frames_in_a_row(texture, model):
-    from workbench.capture.calibrate_track import _rotated, track_camera
+    from workbench.capture.calibrate_track import track_camera
 
     # as above, but a frame of bare grass (no line pixels: not blurred, nothing to fit) splits
     # the blurred frames 2-3 from 5-10: the hold of 3 counts from frame 5, so the sharpness is
     # re-based at frame 8, not at frame 6 (the count once ran on across the grass frame)
     hold = 3
-    turned = _rotated(TRUE, np.deg2rad(7.0), np.deg2rad(1.0), 1.05)
-    rng = np.random.default_rng(1)
-    sharp, dark = (np.clip(_render(c, texture) + rng.normal(0.0, 3.0, (H, W, 3)), 0, 255).astype(np.uint8)
-                   for c in (TRUE, turned))
-    dark = (dark * 0.6).astype(np.uint8)
+    turned, sharp, dark = _turned_and_darker(texture)
     grass = np.full_like(sharp, np.median(sharp.reshape(-1, 3), axis=0).astype(np.uint8))
     images = [sharp, sharp, dark, dark, grass] + [dark] * 6
     tr = track_camera(lambda t: (images[t], None), TRUE, model, kind="operator", n_frames=len(images),
