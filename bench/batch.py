@@ -134,7 +134,8 @@ def _leg(name, template, root, args, pp, record):
                 record["workers"] = ex.workers
         return wall, rep
     finally:
-        shutil.rmtree(root, ignore_errors=True)
+        if not args.keep:                                  # --keep: every leg's copies stay
+            shutil.rmtree(root, ignore_errors=True)
 
 
 def run(args) -> dict:
@@ -221,6 +222,9 @@ def main(argv=None) -> int:
                         "instead of starting a LocalCluster; --workers should then be its worker count")
     p.add_argument("--keep", default=None, help="keep the sessions in this folder")
     args = p.parse_args(argv)
+    for flag, v in (("--repeats", args.repeats), ("--sessions", args.sessions), ("--workers", args.workers)):
+        if v < 1:
+            p.error(f"{flag} must be at least 1, not {v}")
     r = run(args)
     if args.json:
         print(json.dumps(r))

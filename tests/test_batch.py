@@ -3,6 +3,7 @@
 import json
 import logging
 import os
+import select
 import signal
 import time
 from pathlib import Path
@@ -300,6 +301,10 @@ def test_ctrl_c_during_a_dask_batch_closes_the_cluster_and_keeps_the_session(tin
         deadline = time.monotonic() + 180
         carving = None
         while carving is None and time.monotonic() < deadline:
+            # wait for output at most until the deadline (a silent stall must not hang the test)
+            ready, _, _ = select.select([proc.stderr], [], [], max(0.0, deadline - time.monotonic()))
+            if not ready:
+                break
             chunk = os.read(proc.stderr.fileno(), 4096)     # the bar's updates end in \r, not \n
             if not chunk:
                 break
@@ -418,3 +423,14 @@ def test_an_analysts_own_malloc_trim_threshold_is_kept(monkeypatch):
     monkeypatch.setattr(ex, "ANALYST_MALLOC_TRIM", None)            # not the analyst's: a Nanny's, removed
     ex._restore_analyst_malloc_trim()
     assert "MALLOC_TRIM_THRESHOLD_" not in os.environ and "MALLOC_TRIM_THRESHOLD_" not in ex.worker_environ()
+
+
+def test_the_batch_bench_refuses_zero_repeats_before_any_work():
+    """`bench/batch.py --repeats 0` once ran every leg and then failed on an empty median."""
+    import subprocess
+    import sys
+
+    bench = Path(__file__).resolve().parents[1] / "bench" / "batch.py"
+    r = subprocess.run([sys.executable, str(bench), "--repeats", "0", "--json"], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 2 and "--repeats must be at least 1, not 0" in r.stderr, (r.returncode, r.stderr[-500:])
