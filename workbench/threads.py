@@ -7,7 +7,7 @@ whose OpenCV pool had run inherits the pool's state without its threads, and
 condition-variable clean-up; the local pool's workers hung so at 0b5df59). The BLAS pool's
 count is set here in the parent too, by the same rule, though no hang of it was seen: OpenBLAS
 re-creates its threads after a fork, and `capture/calibrate.py` limits BLAS to one thread per
-fit (``threadpool_limits(1)``) in forked workers too, tested. So a parent that forks workers sets the libraries to one thread
+fit (``threadpool_limits(1)``), forked workers included. So a parent that forks workers sets the libraries to one thread
 around the fork, and the forked workers inherit it (:func:`single_threaded_libraries`); a
 worker that was spawned (a Dask worker, a ``spawn`` pool) sets it itself
 (:func:`one_library_thread`).
