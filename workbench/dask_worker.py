@@ -162,14 +162,25 @@ def dask_task(token: str | None, fn: Callable, x):
         return fn(x)
 
 
-def worker_setup() -> dict:
+async def worker_setup() -> dict:
     """What this worker holds (for ``client.run``): ``pid``, the ``setups`` registered, the
     ``active`` one, whether the :class:`WorkbenchWorker` plugin ran (``workbench``), and
     what it did to malloc's thresholds (``malloc``: :func:`restore_malloc_thresholds`'s
-    result, or None before the plugin ran)."""
-    with _REG:                                 # the set-ups started by plugins finished first
-        _REG.wait_for(lambda: not _PENDING, timeout=SETUP_WAIT_S)
-        setups, active = sorted(_SETUPS), _ACTIVE[0]
+    result, or None before the plugin ran).
+
+    A coroutine: ``client.run`` runs it on the worker's event loop, so it waits for the set-ups
+    plugins started (up to ``SETUP_WAIT_S``) by polling, not by blocking the loop (heartbeats
+    and messages go on meanwhile)."""
+    import asyncio
+    import time
+
+    deadline = time.monotonic() + SETUP_WAIT_S
+    while True:
+        with _REG:                             # the set-ups started by plugins finished first
+            if not _PENDING or time.monotonic() >= deadline:
+                setups, active = sorted(_SETUPS), _ACTIVE[0]
+                break
+        await asyncio.sleep(0.02)
     return {"pid": os.getpid(), "setups": setups, "active": active,
             "workbench": os.environ.get("WORKBENCH_DASK_WORKER") == "1", "malloc": dict(_MALLOC) or None}
 
