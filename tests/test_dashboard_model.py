@@ -831,8 +831,8 @@ def test_footage_frames_read_in_any_order_as_the_video_reader_reads_them(tmp_pat
     """The dashboard's reader of Motion-JPEG footage gives the frames the session's reader
     gives, in any order (no seek), at a half size when asked, and says what is wrong with a
     file it cannot index."""
-    from workbench.dashboard.footage import JpegFrames, reduction
     from workbench.errors import DataError
+    from workbench.session.mjpeg import JpegFrames, reduction
     from workbench.session.video import VideoFrames, VideoWriters
 
     W, H, T = 160, 96, 6

@@ -202,9 +202,9 @@ class SharedSession:
         return self._bases.get_or_compute(key, lambda: self._make_base(int(t), int(camera), int(width), bool(matte)))
 
     def _make_base(self, t: int, c: int, width: int, matte: bool):
-        from workbench.dashboard.footage import reduction
         from workbench.dashboard.render import camera_base
         from workbench.render.split import matte_source
+        from workbench.session.mjpeg import reduction
 
         s = self.session
         frame, note, m = None, "", None
@@ -234,10 +234,10 @@ class SharedSession:
         return img, note
 
     def _jpeg_frames(self, s, c: int):
-        """Camera ``c``'s footage as a :class:`~workbench.dashboard.footage.JpegFrames` (its
+        """Camera ``c``'s footage as a :class:`~workbench.session.mjpeg.JpegFrames` (its
         bytes verified against the session once), or None: no video (a ``frames`` array, no
         footage), or not one the index reads (then the session's reader, which seeks)."""
-        from workbench.dashboard.footage import JpegFrames
+        from workbench.session.mjpeg import JpegFrames
         from workbench.session.video import video_product
 
         key = (self._generation, int(c))

@@ -1,4 +1,4 @@
-"""A camera's footage read for the dashboard: any frame at once, decoded at the size it is shown.
+"""Motion-JPEG footage read by index: any frame at once, decoded at the size it is shown (the dashboard).
 
 A session's footage is Motion-JPEG in AVI (:mod:`workbench.session.video`): every frame is
 a JPEG of its own. OpenCV's reader decodes them in order cheaply (~25 ms a 1920 x 1080
