@@ -190,40 +190,97 @@ def _missing_bottom(cam, matte, centre):
     return out
 
 
-@pytest.mark.parametrize("missed, floor", [(1, 0.98), (2, 0.95), (3, None)])
+def _given_back(cams, mattes, params):
+    """The hull carved from ``mattes``, its components, and :func:`overrule_vetoes` of them."""
+    from workbench.reconstruct.mesh import connected_components
+    from workbench.reconstruct.sources import KEYED_OVERRULE, overrule_vetoes
+
+    dists = [distance_to_foreground(m) for m in mattes]
+    carved = conservative_visual_hull(cams, mattes, params, distances=dists, detect=False)
+    comps = connected_components(carved, min_volume=0.01)
+    grown, back = overrule_vetoes(carved, comps, cams, dists, params, **KEYED_OVERRULE)
+    return carved, comps, grown, back, dists
+
+
+@pytest.mark.parametrize("missed, floor", [(1, 0.98), (2, 0.9), (3, None)])
 def test_overrule_gives_back_what_one_or_two_keys_missed(missed, floor):
     """A part of a body that one or two cameras' keys missed, and that every other camera holds
-    on its matte, is given back (:func:`overrule_vetoes`): the hull of the keys then keeps
-    nearly as much of the body as the hull of the intact mattes (one camera missing the
-    bottom: 0.990 against 1.0, 0.894 before; two: 0.958) and is no fatter. Where three
-    cameras miss it (more than ``views`` 2) it stays out (under 0.96)."""
+    on its matte, is given back (:func:`overrule_vetoes`) and attached to the body: the
+    body's component then keeps nearly as much of it as the hull of the intact mattes (one
+    camera missing the bottom: 0.990 against 1.0, 0.894 before) and is no fatter. With two
+    it keeps 0.923: a rim of the bottom (1352 voxels, 0.035 of the body) lies apart from
+    the body, past a band one key holds within its tolerance but not on its matte (so no
+    veto is refuted there), and is not attached; session 10's hull, which kept every voxel
+    given back, kept 0.958. Where three cameras miss it (more than ``views`` 2) it stays
+    out (under 0.96)."""
     from workbench.reconstruct.cvh import CVHParams
+    from workbench.reconstruct.hull import Hull
     from workbench.reconstruct.sources import KEYED_OVERRULE, overrule_vetoes
 
     cams, intact, truth, centre = _ring_scene()
     params = CVHParams(voxel=0.02, region=((-1.0, 1.5), (-1.5, 1.0), (0.0, 2.56)), blur=False)
     keyed = [_missing_bottom(c, m, centre) if i in range(0, 8, 8 // missed)[:missed] else m
              for i, (c, m) in enumerate(zip(cams, intact))]
-    dists = [distance_to_foreground(m) for m in keyed]
-    carved = conservative_visual_hull(cams, keyed, params, distances=dists, detect=False)
+    carved, comps, grown, back, dists = _given_back(cams, keyed, params)
     full = conservative_visual_hull(cams, intact, params, detect=False)
-    back = overrule_vetoes(carved, cams, keyed, dists, params, **KEYED_OVERRULE)
-    kept = {n: truth_volume_kept(h, [truth]) for n, h in (("carved", carved), ("full", full), ("back", back))}
+    assert len(comps) == len(grown) == 1 and grown[0].label == comps[0].label
+    body = Hull(params.voxel, grown[0].indices)                     # the limb given back is the body's
+    kept = {n: truth_volume_kept(h, [truth]) for n, h in (("carved", carved), ("full", full), ("back", body))}
     assert kept["carved"]["kept"] < 0.95 * kept["full"]["kept"]        # the keys lost the bottom
-    assert set(map(tuple, carved.indices.tolist())) <= set(map(tuple, back.indices.tolist()))
+    assert set(lattice_keys(carved.indices).tolist()) <= set(lattice_keys(body.indices).tolist())
+    assert len(body) == len(carved) + len(back) and not np.isin(lattice_keys(back), lattice_keys(carved.indices)).any()
     if missed <= KEYED_OVERRULE["views"]:
         assert kept["back"]["kept"] >= floor * kept["full"]["kept"]
         assert kept["back"]["excess"] <= kept["full"]["excess"]          # no fatter than the intact mattes' hull
     else:
         assert kept["back"]["kept"] < 0.96 * kept["full"]["kept"]
-    assert overrule_vetoes(carved, cams, keyed, dists, params, views=0) is carved
+    same, none = overrule_vetoes(carved, comps, cams, dists, params, views=0)
+    assert same[0] is comps[0] and len(none) == 0
+
+
+def test_overrule_leaves_the_ball_at_a_foot_its_own_component():
+    """Voxels given back between a foot and the ball next to it do not glue the ball to the
+    foot: seven cameras' keys hold the 0.2 m between them (their keys merged the two), the
+    eighth sees the gap (15 px), so the hull as carved has the body and the ball apart, and
+    the gap's voxels are given back. Made into components with the hull (session 10's
+    overrule) they join the ball to the body; attached to the components they touch
+    (:func:`overrule_vetoes`) they go to the body, and the ball stays its own component,
+    ball-like, its voxels as carved."""
+    from workbench.library.body import Shape, Skeleton
+    from workbench.reconstruct.cvh import CVHParams
+    from workbench.reconstruct.hull import Hull
+    from workbench.reconstruct.mesh import connected_components
+    from workbench.synth.bodies import PosedBody
+    from workbench.synth.render import render_matte
+
+    cams, _, _, centre = _ring_scene()
+
+    def sphere(c, r):
+        sk = Skeleton(("s",), np.array([-1]), np.zeros((1, 3)), ("root",), np.zeros((1, 3)),
+                      (Shape(0, "sphere", np.zeros(3), np.eye(3), radius=r),), name="sphere")
+        return PosedBody(sk, np.asarray(c, float)[None], np.eye(3)[None])
+
+    foot = centre - [0.0, 0.0, 0.4]                          # the bottom of the body's sphere
+    body, ball, gap = sphere(centre, 0.4), sphere(foot - [0.0, 0.0, 0.31], 0.11), sphere(foot - [0.0, 0.0, 0.1], 0.1)
+    mattes = [render_matte(c, [body, ball] + ([gap] if i else [])) for i, c in enumerate(cams)]
+    params = CVHParams(voxel=0.02, region=((-1.0, 1.5), (-1.5, 1.0), (-0.2, 2.56)), blur=False)
+    carved, comps, grown, back, _ = _given_back(cams, mattes, params)
+    assert len(comps) == 2 and [c.ball for c in comps].count(True) == 1 and len(back)
+    joined = connected_components(Hull(params.voxel, np.concatenate([carved.indices, back])), min_volume=0.01)
+    assert len(joined) == 1                                  # the old way: the gap given back glues them
+    assert [(c.label, c.ball) for c in grown] == [(c.label, c.ball) for c in comps]
+    was, now = (next(c for c in cs if c.ball) for cs in (comps, grown))
+    assert np.array_equal(was.indices, now.indices)          # the ball is given nothing
+    big = next(c for c in grown if not c.ball)
+    assert big.n_voxels == next(c for c in comps if not c.ball).n_voxels + len(back)
 
 
 def test_reconstruct_frame_with_the_overrule_matches_the_hull_as_carved(keyed):
-    """With ``ReconstructParams.keyed_overrule`` a frame's components hold the hull carved
-    and the voxels given back, while its shapes (what the matching reads) are the
-    components cut down to the hull as carved: their voxels are those of the frame
-    reconstructed without the overrule."""
+    """With ``ReconstructParams.keyed_overrule`` (the default) a frame's components are those
+    of the hull as carved (``tracked``: what the tracker links) with the voxels given back
+    attached; the frame's hull (``hull_voxels``, what ``kept`` is measured on) is the hull
+    as carved and those voxels; its shapes (what the matching reads) are the components as
+    carved: the frame reconstructed without the overrule."""
     import dataclasses
 
     from workbench.reconstruct.run import reconstruct_frame
@@ -232,12 +289,13 @@ def test_reconstruct_frame_with_the_overrule_matches_the_hull_as_carved(keyed):
     s = open_session(path)
     base = with_session_volume(s, ReconstructParams(mattes="keyed"))
     base = dataclasses.replace(base, cvh=dataclasses.replace(base.cvh, voxel=0.04, blur=False))
-    assert not base.keyed_overrule
-    off = reconstruct_frame((0, []), s, base)
-    on = reconstruct_frame((0, []), s, dataclasses.replace(base, keyed_overrule=True))
+    assert base.keyed_overrule
+    off = reconstruct_frame((0, []), s, dataclasses.replace(base, keyed_overrule=False))
+    on = reconstruct_frame((0, []), s, base)
     assert off["shapes"] is None and on["shapes"] is not None
-    keys = lambda comps: set(np.concatenate([lattice_keys(c.indices) for c in comps]).tolist())  # noqa: E731
-    assert keys(off["components"]) < keys(on["components"])
-    assert keys(on["shapes"]) <= keys(off["components"])
-    assert all(set(lattice_keys(sh.indices).tolist()) <= set(lattice_keys(c.indices).tolist())
-               for sh, c in zip(on["shapes"], on["components"]))
+    keys = lambda comps: [set(lattice_keys(c.indices).tolist()) for c in comps]  # noqa: E731
+    assert keys(on["shapes"]) == keys(on["tracked"]) == keys(off["components"])
+    assert [(c.label, c.ball) for c in on["components"]] == [(c.label, c.ball) for c in off["components"]]
+    assert all(a <= b for a, b in zip(keys(off["components"]), keys(on["components"])))
+    added = sum(c.n_voxels for c in on["components"]) - sum(c.n_voxels for c in off["components"])
+    assert added > 0 and on["hull_voxels"] == off["hull_voxels"] + added

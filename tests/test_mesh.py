@@ -10,6 +10,7 @@ from workbench.reconstruct.mesh import (
     Component,
     component_mesh,
     connected_components,
+    grow_components,
     hull_from_scene,
     label_voxels,
 )
@@ -127,6 +128,41 @@ def test_clutter_dropped_ball_kept_when_asked():
     kept = connected_components(h, min_volume=0.0001, keep_ball=False, max_base=None)
     assert len(kept) == 6
     assert sum(c.ball for c in kept) == 2
+
+
+def test_grown_voxels_join_the_component_they_reach_and_never_two():
+    """:func:`grow_components`: a component grows through the voxels ``accept`` admits that it
+    reaches (a limb below a body, step by step), within ``reach`` steps; admitted voxels it
+    does not reach are left; a strip admitted between a body and a ball goes, voxel by
+    voxel, to whichever reaches it first, so the ball and the body stay two components
+    (labelled with the strip, the three would be one)."""
+    body = box((0, 0, 10), (20, 20, 60))
+    leg = box((8, 8, 0), (4, 4, 10))                 # a limb the carve lost, under the body
+    ball = box((40, 0, 8), (6, 6, 6))
+    strip = box((20, 2, 10), (20, 2, 2))              # admitted from the body to the ball
+    blob = box((0, 60, 0), (5, 5, 5))                 # admitted, touching nothing
+    arm = box((-30, 10, 30), (30, 1, 1))              # admitted, 30 voxels out from the body's side
+    comps = connected_components(Hull(V, np.concatenate([body, ball])), min_volume=0.0)
+    assert len(comps) == 2
+    free = {tuple(v) for v in np.concatenate([leg, strip, blob, arm]).tolist()}
+    asked = []
+
+    def accept(ind):
+        asked.append(len(ind))
+        return np.array([tuple(v) in free for v in ind.tolist()])
+
+    grown = grow_components(comps, accept, reach=12)
+    got = [{tuple(v) for v in g.tolist()} for g in grown]
+    assert not got[0] & got[1]
+    assert {tuple(v) for v in leg.tolist()} <= got[0]                  # the limb is the body's
+    reached = {v for v in map(tuple, arm.tolist()) if v[0] >= -12}     # 12 steps out, no further
+    assert got[0] | got[1] == {tuple(v) for v in np.concatenate([leg, strip]).tolist()} | reached
+    # the strip is 20 voxels long: each end goes to the component beside it, the middle to the nearer
+    assert {(x, 2, 10) for x in range(20, 30)} <= got[0] and {(x, 2, 10) for x in range(30, 40)} <= got[1]
+    joined = connected_components(Hull(V, np.concatenate([body, ball, strip])), min_volume=0.0)
+    assert len(joined) == 1
+    assert all(len(g) == 0 for g in grow_components(comps, accept, reach=0))
+    assert len(asked) <= 12
 
 
 def test_empty_hull():

@@ -169,6 +169,44 @@ def test_voxel_accessor_gives_the_old_functions_voxels(session, made):
     assert list(acc.frame(3, some)) == some
 
 
+def test_shapes_are_stored_first_and_read_apart(made, tmp_path):
+    """With ``shapes`` (each component's part the matching reads: a keyed hull's components
+    without the voxels given back) :func:`save_tracks` stores each component whole, its
+    shape first, and :meth:`TrackVoxels.frame` gives either; the index rows stay
+    ``[frame, label, start, stop]``. Without shapes the document has no ``shape_stop`` and
+    a shape is the whole component."""
+    from workbench.capture.camera import Camera, CameraSequence
+    from workbench.reconstruct.mesh import Component
+    from workbench.session import create_session
+
+    frames = made[1]
+    tr = track_components(frames, RATE)
+    # each component's shape: all but its top layer
+    shapes = [[Component.from_indices(c.indices[c.indices[:, 2] < c.indices[:, 2].max()], c.voxel, c.frame, c.label)
+               for c in f] for f in frames]
+    cams = [CameraSequence.from_cameras([Camera.look_at([0, -30, 10], [0, 0, 0], 500, (64, 48), name="c0")] * T)]
+    s = create_session(tmp_path / "s", cams, rate_hz=RATE)
+    save_tracks(s, tr, frames, shapes=shapes)
+    doc = s.json("tracks")
+    assert len(doc["voxels"]["shape_stop"]) == len(doc["voxels"]["index"])
+    assert all(len(row) == 4 for row in doc["voxels"]["index"])
+    acc = track_voxels(s)
+    key = lambda a: sorted(map(tuple, a.tolist()))  # noqa: E731
+    for t in (0, 12, 23):
+        whole, part = acc.frame(t), acc.frame(t, shape=True)
+        assert sorted(whole) == sorted(part) and whole
+        for lab in whole:
+            assert key(whole[lab]) == key(frames[t][lab].indices)
+            assert key(part[lab]) == key(shapes[t][lab].indices) and len(part[lab]) < len(whole[lab])
+    save_tracks(s, tr, frames)
+    assert "shape_stop" not in s.json("tracks")["voxels"]
+    acc = track_voxels(s)
+    assert key(acc.frame(5, shape=True)[acc.labels(5)[0]]) == key(acc.frame(5)[acc.labels(5)[0]])
+    bad = [[Component.from_indices(c.indices + [0, 0, 1], c.voxel, c.frame, c.label) for c in f] for f in frames]
+    with pytest.raises(ValueError, match="outside its component"):
+        save_tracks(s, tr, frames, shapes=bad)
+
+
 # ----------------------------------------------------------------------------- corrections
 
 

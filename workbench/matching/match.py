@@ -125,7 +125,9 @@ class MatchParams:
 
 
 def track_point_sets(session, tracks, columns=None, name: str = "tracks", progress: bool = False) -> dict:
-    """Occupied voxel centres of each track per frame, world metres.
+    """Occupied voxel centres of each track per frame, world metres: its components' shapes
+    (:meth:`~workbench.reconstruct.tracks.TrackVoxels.frame` ``shape=True``; a keyed
+    hull's components without the voxels the overrule gave back).
 
     A component shared by several tracks (a merge) is split between them: each voxel goes
     to the track whose centroid is nearest in the ground plane.
@@ -159,7 +161,7 @@ def track_point_sets(session, tracks, columns=None, name: str = "tracks", progre
         want = {int(tracks.label[t, p]) for p in cols if tracks.label[t, p] >= 0}
         if not want:
             continue
-        for lab, ind in acc.frame(t, want).items():
+        for lab, ind in acc.frame(t, want, shape=True).items():
             pts = (ind.astype(np.float64) + 0.5) * voxel
             sharers = np.flatnonzero((tracks.label[t] == lab) & (kinds == "player"))
             mine = [p for p in cols if tracks.label[t, p] == lab]

@@ -69,8 +69,8 @@ from scipy.sparse import csgraph
 from workbench.reconstruct.hull import Hull
 from workbench.voxels import VoxelGrid, isosurface, lattice_block
 
-__all__ = ["Component", "connected_components", "label_voxels", "component_mesh", "hull_from_scene",
-           "BALL_RADIUS"]
+__all__ = ["Component", "connected_components", "grow_components", "label_voxels", "component_mesh",
+           "hull_from_scene", "BALL_RADIUS"]
 
 BALL_RADIUS = 0.11
 """Radius of a football, metres (a size-5 ball is 22 cm across)."""
@@ -405,6 +405,82 @@ def connected_components(hull: Hull, connectivity: int = 26, min_volume: float =
                              volume=float(volume[c]), bbox=bbox.astype(float), height=float(hi[c, 2] * v),
                              n_voxels=int(cnt[c]), ball=bool(ball[c])))
     return out
+
+
+def grow_components(components: list[Component], accept, reach: int) -> list[np.ndarray]:
+    """The voxels each component grows by through the voxels ``accept`` admits, within ``reach`` steps.
+
+    Breadth first from each component at once: in a step, the voxels 26-adjacent to the
+    component or to what it grew by in the step before, and not tested for it yet, are
+    tested by ``accept`` (one call for all the components' voxels of the step); those
+    admitted are grown through in the next step. A voxel is reached from a component in
+    at most ``reach`` steps, so it lies within ``reach`` voxels of it. A voxel two
+    components reach goes to the one that reaches it in fewer steps (the lower label on a
+    tie). Voxels admitted but connected to no component through admitted voxels are
+    never reached, so what is grown never makes a component, and components are never
+    merged: each keeps its label, and only touches another where both grew.
+
+    Parameters
+    ----------
+    components : list of Component
+        One frame's, on one lattice.
+    accept : callable
+        ``accept(indices)``, indices int32 (M, 3) lattice indices -> bool (M,): whether a
+        voxel may be grown into (it must say False for the components' own voxels; it
+        is never asked about a component's own voxels, but may be about another's).
+    reach : int
+        Most steps, voxels (0: nothing is grown).
+
+    Returns
+    -------
+    list of ndarray of int32, each (n_c, 3)
+        The voxels grown by, per component, in the order of ``components``; no voxel in
+        two of them nor in the component it is grown from.
+    """
+    empty = np.zeros((0, 3), np.int32)
+    if reach < 1 or not components:
+        return [empty for _ in components]
+    pad = int(reach) + 1        # a voxel reached in reach steps is inside the block, off its faces
+    blocks = []
+    for c in components:
+        ind = c.indices
+        lo = ind.min(0).astype(np.int64) - pad
+        state = np.zeros(tuple(ind.max(0).astype(np.int64) - lo + pad + 1), np.int8)  # 0: not tested
+        state[tuple((ind - lo).T)] = 1                                                   # 1: the component
+        first = np.flatnonzero(_grow(state == 1, full=True) & (state == 0))
+        ny, nz = state.shape[1:]
+        steps = np.array([(a * ny + b) * nz + d for a in (-1, 0, 1) for b in (-1, 0, 1) for d in (-1, 0, 1)
+                          if (a, b, d) != (0, 0, 0)], np.int64)
+        blocks.append((lo, state.reshape(-1), state.shape, steps, first))
+    grown = [[] for _ in components]
+    for step in range(1, int(reach) + 1):
+        tests = [np.stack(np.unravel_index(b[4], b[2]), 1) + b[0] for b in blocks]
+        sizes = [len(x) for x in tests]
+        if not sum(sizes):
+            break
+        ok = np.asarray(accept(np.concatenate(tests).astype(np.int32)), bool)
+        cuts = np.cumsum(sizes)[:-1]
+        for n, (b, ind, yes) in enumerate(zip(blocks, tests, np.split(ok, cuts))):
+            lo, state, shape, steps, cand = b
+            state[cand] = 3                          # 3: tested, refused
+            took = cand[yes]
+            state[took] = 2                          # 2: grown into
+            grown[n].append((ind[yes], step))
+            nxt = (took[:, None] + steps[None, :]).reshape(-1) if step < reach else took[:0]
+            nxt = np.sort(nxt[state[nxt] == 0])
+            nxt = nxt[np.r_[True, nxt[1:] != nxt[:-1]]] if len(nxt) else nxt
+            blocks[n] = (lo, state, shape, steps, nxt)
+    rows = [(g, n, s) for n, gs in enumerate(grown) for g, s in gs if len(g)]
+    if not rows:
+        return [empty for _ in components]
+    ind = np.concatenate([g for g, _, _ in rows]).astype(np.int32)
+    owner = np.concatenate([np.full(len(g), n) for g, n, _ in rows])
+    when = np.concatenate([np.full(len(g), s) for g, _, s in rows])
+    # one owner per voxel: the fewest steps, then the lowest label
+    order = np.lexsort((owner, when, ind[:, 2], ind[:, 1], ind[:, 0]))
+    si = ind[order]
+    keep = order[np.r_[True, np.any(si[1:] != si[:-1], axis=1)]]
+    return [ind[keep[owner[keep] == n]] for n in range(len(components))]
 
 
 # ---------------------------------------------------------------------------------------

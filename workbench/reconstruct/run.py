@@ -97,18 +97,21 @@ class ReconstructParams:
         parameters as given.
     keyed_overrule : bool
         Keyed mattes (with ``cvh.max_rejections`` 0): give back the voxels that one or two
-        cameras veto while every other camera that sees them holds them on its matte
+        cameras veto while every other camera that sees them holds them on its matte (the
+        limbs a key missed in a camera or two), each attached to the component of the hull
+        as carved that reaches it within 0.4 m
         (:func:`~workbench.reconstruct.sources.overrule_vetoes`,
-        :data:`~workbench.reconstruct.sources.KEYED_OVERRULE`): the limbs a key missed in
-        a camera or two. The components, tracks and kept figures are those of the hull
-        with the voxels given back; the matching's shapes (``tracks_voxels``) are each
-        component cut down to the hull as carved
-        (:func:`~workbench.reconstruct.sources.strict_parts`). Off by default: on the
-        demo's keyed mattes it takes the true body kept from 0.933 to 0.975 (worst body
-        0.722 -> 0.849) for excess 4.57 -> 5.86 true volumes, with 0 identity switches and
-        action+pose 66 / 3 / 0 / 69 (98.6 % in-library) as without it, but the ball's
-        track is lost (the ball joins the feet given back) and ``reconstruct`` takes 2.4-2.9
-        times the CPU time (a second carve, with two vetoes forgiven; README, Reconstruction).
+        :data:`~workbench.reconstruct.sources.KEYED_OVERRULE`). The components, their
+        labels, the tracks and the ball are those of the hull as carved (the tracker links
+        those, ``tracked``); the components' volumes and stored voxels (``cvh_frames``,
+        ``tracks_voxels``, the meshes) and the frame's hull the truth's kept figures are
+        measured on hold what was given back; the matching's shapes are the components as
+        carved (``tracks_voxels``' shapes, :func:`~workbench.reconstruct.tracks.save_tracks`).
+        On by default: on the demo's keyed mattes it takes the true body kept from 0.933 to
+        0.974 (worst body 0.722 -> 0.849) for excess 4.57 -> 5.81 true volumes, with the
+        same tracks (0 identity switches, the ball's track) and Table 1 (action+pose 66 /
+        3 / 0 / 69, 98.6 % in-library), for about 1.2 times the reconstruction's CPU time
+        (README, Reconstruction). False: the hull as carved.
     exclude : tuple of str
         The analyst's camera exclusions, ``CAMERA[:START[:STOP]]`` each
         (:func:`~workbench.reconstruct.cvh.parse_exclusion`: ``cam03:10:40`` leaves cam03
@@ -126,7 +129,7 @@ class ReconstructParams:
     eval_every: int = 10
     tracker: dict = field(default_factory=dict)
     keyed_consensus: bool = True
-    keyed_overrule: bool = False
+    keyed_overrule: bool = True
     exclude: tuple = ()
 
     def __post_init__(self):
@@ -247,8 +250,12 @@ def reconstruct_frame(t: int, session=None, params: ReconstructParams | None = N
     Returns
     -------
     dict
-        ``components`` (list of Component), ``shapes`` (with ``strict_shapes``: the
-        components cut down to the strict hull, else None), ``excluded`` (names of the cameras left
+        ``components`` (list of Component: with ``keyed_overrule``, with the voxels given
+        back), ``tracked`` (the components of the hull as carved, what the tracker links:
+        the same labels), ``shapes`` (what the matching reads: with ``strict_shapes`` the
+        components cut down to the strict hull, with voxels given back the components as
+        carved, else None: the components), ``hull_voxels`` (the frame's hull: as carved,
+        and what was given back), ``excluded`` (names of the cameras left
         out), ``excluded_idx``, ``analyst`` and ``detected`` (indices left out by the
         analyst, and found by the frame's check), ``scores`` (each camera's
         disagreement share, None where not measured), ``overruled`` (the per-region
@@ -275,10 +282,6 @@ def reconstruct_frame(t: int, session=None, params: ReconstructParams | None = N
     else:
         hull = conservative_visual_hull(cams, mattes, p.cvh, distances=dists, stats=stats, exclude=list(exclude),
                                         detect=False)
-    carved = hull        # what the matching's shapes read when the overrule gives voxels back
-    if p.mattes == "keyed" and p.keyed_overrule and p.cvh.max_rejections == 0:
-        hull = overrule_vetoes(hull, cams, mattes, dists, p.cvh, stats.get("excluded_cameras", ()),
-                               stats.get("blurred_cameras"), **KEYED_OVERRULE)
     vetoes = None
     if reads_strict(s, p):
         strict = s.array(MATTE_SOURCES["keyed"])
@@ -290,10 +293,15 @@ def reconstruct_frame(t: int, session=None, params: ReconstructParams | None = N
     comps = connected_components(hull, min_volume=p.min_volume, keep_ball=p.keep_ball, frame=t)
     shapes = strict_parts(comps, lean_on_band(hull, vetoes, p.cvh, 0)) if vetoes is not None and p.strict_shapes \
         else None
-    if shapes is None and hull is not carved:
-        shapes = strict_parts(comps, carved)
+    tracked = comps
+    if p.mattes == "keyed" and p.keyed_overrule and p.cvh.max_rejections == 0:
+        grown, back = overrule_vetoes(hull, comps, cams, dists, p.cvh, stats.get("excluded_cameras", ()),
+                                      stats.get("blurred_cameras"), **KEYED_OVERRULE)
+        if len(back):      # the matching reads the components as carved (their shapes)
+            shapes = comps if shapes is None else shapes
+            comps, hull = grown, Hull(hull.voxel, np.concatenate([hull.indices, back]))
     cons = stats.get("consensus") or {}
-    out = {"t": t, "components": comps, "shapes": shapes,
+    out = {"t": t, "components": comps, "tracked": tracked, "shapes": shapes,
            "excluded": [s.camera_names[i] for i in stats.get("excluded_cameras", [])],
            "excluded_idx": list(stats.get("excluded_cameras", [])), "analyst": analyst,
            "detected": list(stats.get("detected_cameras", [])), "scores": stats.get("camera_scores"),
@@ -456,7 +464,8 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
 
     t0 = time.perf_counter()
     frames = [r["components"] for r in results]
-    tracks = track_components(frames, session.rate_hz, **params.tracker)
+    tracked = [r["tracked"] for r in results]      # the hull as carved: nothing given back joins or makes one
+    tracks = track_components(tracked, session.rate_hz, **params.tracker)
     timings["tracking_s"] = time.perf_counter() - t0
     if not any(frames):   # never commit an empty reconstruction over the session's tracks
         from workbench.errors import DataError
@@ -469,7 +478,8 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
 
     classes = classify_tracks(tracks, component_tops(tracks, frames))
     shapes = [r["components"] if r.get("shapes") is None else r["shapes"] for r in results]
-    save_tracks(session, tracks, shapes, classes=classes_to_json(classes, ClassParams()))
+    save_tracks(session, tracks, frames, classes=classes_to_json(classes, ClassParams()),
+                shapes=shapes if any(r.get("shapes") is not None for r in results) else None)
     session.put_json("cvh_frames", [{"t": r["t"], "excluded": r["excluded"], "overruled": r["overruled"],
                                      "cameras": r["faults"], "tested": r["tested"],
                                      "hull_voxels": r["hull_voxels"],
@@ -503,7 +513,7 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
         cent = true_volume_centroids(truth)  # every frame: ~3 ms a body
         roles = [a.role for a in truth.actors]
         ev = evaluate_tracks(tracks, truth.truth.root, roles, truth_centroid=cent,
-                             truth_ball=getattr(truth.truth, "ball", None), frames=frames)
+                             truth_ball=getattr(truth.truth, "ball", None), frames=tracked)
         report["tracks"].update(ev)
         m = ev.get("merges", {})
         # frames in which at least two true players share one component, and how many

@@ -25,7 +25,7 @@ from workbench.errors import DataError
 from workbench.reconstruct.cvh import _cell_keys as lattice_keys
 
 __all__ = ["MATTE_SOURCES", "KEYED_WIDE", "KEYED_CONSENSUS", "KEYED_OVERRULE", "matte_source", "carved_array",
-           "keyed_cvh", "overrule_vetoes", "reads_strict", "strict_vetoes",
+           "keyed_cvh", "overrule_vetoes", "refuted_vetoes", "reads_strict", "strict_vetoes",
            "leaning", "lean_on_band", "lattice_keys", "strict_parts"]
 
 #: matte source -> the session array it carves. ``given`` and ``degraded`` are both the
@@ -106,37 +106,47 @@ def keyed_cvh(cvh, source: str, keyed_consensus: bool = True):
 
 #: The veto overrule keyed mattes are carved with (:func:`overrule_vetoes`): up to 2 cameras
 #: vetoing a voxel, each by at most 8 px beyond its limit, are overruled where every other
-#: seeing camera (at least ``min_views``) holds the voxel centre within 2 px of its matte.
-KEYED_OVERRULE = {"views": 2, "on_matte_px": 2.0, "reach_px": 8.0}
+#: seeing camera (at least ``min_views``) holds the voxel centre within 2 px of its matte;
+#: what is given back is attached to the component it reaches within 0.4 m.
+KEYED_OVERRULE = {"views": 2, "on_matte_px": 2.0, "reach_px": 8.0, "attach_m": 0.4}
 
 
-def overrule_vetoes(hull, cameras, mattes, distances, params, exclude=(), blurred=None, views: int = 2,
-                    on_matte_px: float = 2.0, reach_px: float = 8.0):
-    """A hull carved from keyed mattes with the vetoes the other cameras' mattes refute given back.
+def overrule_vetoes(hull, components, cameras, distances, params, exclude=(), blurred=None, views: int = 2,
+                    on_matte_px: float = 2.0, reach_px: float = 8.0, attach_m: float = 0.4):
+    """The components of a hull carved from keyed mattes, with the vetoes the other cameras' mattes refute given back.
 
     A key misses limbs camera by camera: a far player's legs one or two pixels wide in a
     wide shot (smeared by the footage's compression), a boot standing on a line (paint
     over paint), the referee's dark socks (a shadow's colour). On the demo's keyed mattes
     (frames 0, 10, ..., 90) 68 % of the true voxels the hull loses are vetoed by one
     camera and 23 % by two, and 76 % of those vetoes stand with the camera's true
-    calibration too (0.2 % are the calibration's alone): the key loses them. A voxel of the hull
-    carved with ``views`` vetoes forgiven
-    (:func:`~workbench.reconstruct.cvh.conservative_visual_hull`, no consensus) that is
-    not in ``hull`` is given back when at most ``views`` cameras in use veto it, each by at
-    most ``reach_px`` beyond its limit (tolerance plus the voxel's projected radius), and
-    every other camera that sees it (at least ``params.min_views`` of them) has its centre
-    within ``on_matte_px`` of foreground: on its matte within the calibration's error,
-    not merely within the tolerance. Where the others only reach a voxel with their
-    tolerance (the shell around every body) the vetoes stand.
+    calibration too (0.2 % are the calibration's alone): the key loses them. A voxel not
+    in ``hull`` is given back when at most ``views`` cameras in use veto it
+    (:func:`~workbench.reconstruct.cvh.conservative_visual_hull`'s finest rule), each by
+    at most ``reach_px`` beyond its limit (tolerance plus the voxel's projected radius),
+    and every other camera that sees it (at least ``params.min_views`` of them) has its
+    centre within ``on_matte_px`` of foreground: on its matte within the calibration's
+    error, not merely within the tolerance. Where the others only reach a voxel with
+    their tolerance (the shell around every body) the vetoes stand.
+
+    Only what a component reaches is tested and given back
+    (:func:`~workbench.reconstruct.mesh.grow_components`): its neighbours, theirs where
+    given back, and so on, up to ``attach_m``. So the components and their labels stay
+    those of ``hull``: given-back voxels never join two components, nor make one (the
+    feet given back next to the ball do not take the ball in), and the cost is the
+    voxels around the components, not a second carve of the pitch. A ball-like
+    component is given nothing: the carved ball holds the ball already, and what the
+    rule would give it is its shell (on the demo it doubled the ball's volume, 0.007 ->
+    0.015 m^3).
 
     Parameters
     ----------
     hull : Hull
-        Carved from ``mattes`` with ``params`` (its consensus included).
+        Carved from the mattes ``distances`` come from, with ``params`` (its consensus included).
+    components : list of Component
+        ``hull``'s (:func:`~workbench.reconstruct.mesh.connected_components`).
     cameras : list of Camera
         The frame's cameras, all of them.
-    mattes : list of ndarray, each (H, W) bool
-        What ``hull`` was carved from, one per camera.
     distances : list of ndarray, each (H, W) float32
         :func:`~workbench.reconstruct.cvh.distance_to_foreground` of each matte.
     params : CVHParams
@@ -147,46 +157,117 @@ def overrule_vetoes(hull, cameras, mattes, distances, params, exclude=(), blurre
         The hull's ``blurred_cameras``: their distances are widened the same way
         (:func:`~workbench.reconstruct.blur.widened_distances`).
     views : int
-        Most cameras overruled on a voxel (0: ``hull`` as it is).
+        Most cameras overruled on a voxel (0: nothing is given back).
     on_matte_px : float
         Distance to foreground (px) within which every other seeing camera must hold the
         voxel's centre.
     reach_px : float
         Most an overruled camera's distance may exceed its limit by, pixels.
+    attach_m : float
+        Farthest a voxel given back may lie from its component, metres (in 26-connected
+        steps of voxels given back).
 
     Returns
     -------
-    Hull
-        ``hull`` and the voxels given back (``hull`` itself when there are none).
+    components : list of Component
+        ``components`` (the same objects where nothing was given back), each with the
+        voxels given back to it; same order, frames, labels and ``ball`` flags.
+    back : ndarray of int32, shape (N, 3)
+        Every voxel given back (none in ``hull``).
     """
-    import dataclasses
-
     from workbench.reconstruct.blur import widened_distances
-    from workbench.reconstruct.cvh import _camera_vetoes, conservative_visual_hull
-    from workbench.reconstruct.hull import Hull
+    from workbench.reconstruct.mesh import Component, grow_components
 
-    if views < 1 or len(hull) == 0:
-        return hull
-    out = sorted(set(int(i) for i in exclude))
-    forgiving = dataclasses.replace(params, max_rejections=int(views), consensus=False, exclude_cameras=False)
-    wide = conservative_visual_hull(cameras, mattes, forgiving, distances=distances, exclude=out, detect=False)
-    new = ~np.isin(lattice_keys(wide.indices), lattice_keys(hull.indices))
-    if not new.any():
-        return hull
-    cand = wide.indices[new]
+    steps = int(round(attach_m / hull.voxel))
+    if views < 1 or not components or steps < 1:
+        return list(components), np.zeros((0, 3), np.int32)
+    out = set(int(i) for i in exclude)
     use = [c for c in range(len(cameras)) if c not in out]
     dists = list(distances)
     if blurred:
         dists = widened_distances(dists, {int(c): b for c, b in blurred.items() if int(c) in use})
-    cams, ds, pts = [cameras[c] for c in use], [dists[c] for c in use], (cand + 0.5) * hull.voxel
-    dist, seen, veto, far = _camera_vetoes(cams, ds, pts, hull.voxel, params.tolerance_px, reach_px=reach_px)
-    n_veto = veto.sum(axis=0)
-    off_matte = (seen & ~veto & (np.nan_to_num(dist, nan=0.0) > on_matte_px)).any(axis=0)
-    back = ((n_veto >= 1) & (n_veto <= views) & ~far.any(axis=0) & ~off_matte
-            & (seen.sum(axis=0) - n_veto >= params.min_views))
-    if not back.any():
-        return hull
-    return Hull(hull.voxel, np.concatenate([hull.indices, cand[back].astype(hull.indices.dtype)]))
+    # the most selective cameras first (the finest pixels), as the carve: most voxels tested
+    # are refused by one of the first
+    use.sort(key=lambda c: -max(cameras[c].K[0, 0], cameras[c].K[1, 1]))
+    cams, ds = [cameras[c] for c in use], [dists[c] for c in use]
+    hk = np.sort(lattice_keys(hull.indices))
+
+    def given_back(ind):
+        k = lattice_keys(ind)
+        pos = np.minimum(np.searchsorted(hk, k), max(len(hk) - 1, 0))
+        ok = ~(hk[pos] == k) if len(hk) else np.ones(len(k), bool)
+        cand = np.flatnonzero(ok)
+        ok[cand] = refuted_vetoes(cams, ds, (ind[cand] + 0.5) * hull.voxel, hull.voxel, params, views,
+                                  on_matte_px, reach_px)
+        return ok
+
+    bodies = [c for c in components if not c.ball]
+    grown = dict(zip((c.label for c in bodies), grow_components(bodies, given_back, steps)))
+    comps = [Component.from_indices(np.concatenate([c.indices, grown[c.label]]), c.voxel, c.frame, c.label, c.ball)
+             if len(grown.get(c.label, ())) else c for c in components]
+    return comps, np.concatenate(list(grown.values()) or [np.zeros((0, 3), np.int32)])
+
+
+def refuted_vetoes(cameras, distances, centres: np.ndarray, voxel: float, params, views: int = 2,
+                   on_matte_px: float = 2.0, reach_px: float = 8.0) -> np.ndarray:
+    """Which voxels :func:`overrule_vetoes` gives back: at most ``views`` cameras veto them,
+    each by at most ``reach_px``, and every other seeing camera holds them within ``on_matte_px``.
+
+    The finest rule of :func:`~workbench.reconstruct.cvh.conservative_visual_hull` camera
+    by camera (the voxel's centre projected and rounded to a pixel; its limit the
+    tolerance plus its projected radius), each voxel dropped at the first camera that
+    refuses it (off its matte by more than ``on_matte_px`` yet within the limit, beyond
+    the limit by more than ``reach_px``, or one veto too many), so most voxels around a
+    body are projected into a camera or two.
+
+    Parameters
+    ----------
+    cameras : list of Camera
+        The cameras in use (any order; the most selective first is the fastest).
+    distances : list of ndarray, each (H, W) float32
+        Their :func:`~workbench.reconstruct.cvh.distance_to_foreground` maps.
+    centres : ndarray, shape (M, 3)
+        Voxel centres, metres.
+    voxel : float
+        Voxel edge, metres.
+    params : CVHParams
+        ``tolerance_px`` and ``min_views``.
+    views, on_matte_px, reach_px
+        As :func:`overrule_vetoes`.
+
+    Returns
+    -------
+    ndarray of bool, shape (M,)
+        Given back: at least one veto, at most ``views``, and ``params.min_views`` seeing
+        cameras besides the vetoing ones.
+    """
+    from workbench.reconstruct.cvh import project_soa
+
+    X = np.asarray(centres, np.float64)
+    M = len(X)
+    n_seen = np.zeros(M, np.int16)
+    n_veto = np.zeros(M, np.int16)
+    live = np.arange(M)
+    for cam, D in zip(cameras, distances):
+        if not len(live):
+            break
+        H, W = D.shape
+        r = max(cam.K[0, 0], cam.K[1, 1]) * (voxel / 2) * np.sqrt(3)
+        u, v, z = project_soa(cam, X[live, 0], X[live, 1], X[live, 2])
+        s = (z > 0) & (u >= -0.5) & (u < W - 0.5) & (v >= -0.5) & (v < H - 0.5)
+        k = np.flatnonzero(s)
+        d = D.reshape(-1)[np.rint(v[k]).astype(np.intp) * W + np.rint(u[k]).astype(np.intp)]
+        rz = r / z[k]
+        veto = d > params.tolerance_px + rz
+        refused = np.zeros(len(live), bool)
+        refused[k] = (d > (params.tolerance_px + reach_px) + rz) | (~veto & (d > on_matte_px))
+        n_seen[live[k]] += 1
+        n_veto[live[k[veto]]] += 1
+        refused |= n_veto[live] > views
+        live = live[~refused]
+    out = np.zeros(M, bool)
+    out[live] = (n_veto[live] >= 1) & (n_seen[live] - n_veto[live] >= params.min_views)
+    return out
 
 
 def matte_source(session, requested: str = "auto") -> str:

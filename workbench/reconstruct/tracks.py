@@ -398,14 +398,20 @@ def _jsonable(obj):
 
 
 def save_tracks(session, tracks: Tracks, frames: list | None = None, name: str = "tracks",
-                classes: dict | None = None) -> None:
+                classes: dict | None = None, shapes: list | None = None) -> None:
     """Store tracks as the JSON product ``name``; with ``frames`` (the components the
     tracks were made from) also the voxels of every component a track uses, as the array
     ``<name>_voxels`` (int32 (N, 3) lattice indices, layout "free"), indexed in the JSON
     by ``voxels.index``: rows ``[frame, label, start, stop]``. A merged component is
     stored once. Meshes follow from the voxels (:func:`~workbench.reconstruct.mesh.component_mesh`).
     With ``classes`` (:func:`~workbench.reconstruct.track_class.classes_to_json`) the
-    tracks' classes are stored too (the document's ``classes`` field)."""
+    tracks' classes are stored too (the document's ``classes`` field).
+
+    With ``shapes`` (per frame, components with the same labels, each a part of its
+    component in ``frames``: what the matching's shape histograms read,
+    :meth:`TrackVoxels.frame`'s ``shape``) each component's stored voxels are its shape's
+    first, then the rest, and ``voxels.shape_stop`` gives, row by row of the index, where
+    its shape stops (absent: each shape is its whole component)."""
     doc = tracks.to_json()
     if classes is not None:
         doc["classes"] = classes
@@ -413,7 +419,8 @@ def save_tracks(session, tracks: Tracks, frames: list | None = None, name: str =
         tt, pp = np.nonzero(tracks.label >= 0)
         used = sorted({(int(t), int(tracks.label[t, p])) for t, p in zip(tt, pp)})
         by_label = [{c.label: c for c in f} for f in frames]
-        parts, index, start = [], [], 0
+        shape_of = None if shapes is None else [{c.label: c for c in f} for f in shapes]
+        parts, index, stops, start = [], [], [], 0
         # the lattice's edge from any component (a scene whose tracks use none still has one;
         # None only when there is no component at all, and then the index is empty)
         voxel = next((float(c.voxel) for f in frames for c in f), None)
@@ -422,14 +429,47 @@ def save_tracks(session, tracks: Tracks, frames: list | None = None, name: str =
             if c is None:
                 raise ValueError(f"frame {t}: no component labelled {lab}")
             voxel = c.voxel
-            parts.append(np.asarray(c.indices, np.int32))
-            index.append([t, lab, start, start + len(c.indices)])
-            start += len(c.indices)
+            ind = np.asarray(c.indices, np.int32)
+            sh = None if shape_of is None else shape_of[t].get(lab, c)
+            n_shape = len(ind)
+            if sh is not None and sh is not c:
+                ind, n_shape = _shape_first(ind, np.asarray(sh.indices, np.int32))
+            parts.append(ind)
+            index.append([t, lab, start, start + len(ind)])
+            stops.append(start + n_shape)
+            start += len(ind)
         data = np.concatenate(parts) if parts else np.zeros((0, 3), np.int32)
         array = f"{name}_voxels"
         session.put_array(array, data, layout="free", attrs={"voxel": voxel, "units": "lattice index"})
         doc["voxels"] = {"array": array, "voxel": voxel, "index": index}
+        if any(e != row[3] for e, row in zip(stops, index)):
+            doc["voxels"]["shape_stop"] = stops
     session.put_json(name, doc)
+
+
+def _shape_first(ind: np.ndarray, shape: np.ndarray) -> tuple[np.ndarray, int]:
+    """A component's voxels ``ind`` (n, 3) with those of its part ``shape`` first, and their count.
+
+    Raises
+    ------
+    ValueError
+        When ``shape`` holds a voxel that is not in ``ind``.
+    """
+    lo = ind.min(0).astype(np.int64)
+    dims = ind.max(0).astype(np.int64) - lo + 1
+
+    def key(a):
+        a = a.astype(np.int64) - lo
+        return (a[:, 0] * dims[1] + a[:, 1]) * dims[2] + a[:, 2]
+
+    if len(shape) and ((shape < lo).any() or (shape - lo >= dims).any()):
+        raise ValueError("a shape holds voxels outside its component")
+    k, ks = key(ind), np.sort(key(shape))
+    pos = np.minimum(np.searchsorted(ks, k), max(len(ks) - 1, 0))
+    mine = ks[pos] == k if len(ks) else np.zeros(len(k), bool)
+    if int(mine.sum()) != len(shape):
+        raise ValueError("a shape holds voxels outside its component")
+    return np.concatenate([ind[mine], ind[~mine]]), len(shape)
 
 
 def load_tracks(session, name: str = "tracks") -> Tracks:
@@ -484,9 +524,18 @@ class TrackVoxels:
         self.index: dict = {}
         self._by_frame: dict = {}
         self._classes = None    # load_track_classes' parse of the classes, once per stored version
-        for t, lab, s, e in (voxels or {}).get("index", []):
+        rows = (voxels or {}).get("index", [])
+        stops = (voxels or {}).get("shape_stop")
+        if stops is not None and len(stops) != len(rows):
+            raise ValueError(f"'shape_stop' has {len(stops)} entries for {len(rows)} index rows")
+        self.shape_stop: dict = {}
+        for n, (t, lab, s, e) in enumerate(rows):
             self.index[(int(t), int(lab))] = (int(s), int(e))
             self._by_frame.setdefault(int(t), []).append((int(lab), int(s), int(e)))
+            ss = int(e) if stops is None else int(stops[n])
+            if not int(s) <= ss <= int(e):
+                raise ValueError(f"'shape_stop' {ss} outside its row's {int(s)}..{int(e)}")
+            self.shape_stop[(int(t), int(lab))] = ss
         for rows in self._by_frame.values():
             rows.sort(key=lambda r: r[1])
 
@@ -507,7 +556,7 @@ class TrackVoxels:
             return np.zeros((0, 3), np.int32)
         return np.asarray(self._stored[se[0]:se[1]], np.int32)
 
-    def frame(self, t: int, labels=None) -> dict[int, np.ndarray]:
+    def frame(self, t: int, labels=None, shape: bool = False) -> dict[int, np.ndarray]:
         """Stored components of frame ``t``: ``label -> voxels (n, 3) int32``.
 
         The components asked for are read in one slice of the array from the first one's
@@ -519,11 +568,16 @@ class TrackVoxels:
         t : int
         labels : iterable of int, optional
             Only these (the others are not returned; labels not stored are left out).
+        shape : bool
+            Each component's shape only (:func:`save_tracks`' ``shapes``: what the
+            matching reads; the whole component when none was stored).
         """
         rows = self._by_frame.get(int(t), []) if self.has_voxels else []
         if labels is not None:
             want = {int(lab) for lab in labels}
             rows = [r for r in rows if r[0] in want]
+        if shape:
+            rows = [(lab, s, self.shape_stop[(int(t), lab)]) for lab, s, _ in rows]
         if not rows:
             return {}
         lo, hi = min(r[1] for r in rows), max(r[2] for r in rows)
@@ -601,7 +655,7 @@ def track_voxels(session, name: str = "tracks") -> TrackVoxels:
     except (KeyError, TypeError, ValueError) as e:
         from workbench.errors import DataError
 
-        raise DataError(src, f"field 'voxels' (voxel, array, index rows [frame, label, start, stop]): "
+        raise DataError(src, f"field 'voxels' (voxel, array, index rows [frame, label, start, stop], shape_stop): "
                              f"{type(e).__name__}: {e}") from None
     with _ACCESSORS_LOCK:
         try:
