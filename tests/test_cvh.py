@@ -452,6 +452,25 @@ def test_fault_windows_need_a_window_not_a_frame():
     assert f[:, 1].tolist() == [10 <= t < 16 for t in range(20)]
 
 
+def test_a_camera_over_the_line_every_other_frame_is_not_a_fault():
+    """The demo's cam05 on its keyed mattes (frames 47-51, a sound camera): the running
+    median passes one frame of it (1.02), which is no window; three frames are."""
+    from workbench.reconstruct.cvh import fault_windows
+
+    s = np.full((20, 3), 0.1)
+    s[7:12, 0] = [1.61, 0.11, 1.02, 0.11, 1.04]
+    s[4:7, 1] = 2.0  # a fault of three frames, the shortest reported
+    s[4:6, 2] = 2.0  # of two: the median of 5 passes neither frame
+    f = fault_windows(s, CVHParams())
+    assert not f[:, 0].any()
+    assert f[:, 1].tolist() == [4 <= t < 7 for t in range(20)]
+    assert not f[:, 2].any()
+    # without the shortest-fault rule the filter did report the one frame
+    assert fault_windows(s, CVHParams(fault_min_frames=1))[:, 0].tolist() == [t == 9 for t in range(20)]
+    # a sequence shorter than the rule: a fault over all of it is still one
+    assert fault_windows(np.full((2, 1), 2.0), CVHParams()).all()
+
+
 def test_parse_exclusion():
     from workbench.reconstruct.cvh import parse_exclusion
 

@@ -116,6 +116,12 @@ class CVHParams:
     fault_median_frames : int
         Width of the running median over frames of each camera's share, frames (faults
         last for windows of a second or two; single-frame spikes are ignored).
+    fault_min_frames : int
+        Shortest fault the temporal filter reports, frames (at most the sequence's
+        length): a shorter run of the filtered verdict is dropped. The running median
+        passes a camera that scores over 1 on every other frame (on the demo's keyed
+        mattes cam05 scores 1.61, 0.11, 1.02, 0.11, 1.04 at frames 47-51, a sound
+        camera) for one frame; a wrong framing lasts as long as the calibration lags.
     skip_interior : bool
         Let coarse levels decide a camera for voxels whose grown projected disc is wholly
         foreground in it (:func:`background_integral`), so their descendants skip that
@@ -204,6 +210,7 @@ class CVHParams:
     fault_shift_gain: float = 0.045
     fault_release: float = 0.6
     fault_median_frames: int = 5
+    fault_min_frames: int = 3
     skip_interior: bool = True
     consensus: bool = False
     consensus_fraction: float = 0.15
@@ -228,6 +235,8 @@ class CVHParams:
         check_range(src, "min_views", self.min_views, lo=1, integer=True)
         check_range(src, "max_rejections", self.max_rejections, lo=0, integer=True)
         check_range(src, "levels", self.levels, lo=1, hi=12, integer=True)
+        check_range(src, "fault_median_frames", self.fault_median_frames, lo=0, integer=True)
+        check_range(src, "fault_min_frames", self.fault_min_frames, lo=1, integer=True)
         for f in ("exclude_veto_fraction", "consensus_fraction", "consensus_max_fraction"):
             check_range(src, f, getattr(self, f), lo=0, hi=1)
         check_range(src, "consensus_dominance", self.consensus_dominance, lo=0, lo_open=True)
@@ -1666,7 +1675,9 @@ def fault_windows(shares: np.ndarray, params: CVHParams = CVHParams()) -> np.nda
     pan), not single frames. Each camera's per-frame score (:func:`camera_agreement`, 1
     at the thresholds) is median-filtered over ``params.fault_median_frames`` frames
     (frames where it was not measured left out of the median); a fault starts where the
-    filtered score exceeds 1 and lasts while it stays above ``params.fault_release``.
+    filtered score exceeds 1 and lasts while it stays above ``params.fault_release``;
+    a fault shorter than ``params.fault_min_frames`` (or than the sequence, if that is
+    shorter) is dropped.
 
     Parameters
     ----------
@@ -1697,6 +1708,12 @@ def fault_windows(shares: np.ndarray, params: CVHParams = CVHParams()) -> np.nda
             if np.isfinite(m):
                 on = m > 1.0 if not on else m > params.fault_release
             out[t, c] = on
+    shortest = min(int(params.fault_min_frames), T)
+    for c in range(C):
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], out[:, c].astype(np.int8), [0]])))
+        for start, stop in zip(edges[::2], edges[1::2]):
+            if stop - start < shortest:
+                out[start:stop, c] = False
     return out
 
 
