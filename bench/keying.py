@@ -56,6 +56,7 @@ import numpy as np
 
 from workbench.capture.keying import KeyingParams, iter_keyed
 from workbench.session import open_session
+from workbench.session.video import CODECS
 
 
 def med(v):
@@ -318,7 +319,7 @@ def main(argv=None) -> int:
     p.add_argument("--workers", type=int, default=1, help="processes keying cameras at once, for every method "
                                                           "(default 1; 2 is 'on 2 cores')")
     p.add_argument("--seed", type=int, default=0, help="seed of a synthesised session")
-    p.add_argument("--footage-codec", choices=("mjpeg", "ffv1"), default="mjpeg", dest="footage_codec",
+    p.add_argument("--footage-codec", choices=sorted(CODECS), default="mjpeg", dest="footage_codec",
                    help="codec of a synthesised session's footage (default mjpeg, the demo's; ffv1 lossless)")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     args = p.parse_args(argv)

@@ -35,6 +35,10 @@ def test_reconstruct_cli_json(session_path, capsys):
     # exact mattes and the given (1-2 px) calibration: the conservative hull keeps nearly all
     assert rep["conservative"]["truth_volume_kept"] > 0.95
     assert rep["conservative"]["truth_volume_kept"] > rep["classic"]["truth_volume_kept"]
+    # the worst evaluated frame (frames 0 and 3 of 6): no better than the mean, and one of them
+    c = rep["conservative"]
+    assert c["frames"] == 2 and c["truth_volume_kept_min_frame_t"] in (0, 3)
+    assert c["truth_volume_kept_min_body"] <= c["truth_volume_kept_min_frame"] <= c["truth_volume_kept"]
     assert {"id_switches", "merged_frames"} <= set(rep["tracks"])
     s = open_session(session_path)
     doc = s.json("tracks")

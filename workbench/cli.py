@@ -227,7 +227,8 @@ def _cmd_reconstruct(args) -> int:
             r = report[kind]
             print(f"  {kind:12s} hull: {r['truth_volume_kept'] * 100:5.1f}% of the true body volume kept "
                   f"(median body {r['truth_volume_kept_median_body'] * 100:.1f}%, "
-                  f"worst {r['truth_volume_kept_min_body'] * 100:.1f}%), "
+                  f"worst body {r['truth_volume_kept_min_body'] * 100:.1f}%, "
+                  f"worst frame {r['truth_volume_kept_min_frame'] * 100:.1f}% at t={r['truth_volume_kept_min_frame_t']}), "
                   f"excess {r['excess_volume_ratio']:.2f}x the true volume, over {r['frames']} frames")
     tr = report["tracks"]
     line = f"  tracks: {tr.get('players', tr.get('n_tracks'))} player tracks"
@@ -426,6 +427,8 @@ def _add_mattes_flags(parser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from workbench.session.video import CODECS
+
     p = argparse.ArgumentParser(prog="workbench", description="3D action matching workbench "
                                 "(Kilner, Guillemaut & Hilton 2009).")
     sub = p.add_subparsers(dest="command", required=True)
@@ -465,7 +468,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="probability that a camera has one unusable window (motion blur or wrong framing; "
                          "default 0.15)")
     sy.add_argument("--no-rgb", action="store_true", help="mattes only, no RGB frames")
-    sy.add_argument("--footage-codec", choices=("mjpeg", "ffv1"), default="mjpeg", dest="footage_codec",
+    sy.add_argument("--footage-codec", choices=sorted(CODECS), default="mjpeg", dest="footage_codec",
                     help="the footage's codec: mjpeg (Motion-JPEG q92 4:2:0, default) or ffv1 (lossless, 4x the "
                          "bytes: to tell the keying's error from the compression's)")
     sy.add_argument("--workers", type=positive_int, default=None, help="render processes (default: the cores)")

@@ -103,6 +103,6 @@ def run_demo(out, params: SynthParams = DEMO_SYNTH, progress: bool = True, log=p
 
 
 def _synth_doc(params: SynthParams) -> dict:
-    import dataclasses
+    from workbench.records import record_doc
 
-    return dataclasses.asdict(params)
+    return record_doc(params)

@@ -367,14 +367,15 @@ def synth_record(params) -> dict:
     :func:`workbench.synth.cached.derive_cached` compares a source's record with it."""
     import json
 
+    from workbench.records import record_doc
     from workbench.session.store import jsonable
 
     rgb_cams = (list(range(params.rig.n_cameras)) if params.rgb_cameras is None
                 else sorted({int(c) for c in params.rgb_cameras})) if params.rgb else []
     doc = {"scene": params.scene.as_dict(), "rig": params.rig.as_dict(), "noise": params.noise.as_dict(),
            "rgb": params.rgb, "rgb_cameras": rgb_cams, "plates": params.plates}
-    if params.footage_codec != "mjpeg":     # recorded when not the default: older records stay current
-        doc["footage_codec"] = params.footage_codec
+    late = record_doc(params)        # SynthParams.RECORDED_WHEN_SET: once set (older records stay current)
+    doc.update({k: late[k] for k in type(params).RECORDED_WHEN_SET if k in late})
     return json.loads(json.dumps(doc, default=jsonable))
 
 

@@ -110,9 +110,11 @@ def condition_doc(name: str, base: dict = BASE, bvh=None) -> dict:
     parameters. A cached session is reused only when its ``study_condition_doc`` equals it."""
     import dataclasses
 
+    from workbench.records import record_doc
+
     params = condition_params(name, bvh=bvh, **base)
     doc = {"name": name, "base": {k: list(v) if isinstance(v, tuple) else v for k, v in base.items()},
-           "synth": dataclasses.asdict(dataclasses.replace(params, workers=None)),
+           "synth": record_doc(dataclasses.replace(params, workers=None)),
            "reconstruct": condition_reconstruct(name).as_dict()}
     return json.loads(json.dumps(doc, default=str))
 

@@ -50,6 +50,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 from dataclasses import dataclass
+from typing import ClassVar
 
 import cv2
 import numpy as np
@@ -226,6 +227,9 @@ class CVHParams:
     blur_max_widen_px: float = 16.0
     blur_drop_m: float = 0.26
 
+    #: fields :func:`~workbench.records.record_doc` records only once set (older records stay current)
+    RECORDED_WHEN_SET: ClassVar[tuple] = ("fault_min_frames",)
+
     def __post_init__(self):
         from workbench.errors import check_range
 
@@ -254,7 +258,10 @@ class CVHParams:
         return dataclasses.replace(self, tolerance_px=0.0, radius=False, consensus=False, blur=False)
 
     def as_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        """The stage record's document (:func:`~workbench.records.record_doc`)."""
+        from workbench.records import record_doc
+
+        return record_doc(self)
 
 
 def _check_region(src: str, region) -> None:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
@@ -143,8 +144,14 @@ class ReconstructParams:
             check_range("ReconstructParams", "unsure_views", self.unsure_views, lo=0, integer=True)
         check_range("ReconstructParams", "eval_every", self.eval_every, lo=1, integer=True)
 
+    #: fields :func:`~workbench.records.record_doc` records only once set (older records stay current)
+    RECORDED_WHEN_SET: ClassVar[tuple] = ("keyed_overrule",)
+
     def as_dict(self) -> dict:
-        d = dataclasses.asdict(self)
+        """The stage record's document (:func:`~workbench.records.record_doc`)."""
+        from workbench.records import record_doc
+
+        d = record_doc(self)
         d["cvh"] = self.cvh.as_dict()
         d["exclude"] = list(self.exclude)
         return d
@@ -313,14 +320,32 @@ def reconstruct_frame(t: int, session=None, params: ReconstructParams | None = N
 # The session
 
 
-def _summarise_eval(evals: list[dict]) -> dict:
+def _summarise_eval(evals: dict[int, dict]) -> dict:
+    """The evaluated frames' :func:`truth_volume_kept` figures pooled, per hull kind.
+
+    Parameters
+    ----------
+    evals : dict
+        Frame index -> the frame's ``eval`` (:func:`reconstruct_frame`).
+
+    Returns
+    -------
+    dict
+        Per kind (``conservative``, ``classic``): the mean share kept, the median, 10th
+        percentile and least share kept of a body, the least of a frame
+        (``truth_volume_kept_min_frame``, its frame ``..._min_frame_t``: the issue's "on
+        every evaluated frame"), the mean excess and the number of frames.
+    """
     out = {}
     for kind in ("conservative", "classic"):
-        rows = [e[kind] for e in evals]
+        rows = [e[kind] for e in evals.values()]
         if not rows:
             continue
         per = np.concatenate([r["kept_per_body"] for r in rows])
+        worst = min(evals, key=lambda t: evals[t][kind]["kept"])
         out[kind] = {"truth_volume_kept": round(float(np.mean([r["kept"] for r in rows])), 4),
+                     "truth_volume_kept_min_frame": round(float(evals[worst][kind]["kept"]), 4),
+                     "truth_volume_kept_min_frame_t": int(worst),
                      "truth_volume_kept_median_body": round(float(np.median(per)), 4),
                      "truth_volume_kept_p10_body": round(float(np.percentile(per, 10)), 4),
                      "truth_volume_kept_min_body": round(float(per.min()), 4),
@@ -477,8 +502,7 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
 
     report: dict = {"session": session.name, "frames": T, "mattes": params.mattes,
                     "params": params.as_dict()}
-    evals = [r["eval"] for r in results if "eval" in r]
-    report.update(_summarise_eval(evals))
+    report.update(_summarise_eval({r["t"]: r["eval"] for r in results if "eval" in r}))
     excluded = [(r["t"], n) for r in results for n in r["excluded"]]
     report["excluded_camera_frames"] = len(excluded)
     report["camera_faults"] = camera_fault_report(session, detected, analyst, blurred)

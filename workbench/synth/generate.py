@@ -33,6 +33,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -77,13 +78,15 @@ class SynthParams:
     workers: int | None = None
     footage_codec: str = "mjpeg"       # workbench.session.video.CODECS: "ffv1" is lossless (experiments)
 
+    #: fields :func:`~workbench.records.record_doc` records only once set (older records stay current)
+    RECORDED_WHEN_SET: ClassVar[tuple] = ("footage_codec",)
+
     def __post_init__(self):
         from workbench.errors import check_range
         from workbench.session.video import CODECS
 
         check_range("SynthParams", "rgb_noise", self.rgb_noise, lo=0)
-        if self.footage_codec not in CODECS:
-            raise ValueError(f"SynthParams.footage_codec must be one of {sorted(CODECS)}, not {self.footage_codec!r}")
+        check_range("SynthParams", "footage_codec", self.footage_codec, choices=sorted(CODECS))
         if self.workers is not None:
             check_range("SynthParams", "workers", self.workers, lo=1, integer=True)
 

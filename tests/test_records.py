@@ -1,0 +1,56 @@
+"""Parameter records: a parameter added later leaves the records made before it current."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import ClassVar
+
+from workbench.records import record_doc
+from workbench.reconstruct.cvh import CVHParams
+from workbench.reconstruct.run import ReconstructParams
+from workbench.session import open_session
+from workbench.synth.generate import SynthParams
+
+
+@dataclasses.dataclass(frozen=True)
+class _Inner:
+    a: int = 1
+    late: float = 0.5
+    RECORDED_WHEN_SET: ClassVar[tuple] = ("late",)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Outer:
+    inner: _Inner = _Inner()
+    items: tuple = (_Inner(late=2.0),)
+    flag: bool = False
+    RECORDED_WHEN_SET: ClassVar[tuple] = ("flag",)
+
+
+def test_record_doc_leaves_late_fields_out_at_their_default_only():
+    assert record_doc(_Outer()) == {"inner": {"a": 1}, "items": ({"a": 1, "late": 2.0},)}
+    assert record_doc(_Outer(flag=True, inner=_Inner(late=0.7))) == {
+        "inner": {"a": 1, "late": 0.7}, "items": ({"a": 1, "late": 2.0},), "flag": True}
+    assert record_doc(3) == 3
+
+
+def _older(doc: dict, *keys) -> dict:
+    return {k: v for k, v in doc.items() if k not in keys}
+
+
+def test_the_records_of_before_the_late_fields_stay_current(tiny_session):
+    """A reconstruct record of session 9 (before ``keyed_overrule`` and ``fault_min_frames``)
+    and a synthesis document of before ``footage_codec`` equal today's at the defaults."""
+    old = dataclasses.asdict(ReconstructParams())
+    old = _older(old, "keyed_overrule")
+    old["cvh"] = _older(old["cvh"], "fault_min_frames")
+    old["exclude"] = list(old["exclude"])
+    s = open_session(tiny_session(frames=2, footage=False, copy=True))
+    s.record_stage("reconstruct", old, inputs=["mattes"])
+    assert s.stage_current("reconstruct", ReconstructParams().as_dict(), ["mattes"])
+    # once set, the new field is recorded: the stage is due
+    assert not s.stage_current("reconstruct", ReconstructParams(keyed_overrule=True).as_dict(), ["mattes"])
+    cvh = dataclasses.replace(CVHParams(), fault_min_frames=1)
+    assert not s.stage_current("reconstruct", ReconstructParams(cvh=cvh).as_dict(), ["mattes"])
+    assert record_doc(SynthParams()) == _older(dataclasses.asdict(SynthParams()), "footage_codec")
+    assert record_doc(SynthParams(footage_codec="ffv1"))["footage_codec"] == "ffv1"
