@@ -5,9 +5,9 @@ from __future__ import annotations
 import dataclasses
 from typing import ClassVar
 
-from workbench.records import record_doc
 from workbench.reconstruct.cvh import CVHParams
 from workbench.reconstruct.run import ReconstructParams
+from workbench.records import record_doc
 from workbench.session import open_session
 from workbench.synth.generate import SynthParams
 
@@ -16,7 +16,7 @@ from workbench.synth.generate import SynthParams
 class _Inner:
     a: int = 1
     late: float = 0.5
-    RECORDED_WHEN_SET: ClassVar[tuple] = ("late",)
+    RECORDED_WHEN_SET: ClassVar[dict] = {"late": 0.5}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -24,7 +24,7 @@ class _Outer:
     inner: _Inner = _Inner()
     items: tuple = (_Inner(late=2.0),)
     flag: bool = False
-    RECORDED_WHEN_SET: ClassVar[tuple] = ("flag",)
+    RECORDED_WHEN_SET: ClassVar[dict] = {"flag": False}
 
 
 def test_record_doc_leaves_late_fields_out_at_their_default_only():
@@ -39,18 +39,21 @@ def _older(doc: dict, *keys) -> dict:
 
 
 def test_the_records_of_before_the_late_fields_stay_current(tiny_session):
-    """A reconstruct record of session 9 (before ``keyed_overrule`` and ``fault_min_frames``)
-    and a synthesis document of before ``footage_codec`` equal today's at the defaults."""
-    old = dataclasses.asdict(ReconstructParams())
+    """A reconstruct record of session 10 (before ``fault_min_frames``, with ``keyed_overrule``
+    unrecorded) is current while the new fields have the value it implies; a synthesis document
+    of before ``footage_codec`` equals today's at the default."""
+    old = dataclasses.asdict(ReconstructParams(cvh=CVHParams(fault_min_frames=1)))
     old = _older(old, "keyed_overrule")
     old["cvh"] = _older(old["cvh"], "fault_min_frames")
     old["exclude"] = list(old["exclude"])
     s = open_session(tiny_session(frames=2, footage=False, copy=True))
     s.record_stage("reconstruct", old, inputs=["mattes"])
-    assert s.stage_current("reconstruct", ReconstructParams().as_dict(), ["mattes"])
-    # once set, the new field is recorded: the stage is due
-    assert not s.stage_current("reconstruct", ReconstructParams(keyed_overrule=True).as_dict(), ["mattes"])
-    cvh = dataclasses.replace(CVHParams(), fault_min_frames=1)
-    assert not s.stage_current("reconstruct", ReconstructParams(cvh=cvh).as_dict(), ["mattes"])
+    then = ReconstructParams(cvh=CVHParams(fault_min_frames=1))
+    assert s.stage_current("reconstruct", then.as_dict(), ["mattes"])
+    # a value other than the implied one is recorded: the stage is due (the default
+    # fault_min_frames, 3, changes what is found, so a record of before it is due)
+    assert not s.stage_current("reconstruct", dataclasses.replace(then, keyed_overrule=True).as_dict(), ["mattes"])
+    assert not s.stage_current("reconstruct", ReconstructParams().as_dict(), ["mattes"])
+    assert ReconstructParams().as_dict()["cvh"]["fault_min_frames"] == 3
     assert record_doc(SynthParams()) == _older(dataclasses.asdict(SynthParams()), "footage_codec")
     assert record_doc(SynthParams(footage_codec="ffv1"))["footage_codec"] == "ffv1"

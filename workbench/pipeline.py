@@ -374,7 +374,7 @@ def synth_record(params) -> dict:
                 else sorted({int(c) for c in params.rgb_cameras})) if params.rgb else []
     doc = {"scene": params.scene.as_dict(), "rig": params.rig.as_dict(), "noise": params.noise.as_dict(),
            "rgb": params.rgb, "rgb_cameras": rgb_cams, "plates": params.plates}
-    late = record_doc(params)        # SynthParams.RECORDED_WHEN_SET: once set (older records stay current)
+    late = record_doc(params)        # SynthParams.RECORDED_WHEN_SET: older records stay current
     doc.update({k: late[k] for k in type(params).RECORDED_WHEN_SET if k in late})
     return json.loads(json.dumps(doc, default=jsonable))
 

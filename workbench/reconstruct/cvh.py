@@ -227,8 +227,8 @@ class CVHParams:
     blur_max_widen_px: float = 16.0
     blur_drop_m: float = 0.26
 
-    #: fields :func:`~workbench.records.record_doc` records only once set (older records stay current)
-    RECORDED_WHEN_SET: ClassVar[tuple] = ("fault_min_frames",)
+    #: field -> the value records made before it imply: :func:`~workbench.records.record_doc` leaves it out then
+    RECORDED_WHEN_SET: ClassVar[dict] = {"fault_min_frames": 1}   # 3 changes faults: recorded
 
     def __post_init__(self):
         from workbench.errors import check_range

@@ -144,8 +144,8 @@ class ReconstructParams:
             check_range("ReconstructParams", "unsure_views", self.unsure_views, lo=0, integer=True)
         check_range("ReconstructParams", "eval_every", self.eval_every, lo=1, integer=True)
 
-    #: fields :func:`~workbench.records.record_doc` records only once set (older records stay current)
-    RECORDED_WHEN_SET: ClassVar[tuple] = ("keyed_overrule",)
+    #: field -> the value records made before it imply: :func:`~workbench.records.record_doc` leaves it out then
+    RECORDED_WHEN_SET: ClassVar[dict] = {"keyed_overrule": False}
 
     def as_dict(self) -> dict:
         """The stage record's document (:func:`~workbench.records.record_doc`)."""

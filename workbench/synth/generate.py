@@ -78,8 +78,8 @@ class SynthParams:
     workers: int | None = None
     footage_codec: str = "mjpeg"       # workbench.session.video.CODECS: "ffv1" is lossless (experiments)
 
-    #: fields :func:`~workbench.records.record_doc` records only once set (older records stay current)
-    RECORDED_WHEN_SET: ClassVar[tuple] = ("footage_codec",)
+    #: field -> the value records made before it imply: :func:`~workbench.records.record_doc` leaves it out then
+    RECORDED_WHEN_SET: ClassVar[dict] = {"footage_codec": "mjpeg"}
 
     def __post_init__(self):
         from workbench.errors import check_range
