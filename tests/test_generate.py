@@ -157,6 +157,35 @@ def test_footage_file_is_verified_in_blocks_and_names_the_field(small, tmp_path,
         s.footage_file("nope")
 
 
+def _avi_key_frames(path) -> list[bool]:
+    """Each video chunk's key-frame flag (AVIIF_KEYFRAME, 0x10) in the AVI's ``idx1`` index."""
+    import struct
+
+    data = open(path, "rb").read()
+    at = data.rfind(b"idx1")
+    n = struct.unpack("<I", data[at + 4:at + 8])[0] // 16
+    return [bool(struct.unpack("<4sIII", data[at + 8 + 16 * k:at + 24 + 16 * k])[1] & 0x10) for k in range(n)]
+
+
+def test_lossless_footage_is_intra_only(tmp_path):
+    """Every FFV1 frame is a key frame, as Motion-JPEG's are (FFmpeg's FFV1 made one every
+    12 frames: a seek then decoded up to 11 frames more), and a seek reads the frame exactly."""
+    from workbench.session.video import VideoFrames, VideoWriters
+
+    img = np.random.default_rng(1).integers(0, 256, (14, 48, 64, 3), dtype=np.uint8)
+    for codec in ("ffv1", "mjpeg"):
+        w = VideoWriters(tmp_path / codec, ["cam"], (64, 48), 25.0, codec=codec)
+        for k in range(len(img)):
+            w.write(img[k][None])
+        (path,) = w.close()
+        flags = _avi_key_frames(path)
+        assert len(flags) == len(img) and all(flags), (codec, flags)
+    r = VideoFrames(path.parent.parent / "ffv1" / path.name, len(img), (64, 48))
+    np.testing.assert_array_equal(r.read(13), img[13])
+    np.testing.assert_array_equal(r.read(2), img[2])
+    r.close()
+
+
 def test_lossless_footage_is_the_rendered_pixels(tmp_path, capsys):
     """``--footage-codec ffv1``: a frame written is the frame read, exactly (Motion-JPEG is
     not); a synthesised session's footage and plates are FFV1, recorded as such in its synth

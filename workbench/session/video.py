@@ -1,9 +1,10 @@
-"""Camera footage as one video file per camera (Motion-JPEG in AVI, OpenCV's FFmpeg backend).
+"""Camera footage as one video file per camera (Motion-JPEG, or lossless FFV1, in AVI; OpenCV's FFmpeg backend).
 
 Broadcast footage is compressed video, and a session's RGB frames are by far its largest
 data (12 cameras x 150 frames of 1920 x 1080 RGB is 11 GB raw; losslessly compressed
 synthetic frames still take 3 GB). Motion-JPEG keeps every frame independently decodable,
-so a frame seeks exactly, at about 200 KB a frame at quality 92. The videos are session
+so a frame seeks exactly, at about 200 KB a frame at quality 92; FFV1 (:data:`CODECS`) is
+written with every frame a key frame, for the same reason. The videos are session
 file products named ``video_<camera>``; :class:`VideoFrames` reads them a frame at a time.
 """
 
@@ -161,8 +162,11 @@ class VideoWriters:
         self.paths = [self.folder / f"{n}.avi" for n in names]
         self._w = []
         for p in self.paths:
+            # FFV1 in FFmpeg is not intra-only by default (a key frame every 12 frames, so a seek
+            # decodes up to 11 more): a group of pictures of 1 makes every frame a key frame
+            extra = [cv2.VIDEOWRITER_PROP_GOP_SIZE, 1] if codec == "ffv1" else []
             w = cv2.VideoWriter(str(p), cv2.CAP_FFMPEG, cv2.VideoWriter_fourcc(*CODECS[codec]), float(rate_hz),
-                                tuple(int(v) for v in size))
+                                tuple(int(v) for v in size), extra)
             if not w.isOpened():
                 raise RuntimeError(f"OpenCV cannot write {codec} video to {p} (no FFmpeg backend?)")
             if codec == "mjpeg":
