@@ -1,6 +1,7 @@
 """The main job end to end on a small scene: `workbench demo OUT --json`."""
 
 import json
+import os
 import re
 from pathlib import Path
 
@@ -112,6 +113,7 @@ def test_measures_cache_survives_two_writers(tmp_path, monkeypatch):
 
     def fake_run_measures(out_dir, executor=None):
         out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)      # as run_measures does (write_figure3)
         started.wait(timeout=30)            # both writers are inside at once
         (out_dir / "figure3_psi.png").write_bytes(b"psi")
         time.sleep(0.2)
@@ -143,3 +145,6 @@ def test_measures_cache_survives_two_writers(tmp_path, monkeypatch):
     cdir = tmp_path / "cache" / "measures" / report.measures_key()
     assert json.loads((cdir / "measures.json").read_text())["figure4"] == "figure4_roc.png"
     assert sorted(p.name for p in cdir.parent.iterdir()) == [cdir.name]
+    umask = os.umask(0)
+    os.umask(umask)
+    assert cdir.stat().st_mode & 0o777 == 0o777 & ~umask      # not mkdtemp's 0700: a shared cache

@@ -51,6 +51,27 @@ def test_an_interrupted_synthesis_is_made_again(tmp_path, monkeypatch):
     assert INCOMPLETE not in s.meta and s.meta["test_recipe"] == RECIPE
 
 
+def test_an_interrupt_after_the_frames_but_before_the_recipe_is_made_again(tmp_path, monkeypatch):
+    """A Ctrl-C between the generator's end and the save that records the recipe leaves the
+    flag: the folder is an interrupted synthesis, made again. Before, the generator cleared the
+    flag and saved first, so such a folder was refused for good ("did not make")."""
+    import workbench.pipeline as pipeline
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as m:
+        m.setattr(pipeline, "record_synth", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            synthesize_cached(tmp_path / "s", PARAMS, "test_recipe", RECIPE)
+    meta = json.loads((tmp_path / "s" / "session.json").read_text())["meta"]
+    assert meta[INCOMPLETE] is True and "test_recipe" not in meta
+    lines = []
+    s, seconds = synthesize_cached(tmp_path / "s", PARAMS, "test_recipe", RECIPE, log=lines.append)
+    assert seconds is not None and any("interrupted synthesis" in ln for ln in lines), lines
+    assert INCOMPLETE not in s.meta and s.meta["test_recipe"] == RECIPE and "synth" in s.stages
+
+
 def test_derive_refuses_a_folder_that_is_not_a_session(source, tmp_path):
     """An analyst's folder at the target is refused and nothing in it is deleted (before, it
     was emptied before the copy)."""

@@ -61,15 +61,25 @@ def _fill_measures_cache(cdir: Path) -> None:
     or none of it. When another process (or thread) filled ``cdir`` first, its copy is kept
     and this one discarded; a ``cdir`` without ``measures.json`` (an older, interrupted
     writer) is replaced. Before, every writer used the same ``<key>.tmp`` folder and deleted
-    it on start, so a second writer deleted the first one's files under it.
+    it on start, so a second writer deleted the first one's files under it. The folder gets
+    the umask's mode (not ``mkdtemp``'s 0700: a shared ``WORKBENCH_CACHE``), and a killed
+    writer's folder (``.<key>.*.tmp``) more than a day old is deleted.
     """
+    import os
     import tempfile
+    import time
 
     from workbench.executor import get_executor
     from workbench.shape.measures import run_measures
 
     cdir.parent.mkdir(parents=True, exist_ok=True)
+    for old in cdir.parent.glob(f".{cdir.name}.*.tmp"):     # a killed writer's (a day old: no live one)
+        if time.time() - old.stat().st_mtime > 86400:
+            shutil.rmtree(old, ignore_errors=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{cdir.name}.", suffix=".tmp", dir=cdir.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    tmp.chmod(0o777 & ~umask)       # mkdtemp's 0700 would make the cache one user's
     try:
         d = run_measures(tmp, executor=get_executor("local"))
         for k in ("figure3", "figure4"):

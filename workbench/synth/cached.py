@@ -65,10 +65,13 @@ def synthesize_cached(path, params, key: str, recipe: dict, *, meta: dict | None
         return kept, None
     log(f"[{label}] {what or f'synthesising {path}'}")
     t0 = time.perf_counter()
-    session, _ = synthesize_session(path, params, progress=progress, overwrite=True)
+    from workbench.synth.generate import INCOMPLETE
+
+    session, _ = synthesize_session(path, params, progress=progress, overwrite=True, finish=False)
     record_synth(session, params)
     session.meta.update(meta or {})
     session.meta[key] = recipe
+    session.meta.pop(INCOMPLETE, None)  # finished with the recipe recorded: one save
     session.save()
     return session, round(time.perf_counter() - t0, 2)
 
@@ -86,10 +89,11 @@ def _kept(path: Path, key: str, recipe: dict, log, label: str):
         except Exception as e:  # noqa: BLE001 - a damaged kept session is made again, and said so
             log(f"[{label}] {path} cannot be reused ({e}); synthesising again")
         else:
-            if key not in session.meta and session.meta.get(INCOMPLETE):
-                # the generator writes session.json before it renders and clears the flag
-                # only at its end: this synthesis was interrupted (Ctrl-C). A finished one
-                # without a 'synth' stage (made by synthesize_session itself) is not this.
+            if session.meta.get(INCOMPLETE):
+                # the generator writes session.json before it renders; the flag is cleared
+                # in the save that records the recipe: this synthesis was interrupted
+                # (Ctrl-C), whether or not it got as far as meta[key]. A finished one without
+                # a 'synth' stage (made by synthesize_session itself) is not this.
                 log(f"[{label}] {path} holds an interrupted synthesis (meta '{INCOMPLETE}' still set); "
                     "synthesising again")
                 return None

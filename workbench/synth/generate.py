@@ -312,7 +312,7 @@ def _motion_blur(img: np.ndarray, length: float, angle: float) -> np.ndarray:
 
 
 def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), progress: bool = True,
-                       overwrite: bool = False):
+                       overwrite: bool = False, finish: bool = True):
     """Synthesise a scene and write it as a session folder.
 
     The worker processes start as soon as the scene, the true rig and the pitch texture
@@ -330,6 +330,11 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
         Show a progress bar over frames.
     overwrite : bool
         Replace an existing session at ``out``.
+    finish : bool
+        Clear the session's ``meta[INCOMPLETE]`` flag (set while it is made) and save at the
+        end. False leaves both to the caller, who records more first
+        (:func:`~workbench.synth.cached.synthesize_cached`): a Ctrl-C before the caller's
+        save then leaves the flag, so the folder reads as an interrupted synthesis.
 
     Returns
     -------
@@ -495,8 +500,9 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
     timings["render_s"] = time.perf_counter() - t_render
-    session.meta.pop(INCOMPLETE, None)
-    session.save()
+    if finish:
+        session.meta.pop(INCOMPLETE, None)
+        session.save()
     timings["total_s"] = time.perf_counter() - t0
     return session, timings
 

@@ -222,11 +222,13 @@ def _index_image(h: int, w: int) -> np.ndarray:
     an RGBA image of that size (the same OpenCV kernel), so the warped indices say which
     pixel of the source the warp of any such image takes at each place."""
     key = (h, w)
-    if key not in _INDEX_IMAGES:
+    image = _INDEX_IMAGES.get(key)      # one lookup: another thread may clear the cache between two
+    if image is None:
+        image = np.arange(h * w, dtype=np.uint32).view(np.uint8).reshape(h, w, 4)
         if len(_INDEX_IMAGES) > 2:
             _INDEX_IMAGES.clear()
-        _INDEX_IMAGES[key] = np.arange(h * w, dtype=np.uint32).view(np.uint8).reshape(h, w, 4)
-    return _INDEX_IMAGES[key]
+        _INDEX_IMAGES[key] = image
+    return image
 
 
 _NO_INDEX = np.uint32(0xFFFFFFFF)   # the index warp's border: outside the plate frame
