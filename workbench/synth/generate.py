@@ -33,6 +33,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -77,13 +78,15 @@ class SynthParams:
     workers: int | None = None
     footage_codec: str = "mjpeg"       # workbench.session.video.CODECS: "ffv1" is lossless (experiments)
 
+    #: field -> the value records made before it imply: :func:`~workbench.records.record_doc` leaves it out then
+    RECORDED_WHEN_SET: ClassVar[dict] = {"footage_codec": "mjpeg"}
+
     def __post_init__(self):
         from workbench.errors import check_range
         from workbench.session.video import CODECS
 
         check_range("SynthParams", "rgb_noise", self.rgb_noise, lo=0)
-        if self.footage_codec not in CODECS:
-            raise ValueError(f"SynthParams.footage_codec must be one of {sorted(CODECS)}, not {self.footage_codec!r}")
+        check_range("SynthParams", "footage_codec", self.footage_codec, choices=sorted(CODECS))
         if self.workers is not None:
             check_range("SynthParams", "workers", self.workers, lo=1, integer=True)
 
@@ -309,7 +312,7 @@ def _motion_blur(img: np.ndarray, length: float, angle: float) -> np.ndarray:
 
 
 def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), progress: bool = True,
-                       overwrite: bool = False):
+                       overwrite: bool = False, finish: bool = True):
     """Synthesise a scene and write it as a session folder.
 
     The worker processes start as soon as the scene, the true rig and the pitch texture
@@ -327,6 +330,11 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
         Show a progress bar over frames.
     overwrite : bool
         Replace an existing session at ``out``.
+    finish : bool
+        Clear the session's ``meta[INCOMPLETE]`` flag (set while it is made) and save at the
+        end. False leaves both to the caller, who records more first
+        (:func:`~workbench.synth.cached.synthesize_cached`): a Ctrl-C before the caller's
+        save then leaves the flag, so the folder reads as an interrupted synthesis.
 
     Returns
     -------
@@ -492,8 +500,9 @@ def synthesize_session(out: str | Path, params: SynthParams = SynthParams(), pro
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
     timings["render_s"] = time.perf_counter() - t_render
-    session.meta.pop(INCOMPLETE, None)
-    session.save()
+    if finish:
+        session.meta.pop(INCOMPLETE, None)
+        session.save()
     timings["total_s"] = time.perf_counter() - t0
     return session, timings
 
