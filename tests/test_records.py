@@ -48,12 +48,15 @@ def test_the_records_of_before_the_late_fields_stay_current(tiny_session):
     old["exclude"] = list(old["exclude"])
     s = open_session(tiny_session(frames=2, footage=False, copy=True))
     s.record_stage("reconstruct", old, inputs=["mattes"])
-    then = ReconstructParams(cvh=CVHParams(fault_min_frames=1))
+    then = ReconstructParams(cvh=CVHParams(fault_min_frames=1), keyed_overrule=False)
     assert s.stage_current("reconstruct", then.as_dict(), ["mattes"])
-    # a value other than the implied one is recorded: the stage is due (the default
-    # fault_min_frames, 3, changes what is found, so a record of before it is due)
+    # a value other than the implied one is recorded: the stage is due (the defaults,
+    # fault_min_frames 3 and keyed_overrule on, change what is carved and found, so a
+    # record of before them is due)
     assert not s.stage_current("reconstruct", dataclasses.replace(then, keyed_overrule=True).as_dict(), ["mattes"])
+    assert not s.stage_current("reconstruct", dataclasses.replace(then, cvh=CVHParams()).as_dict(), ["mattes"])
     assert not s.stage_current("reconstruct", ReconstructParams().as_dict(), ["mattes"])
+    assert ReconstructParams().as_dict()["keyed_overrule"] is True
     assert ReconstructParams().as_dict()["cvh"]["fault_min_frames"] == 3
     assert record_doc(SynthParams()) == _older(dataclasses.asdict(SynthParams()), "footage_codec")
     assert record_doc(SynthParams(footage_codec="ffv1"))["footage_codec"] == "ffv1"
