@@ -111,8 +111,9 @@ class ReconstructParams:
         On by default: on the demo's keyed mattes it takes the true body kept from 0.933 to
         0.974 (worst body 0.722 -> 0.849) for excess 4.57 -> 5.81 true volumes, with the
         same tracks (0 identity switches, the ball's track) and Table 1 (action+pose 66 /
-        3 / 0 / 69, 98.6 % in-library), for about 1.2 times the reconstruction's CPU time
-        (README, Reconstruction). False: the hull as carved.
+        3 / 0 / 69, 98.6 % in-library), for 1.26 times the CPU of carving a frame (1.4
+        times the whole ``reconstruct`` command's; README, Keying). False: the hull as
+        carved.
     exclude : tuple of str
         The analyst's camera exclusions, ``CAMERA[:START[:STOP]]`` each
         (:func:`~workbench.reconstruct.cvh.parse_exclusion`: ``cam03:10:40`` leaves cam03

@@ -12,9 +12,10 @@ from the wide mattes stays only if the strict mattes of all but ``views`` of the
 keep it (:func:`strict_vetoes`), so a limb one camera's key missed is kept while the band
 of every camera does not fatten every body; :func:`strict_parts` cuts the components down
 to the strict hull, so that the shapes matched are not fattened either.
-:func:`overrule_vetoes` gives back to a hull carved from keyed mattes the voxels that one or
-two cameras veto while every other camera that sees them holds them on its matte (a far
-player's thin leg, a boot on a line, the referee's dark socks, each missed by a camera's key).
+:func:`overrule_vetoes` gives back to the components of a hull carved from keyed mattes the
+voxels next to them that one or two cameras veto while every other camera that sees them holds
+them on its matte (a far player's thin leg, a boot on a line, the referee's dark socks, each
+missed by a camera's key), each attached to the component that reaches it.
 """
 
 from __future__ import annotations
