@@ -464,7 +464,9 @@ def _shape_first(ind: np.ndarray, shape: np.ndarray) -> tuple[np.ndarray, int]:
 
     if len(shape) and ((shape < lo).any() or (shape - lo >= dims).any()):
         raise ValueError("a shape holds voxels outside its component")
-    k, ks = key(ind), np.sort(key(shape))
+    k, ks = key(ind), key(shape)
+    if len(ks) > 1 and not (ks[1:] >= ks[:-1]).all():      # Component.indices come sorted already
+        ks.sort()
     pos = np.minimum(np.searchsorted(ks, k), max(len(ks) - 1, 0))
     mine = ks[pos] == k if len(ks) else np.zeros(len(k), bool)
     if int(mine.sum()) != len(shape):
