@@ -77,15 +77,7 @@ def make_session(folder: str, frames: int, seed: int, codec: str = "mjpeg") -> s
 
 def footage_fourcc(session) -> str | None:
     """The FourCC of the first camera's video ("MJPG", "FFV1", ...), None without videos."""
-    from workbench.session.video import VideoFrames
-
-    if not session.has_video(0):
-        return None
-    reader = VideoFrames(session.footage_file(0))
-    try:
-        return reader.fourcc
-    finally:
-        reader.close()
+    return session.footage_fourcc(0)
 
 
 def _packed(n_frames: int, n_cams: int, H: int, W: int) -> np.ndarray:

@@ -429,6 +429,11 @@ class Session:
         if not self.has_video(c):
             raise KeyError(f"session {self.name!r}: camera {self.camera_names[c]!r} has no footage (no 'frames' "
                            f"array, no {self.camera_names[c]!r} video)")
+        return self._video_reader(c).read(int(t))
+
+    def _video_reader(self, c: int):
+        """The open :class:`~workbench.session.video.VideoFrames` of camera ``c``'s video
+        (opened and its file verified once per product version)."""
         from workbench.session.video import VideoFrames, video_product
 
         readers = self.__dict__.setdefault("_videos", {})
@@ -436,7 +441,15 @@ class Session:
         key = (name, self._products[video_product(name)]["version"])
         if key not in readers:
             readers[key] = VideoFrames(self.footage_file(c), self.n_frames, self.cameras[c].size)  # verified once
-        return readers[key].read(int(t))
+        return readers[key]
+
+    def footage_fourcc(self, camera: int | str) -> str | None:
+        """The FourCC of a camera's video ("MJPG", "FFV1", ...); None when its frames come
+        from the ``frames`` array (what :meth:`frame` reads) or it has no video."""
+        c = self.camera_index(camera)
+        if "frames" in self._arrays or not self.has_video(c):
+            return None
+        return self._video_reader(c).fourcc
 
     def footage_file(self, camera: int | str) -> Path:
         """Path of a camera's video (the ``video_<camera>`` product), its size and checksum

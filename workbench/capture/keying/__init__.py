@@ -49,6 +49,10 @@ technique". This package is that stage, on plain arrays, with OpenCV throughout:
    and board edges do not). The projected pitch markings (:func:`marking_mask`) help
    where they fit the frame (:func:`marking_agreement`). Without a plate (``plate="none"``)
    foreground is the non-grass the grass encloses, minus paint on fitting markings.
+   On 4:2:0 footage (one chroma sample per 2 x 2 pixels) the pixels that are unmixed (a
+   static camera's changed blocks, an operator camera's boundary, :func:`refine_boundary`)
+   have their chroma re-estimated from the full-resolution luma first
+   (:func:`~workbench.capture.keying.chroma.restore_chroma`, ``KeyingParams.restore_chroma``).
 6. **Clean-up** (:func:`clean_matte`): an opening scaled to the players' size in the image
    (none for wide shots), removal of components below an area, filling of small holes.
 

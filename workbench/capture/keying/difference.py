@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from workbench.capture.keying.checks import _check_mask, check_frame
+from workbench.capture.keying.chroma import restore_chroma
 from workbench.capture.keying.cleaning import _reach_mask
 from workbench.capture.keying.params import KeyingParams
 from workbench.capture.keying.plates import BackgroundPlate
@@ -121,7 +122,7 @@ def unmix_key(frame: np.ndarray, plate: np.ndarray, params: KeyingParams = Keyin
 
 
 def _pack(boxes, gap: int = 4, width: int = 2048):
-    """Shelf packing of boxes (x0, y0, x1, y1) into a mosaic: (offsets (N, 2) x, y; mosaic (h, w))."""
+    """Shelf packing of boxes (x0, y0, x1, y1) into a mosaic: (offsets (N, 2) x, y, even; mosaic (h, w))."""
     order = sorted(range(len(boxes)), key=lambda i: -(boxes[i][3] - boxes[i][1]))
     offs = np.zeros((len(boxes), 2), int)
     x = y = shelf = 0
@@ -130,9 +131,11 @@ def _pack(boxes, gap: int = 4, width: int = 2048):
         bw, bh = boxes[i][2] - boxes[i][0], boxes[i][3] - boxes[i][1]
         if x > 0 and x + bw > width:
             y += shelf + gap
+            y += y % 2
             x = shelf = 0
         offs[i] = (x, y)
         x += bw + gap
+        x += x % 2
         wmax = max(wmax, x)
         shelf = max(shelf, bh)
     return offs, (y + shelf, max(wmax - gap, 1))
@@ -145,8 +148,12 @@ def plate_difference_key(frame: np.ndarray, plate: BackgroundPlate, params: Keyi
     The frame and the plate are reduced by ``roi_scale``; blocks that differ by more than
     ``roi_diff`` in any channel (inside ``region``), grown by one block, are the
     candidates, and :func:`unmix_key` runs at full size on the bounding box of each group
-    of them. Players cover a few per cent of a broadcast frame, so most of it is never
-    looked at twice.
+    of them. With ``restore_chroma`` ``"on"`` it runs a second time on the boxes' chroma
+    re-estimated from their luma (:func:`~workbench.capture.keying.chroma.restore_chroma`),
+    and a pixel is foreground when either key keeps it: the restored chroma finds limb
+    pixels that the 2 x 2 block's chroma hid, and no pixel the decoded chroma keeps is lost
+    (the conservative hull is carved by every miss). Players cover a few per cent of a
+    broadcast frame, so most of it is never looked at twice.
 
     Parameters
     ----------
@@ -183,7 +190,8 @@ def plate_difference_key(frame: np.ndarray, plate: BackgroundPlate, params: Keyi
         return out
     chg = cv2.dilate(chg, np.ones((3, 3), np.uint8))
     n, lab, st, _ = cv2.connectedComponentsWithStats(chg, connectivity=8)
-    boxes = [(x * s, y * s, min((x + w) * s, W), min((y + h) * s, H)) for x, y, w, h in st[1:, :4]]
+    # from even coordinates to even offsets: the mosaic keeps the codec's 2 x 2 chroma blocks
+    boxes = [(x * s // 2 * 2, y * s // 2 * 2, min((x + w) * s, W), min((y + h) * s, H)) for x, y, w, h in st[1:, :4]]
     # one call of unmix_key on a mosaic of the candidate boxes (gaps of plate = frame)
     offs, (mh, mw) = _pack(boxes)
     fm = np.zeros((mh, mw, 3), np.uint8)
@@ -192,6 +200,9 @@ def plate_difference_key(frame: np.ndarray, plate: BackgroundPlate, params: Keyi
         fm[oy:oy + y1 - y0, ox:ox + x1 - x0] = frame[y0:y1, x0:x1]
         pm[oy:oy + y1 - y0, ox:ox + x1 - x0] = plate.image[y0:y1, x0:x1]
     mm = unmix_key(fm, pm, params)
+    if params.restore_chroma == "on":
+        # foreground by either chroma (the decoded, or restored from the luma)
+        mm |= unmix_key(restore_chroma(fm, eps=params.restore_chroma_eps), pm, params)
     for (x0, y0, x1, y1), (ox, oy) in zip(boxes, offs):
         out[y0:y1, x0:x1] |= mm[oy:oy + y1 - y0, ox:ox + x1 - x0]
     if region is not None:

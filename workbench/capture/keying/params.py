@@ -216,6 +216,22 @@ class KeyingParams:
         Operator cameras (``operator_key="rules"``): pixels within this distance of the
         matte's boundary are decided again by unmixing against the warped plate
         (:func:`~workbench.capture.keying.frame.refine_boundary`); 0: off.
+    restore_chroma : {"auto", "on", "off"}
+        ``"on"``: decide boundary pixels on chroma re-estimated at full resolution from the
+        luma (:func:`~workbench.capture.keying.chroma.restore_chroma`). 4:2:0 footage
+        (Motion-JPEG, broadcast) holds one chroma sample per 2 x 2 pixels, so a far player's
+        limb one or two pixels wide has the grass's chroma mixed into his. Applied to what
+        the static key unmixes (the changed blocks) and to an operator camera's refined band
+        (:func:`~workbench.capture.keying.frame.refine_boundary`). ``"off"``: the decoded
+        chroma. ``"auto"`` (the default): :func:`~workbench.capture.keying.session.iter_keyed`
+        turns it on for a camera whose footage is a video in a lossy codec (not FFV1) and
+        off for lossless footage (FFV1, a ``frames`` array), which it would blur; a frame
+        keyed alone (:func:`~workbench.capture.keying.frame.key_frame`) with ``"auto"`` is
+        not restored. Measured on the demo scene (README, Keying).
+    restore_chroma_eps : float
+        The ridge of that fit, squared grey levels: in a 3 x 3 window whose luma varies by
+        less than about its square root the chroma stays about the decoded chroma's mean.
+        On the demo's static cameras 4 / 16 / 64 gave IoU 0.805 / 0.804 / 0.802.
     """
 
     chroma_sigma: float = 5.0
@@ -268,12 +284,14 @@ class KeyingParams:
     unsure_px: int = 0
     unsure_diff: float = 8.0
     unsure_shadow_ratio: float = 0.0
+    restore_chroma: str = "auto"
+    restore_chroma_eps: float = 16.0
 
     def __post_init__(self):
         if self.floor not in FLOORS:
             raise DataError("KeyingParams", f"floor must be one of {', '.join(FLOORS)}, got {self.floor!r}")
         for name in ("chroma_sigma", "core_diff", "min_diff", "shadow_residual", "shadow_chroma", "roi_diff",
-                     "shadow_min_ratio", "unsure_shadow_ratio"):
+                     "shadow_min_ratio", "unsure_shadow_ratio", "restore_chroma_eps"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                 raise DataError("KeyingParams", f"{name} must be a finite number >= 0, got {v!r}")
@@ -295,6 +313,8 @@ class KeyingParams:
             raise DataError("KeyingParams", f"unsure_diff must be a finite number >= 0, got {self.unsure_diff!r}")
         if not (isinstance(self.keep_near_px, (int, np.integer)) and 0 <= self.keep_near_px <= 16):
             raise DataError("KeyingParams", f"keep_near_px must be an integer in 0..16, got {self.keep_near_px!r}")
+        if self.restore_chroma not in ("auto", "on", "off"):
+            raise DataError("KeyingParams", f"restore_chroma must be 'auto', 'on' or 'off', got {self.restore_chroma!r}")
         if not (isinstance(self.stood_area, (int, float)) and self.stood_area >= 0):
             raise DataError("KeyingParams", f"stood_area must be >= 0, got {self.stood_area!r}")
 

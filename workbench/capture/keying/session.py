@@ -98,6 +98,21 @@ def _frames_in_order(session, c: int, wanted: Iterable[int]) -> Iterator[tuple[i
             t = nxt
 
 
+LOSSLESS_FOURCC = ("FFV1",)
+"""Video codecs (FourCC) whose footage keeps full-resolution chroma: ``KeyingParams.restore_chroma``
+``"auto"`` leaves them as decoded."""
+
+
+def _chroma_for(session, c: int, params: KeyingParams) -> KeyingParams:
+    """``params`` with ``restore_chroma`` ``"auto"`` resolved for camera ``c``: ``"on"`` when its
+    footage is a video in a lossy codec (4:2:0 chroma), ``"off"`` for lossless footage."""
+    if params.restore_chroma != "auto":
+        return params
+    fourcc = session.footage_fourcc(c)
+    on = fourcc is not None and fourcc.upper() not in LOSSLESS_FOURCC
+    return dataclasses.replace(params, restore_chroma="on" if on else "off")
+
+
 def iter_keyed(session, cameras=None, frames=None, params: KeyingParams = KeyingParams(), plate: str = "auto",
                progress: bool = False, timings: dict | None = None, levels: bool = False
                ) -> Iterator[tuple[int, int, np.ndarray]]:
@@ -169,10 +184,11 @@ def iter_keyed(session, cameras=None, frames=None, params: KeyingParams = Keying
     try:
         for c in cams:
             seq = session.cameras[c]
+            p_c = _chroma_for(session, c, params)
             if seq.kind == "static":
-                gen = _key_static(session, c, sel, params, plate, tm, levels)
+                gen = _key_static(session, c, sel, p_c, plate, tm, levels)
             else:
-                gen = _key_operator(session, c, sel, params, plate, tm, levels)
+                gen = _key_operator(session, c, sel, p_c, plate, tm, levels)
             for t, m in gen:
                 bar.update(1)
                 tm["frames"] += 1
