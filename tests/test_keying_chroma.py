@@ -1,7 +1,7 @@
 """Chroma at full resolution for 4:2:0 footage (``workbench.capture.keying.chroma``).
 
 The rule of :func:`restore_chroma` on a two-colour edge, its tiles equal to the whole image's
-(:func:`restore_chroma_near`), ``restore_chroma="auto"`` per footage, and a small static scene
+(:func:`restore_chroma_at`), ``restore_chroma="auto"`` per footage, and a small static scene
 of far players (13-25 px tall, legs one or two pixels wide) written as the sessions' footage
 is (Motion-JPEG q92, 4:2:0, through :class:`VideoWriters`) and keyed against its plate: the
 decoded chroma alone finds less of the bodies than the floor, with the restored chroma more.
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from workbench.capture.keying import KeyingParams
-from workbench.capture.keying.chroma import _block_mean, restore_chroma, restore_chroma_near
+from workbench.capture.keying.chroma import _block_mean, restore_chroma, restore_chroma_at
 from workbench.capture.keying.colour import fit_pitch_colour_model
 from workbench.capture.keying.frame import key_frame
 from workbench.capture.keying.plates import BackgroundPlate
@@ -68,6 +68,8 @@ def test_flat_luma_gives_the_decoded_chromas_mean():
 
 
 def test_tiles_are_the_whole_images_values():
+    """:func:`restore_chroma_at` restores only the tiles that hold its pixels, with the whole
+    image's values there, at the image's edges too."""
     rng = np.random.default_rng(3)
     img = np.empty((100, 130, 3), np.uint8)
     img[:] = GRASS
@@ -76,17 +78,12 @@ def test_tiles_are_the_whole_images_values():
         img[y:y + 9, x:x + rng.integers(1, 4)] = rng.integers(0, 256, 3)
     dec = _subsample(np.clip(img + rng.normal(0, 2, img.shape), 0, 255).astype(np.uint8))
     whole = restore_chroma(dec)
-    mask = np.zeros(img.shape[:2], bool)
-    mask[40:45, 60:70] = True
-    mask[95:, 125:] = True                      # a tile cut by the image's edge
-    out, tiles = restore_chroma_near(dec, mask)
-    assert tiles[mask].all() and not tiles.all()
-    inner = tiles.copy()
-    inner[:, -6:] = inner[-6:] = False          # the image's own edge is reflected, not the codec's
-    assert np.array_equal(out[inner], whole[inner])
-    assert np.array_equal(out[~tiles], dec[~tiles])
-    same, none = restore_chroma_near(dec, np.zeros_like(mask))
-    assert same is dec and none is None
+    ys, xs = np.nonzero(np.ones(img.shape[:2], bool))
+    assert np.array_equal(restore_chroma_at(dec, ys, xs), whole[ys, xs])
+    pick = rng.choice(len(ys), 50, replace=False)
+    pick = np.concatenate([pick, [0, len(ys) - 1]])          # the corners
+    assert np.array_equal(restore_chroma_at(dec, ys[pick], xs[pick]), whole[ys[pick], xs[pick]])
+    assert restore_chroma_at(dec, ys[:0], xs[:0]).shape == (0, 3)
 
 
 class _FakeSession:

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["restore_chroma", "restore_chroma_near"]
+__all__ = ["restore_chroma", "restore_chroma_at"]
 
 
 def _block_mean(y: np.ndarray) -> np.ndarray:
@@ -88,21 +88,22 @@ def restore_chroma(rgb: np.ndarray, radius: int = 1, eps: float = 16.0) -> np.nd
     return cv2.cvtColor(ycc, cv2.COLOR_YCrCb2RGB)
 
 
-def restore_chroma_near(frame: np.ndarray, mask: np.ndarray, tile: int = 32, radius: int = 1, eps: float = 16.0
-                        ) -> tuple[np.ndarray, np.ndarray | None]:
-    """:func:`restore_chroma` of the tiles of a frame that hold ``mask`` pixels; the rest as it was.
+def restore_chroma_at(frame: np.ndarray, ys: np.ndarray, xs: np.ndarray, tile: int = 32, radius: int = 1,
+                      eps: float = 16.0) -> np.ndarray:
+    """The colours of :func:`restore_chroma` of a whole frame at some of its pixels.
 
-    Each ``tile`` x ``tile`` tile (from the image origin) holding a pixel of ``mask`` is
-    restored from a crop with a margin of ``2 radius + 2`` pixels (rounded up to even), what
-    the rule reads beyond it, so a tile's pixels are those of restoring the whole frame.
-    The crops are stacked into one image and restored in one call.
+    Only the ``tile`` x ``tile`` tiles (from the image origin) that hold the pixels are
+    restored, each from a crop with a margin of ``2 radius + 2`` pixels (rounded up to
+    even), what the rule reads beyond it (the image's edge reflected, as the whole frame's
+    is), so the colours are those of restoring the whole frame. The crops are stacked into
+    one image and restored in one call; the frame is not copied.
 
     Parameters
     ----------
     frame : ndarray of uint8, shape (H, W, 3)
         RGB, decoded 4:2:0 footage.
-    mask : ndarray of bool, shape (H, W)
-        The pixels whose colour matters (e.g. those that are not grass).
+    ys, xs : ndarray of int, shape (N,)
+        The pixels.
     tile : int
         Tile size, pixels (even).
     radius, eps
@@ -110,35 +111,28 @@ def restore_chroma_near(frame: np.ndarray, mask: np.ndarray, tile: int = 32, rad
 
     Returns
     -------
-    restored : ndarray of uint8, shape (H, W, 3)
-        A copy of ``frame`` with the tiles restored (``frame`` itself when no tile is).
-    tiles : ndarray of bool, shape (H, W), or None
-        The pixels of the restored tiles (None when no tile is).
+    ndarray of uint8, shape (N, 3)
+        RGB.
     """
     import cv2
 
-    H, W = mask.shape
-    th, tw = -(-H // tile), -(-W // tile)
-    occ = cv2.resize(np.ascontiguousarray(mask).view(np.uint8), (tw, th), interpolation=cv2.INTER_AREA) > 0
-    if tile * th != H or tile * tw != W:
-        # INTER_AREA on a size that is not a multiple: find the occupied tiles exactly
-        pad = np.zeros((th * tile, tw * tile), np.uint8)
-        pad[:H, :W] = mask
-        occ = pad.reshape(th, tile, tw, tile).max(axis=(1, 3)) > 0
-    ty, tx = np.nonzero(occ)
-    if not len(ty):
-        return frame, None
+    H, W = frame.shape[:2]
+    ys, xs = np.asarray(ys, np.int64), np.asarray(xs, np.int64)
+    if not len(ys):
+        return np.zeros((0, 3), np.uint8)
+    tw = -(-W // tile)
+    tid = ys // tile * tw + xs // tile
+    idx = np.unique(tid)
     m = 2 * radius + 2
     m += m % 2
     s = tile + 2 * m
-    fp = cv2.copyMakeBorder(np.ascontiguousarray(frame), m, m + tile, m, m + tile, cv2.BORDER_REFLECT)
-    stack = np.empty((len(ty) * s, s, 3), np.uint8)
-    for i, (yy, xx) in enumerate(zip(ty * tile, tx * tile)):
-        stack[i * s:(i + 1) * s] = fp[yy:yy + s, xx:xx + s]
+    stack = np.empty((len(idx) * s, s, 3), np.uint8)
+    for i, (y0, x0) in enumerate(zip(idx // tw * tile - m, idx % tw * tile - m)):
+        ya, yb, xa, xb = max(y0, 0), min(y0 + s, H), max(x0, 0), min(x0 + s, W)
+        crop = frame[ya:yb, xa:xb]
+        if (ya, yb, xa, xb) != (y0, y0 + s, x0, x0 + s):
+            crop = cv2.copyMakeBorder(crop, ya - y0, y0 + s - yb, xa - x0, x0 + s - xb, cv2.BORDER_REFLECT)
+        stack[i * s:(i + 1) * s] = crop
     rest = restore_chroma(stack, radius, eps)
-    out = frame.copy()
-    for i, (yy, xx) in enumerate(zip(ty * tile, tx * tile)):
-        h, w = min(tile, H - yy), min(tile, W - xx)
-        out[yy:yy + h, xx:xx + w] = rest[i * s + m:i * s + m + h, m:m + w]
-    return out, np.repeat(np.repeat(occ, tile, axis=0), tile, axis=1)[:H, :W]
-
+    i = np.searchsorted(idx, tid)
+    return rest[i * s + m + ys % tile, m + xs % tile]

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from workbench.capture.keying.checks import _check_mask, check_frame
-from workbench.capture.keying.chroma import restore_chroma_near
+from workbench.capture.keying.chroma import restore_chroma_at
 from workbench.capture.keying.cleaning import _reach_mask, clean_matte, grass_area
 from workbench.capture.keying.colour import GRASS, PAINT, PitchColourModel
 from workbench.capture.keying.difference import plate_difference_key, unmix_alpha, unsure_band
@@ -271,7 +271,7 @@ def refine_boundary(frame: np.ndarray, matte: np.ndarray, plate: WarpedPlate, pa
     least ``refine_px + 1`` inside the matte; it is foreground when ``alpha`` exceeds
     ``alpha_threshold`` and it differs from ``P`` by ``min_diff``. With ``restore_chroma``
     ``"on"`` the band is decided a second time with ``F`` and ``Fg`` in their chroma
-    re-estimated from the luma (:func:`restore_chroma_near`), and a pixel is foreground when
+    re-estimated from the luma (:func:`restore_chroma_at`), and a pixel is foreground when
     either decision keeps it: the restored chroma finds limb pixels that the 2 x 2 block's
     chroma hid, and no pixel the decoded chroma keeps is lost (the conservative hull is
     carved by every miss). Pixels with no valid
@@ -346,23 +346,26 @@ def refine_boundary(frame: np.ndarray, matte: np.ndarray, plate: WarpedPlate, pa
     centre = np.array([0.0, 128.0, 128.0], np.float32)
     pv = (yc(p_rgb) - centre) * sw
 
-    def decide(img):
-        """(sep, fg) of the band pixels with the colours of ``img``."""
-        fv = (yc(img[ys, xs]) - centre) * sw
-        gv = (yc(img[gy, gx]) - centre) * sw
+    def decide(f_rgb, g_rgb):
+        """(sep, fg) of the band pixels of colours (N, 3), their inner pixels' (N, 3)."""
+        fv = (yc(f_rgb) - centre) * sw
+        gv = (yc(g_rgb) - centre) * sw
         alpha = unmix_alpha(fv, gv, pv)
         dn2 = np.einsum("nk,nk->n", fv - pv, fv - pv)
         # the inner pixel must itself stand out from the plate, else the unmixing is meaningless
         sep = np.einsum("nk,nk->n", gv - pv, gv - pv) > np.float32(params.core_diff ** 2)
         return sep, (alpha > params.alpha_threshold) & (dn2 > np.float32(params.min_diff ** 2))
 
-    sep, fg = decide(frame)
+    sep, fg = decide(frame[ys, xs], frame[gy, gx])
     out = matte.copy()
     out[ys[sep], xs[sep]] = fg[sep]
     if params.restore_chroma == "on":
         # foreground by either chroma (the union of the two refinements): the restored chroma
         # finds limb pixels the block's hid, and nothing the decoded chroma keeps is lost
-        sep, fg = decide(restore_chroma_near(frame, cv2.dilate(m8, k) > 0, eps=params.restore_chroma_eps)[0])
+        n = len(ys)
+        rgb = restore_chroma_at(frame, np.concatenate([ys, gy]), np.concatenate([xs, gx]),
+                                eps=params.restore_chroma_eps)
+        sep, fg = decide(rgb[:n], rgb[n:])
         alt = matte.copy()
         alt[ys[sep], xs[sep]] = fg[sep]
         out |= alt
