@@ -34,34 +34,21 @@ def test_a_finished_session_without_a_synth_stage_is_not_overwritten(tmp_path):
     assert list(open_session(tmp_path / "s").array("analyst_work")[:]) == [1, 2, 3]
 
 
-def test_an_interrupted_synthesis_is_made_again(tmp_path, monkeypatch):
+@pytest.mark.parametrize("where", ["frames", "before the recipe"])
+def test_an_interrupted_synthesis_is_made_again(tmp_path, monkeypatch, where):
+    """Interrupted while rendering the frames, or between the generator's end and the save
+    that records the recipe: the flag stays, and the folder is synthesised again. Before, the
+    generator cleared the flag and saved first, so a folder interrupted in the second place
+    was refused for good ("did not make")."""
+    import workbench.pipeline as pipeline
     import workbench.synth.generate as generate
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt
 
+    module, name = (generate, "render_frame") if where == "frames" else (pipeline, "record_synth")
     with monkeypatch.context() as m:
-        m.setattr(generate, "render_frame", interrupted)
-        with pytest.raises(KeyboardInterrupt):
-            synthesize_cached(tmp_path / "s", PARAMS, "test_recipe", RECIPE)
-    assert json.loads((tmp_path / "s" / "session.json").read_text())["meta"][INCOMPLETE] is True
-    lines = []
-    s, seconds = synthesize_cached(tmp_path / "s", PARAMS, "test_recipe", RECIPE, log=lines.append)
-    assert seconds is not None and any("interrupted synthesis" in ln for ln in lines), lines
-    assert INCOMPLETE not in s.meta and s.meta["test_recipe"] == RECIPE
-
-
-def test_an_interrupt_after_the_frames_but_before_the_recipe_is_made_again(tmp_path, monkeypatch):
-    """A Ctrl-C between the generator's end and the save that records the recipe leaves the
-    flag: the folder is an interrupted synthesis, made again. Before, the generator cleared the
-    flag and saved first, so such a folder was refused for good ("did not make")."""
-    import workbench.pipeline as pipeline
-
-    def interrupted(*a, **k):
-        raise KeyboardInterrupt
-
-    with monkeypatch.context() as m:
-        m.setattr(pipeline, "record_synth", interrupted)
+        m.setattr(module, name, interrupted)
         with pytest.raises(KeyboardInterrupt):
             synthesize_cached(tmp_path / "s", PARAMS, "test_recipe", RECIPE)
     meta = json.loads((tmp_path / "s" / "session.json").read_text())["meta"]

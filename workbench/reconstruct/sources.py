@@ -112,8 +112,9 @@ def keyed_cvh(cvh, source: str, keyed_consensus: bool = True):
 KEYED_OVERRULE = {"views": 2, "on_matte_px": 2.0, "reach_px": 8.0, "attach_m": 0.4}
 
 
-def overrule_vetoes(hull, components, cameras, distances, params, exclude=(), blurred=None, views: int = 2,
-                    on_matte_px: float = 2.0, reach_px: float = 8.0, attach_m: float = 0.4):
+def overrule_vetoes(hull, components, cameras, distances, params, exclude=(), blurred=None,
+                    views: int = KEYED_OVERRULE["views"], on_matte_px: float = KEYED_OVERRULE["on_matte_px"],
+                    reach_px: float = KEYED_OVERRULE["reach_px"], attach_m: float = KEYED_OVERRULE["attach_m"]):
     """The components of a hull carved from keyed mattes, with the vetoes the other cameras' mattes refute given back.
 
     A key misses limbs camera by camera: a far player's legs one or two pixels wide in a
@@ -209,8 +210,9 @@ def overrule_vetoes(hull, components, cameras, distances, params, exclude=(), bl
     return comps, np.concatenate(list(grown.values()) or [np.zeros((0, 3), np.int32)])
 
 
-def refuted_vetoes(cameras, distances, centres: np.ndarray, voxel: float, params, views: int = 2,
-                   on_matte_px: float = 2.0, reach_px: float = 8.0) -> np.ndarray:
+def refuted_vetoes(cameras, distances, centres: np.ndarray, voxel: float, params,
+                   views: int = KEYED_OVERRULE["views"], on_matte_px: float = KEYED_OVERRULE["on_matte_px"],
+                   reach_px: float = KEYED_OVERRULE["reach_px"]) -> np.ndarray:
     """Which voxels :func:`overrule_vetoes` gives back: at most ``views`` cameras veto them,
     each by at most ``reach_px``, and every other seeing camera holds them within ``on_matte_px``.
 
