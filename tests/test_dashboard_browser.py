@@ -527,3 +527,25 @@ def test_split_merge_and_two_undos_on_the_demo_session(browser, tmp_path):
     assert not page.errors, page.errors
     text = log.read_text()
     assert "Traceback" not in text and "KeyError" not in text and "DataError" not in text, text[-3000:]
+
+
+def test_cameras_tab_leaves_a_camera_out_and_takes_it_back(page, url, root):
+    """The Cameras tab in the browser: the camera and frame of the URL, *leave out*, the row
+    shown and kept in the session (the next reconstruct's), *use again*."""
+    from workbench.reconstruct.exclusions import session_exclusions
+    from workbench.session import open_session
+
+    cam = open_session(root / "demo").camera_names[1]
+    _open(page, url, f"?frame=5&camera={cam}", frame=5)
+    page.get_by_text("Cameras", exact=True).click()
+    page.locator(".wb-excl-add button").click()
+    page.wait_for_function("([f]) => eval(f)('table.wb-excl').some(e => e.dataset.count === '1')",
+                           arg=[FIND_ALL_JS], timeout=20000)
+    rows = page.evaluate("([f]) => eval(f)('tr.wb-excl-row').map(e => e.textContent)", [FIND_ALL_JS])
+    assert rows == [f"{cam}:5:6"], rows
+    assert session_exclusions(open_session(root / "demo")) == (f"{cam}:5:6",)
+    page.locator(".wb-excl-remove button").click()
+    page.wait_for_function("([f]) => eval(f)('table.wb-excl').some(e => e.dataset.count === '0')",
+                           arg=[FIND_ALL_JS], timeout=20000)
+    assert session_exclusions(open_session(root / "demo")) == ()
+    assert not page.errors, page.errors

@@ -47,6 +47,7 @@ from workbench.capture.keying_stage import KEYED, KEYED_WIDE, footage_inputs, ke
 from workbench.evaluate.judge import JudgeParams
 from workbench.matching.match import MatchParams
 from workbench.reconstruct.cvh import CVHParams
+from workbench.reconstruct.exclusions import EXCLUSIONS
 from workbench.reconstruct.run import ReconstructParams
 from workbench.reconstruct.sources import carved_array, matte_source, reads_strict
 
@@ -288,11 +289,13 @@ def _always(session, params) -> bool:
 #: The stages, in order: name, function, recorded parameters, inputs, outputs.
 def _reconstruct_inputs(session, params) -> list:
     """The matte source carved and, once ``workbench calibrate`` has replaced the cameras, its
-    ``calibration`` product (a new calibration makes the hull due)."""
+    ``calibration`` product (a new calibration makes the hull due); the analyst's kept camera
+    exclusions (:mod:`~workbench.reconstruct.exclusions`) when there are any."""
     r = params.reconstruct
     src = carved_array(session, r.mattes, r.unsure_band)
     strict = [KEYED] if reads_strict(session, r) else []
-    return [src] + strict + (["calibration"] if session.has("calibration") else [])
+    kept = [EXCLUSIONS] if session.has(EXCLUSIONS) else []      # the dashboard's camera exclusions
+    return [src] + strict + (["calibration"] if session.has("calibration") else []) + kept
 
 
 def _keying_outputs(session, params) -> tuple:

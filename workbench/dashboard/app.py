@@ -74,6 +74,7 @@ class Dashboard:
     def __init__(self, shared, root: SessionRoot | None = None, author: str = "", args: dict | None = None):
         from workbench.dashboard.annotate_view import AnnotateView
         from workbench.dashboard.camera_view import CameraView
+        from workbench.dashboard.exclusions_view import ExclusionsView
         from workbench.dashboard.matching_view import MatchingView
         from workbench.dashboard.model import DashboardModel
         from workbench.dashboard.review import ReviewView
@@ -95,6 +96,7 @@ class Dashboard:
         self.pose = PoseView(m)
         self.matching = MatchingView(m)
         self.tracks = TracksView(m)
+        self.exclusions = ExclusionsView(m)
         self.annotate = AnnotateView(m)
         self.review = ReviewView(m)
         self.keys = KeyListener(width=0, height=0, margin=0)
@@ -125,7 +127,8 @@ class Dashboard:
         left = pn.Column(self.camera.panel, pn.Row(self.scene.panel, self.pose.panel), width=740,
                          css_classes=["wb-left"])
         self.side = pn.Tabs(("Tracks", self.tracks.panel), ("Annotate", self.annotate.panel),
-                            ("Review", self.review.panel), dynamic=False, css_classes=["wb-side-tabs"], width=400)
+                            ("Review", self.review.panel), ("Cameras", self.exclusions.panel), dynamic=False,
+                            css_classes=["wb-side-tabs"], width=400)
         # the review grid draws only while its tab is shown
         self.side.param.watch(lambda e: self.review.set_active(e.new == 2), "active")
         side = pn.Column(self.annotate.table, self.side, pn.layout.Divider(), self.annotate.agree, width=410,

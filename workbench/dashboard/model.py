@@ -693,6 +693,64 @@ class DashboardModel(Observable):
         self.status(what + self._job_note(), "success")
         return what
 
+    # ------------------------------------------------------------------ camera exclusions
+
+    @property
+    def exclusions(self) -> tuple[str, ...]:
+        """The analyst's camera exclusions kept in the session (``CAMERA[:START[:STOP]]`` each,
+        :mod:`~workbench.reconstruct.exclusions`): every later reconstruct leaves them out."""
+        from workbench.reconstruct.exclusions import session_exclusions
+
+        return session_exclusions(self.session)
+
+    def exclude_camera(self, camera: int | str | None = None, start: int | None = None,
+                       stop: int | None = None) -> str:
+        """Leave a camera (default: the one shown) out of frames ``start`` to ``stop - 1`` (None:
+        from the first, to the last) at every later reconstruct; saved in the session at once.
+
+        The hull is not carved again here: the session's reconstruct stage is due
+        (``workbench run SESSION`` carves it with the exclusion, and the cameras the check
+        finds besides).
+
+        Returns
+        -------
+        str
+            The exclusion's spec, as kept.
+
+        Raises
+        ------
+        DataError
+            A frame past the session's end or ``start >= stop`` (nothing is saved).
+        KeyError
+            No such camera.
+        """
+        from workbench.reconstruct.exclusions import set_session_exclusions
+
+        c = self.camera if camera is None else self.session.camera_index(camera)
+        spec = self.session.camera_names[c]
+        if stop is not None:
+            spec += f":{'' if start is None else int(start)}:{int(stop)}"
+        elif start is not None:
+            spec += f":{int(start)}"
+        specs = self.exclusions + (spec,)
+        self.shared.edit(lambda s: set_session_exclusions(s, specs))
+        self._emit("exclusions")
+        self.status(f"{spec} left out of every later reconstruct: carve again with `workbench run "
+                    f"{self.session.path}`", "success")
+        return spec
+
+    def include_camera(self, spec: str) -> str:
+        """Take back a kept exclusion (its spec, as :attr:`exclusions` lists it); saved at once."""
+        from workbench.reconstruct.exclusions import set_session_exclusions
+
+        have = self.exclusions
+        if spec not in have:
+            raise KeyError(f"no exclusion {spec!r}; kept: {', '.join(have) or 'none'}")
+        self.shared.edit(lambda s: set_session_exclusions(s, [e for e in have if e != spec]))
+        self._emit("exclusions")
+        self.status(f"{spec} is used again at the next reconstruct", "success")
+        return spec
+
     @property
     def pending_ids(self) -> set[int]:
         """Tracks waiting for, or in, the background re-match."""

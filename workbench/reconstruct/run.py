@@ -30,6 +30,7 @@ from workbench.reconstruct.cvh import (
     fault_windows,
     parse_exclusion,
 )
+from workbench.reconstruct.exclusions import session_exclusions
 from workbench.reconstruct.hull import Hull
 from workbench.reconstruct.mesh import connected_components
 from workbench.reconstruct.sources import (
@@ -439,6 +440,9 @@ def reconstruct_session(session, params: ReconstructParams = ReconstructParams()
     params = dataclasses.replace(params, mattes=matte_source(session, params.mattes))
     params = with_session_volume(session, params)
     params = dataclasses.replace(params, cvh=keyed_cvh(params.cvh, params.mattes, params.keyed_consensus))
+    kept = [e for e in session_exclusions(session) if e not in params.exclude]   # the dashboard's
+    if kept:
+        params = dataclasses.replace(params, exclude=tuple(params.exclude) + tuple(kept))
     from workbench.reconstruct.budget import check_views
 
     check_views(session, params)                                    # before carving
