@@ -32,18 +32,18 @@ def test_kept_exclusions_are_checked_and_carved(tiny_session, capsys):
         with pytest.raises(DataError, match=EXCLUSIONS):
             set_session_exclusions(s, bad)
     assert not s.has(EXCLUSIONS) and session_exclusions(s) == ()
-    assert main(["reconstruct", str(path), "--json", "--workers", "1", "--mattes", "degraded"]) == 0
-    capsys.readouterr()
-    s = open_session(path)
-    assert current(s)
     assert set_session_exclusions(s, [f"{name}:1:3", f"{name}:1:3"]) == (f"{name}:1:3",)
-    assert not current(open_session(path))
     assert main(["reconstruct", str(path), "--json", "--workers", "1", "--mattes", "degraded"]) == 0
     rep = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert rep["camera_faults"]["analyst"] == [{"camera": name, "start": 1, "stop": 3}]
     frames = open_session(path).json("cvh_frames")
     assert [name in f["excluded"] for f in frames] == [False, True, True, False]
-    # a damaged document names the product, and reconstruct refuses before carving
+    # the stage recorded them as an input: current now, due once they change
+    s = open_session(path)
+    assert current(s)
+    set_session_exclusions(s, [f"{name}:1:2"])
+    assert not current(open_session(path))
+    # a damaged document names the product (reconstruct reads it before it carves)
     s = open_session(path)
     s.put_json(EXCLUSIONS, {"exclude": "cam00"})
     with pytest.raises(DataError, match=EXCLUSIONS):
