@@ -1273,8 +1273,7 @@ class _VerdictCache:
         return self.dist[r][:, pos], self.seen[r][:, pos], self.veto[r][:, pos]
 
 
-def _camera_vetoes(cameras, distances, centres: np.ndarray, voxel: float, tolerance_px: float,
-                   reach_px: float | None = None):
+def _camera_vetoes(cameras, distances, centres: np.ndarray, voxel: float, tolerance_px: float):
     """Each camera's verdict on voxel centres: the CVH test of :func:`conservative_visual_hull`.
 
     Parameters
@@ -1287,8 +1286,6 @@ def _camera_vetoes(cameras, distances, centres: np.ndarray, voxel: float, tolera
     voxel : float
         Voxel edge, metres (its projected radius widens the tolerance).
     tolerance_px : float
-    reach_px : float, optional
-        Also return ``far``: the veto at ``tolerance_px + reach_px`` (the same projections).
 
     Returns
     -------
@@ -1296,16 +1293,13 @@ def _camera_vetoes(cameras, distances, centres: np.ndarray, voxel: float, tolera
         Distance to the nearest foreground pixel (NaN where the camera does not see it).
     seen, veto : (C, M) bool ndarray
         Whether the camera sees the voxel, and whether it would carve it away.
-    far : (C, M) bool ndarray
-        With ``reach_px``: whether it would at the wider tolerance.
     """
     C, M = len(cameras), len(centres)
     seen = np.zeros((C, M), bool)
     veto = np.zeros((C, M), bool)
-    far = None if reach_px is None else np.zeros((C, M), bool)
     dist = np.full((C, M), np.nan, np.float32)
     if M == 0:
-        return (dist, seen, veto) if far is None else (dist, seen, veto, far)
+        return dist, seen, veto
     half = voxel / 2
     X = np.asarray(centres)
     X = X if X.dtype == np.float32 else X.astype(np.float64, copy=False)
@@ -1324,9 +1318,7 @@ def _camera_vetoes(cameras, distances, centres: np.ndarray, voxel: float, tolera
             k += s0
             dist[c, k] = d
             veto[c, k] = d > tolerance_px + f / z[k - s0]
-            if far is not None:
-                far[c, k] = d > (tolerance_px + reach_px) + f / z[k - s0]
-    return (dist, seen, veto) if far is None else (dist, seen, veto, far)
+    return dist, seen, veto
 
 
 def region_consensus(probe: ConsensusProbe, params: CVHParams = CVHParams()) -> tuple[list, dict]:
