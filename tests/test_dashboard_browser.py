@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import statistics
@@ -27,8 +28,53 @@ pytest.importorskip("playwright.sync_api", reason="playwright is not installed (
 
 pytestmark = pytest.mark.browser  # needs Debian's Chromium and playwright; `-m 'not browser'` leaves it out
 
+
+# A tab an earlier test closed while Panel still sent it an update: tornado's "Task exception
+# was never retrieved" for the closed socket. That is the client going away, not a server error.
+CLIENT_GONE = {"tornado.websocket.WebSocketClosedError", "tornado.iostream.StreamClosedError"}
+RAISED = re.compile(r"^([A-Za-z_][\w.]*(?:Error|Exception|Interrupt|Exit))\b")
+
+
+def server_errors(log):
+    """The errors a ``workbench serve`` log shows, a client's closed websocket left out.
+
+    Parameters
+    ----------
+    log : str
+        The server's log.
+
+    Returns
+    -------
+    list of str
+        Each raised exception's line (a traceback's last line) that is not a closed socket's,
+        with the six lines before it, and each other line naming ``KeyError`` or ``DataError``.
+    """
+    lines = log.splitlines()
+    errors = []
+    for i, line in enumerate(lines):
+        m = RAISED.match(line)
+        if m and m.group(1) in CLIENT_GONE:
+            continue
+        if m or "KeyError" in line or "DataError" in line:
+            errors.append("\n".join(lines[max(0, i - 6):i + 1]))
+    return errors
+
 OUT = Path(__file__).resolve().parents[1] / "out" / "dashboard"
 SHOTS = Path("/tmp/dash")          # screenshots at 1280 x 800 and 1920 x 1080, to look at
+
+
+def test_server_errors_leaves_out_only_a_closed_socket():
+    """The log check passes tornado's closed-socket tracebacks and nothing else."""
+    gone = ("Task exception was never retrieved\nfuture: <Task finished exception=WebSocketClosedError()>\n"
+            "Traceback (most recent call last):\n  File \"tornado/websocket.py\", line 1140, in wrapper\n"
+            "tornado.iostream.StreamClosedError: Stream is closed\n\nDuring handling of the above exception,"
+            " another exception occurred:\n\nTraceback (most recent call last):\n  File \"x.py\"\n"
+            "tornado.websocket.WebSocketClosedError\n")
+    assert server_errors(gone) == []
+    for bad in ("KeyError: 'track'", "workbench.errors.DataError: tracks.zarr: bad", "ValueError: x"):
+        found = server_errors(gone + "Traceback (most recent call last):\n  File \"y.py\"\n" + bad + "\n")
+        assert len(found) == 1 and found[0].endswith(bad), found
+    assert server_errors("INFO a DataError shown to the analyst\n")       # a line naming one counts too
 
 
 @pytest.fixture(scope="module")
@@ -232,8 +278,8 @@ def test_merge_updates_track_list_and_matching(page, url, root):
     page.wait_for_function(                       # the status line says it is done, not a stale error
         "(f) => eval(f)('.wb-status-line').some(e => e.dataset.level !== 'danger')", arg=FIND_ALL_JS, timeout=10000)
     assert not page.errors
-    log = (OUT / "server.log").read_text()
-    assert "Traceback" not in log and "KeyError" not in log and "DataError" not in log, log[-3000:]
+    errors = server_errors((OUT / "server.log").read_text())
+    assert not errors, "\n".join(errors)[-3000:]
 
 
 def test_malformed_session_gives_error_page(page, url):
@@ -525,8 +571,8 @@ def test_split_merge_and_two_undos_on_the_demo_session(browser, tmp_path):
             "(f) => eval(f)('.wb-status-line').some(e => e.dataset.level !== 'danger')", arg=FIND_ALL_JS, timeout=10000)
     ctx.close()
     assert not page.errors, page.errors
-    text = log.read_text()
-    assert "Traceback" not in text and "KeyError" not in text and "DataError" not in text, text[-3000:]
+    errors = server_errors(log.read_text())
+    assert not errors, "\n".join(errors)[-3000:]
 
 
 def test_cameras_tab_leaves_a_camera_out_and_takes_it_back(page, url, root):
