@@ -555,6 +555,47 @@ def test_operator_boundary_is_refined_by_unmixing():
         KeyingParams(refine_px=-1)
 
 
+def test_smeared_plate_frames_are_left_out():
+    """An operator camera's plate frames smeared by a fast pan show the touchline as a faint
+    green band (a 4 px line in a 31 px horizontal blur, as a 14 px blur does to a far 1-2 px
+    line): with four of them among six plate frames the line keys as foreground, and
+    :func:`sharp_plate_frames` of their :func:`frame_sharpness` leaves them out.
+
+    Measured (320 x 240, JPEG 92): sharpness of the smeared frames 0.03 of the sharp ones'
+    (8.8 against 300.4); the line keyed over 960 pixels with all six, none with the two
+    sharp ones; the player keyed exactly (IoU 1.0) either way. Floors: 500 pixels, 0.8.
+    """
+    from workbench.capture.keying.registration import _grey_small, frame_sharpness, sharp_plate_frames
+
+    base = _pitch_frame(seed=5)
+    cur = base.copy()
+    cur[100:140, 60:70] = KIT["red"]
+    truth = np.zeros(base.shape[:2], bool)
+    truth[100:140, 60:70] = True
+    kernel = np.full((1, 31), 1 / 31, np.float32)
+    sharp = [_jpeg(base) for _ in range(2)]
+    smeared = [_jpeg(cv2.filter2D(base, -1, np.roll(kernel, k, axis=1))) for k in range(4)]
+    frames = smeared[:1] + sharp + smeared[1:]
+    s = [frame_sharpness(_grey_small(f, 0.25)) for f in frames]
+    keep = sharp_plate_frames(s, KeyingParams().plate_min_sharpness)
+    assert keep == [1, 2]
+    assert max(s[0], *s[3:]) < 0.2 * min(s[1], s[2])
+    assert sharp_plate_frames(s, 0.0) == [0, 1, 2, 3, 4, 5] and sharp_plate_frames([], 0.5) == []
+    assert sharp_plate_frames([s[0], s[3]], 0.5) == [0, 1]          # all smeared: all kept
+    model = fit_pitch_colour_model(sharp[0])
+    cur = _jpeg(cur)
+    line = np.zeros_like(truth)
+    line[:, 148:156] = True
+    eye = [np.eye(3)] * 6
+    everyone = key_frame(cur, model, plate=WarpedPlate(frames, eye, list(range(6))))
+    chosen = key_frame(cur, model, plate=WarpedPlate([frames[i] for i in keep], [eye[i] for i in keep], keep))
+    assert (everyone & line).sum() > 500
+    assert not (chosen & line).any()
+    assert matte_iou(chosen, truth) > 0.8 and matte_iou(everyone & ~line, truth) > 0.8
+    with pytest.raises(DataError, match="plate_min_sharpness"):
+        KeyingParams(plate_min_sharpness=-0.1)
+
+
 def test_unsure_band_covers_what_the_key_missed(standing):
     """The unsure band (:func:`unsure_band`): pixels next to the matte that differ from the
     plate but were keyed background (one-pixel limbs mixed with grass read as shadow, dark

@@ -24,7 +24,9 @@ technique". This package is that stage, on plain arrays, with OpenCV throughout:
    current one by homographies; these are measured from the images
    (:func:`register_homography`, ECC on quarter-size grey frames: the given calibration,
    with its errors and wrong-framing windows, does not enter), and the plate is the frames
-   a second either side, warped (:class:`WarpedPlate`).
+   a second either side, warped (:class:`WarpedPlate`), less those a fast pan smeared
+   (:func:`~workbench.capture.keying.registration.frame_sharpness`: their lines blur into
+   the grass's colour, and a line of the keyed frame would find no paint in them).
 4. **Difference key** (:func:`difference_key`): a shadow-tolerant colour difference against
    the plate (brightness ratio and chromatic residual, after Horprasert et al.), plus a
    match test against the plate's 3 x 3 local range, so neither a shadow over a line nor a

@@ -108,6 +108,14 @@ class KeyingParams:
         to a half fewer iterations).
     min_ecc : float
         Registrations whose ECC correlation is below this are discarded.
+    plate_min_sharpness : float
+        Operator cameras: a plate frame whose sharpness (:func:`~workbench.capture.keying.
+        registration.frame_sharpness`) is below this fraction of the sharpest plate frame
+        of the keyed frame is not used. A camera panning fast smears its frames: their
+        lines and board edges blur into the grass's colour, so a line of the keyed frame
+        finds no paint in them and keys as foreground (on the demo's cam10, frames 20-55
+        are smeared 14 px and made lines key in frame 15). 0: every registered frame is
+        used.
     region_height_m : float
         Height of the volume above the grass (pitch + run-off) whose image is the ground
         region: a person standing on the grass projects inside it.
@@ -259,6 +267,7 @@ class KeyingParams:
     register_scale: float = 0.25
     register_eps: float = 1e-4
     min_ecc: float = 0.8
+    plate_min_sharpness: float = 0.5
     region_height_m: float = 2.5
     region_margin: float = 0.02
     line_tolerance_px: float = 3.0
@@ -291,7 +300,7 @@ class KeyingParams:
         if self.floor not in FLOORS:
             raise DataError("KeyingParams", f"floor must be one of {', '.join(FLOORS)}, got {self.floor!r}")
         for name in ("chroma_sigma", "core_diff", "min_diff", "shadow_residual", "shadow_chroma", "roi_diff",
-                     "shadow_min_ratio", "unsure_shadow_ratio", "restore_chroma_eps"):
+                     "shadow_min_ratio", "unsure_shadow_ratio", "restore_chroma_eps", "plate_min_sharpness"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                 raise DataError("KeyingParams", f"{name} must be a finite number >= 0, got {v!r}")

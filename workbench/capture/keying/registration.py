@@ -18,7 +18,7 @@ from workbench.capture.keying.params import KeyingParams
 from workbench.capture.keying.plates import BackgroundPlate, local_range, repair_plate
 from workbench.errors import DataError
 
-__all__ = ["warped_background", "register_homography", "WarpedPlate", "warped_samples", "plate_bounds"]
+__all__ = ["frame_sharpness", "sharp_plate_frames", "warped_background", "register_homography", "WarpedPlate", "warped_samples", "plate_bounds"]
 
 
 def register_homography(template: np.ndarray, image: np.ndarray, init: np.ndarray | None = None,
@@ -77,6 +77,57 @@ def _grey_small(frame: np.ndarray, scale: float) -> np.ndarray:
 
     g = cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY)
     return cv2.resize(g, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA).astype(np.float32)
+
+
+def frame_sharpness(grey: np.ndarray) -> float:
+    """How sharp a frame is: the variance of its Laplacian (Pech-Pacheco et al. 2000).
+
+    Motion blur and defocus remove the high frequencies the Laplacian responds to: on the
+    demo's operator cameras a frame smeared by 14-28 px along the pan scores 5 to 30 times
+    less than the same camera's sharp frames, while zoom and content change it by less
+    than 2 times within a plate window.
+
+    Parameters
+    ----------
+    grey : ndarray of float32, shape (h, w)
+        A grey frame, e.g. the reduced one ECC registers (``_grey_small``), grey levels.
+
+    Returns
+    -------
+    float
+        Squared grey levels (per squared pixel of ``grey``); comparable between frames of
+        one camera at one scale only.
+    """
+    import cv2
+
+    return float(cv2.Laplacian(np.asarray(grey, np.float32), cv2.CV_32F).var())
+
+
+def sharp_plate_frames(sharpness, min_fraction: float) -> list[int]:
+    """Which plate frames are sharp enough to use: the indices of ``sharpness`` at least
+    ``min_fraction`` of its maximum (all of them when ``min_fraction`` is 0).
+
+    Relative to the sharpest of the keyed frame's own plate frames, so a camera whose every
+    frame is smeared (a long fast pan) keeps them all, and a camera that zooms (which
+    changes the measure by less than 2 times within a plate window) keeps them too.
+
+    Parameters
+    ----------
+    sharpness : sequence of float, length N
+        :func:`frame_sharpness` of each plate frame.
+    min_fraction : float
+        ``KeyingParams.plate_min_sharpness``.
+
+    Returns
+    -------
+    list of int
+        Indices into ``sharpness``, in order.
+    """
+    s = [float(v) for v in sharpness]
+    if not s or min_fraction <= 0:
+        return list(range(len(s)))
+    floor = min_fraction * max(s)
+    return [i for i, v in enumerate(s) if v >= floor]
 
 
 @dataclass
@@ -276,6 +327,8 @@ def _warped_stage1(frame: np.ndarray, ys: np.ndarray, xs: np.ndarray, plate: War
     count = np.zeros(len(pos), np.uint8)      # and their paint count
     flags = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP
     for k in range(n):
+        if not len(live):                     # none settled (cv2.inRange refuses empty input)
+            break
         lo_k, hi_k = plate.bounds[k]
         src = cv2.warpPerspective(_index_image(*lo_k.shape[:2]), np.asarray(plate.homographies[k], np.float64),
                                   (Ww, Hh), flags=flags, borderMode=cv2.BORDER_CONSTANT,

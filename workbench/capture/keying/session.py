@@ -28,8 +28,10 @@ from workbench.capture.keying.registration import (
     _calib_homography,
     _grey_small,
     _register_pair,
+    frame_sharpness,
     plate_bounds,
     register_homography,
+    sharp_plate_frames,
     warped_background,
 )
 from workbench.errors import DataError
@@ -310,6 +312,7 @@ def _key_operator(session, c, sel, params, plate_mode, tm, levels=False):
     hub_full: dict[int, np.ndarray] = {}
     hub_range: dict[int, tuple] = {}
     small: dict[int, np.ndarray] = {}
+    sharp: dict[int, float] = {}        # frame_sharpness of the reduced grey frames
     pending: dict[int, np.ndarray] = {}
     links: dict[tuple, tuple] = {}      # (a, b) -> (H a->b, ecc)
     model = None
@@ -368,6 +371,9 @@ def _key_operator(session, c, sel, params, plate_mode, tm, levels=False):
                     if cch >= params.min_ecc:
                         frames_.append(h)
                         homs.append(Hh @ H_t)
+            # smeared plate frames (a fast pan) show no lines: left out
+            keep = sharp_plate_frames([sharp[h] for h in frames_], params.plate_min_sharpness)
+            frames_, homs = [frames_[i] for i in keep], [homs[i] for i in keep]
             tm["register_s"] += time.perf_counter() - t0
             t0 = time.perf_counter()
             if params.operator_key == "rules":
@@ -398,6 +404,7 @@ def _key_operator(session, c, sel, params, plate_mode, tm, levels=False):
     t_read = time.perf_counter()
     for k, f in _frames_in_order(session, c, wanted):
         small[k] = _grey_small(f, scale)
+        sharp[k] = frame_sharpness(small[k])
         if k in sel_set:
             pending[k] = f
         if use_plate and k in need_hubs:
@@ -411,7 +418,7 @@ def _key_operator(session, c, sel, params, plate_mode, tm, levels=False):
                 break
         # forget what no pending or future frame needs
         lo = min(list(pending) + [x for x in sel if x > k], default=T) - W_ - stride
-        for d in (hub_full, small, hub_range):
+        for d in (hub_full, small, sharp, hub_range):
             for key in [x for x in d if x < lo]:
                 del d[key]
         for key in [x for x in links if x[0] < lo or x[1] < lo]:
