@@ -18,7 +18,8 @@ from workbench.capture.keying.params import KeyingParams
 from workbench.capture.keying.plates import BackgroundPlate, local_range, repair_plate
 from workbench.errors import DataError
 
-__all__ = ["frame_sharpness", "sharp_plate_frames", "warped_background", "register_homography", "WarpedPlate", "warped_samples", "plate_bounds"]
+__all__ = ["frame_sharpness", "sharp_plate_frames", "warped_background", "register_homography", "WarpedPlate",
+           "warped_samples", "plate_bounds"]
 
 
 def register_homography(template: np.ndarray, image: np.ndarray, init: np.ndarray | None = None,
