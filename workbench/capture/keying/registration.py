@@ -258,7 +258,7 @@ def _sample_agreement(cur: np.ndarray, samples: np.ndarray, valid: np.ndarray, l
     import cv2
 
     agree = ~difference_key(cur, samples, params)
-    if lo is not None:              # bounds from plate_bounds: the tolerance is in them
+    if lo is not None and len(cur):  # bounds from plate_bounds: the tolerance is in them (cv2.inRange fails on none)
         c = np.ascontiguousarray(np.broadcast_to(cur, lo.shape)).reshape(-1, 1, 3)
         within = cv2.inRange(c, np.ascontiguousarray(lo).reshape(-1, 1, 3), np.ascontiguousarray(hi).reshape(-1, 1, 3))
         agree |= within.reshape(agree.shape) > 0
