@@ -1,9 +1,12 @@
-"""clean_matte's keep_near_px: a piece the key cut off a player by a pixel stays, a lone speck goes."""
+"""clean_matte's keep_near_px: a piece the key cut off a player by a pixel stays, a lone speck goes;
+keep_supported: what stands on nothing (the crowd above the far boards) goes, a head cut off its
+player stays."""
 
 import numpy as np
+import pytest
 
 from workbench.capture.keying import KeyingParams
-from workbench.capture.keying.cleaning import clean_matte
+from workbench.capture.keying.cleaning import clean_matte, keep_supported
 from workbench.errors import DataError
 
 
@@ -34,3 +37,34 @@ def test_keep_near_px_is_checked():
         assert "keep_near_px" in str(e)
     else:
         raise AssertionError("a negative keep_near_px was accepted")
+
+
+def test_keep_supported_drops_what_stands_on_nothing():
+    """Rows 40 and below are the image of the grass up to the support height: a player's
+    legs reach them, a patch of the crowd 20 rows above does not and goes; the player's head,
+    cut off by two rows, stays with reach 3 and goes with reach 1."""
+    m = np.zeros((80, 100), bool)
+    m[30:60, 10:20] = True          # a player, his feet on the grass
+    m[25:28, 12:18] = True          # his head, two rows above his shoulders
+    m[5:12, 60:75] = True           # crowd keyed above the far boards
+    m[50:58, 80:84] = True          # a second player, wholly on the grass
+    support = np.zeros_like(m)
+    support[40:] = True
+    out = keep_supported(m, support, reach_px=3)
+    assert out[30:60, 10:20].all() and out[50:58, 80:84].all() and out[25:28, 12:18].all()
+    assert not out[5:12, 60:75].any()
+    assert (out & ~m).sum() == 0 and (m & ~out).sum() == 7 * 15
+    short = keep_supported(m, support, reach_px=1)
+    assert not short[25:28, 12:18].any() and short[30:60, 10:20].all()
+    # no support given, or everything supported: the same matte back
+    assert keep_supported(m, None, 3) is m
+    assert keep_supported(m, np.ones_like(m), 3) is m
+    assert not keep_supported(np.zeros_like(m), support, 3).any()
+
+
+@pytest.mark.parametrize("name", ["support_height_m", "support_margin"])
+def test_support_params_are_checked(name):
+    with pytest.raises(DataError, match=name):
+        KeyingParams(**{name: -0.1})
+    with pytest.raises(DataError, match=name):
+        KeyingParams(**{name: float("nan")})

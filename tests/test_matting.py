@@ -319,6 +319,43 @@ def test_ground_region_covers_players_and_not_the_sky(session):
         assert not region[:5].all()
 
 
+def test_a_patch_of_the_crowd_is_dropped_and_no_player(session):
+    """A red patch painted above the far boards of a static camera (inside the ground
+    region, whose 2.5 m reach the heads of far players need, but 8 px or more from the image of the
+    grass below 0.6 m: farther than the reach of 5 px) keys against the plate and stands on nothing: ``support`` drops it
+    (:func:`keep_supported`) and nothing else; every true matte of every camera and frame of
+    the session keeps all its pixels under the same test."""
+    from workbench.capture.keying.cleaning import keep_supported
+    from workbench.capture.keying.session import _region_for, _support_for
+    from workbench.session.recording import session_plate
+
+    p = KeyingParams()
+    for c in range(session.n_cameras):
+        for t in range(session.n_frames):
+            cam = session.cameras[c].at(t)
+            truth = np.asarray(session.matte(t, c, true=True)).astype(bool)
+            assert np.array_equal(keep_supported(truth, _support_for(cam, p), p.support_reach_px(960)), truth)
+    cam = session.cameras[0].at(2)
+    region, support = _region_for(cam, p), _support_for(cam, p)
+    far = region & (cv2.distanceTransform((~support).astype(np.uint8), cv2.DIST_L2, 3) > 12)
+    ys, xs = np.nonzero(cv2.erode(far.astype(np.uint8), np.ones((9, 9), np.uint8)))
+    assert len(ys), "the static camera sees the crowd above the far boards inside its region"
+    y, x = ys[len(ys) // 2], xs[len(xs) // 2]
+    frame = np.array(session.frame(2, 0))
+    frame[y - 4:y + 4, x - 4:x + 4] = KIT["red"]
+    plate = session_plate(session, 0)
+    model = fit_pitch_colour_model(plate, region=region)
+    bp = background_plate([], model, [], image=plate)
+    m0 = key_frame(frame, model, region, plate=bp, params=p)
+    m1 = key_frame(frame, model, region, plate=bp, params=p, support=support)
+    box = np.zeros_like(m0)
+    box[y - 4:y + 4, x - 4:x + 4] = True
+    assert m0[box].mean() > 0.9 and not m1[box].any()
+    assert np.array_equal(m0 & ~box, m1), "only the patch goes"
+    truth = np.asarray(session.matte(2, 0, true=True)).astype(bool)
+    assert m1[truth].mean() > 0.5
+
+
 # ---------------------------------------------------------------------------------------
 # A floor that is not grass, players who stand still, parameters
 
@@ -553,6 +590,70 @@ def test_operator_boundary_is_refined_by_unmixing():
     assert changed.any() and not (changed & ~band).any()
     with pytest.raises(DataError, match="refine_px"):
         KeyingParams(refine_px=-1)
+
+
+def _dark_blob(img, x, y, colour, w=14, h=30, soft=0.6):
+    """A w x h px box of ``colour`` at (x, y), edges mixed over ``soft`` px; its matte."""
+    m = np.zeros(img.shape[:2], np.float32)
+    m[y:y + h, x:x + w] = 1
+    a = cv2.GaussianBlur(m, (0, 0), soft)[..., None]
+    img[:] = np.clip(img * (1 - a) + np.array(colour, np.float32) * a + 0.5, 0, 255).astype(np.uint8)
+    return m > 0.5
+
+
+def test_dark_edges_are_refined_as_mixes(monkeypatch):
+    """The edge of something dark (hair, boots) is a mix of a colour near black and the grass.
+    The unmixing with the background's share free (:func:`unmix_alpha`) can read it as
+    shadowed grass; :func:`refine_boundary` takes the larger alpha of that fit and of the pure
+    mix (:func:`mixing_alpha`).
+
+    Measured (the pan of test_operator_boundary_is_refined_by_unmixing, two 30 x 14 px
+    boxes, JPEG 92): black (22, 22, 22) IoU 0.798 by the rules, 0.758 refined with beta free,
+    0.952 with the larger alpha; dark brown (40, 30, 25) 0.761 / 0.855 / 0.910. Floors 0.93
+    and 0.89, and better than beta free by 0.1 and 0.03.
+    """
+    import workbench.capture.keying.frame as frame_mod
+    from workbench.capture.keying.difference import mixing_alpha, unmix_alpha
+
+    # the two fits on one mixed pixel: a dark colour of the grass's own hue, half covering
+    yc = lambda rgb: ((cv2.cvtColor(np.uint8([[rgb]]), cv2.COLOR_RGB2YCrCb).reshape(3).astype(np.float32)  # noqa: E731
+                       - (0, 128, 128)) * (1, 0.3, 0.3)).astype(np.float32)[None]
+    g, p = np.array((50, 90, 40.0)), np.array(GRASS_LIGHT, float)
+    f = np.round(0.5 * g + 0.5 * p)
+    thr = KeyingParams().alpha_threshold
+    assert unmix_alpha(yc(f), yc(g), yc(p))[0] < thr           # beta free: shadowed grass (0.41)
+    assert abs(mixing_alpha(yc(f), yc(g), yc(p))[0] - 0.5) < 0.03 and 0.5 > thr
+    assert mixing_alpha(yc(p), yc(p), yc(p))[0] == 0.0            # g = p: finite, no foreground
+
+    def scene(colour):
+        base = _pitch_frame(h=240, w=400, seed=4)
+        shifts = (0, 12, 24, 36, 48)
+        frames, truth = [], None
+        for k, sx in enumerate(shifts):
+            f = np.ascontiguousarray(base[:, sx:sx + 320])
+            t = _dark_blob(f, 60 + 30 * k - sx, 100, colour) | _dark_blob(f, 200 + 20 * k - sx, 60, colour)
+            truth = t if truth is None else truth
+            frames.append(_jpeg(f))
+        homs = [np.array([[1.0, 0, -sx], [0, 1.0, 0], [0, 0, 1.0]]) for sx in shifts[1:]]
+        return frames[0], fit_pitch_colour_model(frames[0]), WarpedPlate(frames[1:], homs, [1, 2, 3, 4]), truth
+
+    for colour, floor, gain in (((22, 22, 22), 0.93, 0.1), ((40, 30, 25), 0.89, 0.03)):
+        frame, model, wp, truth = scene(colour)
+        larger = matte_iou(key_frame(frame, model, plate=wp), truth)
+        with monkeypatch.context() as mp:
+            mp.setattr(frame_mod, "mixing_alpha", lambda fv, gv, pv: np.full(len(fv), -np.inf, np.float32))
+            free = matte_iou(key_frame(frame, model, plate=wp), truth)
+        assert larger > floor and larger > free + gain, (colour, larger, free)
+
+
+def test_operator_frame_of_grass_and_lines_keys_nothing():
+    """Nothing but grass and a line in an operator frame and its plate: no candidate is left
+    for the per-sample test, and the matte is empty (at 6121aea cv2.inRange failed on none)."""
+    base = _pitch_frame(h=240, w=400, seed=4)
+    frames = [_jpeg(np.ascontiguousarray(base[:, sx:sx + 320])) for sx in (0, 12, 24)]
+    homs = [np.array([[1.0, 0, -sx], [0, 1.0, 0], [0, 0, 1.0]]) for sx in (12, 24)]
+    m = key_frame(frames[0], fit_pitch_colour_model(frames[0]), plate=WarpedPlate(frames[1:], homs, [1, 2]))
+    assert m.shape == (240, 320) and not m.any()
 
 
 def test_smeared_plate_frames_are_left_out():

@@ -1,4 +1,4 @@
-"""Clean-up of mattes: the area the grass encloses, reach masks, openings, small components and holes.
+"""Clean-up of mattes: the area the grass encloses, reach masks, openings, small components, holes and support.
 
 Part of :mod:`workbench.capture.keying` (paper section 3.1); see its docstring for the method.
 """
@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["grass_area", "clean_matte"]
+__all__ = ["grass_area", "clean_matte", "keep_supported"]
 
 
 def grass_area(grass: np.ndarray, close_px: float = 12.0, scale: int = 4) -> np.ndarray:
@@ -161,3 +161,46 @@ def _clean_crop(sub: np.ndarray, min_area_px: int, max_hole_px: int, keep_near_p
         hole[0] = False                     # label 0: the foreground
         if hole.any():
             sub[hole[lab]] = 1
+
+
+def keep_supported(matte: np.ndarray, support: np.ndarray | None, reach_px: int = 0) -> np.ndarray:
+    """The components of a matte that stand on the ground, and those next to them.
+
+    A person on the pitch has his feet on the grass (or, jumping, a little above it), so
+    every player's component reaches the image of the grass below a small height
+    (``support``: :func:`~workbench.capture.keying.geometry.ground_region` at
+    ``KeyingParams.support_height_m``). A component that does not (8-connected) lies wholly
+    above the far boards in the image: a patch of the crowd or a board's top edge that a
+    registration error of a few pixels keyed. It goes, unless it lies within ``reach_px``
+    (chessboard distance) of a component that stays: a raised arm or a head the key cut
+    off its player belongs to him (the conservative hull is carved by every miss).
+
+    Parameters
+    ----------
+    matte : ndarray of bool, shape (H, W)
+    support : ndarray of bool, shape (H, W), or None
+        The image of the grass up to the support height; None keeps every component.
+    reach_px : int
+        Pixels.
+
+    Returns
+    -------
+    ndarray of bool, shape (H, W)
+        ``matte`` itself when every component stays, else a copy without the others.
+    """
+    import cv2
+
+    if support is None or not matte.any():
+        return matte
+    m8 = np.ascontiguousarray(matte).view(np.uint8)
+    n, lab = cv2.connectedComponents(m8, connectivity=8)
+    keep = np.zeros(n, bool)
+    keep[np.unique(lab[support & matte])] = True
+    keep[0] = False
+    if keep[1:].all():
+        return matte
+    if reach_px > 0 and keep.any():
+        near = cv2.dilate(keep[lab].view(np.uint8), np.ones((2 * reach_px + 1,) * 2, np.uint8)) > 0
+        keep[np.unique(lab[near & matte])] = True
+        keep[0] = False
+    return keep[lab]

@@ -14,7 +14,7 @@ from workbench.capture.keying.params import KeyingParams
 from workbench.capture.keying.plates import BackgroundPlate
 from workbench.errors import DataError
 
-__all__ = ["unmix_alpha", "unmix_key", "plate_difference_key", "difference_key", "unsure_band"]
+__all__ = ["unmix_alpha", "mixing_alpha", "unmix_key", "plate_difference_key", "difference_key", "unsure_band"]
 
 
 def unmix_alpha(fv: np.ndarray, gv: np.ndarray, pv: np.ndarray) -> np.ndarray:
@@ -49,6 +49,29 @@ def unmix_alpha(fv: np.ndarray, gv: np.ndarray, pv: np.ndarray) -> np.ndarray:
     b2 = np.einsum("nk,nk->n", pv, fv)
     det = a11 * a22 - a12 * a12
     return (b1 * a22 - a12 * b2) / np.maximum(det, np.float32(1e-6))
+
+
+def mixing_alpha(fv: np.ndarray, gv: np.ndarray, pv: np.ndarray) -> np.ndarray:
+    """The foreground fraction of each pixel as a pure mix: ``f ~ alpha g + (1 - alpha) p``.
+
+    :func:`unmix_alpha` with the background's share tied to ``1 - alpha`` (no shadow): the
+    projection of ``f - p`` on ``g - p``. Where the foreground is dark (hair, boots), ``g``
+    is short and nearly parallel to ``p`` in the weighted space, and the free ``beta`` of
+    :func:`unmix_alpha` reads the mixed pixel as darkened background (a small ``alpha``);
+    here it stays a mix.
+
+    Parameters
+    ----------
+    fv, gv, pv : ndarray of float32, shape (N, 3)
+        As for :func:`unmix_alpha`.
+
+    Returns
+    -------
+    ndarray of float32, shape (N,)
+        ``alpha``, not clipped; 0 where ``g`` equals ``p`` (a floor of 1e-6 under ``|g - p|^2``).
+    """
+    d = gv - pv
+    return np.einsum("nk,nk->n", fv - pv, d) / np.maximum(np.einsum("nk,nk->n", d, d), np.float32(1e-6))
 
 
 def unmix_key(frame: np.ndarray, plate: np.ndarray, params: KeyingParams = KeyingParams()) -> np.ndarray:

@@ -9,9 +9,9 @@ import numpy as np
 
 from workbench.capture.keying.checks import _check_mask, check_frame
 from workbench.capture.keying.chroma import restore_chroma_at
-from workbench.capture.keying.cleaning import _reach_mask, clean_matte, grass_area
+from workbench.capture.keying.cleaning import _reach_mask, clean_matte, grass_area, keep_supported
 from workbench.capture.keying.colour import GRASS, PAINT, PitchColourModel
-from workbench.capture.keying.difference import plate_difference_key, unmix_alpha, unsure_band
+from workbench.capture.keying.difference import mixing_alpha, plate_difference_key, unmix_alpha, unsure_band
 from workbench.capture.keying.params import KeyingParams
 from workbench.capture.keying.plates import BackgroundPlate
 from workbench.capture.keying.registration import WarpedPlate, _warped_stage1, _warped_stage2
@@ -21,7 +21,8 @@ __all__ = ["key_frame", "refine_boundary"]
 
 def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | None = None,
               plate: BackgroundPlate | WarpedPlate | None = None, markings: np.ndarray | None = None,
-              params: KeyingParams = KeyingParams(), source: str = "frame", details: bool = False):
+              params: KeyingParams = KeyingParams(), source: str = "frame", details: bool = False,
+              support: np.ndarray | None = None):
     """Key one frame: chroma key, difference key against the plate, combination, clean-up.
 
     A static camera's plate (:class:`BackgroundPlate`): :func:`plate_difference_key`
@@ -45,7 +46,10 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
 
     Pixels keyed by the difference alone, and paint-coloured pixels where the warped
     plate showed paint, must survive an opening of radius ``diff_open_px`` of the whole
-    foreground; then :func:`clean_matte`.
+    foreground; then :func:`clean_matte`, and (operator) :func:`refine_boundary`.
+
+    Last, with ``support``, components that do not stand on the ground go
+    (:func:`keep_supported`, within :meth:`KeyingParams.support_reach_px` of one that does).
 
     Parameters
     ----------
@@ -65,6 +69,9 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
         Named in errors.
     details : bool
         Also return the intermediate masks.
+    support : ndarray of bool, shape (H, W), optional
+        The image of the grass up to ``support_height_m`` (:func:`ground_region`); default
+        none: every component stays.
 
     Returns
     -------
@@ -102,6 +109,8 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
         raw = plate_difference_key(frame, plate, params, reg, source)
         matte = clean_matte(raw, params.opening_for(None), params.close_px, params.area_floor(shape),
                             params.hole_ceiling(shape), params.keep_near_px)
+        if support is not None:
+            matte = keep_supported(matte, _check_mask(support, shape, source, "support"), params.support_reach_px(Ww))
         if details:
             img = plate.image
             return matte, {"raw": raw, "trusted": False,
@@ -207,6 +216,8 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
                         params.hole_ceiling(shape))
     if warped and params.refine_px > 0:
         matte = refine_boundary(frame, matte, plate, params) & (region if region is not None else True)
+    if support is not None:
+        matte = keep_supported(matte, _check_mask(support, shape, source, "support"), params.support_reach_px(Ww))
     if details:
         reg = region if region is not None else None
         if settled is None:
@@ -268,8 +279,13 @@ def refine_boundary(frame: np.ndarray, matte: np.ndarray, plate: WarpedPlate, pa
     side) is unmixed as ``F = alpha Fg + beta P`` in YCrCb with the chroma weighted by
     ``unmix_chroma`` (as :func:`unmix_key`): ``P`` the per-channel median of its warped
     plate samples (:func:`warped_samples`), ``Fg`` the colour of the nearest pixel at
-    least ``refine_px + 1`` inside the matte; it is foreground when ``alpha`` exceeds
-    ``alpha_threshold`` and it differs from ``P`` by ``min_diff``. With ``restore_chroma``
+    least ``refine_px + 1`` inside the matte. ``alpha`` is the larger of that fit's
+    (:func:`unmix_alpha`, ``beta`` free) and the pure mix's (:func:`mixing_alpha`,
+    ``beta = 1 - alpha``): with ``beta`` free, the edge of dark hair or a dark boot, a mix
+    of a colour close to black and the grass, reads as shadowed grass (on the demo's six
+    operator cameras, 10 frames each, the larger of the two raises the IoU from 0.867 to
+    0.876). It is foreground when ``alpha`` exceeds ``alpha_threshold`` and it differs
+    from ``P`` by ``min_diff``. With ``restore_chroma``
     ``"on"`` the band is decided a second time with ``F`` and ``Fg`` in their chroma
     re-estimated from the luma (:func:`restore_chroma_at`), and a pixel is foreground when
     either decision keeps it: the restored chroma finds limb pixels that the 2 x 2 block's
@@ -350,7 +366,8 @@ def refine_boundary(frame: np.ndarray, matte: np.ndarray, plate: WarpedPlate, pa
         """(sep, fg) of the band pixels of colours (N, 3), their inner pixels' (N, 3)."""
         fv = (yc(f_rgb) - centre) * sw
         gv = (yc(g_rgb) - centre) * sw
-        alpha = unmix_alpha(fv, gv, pv)
+        # the larger of the two fits: with beta free a dark player's edge reads as shadow
+        alpha = np.maximum(unmix_alpha(fv, gv, pv), mixing_alpha(fv, gv, pv))
         dn2 = np.einsum("nk,nk->n", fv - pv, fv - pv)
         # the inner pixel must itself stand out from the plate, else the unmixing is meaningless
         sep = np.einsum("nk,nk->n", gv - pv, gv - pv) > np.float32(params.core_diff ** 2)

@@ -122,6 +122,18 @@ class KeyingParams:
     region_margin : float
         Extra margin of the ground region, as a fraction of the image width (calibration
         error, wrong framing).
+    support_height_m : float
+        A matte component must reach the image of the grass (pitch + run-off) below this
+        height, metres, or lie within ``support_margin`` of one that does (:func:`~workbench.
+        capture.keying.cleaning.keep_supported`): a person stands on the grass (0.6 m: a
+        jump's feet included); patches of the crowd and board tops above the far boards,
+        keyed by registration errors of a few pixels, do not. On the demo's six operator
+        cameras (10 frames each) they were 8,100 of the 9,000 false pixels farther than
+        8 px from any player; dropping them raised the IoU by 0.018 and lost no true pixel.
+        0: every component stays.
+    support_margin : float
+        Growth of that image and the reach to a supported component, as a fraction of the
+        image width (0.005: 10 px at 1920; a calibration error of a few pixels).
     line_tolerance_px : float
         Half-width added to the projected markings (:func:`marking_mask`), pixels.
     line_chroma : float
@@ -270,6 +282,8 @@ class KeyingParams:
     plate_min_sharpness: float = 0.5
     region_height_m: float = 2.5
     region_margin: float = 0.02
+    support_height_m: float = 0.6
+    support_margin: float = 0.005
     line_tolerance_px: float = 3.0
     line_chroma: float = 0.15
     open_px: int | None = None
@@ -300,7 +314,8 @@ class KeyingParams:
         if self.floor not in FLOORS:
             raise DataError("KeyingParams", f"floor must be one of {', '.join(FLOORS)}, got {self.floor!r}")
         for name in ("chroma_sigma", "core_diff", "min_diff", "shadow_residual", "shadow_chroma", "roi_diff",
-                     "shadow_min_ratio", "unsure_shadow_ratio", "restore_chroma_eps", "plate_min_sharpness"):
+                     "shadow_min_ratio", "unsure_shadow_ratio", "restore_chroma_eps", "plate_min_sharpness",
+                     "support_height_m", "support_margin"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                 raise DataError("KeyingParams", f"{name} must be a finite number >= 0, got {v!r}")
@@ -337,6 +352,10 @@ class KeyingParams:
         if player_px is None or not np.isfinite(player_px):
             return 0
         return int(min(2, player_px // 60))
+
+    def support_reach_px(self, width: int) -> int:
+        """``support_margin`` in pixels for an image ``width`` wide (at least 1)."""
+        return max(1, int(round(self.support_margin * width)))
 
     def area_floor(self, shape) -> int:
         """``min_area_px`` for an image of shape (H, W, ...)."""

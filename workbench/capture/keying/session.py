@@ -203,6 +203,13 @@ def _region_for(cam, params: KeyingParams):
     return ground_region(cam, height_m=params.region_height_m, margin_px=params.region_margin * cam.size[0])
 
 
+def _support_for(cam, params: KeyingParams):
+    """The image of the grass up to ``support_height_m`` (:func:`keep_supported`), or None."""
+    if params.support_height_m <= 0:
+        return None
+    return ground_region(cam, height_m=params.support_height_m, margin_px=params.support_margin * cam.size[0])
+
+
 def _given_plate(session, c: int) -> np.ndarray | None:
     """The session's given plate of camera c (``plate_<camera>``, from ``workbench import``),
     RGB (H, W, 3) uint8, or None (:func:`workbench.session.recording.session_plate`)."""
@@ -259,6 +266,7 @@ def _key_static(session, c, sel, params, plate_mode, tm, levels=False):
     if best is not None and best[1] is not cam:
         cam = best[1]
         region = _region_for(cam, params)
+    support = _support_for(cam, params)
     markings = best[2] if best is not None else marking_mask(cam, tolerance_px=params.line_tolerance_px)
     agree = best[0] if best is not None else float("nan")
     tm.setdefault("calibration_agreement", {})[name] = round(agree, 3) if best is not None else None
@@ -280,7 +288,7 @@ def _key_static(session, c, sel, params, plate_mode, tm, levels=False):
     for t, f in _frames_in_order(session, c, sel):
         t0 = time.perf_counter()
         m = _levels(key_frame(f, model, region, plate=bp, markings=markings, params=params, source=f"{name} frame {t}",
-                              details=levels), levels)
+                              details=levels, support=support), levels)
         tm["key_s"] += time.perf_counter() - t0
         tm.setdefault("key_frame_s", []).append(time.perf_counter() - t0)
         yield t, m
@@ -350,6 +358,7 @@ def _key_operator(session, c, sel, params, plate_mode, tm, levels=False):
         cam = seq.at(t)
         t0 = time.perf_counter()
         region = _region_for(cam, params)
+        support = _support_for(cam, params)
         markings = marking_mask(cam, tolerance_px=params.line_tolerance_px)
         tm["geometry_s"] += time.perf_counter() - t0
         if model is None:
@@ -392,11 +401,11 @@ def _key_operator(session, c, sel, params, plate_mode, tm, levels=False):
             bp = warped_background(f, wp, model, region, markings, p_t, ph, source=f"{name} frame {t}")
             tm["plate_s"] += time.perf_counter() - t0
             t0 = time.perf_counter()
-            m = _levels(key_frame(f, model, region, plate=bp, params=p_t, source=f"{name} frame {t}", details=levels),
-                        levels)
+            m = _levels(key_frame(f, model, region, plate=bp, params=p_t, source=f"{name} frame {t}", details=levels,
+                                  support=support), levels)
         else:
             m = _levels(key_frame(f, model, region, plate=wp, markings=markings, params=p_t, source=f"{name} frame {t}",
-                                  details=levels), levels)
+                                  details=levels, support=support), levels)
         tm["key_s"] += time.perf_counter() - t0
         tm.setdefault("key_frame_s", []).append(time.perf_counter() - t0)
         return m
