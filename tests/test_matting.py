@@ -326,7 +326,7 @@ def test_a_patch_of_the_crowd_is_dropped_and_no_player(session):
     (:func:`keep_supported`) and nothing else; every true matte of every camera and frame of
     the session keeps all its pixels under the same test."""
     from workbench.capture.keying.cleaning import keep_supported
-    from workbench.capture.keying.session import _region_for, _support_for
+    from workbench.capture.keying.session import _region_for
     from workbench.session.recording import session_plate
 
     p = KeyingParams()
@@ -334,9 +334,9 @@ def test_a_patch_of_the_crowd_is_dropped_and_no_player(session):
         for t in range(session.n_frames):
             cam = session.cameras[c].at(t)
             truth = np.asarray(session.matte(t, c, true=True)).astype(bool)
-            assert np.array_equal(keep_supported(truth, _support_for(cam, p), p.support_reach_px(960)), truth)
+            assert np.array_equal(keep_supported(truth, _region_for(cam, p)[1], p.support_reach_px(960)), truth)
     cam = session.cameras[0].at(2)
-    region, support = _region_for(cam, p), _support_for(cam, p)
+    region, support = _region_for(cam, p)
     far = region & (cv2.distanceTransform((~support).astype(np.uint8), cv2.DIST_L2, 3) > 12)
     ys, xs = np.nonzero(cv2.erode(far.astype(np.uint8), np.ones((9, 9), np.uint8)))
     assert len(ys), "the static camera sees the crowd above the far boards inside its region"

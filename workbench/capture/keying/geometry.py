@@ -12,7 +12,8 @@ from workbench.capture.keying.cleaning import grass_area
 from workbench.capture.keying.colour import GRASS, PAINT, PitchColourModel
 from workbench.capture.pitch import Pitch
 
-__all__ = ["ground_region", "marking_mask", "player_height_px", "marking_agreement", "enclosed_paint"]
+__all__ = ["ground_region", "ground_regions", "marking_mask", "player_height_px", "marking_agreement",
+           "enclosed_paint"]
 
 
 def ground_region(camera, pitch=None, height_m: float = 2.5, margin_px: float = 40.0, step_px: int = 8) -> np.ndarray:
@@ -40,6 +41,25 @@ def ground_region(camera, pitch=None, height_m: float = 2.5, margin_px: float = 
     -------
     ndarray of bool, shape (H, W)
     """
+    return ground_regions(camera, [(height_m, margin_px)], pitch, step_px)[0]
+
+
+def ground_regions(camera, volumes, pitch=None, step_px: int = 8) -> list:
+    """:func:`ground_region` for several (height, margin) pairs, the rays cast once.
+
+    Parameters
+    ----------
+    camera : workbench.capture.camera.Camera
+    volumes : sequence of (float, float)
+        ``(height_m, margin_px)`` pairs: metres, pixels.
+    pitch : workbench.capture.pitch.Pitch, optional
+    step_px : int
+
+    Returns
+    -------
+    list of ndarray of bool, shape (H, W)
+        One per pair, in order.
+    """
     import cv2
 
     pitch = pitch or Pitch()
@@ -51,38 +71,42 @@ def ground_region(camera, pitch=None, height_m: float = 2.5, margin_px: float = 
     C = camera.centre
     bx, by = pitch.boards
     down = d[:, 2] < -1e-9
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s_top = np.where(C[2] > height_m, (C[2] - height_m) / -d[:, 2], 0.0)
-        s_bot = C[2] / -d[:, 2]
-    # Liang-Barsky clip of the segment A + s (B - A), s in [0, 1], against the rectangle
-    A = C[:2] + s_top[:, None] * d[:, :2]
-    B = C[:2] + s_bot[:, None] * d[:, :2]
-    D = B - A
-    lo = np.zeros(len(d))
-    hi = np.ones(len(d))
-    inside = down.copy()
-    for k, half in ((0, bx), (1, by)):
-        for sign in (-1.0, 1.0):
-            # constraint: sign * (A + s D) <= half
-            p = sign * D[:, k]
-            q = half - sign * A[:, k]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                r = q / p
-            par = np.abs(p) < 1e-12
-            inside &= ~(par & (q < 0))
-            hi = np.where(~par & (p > 0), np.minimum(hi, r), hi)
-            lo = np.where(~par & (p < 0), np.maximum(lo, r), lo)
-    inside &= lo <= hi
-    coarse = inside.reshape(len(gy), len(gx)).astype(np.uint8)
-    r = int(np.ceil(margin_px / step_px))
-    if r > 0:
-        coarse = cv2.dilate(coarse, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
     # nearest upsampling: grid node (i, j) covers pixels within step/2 of it; the columns
     # first (a gather over the coarse rows), then whole rows copied: a tenth of the time of
     # gathering every pixel
     rows = np.clip(np.round(np.arange(H) / step_px).astype(int), 0, len(gy) - 1)
     cols = np.clip(np.round(np.arange(W) / step_px).astype(int), 0, len(gx) - 1)
-    return coarse[:, cols][rows].view(bool)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_bot = C[2] / -d[:, 2]
+    B = C[:2] + s_bot[:, None] * d[:, :2]
+    out = []
+    for height_m, margin_px in volumes:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s_top = np.where(C[2] > height_m, (C[2] - height_m) / -d[:, 2], 0.0)
+        # Liang-Barsky clip of the segment A + s (B - A), s in [0, 1], against the rectangle
+        A = C[:2] + s_top[:, None] * d[:, :2]
+        D = B - A
+        lo = np.zeros(len(d))
+        hi = np.ones(len(d))
+        inside = down.copy()
+        for k, half in ((0, bx), (1, by)):
+            for sign in (-1.0, 1.0):
+                # constraint: sign * (A + s D) <= half
+                p = sign * D[:, k]
+                q = half - sign * A[:, k]
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    r = q / p
+                par = np.abs(p) < 1e-12
+                inside &= ~(par & (q < 0))
+                hi = np.where(~par & (p > 0), np.minimum(hi, r), hi)
+                lo = np.where(~par & (p < 0), np.maximum(lo, r), lo)
+        inside &= lo <= hi
+        coarse = inside.reshape(len(gy), len(gx)).astype(np.uint8)
+        r = int(np.ceil(margin_px / step_px))
+        if r > 0:
+            coarse = cv2.dilate(coarse, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+        out.append(coarse[:, cols][rows].view(bool))
+    return out
 
 
 def enclosed_paint(frame: np.ndarray, model: PitchColourModel, close_px: float | None = None) -> np.ndarray:

@@ -16,7 +16,7 @@ from workbench.capture.keying.colour import fit_pitch_colour_model
 from workbench.capture.keying.frame import key_frame
 from workbench.capture.keying.geometry import (
     enclosed_paint,
-    ground_region,
+    ground_regions,
     marking_agreement,
     marking_mask,
     player_height_px,
@@ -200,14 +200,14 @@ def iter_keyed(session, cameras=None, frames=None, params: KeyingParams = Keying
 
 
 def _region_for(cam, params: KeyingParams):
-    return ground_region(cam, height_m=params.region_height_m, margin_px=params.region_margin * cam.size[0])
-
-
-def _support_for(cam, params: KeyingParams):
-    """The image of the grass up to ``support_height_m`` (:func:`keep_supported`), or None."""
-    if params.support_height_m <= 0:
-        return None
-    return ground_region(cam, height_m=params.support_height_m, margin_px=params.support_margin * cam.size[0])
+    """The ground region of a calibration (:func:`ground_region`) and the image of the grass
+    up to ``support_height_m`` (:func:`keep_supported`; None when 0), the rays cast once."""
+    W = cam.size[0]
+    vols = [(params.region_height_m, params.region_margin * W)]
+    if params.support_height_m > 0:
+        vols.append((params.support_height_m, params.support_margin * W))
+    out = ground_regions(cam, vols)
+    return out[0], (out[1] if len(out) > 1 else None)
 
 
 def _given_plate(session, c: int) -> np.ndarray | None:
@@ -233,7 +233,7 @@ def _key_static(session, c, sel, params, plate_mode, tm, levels=False):
     ph = player_height_px(cam)
     params = dataclasses.replace(params, open_px=params.opening_for(ph))
     t0 = time.perf_counter()
-    region = _region_for(cam, params)
+    region, support = _region_for(cam, params)
     tm["geometry_s"] += time.perf_counter() - t0
     t0 = time.perf_counter()
     given = _given_plate(session, c) if plate_mode == "auto" else None
@@ -265,8 +265,7 @@ def _key_static(session, c, sel, params, plate_mode, tm, levels=False):
             best = (a, cand, mk)
     if best is not None and best[1] is not cam:
         cam = best[1]
-        region = _region_for(cam, params)
-    support = _support_for(cam, params)
+        region, support = _region_for(cam, params)
     markings = best[2] if best is not None else marking_mask(cam, tolerance_px=params.line_tolerance_px)
     agree = best[0] if best is not None else float("nan")
     tm.setdefault("calibration_agreement", {})[name] = round(agree, 3) if best is not None else None
@@ -357,8 +356,7 @@ def _key_operator(session, c, sel, params, plate_mode, tm, levels=False):
         f = pending.pop(t)
         cam = seq.at(t)
         t0 = time.perf_counter()
-        region = _region_for(cam, params)
-        support = _support_for(cam, params)
+        region, support = _region_for(cam, params)
         markings = marking_mask(cam, tolerance_px=params.line_tolerance_px)
         tm["geometry_s"] += time.perf_counter() - t0
         if model is None:
