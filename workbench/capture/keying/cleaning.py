@@ -193,14 +193,30 @@ def keep_supported(matte: np.ndarray, support: np.ndarray | None, reach_px: int 
     if support is None or not matte.any():
         return matte
     m8 = np.ascontiguousarray(matte).view(np.uint8)
+    # labels without stats: the stats cost seven times the labelling on a full-HD matte
     n, lab = cv2.connectedComponents(m8, connectivity=8)
-    keep = np.zeros(n, bool)
-    keep[np.unique(lab[support & matte])] = True
+    # the matte's pixels only (a few thousand of two million): their labels and support
+    pts = cv2.findNonZero(m8).reshape(-1, 2)
+    ys, xs = pts[:, 1], pts[:, 0]
+    lp = lab[ys, xs]
+    keep = np.bincount(lp[support[ys, xs]], minlength=n) > 0
     keep[0] = False
-    if keep[1:].all():
+    drop = np.nonzero(~keep[1:])[0] + 1
+    if not len(drop):
         return matte
-    if reach_px > 0 and keep.any():
-        near = cv2.dilate(keep[lab].view(np.uint8), np.ones((2 * reach_px + 1,) * 2, np.uint8)) > 0
-        keep[np.unique(lab[near & matte])] = True
-        keep[0] = False
-    return keep[lab]
+    H, W = matte.shape
+    r = max(int(reach_px), 0)
+    out = matte.copy()
+    for k in drop:
+        sel = lp == k
+        ky, kx = ys[sel], xs[sel]
+        if r > 0 and keep.any():
+            # a kept component within reach (chessboard): look in the box grown by reach
+            y0, y1 = max(int(ky.min()) - r, 0), min(int(ky.max()) + r + 1, H)
+            x0, x1 = max(int(kx.min()) - r, 0), min(int(kx.max()) + r + 1, W)
+            sub = lab[y0:y1, x0:x1]
+            grown = cv2.dilate((sub == k).view(np.uint8), np.ones((2 * r + 1,) * 2, np.uint8)) > 0
+            if keep[sub[grown]].any():
+                continue
+        out[ky, kx] = False
+    return out
