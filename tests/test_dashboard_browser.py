@@ -32,11 +32,16 @@ pytestmark = pytest.mark.browser  # needs Debian's Chromium and playwright; `-m 
 # A tab an earlier test closed while Panel still sent it an update: tornado's "Task exception
 # was never retrieved" for the closed socket. That is the client going away, not a server error.
 CLIENT_GONE = {"tornado.websocket.WebSocketClosedError", "tornado.iostream.StreamClosedError"}
-RAISED = re.compile(r"^([A-Za-z_][\w.]*(?:Error|Exception|Interrupt|Exit))\b")
+GROUP_PREFIX = re.compile(r"^\s*\| ")     # the frame of an exception group's sub-traceback
 
 
 def server_errors(log):
     """The errors a ``workbench serve`` log shows, a client's closed websocket left out.
+
+    Every traceback's exception line (the first line after ``Traceback (most recent call
+    last):`` that is not indented, inside an exception group's ``|`` frame too) counts,
+    whatever the exception's name, unless it is one of ``CLIENT_GONE``; so does any other
+    line naming ``KeyError`` or ``DataError``.
 
     Parameters
     ----------
@@ -46,16 +51,22 @@ def server_errors(log):
     Returns
     -------
     list of str
-        Each raised exception's line (a traceback's last line) that is not a closed socket's,
-        with the six lines before it, and each other line naming ``KeyError`` or ``DataError``.
+        Each error's line with the six lines before it.
     """
     lines = log.splitlines()
     errors = []
+    in_tb = False
     for i, line in enumerate(lines):
-        m = RAISED.match(line)
-        if m and m.group(1) in CLIENT_GONE:
+        body = GROUP_PREFIX.sub("", line)
+        if "Traceback (most recent call last):" in line:
+            in_tb = True
             continue
-        if m or "KeyError" in line or "DataError" in line:
+        if in_tb and body and not body[0].isspace():
+            in_tb = False
+            if body.split(":")[0].strip() in CLIENT_GONE:
+                continue
+            errors.append("\n".join(lines[max(0, i - 6):i + 1]))
+        elif "KeyError" in line or "DataError" in line:
             errors.append("\n".join(lines[max(0, i - 6):i + 1]))
     return errors
 
@@ -75,6 +86,15 @@ def test_server_errors_leaves_out_only_a_closed_socket():
         found = server_errors(gone + "Traceback (most recent call last):\n  File \"y.py\"\n" + bad + "\n")
         assert len(found) == 1 and found[0].endswith(bad), found
     assert server_errors("INFO a DataError shown to the analyst\n")       # a line naming one counts too
+    # any exception name counts, and an exception group's sub-traceback (found by review)
+    for bad in ("StopIteration", "ExceptionGroup: two (2 sub-exceptions)"):
+        assert len(server_errors("Traceback (most recent call last):\n  File \"y.py\"\n" + bad + "\n")) == 1
+    group = ("  + Exception Group Traceback (most recent call last):\n  |   File \"z.py\", line 3\n"
+             "  | ExceptionGroup: one (1 sub-exception)\n  +-+---------------- 1 ----------------\n"
+             "    | Traceback (most recent call last):\n    |   File \"z.py\", line 2\n    | ValueError: inner\n"
+             "    +------------------------------------\n")
+    found = server_errors(group)
+    assert len(found) == 2 and found[0].endswith("ExceptionGroup: one (1 sub-exception)") and found[1].endswith("inner")
 
 
 @pytest.fixture(scope="module")

@@ -60,6 +60,39 @@ def test_keep_supported_drops_what_stands_on_nothing():
     assert keep_supported(m, None, 3) is m
     assert keep_supported(m, np.ones_like(m), 3) is m
     assert not keep_supported(np.zeros_like(m), support, 3).any()
+    # read as bool: a 0/255 matte and a 0/1 support give the same
+    same = keep_supported(m.astype(np.uint8) * 255, support.astype(np.uint8), 3)
+    assert same.dtype == bool and np.array_equal(same, out)
+    with pytest.raises(DataError, match="support has shape"):
+        keep_supported(m, support[:40], 3, source="cam07 frame 3")
+    with pytest.raises(DataError, match="matte has shape"):
+        keep_supported(m[None], support, 3)
+
+
+def test_keep_supported_many_pieces_as_few():
+    """Over 32 unsupported pieces the whole image is labelled at once, under 32 piece by
+    piece: the same rule either way. Pieces 2 px from a supported player stay (reach 2),
+    pieces in the sky go."""
+    def scene(n_sky):
+        m = np.zeros((200, 400), bool)
+        support = np.zeros_like(m)
+        support[150:] = True
+        m[100:160, 10:390] = True                # a wall of players on the grass
+        near = [(97, x) for x in range(12, 380, 12)]          # 31 pieces 2 rows above them
+        sky = [(10 + 8 * (k // 40), 10 + 9 * (k % 40)) for k in range(n_sky)]
+        for y, x in near + sky:
+            m[y:y + 2, x:x + 2] = True
+        return m, support, near, sky
+
+    for n_sky in (1, 40):                        # 32 and 71 pieces that stand on nothing
+        m, support, near, sky = scene(n_sky)
+        out = keep_supported(m, support, 2)
+        assert out[100:160, 10:390].all()
+        assert all(out[y:y + 2, x:x + 2].all() for y, x in near)
+        assert not any(out[y:y + 2, x:x + 2].any() for y, x in sky)
+        assert (out & ~m).sum() == 0
+        # reach 1 does not bridge the one-row gap
+        assert not any(keep_supported(m, support, 1)[y:y + 2, x:x + 2].any() for y, x in near)
 
 
 @pytest.mark.parametrize("name", ["support_height_m", "support_margin"])

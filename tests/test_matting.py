@@ -321,7 +321,7 @@ def test_ground_region_covers_players_and_not_the_sky(session):
 
 def test_a_patch_of_the_crowd_is_dropped_and_no_player(session):
     """A red patch painted above the far boards of a static camera (inside the ground
-    region, whose 2.5 m reach the heads of far players need, but 8 px or more from the image of the
+    region, whose 2.5 m reach the heads of far players need, but more than 12 px from the image of the
     grass below 0.6 m: farther than the reach of 5 px) keys against the plate and stands on nothing: ``support`` drops it
     (:func:`keep_supported`) and nothing else; every true matte of every camera and frame of
     the session keeps all its pixels under the same test."""
@@ -646,6 +646,37 @@ def test_dark_edges_are_refined_as_mixes(monkeypatch):
         assert larger > floor and larger > free + gain, (colour, larger, free)
 
 
+def test_a_shadow_next_to_a_bright_kit_stays_background():
+    """The pure mix is used only where it explains the pixel (``mix_residual``): grass in a
+    shadow (x 0.6) at a red player's feet is no mix of red and grass (residual 33), so the
+    shadow-tolerant unmixing decides and the shadow stays background. Ungated, 28 of its
+    pixels keyed at ``refine_px`` 1 (IoU 0.938, against 1.000; found by review). Measured
+    gated: 0 shadow pixels keyed."""
+    import dataclasses
+
+    base = _pitch_frame(h=240, w=400, seed=4)
+    shifts = (0, 12, 24, 36, 48)
+    frames, truth = [], None
+    for k, sx in enumerate(shifts):
+        f = np.ascontiguousarray(base[:, sx:sx + 320])
+        x = 60 + 30 * k - sx
+        _shade(f, 130, 136, x - 4, x + 24, 0.6)                       # his shadow, under his feet
+        t = _dark_blob(f, x, 100, KIT["red"])
+        truth = t if truth is None else truth
+        frames.append(_jpeg(f))
+    homs = [np.array([[1.0, 0, -sx], [0, 1.0, 0], [0, 0, 1.0]]) for sx in shifts[1:]]
+    model, wp = fit_pitch_colour_model(frames[0]), WarpedPlate(frames[1:], homs, [1, 2, 3, 4])
+    shadow = np.zeros_like(truth)
+    shadow[130:136, 56:84] = True
+    shadow &= ~truth
+    m = key_frame(frames[0], model, plate=wp)
+    assert not (m & shadow).any() and matte_iou(m, truth) > 0.95
+    ungated = key_frame(frames[0], model, plate=wp, params=dataclasses.replace(KeyingParams(), mix_residual=1e6))
+    assert (ungated & shadow).sum() > 10, "the scene tests the gate"
+    with pytest.raises(DataError, match="mix_residual"):
+        KeyingParams(mix_residual=-1.0)
+
+
 def test_operator_frame_of_grass_and_lines_keys_nothing():
     """Nothing but grass and a line in an operator frame and its plate: no candidate is left
     for the per-sample test, and the matte is empty (at 6121aea cv2.inRange failed on none)."""
@@ -683,6 +714,11 @@ def test_smeared_plate_frames_are_left_out():
     assert max(s[0], *s[3:]) < 0.2 * min(s[1], s[2])
     assert sharp_plate_frames(s, 0.0) == [0, 1, 2, 3, 4, 5] and sharp_plate_frames([], 0.5) == []
     assert sharp_plate_frames([s[0], s[3]], 0.5) == [0, 1]          # all smeared: all kept
+    assert sharp_plate_frames([float("nan"), 1.0], 0.5) == [1] and sharp_plate_frames([1.0, float("nan")], 0.5) == [0]
+    with pytest.raises(ValueError, match="min_fraction"):
+        sharp_plate_frames(s, float("nan"))
+    with pytest.raises(DataError, match="plate_min_sharpness"):
+        KeyingParams(plate_min_sharpness=3.0)
     model = fit_pitch_colour_model(sharp[0])
     cur = _jpeg(cur)
     line = np.zeros_like(truth)

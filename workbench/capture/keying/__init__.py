@@ -56,13 +56,15 @@ technique". This package is that stage, on plain arrays, with OpenCV throughout:
    have their chroma re-estimated from the full-resolution luma first
    (:func:`~workbench.capture.keying.chroma.restore_chroma`, ``KeyingParams.restore_chroma``).
    An operator camera's boundary pixel takes the larger of two unmixings' alphas, the
-   shadow-tolerant one and the pure mix (:func:`~workbench.capture.keying.difference.mixing_alpha`):
-   the edge of dark hair or a boot would read as shadowed grass by the first alone.
+   shadow-tolerant one and, where it explains the pixel, the pure mix
+   (:func:`~workbench.capture.keying.difference.mixing_alpha`): the edge of dark hair or a
+   boot would read as shadowed grass by the first alone.
 6. **Clean-up** (:func:`clean_matte`): an opening scaled to the players' size in the image
    (none for wide shots), removal of components below an area, filling of small holes;
-   then the components that stand on nothing go (:func:`~workbench.capture.keying.cleaning.
-   keep_supported`): a person's image reaches the image of the grass below
-   ``KeyingParams.support_height_m``, a patch of the crowd over the far boards does not.
+   then the components that stand on nothing go
+   (:func:`~workbench.capture.keying.cleaning.keep_supported`): a person's image reaches
+   the image of the grass below ``KeyingParams.support_height_m``, a patch of the crowd
+   over the far boards does not.
 
 :func:`key_frame` keys one frame; :func:`key_session` keys a session (plates per static
 camera, registration per operator camera) and can store the result as a session array;

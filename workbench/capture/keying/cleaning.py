@@ -7,6 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from workbench.capture.keying.checks import _check_mask
+from workbench.errors import DataError
+
 __all__ = ["grass_area", "clean_matte", "keep_supported"]
 
 
@@ -143,11 +146,9 @@ def _clean_crop(sub: np.ndarray, min_area_px: int, max_hole_px: int, keep_near_p
         small = st[:, cv2.CC_STAT_AREA] < min_area_px
         small[0] = False
         if small.any() and keep_near_px > 0 and n > 1 and not small[1:].all():
-            big = ((~small)[lab] & (lab > 0)).view(np.uint8)
-            near = cv2.dilate(big, np.ones((2 * keep_near_px + 1,) * 2, np.uint8)) > 0
-            back = np.zeros(n, bool)
-            back[np.unique(lab[near & (lab > 0)])] = True
-            small &= ~back
+            big = ~small
+            big[0] = False
+            small &= ~_within_reach(lab, big, keep_near_px)
         if small.any():
             sub[small[lab]] = 0
     if max_hole_px > 0:
@@ -163,7 +164,8 @@ def _clean_crop(sub: np.ndarray, min_area_px: int, max_hole_px: int, keep_near_p
             sub[hole[lab]] = 1
 
 
-def keep_supported(matte: np.ndarray, support: np.ndarray | None, reach_px: int = 0) -> np.ndarray:
+def keep_supported(matte: np.ndarray, support: np.ndarray | None, reach_px: int = 0,
+                   source: str = "matte") -> np.ndarray:
     """The components of a matte that stand on the ground, and those next to them.
 
     A person on the pitch has his feet on the grass (or, jumping, a little above it), so
@@ -177,25 +179,38 @@ def keep_supported(matte: np.ndarray, support: np.ndarray | None, reach_px: int 
 
     Parameters
     ----------
-    matte : ndarray of bool, shape (H, W)
-    support : ndarray of bool, shape (H, W), or None
-        The image of the grass up to the support height; None keeps every component.
+    matte : ndarray, shape (H, W)
+        Read as bool.
+    support : ndarray, shape (H, W), or None
+        The image of the grass up to the support height, read as bool; None keeps every
+        component.
     reach_px : int
         Pixels.
+    source : str
+        Named in errors.
 
     Returns
     -------
     ndarray of bool, shape (H, W)
-        ``matte`` itself when every component stays, else a copy without the others.
+        The (bool) matte itself when every component stays, else a copy without the others.
+
+    Raises
+    ------
+    DataError
+        A matte that is not 2-D, or a support of another shape.
     """
     import cv2
 
+    matte = np.asarray(matte).astype(bool, copy=False)
+    if matte.ndim != 2:
+        raise DataError(source, f"matte has shape {matte.shape}, expected (H, W)")
     if support is None or not matte.any():
         return matte
+    support = _check_mask(support, matte.shape, source, "support")
     m8 = np.ascontiguousarray(matte).view(np.uint8)
     # labels without stats: the stats cost seven times the labelling on a full-HD matte
     n, lab = cv2.connectedComponents(m8, connectivity=8)
-    # the matte's pixels only (a few thousand of two million): their labels and support
+    # the matte's pixels only (a few percent of the image): their labels and support
     pts = cv2.findNonZero(m8).reshape(-1, 2)
     ys, xs = pts[:, 1], pts[:, 0]
     lp = lab[ys, xs]
@@ -204,19 +219,38 @@ def keep_supported(matte: np.ndarray, support: np.ndarray | None, reach_px: int 
     drop = np.nonzero(~keep[1:])[0] + 1
     if not len(drop):
         return matte
-    H, W = matte.shape
     r = max(int(reach_px), 0)
+    if len(drop) > 32:
+        # many small pieces: the whole image at once beats a box per piece
+        if r > 0 and keep.any():
+            keep = _within_reach(lab, keep, r)
+        return keep[lab]
+    # each component's pixels from one sort of the labels
+    order = np.argsort(lp, kind="stable")
+    start = np.searchsorted(lp[order], np.arange(n + 1))
+    H, W = matte.shape
     out = matte.copy()
     for k in drop:
-        sel = lp == k
-        ky, kx = ys[sel], xs[sel]
+        idx = order[start[k]:start[k + 1]]
+        ky, kx = ys[idx], xs[idx]
         if r > 0 and keep.any():
-            # a kept component within reach (chessboard): look in the box grown by reach
+            # a kept component within reach: look in the box grown by reach
             y0, y1 = max(int(ky.min()) - r, 0), min(int(ky.max()) + r + 1, H)
             x0, x1 = max(int(kx.min()) - r, 0), min(int(kx.max()) + r + 1, W)
-            sub = lab[y0:y1, x0:x1]
-            grown = cv2.dilate((sub == k).view(np.uint8), np.ones((2 * r + 1,) * 2, np.uint8)) > 0
-            if keep[sub[grown]].any():
+            if _within_reach(lab[y0:y1, x0:x1], keep, r)[k]:
                 continue
         out[ky, kx] = False
+    return out
+
+
+def _within_reach(lab: np.ndarray, keep: np.ndarray, reach_px: int) -> np.ndarray:
+    """The labels (n,) bool of ``lab`` (a label image or a crop of one) that are kept or lie
+    within ``reach_px`` (chessboard distance) of a kept component's pixel in it; label 0
+    (background) never."""
+    import cv2
+
+    near = cv2.dilate(keep[lab].view(np.uint8), np.ones((2 * reach_px + 1,) * 2, np.uint8)) > 0
+    out = keep.copy()
+    out[np.unique(lab[near])] = True
+    out[0] = False
     return out

@@ -87,7 +87,7 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
     ------
     DataError
         A frame that is not (H, W, 3) uint8 or is all black, or a plate / region /
-        markings of another size.
+        markings / support of another size.
 
     Examples
     --------
@@ -104,13 +104,14 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
     frame = check_frame(frame, source)
     shape = frame.shape[:2]
     Ww = shape[1]
+    sup = _check_mask(support, shape, source, "support") if support is not None else None
+    reach = params.support_reach_px(Ww)
     if isinstance(plate, BackgroundPlate):
         reg = _check_mask(region, shape, source, "region") if region is not None else None
         raw = plate_difference_key(frame, plate, params, reg, source)
         matte = clean_matte(raw, params.opening_for(None), params.close_px, params.area_floor(shape),
                             params.hole_ceiling(shape), params.keep_near_px)
-        if support is not None:
-            matte = keep_supported(matte, _check_mask(support, shape, source, "support"), params.support_reach_px(Ww))
+        matte = keep_supported(matte, sup, reach, source)
         if details:
             img = plate.image
             return matte, {"raw": raw, "trusted": False,
@@ -216,8 +217,7 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
                         params.hole_ceiling(shape))
     if warped and params.refine_px > 0:
         matte = refine_boundary(frame, matte, plate, params) & (region if region is not None else True)
-    if support is not None:
-        matte = keep_supported(matte, _check_mask(support, shape, source, "support"), params.support_reach_px(Ww))
+    matte = keep_supported(matte, sup, reach, source)
     if details:
         reg = region if region is not None else None
         if settled is None:
@@ -279,13 +279,13 @@ def refine_boundary(frame: np.ndarray, matte: np.ndarray, plate: WarpedPlate, pa
     side) is unmixed as ``F = alpha Fg + beta P`` in YCrCb with the chroma weighted by
     ``unmix_chroma`` (as :func:`unmix_key`): ``P`` the per-channel median of its warped
     plate samples (:func:`warped_samples`), ``Fg`` the colour of the nearest pixel at
-    least ``refine_px + 1`` inside the matte. ``alpha`` is the larger of that fit's
-    (:func:`unmix_alpha`, ``beta`` free) and the pure mix's (:func:`mixing_alpha`,
-    ``beta = 1 - alpha``): with ``beta`` free, the edge of dark hair or a dark boot, a mix
-    of a colour close to black and the grass, reads as shadowed grass (on the demo's six
-    operator cameras, 10 frames each, the larger of the two raises the IoU from 0.867 to
-    0.876). It is foreground when ``alpha`` exceeds ``alpha_threshold`` and it differs
-    from ``P`` by ``min_diff``. With ``restore_chroma``
+    least ``refine_px + 1`` inside the matte. ``alpha`` is that fit's (:func:`unmix_alpha`,
+    ``beta`` free), or the pure mix's (:func:`mixing_alpha`, ``beta = 1 - alpha``) where
+    that is larger and the pure mix explains the pixel within ``mix_residual``: with
+    ``beta`` free, the edge of dark hair or a dark boot, a mix of a colour close to black
+    and the grass, reads as shadowed grass; a shadow next to a bright kit is no mix of the
+    two and stays a shadow. It is foreground when ``alpha`` exceeds ``alpha_threshold``
+    and it differs from ``P`` by ``min_diff``. With ``restore_chroma``
     ``"on"`` the band is decided a second time with ``F`` and ``Fg`` in their chroma
     re-estimated from the luma (:func:`restore_chroma_at`), and a pixel is foreground when
     either decision keeps it: the restored chroma finds limb pixels that the 2 x 2 block's
@@ -366,8 +366,14 @@ def refine_boundary(frame: np.ndarray, matte: np.ndarray, plate: WarpedPlate, pa
         """(sep, fg) of the band pixels of colours (N, 3), their inner pixels' (N, 3)."""
         fv = (yc(f_rgb) - centre) * sw
         gv = (yc(g_rgb) - centre) * sw
-        # the larger of the two fits: with beta free a dark player's edge reads as shadow
-        alpha = np.maximum(unmix_alpha(fv, gv, pv), mixing_alpha(fv, gv, pv))
+        # the larger of the two fits where the pure mix explains the pixel: with beta free a
+        # dark player's edge reads as shadow (a shadow next to a bright kit is no such mix)
+        alpha = unmix_alpha(fv, gv, pv)
+        if params.mix_residual > 0:
+            am = mixing_alpha(fv, gv, pv)
+            res = fv - pv - np.clip(am, 0, 1)[:, None] * (gv - pv)
+            fits = np.einsum("nk,nk->n", res, res) < np.float32(params.mix_residual ** 2)
+            alpha = np.where(fits, np.maximum(alpha, am), alpha)
         dn2 = np.einsum("nk,nk->n", fv - pv, fv - pv)
         # the inner pixel must itself stand out from the plate, else the unmixing is meaningless
         sep = np.einsum("nk,nk->n", gv - pv, gv - pv) > np.float32(params.core_diff ** 2)

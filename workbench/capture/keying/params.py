@@ -109,9 +109,10 @@ class KeyingParams:
     min_ecc : float
         Registrations whose ECC correlation is below this are discarded.
     plate_min_sharpness : float
-        Operator cameras: a plate frame whose sharpness (:func:`~workbench.capture.keying.
-        registration.frame_sharpness`) is below this fraction of the sharpest plate frame
-        of the keyed frame is not used. A camera panning fast smears its frames: their
+        Operator cameras: a plate frame whose sharpness
+        (:func:`~workbench.capture.keying.registration.frame_sharpness`) is below this
+        fraction (at most 1) of the sharpest plate frame of the keyed frame is not used.
+        A camera panning fast smears its frames: their
         lines and board edges blur into the grass's colour, so a line of the keyed frame
         finds no paint in them and keys as foreground (on the demo's cam10, frames 20-55
         are smeared 14 px and made lines key in frame 15). 0: every registered frame is
@@ -124,8 +125,8 @@ class KeyingParams:
         error, wrong framing).
     support_height_m : float
         A matte component must reach the image of the grass (pitch + run-off) below this
-        height, metres, or lie within ``support_margin`` of one that does (:func:`~workbench.
-        capture.keying.cleaning.keep_supported`): a person stands on the grass (0.6 m: a
+        height, metres, or lie within ``support_margin`` of one that does
+        (:func:`~workbench.capture.keying.cleaning.keep_supported`): a person stands on the grass (0.6 m: a
         jump's feet included); patches of the crowd and board tops above the far boards,
         keyed by registration errors of a few pixels, do not. On the demo's six operator
         cameras (10 frames each) they were 8,100 of the 9,000 false pixels farther than
@@ -133,7 +134,10 @@ class KeyingParams:
         0: every component stays.
     support_margin : float
         Growth of that image and the reach to a supported component, as a fraction of the
-        image width (0.005: 10 px at 1920; a calibration error of a few pixels).
+        image width (a calibration error of a few pixels). The reach is this in pixels (at
+        least 1: 10 px at 1920); the growth is rounded up to whole steps of the ray grid of
+        :func:`~workbench.capture.keying.geometry.ground_region` (8 px: 9.6 px grows 16 px
+        at 1920, 4.8 px 8 px at 960).
     line_tolerance_px : float
         Half-width added to the projected markings (:func:`marking_mask`), pixels.
     line_chroma : float
@@ -236,6 +240,14 @@ class KeyingParams:
         Operator cameras (``operator_key="rules"``): pixels within this distance of the
         matte's boundary are decided again by unmixing against the warped plate
         (:func:`~workbench.capture.keying.frame.refine_boundary`); 0: off.
+    mix_residual : float
+        Operator boundary pixels: where the pure mix of the inner colour and the plate
+        (:func:`~workbench.capture.keying.difference.mixing_alpha`) explains the pixel within
+        this distance (weighted YCrCb, grey levels), its alpha is used when larger than the
+        shadow-tolerant unmixing's: the edge of dark hair or a boot is such a mix, a shadow
+        next to a bright kit is not (a red kit's shadowed grass at 0.6: residual 33). On the
+        demo's six operator cameras (10 frames each) the IoU is 0.885 without the mix,
+        0.891 with it at 12, 0.895 ungated. 0: off.
     restore_chroma : {"auto", "on", "off"}
         ``"on"``: decide boundary pixels on chroma re-estimated at full resolution from the
         luma (:func:`~workbench.capture.keying.chroma.restore_chroma`). 4:2:0 footage
@@ -304,6 +316,7 @@ class KeyingParams:
     stood_area: float = 0.5
     operator_key: str = "rules"
     refine_px: int = 1
+    mix_residual: float = 12.0
     unsure_px: int = 0
     unsure_diff: float = 8.0
     unsure_shadow_ratio: float = 0.0
@@ -315,12 +328,15 @@ class KeyingParams:
             raise DataError("KeyingParams", f"floor must be one of {', '.join(FLOORS)}, got {self.floor!r}")
         for name in ("chroma_sigma", "core_diff", "min_diff", "shadow_residual", "shadow_chroma", "roi_diff",
                      "shadow_min_ratio", "unsure_shadow_ratio", "restore_chroma_eps", "plate_min_sharpness",
-                     "support_height_m", "support_margin"):
+                     "support_height_m", "support_margin", "mix_residual"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                 raise DataError("KeyingParams", f"{name} must be a finite number >= 0, got {v!r}")
         if not (isinstance(self.unmix_chroma, (int, float)) and 0 <= self.unmix_chroma <= 4):
             raise DataError("KeyingParams", f"unmix_chroma must be in [0, 4], got {self.unmix_chroma!r}")
+        if self.plate_min_sharpness > 1:
+            raise DataError("KeyingParams", f"plate_min_sharpness must be in [0, 1] (a fraction of the sharpest "
+                                            f"plate frame), got {self.plate_min_sharpness!r}")
         if not (isinstance(self.alpha_threshold, (int, float)) and 0 < self.alpha_threshold < 1):
             raise DataError("KeyingParams", f"alpha_threshold must be in (0, 1), got {self.alpha_threshold!r}")
         if not (isinstance(self.roi_scale, (int, np.integer)) and 1 <= self.roi_scale <= 16):

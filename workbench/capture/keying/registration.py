@@ -96,8 +96,8 @@ def frame_sharpness(grey: np.ndarray) -> float:
     Returns
     -------
     float
-        Squared grey levels (per squared pixel of ``grey``); comparable between frames of
-        one camera at one scale only.
+        Grey levels squared per pixel^4 of ``grey`` (the Laplacian is grey levels per
+        pixel^2); comparable between frames of one camera at one scale only.
     """
     import cv2
 
@@ -105,10 +105,11 @@ def frame_sharpness(grey: np.ndarray) -> float:
 
 
 def sharp_plate_frames(sharpness, min_fraction: float) -> list[int]:
-    """Which plate frames are sharp enough to use: the indices of ``sharpness`` at least
-    ``min_fraction`` of its maximum (all of them when ``min_fraction`` is 0).
+    """Which plate frames are sharp enough to use.
 
-    Relative to the sharpest of the keyed frame's own plate frames, so a camera whose every
+    The indices of ``sharpness`` at least ``min_fraction`` of its finite maximum (all of
+    them when ``min_fraction`` is 0; a score that is not finite is never sharp). Relative
+    to the sharpest of the keyed frame's own plate frames, so a camera whose every
     frame is smeared (a long fast pan) keeps them all, and a camera that zooms (which
     changes the measure by less than 2 times within a plate window) keeps them too.
 
@@ -123,12 +124,22 @@ def sharp_plate_frames(sharpness, min_fraction: float) -> list[int]:
     -------
     list of int
         Indices into ``sharpness``, in order.
+
+    Raises
+    ------
+    ValueError
+        ``min_fraction`` not a finite number in [0, 1].
     """
+    if not (np.isfinite(min_fraction) and 0 <= min_fraction <= 1):
+        raise ValueError(f"min_fraction must be a finite number in [0, 1], got {min_fraction!r}")
     s = [float(v) for v in sharpness]
     if not s or min_fraction <= 0:
         return list(range(len(s)))
-    floor = min_fraction * max(s)
-    return [i for i, v in enumerate(s) if v >= floor]
+    finite = [v for v in s if np.isfinite(v)]
+    if not finite:
+        return []
+    floor = min_fraction * max(finite)
+    return [i for i, v in enumerate(s) if np.isfinite(v) and v >= floor]
 
 
 @dataclass
