@@ -203,6 +203,42 @@ def test_mm_and_minus_z(synth, rec, tmp_path, capsys):
     _nothing_written(tmp_path / "mm3")
 
 
+def test_an_origin_far_from_the_players_keys_the_same(synth, rec, tmp_path):
+    """A recording whose world origin is 200 m from its players (calibrated on a corner flag
+    or a checkerboard off to one side): the keying's ground region and support stand on the
+    imported capture volume, not on a pitch centred on the origin (before: the region was
+    empty, and every matte). The static cameras key exactly as with the origin among the
+    players. The operator cameras (3 frames: no plate frames, so colour decides) keep every
+    pixel they keyed there and key the lines too: the pitch markings, which the rules use
+    where they fit, are a pitch-centred frame's and do not fit this one (measured: 374 and
+    3,497 pixels against 374 over frames 0-1)."""
+    from workbench.capture.keying import KeyingParams, key_session
+    from workbench.capture.keying.session import _ground_rect, _region_for
+    from workbench.session.world import transform_camera
+
+    session, _ = synth
+    near, _ = import_recording(rec, tmp_path / "near")
+    for c in session.cameras:
+        write_opencv_calibration(rec / c.name / "calibration.yml",
+                                 transform_camera(c, np.eye(3), np.array([200.0, 0.0, 0.0]), 1.0))
+    far, _ = import_recording(rec, tmp_path / "far")
+    (nx0, nx1), (fx0, fx1) = near.meta["capture_volume"]["region"][0], far.meta["capture_volume"]["region"][0]
+    assert fx0 > 100 and abs((fx0 - nx0) - 200) < 1 and abs((fx1 - nx1) - 200) < 1
+    cam, p = far.cameras[0].at(0), KeyingParams()
+    assert not _region_for(cam, p)[0].any(), "the pitch centred on the origin misses the players"
+    assert _region_for(cam, p, _ground_rect(far))[0].mean() > 0.3
+    for c in range(far.n_cameras):         # the same images of the same volume, 200 m away
+        r_near = _region_for(near.cameras[c].at(0), p, _ground_rect(near))
+        r_far = _region_for(far.cameras[c].at(0), p, _ground_rect(far))
+        assert all(np.array_equal(x, y) for x, y in zip(r_near, r_far, strict=True)) and r_far[1].any()
+    a = key_session(near, frames=[0, 1])
+    b = key_session(far, frames=[0, 1])
+    static = [c for c in range(far.n_cameras) if far.cameras[c].kind == "static"]
+    operator = [c for c in range(far.n_cameras) if far.cameras[c].kind != "static"]
+    assert np.array_equal(a[:, static], b[:, static])
+    assert a[:, operator].sum() > 100 and not (a[:, operator] & ~b[:, operator]).any()
+
+
 def test_moving_camera_per_frame_files(synth, rec, tmp_path):
     session, _ = synth
     op = next(c for c in session.cameras if c.kind == "operator")

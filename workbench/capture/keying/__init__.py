@@ -15,7 +15,8 @@ technique". This package is that stage, on plain arrays, with OpenCV throughout:
    antialiased edges). Classifying is one lookup in a table of all 2^24 RGB colours.
 2. **Chroma key** (:func:`chroma_key`): foreground = not grass, inside the ground region
    (:func:`ground_region`: the image of the grass rectangle and 2.5 m above it, from the
-   given calibration, with a margin).
+   given calibration, with a margin; an imported recording's capture volume instead of the
+   pitch's rectangle when the session has one).
 3. **Background plate**. A static camera: a given plate (``plate_<camera>``, e.g. from
    ``workbench import``) or the per-channel median of frames spread over the sequence
    (:func:`temporal_median`), the players who stood still while it was taken painted over

@@ -11,16 +11,19 @@ from workbench.capture.keying.checks import _check_mask, check_frame
 from workbench.capture.keying.cleaning import grass_area
 from workbench.capture.keying.colour import GRASS, PAINT, PitchColourModel
 from workbench.capture.pitch import Pitch
+from workbench.errors import DataError
 
 __all__ = ["ground_region", "ground_regions", "marking_mask", "player_height_px", "marking_agreement",
            "enclosed_paint"]
 
 
-def ground_region(camera, pitch=None, height_m: float = 2.5, margin_px: float = 40.0, step_px: int = 8) -> np.ndarray:
+def ground_region(camera, pitch=None, height_m: float = 2.5, margin_px: float = 40.0, step_px: int = 8,
+                  rect=None) -> np.ndarray:
     """The image of the volume above the grass: where a person on the pitch or run-off can appear.
 
     A pixel is in the region when its viewing ray, between heights ``height_m`` and 0,
-    passes over the grass rectangle (pitch + run-off, up to the foot of the boards). It is
+    passes over the grass rectangle (pitch + run-off, up to the foot of the boards; or
+    ``rect``, an imported recording's capture volume). It is
     tested on a grid every ``step_px`` pixels (exact rays, so lens distortion and points
     behind the camera need no care), then grown by ``margin_px``. Heads of players on the
     far touchline stand above the boards in the image; they are inside.
@@ -36,15 +39,18 @@ def ground_region(camera, pitch=None, height_m: float = 2.5, margin_px: float = 
         Growth of the region, pixels.
     step_px : int
         Grid step of the ray test, pixels.
+    rect : ((float, float), (float, float)), optional
+        The ground rectangle ``((x0, x1), (y0, y1))``, metres; default the pitch's boards
+        (``pitch.boards``, centred on the origin).
 
     Returns
     -------
     ndarray of bool, shape (H, W)
     """
-    return ground_regions(camera, [(height_m, margin_px)], pitch, step_px)[0]
+    return ground_regions(camera, [(height_m, margin_px)], pitch, step_px, rect)[0]
 
 
-def ground_regions(camera, volumes, pitch=None, step_px: int = 8) -> list:
+def ground_regions(camera, volumes, pitch=None, step_px: int = 8, rect=None) -> list:
     """:func:`ground_region` for several (height, margin) pairs, the rays cast once.
 
     Parameters
@@ -54,6 +60,8 @@ def ground_regions(camera, volumes, pitch=None, step_px: int = 8) -> list:
         ``(height_m, margin_px)`` pairs: metres, pixels.
     pitch : workbench.capture.pitch.Pitch, optional
     step_px : int
+    rect : ((float, float), (float, float)), optional
+        As for :func:`ground_region`.
 
     Returns
     -------
@@ -69,7 +77,14 @@ def ground_regions(camera, volumes, pitch=None, step_px: int = 8) -> list:
     uu, vv = np.meshgrid(gx, gy)
     d = camera.rays(np.stack([uu.ravel(), vv.ravel()], axis=1))
     C = camera.centre
-    bx, by = pitch.boards
+    if rect is None:
+        bx, by = pitch.boards
+        rect = ((-bx, bx), (-by, by))
+    (x0, x1), (y0, y1) = rect
+    if not (np.isfinite([x0, x1, y0, y1]).all() and x0 < x1 and y0 < y1):
+        raise DataError("ground_region", f"the ground rectangle must be finite with x0 < x1 and y0 < y1, got {rect!r}")
+    # sign * coordinate <= bound: x <= x1, -x <= -x0, y <= y1, -y <= -y0
+    bounds = {(0, 1.0): x1, (0, -1.0): -x0, (1, 1.0): y1, (1, -1.0): -y0}
     down = d[:, 2] < -1e-9
     # nearest upsampling: grid node (i, j) covers pixels within step/2 of it; the columns
     # first (a gather over the coarse rows), then whole rows copied: a tenth of the time of
@@ -89,11 +104,11 @@ def ground_regions(camera, volumes, pitch=None, step_px: int = 8) -> list:
         lo = np.zeros(len(d))
         hi = np.ones(len(d))
         inside = down.copy()
-        for k, half in ((0, bx), (1, by)):
+        for k in (0, 1):
             for sign in (-1.0, 1.0):
-                # constraint: sign * (A + s D) <= half
+                # constraint: sign * (A + s D) <= bound
                 p = sign * D[:, k]
-                q = half - sign * A[:, k]
+                q = bounds[k, sign] - sign * A[:, k]
                 with np.errstate(divide="ignore", invalid="ignore"):
                     r = q / p
                 par = np.abs(p) < 1e-12

@@ -120,6 +120,10 @@ def iter_keyed(session, cameras=None, frames=None, params: KeyingParams = Keying
                ) -> Iterator[tuple[int, int, np.ndarray]]:
     """Key a session's footage, one camera after another; yields ``(t, c, matte)``.
 
+    The ground region and the support of every calibration stand on the grass rectangle of
+    the pitch (centred on the origin: a synthetic session), or on an imported recording's
+    capture volume (``meta["capture_volume"]``), whose world origin may be anywhere.
+
     Static cameras: a colour model and a plate from ``plate_frames`` frames spread over
     the sequence; of the distinct calibrations the session gives the camera (a
     wrong-framing window makes two), the one whose projected markings fit the plate
@@ -199,14 +203,27 @@ def iter_keyed(session, cameras=None, frames=None, params: KeyingParams = Keying
         bar.close()
 
 
-def _region_for(cam, params: KeyingParams):
+def _ground_rect(session):
+    """The ground rectangle the keying's regions stand on: an imported recording's capture
+    volume (``meta["capture_volume"]["region"]``, given or inferred by ``workbench import``:
+    its world origin may be anywhere, a corner flag or a checkerboard), else None (the
+    pitch's boards, centred on the origin: a synthetic session)."""
+    vol = (session.meta.get("capture_volume") or {}).get("region")
+    if vol is None:
+        return None
+    (x0, x1), (y0, y1) = vol[0], vol[1]
+    return (float(x0), float(x1)), (float(y0), float(y1))
+
+
+def _region_for(cam, params: KeyingParams, rect=None):
     """The ground region of a calibration (:func:`ground_region`) and the image of the grass
-    up to ``support_height_m`` (:func:`keep_supported`; None when 0), the rays cast once."""
+    up to ``support_height_m`` (:func:`keep_supported`; None when 0), the rays cast once,
+    over ``rect`` (:func:`_ground_rect`; None: the pitch)."""
     W = cam.size[0]
     vols = [(params.region_height_m, params.region_margin * W)]
     if params.support_height_m > 0:
         vols.append((params.support_height_m, params.support_margin * W))
-    out = ground_regions(cam, vols)
+    out = ground_regions(cam, vols, rect=rect)
     return out[0], (out[1] if len(out) > 1 else None)
 
 
@@ -233,7 +250,8 @@ def _key_static(session, c, sel, params, plate_mode, tm, levels=False):
     ph = player_height_px(cam)
     params = dataclasses.replace(params, open_px=params.opening_for(ph))
     t0 = time.perf_counter()
-    region, support = _region_for(cam, params)
+    rect = _ground_rect(session)
+    region, support = _region_for(cam, params, rect)
     tm["geometry_s"] += time.perf_counter() - t0
     t0 = time.perf_counter()
     given = _given_plate(session, c) if plate_mode == "auto" else None
@@ -265,7 +283,7 @@ def _key_static(session, c, sel, params, plate_mode, tm, levels=False):
             best = (a, cand, mk)
     if best is not None and best[1] is not cam:
         cam = best[1]
-        region, support = _region_for(cam, params)
+        region, support = _region_for(cam, params, rect)
     markings = best[2] if best is not None else marking_mask(cam, tolerance_px=params.line_tolerance_px)
     agree = best[0] if best is not None else float("nan")
     tm.setdefault("calibration_agreement", {})[name] = round(agree, 3) if best is not None else None
@@ -303,6 +321,7 @@ def _key_operator(session, c, sel, params, plate_mode, tm, levels=False):
     gap = max(1, int(round(params.plate_min_gap_s * rate)))
     use_plate = plate_mode != "none"
     hubs_all = list(range(0, T, stride))
+    rect = _ground_rect(session)
 
     def hubs_for(t):
         """Plate frames of frame t, nearest first."""
@@ -356,7 +375,7 @@ def _key_operator(session, c, sel, params, plate_mode, tm, levels=False):
         f = pending.pop(t)
         cam = seq.at(t)
         t0 = time.perf_counter()
-        region, support = _region_for(cam, params)
+        region, support = _region_for(cam, params, rect)
         markings = marking_mask(cam, tolerance_px=params.line_tolerance_px)
         tm["geometry_s"] += time.perf_counter() - t0
         if model is None:
