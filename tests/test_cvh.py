@@ -295,9 +295,13 @@ def test_consensus_overrules_a_rolled_camera_where_it_cuts(two_balls):
     plain = conservative_visual_hull(bad, mattes, dataclasses.replace(BALLS, consensus=False))
     stats = {}
     hull = conservative_visual_hull(bad, mattes, BALLS, stats=stats)
-    # the camera check finds the rolled camera (shifting its image back helps it a lot) ...
-    assert inconsistent_cameras(bad, [distance_to_foreground(m) for m in mattes], BALLS) == [0]
-    # ... and without the check (as here), the consensus handles it region by region:
+    # the camera check does not leave it out: at its 8 cm voxels the hull with it still covers
+    # every other camera's image of the balls (measured: its harm 0.0; rolled 4 degrees, 0.074,
+    # and left out) ...
+    D = [distance_to_foreground(m) for m in mattes]
+    assert inconsistent_cameras(bad, D, BALLS) == []
+    assert inconsistent_cameras([_rolled(cams[0], 4.0)] + cams[1:], D, BALLS) == [0]
+    # ... and the consensus handles it region by region:
     assert stats["excluded_cameras"] == []
     # ... and cuts the ball far from its image centre without the consensus
     assert _kept(plain, truth[1]) < 0.95
@@ -447,9 +451,25 @@ def test_fault_windows_need_a_window_not_a_frame():
     s[7, 0] = 3.0  # one frame: ignored
     s[10:16, 1] = 2.0
     s[13, 1] = np.nan  # not measured: left out of the median
-    f = fault_windows(s, CVHParams())
+    f = fault_windows(s, CVHParams(min_views=1))   # two cameras: one may be left out
     assert not f[:, 0].any()
     assert f[:, 1].tolist() == [10 <= t < 16 for t in range(20)]
+
+
+def test_fault_windows_leave_min_views_cameras_in():
+    """However many cameras score over 1, a frame keeps ``min_views`` of them: those of the
+    lowest filtered scores (as the frame's own check stops at ``min_views``)."""
+    from workbench.reconstruct.cvh import fault_windows
+
+    s = np.full((12, 5), 0.1)
+    s[:, 0] = 9.0
+    s[:, 1] = 3.0
+    s[:, 2] = 1.5
+    s[4:8, 3] = 2.0
+    f = fault_windows(s, CVHParams(min_views=3))
+    assert f[:, 0].all() and f[:, 1].all()           # the two worst stay out throughout
+    assert not f[:, 2:].any()                        # 5 - 3: no third one, however long its fault
+    assert fault_windows(s, CVHParams(min_views=1))[:, 2].all()
 
 
 def test_a_camera_over_the_line_every_other_frame_is_not_a_fault():
@@ -457,7 +477,7 @@ def test_a_camera_over_the_line_every_other_frame_is_not_a_fault():
     median passes one frame of it (1.02), which is no window; three frames are."""
     from workbench.reconstruct.cvh import fault_windows
 
-    s = np.full((20, 3), 0.1)
+    s = np.full((20, 6), 0.1)                         # 6 cameras: up to 3 may be left out
     s[7:12, 0] = [1.61, 0.11, 1.02, 0.11, 1.04]
     s[4:7, 1] = 2.0  # a fault of three frames, the shortest reported
     s[4:6, 2] = 2.0  # of two: the median of 5 passes neither frame
@@ -468,7 +488,7 @@ def test_a_camera_over_the_line_every_other_frame_is_not_a_fault():
     # without the shortest-fault rule the filter did report the one frame
     assert fault_windows(s, CVHParams(fault_min_frames=1))[:, 0].tolist() == [t == 9 for t in range(20)]
     # a sequence shorter than the rule: a fault over all of it is still one
-    assert fault_windows(np.full((2, 1), 2.0), CVHParams()).all()
+    assert fault_windows(np.full((2, 4), [2.0, 0, 0, 0]), CVHParams())[:, 0].all()
 
 
 def test_parse_exclusion():
@@ -540,7 +560,9 @@ def test_a_blurred_camera_is_found_from_its_matte_and_widened_not_dropped(blur_f
 def test_the_camera_check_reuses_verdicts_and_gets_what_fresh_probes_get(crowd):
     """camera_agreement looks each probe voxel's verdicts up once (_VerdictCache) across its
     rounds: the final probe and the scores are those of a probe carved and judged afresh."""
-    from workbench.reconstruct.cvh import _scores, camera_agreement, consensus_probe
+    from workbench.reconstruct.consistency import SilhouetteCoverage, camera_harm
+    from workbench.reconstruct.cvh import _alignment_gain, _camera_vetoes, camera_agreement, consensus_probe
+    from workbench.reconstruct.hull import Hull
 
     cams, frames = crowd
     t = CROWD_WINDOW[0] + 2
@@ -553,7 +575,17 @@ def test_the_camera_check_reuses_verdicts_and_gets_what_fresh_probes_get(crowd):
     for f in ("indices", "seen", "veto"):
         assert np.array_equal(getattr(probe, f), getattr(fresh, f)), f
     assert np.array_equal(probe.distance, fresh.distance, equal_nan=True)
-    assert np.array_equal(scores, _scores(bad, D, fresh, CROWD, use), equal_nan=True)
+    X = Hull(fresh.voxel, fresh.indices).points()
+    _, seen, veto = _camera_vetoes(bad, D, X, fresh.voxel, CROWD.tolerance_px)
+    harm, _ = camera_harm(SilhouetteCoverage(bad, D, X, fresh.voxel, seen), fresh.veto, fresh.seen, use, veto,
+                          CROWD.min_views)
+    expected = harm / CROWD.fault_harm
+    for x in (0, *found):                           # those left out: a shift of their image, too
+        agreed = seen[x] & (fresh.veto.sum(axis=0) == 0)
+        expected[x] = max(expected[x], _alignment_gain(bad[x], D[x], X[agreed], fresh.voxel, CROWD)
+                          / CROWD.fault_shift_gain)
+    assert np.array_equal(scores, expected, equal_nan=True)
+    assert scores[CROWD_BAD] > 1 and np.nanmax(np.delete(scores, [0, CROWD_BAD])) < 1
 
 
 def test_float32_limits_compare_as_the_float64_ones():

@@ -17,6 +17,7 @@ from workbench.session import open_session
 from workbench.session.calibration_io import read_opencv_calibration, write_opencv_calibration
 from workbench.session.recording import export_recording, import_recording, plate_product, session_plate
 from workbench.session.world import WorldTransform, capture_volume
+from workbench.synth.noise import apply_framing_errors
 
 T = 3
 
@@ -360,3 +361,42 @@ def test_reconstruct_an_imported_session_without_truth(synth, tmp_path, capsys):
     s = open_session(target)
     assert s.has("tracks") and out["tracks"]["n_tracks"] >= 1
     assert s.stages["reconstruct"]["params"]["cvh"]["region"] != out["params"]["cvh"]["region"]  # caller's params
+
+
+@pytest.fixture(scope="module")
+def rig6(tiny_session, tmp_path_factory):
+    """A 6-camera recording at 960 x 540 (3 players) exported with its mattes, no faults."""
+    session = open_session(tiny_session(players=3, cameras=6, frames=T, size=(960, 540), seed=0, footage=True,
+                                        plates=False, unusable_rate=0.0))
+    rec = tmp_path_factory.mktemp("rig6") / "rec"
+    export_recording(session, rec, mattes=True)
+    return session, rec
+
+
+def test_two_calibrations_off_of_six_are_left_out(rig6, tmp_path, capsys):
+    """An analyst's recording whose calibrations of two cameras of six (a static one, an
+    operator one) are 1.9 and 1.6 degrees off the footage: the camera check leaves both
+    out of every frame, and no other (the veto-share check before session 14 left a
+    sound camera out first on such a rig, and the hull failed). At 320 x 180 (players
+    about 25 px tall) neither check tells the two from the sound cameras."""
+    session, src = rig6
+    rec = tmp_path / "rec"
+    shutil.copytree(src, rec)
+    off = {"cam00": 1.9, "cam03": 1.6}
+    for name, degrees in off.items():
+        path = rec / name / "calibration.yml"
+        cam = read_opencv_calibration(path)
+        (wrong,) = apply_framing_errors([cam], [{"camera": 0, "start": 0, "stop": len(cam), "kind": "wrong_framing",
+                                                 "rotation_deg": degrees, "axis": [0.2, 1.0, 0.3]}])
+        write_opencv_calibration(path, wrong)
+    for case, bad in (("sound", {}), ("off", off)):
+        target = tmp_path / case
+        assert main(["import", str(src if not bad else rec), str(target)]) == 0     # the volume inferred
+        capsys.readouterr()
+        assert main(["reconstruct", str(target), "--json", "--voxel", "0.04", "--workers", "1", "--mattes",
+                     "given"]) == 0
+        out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+        frames = open_session(target).json("cvh_frames")
+        assert [sorted(f["excluded"]) for f in frames] == [sorted(bad)] * T, [f["cameras"] for f in frames]
+        players = [t for t in out["tracks"]["tracks"] if t["class"] == "player"]
+        assert len(players) >= 3 and all(1.4 < t["height_m_median"] < 2.1 for t in players), players

@@ -22,10 +22,11 @@ honoured by :meth:`Camera.project`.
 Beyond the paper, ``max_rejections`` lets a voxel survive that many vetoes: a camera that
 is wrongly framed or motion blurred for a while (as broadcast cameras now and then are)
 then no longer cuts players apart; 0 is the paper's rule. Two consensus checks handle such
-cameras more selectively: a camera that disagrees with the hull of the others (it vetoes
-most of what they agree on, or far less of it once its image is shifted: a reframe its
-calibration has not followed) is left out for the frame (:func:`camera_agreement`, on by
-default; :func:`fault_windows` filters the verdicts over time), and one that alone cuts
+cameras more selectively: a camera that disagrees with the others (with it, the hull no
+longer explains their silhouettes: a reframe its calibration has not followed,
+:mod:`~workbench.reconstruct.consistency`) is left out for the frame
+(:func:`camera_agreement`, on by default; :func:`fault_windows` filters the verdicts over
+time), and one that alone cuts
 into a region that every other camera keeps gets a wider tolerance in that region
 (:func:`region_consensus`, ``CVHParams.consensus``, off by default: see there).
 
@@ -99,18 +100,29 @@ class CVHParams:
         Leave out, frame by frame, a camera that disagrees with the hull of the others
         (:func:`camera_agreement`): a wrongly framed or badly blurred broadcast camera
         would otherwise carve players away.
-    exclude_veto_fraction : float
-        A camera is left out when it vetoes more than this share of the voxels of the
-        others' consensus hull that it sees and that no other camera in use vetoes
-        (0.6: a good camera vetoes 2-16 % of them in a 29-player frame, trimming what
-        only it can see, but up to ~45 % in a sparse 4-player scene whose hull is mostly
-        excess; one framed 1-2 degrees off, 40-90 %: the shift test catches those).
+    fault_harm : float
+        The camera check's bar (:func:`camera_agreement`): a camera is left out when,
+        with it, the hull leaves more than this share of another camera's silhouette
+        pixels unexplained that the hull without it explains
+        (:mod:`~workbench.reconstruct.consistency`). 0.06: sound cameras measured at
+        most 0.058 (95th percentile 0.03) on the keyed mattes of a 6-camera recording
+        and of a 29-player, 12-camera scene, cameras framed 1-2.5 degrees off 0.05-1.0
+        (median 0.55). A camera's score is its harm over this (1 = at the bar).
     fault_shift_gain : float
-        A camera is also left out when shifting its image would lower that share by
-        more than this (:func:`_alignment_gain`: 0.077-0.083 for a camera framed 1.5
-        degrees off among 25 players 0.75 m apart, at most 0.03 for good cameras of a
-        29-player frame). A camera's score is the larger of the two measures, each over
-        its threshold (1 = at a threshold).
+        The most harmful camera under ``fault_harm`` is also left out when shifting its
+        image would lower its share of vetoes of the voxels the others agree on by more
+        than this (:func:`_alignment_gain`: 0.077-0.083 for a camera framed 1.5 degrees
+        off among 25 players 0.75 m apart, at most 0.03 for sound cameras of a
+        29-player frame).
+    fault_search_cameras : int
+        On a rig of at most this many cameras in use, a frame whose cameras do not agree
+        is judged by trying every set without one camera, then without two, and keeping
+        the one whose worst harm is least (then one at a time, as on a larger rig). With
+        two of six cameras wrongly framed, the hull of all is cut nearly empty and a
+        sound camera's vetoes seem to harm as much as the wrong ones' (measured on an
+        exported 6-camera recording: a sound camera left out first in each of 3
+        frames); among the sets without two, only the one without both is consistent.
+        At most 1 + 8 + 28 probes a frame; 0: never.
     fault_release : float
         Hysteresis of the temporal filter (:func:`fault_windows`): a camera found faulty
         stays out while its (median-filtered) score stays above this (1 starts a fault).
@@ -207,8 +219,9 @@ class CVHParams:
     levels: int = 6
     region: tuple = DEFAULT_REGION
     exclude_cameras: bool = True
-    exclude_veto_fraction: float = 0.6
+    fault_harm: float = 0.06
     fault_shift_gain: float = 0.045
+    fault_search_cameras: int = 8
     fault_release: float = 0.6
     fault_median_frames: int = 5
     fault_min_frames: int = 3
@@ -241,7 +254,10 @@ class CVHParams:
         check_range(src, "levels", self.levels, lo=1, hi=12, integer=True)
         check_range(src, "fault_median_frames", self.fault_median_frames, lo=0, integer=True)
         check_range(src, "fault_min_frames", self.fault_min_frames, lo=1, integer=True)
-        for f in ("exclude_veto_fraction", "consensus_fraction", "consensus_max_fraction"):
+        check_range(src, "fault_harm", self.fault_harm, lo=0, lo_open=True, hi=1)
+        check_range(src, "fault_shift_gain", self.fault_shift_gain, lo=0, lo_open=True, hi=1)
+        check_range(src, "fault_search_cameras", self.fault_search_cameras, lo=0, hi=64, integer=True)
+        for f in ("consensus_fraction", "consensus_max_fraction"):
             check_range(src, f, getattr(self, f), lo=0, hi=1)
         check_range(src, "consensus_dominance", self.consensus_dominance, lo=0, lo_open=True)
         check_range(src, "consensus_min_views", self.consensus_min_views, lo=1, integer=True)
@@ -1214,7 +1230,7 @@ def consensus_probe(cameras: list[Camera], distances: list[np.ndarray], params: 
     hull = conservative_visual_hull(cameras, [np.zeros((c.height, c.width), bool) for c in cameras], probe,
                                     distances=distances, backgrounds=backgrounds, memo=memo)
     # in lattice order: the carving's order follows which coarse voxels it decided whole,
-    # and the camera check's fixed subsets (_alignment_gain) must not depend on that
+    # and the camera check (which reads the verdicts by voxel) must not depend on that
     hull.indices = hull.indices[np.argsort(_cell_keys(hull.indices), kind="stable")]
     if verdicts is None:
         dist, seen, veto = _camera_vetoes(cameras, distances, hull.points(), hull.voxel, params.tolerance_px)
@@ -1502,96 +1518,29 @@ def _float32_below(x: np.ndarray) -> np.ndarray:
     return out
 
 
-def _scores(cameras, distances, probe: ConsensusProbe, params: CVHParams, use: list[int],
-            cache: _VerdictCache | None = None, worst_only: bool = False) -> np.ndarray:
-    """Each camera's disagreement with the hull of the cameras in use, 1 = the threshold.
-
-    ``max(share / exclude_veto_fraction, gain / fault_shift_gain)``: the share of the
-    voxels the others agree on (seen, and vetoed by no other camera in use) that it
-    vetoes, and how much shifting its image would lower that share
-    (:func:`_alignment_gain`). Cameras not in use are judged on the voxels every camera
-    in use keeps. NaN where a camera sees fewer than 10 such voxels. ``cache``: the
-    frame's :class:`_VerdictCache`, for the cameras not in use.
-
-    ``worst_only``: when the worst camera in use scores above 1, only it is sure to
-    be scored (and any camera that might score as much; the others may be NaN): the
-    shift search, most of the time, is run on the cameras in use in the order of a
-    bound on their score (the share unshifted bounds the gain) until none left can
-    beat the worst found. The worst camera (the first of equals) and its score are
-    those of the full scoring; when it is not above 1 every camera is scored.
-    """
-    from workbench.reconstruct.hull import Hull as _Hull
-
-    C = len(cameras)
-    out = np.full(C, np.nan)
-    if len(probe.indices) == 0:
-        return out
-    centres = _Hull(probe.voxel, probe.indices).points()
-    nveto = probe.veto.sum(axis=0)
-    out_cams = [i for i in range(C) if i not in use]
-    todo = []
-    if out_cams and cache is not None:
-        _, seen_o, veto_o = cache.get(probe.indices, out_cams)
-    elif out_cams:
-        _, seen_o, veto_o = _verdicts([cameras[i] for i in out_cams], [distances[i] for i in out_cams], probe, params)
-    for c in range(C):
-        if c in use:
-            j = use.index(c)
-            conf = probe.seen[j] & (nveto - probe.veto[j] == 0)
-            vetoed = probe.veto[j, conf]
-        else:
-            j = out_cams.index(c)
-            conf = seen_o[j] & (nveto == 0)
-            vetoed = veto_o[j, conf]
-        if conf.sum() < 10:
-            continue
-        todo.append((c, float(vetoed.mean()), conf))
-
-    def score(c, share, conf):
-        gain = _alignment_gain(cameras[c], distances[c], centres[conf], probe.voxel, params)
-        return max(share / params.exclude_veto_fraction, (gain if np.isfinite(gain) else 0.0) / params.fault_shift_gain)
-
-    if worst_only:
-        useset = set(use)
-        bound = {c: max(share / params.exclude_veto_fraction,
-                        _alignment_gain(cameras[c], distances[c], centres[conf], probe.voxel, params,
-                                        unshifted_only=True) / params.fault_shift_gain)
-                 for c, share, conf in todo if c in useset}
-        best = -np.inf
-        for c, share, conf in sorted((x for x in todo if x[0] in useset), key=lambda x: -bound[x[0]]):
-            if bound[c] < best:
-                break
-            out[c] = score(c, share, conf)
-            best = max(best, out[c])
-        if best > 1.0:
-            return out
-    for c, share, conf in todo:
-        if np.isnan(out[c]):
-            out[c] = score(c, share, conf)
-    return out
-
-
 def camera_agreement(cameras: list[Camera], distances: list[np.ndarray], params: CVHParams = CVHParams(),
                      level_voxel: float = 0.08, backgrounds: list[np.ndarray] | None = None,
                      exclude=(), memo: dict | None = None) -> tuple[list[int], np.ndarray, ConsensusProbe | None]:
-    """Each camera's agreement with the hull of the others; the cameras that disagree.
+    """The cameras whose vetoes leave the others' silhouettes unexplained, left out one at a time; each camera's score.
 
     The consensus hull of the cameras in use is carved at ``level_voxel`` with one veto
-    forgiven (:func:`consensus_probe`). A camera's *share* is the fraction of the probe
-    voxels it sees, and that no other camera in use vetoes, which it vetoes: those
-    voxels are the others' hull where the others agree, so a good camera vetoes only
-    the excess that it alone can see (2-16 % in a 29-player frame), while a camera
-    whose calibration is a degree or two off (a reframe the calibration has not
-    followed) cuts the players it sees apart (40-90 %), even when, in a crowd, its
-    shifted silhouettes still overlap other players (the test against the whole
-    consensus hull that this replaces caught only the worst of three such cameras).
-    In a crowd, a wrongly framed camera's shifted silhouettes still overlap other
-    players, so its share can stay small; then shifting its image lowers the share a
-    lot (:func:`_alignment_gain`), which a good camera's does not. The worst camera
-    whose score (:func:`_scores`) is above 1 is left out and the hull of
-    the others is carved again, until none is above it or only ``min_views`` cameras
-    are left: with several faulty cameras at once, each is judged against a hull its
-    fellows no longer cut.
+    forgiven (:func:`consensus_probe`); its voxels no camera in use vetoes are the hull
+    of those cameras at that voxel. Each camera's *harm*
+    (:func:`~workbench.reconstruct.consistency.camera_harm`) is how much of another
+    camera's silhouettes its vetoes uncover. Of the cameras in use whose harm is above
+    ``params.fault_harm``, the one that harms a second camera most is left out (a sound
+    camera facing a wrongly framed one shows harm too, to the wrong one's silhouettes
+    alone). In a crowd a wrongly framed camera's shifted silhouettes overlap other
+    players, and its harm can stay under the bar (0.049 for a camera framed 1.5 degrees
+    off among 25 players 0.75 m apart, sound cameras at most 0.005): so the most harmful
+    camera under the bar is also tested for a shift (:func:`_alignment_gain`: how much
+    shifting its image lowers its share of vetoes of the voxels the others agree on; over
+    ``params.fault_shift_gain`` it is left out). The probe is carved again
+    without it, and so on until none is above the bar or only ``min_views`` cameras are
+    left. Two cameras wrongly framed at once are found one after the other: with both
+    in, the worse one uncovers most of the others' silhouettes (0.94-1.0 on a 6-camera
+    recording with two framed 1.6 and 1.9 degrees off); without it, the other shows
+    (0.05-0.28).
 
     Parameters
     ----------
@@ -1607,48 +1556,91 @@ def camera_agreement(cameras: list[Camera], distances: list[np.ndarray], params:
     excluded : list of int
         The cameras found to disagree, in the order they were left out (``exclude`` not
         repeated).
-    shares : ndarray of float, shape (C,)
-        Each camera's score against the final hull of the others (:func:`_scores`: 1 at
-        the thresholds; NaN where it sees too few voxels of it).
+    scores : ndarray of float, shape (C,)
+        Each camera's harm to the cameras in use at the end, over ``params.fault_harm``
+        (1 at the bar; a camera left out: the harm of putting it back), or for the one
+        tested for a shift, its gain over ``params.fault_shift_gain`` if larger; NaN
+        where not measured (no probe, or too few pixels near it).
     probe : ConsensusProbe or None
         The final probe, of the cameras in use (in index order); None when none was
         carved.
     """
+    import itertools
+
+    from workbench.reconstruct.consistency import SilhouetteCoverage, camera_harm
+
     C = len(cameras)
     use = [i for i in range(C) if i not in set(exclude)]
     if backgrounds is None and params.skip_interior and len(use) > params.min_views:
         backgrounds = [background_integral(D, params.tolerance_px) for D in distances]  # once, not a probe
-    found: list[int] = []
-    shares = np.full(C, np.nan)
-    probe = None
-    cache = None
-    while len(use) > params.min_views:
+    levels = max(1, int(round(np.log2(level_voxel / params.voxel))) + 1)
+    cache = _VerdictCache(cameras, distances, params.voxel * 2 ** (levels - 1), params.tolerance_px)
+
+    def judge(use: list[int]) -> dict | None:
+        """The probe of the cameras ``use`` and every camera's harm to them (None: an empty probe)."""
         sub_b = None if backgrounds is None else [backgrounds[i] for i in use]
-        if cache is None:
-            levels = max(1, int(round(np.log2(level_voxel / params.voxel))) + 1)
-            cache = _VerdictCache(cameras, distances, params.voxel * 2 ** (levels - 1), params.tolerance_px)
         probe = consensus_probe([cameras[i] for i in use], [distances[i] for i in use], params, level_voxel, sub_b,
                                 verdicts=functools.partial(cache.get, rows=list(use)), memo=memo)
         if len(probe.indices) == 0:
-            shares = np.full(C, np.nan)
-            break
-        # a camera left out here leaves another round: only the worst need be scored
-        shares = _scores(cameras, distances, probe, params, use, cache, worst_only=len(use) - 1 > params.min_views)
-        s = np.where(np.isfinite(shares[use]), shares[use], -1.0)
-        worst = int(np.argmax(s))
-        if s[worst] <= 1.0:
-            break
-        found.append(use.pop(worst))
-        probe = None
-    return found, shares, probe
+            return None
+        _, seen, veto = cache.get(probe.indices)                # every camera's, those left out too
+        centres = Hull(probe.voxel, probe.indices).points()
+        cover = SilhouetteCoverage(cameras, distances, centres, probe.voxel, seen)
+        harm, second = camera_harm(cover, probe.veto, probe.seen, use, veto, params.min_views)
+        worst = np.nanmax(harm[use]) if np.isfinite(harm[use]).any() else 0.0
+        return {"use": list(use), "probe": probe, "seen": seen, "centres": centres, "harm": harm, "second": second,
+                "worst": float(worst)}
 
+    def shift_score(state: dict, x: int) -> float:
+        """Camera x's shift gain (:func:`_alignment_gain`) over the bar, on the voxels the others in use agree on."""
+        probe, use = state["probe"], state["use"]
+        others = probe.veto.sum(axis=0)
+        if x in use:
+            agreed = probe.seen[use.index(x)] & (others - probe.veto[use.index(x)] == 0)
+        else:
+            agreed = state["seen"][x] & (others == 0)
+        gain = _alignment_gain(cameras[x], distances[x], state["centres"][agreed], probe.voxel, params)
+        return gain / params.fault_shift_gain if np.isfinite(gain) else np.nan
 
-def _verdicts(cameras, distances, probe: ConsensusProbe, params: CVHParams):
-    """Distance, seen and veto of further cameras on a probe's voxels ((C, M) each)."""
-    from workbench.reconstruct.hull import Hull as _Hull
-
-    centres = _Hull(probe.voxel, probe.indices).points()
-    return _camera_vetoes(cameras, distances, centres, probe.voxel, params.tolerance_px)
+    found: list[int] = []
+    state = judge(use) if len(use) >= params.min_views else None
+    if (state is not None and 0 < params.fault_search_cameras and len(use) <= params.fault_search_cameras
+            and state["worst"] > params.fault_harm):
+        # a small rig: the sets without one camera, then two, for the one whose worst harm is least
+        # (more than min_views cameras each: with min_views, no voxel can lose a veto and stay)
+        pool, start = list(use), state
+        for k in range(1, min(2, len(pool) - params.min_views - 1) + 1):
+            tried = [t for t in (judge([c for c in pool if c not in out])
+                                 for out in itertools.combinations(pool, k)) if t is not None]
+            best = min(tried, key=lambda t: t["worst"], default=None)
+            if best is not None and best["worst"] < state["worst"]:
+                use, state = best["use"], best
+            if state["worst"] <= params.fault_harm:
+                break
+        if state is not start:
+            found += sorted((c for c in pool if c not in use), key=lambda c: -state["harm"][c])
+    while state is not None:
+        harm, second = state["harm"], state["second"]
+        scores = harm / params.fault_harm
+        over = [c for c in use if scores[c] > 1.0]
+        if not over:
+            # the most harmful camera under the bar: is what it vetoes of the others' hull a shift?
+            below = [c for c in use if np.isfinite(harm[c]) and harm[c] > 0]
+            if below:
+                x = max(below, key=lambda c: harm[c])
+                scores[x] = np.fmax(scores[x], shift_score(state, x))
+                over = [x] if scores[x] > 1.0 else []
+        if not over or len(use) == params.min_views:
+            # the cameras left out under the bar: is what they veto of the hull a shift?
+            for x in (c for c in range(C) if c not in use and not scores[c] > 1.0):
+                scores[x] = np.fmax(scores[x], shift_score(state, x))
+            return found, scores, state["probe"]
+        # of the cameras over the bar, the one that harms a second camera most (then the first)
+        worst = max(over, key=lambda c: (second[c], harm[c]))
+        found.append(worst)
+        use = [c for c in use if c != worst]
+        state = judge(use)
+    return found, np.full(C, np.nan), None
 
 
 def inconsistent_cameras(cameras: list[Camera], distances: list[np.ndarray], params: CVHParams = CVHParams(),
@@ -1676,7 +1668,8 @@ def fault_windows(shares: np.ndarray, params: CVHParams = CVHParams()) -> np.nda
     (frames where it was not measured left out of the median); a fault starts where the
     filtered score exceeds 1 and lasts while it stays above ``params.fault_release``;
     a fault shorter than ``params.fault_min_frames`` (or than the sequence, if that is
-    shorter) is dropped.
+    shorter) is dropped. At most ``C - params.min_views`` cameras are faulty in a frame
+    (those of the highest filtered scores), as in the frame's own check.
 
     Parameters
     ----------
@@ -1713,6 +1706,12 @@ def fault_windows(shares: np.ndarray, params: CVHParams = CVHParams()) -> np.nda
         for start, stop in zip(edges[::2], edges[1::2]):
             if stop - start < shortest:
                 out[start:stop, c] = False
+    most = max(0, C - int(params.min_views))
+    for t in np.flatnonzero(out.sum(axis=1) > most):
+        on = np.flatnonzero(out[t])
+        keep = on[np.argsort(-np.nan_to_num(med[t, on], nan=-np.inf), kind="stable")[:most]]
+        out[t] = False
+        out[t, keep] = True
     return out
 
 

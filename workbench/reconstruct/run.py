@@ -579,9 +579,9 @@ def _fault_records(names, analyst, detected, shares, overruled, cvh: CVHParams, 
             out.append({"camera": name, "action": "excluded", "reason": "analyst", "score": share})
         elif detected[c]:
             out.append({"camera": name, "action": "excluded", "score": share,
-                        "reason": f"disagrees with the others' hull (score above 1 over {cvh.fault_median_frames} "
-                                  f"frames, median: vetoes more than {cvh.exclude_veto_fraction:g} of the voxels they "
-                                  f"agree on, or {cvh.fault_shift_gain:g} fewer once its image is shifted)"})
+                        "reason": f"disagrees with the others (score above 1 over {cvh.fault_median_frames} frames, "
+                                  f"median: its vetoes uncover more than {cvh.fault_harm:.0%} of another camera's "
+                                  f"silhouettes, which the hull without it covers)"})
     for o in overruled:
         out.append({"camera": o["camera"], "action": "down-weighted", "score": None,
                     "reason": f"region consensus: alone vetoes {o['share']:.0%} of a {o['region_m3']:g} m^3 region "
