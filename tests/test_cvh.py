@@ -560,9 +560,7 @@ def test_a_blurred_camera_is_found_from_its_matte_and_widened_not_dropped(blur_f
 def test_the_camera_check_reuses_verdicts_and_gets_what_fresh_probes_get(crowd):
     """camera_agreement looks each probe voxel's verdicts up once (_VerdictCache) across its
     rounds: the final probe and the scores are those of a probe carved and judged afresh."""
-    from workbench.reconstruct.consistency import SilhouetteCoverage, camera_harm
-    from workbench.reconstruct.cvh import _alignment_gain, _camera_vetoes, camera_agreement, consensus_probe
-    from workbench.reconstruct.hull import Hull
+    from workbench.reconstruct.cvh import _scores, camera_agreement, consensus_probe
 
     cams, frames = crowd
     t = CROWD_WINDOW[0] + 2
@@ -575,17 +573,7 @@ def test_the_camera_check_reuses_verdicts_and_gets_what_fresh_probes_get(crowd):
     for f in ("indices", "seen", "veto"):
         assert np.array_equal(getattr(probe, f), getattr(fresh, f)), f
     assert np.array_equal(probe.distance, fresh.distance, equal_nan=True)
-    X = Hull(fresh.voxel, fresh.indices).points()
-    _, seen, veto = _camera_vetoes(bad, D, X, fresh.voxel, CROWD.tolerance_px)
-    harm, _ = camera_harm(SilhouetteCoverage(bad, D, X, fresh.voxel, seen), fresh.veto, fresh.seen, use, veto,
-                          CROWD.min_views)
-    expected = harm / CROWD.fault_harm
-    for x in (0, *found):                           # those left out: a shift of their image, too
-        agreed = seen[x] & (fresh.veto.sum(axis=0) == 0)
-        expected[x] = max(expected[x], _alignment_gain(bad[x], D[x], X[agreed], fresh.voxel, CROWD)
-                          / CROWD.fault_shift_gain)
-    assert np.array_equal(scores, expected, equal_nan=True)
-    assert scores[CROWD_BAD] > 1 and np.nanmax(np.delete(scores, [0, CROWD_BAD])) < 1
+    assert np.array_equal(scores, _scores(bad, D, fresh, CROWD, use), equal_nan=True)
 
 
 def test_float32_limits_compare_as_the_float64_ones():

@@ -33,7 +33,11 @@ def test_kept_exclusions_are_checked_and_carved(tiny_session, capsys):
             set_session_exclusions(s, bad)
     assert not s.has(EXCLUSIONS) and session_exclusions(s) == ()
     assert set_session_exclusions(s, [f"{name}:1:3", f"{name}:1:3"]) == (f"{name}:1:3",)
-    assert main(["reconstruct", str(path), "--json", "--workers", "1", "--mattes", "degraded"]) == 0
+    # the camera check off: on this 4-camera, 320 x 180 scene of 2 players it finds a sound camera
+    # harmful in frames 0-1 (the matte's noise uncovers 0.12 of the others' silhouettes), and
+    # the exclusions kept are what this test is about
+    assert main(["reconstruct", str(path), "--json", "--workers", "1", "--mattes", "degraded",
+                 "--keep-all-cameras"]) == 0
     rep = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert rep["camera_faults"]["analyst"] == [{"camera": name, "start": 1, "stop": 3}]
     frames = open_session(path).json("cvh_frames")

@@ -143,8 +143,11 @@ def test_keyed_mattes_are_carved_with_the_region_consensus(keyed):
 
     path, _ = keyed
     s = open_session(path)
+    # the camera check off: on these 4 cameras the consistency check leaves cam03 out of frame 0
+    # altogether (its key's cut of one player uncovers that player in the others' images), and the
+    # region consensus, which gives that region back alone, is what this test is about
     base = dataclasses.replace(with_session_volume(s, ReconstructParams()).cvh, voxel=0.04, blur=False,
-                               consensus_min_views=3)
+                               consensus_min_views=3, exclude_cameras=False)
     on = keyed_cvh(base, "keyed")
     assert on.consensus and on.consensus_dominance == KEYED_CONSENSUS["consensus_dominance"]
     assert on.consensus_fraction == KEYED_CONSENSUS["consensus_fraction"]

@@ -100,29 +100,36 @@ class CVHParams:
         Leave out, frame by frame, a camera that disagrees with the hull of the others
         (:func:`camera_agreement`): a wrongly framed or badly blurred broadcast camera
         would otherwise carve players away.
+    consistency_cameras : int
+        Rigs of at most this many cameras in use are checked by silhouette consistency,
+        larger ones by the veto share (:func:`camera_agreement` says why; 0: always the
+        veto share).
     fault_harm : float
-        The camera check's bar (:func:`camera_agreement`): a camera is left out when,
-        with it, the hull leaves more than this share of another camera's silhouette
-        pixels unexplained that the hull without it explains
-        (:mod:`~workbench.reconstruct.consistency`). 0.06: sound cameras measured at
-        most 0.058 (95th percentile 0.03) on the keyed mattes of a 6-camera recording
-        and of a 29-player, 12-camera scene, cameras framed 1-2.5 degrees off 0.05-1.0
-        (median 0.55). A camera's score is its harm over this (1 = at the bar).
+        The consistency check's bar (:func:`_consistency_agreement`): a camera is left out
+        when its vetoes uncover more than this share of another camera's silhouette
+        pixels near the probe that the hull without it covers
+        (:mod:`~workbench.reconstruct.consistency`). 0.06: on the keyed mattes of an
+        exported 6-camera recording sound cameras measured 95th percentile 0.06 (at
+        most 0.12; the temporal filter passes single frames), the 2 wrongly framed ones
+        0.05-1.0 (median 0.55). A camera's score there is its harm over this. The check
+        tries the sets without one camera, then two, first, for the one whose worst harm
+        is least (with two of six cameras wrong, the hull of all is cut nearly empty and
+        a sound camera's vetoes seem to harm as much as the wrong ones').
+    exclude_veto_fraction : float
+        The veto-share check (:func:`_veto_share_agreement`, larger rigs): a camera is
+        left out when it vetoes more than this share of the voxels of the others'
+        consensus hull that it sees and that no other camera in use vetoes (0.6: a good
+        camera vetoes 2-16 % of them in a 29-player frame, trimming what only it can
+        see, but up to ~45 % in a sparse 4-player scene whose hull is mostly excess; one
+        framed 1-2 degrees off, 40-90 %).
     fault_shift_gain : float
-        The most harmful camera under ``fault_harm`` is also left out when shifting its
-        image would lower its share of vetoes of the voxels the others agree on by more
-        than this (:func:`_alignment_gain`: 0.077-0.083 for a camera framed 1.5 degrees
-        off among 25 players 0.75 m apart, at most 0.03 for sound cameras of a
-        29-player frame).
-    fault_search_cameras : int
-        On a rig of at most this many cameras in use, a frame whose cameras do not agree
-        is judged by trying every set without one camera, then without two, and keeping
-        the one whose worst harm is least (then one at a time, as on a larger rig). With
-        two of six cameras wrongly framed, the hull of all is cut nearly empty and a
-        sound camera's vetoes seem to harm as much as the wrong ones' (measured on an
-        exported 6-camera recording: a sound camera left out first in each of 3
-        frames); among the sets without two, only the one without both is consistent.
-        At most 1 + 8 + 28 probes a frame; 0: never.
+        Both checks: a camera is also left out when shifting its image would lower its
+        share of vetoes of the voxels the others agree on by more than this
+        (:func:`_alignment_gain`: 0.077-0.083 for a camera framed 1.5 degrees off among
+        25 players 0.75 m apart, at most 0.03 for good cameras of a 29-player frame). The
+        veto-share check scores every camera by the larger of its two measures over
+        their thresholds; the consistency check tests the most harmful camera under its
+        bar, and those left out.
     fault_release : float
         Hysteresis of the temporal filter (:func:`fault_windows`): a camera found faulty
         stays out while its (median-filtered) score stays above this (1 starts a fault).
@@ -219,9 +226,10 @@ class CVHParams:
     levels: int = 6
     region: tuple = DEFAULT_REGION
     exclude_cameras: bool = True
+    consistency_cameras: int = 8
     fault_harm: float = 0.06
+    exclude_veto_fraction: float = 0.6
     fault_shift_gain: float = 0.045
-    fault_search_cameras: int = 8
     fault_release: float = 0.6
     fault_median_frames: int = 5
     fault_min_frames: int = 3
@@ -256,7 +264,8 @@ class CVHParams:
         check_range(src, "fault_min_frames", self.fault_min_frames, lo=1, integer=True)
         check_range(src, "fault_harm", self.fault_harm, lo=0, lo_open=True, hi=1)
         check_range(src, "fault_shift_gain", self.fault_shift_gain, lo=0, lo_open=True, hi=1)
-        check_range(src, "fault_search_cameras", self.fault_search_cameras, lo=0, hi=64, integer=True)
+        check_range(src, "consistency_cameras", self.consistency_cameras, lo=0, integer=True)
+        check_range(src, "exclude_veto_fraction", self.exclude_veto_fraction, lo=0, hi=1)
         for f in ("consensus_fraction", "consensus_max_fraction"):
             check_range(src, f, getattr(self, f), lo=0, hi=1)
         check_range(src, "consensus_dominance", self.consensus_dominance, lo=0, lo_open=True)
@@ -1518,10 +1527,202 @@ def _float32_below(x: np.ndarray) -> np.ndarray:
     return out
 
 
+def _scores(cameras, distances, probe: ConsensusProbe, params: CVHParams, use: list[int],
+            cache: _VerdictCache | None = None, worst_only: bool = False) -> np.ndarray:
+    """Each camera's disagreement with the hull of the cameras in use, 1 = the threshold.
+
+    ``max(share / exclude_veto_fraction, gain / fault_shift_gain)``: the share of the
+    voxels the others agree on (seen, and vetoed by no other camera in use) that it
+    vetoes, and how much shifting its image would lower that share
+    (:func:`_alignment_gain`). Cameras not in use are judged on the voxels every camera
+    in use keeps. NaN where a camera sees fewer than 10 such voxels. ``cache``: the
+    frame's :class:`_VerdictCache`, for the cameras not in use.
+
+    ``worst_only``: when the worst camera in use scores above 1, only it is sure to
+    be scored (and any camera that might score as much; the others may be NaN): the
+    shift search, most of the time, is run on the cameras in use in the order of a
+    bound on their score (the share unshifted bounds the gain) until none left can
+    beat the worst found. The worst camera (the first of equals) and its score are
+    those of the full scoring; when it is not above 1 every camera is scored.
+    """
+    from workbench.reconstruct.hull import Hull as _Hull
+
+    C = len(cameras)
+    out = np.full(C, np.nan)
+    if len(probe.indices) == 0:
+        return out
+    centres = _Hull(probe.voxel, probe.indices).points()
+    nveto = probe.veto.sum(axis=0)
+    out_cams = [i for i in range(C) if i not in use]
+    todo = []
+    if out_cams and cache is not None:
+        _, seen_o, veto_o = cache.get(probe.indices, out_cams)
+    elif out_cams:
+        _, seen_o, veto_o = _verdicts([cameras[i] for i in out_cams], [distances[i] for i in out_cams], probe, params)
+    for c in range(C):
+        if c in use:
+            j = use.index(c)
+            conf = probe.seen[j] & (nveto - probe.veto[j] == 0)
+            vetoed = probe.veto[j, conf]
+        else:
+            j = out_cams.index(c)
+            conf = seen_o[j] & (nveto == 0)
+            vetoed = veto_o[j, conf]
+        if conf.sum() < 10:
+            continue
+        todo.append((c, float(vetoed.mean()), conf))
+
+    def score(c, share, conf):
+        gain = _alignment_gain(cameras[c], distances[c], centres[conf], probe.voxel, params)
+        return max(share / params.exclude_veto_fraction, (gain if np.isfinite(gain) else 0.0) / params.fault_shift_gain)
+
+    if worst_only:
+        useset = set(use)
+        bound = {c: max(share / params.exclude_veto_fraction,
+                        _alignment_gain(cameras[c], distances[c], centres[conf], probe.voxel, params,
+                                        unshifted_only=True) / params.fault_shift_gain)
+                 for c, share, conf in todo if c in useset}
+        best = -np.inf
+        for c, share, conf in sorted((x for x in todo if x[0] in useset), key=lambda x: -bound[x[0]]):
+            if bound[c] < best:
+                break
+            out[c] = score(c, share, conf)
+            best = max(best, out[c])
+        if best > 1.0:
+            return out
+    for c, share, conf in todo:
+        if np.isnan(out[c]):
+            out[c] = score(c, share, conf)
+    return out
+
+
+def _veto_share_agreement(cameras: list[Camera], distances: list[np.ndarray], params: CVHParams = CVHParams(),
+                          level_voxel: float = 0.08, backgrounds: list[np.ndarray] | None = None,
+                          exclude=(), memo: dict | None = None) -> tuple[list[int], np.ndarray, ConsensusProbe | None]:
+    """The camera check of a rig of more than ``params.consistency_cameras`` cameras: the veto share of the others' hull.
+
+    The consensus hull of the cameras in use is carved at ``level_voxel`` with one veto
+    forgiven (:func:`consensus_probe`). A camera's *share* is the fraction of the probe
+    voxels it sees, and that no other camera in use vetoes, which it vetoes: those
+    voxels are the others' hull where the others agree, so a good camera vetoes only
+    the excess that it alone can see (2-16 % in a 29-player frame), while a camera
+    whose calibration is a degree or two off (a reframe the calibration has not
+    followed) cuts the players it sees apart (40-90 %), even when, in a crowd, its
+    shifted silhouettes still overlap other players (the test against the whole
+    consensus hull that this replaces caught only the worst of three such cameras).
+    In a crowd, a wrongly framed camera's shifted silhouettes still overlap other
+    players, so its share can stay small; then shifting its image lowers the share a
+    lot (:func:`_alignment_gain`), which a good camera's does not. The worst camera
+    whose score (:func:`_scores`) is above 1 is left out and the hull of
+    the others is carved again, until none is above it or only ``min_views`` cameras
+    are left: with several faulty cameras at once, each is judged against a hull its
+    fellows no longer cut.
+
+    Parameters
+    ----------
+    cameras, distances, params, level_voxel, backgrounds
+        As :func:`consensus_probe`.
+    exclude : sequence of int
+        Cameras already left out (by the analyst): never in the hull, still scored.
+    memo : dict, optional
+        The frame's carving memo (:func:`conservative_visual_hull`).
+
+    Returns
+    -------
+    excluded : list of int
+        The cameras found to disagree, in the order they were left out (``exclude`` not
+        repeated).
+    shares : ndarray of float, shape (C,)
+        Each camera's score against the final hull of the others (:func:`_scores`: 1 at
+        the thresholds; NaN where it sees too few voxels of it).
+    probe : ConsensusProbe or None
+        The final probe, of the cameras in use (in index order); None when none was
+        carved.
+    """
+    C = len(cameras)
+    use = [i for i in range(C) if i not in set(exclude)]
+    if backgrounds is None and params.skip_interior and len(use) > params.min_views:
+        backgrounds = [background_integral(D, params.tolerance_px) for D in distances]  # once, not a probe
+    found: list[int] = []
+    shares = np.full(C, np.nan)
+    probe = None
+    cache = None
+    while len(use) > params.min_views:
+        sub_b = None if backgrounds is None else [backgrounds[i] for i in use]
+        if cache is None:
+            levels = max(1, int(round(np.log2(level_voxel / params.voxel))) + 1)
+            cache = _VerdictCache(cameras, distances, params.voxel * 2 ** (levels - 1), params.tolerance_px)
+        probe = consensus_probe([cameras[i] for i in use], [distances[i] for i in use], params, level_voxel, sub_b,
+                                verdicts=functools.partial(cache.get, rows=list(use)), memo=memo)
+        if len(probe.indices) == 0:
+            shares = np.full(C, np.nan)
+            break
+        # a camera left out here leaves another round: only the worst need be scored
+        shares = _scores(cameras, distances, probe, params, use, cache, worst_only=len(use) - 1 > params.min_views)
+        s = np.where(np.isfinite(shares[use]), shares[use], -1.0)
+        worst = int(np.argmax(s))
+        if s[worst] <= 1.0:
+            break
+        found.append(use.pop(worst))
+        probe = None
+    return found, shares, probe
+
+
+def _verdicts(cameras, distances, probe: ConsensusProbe, params: CVHParams):
+    """Distance, seen and veto of further cameras on a probe's voxels ((C, M) each)."""
+    from workbench.reconstruct.hull import Hull as _Hull
+
+    centres = _Hull(probe.voxel, probe.indices).points()
+    return _camera_vetoes(cameras, distances, centres, probe.voxel, params.tolerance_px)
+
+
+
 def camera_agreement(cameras: list[Camera], distances: list[np.ndarray], params: CVHParams = CVHParams(),
                      level_voxel: float = 0.08, backgrounds: list[np.ndarray] | None = None,
                      exclude=(), memo: dict | None = None) -> tuple[list[int], np.ndarray, ConsensusProbe | None]:
-    """The cameras whose vetoes leave the others' silhouettes unexplained, left out one at a time; each camera's score.
+    """The cameras that disagree with the others in this frame, left out one at a time; each camera's score.
+
+    A rig of at most ``params.consistency_cameras`` cameras in use is judged by silhouette
+    consistency (:func:`_consistency_agreement`), a larger one by the veto share of the
+    others' hull and the shift test (:func:`_veto_share_agreement`). The veto share needs
+    the others' hull to be tight, which takes many cameras: on an exported 6-camera
+    recording with 2 cameras framed off all through it left sound cameras out (precision
+    0.56, the hull kept 0.48 of the bodies), and it found the pair in 24 of 30 cases on
+    the tests' 6-camera rig; the consistency check found them (P/R 1.0, the hull 0.965,
+    as with the two left out by hand; 30 of 30). On the 12-camera, 29-player fault-heavy
+    scene the consistency check falsely left out a sound camera in 3 windows (precision
+    0.75 against 1.0) and took 6 times as long: large rigs keep the veto share.
+
+    Parameters
+    ----------
+    cameras, distances, params, level_voxel, backgrounds
+        As :func:`consensus_probe`.
+    exclude : sequence of int
+        Cameras already left out (by the analyst): never in the hull, still scored.
+    memo : dict, optional
+        The frame's carving memo (:func:`conservative_visual_hull`).
+
+    Returns
+    -------
+    excluded : list of int
+        The cameras found to disagree, in the order they were left out (``exclude`` not
+        repeated).
+    scores : ndarray of float, shape (C,)
+        Each camera's score (1 at the bar; the two checks' own measures); NaN where not
+        measured.
+    probe : ConsensusProbe or None
+        The final probe, of the cameras in use (in index order); None when none was
+        carved.
+    """
+    n_use = len(cameras) - len(set(exclude))
+    check = _consistency_agreement if n_use <= params.consistency_cameras else _veto_share_agreement
+    return check(cameras, distances, params, level_voxel, backgrounds, exclude, memo)
+
+
+def _consistency_agreement(cameras: list[Camera], distances: list[np.ndarray], params: CVHParams = CVHParams(),
+                           level_voxel: float = 0.08, backgrounds: list[np.ndarray] | None = None,
+                           exclude=(), memo: dict | None = None) -> tuple[list[int], np.ndarray, ConsensusProbe | None]:
+    """The camera check of a small rig: the cameras whose vetoes leave the others' silhouettes unexplained.
 
     The consensus hull of the cameras in use is carved at ``level_voxel`` with one veto
     forgiven (:func:`consensus_probe`); its voxels no camera in use vetoes are the hull
@@ -1604,8 +1805,7 @@ def camera_agreement(cameras: list[Camera], distances: list[np.ndarray], params:
 
     found: list[int] = []
     state = judge(use) if len(use) >= params.min_views else None
-    if (state is not None and 0 < params.fault_search_cameras and len(use) <= params.fault_search_cameras
-            and state["worst"] > params.fault_harm):
+    if state is not None and state["worst"] > params.fault_harm:
         # a small rig: the sets without one camera, then two, for the one whose worst harm is least
         # (more than min_views cameras each: with min_views, no voxel can lose a veto and stay)
         pool, start = list(use), state

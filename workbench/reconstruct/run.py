@@ -573,6 +573,11 @@ def _fault_records(names, analyst, detected, shares, overruled, cvh: CVHParams, 
             continue
         out.append({"camera": names[c], "action": "down-weighted", "score": None,
                     "reason": why + f"tolerance widened {b['widen_px']:g} px"})
+    if len(names) - int(np.count_nonzero(analyst)) <= cvh.consistency_cameras:
+        why_fault = (f"its vetoes uncover more than {cvh.fault_harm:.0%} of another camera's silhouettes, which the "
+                     f"hull without it covers")
+    else:
+        why_fault = f"it vetoes more than {cvh.exclude_veto_fraction:g} of the voxels the others agree on"
     for c, name in enumerate(names):
         share = None if not np.isfinite(shares[c]) else round(float(shares[c]), 4)
         if analyst[c]:
@@ -580,8 +585,8 @@ def _fault_records(names, analyst, detected, shares, overruled, cvh: CVHParams, 
         elif detected[c]:
             out.append({"camera": name, "action": "excluded", "score": share,
                         "reason": f"disagrees with the others (score above 1 over {cvh.fault_median_frames} frames, "
-                                  f"median: its vetoes uncover more than {cvh.fault_harm:.0%} of another camera's "
-                                  f"silhouettes, which the hull without it covers)"})
+                                  f"median: {why_fault}, or {cvh.fault_shift_gain:g} fewer vetoes once its image is "
+                                  f"shifted)"})
     for o in overruled:
         out.append({"camera": o["camera"], "action": "down-weighted", "score": None,
                     "reason": f"region consensus: alone vetoes {o['share']:.0%} of a {o['region_m3']:g} m^3 region "
