@@ -1691,7 +1691,8 @@ def camera_agreement(cameras: list[Camera], distances: list[np.ndarray], params:
     the tests' 6-camera rig; the consistency check found them (P/R 1.0, the hull 0.965,
     as with the two left out by hand; 30 of 30). On the 12-camera, 29-player fault-heavy
     scene the consistency check falsely left out a sound camera in 3 windows (precision
-    0.75 against 1.0) and took 6 times as long: large rigs keep the veto share.
+    0.75 against 1.0; 14 identity switches against 2) and was slower (7.7 s a frame
+    against 1.3 s, the box shared with a test run): large rigs keep the veto share.
 
     Parameters
     ----------
