@@ -12,16 +12,19 @@ So a camera's *harm* is how much of the other cameras' silhouettes its vetoes un
 the largest, over the others, of the share of their foreground pixels near the probe
 (the hull with one veto forgiven) that the hull covers without it and does not cover
 with it. It is a difference of two coverages of the same pixels, so what no hull of
-these cameras explains (a steward outside the volume, a keying speck, a player one
-camera's key missed, seen by the others) cancels, and it needs no bound on how much a
+these cameras explains (a steward outside the volume, a keying speck, a ghost seen by
+one camera) cancels, and it needs no bound on how much a
 camera may carve: a zoomed camera rightly carves most of a wide one's excess, and with
-few cameras the excess is large (the veto-share test this replaces left a sound camera
-of a 6-camera rig out for it). Measured at the probe's voxel (8 cm), on the keyed mattes
-of an exported 6-camera recording (2 cameras framed 1.6 and 1.9 degrees off all
-through) and the degraded mattes of a 29-player, 12-camera scene (4 cameras framed 1-2.5
-degrees off at times, 2 motion blurred): sound cameras at most 0.058 (95th percentile
-0.03), the wrongly framed ones 0.05-1.0 (median 0.55; the 1.9-degree one, mostly a roll
-of a wide camera, 0.05-0.28).
+few cameras the excess is large (the veto-share test left sound cameras of a 6-camera rig
+out for it). Measured at the probe's voxel (8 cm) on the keyed mattes of an exported
+6-camera recording at 960 x 540 (2 cameras framed 1.6 and 1.9 degrees off all through,
+20 frames): sound cameras median 0.014, 95th percentile 0.06, at most 0.12 (single
+frames, which the temporal filter passes); the wrongly framed ones 0.10-1.0 (median
+0.57; the 1.9-degree one, mostly a roll of a wide camera, the least). On tiny images the
+noise of a matte's boundary is a large share of a silhouette: on a 4-camera, 320 x 180
+scene of 2 players a sound camera harmed 0.127 in a frame. A key that missed part of a
+player in one camera harms too: that camera is left out of the frame, where the region
+consensus would have given back that region alone (the tests' keyed 4-camera scene).
 """
 
 from __future__ import annotations
