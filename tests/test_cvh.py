@@ -295,13 +295,9 @@ def test_consensus_overrules_a_rolled_camera_where_it_cuts(two_balls):
     plain = conservative_visual_hull(bad, mattes, dataclasses.replace(BALLS, consensus=False))
     stats = {}
     hull = conservative_visual_hull(bad, mattes, BALLS, stats=stats)
-    # the camera check does not leave it out: at its 8 cm voxels the hull with it still covers
-    # every other camera's image of the balls (measured: its harm 0.0; rolled 4 degrees, 0.074,
-    # and left out) ...
-    D = [distance_to_foreground(m) for m in mattes]
-    assert inconsistent_cameras(bad, D, BALLS) == []
-    assert inconsistent_cameras([_rolled(cams[0], 4.0)] + cams[1:], D, BALLS) == [0]
-    # ... and the consensus handles it region by region:
+    # the camera check finds the rolled camera (shifting its image back helps it a lot) ...
+    assert inconsistent_cameras(bad, [distance_to_foreground(m) for m in mattes], BALLS) == [0]
+    # ... and without the check (as here), the consensus handles it region by region:
     assert stats["excluded_cameras"] == []
     # ... and cuts the ball far from its image centre without the consensus
     assert _kept(plain, truth[1]) < 0.95

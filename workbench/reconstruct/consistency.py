@@ -132,7 +132,7 @@ class SilhouetteCoverage:
             return float("nan")
         return float(np.count_nonzero(drawn & self.foreground[c])) / self.total[c]
 
-    def gained(self, c: int, drawn: np.ndarray, voxels: np.ndarray) -> float:
+    def gained(self, c: int, drawn: np.ndarray, voxels: np.ndarray, left: np.ndarray | None = None) -> float:
         """The share of camera ``c``'s foreground pixels near the probe that ``voxels`` cover and ``drawn`` does not.
 
         The pixels left uncovered by ``drawn`` are looked up in a k-d tree of the voxels'
@@ -146,6 +146,9 @@ class SilhouetteCoverage:
             :meth:`draw` of the hull.
         voxels : ndarray of bool, shape (M,)
             The voxels added.
+        left : ndarray of int, shape (P, 2), optional
+            ``np.argwhere`` of the foreground near the probe outside ``drawn`` (rows,
+            columns), when known: the same for every set of voxels added to one hull.
 
         Returns
         -------
@@ -155,10 +158,13 @@ class SilhouetteCoverage:
         if self.total[c] < MIN_PIXELS:
             return float("nan")
         m = np.asarray(voxels, bool) & self.seen[c]
-        left = np.argwhere(self.foreground[c] & ~drawn)
+        if left is None:
+            left = np.argwhere(self.foreground[c] & ~drawn)
         if not m.any() or len(left) == 0:
             return 0.0
-        pts = np.unique(self.pixels[c][m][:, ::-1], axis=0)                 # (row, col)
+        W = self.shapes[c][1]
+        flat = np.unique(self.pixels[c][m, 1] * W + self.pixels[c][m, 0])   # each pixel once
+        pts = np.stack([flat // W, flat % W], axis=1)                         # (row, col)
         d, _ = cKDTree(pts).query(left, distance_upper_bound=self.radius[c] + 0.5)
         return float(np.count_nonzero(np.isfinite(d))) / self.total[c]
 
@@ -201,13 +207,14 @@ def camera_harm(cover: SilhouetteCoverage, veto_in_use: np.ndarray, seen_in_use:
     hull = n_veto == 0
     drawn = {c: cover.draw(c, hull) for c in use}
     base = {c: cover.coverage(c, drawn[c]) for c in use}
+    left = {c: np.argwhere(cover.foreground[c] & ~drawn[c]) for c in use}
     harm = np.full(C, np.nan)
     second = np.full(C, np.nan)
     for x in range(C):
         if x in use:
             j = use.index(x)
             add = (n_veto == 1) & veto_in_use[j] & (n_seen - seen_in_use[j] >= min_views)
-            d = [cover.gained(c, drawn[c], add) for c in use if c != x]
+            d = [cover.gained(c, drawn[c], add, left[c]) for c in use if c != x]
         else:
             cut = hull & ~veto_all[x]
             d = [base[c] - cover.coverage(c, cover.draw(c, cut)) for c in use]

@@ -103,7 +103,11 @@ class CVHParams:
     consistency_cameras : int
         Rigs of at most this many cameras in use are checked by silhouette consistency,
         larger ones by the veto share (:func:`camera_agreement` says why; 0: always the
-        veto share).
+        veto share). 6: the rigs it was measured better on. On the tests' 8-camera scene
+        (960 x 540, 4 players, a camera blurred 26 px all through, no framing fault) it
+        kept 0.834 of the bodies against 0.706 by leaving the blurred camera out of every
+        frame, but the reconstruction took 96 s against 35 s for 6 frames (each probe
+        costs about 0.4 s there, and a frame with two cameras in doubt tries up to 37).
     fault_harm : float
         The consistency check's bar (:func:`_consistency_agreement`): a camera is left out
         when its vetoes uncover more than this share of another camera's silhouette
@@ -111,10 +115,11 @@ class CVHParams:
         (:mod:`~workbench.reconstruct.consistency`). 0.06: on the keyed mattes of an
         exported 6-camera recording sound cameras measured 95th percentile 0.06 (at
         most 0.12; the temporal filter passes single frames), the 2 wrongly framed ones
-        0.05-1.0 (median 0.55). A camera's score there is its harm over this. The check
-        tries the sets without one camera, then two, first, for the one whose worst harm
-        is least (with two of six cameras wrong, the hull of all is cut nearly empty and
-        a sound camera's vetoes seem to harm as much as the wrong ones').
+        0.10-1.0 (median 0.57). A camera's score there is its harm over this. The check
+        first tries the sets without one camera, then two, in order of the harm of those
+        left out, and takes the first whose worst harm is under the bar (else the least
+        it found): with two of six cameras wrong, the hull of all is cut nearly empty and
+        a sound camera's vetoes seem to harm as much as the wrong ones'.
     exclude_veto_fraction : float
         The veto-share check (:func:`_veto_share_agreement`, larger rigs): a camera is
         left out when it vetoes more than this share of the voxels of the others'
@@ -226,7 +231,7 @@ class CVHParams:
     levels: int = 6
     region: tuple = DEFAULT_REGION
     exclude_cameras: bool = True
-    consistency_cameras: int = 8
+    consistency_cameras: int = 6
     fault_harm: float = 0.06
     exclude_veto_fraction: float = 0.6
     fault_shift_gain: float = 0.045
@@ -1807,15 +1812,19 @@ def _consistency_agreement(cameras: list[Camera], distances: list[np.ndarray], p
     found: list[int] = []
     state = judge(use) if len(use) >= params.min_views else None
     if state is not None and state["worst"] > params.fault_harm:
-        # a small rig: the sets without one camera, then two, for the one whose worst harm is least
+        # a small rig: the sets without one camera, then two, until one agrees
         # (more than min_views cameras each: with min_views, no voxel can lose a veto and stay)
+        # in order of the harm of those left out (the first that agrees is taken: the search
+        # mostly stops early)
         pool, start = list(use), state
+        h0 = np.nan_to_num(start["harm"], nan=0.0)
         for k in range(1, min(2, len(pool) - params.min_views - 1) + 1):
-            tried = [t for t in (judge([c for c in pool if c not in out])
-                                 for out in itertools.combinations(pool, k)) if t is not None]
-            best = min(tried, key=lambda t: t["worst"], default=None)
-            if best is not None and best["worst"] < state["worst"]:
-                use, state = best["use"], best
+            for out in sorted(itertools.combinations(pool, k), key=lambda o: -sum(h0[c] for c in o)):
+                t = judge([c for c in pool if c not in out])
+                if t is not None and t["worst"] < state["worst"]:
+                    use, state = t["use"], t
+                if state["worst"] <= params.fault_harm:
+                    break
             if state["worst"] <= params.fault_harm:
                 break
         if state is not start:
