@@ -13,9 +13,9 @@ import dataclasses
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from voxel_shapes import capsule, capsule_voxels
 
 from workbench.capture.camera import Camera
-from workbench.library.body import Shape, Skeleton
 from workbench.reconstruct.consistency import SilhouetteCoverage, camera_harm
 from workbench.reconstruct.cvh import (
     CVHParams,
@@ -26,7 +26,6 @@ from workbench.reconstruct.cvh import (
     distance_to_foreground,
 )
 from workbench.reconstruct.hull import Hull
-from workbench.synth.bodies import PosedBody
 from workbench.synth.render import render_matte
 
 PLAYERS = [np.array(p, float) for p in ([-6.0, 2.0, 0.0], [-1.0, -3.0, 0.0], [3.0, 4.0, 0.0], [7.0, -1.0, 0.0])]
@@ -34,20 +33,12 @@ PARAMS = CVHParams(voxel=0.04, region=((-10.0, 10.0), (-8.0, 8.0), (0.0, 2.56)))
 BAD = {1: ("pan", 1.9), 4: ("pan", 1.6)}   # a wide camera and the tight one facing it, panned
 
 
-def _capsule(centre, radius=0.25, height=1.8):
-    length = height - 2 * radius
-    shape = Shape(0, "capsule", np.array([0.0, 0.0, radius + length / 2]), np.eye(3), radius=radius, length=length)
-    sk = Skeleton(("body",), np.array([-1]), np.zeros((1, 3)), ("root",), np.zeros((1, 3)), (shape,), name="capsule")
-    return PosedBody(sk, np.asarray(centre, float)[None], np.eye(3)[None])
+def _capsule(centre):
+    return capsule(centre, radius=0.25)
 
 
-def _capsule_voxels(centre, voxel, radius=0.25, height=1.8):
-    lo = np.floor((np.asarray(centre) - [radius, radius, 0]) / voxel).astype(int)
-    hi = np.ceil((np.asarray(centre) + [radius, radius, height]) / voxel).astype(int)
-    g = np.stack(np.meshgrid(*[np.arange(a, b) for a, b in zip(lo, hi)], indexing="ij"), -1).reshape(-1, 3)
-    p = (g + 0.5) * voxel - centre
-    z = np.clip(p[:, 2], radius, height - radius)
-    return g[np.linalg.norm(np.stack([p[:, 0], p[:, 1], p[:, 2] - z], 1), axis=1) <= radius]
+def _capsule_voxels(centre, voxel):
+    return capsule_voxels(centre, voxel, radius=0.25)
 
 
 def _kept(hull, voxels):

@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from voxel_shapes import capsule, capsule_voxels
 
 from workbench.capture.camera import Camera
 from workbench.errors import DataError
@@ -326,20 +327,7 @@ CROWD_T, CROWD_BAD, CROWD_WINDOW = 26, 3, (3, 23)
 CROWD = CVHParams(voxel=0.04, region=((-3.0, 5.0), (-3.0, 3.0), (0.0, 2.56)))
 
 
-def _capsule(centre, radius=0.2, height=1.8):
-    length = height - 2 * radius
-    shape = Shape(0, "capsule", np.array([0.0, 0.0, radius + length / 2]), np.eye(3), radius=radius, length=length)
-    sk = Skeleton(("body",), np.array([-1]), np.zeros((1, 3)), ("root",), np.zeros((1, 3)), (shape,), name="capsule")
-    return PosedBody(sk, np.asarray(centre, float)[None], np.eye(3)[None])
-
-
-def _capsule_voxels(centre, voxel, radius=0.2, height=1.8):
-    lo = np.floor((np.asarray(centre) - [radius, radius, 0]) / voxel).astype(int)
-    hi = np.ceil((np.asarray(centre) + [radius, radius, height]) / voxel).astype(int)
-    g = np.stack(np.meshgrid(*[np.arange(a, b) for a, b in zip(lo, hi)], indexing="ij"), -1).reshape(-1, 3)
-    p = (g + 0.5) * voxel - centre
-    z = np.clip(p[:, 2], radius, height - radius)
-    return g[np.linalg.norm(np.stack([p[:, 0], p[:, 1], p[:, 2] - z], 1), axis=1) <= radius]
+_capsule, _capsule_voxels = capsule, capsule_voxels
 
 
 def _crowd(t):

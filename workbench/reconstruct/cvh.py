@@ -1623,26 +1623,9 @@ def _veto_share_agreement(cameras: list[Camera], distances: list[np.ndarray], pa
     are left: with several faulty cameras at once, each is judged against a hull its
     fellows no longer cut.
 
-    Parameters
-    ----------
-    cameras, distances, params, level_voxel, backgrounds
-        As :func:`consensus_probe`.
-    exclude : sequence of int
-        Cameras already left out (by the analyst): never in the hull, still scored.
-    memo : dict, optional
-        The frame's carving memo (:func:`conservative_visual_hull`).
-
-    Returns
-    -------
-    excluded : list of int
-        The cameras found to disagree, in the order they were left out (``exclude`` not
-        repeated).
-    shares : ndarray of float, shape (C,)
-        Each camera's score against the final hull of the others (:func:`_scores`: 1 at
-        the thresholds; NaN where it sees too few voxels of it).
-    probe : ConsensusProbe or None
-        The final probe, of the cameras in use (in index order); None when none was
-        carved.
+    Parameters and returns as :func:`camera_agreement`; ``scores`` here are each camera's
+    score against the final hull of the others (:func:`_scores`: 1 at the thresholds; NaN
+    where it sees too few voxels of it).
     """
     C = len(cameras)
     use = [i for i in range(C) if i not in set(exclude)]
@@ -1744,33 +1727,15 @@ def _consistency_agreement(cameras: list[Camera], distances: list[np.ndarray], p
     shifting its image lowers its share of vetoes of the voxels the others agree on; over
     ``params.fault_shift_gain`` it is left out). The probe is carved again
     without it, and so on until none is above the bar or only ``min_views`` cameras are
-    left. Two cameras wrongly framed at once are found one after the other: with both
-    in, the worse one uncovers most of the others' silhouettes (0.94-1.0 on a 6-camera
-    recording with two framed 1.6 and 1.9 degrees off); without it, the other shows
-    (0.05-0.28).
+    left. With two cameras wrongly framed at once the hull of all is cut nearly empty and
+    every camera seems to harm, so when the first probe shows harm the sets without one
+    camera, then two, are tried first (``CVHParams.fault_harm``).
 
-    Parameters
-    ----------
-    cameras, distances, params, level_voxel, backgrounds
-        As :func:`consensus_probe`.
-    exclude : sequence of int
-        Cameras already left out (by the analyst): never in the hull, still scored.
-    memo : dict, optional
-        The frame's carving memo (:func:`conservative_visual_hull`).
-
-    Returns
-    -------
-    excluded : list of int
-        The cameras found to disagree, in the order they were left out (``exclude`` not
-        repeated).
-    scores : ndarray of float, shape (C,)
-        Each camera's harm to the cameras in use at the end, over ``params.fault_harm``
-        (1 at the bar; a camera left out: the harm of putting it back), or for the one
-        tested for a shift, its gain over ``params.fault_shift_gain`` if larger; NaN
-        where not measured (no probe, or too few pixels near it).
-    probe : ConsensusProbe or None
-        The final probe, of the cameras in use (in index order); None when none was
-        carved.
+    Parameters and returns as :func:`camera_agreement`; ``scores`` here: each camera's
+    harm to the cameras in use at the end, over ``params.fault_harm`` (1 at the bar; a
+    camera left out: the harm of putting it back), or for the one tested for a shift,
+    its gain over ``params.fault_shift_gain`` if larger; NaN where not measured (no
+    probe, or too few pixels near it).
     """
     import itertools
 
