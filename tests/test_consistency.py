@@ -3,9 +3,10 @@
 A 6-camera rig over 4 players 4-9 m apart, as an analyst's own recording may be: 3 wide
 cameras and 3 tighter ones. The veto-share check this replaced left a sound camera out
 first when two were wrongly framed at once (on an exported 6-camera recording the hull
-then kept 0.48 of the bodies); the consistency check finds both. Measured on this rig
-(script in the note of session 14): every pair of its 6 cameras panned 1.9 and 1.6, or
-1.2 and 2.2 degrees off, 30 cases, each pair found and no other camera.
+then kept 0.48 of the bodies); the consistency check finds both: every pair of this rig's
+6 cameras panned 1.9 and 1.6, or 1.2 and 2.2 degrees off, 30 cases
+(:func:`test_every_pair_of_wrong_cameras_is_found`; the veto-share check, run on the same
+cases at 1da6782, found 24 of them).
 """
 
 import dataclasses
@@ -98,6 +99,18 @@ def test_sound_cameras_are_all_kept(rig):
     found, scores, _ = camera_agreement(cams, D, PARAMS)
     assert found == []
     assert np.nanmax(scores) < 0.5, scores
+
+
+@pytest.mark.slow
+def test_every_pair_of_wrong_cameras_is_found(rig):
+    import itertools
+
+    cams, _, mattes = rig
+    D = [distance_to_foreground(m) for m in mattes]
+    for a, b in itertools.combinations(range(6), 2):
+        for da, db in ((1.9, 1.6), (1.2, 2.2)):
+            bad = [_framed_off(c, "pan", da if i == a else db) if i in (a, b) else c for i, c in enumerate(cams)]
+            assert sorted(camera_agreement(bad, D, PARAMS)[0]) == [a, b], (a, b, da, db)
 
 
 def test_one_camera_wrong_is_found_alone(rig):
