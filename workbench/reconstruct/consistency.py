@@ -153,7 +153,7 @@ class SilhouetteCoverage:
         Returns
         -------
         float
-            In [0, 1]; NaN when fewer than :data:`MIN_PIXELS` pixels are near the probe.
+            As :meth:`coverage`.
         """
         if self.total[c] < MIN_PIXELS:
             return float("nan")

@@ -1664,7 +1664,6 @@ def _verdicts(cameras, distances, probe: ConsensusProbe, params: CVHParams):
     return _camera_vetoes(cameras, distances, centres, probe.voxel, params.tolerance_px)
 
 
-
 def camera_agreement(cameras: list[Camera], distances: list[np.ndarray], params: CVHParams = CVHParams(),
                      level_voxel: float = 0.08, backgrounds: list[np.ndarray] | None = None,
                      exclude=(), memo: dict | None = None) -> tuple[list[int], np.ndarray, ConsensusProbe | None]:
