@@ -610,7 +610,10 @@ def test_dark_edges_are_refined_as_mixes(monkeypatch):
     Measured (the pan of test_operator_boundary_is_refined_by_unmixing, two 30 x 14 px
     boxes, JPEG 92): black (22, 22, 22) IoU 0.798 by the rules, 0.758 refined with beta free,
     0.952 with the larger alpha; dark brown (40, 30, 25) 0.761 / 0.855 / 0.910. Floors 0.93
-    and 0.89, and better than beta free by 0.1 and 0.03.
+    and 0.89, and better than beta free by 0.1 and 0.03. Session 15: :func:`darker_than_shadow`
+    keys the boxes' inner edge, the refined band then reaches the grass outside them, where
+    the free fit read 0.5-1.3 (the block's chroma half black); with the pure mix's alpha for
+    an inner colour darker than ``dark_ratio`` of the plate: 1.000 and 0.990.
     """
     import workbench.capture.keying.frame as frame_mod
     from workbench.capture.keying.difference import mixing_alpha, unmix_alpha
@@ -776,3 +779,76 @@ def test_unsure_band_covers_what_the_key_missed(standing):
     assert not unsure_band(f, m, nan, KeyingParams(unsure_px=0)).any()
     with pytest.raises(DataError, match="unsure_px"):
         KeyingParams(unsure_px=-1)
+
+
+def test_dark_kit_the_colour_model_calls_grass_is_keyed():
+    """Black shorts come out of 4:2:0 compression with a tint of the grass, and the colour
+    model (whose chroma test widens in the dark so that shadowed grass stays grass) calls a
+    dark green-tinted colour grass: an operator camera's rules never look at it. A pixel
+    darker than any shadow of its warped plate's grass (``dark_ratio``,
+    :func:`darker_than_shadow`) is foreground; the player's own shadow (x 0.58, as the
+    synthetic sun's) beside his feet stays background.
+
+    Measured (the pan of test_dark_edges_are_refined_as_mixes, a 14 x 30 px player, red above
+    and (20, 40, 12) below, JPEG 92): IoU 1.000 and every dark pixel kept, against 0.533 and
+    none with ``dark_ratio`` 0; 0 shadow pixels keyed either way.
+    """
+    import dataclasses
+
+    from workbench.capture.keying.frame import darker_than_shadow
+
+    dark = (20, 40, 12)
+    base = _pitch_frame(h=240, w=400, seed=4)
+    shifts = (0, 12, 24, 36, 48)
+    frames, truth = [], None
+    for k, sx in enumerate(shifts):
+        f = np.ascontiguousarray(base[:, sx:sx + 320])
+        x = 60 + 30 * k - sx
+        _shade(f, 130, 136, x + 14, x + 40, 0.58)                      # his shadow, beside his feet
+        t = _dark_blob(f, x, 100, KIT["red"], h=16) | _dark_blob(f, x, 116, dark, h=14)
+        truth = t if truth is None else truth
+        frames.append(_jpeg(f))
+    homs = [np.array([[1.0, 0, -sx], [0, 1.0, 0], [0, 0, 1.0]]) for sx in shifts[1:]]
+    model, wp = fit_pitch_colour_model(frames[0]), WarpedPlate(frames[1:], homs, [1, 2, 3, 4])
+    assert model.classify(np.uint8([[dark]]))[0, 0] == GRASS, "the scene tests a dark colour called grass"
+    lower = np.zeros_like(truth)
+    lower[116:130] = True
+    lower &= truth
+    shadow = np.zeros_like(truth)
+    shadow[130:136, 74:100] = True
+    shadow &= ~truth
+    m = key_frame(frames[0], model, plate=wp)
+    assert matte_iou(m, truth) > 0.95 and (m & lower).sum() > 0.95 * lower.sum()
+    assert not (m & shadow).any()
+    off = key_frame(frames[0], model, plate=wp, params=dataclasses.replace(KeyingParams(), dark_ratio=0.0))
+    assert (off & lower).sum() < 0.2 * lower.sum() and matte_iou(off, truth) < 0.7
+    # the test itself: the dark part is darker than a shadow, the shadow is not
+    ys, xs = np.nonzero(lower)
+    assert darker_than_shadow(frames[0], ys, xs, wp, model, 0.45).mean() > 0.95
+    ys, xs = np.nonzero(shadow)
+    assert not darker_than_shadow(frames[0], ys, xs, wp, model, 0.45).any()
+    with pytest.raises(DataError, match="dark_ratio"):
+        KeyingParams(dark_ratio=1.0)
+
+
+def test_sample_median_is_nanmedian_and_prefers_grass():
+    """:func:`sample_median` is ``np.nanmedian`` of the valid samples, bit for bit; the plate
+    colour of a band pixel is taken from the samples that are grass when there are any (a
+    player who stood in most plate frames is not the background)."""
+    from workbench.capture.keying.frame import _grass_samples, sample_median
+
+    rng = np.random.default_rng(3)
+    smp = rng.integers(0, 256, (7, 500, 3)).astype(np.uint8)
+    val = rng.random((7, 500)) < 0.6
+    val[0] = True
+    ref = np.nanmedian(np.where(val[:, :, None], smp.astype(np.float32), np.nan), axis=0)
+    assert np.array_equal(sample_median(smp, val), ref.astype(np.float32))
+    frame = _jpeg(_pitch_frame())
+    model = fit_pitch_colour_model(frame)
+    grass, kit = frame[120, 160], np.uint8(KIT["red"])
+    s = np.stack([kit, kit, grass, kit])[:, None].repeat(2, axis=1)     # 3 of 4 samples show a player
+    v = np.ones((4, 2), bool)
+    v[2, 1] = False                                                     # pixel 1: no grass sample
+    use = _grass_samples(s, v, model)
+    assert use[:, 0].tolist() == [False, False, True, False] and use[:, 1].tolist() == v[:, 1].tolist()
+    assert np.array_equal(sample_median(s, use)[0], grass.astype(np.float32))

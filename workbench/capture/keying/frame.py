@@ -14,9 +14,9 @@ from workbench.capture.keying.colour import GRASS, PAINT, PitchColourModel
 from workbench.capture.keying.difference import mixing_alpha, plate_difference_key, unmix_alpha, unsure_band
 from workbench.capture.keying.params import KeyingParams
 from workbench.capture.keying.plates import BackgroundPlate
-from workbench.capture.keying.registration import WarpedPlate, _warped_stage1, _warped_stage2
+from workbench.capture.keying.registration import WarpedPlate, _warped_stage1, _warped_stage2, warped_samples
 
-__all__ = ["key_frame", "refine_boundary"]
+__all__ = ["key_frame", "refine_boundary", "darker_than_shadow", "sample_median"]
 
 
 def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | None = None,
@@ -42,7 +42,9 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
       area the grass encloses is a player who stood still while the plate was taken: the
       colour decides, and his white parts within ``stood_reach`` are taken back;
     - without a plate (or where the warped plate has no sample): foreground inside the
-      area the grass encloses (``chroma_area_px``), minus paint on trusted markings.
+      area the grass encloses (``chroma_area_px``), minus paint on trusted markings;
+    - of the grass's colour class but darker than any shadow of the plate's grass
+      (:func:`darker_than_shadow`, ``dark_ratio``): foreground (black boots, hair).
 
     Pixels keyed by the difference alone, and paint-coloured pixels where the warped
     plate showed paint, must survive an opening of radius ``diff_open_px`` of the whole
@@ -192,6 +194,12 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
         fragile[ys[f], xs[f]] = True
         if no_plate.any():
             no_plate_px = (ys[no_plate], xs[no_plate])
+        if params.dark_ratio > 0:
+            # "grass" darker than any shadow of the plate's grass: dark kit (fragile: specks go)
+            lim = min(255.0, params.dark_ratio * model.max_brightness * model.green)
+            dy, dx = _nonzero(~not_grass & (frame[..., 1] < np.uint8(lim)) & (region if region is not None else True))
+            dk = darker_than_shadow(frame, dy, dx, plate, model, params.dark_ratio)
+            fragile[dy[dk], dx[dk]] = True
     else:
         no_plate_px = _nonzero(not_grass)
     if no_plate_px is not None and len(no_plate_px[0]):
@@ -216,7 +224,7 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
     matte = clean_matte(raw, params.opening_for(None), params.close_px, params.area_floor(shape),
                         params.hole_ceiling(shape))
     if warped and params.refine_px > 0:
-        matte = refine_boundary(frame, matte, plate, params) & (region if region is not None else True)
+        matte = refine_boundary(frame, matte, plate, params, model) & (region if region is not None else True)
     matte = keep_supported(matte, sup, reach, source)
     if details:
         reg = region if region is not None else None
@@ -249,28 +257,95 @@ def _flags_at(ys: np.ndarray, xs: np.ndarray, *masks: np.ndarray) -> list[np.nda
 def _background_at(plate: WarpedPlate | None):
     """``background_at(ys, xs)`` for :func:`unsure_band`: the per-channel median of a warped
     plate's valid samples (NaN where none, and everywhere without a plate)."""
-    from workbench.capture.keying.registration import warped_samples
-
     def at(ys, xs):
         if plate is None:
             return np.full((len(ys), 3), np.nan, np.float32)
         smp, val = warped_samples(np.stack([xs, ys], axis=1), plate.frames, plate.homographies)
         out = np.full((len(ys), 3), np.nan, np.float32)
-        nv = val.sum(axis=0)
-        has = nv > 0
+        has = val.any(axis=0)
         if has.any():
-            # the per-channel median of the valid samples (invalid ones sorted last)
-            s = np.where(val[:, has, None], smp[:, has].astype(np.uint16), np.uint16(256))
-            s.sort(axis=0)
-            n, i = nv[has], np.arange(int(has.sum()))
-            out[has] = (s[(n - 1) // 2, i].astype(np.float32) + s[n // 2, i].astype(np.float32)) * np.float32(0.5)
+            out[has] = sample_median(smp[:, has], val[:, has])
         return out
 
     return at
 
 
-def refine_boundary(frame: np.ndarray, matte: np.ndarray, plate: WarpedPlate, params: KeyingParams = KeyingParams()
-                    ) -> np.ndarray:
+def sample_median(samples: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """The per-channel median of each pixel's valid warped samples.
+
+    ``np.nanmedian``'s value exactly (the two middle samples' mean where their number is
+    even), from one sort of the samples with the invalid ones last.
+
+    Parameters
+    ----------
+    samples : ndarray of uint8, shape (S, N, 3)
+        :func:`~workbench.capture.keying.registration.warped_samples`.
+    valid : ndarray of bool, shape (S, N)
+        Which samples count; at least one per pixel.
+
+    Returns
+    -------
+    ndarray of float32, shape (N, 3)
+        RGB, grey levels (halves where two samples are averaged).
+    """
+    s = np.where(valid[:, :, None], samples.astype(np.uint16), np.uint16(256))
+    s.sort(axis=0)
+    n, i = valid.sum(axis=0), np.arange(valid.shape[1])
+    return (s[(n - 1) // 2, i].astype(np.float32) + s[n // 2, i].astype(np.float32)) * np.float32(0.5)
+
+
+def _grass_samples(samples: np.ndarray, valid: np.ndarray, model: PitchColourModel | None) -> np.ndarray:
+    """``valid`` narrowed to the samples the colour model calls grass, for each pixel that has
+    one (S, N) bool: a player who stood in some plate frames is not the background there."""
+    if model is None:
+        return valid
+    grass = (model.classify(samples) == GRASS) & valid
+    return np.where(grass.any(axis=0)[None], grass, valid)
+
+
+def darker_than_shadow(frame: np.ndarray, ys: np.ndarray, xs: np.ndarray, plate: WarpedPlate,
+                       model: PitchColourModel, ratio: float) -> np.ndarray:
+    """Which pixels are darker than any shadow of their background: ``f.p / p.p < ratio``.
+
+    A shadow scales the background's colour (RGB) by the light it keeps; a pixel that keeps
+    less than ``ratio`` of its background's brightness is no shadow but a dark object: black
+    boots, hair, shorts, whose 4:2:0 chroma carries a tint of the grass and which the
+    colour model calls shadowed grass. ``p`` is the per-channel median of the pixel's warped
+    plate samples that are grass (of all valid ones where none is), ``f`` its colour.
+
+    Parameters
+    ----------
+    frame : ndarray of uint8, shape (H, W, 3)
+        RGB.
+    ys, xs : ndarray of int, shape (N,)
+        The pixels to test.
+    plate : WarpedPlate
+    model : PitchColourModel
+    ratio : float
+        ``KeyingParams.dark_ratio``, dimensionless.
+
+    Returns
+    -------
+    ndarray of bool, shape (N,)
+        False where the pixel has no valid sample.
+    """
+    out = np.zeros(len(ys), bool)
+    if not len(ys) or len(plate) == 0:
+        return out
+    smp, val = warped_samples(np.stack([xs, ys], axis=1), plate.frames, plate.homographies)
+    has = val.any(axis=0)
+    if not has.any():
+        return out
+    use = _grass_samples(smp[:, has], val[:, has], model)
+    p = sample_median(smp[:, has], use)
+    f = frame[ys[has], xs[has]].astype(np.float32)
+    a = np.einsum("nk,nk->n", f, p) / (np.einsum("nk,nk->n", p, p) + np.float32(1.0))
+    out[has] = a < np.float32(ratio)
+    return out
+
+
+def refine_boundary(frame: np.ndarray, matte: np.ndarray, plate: WarpedPlate, params: KeyingParams = KeyingParams(),
+                    model: PitchColourModel | None = None) -> np.ndarray:
     """An operator camera's matte with its boundary pixels decided again by unmixing.
 
     The per-pixel rules of :func:`key_frame` decide a pixel by its colour class and by
@@ -278,13 +353,19 @@ def refine_boundary(frame: np.ndarray, matte: np.ndarray, plate: WarpedPlate, pa
     falls either way. Here every pixel within ``refine_px`` of the boundary (either
     side) is unmixed as ``F = alpha Fg + beta P`` in YCrCb with the chroma weighted by
     ``unmix_chroma`` (as :func:`unmix_key`): ``P`` the per-channel median of its warped
-    plate samples (:func:`warped_samples`), ``Fg`` the colour of the nearest pixel at
+    plate samples (:func:`warped_samples`) that the colour model calls grass (of all its
+    valid samples where none is: a slow player in some plate frames is not the
+    background), ``Fg`` the colour of the nearest pixel at
     least ``refine_px + 1`` inside the matte. ``alpha`` is that fit's (:func:`unmix_alpha`,
     ``beta`` free), or the pure mix's (:func:`mixing_alpha`, ``beta = 1 - alpha``) where
     that is larger and the pure mix explains the pixel within ``mix_residual``: with
     ``beta`` free, the edge of dark hair or a dark boot, a mix of a colour close to black
     and the grass, reads as shadowed grass; a shadow next to a bright kit is no mix of the
-    two and stays a shadow. It is foreground when ``alpha`` exceeds ``alpha_threshold``
+    two and stays a shadow. Where ``Fg`` is darker than any shadow of ``P`` (brightness
+    ratio below ``dark_ratio``), a shadow and a mix with ``Fg`` are the same direction and
+    the free fit says nothing (the block's 4:2:0 chroma, half black, puts its alpha at
+    0.5-1.3 on the grass outside a black edge): the pure mix's alpha is used.
+    It is foreground when ``alpha`` exceeds ``alpha_threshold``
     and it differs from ``P`` by ``min_diff``. With ``restore_chroma``
     ``"on"`` the band is decided a second time with ``F`` and ``Fg`` in their chroma
     re-estimated from the luma (:func:`restore_chroma_at`), and a pixel is foreground when
@@ -302,6 +383,8 @@ def refine_boundary(frame: np.ndarray, matte: np.ndarray, plate: WarpedPlate, pa
         :func:`key_frame` of the frame against ``plate``.
     plate : WarpedPlate
     params : KeyingParams
+    model : PitchColourModel, optional
+        Which plate samples are grass; without it all valid samples make ``P``.
 
     Returns
     -------
@@ -309,8 +392,6 @@ def refine_boundary(frame: np.ndarray, matte: np.ndarray, plate: WarpedPlate, pa
         A refined copy.
     """
     import cv2
-
-    from workbench.capture.keying.registration import warped_samples
 
     r = int(params.refine_px)
     if r <= 0 or len(plate) == 0 or not matte.any():
@@ -345,22 +426,20 @@ def refine_boundary(frame: np.ndarray, matte: np.ndarray, plate: WarpedPlate, pa
     if not len(ys):
         return matte
     smp, val = warped_samples(np.stack([xs, ys], axis=1), plate.frames, plate.homographies)
-    nv = val.sum(axis=0)
-    has = nv > 0
+    has = val.any(axis=0)
     if not has.any():
         return matte
     ys, xs, gy, gx = ys[has], xs[has], gy[has], gx[has]
-    # the per-channel median of the valid samples: np.nanmedian's value exactly (the two
-    # middle samples' mean), from a sort of the samples with the invalid ones last
-    s = np.where(val[:, has, None], smp[:, has].astype(np.uint16), np.uint16(256))
-    s.sort(axis=0)
-    nv_h, i_h = nv[has], np.arange(int(has.sum()))
-    mid = s[(nv_h - 1) // 2, i_h].astype(np.float32) + s[nv_h // 2, i_h].astype(np.float32)
-    p_rgb = np.clip(np.round(mid * np.float32(0.5)), 0, 255).astype(np.uint8)
+    # the background: the median of the samples that are grass (a player who stood in
+    # some plate frames is not it), of all valid ones where none is
+    use = _grass_samples(smp[:, has], val[:, has], model)
+    p_rgb = np.clip(np.round(sample_median(smp[:, has], use)), 0, 255).astype(np.uint8)
     yc = lambda rgb: cv2.cvtColor(rgb.reshape(-1, 1, 3), cv2.COLOR_RGB2YCrCb).reshape(-1, 3).astype(np.float32)  # noqa: E731
     sw = np.array([1.0, params.unmix_chroma, params.unmix_chroma], np.float32)
     centre = np.array([0.0, 128.0, 128.0], np.float32)
     pv = (yc(p_rgb) - centre) * sw
+    p32 = p_rgb.astype(np.float32)
+    p2 = np.einsum("nk,nk->n", p32, p32) + np.float32(1.0)
 
     def decide(f_rgb, g_rgb):
         """(sep, fg) of the band pixels of colours (N, 3), their inner pixels' (N, 3)."""
@@ -374,6 +453,13 @@ def refine_boundary(frame: np.ndarray, matte: np.ndarray, plate: WarpedPlate, pa
             res = fv - pv - np.clip(am, 0, 1)[:, None] * (gv - pv)
             fits = np.einsum("nk,nk->n", res, res) < np.float32(params.mix_residual ** 2)
             alpha = np.where(fits, np.maximum(alpha, am), alpha)
+            if params.dark_ratio > 0:
+                # an inner colour darker than any shadow of the plate: a shadow and a mix
+                # with it are one direction, and the free beta's alpha is noise (4:2:0
+                # chroma mixed over the block pushes it past 1 outside a black edge)
+                g32 = g_rgb.astype(np.float32)
+                dark = np.einsum("nk,nk->n", g32, p32) / p2 < np.float32(params.dark_ratio)
+                alpha = np.where(dark, am, alpha)
         dn2 = np.einsum("nk,nk->n", fv - pv, fv - pv)
         # the inner pixel must itself stand out from the plate, else the unmixing is meaningless
         sep = np.einsum("nk,nk->n", gv - pv, gv - pv) > np.float32(params.core_diff ** 2)

@@ -80,8 +80,11 @@ class KeyingParams:
         wrong framing, which puts them tens of pixels off).
     off_marks : float
         With trusted markings, paint farther than this from them (fraction of the image
-        width; 8 px at 1920) is not line paint: a white kit standing still while the plate
-        was taken.
+        width; 2 px at 1920, beyond the markings' own ``line_tolerance_px``) is not line
+        paint: a white kit standing still while the plate was taken, or a white sleeve
+        over a plate frame that showed the same slow player. 0.004 (8 px) until session
+        15; on the demo's six operator cameras (frames 0-32 step 8, with ``dark_ratio``)
+        0.901 -> 0.905, static cameras unchanged.
     chroma_area_px : float
         Without a plate, foreground is limited to the area the frame's grass encloses,
         closed by a disk of this diameter (pixels at 1920 wide): boards and stands are
@@ -248,6 +251,16 @@ class KeyingParams:
         next to a bright kit is not (a red kit's shadowed grass at 0.6: residual 33). On the
         demo's six operator cameras (10 frames each) the IoU is 0.885 without the mix,
         0.891 with it at 12, 0.895 ungated. 0: off.
+    dark_ratio : float
+        Operator cameras: a pixel of the grass's colour class whose brightness ratio to its
+        warped plate's grass (``a = f.p / p.p``, RGB; :func:`~workbench.capture.keying.frame.darker_than_shadow`)
+        is below this is no shadow and is foreground (if it survives the opening of
+        ``diff_open_px``). Black boots, dark hair and shorts come out of 4:2:0 compression
+        with a tint of the grass's chroma, and the colour model, whose chroma test widens
+        at low brightness so that shadowed grass stays grass, calls them grass. The
+        synthetic sun shadow keeps 0.58 of the light, a real one on grass about 0.3-0.6
+        under an open sky. On the demo's six operator cameras (frames 0-32 step 8) the
+        IoU goes 0.886 -> 0.905 at 0.45 (0.899 at 0.33, 0.908 at 0.55). 0: off.
     restore_chroma : {"auto", "on", "off"}
         ``"on"``: decide boundary pixels on chroma re-estimated at full resolution from the
         luma (:func:`~workbench.capture.keying.chroma.restore_chroma`). 4:2:0 footage
@@ -282,7 +295,7 @@ class KeyingParams:
     grass_area_px: float = 12.0
     stood_reach: float = 0.004
     marking_trust: float = 0.75
-    off_marks: float = 0.004
+    off_marks: float = 0.001
     chroma_area_px: float = 60.0
     plate_frames: int = 9
     plate_window_s: float = 1.0
@@ -317,6 +330,7 @@ class KeyingParams:
     operator_key: str = "rules"
     refine_px: int = 1
     mix_residual: float = 12.0
+    dark_ratio: float = 0.45
     unsure_px: int = 0
     unsure_diff: float = 8.0
     unsure_shadow_ratio: float = 0.0
@@ -328,7 +342,7 @@ class KeyingParams:
             raise DataError("KeyingParams", f"floor must be one of {', '.join(FLOORS)}, got {self.floor!r}")
         for name in ("chroma_sigma", "core_diff", "min_diff", "shadow_residual", "shadow_chroma", "roi_diff",
                      "shadow_min_ratio", "unsure_shadow_ratio", "restore_chroma_eps", "plate_min_sharpness",
-                     "support_height_m", "support_margin", "mix_residual"):
+                     "support_height_m", "support_margin", "mix_residual", "dark_ratio"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                 raise DataError("KeyingParams", f"{name} must be a finite number >= 0, got {v!r}")
@@ -337,6 +351,9 @@ class KeyingParams:
         if self.plate_min_sharpness > 1:
             raise DataError("KeyingParams", f"plate_min_sharpness must be in [0, 1] (a fraction of the sharpest "
                                             f"plate frame), got {self.plate_min_sharpness!r}")
+        if self.dark_ratio >= 1:
+            raise DataError("KeyingParams", f"dark_ratio must be in [0, 1) (a brightness ratio below any "
+                                            f"shadow's), got {self.dark_ratio!r}")
         if not (isinstance(self.alpha_threshold, (int, float)) and 0 < self.alpha_threshold < 1):
             raise DataError("KeyingParams", f"alpha_threshold must be in (0, 1), got {self.alpha_threshold!r}")
         if not (isinstance(self.roi_scale, (int, np.integer)) and 1 <= self.roi_scale <= 16):
