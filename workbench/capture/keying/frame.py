@@ -196,8 +196,14 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
             no_plate_px = (ys[no_plate], xs[no_plate])
         if params.dark_ratio > 0:
             # "grass" darker than any shadow of the plate's grass: dark kit (fragile: specks go)
-            lim = min(255.0, params.dark_ratio * model.max_brightness * model.green)
-            dy, dx = _nonzero(~not_grass & (frame[..., 1] < np.uint8(lim)) & (region if region is not None else True))
+            # (candidates: green below dark_ratio of the brightest grass, by OpenCV masks)
+            lim = int(min(255.0, params.dark_ratio * model.max_brightness * model.green))
+            low = cv2.inRange(frame, (0, 0, 0), (255, max(lim - 1, 0), 255)) if lim > 0 else None
+            if low is not None:
+                cv2.bitwise_and(low, (code == GRASS).view(np.uint8), dst=low)
+                if region is not None:
+                    cv2.bitwise_and(low, _check_mask(region, shape, source, "region").view(np.uint8), dst=low)
+            dy, dx = _nonzero(low.view(bool)) if low is not None else (np.zeros(0, np.int32),) * 2
             dk = darker_than_shadow(frame, dy, dx, plate, model, params.dark_ratio)
             fragile[dy[dk], dx[dk]] = True
     else:
