@@ -601,6 +601,23 @@ def _dark_blob(img, x, y, colour, w=14, h=30, soft=0.6):
     return m > 0.5
 
 
+def _pan_scene(draw, shifts=(0, 12, 24, 36, 48)):
+    """An operator camera panning over the striped pitch: frames of 320 x 240 cut from a 400 px
+    wide pitch at ``shifts``, ``draw(frame, k, shift)`` painting the k-th frame in place and
+    returning its matte, each JPEG 92. Returns the first frame, its colour model, the others
+    as its warped plate (the exact shifts as homographies) and the first frame's matte."""
+    base = _pitch_frame(h=240, w=400, seed=4)
+    frames, truth = [], None
+    for k, sx in enumerate(shifts):
+        f = np.ascontiguousarray(base[:, sx:sx + 320])
+        t = draw(f, k, sx)
+        truth = t if truth is None else truth
+        frames.append(_jpeg(f))
+    homs = [np.array([[1.0, 0, -sx], [0, 1.0, 0], [0, 0, 1.0]]) for sx in shifts[1:]]
+    return (frames[0], fit_pitch_colour_model(frames[0]), WarpedPlate(frames[1:], homs, list(range(1, len(shifts)))),
+            truth)
+
+
 def test_dark_edges_are_refined_as_mixes(monkeypatch):
     """The edge of something dark (hair, boots) is a mix of a colour near black and the grass.
     The unmixing with the background's share free (:func:`unmix_alpha`) can read it as
@@ -629,16 +646,8 @@ def test_dark_edges_are_refined_as_mixes(monkeypatch):
     assert mixing_alpha(yc(p), yc(p), yc(p))[0] == 0.0            # g = p: finite, no foreground
 
     def scene(colour):
-        base = _pitch_frame(h=240, w=400, seed=4)
-        shifts = (0, 12, 24, 36, 48)
-        frames, truth = [], None
-        for k, sx in enumerate(shifts):
-            f = np.ascontiguousarray(base[:, sx:sx + 320])
-            t = _dark_blob(f, 60 + 30 * k - sx, 100, colour) | _dark_blob(f, 200 + 20 * k - sx, 60, colour)
-            truth = t if truth is None else truth
-            frames.append(_jpeg(f))
-        homs = [np.array([[1.0, 0, -sx], [0, 1.0, 0], [0, 0, 1.0]]) for sx in shifts[1:]]
-        return frames[0], fit_pitch_colour_model(frames[0]), WarpedPlate(frames[1:], homs, [1, 2, 3, 4]), truth
+        return _pan_scene(lambda f, k, sx: _dark_blob(f, 60 + 30 * k - sx, 100, colour)
+                          | _dark_blob(f, 200 + 20 * k - sx, 60, colour))
 
     for colour, floor, gain in (((22, 22, 22), 0.93, 0.1), ((40, 30, 25), 0.89, 0.03)):
         frame, model, wp, truth = scene(colour)
@@ -657,24 +666,18 @@ def test_a_shadow_next_to_a_bright_kit_stays_background():
     gated: 0 shadow pixels keyed."""
     import dataclasses
 
-    base = _pitch_frame(h=240, w=400, seed=4)
-    shifts = (0, 12, 24, 36, 48)
-    frames, truth = [], None
-    for k, sx in enumerate(shifts):
-        f = np.ascontiguousarray(base[:, sx:sx + 320])
+    def draw(f, k, sx):
         x = 60 + 30 * k - sx
         _shade(f, 130, 136, x - 4, x + 24, 0.6)                       # his shadow, under his feet
-        t = _dark_blob(f, x, 100, KIT["red"])
-        truth = t if truth is None else truth
-        frames.append(_jpeg(f))
-    homs = [np.array([[1.0, 0, -sx], [0, 1.0, 0], [0, 0, 1.0]]) for sx in shifts[1:]]
-    model, wp = fit_pitch_colour_model(frames[0]), WarpedPlate(frames[1:], homs, [1, 2, 3, 4])
+        return _dark_blob(f, x, 100, KIT["red"])
+
+    frame, model, wp, truth = _pan_scene(draw)
     shadow = np.zeros_like(truth)
     shadow[130:136, 56:84] = True
     shadow &= ~truth
-    m = key_frame(frames[0], model, plate=wp)
+    m = key_frame(frame, model, plate=wp)
     assert not (m & shadow).any() and matte_iou(m, truth) > 0.95
-    ungated = key_frame(frames[0], model, plate=wp, params=dataclasses.replace(KeyingParams(), mix_residual=1e6))
+    ungated = key_frame(frame, model, plate=wp, params=dataclasses.replace(KeyingParams(), mix_residual=1e6))
     assert (ungated & shadow).sum() > 10, "the scene tests the gate"
     with pytest.raises(DataError, match="mix_residual"):
         KeyingParams(mix_residual=-1.0)
@@ -798,18 +801,13 @@ def test_dark_kit_the_colour_model_calls_grass_is_keyed():
     from workbench.capture.keying.frame import darker_than_shadow
 
     dark = (20, 40, 12)
-    base = _pitch_frame(h=240, w=400, seed=4)
-    shifts = (0, 12, 24, 36, 48)
-    frames, truth = [], None
-    for k, sx in enumerate(shifts):
-        f = np.ascontiguousarray(base[:, sx:sx + 320])
+
+    def draw(f, k, sx):
         x = 60 + 30 * k - sx
         _shade(f, 130, 136, x + 14, x + 40, 0.58)                      # his shadow, beside his feet
-        t = _dark_blob(f, x, 100, KIT["red"], h=16) | _dark_blob(f, x, 116, dark, h=14)
-        truth = t if truth is None else truth
-        frames.append(_jpeg(f))
-    homs = [np.array([[1.0, 0, -sx], [0, 1.0, 0], [0, 0, 1.0]]) for sx in shifts[1:]]
-    model, wp = fit_pitch_colour_model(frames[0]), WarpedPlate(frames[1:], homs, [1, 2, 3, 4])
+        return _dark_blob(f, x, 100, KIT["red"], h=16) | _dark_blob(f, x, 116, dark, h=14)
+
+    frame, model, wp, truth = _pan_scene(draw)
     assert model.classify(np.uint8([[dark]]))[0, 0] == GRASS, "the scene tests a dark colour called grass"
     lower = np.zeros_like(truth)
     lower[116:130] = True
@@ -817,16 +815,16 @@ def test_dark_kit_the_colour_model_calls_grass_is_keyed():
     shadow = np.zeros_like(truth)
     shadow[130:136, 74:100] = True
     shadow &= ~truth
-    m = key_frame(frames[0], model, plate=wp)
+    m = key_frame(frame, model, plate=wp)
     assert matte_iou(m, truth) > 0.95 and (m & lower).sum() > 0.95 * lower.sum()
     assert not (m & shadow).any()
-    off = key_frame(frames[0], model, plate=wp, params=dataclasses.replace(KeyingParams(), dark_ratio=0.0))
+    off = key_frame(frame, model, plate=wp, params=dataclasses.replace(KeyingParams(), dark_ratio=0.0))
     assert (off & lower).sum() < 0.2 * lower.sum() and matte_iou(off, truth) < 0.7
     # the test itself: the dark part is darker than a shadow, the shadow is not
     ys, xs = np.nonzero(lower)
-    assert darker_than_shadow(frames[0], ys, xs, wp, model, 0.45).mean() > 0.95
+    assert darker_than_shadow(frame, ys, xs, wp, model, 0.45).mean() > 0.95
     ys, xs = np.nonzero(shadow)
-    assert not darker_than_shadow(frames[0], ys, xs, wp, model, 0.45).any()
+    assert not darker_than_shadow(frame, ys, xs, wp, model, 0.45).any()
     with pytest.raises(DataError, match="dark_ratio"):
         KeyingParams(dark_ratio=1.0)
 

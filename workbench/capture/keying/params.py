@@ -260,7 +260,10 @@ class KeyingParams:
         at low brightness so that shadowed grass stays grass, calls them grass. The
         synthetic sun shadow keeps 0.58 of the light, a real one on grass about 0.3-0.6
         under an open sky. On the demo's six operator cameras (frames 0-32 step 8) the
-        IoU goes 0.886 -> 0.905 at 0.45 (0.899 at 0.33, 0.908 at 0.55). 0: off.
+        IoU goes 0.878 -> 0.895 with it alone; with the grass samples of
+        :func:`~workbench.capture.keying.frame.refine_boundary` and ``off_marks`` 2 px,
+        0.899 at 0.33, 0.905 at 0.45, 0.908 at 0.55 (README, Keying). Where the inner colour
+        of a refined boundary pixel is this dark, the pure mix's alpha decides. 0: off.
     restore_chroma : {"auto", "on", "off"}
         ``"on"``: decide boundary pixels on chroma re-estimated at full resolution from the
         luma (:func:`~workbench.capture.keying.chroma.restore_chroma`). 4:2:0 footage
