@@ -400,3 +400,47 @@ def test_two_calibrations_off_of_six_are_left_out(rig6, tmp_path, capsys):
         assert [sorted(f["excluded"]) for f in frames] == [sorted(bad)] * T, [f["cameras"] for f in frames]
         players = [t for t in out["tracks"]["tracks"] if t["class"] == "player"]
         assert len(players) >= 3 and all(1.4 < t["height_m_median"] < 2.1 for t in players), players
+
+
+def test_an_inferred_volume_keys_the_floor_not_the_stands(tiny_session, tmp_path, monkeypatch):
+    """An imported recording's capture volume is inferred as the box of the ground that enough
+    cameras see (issue 11), and around a pitch that box takes in the stands: cameras looking
+    across see far ground behind the far boards. The keying's regions stood on that box, so
+    the crowd keyed. Limited to the floor the footage shows (its colour's enclosed area, and a
+    person's height above it), the operator cameras key as they do in the synthetic session
+    the recording was exported from.
+
+    Measured (a 6-camera recording at 960 x 540, 12 frames, exported and imported with no
+    volume given; the operator cameras' IoU against the source's truth): 0.262 on the box
+    (41,813 false pixels), 0.532 limited (10,848), the source session 0.510; on session 14's 20-frame
+    6-camera recording (2 cameras wrongly calibrated) the operator cameras went from 0.269 /
+    0.712 / 0.392 to 0.556 / 0.706 / 0.553, the synthetic session itself 0.594 / 0.735 / 0.559.
+    """
+    import workbench.capture.keying.session as keying_session
+    from workbench.capture.keying import iter_keyed
+
+    session = open_session(tiny_session(players=3, cameras=6, frames=12, size=(960, 540), seed=0, footage=True,
+                                        plates=False, unusable_rate=0.0))
+    rec = tmp_path / "rec"
+    export_recording(session, rec, mattes=False)
+    imported, _ = import_recording(rec, tmp_path / "imp")
+    assert imported.meta["capture_volume"]["source"] == "inferred"
+    (x0, x1), (y0, y1) = imported.meta["capture_volume"]["region"][:2]
+    assert (x1 - x0) * (y1 - y0) > 1.3 * 105 * 68, "the inferred box takes in more than the pitch"
+    operator = [c for c in range(session.n_cameras) if session.cameras[c].kind != "static"]
+
+    def scores(s):
+        tp = fp = fn = 0
+        for t, c, m in iter_keyed(s, operator):
+            g = np.asarray(session.matte(t, c, true=True)).astype(bool)
+            tp, fp, fn = tp + int((m & g).sum()), fp + int((m & ~g).sum()), fn + int((g & ~m).sum())
+        return tp / (tp + fp + fn), tp, fp
+
+    source, _, _ = scores(session)
+    limited, lim_tp, lim_fp = scores(imported)
+    with monkeypatch.context() as mp:
+        mp.setattr(keying_session, "_floor_only", lambda s: False)
+        boxed, box_tp, box_fp = scores(imported)
+    assert limited > boxed + 0.15 and limited > source - 0.03, (source, limited, boxed)
+    assert lim_fp < 0.5 * box_fp and lim_tp > 0.97 * box_tp, "the stands go, the players stay"
+    assert not keying_session._floor_only(session), "a synthetic session keys over its pitch as before"

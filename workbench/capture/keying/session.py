@@ -12,7 +12,8 @@ from collections.abc import Iterable, Iterator
 import numpy as np
 
 from workbench.capture.keying.checks import check_frame
-from workbench.capture.keying.colour import fit_pitch_colour_model
+from workbench.capture.keying.cleaning import grass_area
+from workbench.capture.keying.colour import GRASS, fit_pitch_colour_model
 from workbench.capture.keying.frame import key_frame
 from workbench.capture.keying.geometry import (
     enclosed_paint,
@@ -227,6 +228,45 @@ def _region_for(cam, params: KeyingParams, rect=None):
     return out[0], (out[1] if len(out) > 1 else None)
 
 
+def _floor_only(session) -> bool:
+    """Whether the keying's regions are limited to the floor the footage shows
+    (:func:`_floor_limit`): an imported recording whose capture volume was inferred (the
+    ground seen by enough cameras, a box that takes in the stands around a pitch)."""
+    return (session.meta.get("capture_volume") or {}).get("source") == "inferred"
+
+
+def _floor_limit(image: np.ndarray, model, params: KeyingParams, player_px: float) -> np.ndarray:
+    """The floor an image shows, and a person's height above it: where a player may be.
+
+    The area the floor's colour encloses (:func:`~workbench.capture.keying.cleaning.grass_area`
+    of the colour model's grass, closed over ``chroma_area_px``: lines, players and their
+    shadows inside; boards and stands out), grown upwards in the image by 1.5 times
+    ``player_px``, so that a player in front of the boards keeps his head.
+
+    Parameters
+    ----------
+    image : ndarray of uint8, shape (H, W, 3)
+        RGB: a static camera's plate, or an operator camera's frame.
+    model : PitchColourModel
+    params : KeyingParams
+    player_px : float
+        A person's height in the image, pixels (:func:`player_height_px`); NaN: not grown.
+
+    Returns
+    -------
+    ndarray of bool, shape (H, W)
+    """
+    import cv2
+
+    W = image.shape[1]
+    floor = grass_area(model.classify(image) == GRASS, params.chroma_area_px * W / 1920.0)
+    up = int(np.ceil(1.5 * player_px)) if np.isfinite(player_px) and player_px > 0 else 0
+    if up > 0:
+        # anchored at the kernel's top row: a floor pixel sets the pixels above it
+        floor = cv2.dilate(floor.view(np.uint8), np.ones((up + 1, 1), np.uint8), anchor=(0, 0)) > 0
+    return floor
+
+
 def _given_plate(session, c: int) -> np.ndarray | None:
     """The session's given plate of camera c (``plate_<camera>``, from ``workbench import``),
     RGB (H, W, 3) uint8, or None (:func:`workbench.session.recording.session_plate`)."""
@@ -285,6 +325,10 @@ def _key_static(session, c, sel, params, plate_mode, tm, levels=False):
         cam = best[1]
         region, support = _region_for(cam, params, rect)
     markings = best[2] if best is not None else marking_mask(cam, tolerance_px=params.line_tolerance_px)
+    if _floor_only(session):
+        floor = _floor_limit(ref, model, params, ph)
+        region = region & floor
+        support = support & floor if support is not None else None
     agree = best[0] if best is not None else float("nan")
     tm.setdefault("calibration_agreement", {})[name] = round(agree, 3) if best is not None else None
     tm["geometry_s"] += time.perf_counter() - t0
@@ -322,6 +366,7 @@ def _key_operator(session, c, sel, params, plate_mode, tm, levels=False):
     use_plate = plate_mode != "none"
     hubs_all = list(range(0, T, stride))
     rect = _ground_rect(session)
+    floor_only = _floor_only(session)
 
     def hubs_for(t):
         """Plate frames of frame t, nearest first."""
@@ -382,6 +427,12 @@ def _key_operator(session, c, sel, params, plate_mode, tm, levels=False):
             t0 = time.perf_counter()
             model = fit_pitch_colour_model(f, region=region, params=params, source=f"{session.name} {name}")
             tm["model_s"] += time.perf_counter() - t0
+        if floor_only:
+            t0 = time.perf_counter()
+            floor = _floor_limit(f, model, params, player_height_px(cam))
+            region = region & floor
+            support = support & floor if support is not None else None
+            tm["geometry_s"] += time.perf_counter() - t0
         wp = None
         hs = hubs_for(t) if use_plate else []
         if hs:
