@@ -123,7 +123,9 @@ def iter_keyed(session, cameras=None, frames=None, params: KeyingParams = Keying
 
     The ground region and the support of every calibration stand on the grass rectangle of
     the pitch (centred on the origin: a synthetic session), or on an imported recording's
-    capture volume (``meta["capture_volume"]``), whose world origin may be anywhere.
+    capture volume (``meta["capture_volume"]``), whose world origin may be anywhere; an
+    inferred volume (a box that takes in the stands around a pitch) is further limited, per
+    image, to the floor it shows (:func:`_floor_limit`).
 
     Static cameras: a colour model and a plate from ``plate_frames`` frames spread over
     the sequence; of the distinct calibrations the session gives the camera (a
