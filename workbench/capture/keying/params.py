@@ -263,7 +263,10 @@ class KeyingParams:
         IoU goes 0.878 -> 0.895 with it alone; with the grass samples of
         :func:`~workbench.capture.keying.frame.refine_boundary` and ``off_marks`` 2 px,
         0.899 at 0.33, 0.905 at 0.45, 0.908 at 0.55 (README, Keying). Where the inner colour
-        of a refined boundary pixel is this dark, the pure mix's alpha decides. 0: off.
+        of a refined boundary pixel is this dark, the pure mix's alpha decides. A moving
+        shadow darker than this keys: in the panned test scene of ``tests/test_matting.py`` a
+        player's shadow that keeps 0.5 of the light stays background (1 of its 360 pixels
+        keyed), at 0.45 35 pixels key, at 0.40 and below all of them. 0: off.
     restore_chroma : {"auto", "on", "off"}
         ``"on"``: decide boundary pixels on chroma re-estimated at full resolution from the
         luma (:func:`~workbench.capture.keying.chroma.restore_chroma`). 4:2:0 footage
