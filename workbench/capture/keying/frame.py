@@ -120,12 +120,14 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
                            "unsure": unsure_band(frame, matte, lambda ys, xs: img[ys, xs], params, reg)}
         return matte
     code = model.classify(frame)
-    not_grass = code != GRASS
-    if region is not None:
-        not_grass &= _check_mask(region, shape, source, "region")
+    is_grass = code == GRASS
+    not_grass = ~is_grass
+    reg = _check_mask(region, shape, source, "region") if region is not None else None
+    if reg is not None:
+        not_grass &= reg
     cur_paint = code == PAINT
     # the area the grass encloses (lines bridged): players, lines, shadows; no boards
-    inside = grass_area(code == GRASS, params.grass_area_px * Ww / 1920.0)
+    inside = grass_area(is_grass, params.grass_area_px * Ww / 1920.0)
     mk = _check_mask(markings, shape, source, "markings") if markings is not None else None
     trusted = False
     if mk is not None:
@@ -200,9 +202,9 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
             lim = int(min(255.0, params.dark_ratio * model.max_brightness * model.green))
             low = cv2.inRange(frame, (0, 0, 0), (255, max(lim - 1, 0), 255)) if lim > 0 else None
             if low is not None:
-                cv2.bitwise_and(low, (code == GRASS).view(np.uint8), dst=low)
-                if region is not None:
-                    cv2.bitwise_and(low, _check_mask(region, shape, source, "region").view(np.uint8), dst=low)
+                cv2.bitwise_and(low, is_grass.view(np.uint8), dst=low)
+                if reg is not None:
+                    cv2.bitwise_and(low, reg.view(np.uint8), dst=low)
             dy, dx = _nonzero(low.view(bool)) if low is not None else (np.zeros(0, np.int32),) * 2
             dk = darker_than_shadow(frame, dy, dx, plate, model, params.dark_ratio)
             fragile[dy[dk], dx[dk]] = True
@@ -211,7 +213,7 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
     if no_plate_px is not None and len(no_plate_px[0]):
         # no plate: what the grass encloses (boards and stands are not grass either),
         # minus paint on trusted markings
-        enclosed = grass_area(code == GRASS, params.chroma_area_px * Ww / 1920.0)
+        enclosed = grass_area(is_grass, params.chroma_area_px * Ww / 1920.0)
         py, px = no_plate_px
         keep = enclosed[py, px]
         if trusted:
@@ -233,7 +235,6 @@ def key_frame(frame: np.ndarray, model: PitchColourModel, region: np.ndarray | N
         matte = refine_boundary(frame, matte, plate, params, model) & (region if region is not None else True)
     matte = keep_supported(matte, sup, reach, source)
     if details:
-        reg = region if region is not None else None
         if settled is None:
             settled = cand_mask = np.zeros(shape, bool)
         return matte, {"not_grass": not_grass, "settled": settled, "candidates": cand_mask,
