@@ -444,3 +444,104 @@ def test_an_inferred_volume_keys_the_floor_not_the_stands(tiny_session, tmp_path
     assert limited > boxed + 0.15 and limited > source - 0.03, (source, limited, boxed)
     assert lim_fp < 0.5 * box_fp and lim_tp > 0.97 * box_tp, "the stands go, the players stay"
     assert not keying_session._floor_only(session), "a synthetic session keys over its pitch as before"
+
+
+# ----------------------------------------------------------------------------- one image size
+
+def _rewrite_video(path: Path, fn):
+    """Re-encode a camera's exported video (Motion-JPEG) with ``fn`` applied to every RGB frame."""
+    cap = cv2.VideoCapture(str(path))
+    frames = []
+    while True:
+        ok, bgr = cap.read()
+        if not ok:
+            break
+        frames.append(fn(bgr[..., ::-1]))
+    cap.release()
+    h, w = frames[0].shape[:2]
+    out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 25.0, (w, h))
+    for f in frames:
+        out.write(np.ascontiguousarray(f[..., ::-1]))
+    out.release()
+
+
+def test_a_rig_of_mixed_image_sizes_is_brought_to_one(synth, rec, tmp_path, capsys):
+    """Cameras whose footage is of another size are scaled and centre-cropped to the rig's
+    smallest, their intrinsics with them: one camera's footage, mattes and calibration at
+    twice the size, another's padded by 8 columns each side (Pose2Sim's demo has 1080- and
+    1088-wide cameras). The imported cameras are the source session's (to 1e-9), the mattes
+    exactly, the footage within the re-encoding's few grey levels, and a reconstruction
+    from the mattes finds the same tracks."""
+    session, _ = synth
+    up, pad = "cam01", "cam04"
+    A2 = np.array([[2.0, 0, 0.5], [0, 2.0, 0.5], [0, 0, 1]])           # u -> 2 (u + 1/2) - 1/2
+    P8 = np.array([[1.0, 0, 8.0], [0, 1, 0], [0, 0, 1]])
+    for name, A, fn in ((up, A2, lambda im: cv2.resize(im, None, fx=2, fy=2, interpolation=cv2.INTER_NEAREST)),
+                        (pad, P8, lambda im: cv2.copyMakeBorder(im, 0, 0, 8, 8, cv2.BORDER_REPLICATE))):
+        _rewrite_video(rec / name / "video.avi", fn)
+        for p in sorted((rec / name / "mattes").glob("*.png")):
+            cv2.imwrite(str(p), fn(cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)))
+        cam = session.camera(name)
+        W, H = cam.size
+        big = CameraSequence(cam.name, cam.kind, A @ cam.K, cam.dist, cam.R, cam.t,
+                             (2 * W, 2 * H) if name == up else (W + 16, H))
+        write_opencv_calibration(rec / name / "calibration.yml", big)
+    x, y = (float(v) for v in session.array("truth_root")[...][..., :2].reshape(-1, 2).mean(axis=0))
+    volume = [x - 6, x + 6, y - 6, y + 6, 2.2]
+    target = tmp_path / "mixed"
+    assert main(["import", str(rec), str(target), "--json", "--volume", *map(str, volume)]) == 0
+    out = capsys.readouterr()
+    rep = json.loads(out.out.strip().splitlines()[-1])
+    assert rep["image_size"] == [320, 180]
+    assert rep["conformed"] == {up: {"from": [640, 360], "scale": [0.5, 0.5], "crop": [0, 0], "kept": 1.0},
+                                pad: {"from": [336, 180], "scale": [1.0, 1.0], "crop": [8, 0], "kept": 320 / 336}}
+    assert [w["value"] for w in rep["warnings"] if w["what"] == "image size"] == [up, pad]
+    assert "camera 'cam04': its footage is 336x180 pixels and the session's 320x180: scaled by 1 x 1 and cropped at " \
+           "(8, 0), 95.2% of its view kept" in out.err
+    s = open_session(target)
+    _same_cameras(s.cameras, session.cameras)
+    assert np.array_equal(s.mattes[...] != 0, session.mattes[...] != 0)
+    for c in (up, pad):
+        diff = [np.abs(s.frame(t, c).astype(int) - session.frame(t, c)).mean() for t in range(T)]
+        assert max(diff) < 3.0, (c, diff)
+    # the same hull and tracks as the recording at one size
+    import_recording(synth[1], tmp_path / "same", volume=volume)
+    figures = []
+    for path in (target, tmp_path / "same"):
+        assert main(["reconstruct", str(path), "--json", "--voxel", "0.08", "--workers", "1", "--mattes", "given"]) == 0
+        figures.append(json.loads(capsys.readouterr().out.strip().splitlines()[-1])["tracks"])
+    assert figures[0] == figures[1] and figures[0]["n_tracks"] >= 1
+    # a size asked for: every camera scaled to it, cam01 kept, cam04 doubled and cropped at 16
+    s2, rep2 = import_recording(rec, tmp_path / "large", image_size=(640, 360))
+    assert set(rep2["conformed"]) == set(session.camera_names) - {up} and rep2["conformed"][pad]["crop"] == [16, 0]
+    for c in session.camera_names:
+        assert np.allclose(s2.camera(c).K, A2 @ session.camera(c).K, atol=1e-9), c
+    with pytest.raises(DataError, match=r"--image-size \(image_size=\): field 'image_size' must be two positive "
+                                        r"whole numbers \[width, height\], got \(640, 0\)"):
+        import_recording(rec, tmp_path / "bad", image_size=(640, 0))
+    (rec / "cameras.toml").write_text("image_size = [640.5, 360]\n" + (rec / "cameras.toml").read_text())
+    with pytest.raises(DataError, match=r"rec/cameras\.toml: field 'image_size' must be two positive whole numbers"):
+        import_recording(rec, tmp_path / "bad")
+    _nothing_written(tmp_path / "bad")
+
+
+def test_footage_a_macroblock_short_of_its_calibration(synth, rec, tmp_path):
+    """Footage 8 px narrower than its calibration's image_width (1080 against 1088) is the
+    calibrated image cut at the right: taken, warned, the intrinsics kept. 16 px is an error
+    naming the file and node."""
+    session, _ = synth
+    cam = session.camera("cam00")
+    for extra, ok in ((8, True), (16, False)):
+        wide = CameraSequence(cam.name, cam.kind, cam.K, cam.dist, cam.R, cam.t, (cam.size[0] + extra, cam.size[1]))
+        write_opencv_calibration(rec / "cam00" / "calibration.yml", wide)
+        if ok:
+            s, rep = import_recording(rec, tmp_path / "cut")
+            _same_cameras(s.cameras, session.cameras)
+            (w,) = [w for w in rep["warnings"] if w["what"] == "image size"]
+            assert w["value"] == "cam00" and "footage is 320x180 pixels but node 'image_width' says 328: taken as " \
+                                               "the calibrated image cut at the right and bottom" in w["why"]
+        else:
+            with pytest.raises(DataError, match=r"cam00/calibration\.yml: node 'image_width' is 336 but the footage "
+                                                r"is 320x180 pixels"):
+                import_recording(rec, tmp_path / "wide")
+            _nothing_written(tmp_path / "wide")

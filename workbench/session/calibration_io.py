@@ -38,7 +38,12 @@ rays through the image), and refused when the fit is off by more than
 :data:`DISTORTION_FIT_TOLERANCE_PX` anywhere in the image.
 
 ``image_width`` and ``image_height`` are optional when the caller knows the size (from
-the footage, ``size=``); when both are there they must agree. Other optional nodes:
+the footage, ``size=``); when both are there they must agree, with one allowance: footage
+fewer than :data:`CODED_MARGIN_PX` pixels narrower or shorter than the calibration's
+image (1080 against 1088: codecs code 1080 lines as 1088, in 16-pixel macroblocks, and
+some tools report that size) is read as the calibrated image cut at the right and bottom,
+so its pixel coordinates are the calibration's; the camera's ``meta["size_note"]`` says
+so. Other optional nodes:
 ``camera_name`` (default: the file name without extension), ``camera_kind`` (``static``
 or ``operator``), ``frame_count`` (a static camera repeated over that many frames).
 
@@ -306,6 +311,33 @@ def _read_params(node, path: Path, prefix: str, fallback: dict | None = None,
     return out
 
 
+CODED_MARGIN_PX = 16
+"""Footage narrower or shorter than its calibration's ``image_width`` / ``image_height`` by
+fewer pixels than this (a video codec's macroblock) is taken as the calibrated image cut at
+the right and bottom; more is an error."""
+
+
+def _calibrated_size(path: Path, width, height, size) -> tuple[int, int, str | None]:
+    """The image size of a calibration read for footage of ``size``: (width, height, note).
+
+    ``note`` is None when the file agrees with the footage (or gives no size), else the
+    sentence saying that the footage is taken as the calibrated image cut at the right and
+    bottom (:data:`CODED_MARGIN_PX`)."""
+    W, H = int(size[0]), int(size[1])
+    cut = []
+    for key, v, want in (("image_width", width, W), ("image_height", height, H)):
+        if v is None or v == want:
+            continue
+        if not 0 < v - want < CODED_MARGIN_PX:
+            raise DataError(path, f"node '{key}' is {v} but the footage is {W}x{H} pixels")
+        cut.append(f"node '{key}' says {v}")
+    if not cut:
+        return W, H, None
+    return W, H, (f"{path}: the footage is {W}x{H} pixels but {' and '.join(cut)}: taken as the calibrated "
+                  f"image cut at the right and bottom (a codec's coded size, as 1080 lines are coded as 1088), "
+                  f"so its pixel coordinates are the calibration's")
+
+
 def read_opencv_calibration(path: str | Path, n_frames: int | None = None, name: str | None = None,
                             kind: str | None = None, size: tuple | None = None) -> CameraSequence:
     """Read one camera's calibration from an OpenCV FileStorage file (YAML, JSON or XML).
@@ -343,11 +375,9 @@ def read_opencv_calibration(path: str | Path, n_frames: int | None = None, name:
     try:
         width = _number(fs, "image_width", path, integer=True, required=size is None)
         height = _number(fs, "image_height", path, integer=True, required=size is None)
+        size_note = None
         if size is not None:
-            for key, v, want in (("image_width", width, size[0]), ("image_height", height, size[1])):
-                if v is not None and v != want:
-                    raise DataError(path, f"node '{key}' is {v} but the footage is {size[0]}x{size[1]} pixels")
-            width, height = int(size[0]), int(size[1])
+            width, height, size_note = _calibrated_size(path, width, height, size)
         name = name or _string(fs, "camera_name", path) or path.stem
         file_kind = _string(fs, "camera_kind", path)
         frame_count = _number(fs, "frame_count", path, integer=True, required=False)
@@ -401,7 +431,10 @@ def read_opencv_calibration(path: str | Path, n_frames: int | None = None, name:
             raise DataError(path, problem) from None
     K, dist, R, t = (np.stack([p[k][0] for p in params]) for k in _ALIASES)
     kind = kind or file_kind or ("operator" if per_frame else "static")
-    return CameraSequence(name, kind, K, dist, R, t, (width, height), meta={"calibration_file": path.name})
+    meta = {"calibration_file": path.name}
+    if size_note:
+        meta["size_note"] = size_note
+    return CameraSequence(name, kind, K, dist, R, t, (width, height), meta=meta)
 
 
 def _write_matrix(fs, key: str, m) -> None:
@@ -561,4 +594,7 @@ def read_calibration_frames(paths: list[str | Path], n_frames: int | None = None
                          np.concatenate([c.dist for c in cams]), np.concatenate([c.R for c in cams]),
                          np.concatenate([c.t for c in cams]), tuple(cams[0].size),
                          meta={"calibration_file": f"{paths[0].parent.name}/ ({len(paths)} files)"})
+    notes = [c.meta["size_note"] for c in cams if "size_note" in c.meta]
+    if notes:
+        seq.meta["size_note"] = notes[0] + (f" (and in {len(notes) - 1} more of the files)" if len(notes) > 1 else "")
     return seq

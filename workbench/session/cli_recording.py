@@ -3,7 +3,7 @@
 ::
 
     workbench import SOURCE SESSION [--units m|cm|mm] [--up AXIS] [--ground G] [--volume X0 X1 Y0 Y1 Z1]
-                     [--rate HZ] [--min-views N] [--overwrite] [--json]
+                     [--rate HZ] [--min-views N] [--image-size WxH] [--overwrite] [--json]
     workbench export-recording SESSION OUT [--mattes] [--overwrite] [--json]
 
 What ``import`` infers (up axis, units, ground, volume, frame rate) is said on stderr, one
@@ -33,6 +33,7 @@ cameras.toml:
   ground = 0.0                      # optional: the floor on the up axis, calibration units
   volume = [-5, 5, -4, 4, 2.5]      # optional: X0 X1 Y0 Y1 Z1, world metres; else inferred
   min_views = 3                     # optional: cameras that must see the inferred volume
+  image_size = [1920, 1080]         # optional: the session's (default the smallest; others scaled, cropped)
   [[camera]]
   name = "cam1"
   footage = "cam1/video.avi"        # a video, a glob of numbered images, or their folder
@@ -49,7 +50,8 @@ def _cmd_import(args) -> int:
     t0 = time.perf_counter()
     _, report = import_recording(args.source, args.session, units=args.units, up=args.up, ground=args.ground,
                                  volume=args.volume, rate_hz=args.rate, min_views=args.min_views,
-                                 overwrite=args.overwrite, log=lambda line: print(line, file=sys.stderr))
+                                 image_size=args.image_size, overwrite=args.overwrite,
+                                 log=lambda line: print(line, file=sys.stderr))
     report["seconds"] = round(time.perf_counter() - t0, 2)
     if args.json:
         print(json.dumps(report))
@@ -86,7 +88,7 @@ def add_recording_commands(sub) -> None:
     """Add ``import`` and ``export-recording`` to the ``workbench`` sub-command parser ``sub``."""
     import argparse
 
-    from workbench.cli_args import positive_float, positive_int
+    from workbench.cli_args import parse_size, positive_float, positive_int
     from workbench.session.world import AXES, UNITS
 
     im = sub.add_parser("import", help="make a session from a recording: footage, plates, OpenCV calibrations",
@@ -104,6 +106,9 @@ def add_recording_commands(sub) -> None:
     im.add_argument("--rate", type=positive_float, default=None, help="frame rate, Hz (default: the manifest's, the videos')")
     im.add_argument("--min-views", type=positive_int, default=None, dest="min_views",
                     help="cameras that must see the inferred volume (default 3)")
+    im.add_argument("--image-size", type=parse_size, default=None, dest="image_size", metavar="WxH",
+                    help="the session's image size (default: the manifest's, else the cameras' smallest width and "
+                         "height); cameras of another size are scaled and centre-cropped to it, intrinsics included")
     im.add_argument("--overwrite", action="store_true", help="replace an existing session")
     im.add_argument("--json", action="store_true", help="print the import summary as JSON (last line)")
     im.set_defaults(func=_cmd_import)

@@ -8,6 +8,7 @@ A recording is a folder. Either it holds a manifest ``cameras.toml``::
     rate_hz = 50          # optional; else read from the videos
     volume = [-5, 5, -4, 4, 2.5]   # optional: X0 X1 Y0 Y1 Z1, world metres; else inferred
     min_views = 3         # optional: cameras that must see the volume (default 3)
+    image_size = [1920, 1080]      # optional: the session's image size (default the smallest)
     [[camera]]
     name = "cam1"
     footage = "cam1/video.avi"         # a video OpenCV reads, a glob of numbered images, or their folder
@@ -26,8 +27,16 @@ manifest. Relative paths in the manifest are relative to its folder.
 Every file is checked before anything is written: every video frame decoded and counted,
 every image header read, every calibration read and checked (focal > 0, a proper
 rotation, the camera in front of the capture volume), all cameras the same number of
-frames and image size. The session is built in a temporary sibling folder and renamed into
-place: a failure leaves nothing behind and names the file and field.
+frames. The session is built in a temporary sibling folder and renamed into place: a
+failure leaves nothing behind and names the file and field.
+
+A session's cameras share one image size. Cameras whose footage differs from it (by
+default the smallest width and height of the rig, :func:`~workbench.session.conform.common_size`;
+``image_size`` or ``--image-size`` to choose) are scaled and centre-cropped to it, their
+intrinsics with them (:class:`~workbench.session.conform.Conform`), and the import warns
+with how much of each view is kept. Footage a few pixels smaller than its calibration's
+``image_width`` / ``image_height`` (1080 against 1088) is read as that image cut at the
+right and bottom (:data:`~workbench.session.calibration_io.CODED_MARGIN_PX`), also warned.
 
 The session stores the footage as one Motion-JPEG video per camera
 (:mod:`workbench.session.video`; a Motion-JPEG AVI is taken in as it is, anything else is
@@ -65,6 +74,7 @@ from workbench.session.calibration_io import (
     read_opencv_calibration,
     write_opencv_calibration,
 )
+from workbench.session.conform import Conform, common_size
 from workbench.session.matte_import import (
     _open_image,
     building_session,
@@ -86,7 +96,7 @@ PLATE_STEMS = ("background", "plate")
 PLATE_FRAMES = 25
 """Frames of a plate video whose per-pixel median is the plate."""
 
-_TOP_KEYS = {"units", "up", "ground", "rate_hz", "volume", "min_views", "camera"}
+_TOP_KEYS = {"units", "up", "ground", "rate_hz", "volume", "min_views", "image_size", "camera"}
 _CAMERA_KEYS = {"name", "footage", "plate", "calibration", "mattes", "kind"}
 
 
@@ -444,6 +454,24 @@ def _parse_volume(v, where) -> tuple:
     return ((x0, x1), (y0, y1), (0.0, z1))
 
 
+def _note_line(n: dict) -> str:
+    """One line of the import's log for a note: what was inferred (and why), or a warning's sentence."""
+    text = n["why"] if n["what"] in ("pose", "image size") else f"{n['what']} inferred: {n['value']} ({n['why']})"
+    return ("warning: " if n["warning"] else "") + text
+
+
+def _parse_image_size(v, where) -> tuple[int, int]:
+    """``image_size``: [width, height] (a manifest's list or ``--image-size WxH``'s pair), pixels."""
+    try:
+        w, h = (int(a) for a in v)
+        ok = all(float(a) == int(a) for a in v) and w > 0 and h > 0
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise DataError(where, f"field 'image_size' must be two positive whole numbers [width, height], got {v!r}")
+    return w, h
+
+
 # ------------------------------------------------------------------ writing
 
 
@@ -480,20 +508,23 @@ def png_bytes(rgb: np.ndarray) -> bytes:
     return buf.tobytes()
 
 
-def _store_footage(session, src: CameraSource, info: dict, rate_hz: float, workdir: Path) -> str:
-    """Put one camera's footage into the session as its video product; return how."""
+def _store_footage(session, src: CameraSource, info: dict, rate_hz: float, workdir: Path,
+                   conform: Conform | None = None) -> str:
+    """Put one camera's footage into the session as its video product (through ``conform``
+    when it changes the images); return how."""
     import cv2
 
     fi = info["footage"]
+    conform = conform or Conform.to(fi["size"], fi["size"])
     if (not isinstance(src.footage, list) and src.footage.suffix.lower() == ".avi" and fi["fourcc"] == "MJPG"
-            and fi["header_frames"] == fi["frames"]):
+            and fi["header_frames"] == fi["frames"] and conform.identity):
         session.put_file(video_product(src.name), src.footage, suffix=".avi")
         return "copied (Motion-JPEG)"
-    w = VideoWriters(workdir, [src.name], fi["size"], rate_hz)
+    w = VideoWriters(workdir, [src.name], conform.size, rate_hz)
     try:
         if isinstance(src.footage, list):
             for p in src.footage:
-                w.write(read_frame(p, fi["size"])[None])
+                w.write(conform.image(read_frame(p, fi["size"]))[None])
         else:
             cap = cv2.VideoCapture(str(src.footage), cv2.CAP_FFMPEG)
             try:
@@ -501,20 +532,21 @@ def _store_footage(session, src: CameraSource, info: dict, rate_hz: float, workd
                     ok, bgr = cap.read()
                     if not ok:
                         raise DataError(src.footage, f"frame {t} cannot be decoded (it could when checked)")
-                    w.write(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)[None])
+                    w.write(conform.image(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))[None])
             finally:
                 cap.release()
     finally:
         paths = w.close()
     session.put_file(video_product(src.name), paths[0], suffix=".avi")
     paths[0].unlink(missing_ok=True)
-    return "re-encoded as Motion-JPEG"
+    return "re-encoded as Motion-JPEG" + ("" if conform.identity else
+                                         f" at {conform.size[0]}x{conform.size[1]} (from {fi['size'][0]}x{fi['size'][1]})")
 
 
 def import_recording(source: str | Path, session_path: str | Path, *, units: str | None = None,
                      up: str | None = None, ground: float | None = None, volume=None,
                      rate_hz: float | None = None, min_views: int | None = None, height: float = 2.5,
-                     name: str | None = None, overwrite: bool = False, log=None):
+                     image_size=None, name: str | None = None, overwrite: bool = False, log=None):
     """Make a session from a recording folder: footage, plates, calibrations (layout above).
 
     Parameters
@@ -538,6 +570,9 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
         Cameras that must see the inferred volume (default the manifest's, else 3).
     height : float
         Height of the inferred volume, metres.
+    image_size : (width, height), optional
+        The session's image size; overrides the manifest's; default the smallest width and
+        height of the cameras'. Cameras of another size are scaled and centre-cropped to it.
     name : str, optional
         Session name (default the folder's).
     overwrite : bool
@@ -549,7 +584,9 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
     session : Session
     report : dict
         ``cameras``, ``frames``, ``image_size``, ``units``, ``up``, ``volume`` (metres),
-        ``rate_hz``, ``inferred`` (list of notes), ``warnings``, ``footage`` per camera.
+        ``rate_hz``, ``inferred`` (list of notes), ``warnings``, ``footage`` per camera,
+        ``conformed`` (per camera brought to ``image_size``: its own size, scale, crop, the
+        fraction of its view kept).
 
     Raises
     ------
@@ -589,16 +626,30 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
                                                 f"{sources[ref].name!r} has {infos[ref]['footage']['frames']} "
                                                 f"({_footage_name(sources[ref])}); the cameras must cover the same "
                                                 f"frames (trim them to one range)")
-        if tuple(info["footage"]["size"]) != tuple(infos[ref]["footage"]["size"]):
-            w, h = info["footage"]["size"]
-            W0, H0 = infos[ref]["footage"]["size"]
-            raise DataError(_footage_name(src), f"camera {src.name!r}'s footage is {w}x{h} pixels but camera "
-                                                f"{sources[ref].name!r}'s is {W0}x{H0}; a session's cameras share "
-                                                f"one image size")
+    notes: list[dict] = []
     cams = []
     for i, src in enumerate(sources):
         cam, infos[i] = _check_camera(src, infos[i]["footage"])
+        note = cam.meta.pop("size_note", None)
+        if note:
+            notes.append({"what": "image size", "value": cam.name, "warning": True, "why": note})
         cams.append(cam)
+    # one image size: the cameras of another size scaled and centre-cropped to it
+    if image_size is not None:
+        size = _parse_image_size(image_size, "--image-size (image_size=)")
+    elif settings.get("image_size") is not None:
+        size = _parse_image_size(settings["image_size"], where)
+    else:
+        size = common_size([i["footage"]["size"] for i in infos])
+    conforms = [Conform.to(i["footage"]["size"], size) for i in infos]
+    for i, (cf, src) in enumerate(zip(conforms, sources)):
+        if not cf.identity:
+            cams[i] = cf.camera(cams[i])
+            (sx, sy), (ox, oy) = cf.scale, cf.offset
+            notes.append({"what": "image size", "value": src.name, "warning": True,
+                          "why": f"camera {src.name!r}: its footage is {cf.source[0]}x{cf.source[1]} pixels and the "
+                                 f"session's {size[0]}x{size[1]}: scaled by {sx:.4g} x {sy:.4g} and cropped at "
+                                 f"({ox}, {oy}), {cf.kept:.1%} of its view kept, its intrinsics with it"})
     have_mattes = [s.mattes is not None for s in sources]
     if any(have_mattes) and not all(have_mattes):
         miss = sources[have_mattes.index(False)]
@@ -606,8 +657,6 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
                                     f"{sources[have_mattes.index(True)].name!r} has; give mattes for every camera "
                                     f"or for none (then the footage is keyed)")
     T = infos[0]["footage"]["frames"]
-    size = tuple(infos[0]["footage"]["size"])
-    notes: list[dict] = []
     if rate_hz is None:
         rate_hz = settings.get("rate_hz")
     if rate_hz is None:
@@ -637,7 +686,7 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
             region, vol_info = capture_volume(world_cams, min_views=min_views, height=height)
         except DataError as e:
             for n in notes:
-                log(("warning: " if n["warning"] else "") + f"{n['what']} inferred: {n['value']} ({n['why']})")
+                log(_note_line(n))
             raise DataError(where, e.problem) from None
         vol_info["source"] = "inferred"
         (x0, x1), (y0, y1), (_, z1) = region
@@ -653,8 +702,7 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
                                  f"{-image_up:.2f} down): {cam.meta.get('calibration_file')} may hold the "
                                  f"camera-to-world pose; the workbench reads world-to-camera, x_cam = R X + T"})
     for n in notes:
-        log(("warning: " if n["warning"] else "") + (n["why"] if n["what"] == "pose" else
-                                                     f"{n['what']} inferred: {n['value']} ({n['why']})"))
+        log(_note_line(n))
     # 3. write
     meta = {"import": {"source": str(source.resolve()), "manifest": "_manifest" in settings,
                        "cameras": {s.name: {"footage": _footage_name(s), "calibration": cam.meta.get("calibration_file"),
@@ -668,20 +716,21 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
         s = create_session(tmp, world_cams, name=name or session_path.name, rate_hz=rate_hz, n_frames=T, meta=meta)
         work = tmp / ".import-work"
         work.mkdir()
-        for src, info in zip(sources, infos):
-            footage_how[src.name] = _store_footage(s, src, info, rate_hz, work)
+        for src, info, cf in zip(sources, infos, conforms):
+            footage_how[src.name] = _store_footage(s, src, info, rate_hz, work, cf)
             if src.plate is not None:
                 if info["plate"]["kind"] == "video":
                     rgb = _median_plate(src.plate, info["plate"]["frames"])
                 else:
-                    rgb = read_frame(src.plate, size)
-                s.put_file(plate_product(src.name), png_bytes(rgb), suffix=".png")
+                    rgb = read_frame(src.plate, cf.source)
+                s.put_file(plate_product(src.name), png_bytes(cf.image(rgb)), suffix=".png")
         shutil.rmtree(work, ignore_errors=True)
         if all(have_mattes):
             W, H = size
             with s.writer("mattes", (T, len(sources), H, W), np.uint8) as w:
                 for t in range(T):
-                    w[t] = np.stack([read_matte(src.mattes[t], size) for src in sources])
+                    w[t] = np.stack([cf.matte(read_matte(src.mattes[t], cf.source))
+                                     for src, cf in zip(sources, conforms)])
     session = open_session(session_path)
     (x0, x1), (y0, y1), (_, z1) = region
     report = {"session": str(session_path), "cameras": [c.name for c in world_cams], "frames": T,
@@ -689,7 +738,9 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
               "volume": [[x0, x1], [y0, y1], [0.0, z1]], "volume_source": vol_info["source"], "rate_hz": rate_hz,
               "mattes": "imported" if all(have_mattes) else None,
               "plates": [s.name for s in sources if s.plate is not None],
-              "footage": footage_how, "inferred": notes, "warnings": [n for n in notes if n["warning"]]}
+              "footage": footage_how, "inferred": notes, "warnings": [n for n in notes if n["warning"]],
+              "conformed": {src.name: {"from": list(cf.source), "scale": list(cf.scale), "crop": list(cf.offset),
+                                       "kept": cf.kept} for src, cf in zip(sources, conforms) if not cf.identity}}
     return session, report
 
 

@@ -46,7 +46,7 @@ Array layouts
     ``(T, C, H, W)`` or ``(T, C, H, W, K)``: one image per frame and camera, C equal to the
     number of cameras and (W, H) equal to every camera's ``size``. A session's cameras
     therefore share one image size when it holds image arrays (broadcast rigs do; a mixed
-    rig stores per-camera arrays with the ``"frame"`` layout instead). Chunks
+    rig is brought to one size on import, :mod:`workbench.session.conform`). Chunks
     ``(1, 1, H, W[, K])``. ``mattes``, ``mattes_true`` and ``frames`` always have this layout.
 ``"frame"``
     Frame index first: ``shape[0] == n_frames`` (histograms, volumes, key-pose scores).
