@@ -4,8 +4,9 @@ Each test compares a shortcut of ``workbench.capture.keying`` with the computati
 for (written out here as the keying did it before): the operator cameras' first plate test
 (:func:`~workbench.capture.keying.registration._warped_stage1`, pixels looked up through one
 warp of an index image instead of warping the bounds whole), the pixel lists of
-:func:`~workbench.capture.keying.frame._nonzero`, the colour model's quadratic form and the
-marking agreement with the plate's paint computed once.
+:func:`~workbench.capture.keying.frame._nonzero`, the colour model's quadratic form, the
+marking agreement with the plate's paint computed once, and a static key on the whole
+frame where the mosaic of its candidate boxes would be bigger.
 """
 
 from __future__ import annotations
@@ -135,3 +136,45 @@ def test_difference_key_broadcast_is_the_broadcast_copy():
     assert 0 < d.sum() < d.size
     with pytest.raises(Exception, match="broadcastable"):
         difference_key(cur, samples[:, :400])
+
+
+def test_a_static_key_over_most_of_the_frame_is_the_mosaics(monkeypatch):
+    """Footage that differs from its plate over much of the frame (a real recording without
+    an empty plate: Pose2Sim's demo, hundreds of candidate boxes whose mosaic is 1.2-2
+    frames) is keyed on the whole frame, once, keeping what the boxes hold: the matte of the
+    mosaic but for pixels next to the boxes' edges, where the whole frame gives the
+    unmixing more context (none here; 105 of 5.1 million foreground pixels on 80 of
+    Pose2Sim's camera-frames)."""
+    from workbench.capture.keying import difference as D
+    from workbench.capture.keying.params import KeyingParams
+    from workbench.capture.keying.plates import BackgroundPlate
+
+    rng = np.random.default_rng(5)
+    h, w = 360, 640
+    plate = _pitch(h, w, 1)
+    frame = plate.copy()
+    # many scattered changes (a crowd, flicker), each its own candidate box, and players
+    for _ in range(400):
+        y, x = rng.integers(0, h - 6), rng.integers(0, w - 6)
+        frame[y:y + rng.integers(2, 6), x:x + rng.integers(2, 6)] = rng.integers(0, 256, 3)
+    for _ in range(8):
+        y, x = rng.integers(40, h - 40), rng.integers(10, w - 20)
+        frame[y:y + 30, x:x + 9] = rng.integers(0, 256, 3)
+    bp = BackgroundPlate(image=plate, grass_fraction=np.ones((h, w), np.float32),
+                         paint_fraction=np.zeros((h, w), np.float32))
+    params = KeyingParams(restore_chroma="on")
+    shapes = []
+    real = D.unmix_key
+
+    def spy(f, p, prm):
+        shapes.append(f.shape[:2])
+        return real(f, p, prm)
+
+    monkeypatch.setattr(D, "unmix_key", spy)
+    whole = D.plate_difference_key(frame, bp, params)
+    assert shapes == [(h, w), (h, w)], shapes                     # both chromas, on the frame itself
+    monkeypatch.setattr(D, "WHOLE_FRAME_SHARE", float("inf"))
+    shapes.clear()
+    mosaic = D.plate_difference_key(frame, bp, params)
+    assert shapes[0][0] * shapes[0][1] > h * w                    # the mosaic would have been bigger
+    assert mosaic.sum() > 2000 and np.array_equal(whole, mosaic)

@@ -144,6 +144,14 @@ def unmix_key(frame: np.ndarray, plate: np.ndarray, params: KeyingParams = Keyin
     return out
 
 
+WHOLE_FRAME_SHARE = 1.0
+""":func:`plate_difference_key` keys the whole frame instead of a mosaic of its candidate boxes
+when the mosaic would be at least this share of the frame (the same work per pixel, and no
+copies). On the demo's static cameras the mosaic is 1-3 % of a frame (up to 0.87 at frame 0,
+which the encoder codes differently); on Pose2Sim's demo recording (no empty plate, the
+boxes many and overlapping) 1.2-2 frames."""
+
+
 def _pack(boxes, gap: int = 4, width: int = 2048):
     """Shelf packing of boxes (x0, y0, x1, y1) into a mosaic: (offsets (N, 2) x, y, even; mosaic (h, w))."""
     order = sorted(range(len(boxes)), key=lambda i: -(boxes[i][3] - boxes[i][1]))
@@ -171,8 +179,9 @@ def plate_difference_key(frame: np.ndarray, plate: BackgroundPlate, params: Keyi
     The frame and the plate are reduced by ``roi_scale``; blocks that differ by more than
     ``roi_diff`` in any channel (inside ``region``), grown by one block, are the
     candidates, and :func:`unmix_key` runs at full size on the bounding box of each group
-    of them. With ``restore_chroma`` ``"on"`` it runs a second time on the boxes' chroma
-    re-estimated from their luma (:func:`~workbench.capture.keying.chroma.restore_chroma`),
+    of them (on the whole frame, keeping what the boxes hold, when their mosaic would be
+    :data:`WHOLE_FRAME_SHARE` of it or more). With ``restore_chroma`` ``"on"`` it runs a
+    second time on the boxes' chroma re-estimated from their luma (:func:`~workbench.capture.keying.chroma.restore_chroma`),
     and a pixel is foreground when either key keeps it: the restored chroma finds limb
     pixels that the 2 x 2 block's chroma hid, and no pixel the decoded chroma keeps is lost
     (the conservative hull is carved by every miss). Players cover a few per cent of a
@@ -215,22 +224,35 @@ def plate_difference_key(frame: np.ndarray, plate: BackgroundPlate, params: Keyi
     n, lab, st, _ = cv2.connectedComponentsWithStats(chg, connectivity=8)
     # from even coordinates to even offsets: the mosaic keeps the codec's 2 x 2 chroma blocks
     boxes = [(x * s // 2 * 2, y * s // 2 * 2, min((x + w) * s, W), min((y + h) * s, H)) for x, y, w, h in st[1:, :4]]
-    # one call of unmix_key on a mosaic of the candidate boxes (gaps of plate = frame)
+    # one call of unmix_key on a mosaic of the candidate boxes (gaps of plate = frame), or on
+    # the whole frame when the mosaic would be bigger (real footage without an empty plate:
+    # hundreds of boxes, the mosaic 1.2-2 times the frame), keeping what the boxes hold
     offs, (mh, mw) = _pack(boxes)
-    fm = np.zeros((mh, mw, 3), np.uint8)
-    pm = np.zeros((mh, mw, 3), np.uint8)
-    for (x0, y0, x1, y1), (ox, oy) in zip(boxes, offs):
-        fm[oy:oy + y1 - y0, ox:ox + x1 - x0] = frame[y0:y1, x0:x1]
-        pm[oy:oy + y1 - y0, ox:ox + x1 - x0] = plate.image[y0:y1, x0:x1]
-    mm = unmix_key(fm, pm, params)
-    if params.restore_chroma == "on":
-        # foreground by either chroma (the decoded, or restored from the luma)
-        mm |= unmix_key(restore_chroma(fm, eps=params.restore_chroma_eps), pm, params)
-    for (x0, y0, x1, y1), (ox, oy) in zip(boxes, offs):
-        out[y0:y1, x0:x1] |= mm[oy:oy + y1 - y0, ox:ox + x1 - x0]
+    if mh * mw >= WHOLE_FRAME_SHARE * H * W:
+        mm = _unmix_either(frame, plate.image, params)
+        for x0, y0, x1, y1 in boxes:
+            out[y0:y1, x0:x1] = mm[y0:y1, x0:x1]
+    else:
+        fm = np.zeros((mh, mw, 3), np.uint8)
+        pm = np.zeros((mh, mw, 3), np.uint8)
+        for (x0, y0, x1, y1), (ox, oy) in zip(boxes, offs):
+            fm[oy:oy + y1 - y0, ox:ox + x1 - x0] = frame[y0:y1, x0:x1]
+            pm[oy:oy + y1 - y0, ox:ox + x1 - x0] = plate.image[y0:y1, x0:x1]
+        mm = _unmix_either(fm, pm, params)
+        for (x0, y0, x1, y1), (ox, oy) in zip(boxes, offs):
+            out[y0:y1, x0:x1] |= mm[oy:oy + y1 - y0, ox:ox + x1 - x0]
     if region is not None:
         out &= reg
     return out
+
+
+def _unmix_either(frame: np.ndarray, plate: np.ndarray, params: KeyingParams) -> np.ndarray:
+    """:func:`unmix_key`, and with ``restore_chroma`` ``"on"`` foreground by either chroma
+    (the decoded, or restored from the luma); bool (h, w)."""
+    m = unmix_key(frame, plate, params)
+    if params.restore_chroma == "on":
+        m |= unmix_key(restore_chroma(frame, eps=params.restore_chroma_eps), plate, params)
+    return m
 
 
 def difference_key(frame: np.ndarray, plate: np.ndarray, params: KeyingParams = KeyingParams()) -> np.ndarray:
