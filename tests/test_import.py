@@ -79,6 +79,9 @@ def test_round_trip(synth, rec, tmp_path, capsys):
     assert rep["cameras"] == session.camera_names and rep["frames"] == T and rep["image_size"] == [320, 180]
     assert rep["units"] == "m" and rep["up"] == "z" and rep["warnings"] == []
     assert "volume inferred" in out.err
+    bare = [c.name for c in session.cameras if c.kind == "static" and c.name != "cam00"]
+    (note,) = [n for n in rep["inferred"] if n["what"] == "plate"]
+    assert bare and note["value"] == bare and f"static cameras {', '.join(bare)} without a plate" in out.err
     s = open_session(target)
     assert s.rate_hz == session.rate_hz and s.n_frames == T
     _same_cameras(s.cameras, session.cameras)

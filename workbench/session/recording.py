@@ -456,7 +456,7 @@ def _parse_volume(v, where) -> tuple:
 
 def _note_line(n: dict) -> str:
     """One line of the import's log for a note: what was inferred (and why), or a warning's sentence."""
-    text = n["why"] if n["what"] in ("pose", "image size") else f"{n['what']} inferred: {n['value']} ({n['why']})"
+    text = n["why"] if n["what"] in ("pose", "image size", "plate") else f"{n['what']} inferred: {n['value']} ({n['why']})"
     return ("warning: " if n["warning"] else "") + text
 
 
@@ -701,6 +701,13 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
                           "why": f"camera {cam.name!r} is upside down in the world frame (its image up points "
                                  f"{-image_up:.2f} down): {cam.meta.get('calibration_file')} may hold the "
                                  f"camera-to-world pose; the workbench reads world-to-camera, x_cam = R X + T"})
+    bare = [src.name for src, cam in zip(sources, world_cams) if cam.kind == "static" and src.plate is None]
+    if bare:
+        notes.append({"what": "plate", "value": bare, "warning": False,
+                      "why": f"static camera{'s' if len(bare) > 1 else ''} {', '.join(bare)} without a plate: the "
+                             f"keying takes the temporal median of frames spread over the footage, and whoever "
+                             f"stays in place for most of it goes into the plate and is keyed in part; give a "
+                             f"picture or clip of the empty scene as the camera's plate"})
     for n in notes:
         log(_note_line(n))
     # 3. write
