@@ -503,6 +503,8 @@ def test_a_rig_of_mixed_image_sizes_is_brought_to_one(synth, rec, tmp_path, caps
            "(8, 0), 95.2% of its view kept" in out.err
     s = open_session(target)
     _same_cameras(s.cameras, session.cameras)
+    assert s.meta["import"]["cameras"][pad]["conformed"] == rep["conformed"][pad]
+    assert "conformed" not in s.meta["import"]["cameras"]["cam00"]
     assert np.array_equal(s.mattes[...] != 0, session.mattes[...] != 0)
     for c in (up, pad):
         diff = [np.abs(s.frame(t, c).astype(int) - session.frame(t, c)).mean() for t in range(T)]

@@ -460,6 +460,14 @@ def _note_line(n: dict) -> str:
     return ("warning: " if n["warning"] else "") + text
 
 
+def _conform_record(cf: Conform) -> dict:
+    """``{"conformed": {"from", "scale", "crop", "kept"}}`` for a camera brought to the session's
+    image size (the session's ``meta["import"]`` and the report), ``{}`` for one kept as it is."""
+    if cf.identity:
+        return {}
+    return {"conformed": {"from": list(cf.source), "scale": list(cf.scale), "crop": list(cf.offset), "kept": cf.kept}}
+
+
 def _parse_image_size(v, where) -> tuple[int, int]:
     """``image_size``: [width, height] (a manifest's list or ``--image-size WxH``'s pair), pixels."""
     try:
@@ -714,7 +722,8 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
     meta = {"import": {"source": str(source.resolve()), "manifest": "_manifest" in settings,
                        "cameras": {s.name: {"footage": _footage_name(s), "calibration": cam.meta.get("calibration_file"),
                                             "plate": str(s.plate) if s.plate else None,
-                                            "mattes": bool(s.mattes)} for s, cam in zip(sources, cams)},
+                                            "mattes": bool(s.mattes), **_conform_record(cf)}
+                                   for s, cam, cf in zip(sources, cams, conforms)},
                        "inferred": notes},
             "world": world.as_dict(),
             "capture_volume": {"region": [list(r) for r in region], "min_views": min_views, **vol_info}}
@@ -746,8 +755,8 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
               "mattes": "imported" if all(have_mattes) else None,
               "plates": [s.name for s in sources if s.plate is not None],
               "footage": footage_how, "inferred": notes, "warnings": [n for n in notes if n["warning"]],
-              "conformed": {src.name: {"from": list(cf.source), "scale": list(cf.scale), "crop": list(cf.offset),
-                                       "kept": cf.kept} for src, cf in zip(sources, conforms) if not cf.identity}}
+              "conformed": {src.name: _conform_record(cf)["conformed"] for src, cf in zip(sources, conforms)
+                            if not cf.identity}}
     return session, report
 
 
