@@ -489,6 +489,13 @@ def test_a_rig_of_mixed_image_sizes_is_brought_to_one(synth, rec, tmp_path, caps
         big = CameraSequence(cam.name, cam.kind, A @ cam.K, cam.dist, cam.R, cam.t,
                              (2 * W, 2 * H) if name == up else (W + 16, H))
         write_opencv_calibration(rec / name / "calibration.yml", big)
+    # a plate at the camera's own (doubled) size comes in at the session's
+    plate = np.full((180, 320, 3), (30, 140, 40), np.uint8)
+    plate[40:80, 100:160] = (200, 30, 40)
+    cv2.imwrite(str(rec / up / "plate.png"), cv2.resize(plate, None, fx=2, fy=2,
+                                                       interpolation=cv2.INTER_NEAREST)[..., ::-1])
+    text = (rec / "cameras.toml").read_text().replace(f'name = "{up}"\n', f'name = "{up}"\nplate = "{up}/plate.png"\n')
+    (rec / "cameras.toml").write_text(text)
     x, y = (float(v) for v in session.array("truth_root")[...][..., :2].reshape(-1, 2).mean(axis=0))
     volume = [x - 6, x + 6, y - 6, y + 6, 2.2]
     target = tmp_path / "mixed"
@@ -505,6 +512,7 @@ def test_a_rig_of_mixed_image_sizes_is_brought_to_one(synth, rec, tmp_path, caps
     _same_cameras(s.cameras, session.cameras)
     assert s.meta["import"]["cameras"][pad]["conformed"] == rep["conformed"][pad]
     assert "conformed" not in s.meta["import"]["cameras"]["cam00"]
+    assert np.array_equal(session_plate(s, up), plate)
     assert np.array_equal(s.mattes[...] != 0, session.mattes[...] != 0)
     for c in (up, pad):
         diff = [np.abs(s.frame(t, c).astype(int) - session.frame(t, c)).mean() for t in range(T)]
