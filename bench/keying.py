@@ -32,11 +32,19 @@ own threads aside). The box is 2 shared vCPUs (/work/shared/RECIPES.md):
 compare figures within a run; the load average is printed.
 
     python bench/keying.py [--session PATH] [--frames 40] [--cameras all|static|operator|0,3,7]
-                           [--repeats 1] [--workers 1] [--seed 0] [--footage-codec mjpeg|ffv1] [--json]
+                           [--repeats 1] [--workers 1] [--seed 0] [--footage-codec mjpeg|ffv1]
+                           [--codec-parts] [--json]
 
 ``--footage-codec ffv1`` synthesises the scene with lossless footage (the default is the
 demo's Motion-JPEG q92, 4:2:0 chroma): the same keyer on the same scene, so the difference is
 what the compression costs; ``footage_fourcc`` in the JSON says which footage was keyed.
+
+``--codec-parts`` (the bench's own synthesis, Motion-JPEG) also synthesises the same scene
+losslessly and keys the static cameras again on footage assembled from the two: each
+frame's luma from one and its chroma from the other, or the lossless chroma averaged per
+2 x 2 block and repeated (4:2:0 without the DCT), each with its own session's plate (the
+lossy one's when any part is lossy). ``codec_parts`` in the JSON gives IoU, precision and
+recall per row: which part of the compression costs the static cameras what.
 
 ``--json`` prints exactly one JSON object as the last line of stdout.
 """
@@ -185,6 +193,48 @@ def score(session, cams, frames, packed) -> dict:
     return out
 
 
+CODEC_PARTS = (  # (luma, chroma, restore_chroma): "lossy", "lossless" or "blocks" (lossless, 2 x 2 means)
+    ("lossless", "lossless", "off"), ("lossy", "lossless", "off"), ("lossless", "blocks", "on"),
+    ("lossless", "blocks", "off"), ("lossy", "blocks", "on"), ("lossless", "lossy", "on"), ("lossy", "lossy", "on"))
+
+
+def _assembled(lossy, lossless, luma: str, chroma: str):
+    """``Session.frame`` of footage whose luma and chroma (YCrCb, OpenCV's) come from the
+    lossy or the lossless session's frames, or (chroma ``"blocks"``) the lossless chroma
+    averaged per 2 x 2 block and repeated."""
+    import cv2
+
+    def frame(t, c):
+        a, b = cv2.cvtColor(lossy(t, c), cv2.COLOR_RGB2YCrCb), cv2.cvtColor(lossless(t, c), cv2.COLOR_RGB2YCrCb)
+        out = (a if luma == "lossy" else b).copy()
+        if chroma == "blocks":
+            h, w = out.shape[:2]
+            small = cv2.resize(b[:h - h % 2, :w - w % 2, 1:], (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+            out[:h - h % 2, :w - w % 2, 1:] = cv2.resize(small, (w - w % 2, h - h % 2), interpolation=cv2.INTER_NEAREST)
+        else:
+            out[..., 1:] = (a if chroma == "lossy" else b)[..., 1:]
+        return cv2.cvtColor(out, cv2.COLOR_YCrCb2RGB)
+    return frame
+
+
+def codec_parts(lossy_path: str, lossless_path: str, cams, frames) -> list[dict]:
+    """The static cameras keyed on footage assembled from a lossy and a lossless synthesis of
+    one scene (:data:`CODEC_PARTS`); per row ``luma``, ``chroma``, ``restore_chroma``, ``plate``
+    (whose session's), ``iou``, ``precision``, ``recall``."""
+    rows = []
+    for luma, chroma, restore in CODEC_PARTS:
+        lossy, lossless = open_session(lossy_path), open_session(lossless_path)
+        plate_from = lossy if "lossy" in (luma, chroma) else lossless
+        static = [c for c in cams if plate_from.cameras[c].kind == "static"]
+        plate_from.frame = _assembled(lossy.frame, lossless.frame, luma, chroma)
+        _, packed, _ = run_ours(plate_from, static, frames, dataclasses.replace(KeyingParams(), restore_chroma=restore))
+        sc = score(plate_from, static, frames, packed)["static"] or {}
+        rows.append({"luma": luma, "chroma": chroma, "restore_chroma": restore,
+                     "plate": "lossy" if plate_from is lossy else "lossless",
+                     **{k: sc.get(k) for k in ("iou", "precision", "recall")}})
+    return rows
+
+
 def run(args) -> dict:
     tmp = None
     path = args.session
@@ -245,6 +295,12 @@ def run(args) -> dict:
         no_given = {"iou": sc["static"]["iou"], "boundary_median_px": sc["static"]["boundary_median_px"],
                     "ms_per_camera_frame": 1000 * s / (len(frames) * len(static)),
                     "cameras": {k: v["iou"] for k, v in sc["cameras"].items()}}
+    parts = None
+    if args.codec_parts:
+        t0 = time.perf_counter()
+        twin = make_session(tempfile.mkdtemp(prefix="lossless-", dir=tmp.name), args.frames, args.seed, "ffv1")
+        parts = {"frames": len(frames), "rows": codec_parts(path, twin, cams, frames),
+                 "seconds": round(time.perf_counter() - t0, 1)}
     ours_ms = 1000 * med(times["ours"]) / n
     ratios = {k: med([a / b for a, b in zip(times[k], times["ours"])]) for k in ("mog2", "knn")}
     return {
@@ -265,6 +321,7 @@ def run(args) -> dict:
         "times_s": times,
         "ours_timings_s": {k: round(v, 3) for k, v in (tm_ours or {}).items() if isinstance(v, float)},
         "ours": results["ours"],
+        "codec_parts": parts,
     }
 
 
@@ -298,6 +355,13 @@ def report(r: dict) -> None:
         print(f"    {name} {c['kind']:<9} IoU {f(c['iou'], '.3f')}  P {f(c['precision'], '.3f')}  "
               f"R {f(c['recall'], '.3f')}  boundary median {f(c['boundary_median_px'], '.2f')} px  "
               f"frames {c['frames']} (skipped {c['frames_skipped']})")
+    if r.get("codec_parts"):
+        print(f"  static cameras on footage assembled from a lossy and a lossless synthesis "
+              f"({r['codec_parts']['frames']} frames, {r['codec_parts']['seconds']:.0f} s):")
+        print(f"    {'luma':<10}{'chroma':<10}{'restore':<9}{'plate':<10}{'IoU':>7}{'P':>7}{'R':>7}")
+        for row in r["codec_parts"]["rows"]:
+            print(f"    {row['luma']:<10}{row['chroma']:<10}{row['restore_chroma']:<9}{row['plate']:<10}"
+                  f"{f(row['iou'], '.3f'):>7}{f(row['precision'], '.3f'):>7}{f(row['recall'], '.3f'):>7}")
     print("  targets (issue 11): IoU >= 0.90 static and operator, boundary median <= 1.5 px, <= 60 ms/camera-frame")
 
 
@@ -313,10 +377,15 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=0, help="seed of a synthesised session")
     p.add_argument("--footage-codec", choices=sorted(CODECS), default="mjpeg", dest="footage_codec",
                    help="codec of a synthesised session's footage (default mjpeg, the demo's; ffv1 lossless)")
+    p.add_argument("--codec-parts", action="store_true", dest="codec_parts",
+                   help="also key the static cameras on footage assembled from this and a lossless synthesis of "
+                        "the scene (luma and chroma from either): what each part of the compression costs")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     args = p.parse_args(argv)
     if args.frames < 1 or args.repeats < 1 or args.workers < 1:
         p.error("--frames, --repeats and --workers must be at least 1")
+    if args.codec_parts and (args.session is not None or args.footage_codec != "mjpeg"):
+        p.error("--codec-parts needs the bench's own Motion-JPEG synthesis (no --session, --footage-codec mjpeg)")
     r = run(args)
     report(r)
     if args.json:
