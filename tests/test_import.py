@@ -525,7 +525,10 @@ def test_a_rig_of_mixed_image_sizes_is_brought_to_one(synth, rec, tmp_path, caps
         figures.append(json.loads(capsys.readouterr().out.strip().splitlines()[-1])["tracks"])
     assert figures[0] == figures[1] and figures[0]["n_tracks"] >= 1
     # a size asked for: every camera scaled to it, cam01 kept, cam04 doubled and cropped at 16
-    s2, rep2 = import_recording(rec, tmp_path / "large", image_size=(640, 360))
+    assert main(["import", str(rec), str(tmp_path / "large"), "--image-size", "640x360", "--json"]) == 0
+    rep2 = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    s2 = open_session(tmp_path / "large")
+    assert rep2["image_size"] == [640, 360] and tuple(s2.cameras[0].size) == (640, 360)
     assert set(rep2["conformed"]) == set(session.camera_names) - {up} and rep2["conformed"][pad]["crop"] == [16, 0]
     for c in session.camera_names:
         assert np.allclose(s2.camera(c).K, A2 @ session.camera(c).K, atol=1e-9), c
