@@ -63,6 +63,7 @@ import time
 import numpy as np
 
 from workbench.capture.keying import KeyingParams, iter_keyed
+from workbench.capture.keying.chroma import _block_mean
 from workbench.session import open_session
 from workbench.session.video import CODECS
 
@@ -201,16 +202,16 @@ CODEC_PARTS = (  # (luma, chroma, restore_chroma): "lossy", "lossless" or "block
 def _assembled(lossy, lossless, luma: str, chroma: str):
     """``Session.frame`` of footage whose luma and chroma (YCrCb, OpenCV's) come from the
     lossy or the lossless session's frames, or (chroma ``"blocks"``) the lossless chroma
-    averaged per 2 x 2 block and repeated."""
+    averaged per 2 x 2 block and repeated (the decoder's ``D`` of
+    :mod:`workbench.capture.keying.chroma`)."""
     import cv2
 
     def frame(t, c):
         a, b = cv2.cvtColor(lossy(t, c), cv2.COLOR_RGB2YCrCb), cv2.cvtColor(lossless(t, c), cv2.COLOR_RGB2YCrCb)
         out = (a if luma == "lossy" else b).copy()
         if chroma == "blocks":
-            h, w = out.shape[:2]
-            small = cv2.resize(b[:h - h % 2, :w - w % 2, 1:], (w // 2, h // 2), interpolation=cv2.INTER_AREA)
-            out[:h - h % 2, :w - w % 2, 1:] = cv2.resize(small, (w - w % 2, h - h % 2), interpolation=cv2.INTER_NEAREST)
+            for k in (1, 2):
+                out[..., k] = np.rint(_block_mean(b[..., k].astype(np.float32))).astype(np.uint8)
         else:
             out[..., 1:] = (a if chroma == "lossy" else b)[..., 1:]
         return cv2.cvtColor(out, cv2.COLOR_YCrCb2RGB)

@@ -74,8 +74,6 @@ class Conform:
             raise ValueError(f"image sizes must be positive, got {W}x{H} -> {Wt}x{Ht}")
         s = max(Wt / W, Ht / H)
         Wn, Hn = max(Wt, round(W * s)), max(Ht, round(H * s))
-        if (Wn, Hn) == (W, H) or s == 1.0:
-            Wn, Hn = W, H
         return cls((W, H), (Wt, Ht), (Wn, Hn), ((Wn - Wt) // 2, (Hn - Ht) // 2))
 
     @property
