@@ -1,6 +1,7 @@
 """`workbench import` / `workbench export-recording`: a user's own recording in, by round trips
 on a small synthetic session (footage, calibrations, plates, mattes; no truth)."""
 
+import dataclasses
 import json
 import re
 import shutil
@@ -9,6 +10,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from rig_files import pose2sim_toml, qca_text
 
 from workbench.capture.camera import Camera, CameraSequence
 from workbench.cli import main
@@ -16,6 +18,7 @@ from workbench.errors import DataError
 from workbench.session import open_session
 from workbench.session.calibration_io import read_opencv_calibration, write_opencv_calibration
 from workbench.session.recording import export_recording, import_recording, plate_product, session_plate
+from workbench.session.rig_calibration import write_rig_toml
 from workbench.session.world import WorldTransform, capture_volume
 from workbench.synth.noise import apply_framing_errors
 
@@ -561,3 +564,81 @@ def test_footage_a_macroblock_short_of_its_calibration(synth, rec, tmp_path):
                                                 r"is 320x180 pixels"):
                 import_recording(rec, tmp_path / "wide")
             _nothing_written(tmp_path / "wide")
+
+
+def _without_calibration_lines(rec: Path, names) -> str:
+    text = (rec / "cameras.toml").read_text()
+    for n in names:
+        text = text.replace(f'calibration = "{n}/calibration.yml"\n', "")
+    return text
+
+
+def test_one_rig_file_for_the_cameras(synth, rec, tmp_path):
+    """A manifest's top-level rig TOML calibrates the cameras that give none, each found by its
+    name (one by ``calibration_name``); the session's cameras come back to 1e-9."""
+    session, _ = synth
+    static = [c for c in session.cameras if c.kind == "static"]
+    renamed = [dataclasses.replace(static[0], name="left")] + static[1:]
+    write_rig_toml(rec / "Calib.toml", renamed)
+    text = _without_calibration_lines(rec, [c.name for c in static])
+    text = text.replace("[[camera]]", 'calibration = "Calib.toml"\n\n[[camera]]', 1)
+    text = text.replace(f'name = "{static[0].name}"\n', f'name = "{static[0].name}"\ncalibration_name = "left"\n')
+    (rec / "cameras.toml").write_text(text)
+    s, rep = import_recording(rec, tmp_path / "rig")
+    _same_cameras(s.cameras, session.cameras)
+    assert rep["units"] == "m" and [c.kind for c in s.cameras] == [c.kind for c in session.cameras]
+    assert s.meta["import"]["cameras"][static[0].name]["calibration"].endswith("Calib.toml")
+    # without the calibration_name the rig has no camera of that name: an error listing its cameras
+    (rec / "cameras.toml").write_text(text.replace('calibration_name = "left"\n', ""))
+    with pytest.raises(DataError, match=rf"Calib\.toml: camera '{static[0].name}' is not among its cameras"
+                                        rf" \(cam\d+, cam\d+, left\)"):
+        import_recording(rec, tmp_path / "unnamed")
+    _nothing_written(tmp_path / "unnamed")
+    (rec / "cameras.toml").write_text(text.replace('calibration = "Calib.toml"', 'calibration = "cam00/calibration.yml"'))
+    with pytest.raises(DataError, match=r"cameras\.toml: field 'calibration' \(top level\) must be one rig file"):
+        import_recording(rec, tmp_path / "yml")
+
+
+def _project(synth, root: Path, calibration: str) -> list:
+    """A Pose2Sim-style project of the synthetic session's static cameras: videos/, one rig file
+    in calibration/, a Config.toml that is not a calibration, a plate for the first camera."""
+    session, rec = synth
+    static = [c for c in session.cameras if c.kind == "static"]
+    (root / "videos").mkdir(parents=True)
+    (root / "calibration").mkdir()
+    for c in static:
+        shutil.copyfile(rec / c.name / "video.avi", root / "videos" / f"{c.name}.avi")
+    (root / "calibration" / calibration).write_text(qca_text(static) if calibration.endswith(".qca.txt")
+                                                    else pose2sim_toml(static, [c.name for c in static]))
+    (root / "Config.toml").write_text('[project]\nframe_rate = 25\n[pose]\nmodel = "body"\n')
+    (root / "plates").mkdir()
+    cv2.imwrite(str(root / "plates" / f"{static[0].name}.png"), np.full((180, 320, 3), (40, 140, 30), np.uint8))
+    return static
+
+
+def test_a_pose2sim_project_imports_without_a_manifest(synth, tmp_path, capsys):
+    """videos/ + calibration/Calib.qca.txt (Qualisys: mm, fixed by the format) or Calib.toml:
+    one camera per video, the same cameras as the session's; two rig files are an error."""
+    for calib, units in (("Calib.qca.txt", "mm"), ("Calib_scene.toml", "m")):
+        root = tmp_path / calib
+        static = _project(synth, root, calib)
+        assert main(["import", str(root), str(tmp_path / f"s_{calib}"), "--json"]) == 0
+        out = capsys.readouterr()
+        rep = json.loads(out.out.strip().splitlines()[-1])
+        assert rep["cameras"] == [c.name for c in static] and rep["units"] == units and rep["plates"] == [static[0].name]
+        s = open_session(tmp_path / f"s_{calib}")
+        _same_cameras(s.cameras, static, atol=1e-9)
+        if units == "mm":
+            assert "units inferred: mm (fixed by the calibration format" in out.err
+            assert s.meta["world"]["scale"] == 0.001
+    # a second rig file, or a video the rig file does not hold: errors naming the files, nothing written
+    write_rig_toml(root / "calibration" / "Calib_old.toml", static)
+    with pytest.raises(DataError, match=r"2 rig calibration files \(calibration/Calib_old\.toml, "
+                                        r"calibration/Calib_scene\.toml\); write a cameras\.toml manifest"):
+        import_recording(root, tmp_path / "two")
+    _nothing_written(tmp_path / "two")
+    (root / "calibration" / "Calib_old.toml").unlink()
+    shutil.copyfile(root / "videos" / f"{static[0].name}.avi", root / "videos" / "cam99.avi")
+    with pytest.raises(DataError, match=r"Calib_scene\.toml: camera 'cam99' is not among its cameras"):
+        import_recording(root, tmp_path / "extra")
+    _nothing_written(tmp_path / "extra")

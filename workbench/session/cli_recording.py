@@ -22,9 +22,12 @@ import time
 __all__ = ["add_recording_commands"]
 
 _IMPORT_HELP = """\
-SOURCE is a folder with a cameras.toml manifest, or one subfolder per camera holding one
+SOURCE is a folder with a cameras.toml manifest; or one subfolder per camera holding one
 footage video (or numbered images), an optional plate (background.* or plate.*) and one
-OpenCV calibration file (XML, YAML or JSON; or a calibration/ folder of per-frame files).
+OpenCV calibration file (XML, YAML or JSON; or a calibration/ folder of per-frame files);
+or a Pose2Sim-style project: videos/ with one video per camera, one rig calibration in
+calibration/ (Pose2Sim / anipose / FreeMoCap TOML, or a Qualisys .qca.txt) whose cameras
+are the videos' names, and optionally plates/<camera>.png.
 
 cameras.toml:
   units = "mm"                      # optional (m, cm, mm); else inferred and said
@@ -34,11 +37,13 @@ cameras.toml:
   volume = [-5, 5, -4, 4, 2.5]      # optional: X0 X1 Y0 Y1 Z1, world metres; else inferred
   min_views = 3                     # optional: cameras that must see the inferred volume
   image_size = [1920, 1080]         # optional: the session's (default the smallest; others scaled, cropped)
+  calibration = "Calib.toml"        # optional: a rig file for the cameras that name none
   [[camera]]
   name = "cam1"
   footage = "cam1/video.avi"        # a video, a glob of numbered images, or their folder
   plate = "cam1/background.avi"     # optional: the empty scene (video or image)
-  calibration = "cam1/config.xml"   # one file, or a glob of one file per frame
+  calibration = "cam1/config.xml"   # one file, a glob of one file per frame, or a rig file
+  calibration_name = "cam_0"        # optional: the camera's name in the rig file
   mattes = "cam1/mattes/*.png"      # optional: mattes instead of keying (all cameras or none)
   kind = "operator"                 # optional: static or operator (default from the calibration)
 """
@@ -91,7 +96,7 @@ def add_recording_commands(sub) -> None:
     from workbench.cli_args import parse_size, positive_float, positive_int
     from workbench.session.world import AXES, UNITS
 
-    im = sub.add_parser("import", help="make a session from a recording: footage, plates, OpenCV calibrations",
+    im = sub.add_parser("import", help="make a session from a recording: footage, plates, OpenCV or rig calibrations",
                         description=_IMPORT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     im.add_argument("source", help="the recording folder")
     im.add_argument("session", help="the session folder to create")

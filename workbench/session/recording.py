@@ -9,20 +9,30 @@ A recording is a folder. Either it holds a manifest ``cameras.toml``::
     volume = [-5, 5, -4, 4, 2.5]   # optional: X0 X1 Y0 Y1 Z1, world metres; else inferred
     min_views = 3         # optional: cameras that must see the volume (default 3)
     image_size = [1920, 1080]      # optional: the session's image size (default the smallest)
+    calibration = "calibration/Calib.toml"   # optional: one rig file for the cameras that give none
     [[camera]]
     name = "cam1"
     footage = "cam1/video.avi"         # a video OpenCV reads, a glob of numbered images, or their folder
     plate = "cam1/background.avi"      # optional: the empty scene (video: median of its frames; or an image)
-    calibration = "cam1/config.xml"    # OpenCV FileStorage (XML, YAML, JSON); a glob: one file per frame
+    calibration = "cam1/config.xml"    # OpenCV FileStorage (XML, YAML, JSON); a glob: one file per frame;
+                                       # or a rig file (.toml, .qca.txt)
+    calibration_name = "cam_0"         # optional: the camera's name in a rig file, when not "cam1"
     mattes = "cam1/mattes/*.png"       # optional: mattes instead of keying (every camera or none)
     kind = "operator"                  # optional: static or operator (default from the calibration)
 
-or, without a manifest, one subfolder per camera (the subfolder's name is the camera's)
+A rig file is one calibration for several cameras: the TOML of Pose2Sim, anipose, FreeMoCap
+and Caliscope, or Qualisys's ``.qca.txt`` (:mod:`~workbench.session.rig_calibration`); each
+camera is found in it by name.
+
+Without a manifest, either one subfolder per camera (the subfolder's name is the camera's)
 holding one footage video (or numbered images, in the folder or in ``frames/``), an
 optional plate (``background.*`` / ``plate.*``), one calibration file (or a
-``calibration/`` folder of per-frame files) and optionally ``mattes/*.png``. Anything
-ambiguous (two candidate videos, two calibration files) is an error that says to write a
-manifest. Relative paths in the manifest are relative to its folder.
+``calibration/`` folder of per-frame files) and optionally ``mattes/*.png``; or a
+Pose2Sim-style project: the videos in ``videos/`` (or the folder itself), one per camera
+and named by it, one rig file in ``calibration/`` (or the folder itself), and optionally
+the plates in ``plates/`` (or ``background/``), named by camera too. Anything ambiguous
+(two candidate videos, two calibration files) is an error that says to write a manifest.
+Relative paths in the manifest are relative to its folder.
 
 Every file is checked before anything is written: every video frame decoded and counted,
 every image header read, every calibration read and checked (focal > 0, a proper
@@ -58,6 +68,7 @@ Examples
 from __future__ import annotations
 
 import glob as _glob
+import re
 import shutil
 import tomllib
 from dataclasses import dataclass, field
@@ -82,6 +93,7 @@ from workbench.session.matte_import import (
     read_frame,
     read_matte,
 )
+from workbench.session.rig_calibration import is_rig_file, read_rig_calibration
 from workbench.session.store import check_new_session
 from workbench.session.video import VideoWriters, video_product
 from workbench.session.world import AXES, UNITS, capture_volume, infer_world
@@ -96,8 +108,10 @@ PLATE_STEMS = ("background", "plate")
 PLATE_FRAMES = 25
 """Frames of a plate video whose per-pixel median is the plate."""
 
-_TOP_KEYS = {"units", "up", "ground", "rate_hz", "volume", "min_views", "image_size", "camera"}
-_CAMERA_KEYS = {"name", "footage", "plate", "calibration", "mattes", "kind"}
+_TOP_KEYS = {"units", "up", "ground", "rate_hz", "volume", "min_views", "image_size", "calibration", "camera"}
+_CAMERA_KEYS = {"name", "footage", "plate", "calibration", "calibration_name", "mattes", "kind"}
+PROJECT_FOLDERS = {"videos": ("videos", "."), "calibration": ("calibration", "."), "plates": ("plates", "background")}
+"""Where a Pose2Sim-style project (no camera subfolders) keeps its videos, rig file and plates."""
 
 
 def plate_product(camera_name: str) -> str:
@@ -136,13 +150,15 @@ class CameraSource:
     footage : Path or list of Path
         A video file, or numbered images in frame order.
     calibration : Path or list of Path
-        One file (static, or with a ``frames`` sequence), or one file per frame.
+        One file (static, or with a ``frames`` sequence; or a rig file), or one file per frame.
     plate : Path, optional
     mattes : list of Path, optional
     kind : str, optional
         'static' or 'operator'.
     where : str
         What to name in messages about the camera as a whole (its folder or manifest entry).
+    calibration_name : str, optional
+        The camera's name in a rig file, when it is not ``name``.
     """
 
     name: str
@@ -152,6 +168,7 @@ class CameraSource:
     mattes: list | None = None
     kind: str | None = None
     where: str = ""
+    calibration_name: str | None = None
     info: dict = field(default_factory=dict)
 
 
@@ -219,6 +236,10 @@ def read_manifest(source: str | Path) -> tuple[dict, list[CameraSource]]:
     entries = doc.get("camera")
     if not isinstance(entries, list) or not entries:
         raise DataError(path, "no [[camera]] entries")
+    rig = _resolve(root, doc["calibration"], "calibration", f"{path.name}: top level") if "calibration" in doc else None
+    if isinstance(rig, list) or (rig is not None and not is_rig_file(rig)):
+        raise DataError(path, "field 'calibration' (top level) must be one rig file (.toml or .qca.txt) holding "
+                              "the cameras")
     cams, names = [], set()
     for i, e in enumerate(entries):
         where = f"{path.name}: [[camera]] {i + 1}"
@@ -234,10 +255,16 @@ def read_manifest(source: str | Path) -> tuple[dict, list[CameraSource]]:
         names.add(name)
         where = f"camera {name!r}, {path.name} [[camera]] {i + 1}"
         for key in ("footage", "calibration"):
-            if key not in e:
+            if key not in e and not (key == "calibration" and rig is not None):
                 raise DataError(path, f"camera {name!r}: field '{key}' is missing")
         footage = _resolve(root, e["footage"], "footage", where, images=True)
-        cal = _resolve(root, e["calibration"], "calibration", where)
+        cal = _resolve(root, e["calibration"], "calibration", where) if "calibration" in e else rig
+        cal_name = e.get("calibration_name")
+        if cal_name is not None and (not isinstance(cal_name, str) or not cal_name):
+            raise DataError(path, f"camera {name!r}: field 'calibration_name' must be a string")
+        if cal_name is not None and (isinstance(cal, list) or not is_rig_file(cal)):
+            raise DataError(path, f"camera {name!r}: field 'calibration_name' names a camera in a rig file "
+                                  f"(.toml, .qca.txt), and its calibration is not one")
         plate = _resolve(root, e["plate"], "plate", where) if "plate" in e else None
         if isinstance(plate, list):
             raise DataError(path, f"camera {name!r}: field 'plate' must be one file (an image or a video)")
@@ -247,14 +274,72 @@ def read_manifest(source: str | Path) -> tuple[dict, list[CameraSource]]:
         kind = e.get("kind")
         if kind not in (None, "static", "operator"):
             raise DataError(path, f"camera {name!r}: field 'kind' must be 'static' or 'operator', got {kind!r}")
-        cams.append(CameraSource(name, footage, cal, plate, mattes, kind, where=f"{path} (camera {name!r})"))
+        cams.append(CameraSource(name, footage, cal, plate, mattes, kind, where=f"{path} (camera {name!r})",
+                                 calibration_name=cal_name))
     settings = {k: v for k, v in doc.items() if k != "camera"}
     settings["_manifest"] = str(path)
     return settings, cams
 
 
+def _rig_candidate(path: Path) -> bool:
+    """Whether a file is a rig calibration to use: a ``.qca.txt``, or a ``.toml`` with a camera
+    matrix (a project's other TOML files, such as Pose2Sim's ``Config.toml``, are not)."""
+    if not path.is_file() or not is_rig_file(path) or path.name == MANIFEST:
+        return False
+    if not path.name.lower().endswith(".toml"):
+        return True
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return False
+    return re.search(r"^\s*matrix\s*=", text, re.M) is not None
+
+
+def _project_cameras(root: Path, hint: str) -> list[CameraSource] | None:
+    """The cameras of a Pose2Sim-style project (:data:`PROJECT_FOLDERS`), or None when there is
+    no rig file in ``calibration/`` or the folder."""
+    rigs = []
+    for d in PROJECT_FOLDERS["calibration"]:
+        if (root / d).is_dir():
+            rigs += sorted((p for p in (root / d).iterdir() if _rig_candidate(p)), key=lambda p: natural_key(p.name))
+    if not rigs:
+        return None
+    if len(rigs) > 1:
+        raise DataError(root, f"{len(rigs)} rig calibration files ({', '.join(str(p.relative_to(root)) for p in rigs)}); "
+                              f"{hint}, or move all but one away")
+    videos: list[Path] = []
+    for d in PROJECT_FOLDERS["videos"]:
+        if (root / d).is_dir():
+            videos = sorted((p for p in (root / d).iterdir() if p.is_file() and not p.name.startswith(".")
+                             and p.suffix.lower() in VIDEO_EXTENSIONS and p.stem.lower() not in PLATE_STEMS),
+                            key=lambda p: natural_key(p.name))
+            if videos:
+                break
+    if not videos:
+        raise DataError(root, f"a rig calibration ({rigs[0].relative_to(root)}) but no videos in "
+                              f"{' or '.join(d + '/' for d in PROJECT_FOLDERS['videos'] if d != '.')} or the folder")
+    stems = [v.stem for v in videos]
+    twice = sorted({s for s in stems if stems.count(s) > 1})
+    if twice:
+        raise DataError(root, f"camera {twice[0]!r}: two candidate videos "
+                              f"({', '.join(v.name for v in videos if v.stem == twice[0])}); {hint}")
+    plates: dict[str, Path] = {}
+    for d in PROJECT_FOLDERS["plates"]:
+        if (root / d).is_dir():
+            for p in sorted((root / d).iterdir(), key=lambda p: natural_key(p.name)):
+                if p.is_file() and p.stem in stems and p.suffix.lower() in VIDEO_EXTENSIONS + IMAGE_EXTENSIONS:
+                    if p.stem in plates:
+                        raise DataError(root, f"camera {p.stem!r}: two candidate plates ({plates[p.stem].name}, "
+                                              f"{p.name}); {hint}")
+                    plates[p.stem] = p
+    return [CameraSource(v.stem, v, rigs[0], plates.get(v.stem), None, where=str(v)) for v in videos]
+
+
 def discover_cameras(source: str | Path) -> list[CameraSource]:
-    """Find the cameras of a recording without a manifest: one subfolder per camera.
+    """Find the cameras of a recording without a manifest.
+
+    A Pose2Sim-style project when there is a rig file in ``calibration/`` or the folder
+    (:data:`PROJECT_FOLDERS`: one camera per video, named by it), else one subfolder per camera.
 
     Raises
     ------
@@ -265,6 +350,9 @@ def discover_cameras(source: str | Path) -> list[CameraSource]:
     """
     root = Path(source)
     hint = f"write a {MANIFEST} manifest in {root} that names each camera's files (see `workbench import --help`)"
+    project = _project_cameras(root, hint)
+    if project is not None:
+        return project
     cams = []
     for sub in sorted((p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")),
                       key=lambda p: natural_key(p.name)):
@@ -278,7 +366,7 @@ def discover_cameras(source: str | Path) -> list[CameraSource]:
                 if images:
                     raise DataError(sub, f"numbered images both in the folder and in {d}/: {hint}")
                 images = _images_in(sub / d)
-        cals = [p for p in files if p.suffix.lower() in CALIBRATION_EXTENSIONS]
+        cals = [p for p in files if p.suffix.lower() in CALIBRATION_EXTENSIONS or _rig_candidate(p)]
         per_frame = sub / "calibration"
         if per_frame.is_dir():
             cal_frames = sorted((p for p in per_frame.iterdir() if p.suffix.lower() in CALIBRATION_EXTENSIONS),
@@ -399,6 +487,10 @@ def _check_camera(src: CameraSource, footage: dict) -> tuple[CameraSequence, dic
         cam = read_calibration_frames(src.calibration, n_frames=n, name=src.name, size=size,
                                       where=src.calibration[0].parent)
         cam.meta["calibration_file"] = str(src.calibration[0].parent)
+    elif is_rig_file(src.calibration):
+        cam = read_rig_calibration(src.calibration, src.name, n_frames=n, kind=src.kind, size=size,
+                                   entry=src.calibration_name)
+        cam.meta["calibration_file"] = str(src.calibration)
     else:
         cam = read_opencv_calibration(src.calibration, n_frames=n, name=src.name, kind=src.kind, size=size)
         cam.meta["calibration_file"] = str(src.calibration)
@@ -452,6 +544,24 @@ def _parse_volume(v, where) -> tuple:
     if not (x1 > x0 and y1 > y0 and z1 > 0):
         raise DataError(where, f"volume {v!r}: needs X1 > X0, Y1 > Y0 and Z1 > 0 (metres)")
     return ((x0, x1), (y0, y1), (0.0, z1))
+
+
+def _format_units(cams: list[CameraSequence], units: str | None, notes: list[dict]) -> str | None:
+    """The calibration units: those given, else those the calibration format fixes (a
+    Qualisys file's millimetres) when every camera's file fixes the same, else None (inferred).
+    A given unit that a format contradicts is warned, and the given one is used."""
+    fixed = {c.meta.pop("units", None) for c in cams}
+    if len(fixed) != 1 or None in fixed:
+        return units
+    (u,) = fixed
+    if units is None:
+        notes.append({"what": "units", "value": u, "warning": False,
+                      "why": f"fixed by the calibration format ({cams[0].meta.get('calibration_file')})"})
+        return u
+    if units != u:
+        notes.append({"what": "units", "value": units, "warning": True,
+                      "why": f"given, but the calibration format's are {u} ({cams[0].meta.get('calibration_file')})"})
+    return units
 
 
 def _note_line(n: dict) -> str:
@@ -642,6 +752,7 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
         if note:
             notes.append({"what": "image size", "value": cam.name, "warning": True, "why": note})
         cams.append(cam)
+    units = _format_units(cams, units, notes)
     # one image size: the cameras of another size scaled and centre-cropped to it
     if image_size is not None:
         size = _parse_image_size(image_size, "--image-size (image_size=)")
