@@ -43,3 +43,26 @@ def qca_text(cams, left=0, top=0, mm=1000.0):
                  f'tangentalDistortion1="{d[2] * 64!r}" tangentalDistortion2="{d[3] * 64!r}"/>',
                  "    </camera>"]
     return "\n".join(rows + ["  </cameras>", "</calibration>", ""])
+
+
+def easymocap_pair(folder, cams, names=None, sizes=True, rodrigues=False):
+    """EasyMocap's intri.yml and extri.yml of the cameras, as its ``write_intri`` / ``write_extri``
+    lay them out (``names``; ``K_``, ``dist_`` and optionally ``H_``, ``W_``; ``Rot_`` or ``R_``, ``T_``)."""
+    names = names or [c.name for c in cams]
+    fi = cv2.FileStorage(str(folder / "intri.yml"), cv2.FILE_STORAGE_WRITE)
+    fe = cv2.FileStorage(str(folder / "extri.yml"), cv2.FILE_STORAGE_WRITE)
+    for fs in (fi, fe):
+        fs.write("names", names)
+    for cam, n in zip(cams, names):
+        fi.write(f"K_{n}", np.asarray(cam.K[0], float))
+        fi.write(f"dist_{n}", np.asarray(cam.dist[0], float).reshape(1, 5))
+        if sizes:
+            fi.write(f"W_{n}", int(cam.size[0]))
+            fi.write(f"H_{n}", int(cam.size[1]))
+        fe.write(f"R_{n}", cv2.Rodrigues(np.asarray(cam.R[0], float))[0])
+        if not rodrigues:
+            fe.write(f"Rot_{n}", np.asarray(cam.R[0], float))
+        fe.write(f"T_{n}", np.asarray(cam.t[0], float).reshape(3, 1))
+    fi.release()
+    fe.release()
+    return folder / "intri.yml", folder / "extri.yml"

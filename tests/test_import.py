@@ -10,7 +10,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from rig_files import pose2sim_toml, qca_text
+from rig_files import easymocap_pair, pose2sim_toml, qca_text
 
 from workbench.capture.camera import Camera, CameraSequence
 from workbench.cli import main
@@ -642,3 +642,23 @@ def test_a_pose2sim_project_imports_without_a_manifest(synth, tmp_path, capsys):
     with pytest.raises(DataError, match=r"Calib_scene\.toml: camera 'cam99' is not among its cameras"):
         import_recording(root, tmp_path / "extra")
     _nothing_written(tmp_path / "extra")
+
+
+def test_an_easymocap_dataset_imports_without_a_manifest(synth, tmp_path):
+    """intri.yml + extri.yml and images/<camera>/000000.jpg ... (ZJU-MoCap, EasyMocap): the
+    cameras found by name, numbered images as footage."""
+    session, _ = synth
+    static = [c for c in session.cameras if c.kind == "static"]
+    root = tmp_path / "zju"
+    for c in static:
+        d = root / "images" / c.name.replace("cam", "")          # cameras named 00, 01, ...
+        d.mkdir(parents=True)
+        for t in range(T):
+            cv2.imwrite(str(d / f"{t:06d}.png"), session.frame(t, c.name)[..., ::-1])
+    easymocap_pair(root, static, names=[c.name.replace("cam", "") for c in static])
+    s, rep = import_recording(root, tmp_path / "s", rate_hz=25.0)
+    assert rep["cameras"] == [c.name.replace("cam", "") for c in static] and rep["frames"] == T
+    for a, b in zip(s.cameras, static, strict=True):
+        for k in ("K", "dist", "R", "t"):
+            assert np.allclose(getattr(a, k), getattr(b, k), atol=1e-9, rtol=0), (a.name, k)
+    assert max(np.abs(s.frame(t, 0).astype(int) - session.frame(t, static[0].name)).mean() for t in range(T)) < 3.0

@@ -4,7 +4,7 @@ FreeMoCap, Caliscope) and Qualisys's .qca.txt, read against cameras of known par
 import cv2
 import numpy as np
 import pytest
-from rig_files import pose2sim_toml, qca_text
+from rig_files import easymocap_pair, pose2sim_toml, qca_text
 
 from workbench.capture.camera import Camera, CameraSequence
 from workbench.errors import DataError
@@ -147,3 +147,31 @@ def test_bad_rig_files_and_sizes(tmp_path):
     with pytest.raises(DataError, match=r"Calib.qca.txt: camera 'cam01': element <transform> \(r11 ... r33\) is not "
                                         r"a rotation matrix"):
         read_rig_calibration(q, "cam01")
+
+
+def test_easymocap_intri_and_extri(tmp_path):
+    """ZJU-MoCap / EasyMocap's pair: cameras named 1, 2, 3, either file names the pair."""
+    intri, extri = easymocap_pair(tmp_path, RIG, names=["1", "2", "3"])
+    assert is_rig_file(intri) and is_rig_file(extri)
+    for path in (intri, extri):
+        assert [e.name for e in read_rig_file(path)] == ["1", "2", "3"]
+    for ref, n, entry in zip(RIG, ["01", "2", "cam3"], [None, None, "3"]):   # cam3 is not 3: by calibration_name
+        back = read_rig_calibration(extri, n, entry=entry)
+        assert np.allclose(_project(back, POINTS), _project(ref, POINTS), atol=1e-9) and back.size == SIZE
+    # Rodrigues only, no image size (then the footage's): the same cameras
+    sub = tmp_path / "rvec"
+    sub.mkdir()
+    easymocap_pair(sub, RIG, names=["a", "b", "c"], sizes=False, rodrigues=True)
+    cam = read_rig_calibration(sub / "extri.yml", "b", size=SIZE)
+    assert np.allclose(cam.R, RIG[1].R, atol=1e-12) and np.allclose(cam.t, RIG[1].t, atol=1e-12)
+    with pytest.raises(DataError, match=r"extri.yml: camera 'b': no image size \(intri.yml nodes 'W_b' / 'H_b'\)"):
+        read_rig_calibration(sub / "extri.yml", "b")
+    # a node missing, a file missing: named
+    text = (sub / "intri.yml").read_text().replace("K_b:", "Kb:")
+    (sub / "intri.yml").write_text(text)
+    with pytest.raises(DataError, match=r"intri.yml: camera 'b': node 'K_b' is missing"):
+        read_rig_file(sub / "extri.yml")
+    (sub / "intri.yml").unlink()
+    with pytest.raises(DataError, match=r"intri.yml: calibration file does not exist \(EasyMocap's intri.yml and "
+                                        r"extri.yml go together\)"):
+        read_rig_file(sub / "extri.yml")

@@ -25,9 +25,10 @@ _IMPORT_HELP = """\
 SOURCE is a folder with a cameras.toml manifest; or one subfolder per camera holding one
 footage video (or numbered images), an optional plate (background.* or plate.*) and one
 OpenCV calibration file (XML, YAML or JSON; or a calibration/ folder of per-frame files);
-or a Pose2Sim-style project: videos/ with one video per camera, one rig calibration in
-calibration/ (Pose2Sim / anipose / FreeMoCap TOML, or a Qualisys .qca.txt) whose cameras
-are the videos' names, and optionally plates/<camera>.png.
+or a Pose2Sim-style project: videos/ with one video per camera (or images/<camera>/ of
+numbered images), one rig calibration in calibration/ or the folder (Pose2Sim / anipose /
+FreeMoCap TOML, EasyMocap's intri.yml + extri.yml, or a Qualisys .qca.txt) whose cameras are
+the videos' names, and optionally plates/<camera>.png.
 
 cameras.toml:
   units = "mm"                      # optional (m, cm, mm); else inferred and said

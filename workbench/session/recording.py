@@ -21,16 +21,17 @@ A recording is a folder. Either it holds a manifest ``cameras.toml``::
     kind = "operator"                  # optional: static or operator (default from the calibration)
 
 A rig file is one calibration for several cameras: the TOML of Pose2Sim, anipose, FreeMoCap
-and Caliscope, or Qualisys's ``.qca.txt`` (:mod:`~workbench.session.rig_calibration`); each
-camera is found in it by name.
+and Caliscope, EasyMocap's ``intri.yml`` / ``extri.yml`` pair, or Qualisys's ``.qca.txt``
+(:mod:`~workbench.session.rig_calibration`); each camera is found in it by name.
 
 Without a manifest, either one subfolder per camera (the subfolder's name is the camera's)
 holding one footage video (or numbered images, in the folder or in ``frames/``), an
 optional plate (``background.*`` / ``plate.*``), one calibration file (or a
 ``calibration/`` folder of per-frame files) and optionally ``mattes/*.png``; or a
 Pose2Sim-style project: the videos in ``videos/`` (or the folder itself), one per camera
-and named by it, one rig file in ``calibration/`` (or the folder itself), and optionally
-the plates in ``plates/`` (or ``background/``), named by camera too. Anything ambiguous
+and named by it (or EasyMocap's ``images/<camera>/`` folders of numbered images), one rig
+file in ``calibration/`` (or the folder itself), and optionally the plates in ``plates/``
+(or ``background/``), named by camera too. Anything ambiguous
 (two candidate videos, two calibration files) is an error that says to write a manifest.
 Relative paths in the manifest are relative to its folder.
 
@@ -110,7 +111,8 @@ PLATE_FRAMES = 25
 
 _TOP_KEYS = {"units", "up", "ground", "rate_hz", "volume", "min_views", "image_size", "calibration", "camera"}
 _CAMERA_KEYS = {"name", "footage", "plate", "calibration", "calibration_name", "mattes", "kind"}
-PROJECT_FOLDERS = {"videos": ("videos", "."), "calibration": ("calibration", "."), "plates": ("plates", "background")}
+PROJECT_FOLDERS = {"videos": ("videos", "."), "images": ("images",), "calibration": ("calibration", "."),
+                   "plates": ("plates", "background")}
 """Where a Pose2Sim-style project (no camera subfolders) keeps its videos, rig file and plates."""
 
 
@@ -286,6 +288,8 @@ def _rig_candidate(path: Path) -> bool:
     matrix (a project's other TOML files, such as Pose2Sim's ``Config.toml``, are not)."""
     if not path.is_file() or not is_rig_file(path) or path.name == MANIFEST:
         return False
+    if path.stem.lower() == "intri":
+        return False                         # EasyMocap's pair counts once, as its extri.yml
     if not path.name.lower().endswith(".toml"):
         return True
     try:
@@ -315,10 +319,19 @@ def _project_cameras(root: Path, hint: str) -> list[CameraSource] | None:
                             key=lambda p: natural_key(p.name))
             if videos:
                 break
+    footage: list = [(v.stem, v) for v in videos]
     if not videos:
+        # EasyMocap's images/<camera>/000000.jpg ...
+        for d in PROJECT_FOLDERS["images"]:
+            if (root / d).is_dir():
+                footage = [(sub.name, _images_in(sub)) for sub in sorted((root / d).iterdir(), key=lambda p:
+                                                                         natural_key(p.name))
+                           if sub.is_dir() and not sub.name.startswith(".") and _images_in(sub)]
+    if not footage:
         raise DataError(root, f"a rig calibration ({rigs[0].relative_to(root)}) but no videos in "
-                              f"{' or '.join(d + '/' for d in PROJECT_FOLDERS['videos'] if d != '.')} or the folder")
-    stems = [v.stem for v in videos]
+                              f"{' or '.join(d + '/' for d in PROJECT_FOLDERS['videos'] if d != '.')} or the folder, "
+                              f"and no {PROJECT_FOLDERS['images'][0]}/<camera>/ folders of numbered images")
+    stems = [name for name, _ in footage]
     twice = sorted({s for s in stems if stems.count(s) > 1})
     if twice:
         raise DataError(root, f"camera {twice[0]!r}: two candidate videos "
@@ -332,7 +345,8 @@ def _project_cameras(root: Path, hint: str) -> list[CameraSource] | None:
                         raise DataError(root, f"camera {p.stem!r}: two candidate plates ({plates[p.stem].name}, "
                                               f"{p.name}); {hint}")
                     plates[p.stem] = p
-    return [CameraSource(v.stem, v, rigs[0], plates.get(v.stem), None, where=str(v)) for v in videos]
+    return [CameraSource(name, f, rigs[0], plates.get(name), None, where=str(f if isinstance(f, Path) else f[0].parent))
+            for name, f in footage]
 
 
 def discover_cameras(source: str | Path) -> list[CameraSource]:

@@ -1,6 +1,6 @@
-"""Calibration files that hold a whole rig: the markerless-mocap TOML, and Qualisys's ``.qca.txt``.
+"""Calibration files that hold a whole rig: the markerless-mocap TOML, EasyMocap's pair, Qualisys's ``.qca.txt``.
 
-Two formats an analyst's multi-camera recording often comes with, besides one OpenCV
+Three formats an analyst's multi-camera recording often comes with, besides one OpenCV
 FileStorage file per camera (:mod:`~workbench.session.calibration_io`):
 
 **The TOML of Pose2Sim, anipose, FreeMoCap and Caliscope** (aniposelib's
@@ -20,6 +20,13 @@ FileStorage file per camera (:mod:`~workbench.session.calibration_io`):
 
 The translation is in the calibration's units: metres for Pose2Sim, the board's unit
 (often millimetres) for anipose; ``import`` infers them when they are not given.
+
+**EasyMocap's ``intri.yml`` and ``extri.yml``** (ZJU-MoCap, EasyMocap, EasyVolcap; OpenCV
+FileStorage, side by side in one folder; either names the pair): ``names``, a sequence of
+camera names, in each; per camera ``K_<name>`` and ``dist_<name>`` (optional, 1 x 5) and
+optionally ``H_<name>`` / ``W_<name>`` (image height and width) in ``intri.yml``, and
+``Rot_<name>`` (3 x 3) or ``R_<name>`` (Rodrigues) and ``T_<name>`` (world-to-camera) in
+``extri.yml``. The cameras are those ``extri.yml`` names (the posed ones).
 
 **Qualisys Track Manager's ``.qca.txt``** (XML), as Pose2Sim reads it: per
 ``cameras/camera`` (named by its ``serial``), ``fov_video`` (the video's window on the
@@ -72,6 +79,9 @@ __all__ = ["RigEntry", "is_rig_file", "read_rig_file", "rig_entry", "read_rig_ca
 
 RIG_SUFFIXES = (".toml", ".qca.txt")
 """File name endings of rig calibrations (compared in lower case)."""
+
+EASYMOCAP_FILES = ("intri", "extri")
+"""EasyMocap's pair: ``intri.yml`` and ``extri.yml`` (or ``.yaml``), either names it."""
 
 QCA_UNIT = 64.0
 """Qualisys writes focal length, principal point and distortion in 1/64 pixel."""
@@ -128,9 +138,20 @@ class RigEntry:
     fields: dict = _field(default_factory=lambda: dict(_TOML_FIELDS))
 
 
+def _easymocap_pair(path: str | Path) -> tuple[Path, Path] | None:
+    """(intri, extri) when ``path`` names one of EasyMocap's pair, else None."""
+    p = Path(path)
+    if p.stem.lower() not in EASYMOCAP_FILES or p.suffix.lower() not in (".yml", ".yaml"):
+        return None
+    other = "extri" if p.stem.lower() == "intri" else "intri"
+    q = p.with_name(other + p.suffix)
+    return (p, q) if other == "extri" else (q, p)
+
+
 def is_rig_file(path: str | Path) -> bool:
-    """Whether a path names a rig calibration (by its ending, :data:`RIG_SUFFIXES`)."""
-    return str(path).lower().endswith(RIG_SUFFIXES)
+    """Whether a path names a rig calibration: its ending (:data:`RIG_SUFFIXES`), or one of
+    EasyMocap's ``intri.yml`` / ``extri.yml``."""
+    return str(path).lower().endswith(RIG_SUFFIXES) or _easymocap_pair(path) is not None
 
 
 # ------------------------------------------------------------------ TOML
@@ -258,6 +279,90 @@ def _read_qca(path: Path) -> list[RigEntry]:
     return out
 
 
+# ------------------------------------------------------------------ EasyMocap
+
+
+def _easymocap_names(fs, path: Path) -> list[str]:
+    node = fs.getNode("names")
+    if node.empty() or node.isNone():
+        raise DataError(path, "node 'names' is missing (EasyMocap lists its cameras there)")
+    if not node.isSeq():
+        raise DataError(path, "node 'names' must be a sequence of camera names")
+    out = []
+    for i in range(node.size()):
+        n = node.at(i)
+        name = n.string() if n.isString() else (str(int(n.real())) if n.isInt() else None)
+        if not name:
+            raise DataError(path, f"node 'names[{i}]' must be a camera name")
+        out.append(name)
+    return out
+
+
+def _easymocap_matrix(fs, key: str, path: Path, where: str, shapes: tuple, required: bool = True):
+    from workbench.session.calibration_io import _matrix
+
+    node = fs.getNode(key)
+    if node.empty() or node.isNone():
+        if required:
+            raise DataError(path, f"{where}: node '{key}' is missing")
+        return None
+    m = np.array([node.real()]) if node.isInt() or node.isReal() else _matrix(node, path, key)
+    for shape in shapes:
+        if m.size == int(np.prod(shape)):
+            m = m.reshape(shape)
+            break
+    else:
+        raise DataError(path, f"{where}: node '{key}' has shape {m.shape}, expected "
+                              f"{' or '.join(' x '.join(str(d) for d in sh) for sh in shapes)}")
+    if not np.all(np.isfinite(m)):
+        raise DataError(path, f"{where}: node '{key}' holds a NaN or infinite value")
+    return m
+
+
+def _read_easymocap(intri: Path, extri: Path) -> list[RigEntry]:
+    import cv2
+
+    from workbench.session.calibration_io import _open_read
+
+    for p in (intri, extri):
+        if not p.is_file():
+            raise DataError(p, f"calibration file does not exist (EasyMocap's {intri.name} and {extri.name} go "
+                               f"together)")
+    fi, fe = _open_read(intri), _open_read(extri)
+    try:
+        _easymocap_names(fi, intri)
+        out = []
+        for name in _easymocap_names(fe, extri):
+            where = f"camera {name!r}"
+            K = _easymocap_matrix(fi, f"K_{name}", intri, where, ((3, 3),))
+            if not np.allclose(K[2], (0.0, 0.0, 1.0)):
+                raise DataError(intri, f"{where}: node 'K_{name}': bottom row is {K[2].tolist()}, a camera matrix "
+                                       f"has [0, 0, 1]")
+            d = _easymocap_matrix(fi, f"dist_{name}", intri, where, ((4,), (5,), (8,), (12,), (14,)), required=False)
+            Rm = _easymocap_matrix(fe, f"Rot_{name}", extri, where, ((3, 3),), required=False)
+            if Rm is None:
+                rv = _easymocap_matrix(fe, f"R_{name}", extri, where, ((3,), (3, 3)))
+                Rm, rkey = (cv2.Rodrigues(rv.reshape(3, 1))[0] if rv.size == 3 else _snap_rotation(rv)), f"R_{name}"
+            else:
+                Rm, rkey = _snap_rotation(Rm), f"Rot_{name}"
+            t = _easymocap_matrix(fe, f"T_{name}", extri, where, ((3,),))
+            hw = [_easymocap_matrix(fi, f"{k}_{name}", intri, where, ((1,),), required=False) for k in "WH"]
+            size = None
+            if all(v is not None for v in hw):
+                w, h = (float(v[0]) for v in hw)
+                if min(w, h) <= 0 or w != int(w) or h != int(h):
+                    raise DataError(intri, f"{where}: nodes 'W_{name}' / 'H_{name}' must be positive whole numbers")
+                size = (int(w), int(h))
+            fields = {"K": f"{intri.name} node 'K_{name}'", "dist": f"{intri.name} node 'dist_{name}'",
+                      "R": f"{extri.name} node '{rkey}'", "t": f"{extri.name} node 'T_{name}'"}
+            out.append(RigEntry(name, name, K, np.zeros(5) if d is None else d.ravel(), Rm, t.ravel(), size, None,
+                                where, f"{intri.name} nodes 'W_{name}' / 'H_{name}'", fields))
+        return out
+    finally:
+        fi.release()
+        fe.release()
+
+
 # ------------------------------------------------------------------ reading
 
 
@@ -281,11 +386,17 @@ def read_rig_file(path: str | Path) -> list[RigEntry]:
         one name.
     """
     path = Path(path)
-    if not path.is_file():
+    pair = _easymocap_pair(path)
+    if pair is None and not path.is_file():
         raise DataError(path, "calibration file does not exist")
-    entries = _read_qca(path) if str(path).lower().endswith(".qca.txt") else _read_toml(path)
+    if pair is not None:
+        entries = _read_easymocap(*pair)
+    else:
+        entries = _read_qca(path) if str(path).lower().endswith(".qca.txt") else _read_toml(path)
     if not entries:
-        raise DataError(path, "holds no camera (a table with 'matrix', 'distortions', 'rotation', 'translation')")
+        what = ("" if pair or path.name.lower().endswith(".qca.txt")
+                else " (a table with 'matrix', 'distortions', 'rotation', 'translation')")
+        raise DataError(path, f"holds no camera{what}")
     seen: dict[str, str] = {}
     for e in entries:
         if e.name in seen:
@@ -369,7 +480,7 @@ def read_rig_calibration(path: str | Path, name: str, n_frames: int | None = Non
     path = Path(path)
     e = rig_entry(read_rig_file(path), name, path, entry)
     if e.size is None and size is None:
-        raise DataError(path, f"{e.where}: field 'size' is missing and the footage's size is not known")
+        raise DataError(path, f"{e.where}: no image size ({e.size_field}) and the footage's is not known")
     note = None
     if size is not None:
         w, h = (None, None) if e.size is None else e.size
