@@ -490,6 +490,13 @@ def test_colour_mattes_are_warned(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert read_matte(tmp_path / "g" / "0001.png").max() == 255   # grey stored as RGB: no warning
+    # a 0/1 mask (ZJU-MoCap's, a label map) is 0/255; a matte with other small values is as stored
+    Image.fromarray((grey[..., 0] > 0).astype(np.uint8), "L").save(tmp_path / "g" / "0002.png")
+    m = read_matte(tmp_path / "g" / "0002.png")
+    assert m.dtype == np.uint8 and set(np.unique(m)) == {0, 255} and (m > 0).sum() == 150
+    soft = (grey[..., 0] > 0).astype(np.uint8) * 2
+    Image.fromarray(soft, "L").save(tmp_path / "g" / "0003.png")
+    assert np.array_equal(read_matte(tmp_path / "g" / "0003.png"), soft)
 
 
 def test_a_5000_deep_bvh_is_a_data_error(tmp_path):

@@ -96,6 +96,9 @@ def _open_image(path: Path, png_only: bool):
 def read_matte(path: str | Path, size: tuple[int, int] | None = None) -> np.ndarray:
     """Read one PNG matte as uint8 (H, W), 255 = foreground.
 
+    A greyscale matte whose values are all 0 or 1 (the 0/1 masks of ZJU-MoCap and of
+    segmentation networks' label maps) is read as 0 / 255.
+
     Parameters
     ----------
     path : str or path
@@ -125,7 +128,7 @@ def read_matte(path: str | Path, size: tuple[int, int] | None = None) -> np.ndar
             return np.asarray(im.convert("RGB").convert("L"))
         a = np.asarray(im)
         if a.dtype == np.uint8:
-            return a
+            return a * np.uint8(255) if a.max(initial=0) == 1 else a
         if mode.startswith("I"):                    # 16-bit greyscale (I;16 or I)
             return (np.clip(a.astype(np.int64), 0, 65535) >> 8).astype(np.uint8)
         if mode == "F":
