@@ -662,3 +662,17 @@ def test_an_easymocap_dataset_imports_without_a_manifest(synth, tmp_path):
         for k in ("K", "dist", "R", "t"):
             assert np.allclose(getattr(a, k), getattr(b, k), atol=1e-9, rtol=0), (a.name, k)
     assert max(np.abs(s.frame(t, 0).astype(int) - session.frame(t, static[0].name)).mean() for t in range(T)) < 3.0
+    # its masks (0/1 PNGs, as ZJU-MoCap's) in mask/<camera>/: the session's mattes
+    for c in static:
+        d = root / "mask" / c.name.replace("cam", "")
+        d.mkdir(parents=True)
+        for t in range(T):
+            cv2.imwrite(str(d / f"{t:06d}.png"), (session.matte(t, c.name) != 0).astype(np.uint8))
+    s2, rep2 = import_recording(root, tmp_path / "masked", rate_hz=25.0)
+    want = np.stack([[session.matte(t, c.name) != 0 for c in static] for t in range(T)])
+    assert np.array_equal(s2.mattes[...] != 0, want) and want.any()
+    shutil.rmtree(root / "mask" / static[1].name.replace("cam", ""))
+    with pytest.raises(DataError, match=rf"mask: mattes \(PNG\) for camera '00' but not for camera "
+                                        rf"'{static[1].name.replace('cam', '')}'"):
+        import_recording(root, tmp_path / "half")
+    _nothing_written(tmp_path / "half")

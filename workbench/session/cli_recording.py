@@ -28,7 +28,7 @@ OpenCV calibration file (XML, YAML or JSON; or a calibration/ folder of per-fram
 or a Pose2Sim-style project: videos/ with one video per camera (or images/<camera>/ of
 numbered images), one rig calibration in calibration/ or the folder (Pose2Sim / anipose /
 FreeMoCap TOML, EasyMocap's intri.yml + extri.yml, or a Qualisys .qca.txt) whose cameras are
-the videos' names, and optionally plates/<camera>.png.
+the videos' names, and optionally plates/<camera>.png and mattes/<camera>/*.png (or mask/).
 
 cameras.toml:
   units = "mm"                      # optional (m, cm, mm); else inferred and said

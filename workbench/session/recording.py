@@ -30,8 +30,9 @@ optional plate (``background.*`` / ``plate.*``), one calibration file (or a
 ``calibration/`` folder of per-frame files) and optionally ``mattes/*.png``; or a
 Pose2Sim-style project: the videos in ``videos/`` (or the folder itself), one per camera
 and named by it (or EasyMocap's ``images/<camera>/`` folders of numbered images), one rig
-file in ``calibration/`` (or the folder itself), and optionally the plates in ``plates/``
-(or ``background/``), named by camera too. Anything ambiguous
+file in ``calibration/`` (or the folder itself), optionally the plates in ``plates/`` (or
+``background/``), named by camera too, and optionally mattes in ``mattes/<camera>/`` (or
+``mask/``, ``masks/``: numbered PNGs, ZJU-MoCap's 0/1 masks too) for every camera. Anything ambiguous
 (two candidate videos, two calibration files) is an error that says to write a manifest.
 Relative paths in the manifest are relative to its folder.
 
@@ -112,7 +113,7 @@ PLATE_FRAMES = 25
 _TOP_KEYS = {"units", "up", "ground", "rate_hz", "volume", "min_views", "image_size", "calibration", "camera"}
 _CAMERA_KEYS = {"name", "footage", "plate", "calibration", "calibration_name", "mattes", "kind"}
 PROJECT_FOLDERS = {"videos": ("videos", "."), "images": ("images",), "calibration": ("calibration", "."),
-                   "plates": ("plates", "background")}
+                   "plates": ("plates", "background"), "mattes": ("mattes", "mask", "masks")}
 """Where a Pose2Sim-style project (no camera subfolders) keeps its videos, rig file and plates."""
 
 
@@ -345,8 +346,22 @@ def _project_cameras(root: Path, hint: str) -> list[CameraSource] | None:
                         raise DataError(root, f"camera {p.stem!r}: two candidate plates ({plates[p.stem].name}, "
                                               f"{p.name}); {hint}")
                     plates[p.stem] = p
-    return [CameraSource(name, f, rigs[0], plates.get(name), None, where=str(f if isinstance(f, Path) else f[0].parent))
-            for name, f in footage]
+    mattes: dict[str, list] = {}
+    for d in PROJECT_FOLDERS["mattes"]:
+        if (root / d).is_dir():
+            for name in stems:
+                pngs = [p for p in (root / d / name).glob("*.png")] if (root / d / name).is_dir() else []
+                if pngs:
+                    mattes[name] = pngs
+            if mattes:
+                missing = [n for n in stems if n not in mattes]
+                if missing:
+                    raise DataError(root / d, f"mattes (PNG) for camera {next(iter(mattes))!r} but not for camera "
+                                              f"{missing[0]!r} ({d}/{missing[0]}/); give mattes for every camera or "
+                                              f"for none (then the footage is keyed)")
+                break
+    return [CameraSource(name, f, rigs[0], plates.get(name), mattes.get(name),
+                         where=str(f if isinstance(f, Path) else f[0].parent)) for name, f in footage]
 
 
 def discover_cameras(source: str | Path) -> list[CameraSource]:
