@@ -676,3 +676,53 @@ def test_an_easymocap_dataset_imports_without_a_manifest(synth, tmp_path):
                                         rf"'{static[1].name.replace('cam', '')}'"):
         import_recording(root, tmp_path / "half")
     _nothing_written(tmp_path / "half")
+
+
+def test_cameras_that_did_not_start_together_are_brought_into_step(synth, rec, tmp_path, capsys):
+    """A camera whose footage (and per-frame calibration) starts 2 frames early, given
+    ``start = 2``, comes back as the source camera in step; ``frames`` trims the session; a
+    start past the footage or a length longer than a camera has are errors naming them."""
+    session, _ = synth
+    op = next(c for c in session.cameras if c.kind == "operator")
+    text = "\n".join(line for line in (rec / "cameras.toml").read_text().splitlines() if not line.startswith("mattes"))
+    # two early frames (black) before the synchronised ones, and two calibration frames for them
+    src = rec / op.name / "video.avi"
+    frames = [np.zeros((180, 320, 3), np.uint8)] * 2 + [session.frame(t, op.name) for t in range(T)]
+    w = cv2.VideoWriter(str(tmp_path / "early.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 25.0, (320, 180))
+    for f in frames:
+        w.write(f[..., ::-1])
+    w.release()
+    shutil.copy(tmp_path / "early.avi", src)
+    idx = np.r_[0, 0, np.arange(T)]
+    early = CameraSequence(op.name, op.kind, op.K[idx], op.dist[idx], op.R[idx], op.t[idx], op.size)
+    write_opencv_calibration(rec / op.name / "calibration.yml", early, per_frame=True)
+    (rec / "cameras.toml").write_text(text)
+    with pytest.raises(DataError, match=rf"camera '{op.name}' has {T + 2} frames but camera 'cam00' has {T} .*give each "
+                                        rf"camera's 'start'"):
+        import_recording(rec, tmp_path / "unsynced")
+    synced = text.replace(f'name = "{op.name}"\n', f'name = "{op.name}"\nstart = 2\n')
+    (rec / "cameras.toml").write_text(synced)
+    s, rep = import_recording(rec, tmp_path / "synced")
+    assert s.n_frames == T and rep["starts"] == {op.name: 2}
+    assert s.meta["import"]["cameras"][op.name]["start"] == 2
+    _same_cameras(s.cameras, session.cameras)
+    for t in range(T):
+        assert np.abs(s.frame(t, op.name).astype(int) - session.frame(t, op.name)).mean() < 3.0
+    assert rep["footage"][op.name] == "re-encoded as Motion-JPEG, frames 2..4"
+    # the session's length, by the manifest or the command line
+    assert main(["import", str(rec), str(tmp_path / "two"), "--frames", "2", "--json"]) == 0
+    rep2 = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    s2 = open_session(tmp_path / "two")
+    assert rep2["frames"] == 2 and s2.n_frames == 2 and rep2["footage"]["cam00"].startswith("re-encoded")
+    assert np.allclose(s2.camera(op.name).R, op.R[:2])
+    with pytest.raises(DataError, match=r"camera 'cam00' has 3 frames from its start \(0\) on, fewer than the "
+                                        r"session's 4 \('frames'\)"):
+        import_recording(rec, tmp_path / "long", frames=4)
+    _nothing_written(tmp_path / "long")
+    (rec / "cameras.toml").write_text(synced.replace("start = 2", "start = 5"))
+    with pytest.raises(DataError, match=rf"video\.avi: camera '{op.name}': field 'start' is 5 but its footage has "
+                                        rf"{T + 2} frames"):
+        import_recording(rec, tmp_path / "late")
+    (rec / "cameras.toml").write_text(synced.replace("start = 2", "start = -1"))
+    with pytest.raises(DataError, match=rf"cameras\.toml: camera '{op.name}': field 'start' must be a frame number"):
+        import_recording(rec, tmp_path / "negative")

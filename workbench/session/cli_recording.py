@@ -3,7 +3,7 @@
 ::
 
     workbench import SOURCE SESSION [--units m|cm|mm] [--up AXIS] [--ground G] [--volume X0 X1 Y0 Y1 Z1]
-                     [--rate HZ] [--min-views N] [--image-size WxH] [--overwrite] [--json]
+                     [--rate HZ] [--min-views N] [--image-size WxH] [--frames N] [--overwrite] [--json]
     workbench export-recording SESSION OUT [--mattes] [--overwrite] [--json]
 
 What ``import`` infers (up axis, units, ground, volume, frame rate) is said on stderr, one
@@ -38,6 +38,7 @@ cameras.toml:
   volume = [-5, 5, -4, 4, 2.5]      # optional: X0 X1 Y0 Y1 Z1, world metres; else inferred
   min_views = 3                     # optional: cameras that must see the inferred volume
   image_size = [1920, 1080]         # optional: the session's (default the smallest; others scaled, cropped)
+  frames = 300                      # optional: the session's length (default: the frames all cameras have)
   calibration = "Calib.toml"        # optional: a rig file for the cameras that name none
   [[camera]]
   name = "cam1"
@@ -47,6 +48,7 @@ cameras.toml:
   calibration_name = "cam_0"        # optional: the camera's name in the rig file
   mattes = "cam1/mattes/*.png"      # optional: mattes instead of keying (all cameras or none)
   kind = "operator"                 # optional: static or operator (default from the calibration)
+  start = 12                        # optional: its footage frame that is the session's frame 0 (sync)
 """
 
 
@@ -56,7 +58,7 @@ def _cmd_import(args) -> int:
     t0 = time.perf_counter()
     _, report = import_recording(args.source, args.session, units=args.units, up=args.up, ground=args.ground,
                                  volume=args.volume, rate_hz=args.rate, min_views=args.min_views,
-                                 image_size=args.image_size, overwrite=args.overwrite,
+                                 image_size=args.image_size, frames=args.frames, overwrite=args.overwrite,
                                  log=lambda line: print(line, file=sys.stderr))
     report["seconds"] = round(time.perf_counter() - t0, 2)
     if args.json:
@@ -115,6 +117,9 @@ def add_recording_commands(sub) -> None:
     im.add_argument("--image-size", type=parse_size, default=None, dest="image_size", metavar="WxH",
                     help="the session's image size (default: the manifest's, else the cameras' smallest width and "
                          "height); cameras of another size are scaled and centre-cropped to it, intrinsics included")
+    im.add_argument("--frames", type=positive_int, default=None,
+                    help="the session's length, frames (default: the manifest's, else as long as every camera has "
+                         "footage from its start)")
     im.add_argument("--overwrite", action="store_true", help="replace an existing session")
     im.add_argument("--json", action="store_true", help="print the import summary as JSON (last line)")
     im.set_defaults(func=_cmd_import)

@@ -9,6 +9,7 @@ A recording is a folder. Either it holds a manifest ``cameras.toml``::
     volume = [-5, 5, -4, 4, 2.5]   # optional: X0 X1 Y0 Y1 Z1, world metres; else inferred
     min_views = 3         # optional: cameras that must see the volume (default 3)
     image_size = [1920, 1080]      # optional: the session's image size (default the smallest)
+    frames = 300                   # optional: the session's length (default: the cameras' common frames)
     calibration = "calibration/Calib.toml"   # optional: one rig file for the cameras that give none
     [[camera]]
     name = "cam1"
@@ -19,6 +20,13 @@ A recording is a folder. Either it holds a manifest ``cameras.toml``::
     calibration_name = "cam_0"         # optional: the camera's name in a rig file, when not "cam1"
     mattes = "cam1/mattes/*.png"       # optional: mattes instead of keying (every camera or none)
     kind = "operator"                  # optional: static or operator (default from the calibration)
+    start = 12                         # optional: its footage frame that is the session's frame 0 (sync)
+
+Cameras that did not start together are brought into step by ``start``: the session's frame
+``t`` is footage frame ``start + t`` of each camera (and of its per-frame calibrations and
+mattes, which go with its footage). The session then runs for ``frames`` frames, by default
+as long as every camera has footage; without any ``start`` or ``frames`` every camera must
+have the same number of frames.
 
 A rig file is one calibration for several cameras: the TOML of Pose2Sim, anipose, FreeMoCap
 and Caliscope, EasyMocap's ``intri.yml`` / ``extri.yml`` pair, or Qualisys's ``.qca.txt``
@@ -110,8 +118,9 @@ PLATE_STEMS = ("background", "plate")
 PLATE_FRAMES = 25
 """Frames of a plate video whose per-pixel median is the plate."""
 
-_TOP_KEYS = {"units", "up", "ground", "rate_hz", "volume", "min_views", "image_size", "calibration", "camera"}
-_CAMERA_KEYS = {"name", "footage", "plate", "calibration", "calibration_name", "mattes", "kind"}
+_TOP_KEYS = {"units", "up", "ground", "rate_hz", "volume", "min_views", "image_size", "frames", "calibration",
+             "camera"}
+_CAMERA_KEYS = {"name", "footage", "plate", "calibration", "calibration_name", "mattes", "kind", "start"}
 PROJECT_FOLDERS = {"videos": ("videos", "."), "images": ("images",), "calibration": ("calibration", "."),
                    "plates": ("plates", "background"), "mattes": ("mattes", "mask", "masks")}
 """Where a Pose2Sim-style project (no camera subfolders) keeps its videos, rig file and plates."""
@@ -162,6 +171,8 @@ class CameraSource:
         What to name in messages about the camera as a whole (its folder or manifest entry).
     calibration_name : str, optional
         The camera's name in a rig file, when it is not ``name``.
+    start : int
+        The footage frame that is the session's frame 0 (a sync offset).
     """
 
     name: str
@@ -172,6 +183,7 @@ class CameraSource:
     kind: str | None = None
     where: str = ""
     calibration_name: str | None = None
+    start: int = 0
     info: dict = field(default_factory=dict)
 
 
@@ -277,8 +289,11 @@ def read_manifest(source: str | Path) -> tuple[dict, list[CameraSource]]:
         kind = e.get("kind")
         if kind not in (None, "static", "operator"):
             raise DataError(path, f"camera {name!r}: field 'kind' must be 'static' or 'operator', got {kind!r}")
+        start = e.get("start", 0)
+        if not isinstance(start, int) or isinstance(start, bool) or start < 0:
+            raise DataError(path, f"camera {name!r}: field 'start' must be a frame number >= 0, got {start!r}")
         cams.append(CameraSource(name, footage, cal, plate, mattes, kind, where=f"{path} (camera {name!r})",
-                                 calibration_name=cal_name))
+                                 calibration_name=cal_name, start=start))
     settings = {k: v for k, v in doc.items() if k != "camera"}
     settings["_manifest"] = str(path)
     return settings, cams
@@ -575,6 +590,49 @@ def _parse_volume(v, where) -> tuple:
     return ((x0, x1), (y0, y1), (0.0, z1))
 
 
+def _session_frames(sources: list[CameraSource], infos: list[dict], frames, where, notes: list[dict]) -> int:
+    """The session's length: ``frames`` when given, else the frames every camera has from its
+    ``start`` on; with neither ``frames`` nor a ``start`` every camera must have as many."""
+    have = [i["footage"]["frames"] - s.start for s, i in zip(sources, infos)]
+    for src, info, n in zip(sources, infos, have):
+        if n <= 0:
+            raise DataError(_footage_name(src), f"camera {src.name!r}: field 'start' is {src.start} but its footage has "
+                                                f"{info['footage']['frames']} frames")
+    if frames is None and not any(s.start for s in sources):
+        for src, info in zip(sources, infos):
+            if info["footage"]["frames"] != infos[0]["footage"]["frames"]:
+                raise DataError(_footage_name(src), f"camera {src.name!r} has {info['footage']['frames']} frames but "
+                                                    f"camera {sources[0].name!r} has {infos[0]['footage']['frames']} "
+                                                    f"({_footage_name(sources[0])}); the cameras must cover the same "
+                                                    f"frames: trim them to one range, or give each camera's 'start' "
+                                                    f"(its frame that is the session's first) and the session's "
+                                                    f"'frames' in {MANIFEST}")
+        return have[0]
+    if frames is not None and (not isinstance(frames, int) or isinstance(frames, bool) or frames <= 0):
+        raise DataError(where, f"field 'frames' must be a positive whole number, got {frames!r}")
+    T = int(frames) if frames is not None else min(have)
+    for src, n in zip(sources, have):
+        if n < T:
+            raise DataError(_footage_name(src), f"camera {src.name!r} has {n} frames from its start ({src.start}) on, "
+                                                f"fewer than the session's {T} ('frames')")
+    if frames is None:
+        short = [s.name for s, n in zip(sources, have) if n == T]
+        notes.append({"what": "frames", "value": T, "warning": False,
+                      "why": f"the frames every camera has from its start on (camera {short[0]!r} ends first)"})
+    return T
+
+
+def _in_step(cam: CameraSequence, src: CameraSource, T: int) -> CameraSequence:
+    """A camera's calibration over the session's frames: its frames ``start`` .. ``start + T - 1``;
+    its mattes likewise."""
+    if src.mattes is not None:
+        src.mattes = src.mattes[src.start:src.start + T]
+    if src.start == 0 and len(cam) == T:
+        return cam
+    sl = slice(src.start, src.start + T)
+    return CameraSequence(cam.name, cam.kind, cam.K[sl], cam.dist[sl], cam.R[sl], cam.t[sl], cam.size, meta=cam.meta)
+
+
 def _format_units(cams: list[CameraSequence], units: str | None, notes: list[dict]) -> str | None:
     """The calibration units: those given, else those the calibration format fixes (a
     Qualisys file's millimetres) when every camera's file fixes the same, else None (inferred).
@@ -656,44 +714,50 @@ def png_bytes(rgb: np.ndarray) -> bytes:
 
 
 def _store_footage(session, src: CameraSource, info: dict, rate_hz: float, workdir: Path,
-                   conform: Conform | None = None) -> str:
-    """Put one camera's footage into the session as its video product (through ``conform``
-    when it changes the images); return how."""
+                   conform: Conform | None = None, frames: int | None = None) -> str:
+    """Put ``frames`` frames of one camera's footage from its ``start`` on (default all of them)
+    into the session as its video product (through ``conform`` when it changes the images);
+    return how."""
     import cv2
 
     fi = info["footage"]
     conform = conform or Conform.to(fi["size"], fi["size"])
+    T = fi["frames"] - src.start if frames is None else int(frames)
+    whole = src.start == 0 and T == fi["frames"]
     if (not isinstance(src.footage, list) and src.footage.suffix.lower() == ".avi" and fi["fourcc"] == "MJPG"
-            and fi["header_frames"] == fi["frames"] and conform.identity):
+            and fi["header_frames"] == fi["frames"] and conform.identity and whole):
         session.put_file(video_product(src.name), src.footage, suffix=".avi")
         return "copied (Motion-JPEG)"
     w = VideoWriters(workdir, [src.name], conform.size, rate_hz)
     try:
         if isinstance(src.footage, list):
-            for p in src.footage:
+            for p in src.footage[src.start:src.start + T]:
                 w.write(conform.image(read_frame(p, fi["size"]))[None])
         else:
             cap = cv2.VideoCapture(str(src.footage), cv2.CAP_FFMPEG)
             try:
-                for t in range(fi["frames"]):
-                    ok, bgr = cap.read()
+                for t in range(src.start + T):
+                    ok, bgr = cap.read() if t >= src.start else (cap.grab(), None)
                     if not ok:
                         raise DataError(src.footage, f"frame {t} cannot be decoded (it could when checked)")
-                    w.write(conform.image(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))[None])
+                    if bgr is not None:
+                        w.write(conform.image(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))[None])
             finally:
                 cap.release()
     finally:
         paths = w.close()
     session.put_file(video_product(src.name), paths[0], suffix=".avi")
     paths[0].unlink(missing_ok=True)
-    return "re-encoded as Motion-JPEG" + ("" if conform.identity else
-                                         f" at {conform.size[0]}x{conform.size[1]} (from {fi['size'][0]}x{fi['size'][1]})")
+    return ("re-encoded as Motion-JPEG" + ("" if whole else f", frames {src.start}..{src.start + T - 1}")
+            + ("" if conform.identity else
+               f" at {conform.size[0]}x{conform.size[1]} (from {fi['size'][0]}x{fi['size'][1]})"))
 
 
 def import_recording(source: str | Path, session_path: str | Path, *, units: str | None = None,
                      up: str | None = None, ground: float | None = None, volume=None,
                      rate_hz: float | None = None, min_views: int | None = None, height: float = 2.5,
-                     image_size=None, name: str | None = None, overwrite: bool = False, log=None):
+                     image_size=None, frames: int | None = None, name: str | None = None, overwrite: bool = False,
+                     log=None):
     """Make a session from a recording folder: footage, plates, calibrations (layout above).
 
     Parameters
@@ -720,6 +784,9 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
     image_size : (width, height), optional
         The session's image size; overrides the manifest's; default the smallest width and
         height of the cameras'. Cameras of another size are scaled and centre-cropped to it.
+    frames : int, optional
+        The session's length; overrides the manifest's; default the frames every camera has
+        from its ``start`` on.
     name : str, optional
         Session name (default the folder's).
     overwrite : bool
@@ -766,17 +833,12 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
     min_views = int(min_views or settings.get("min_views", 3))
     # 1. every file: the footage first (frame counts, sizes), then calibrations, plates, mattes
     infos = [{"footage": _probe_footage(src)} for src in sources]
-    ref = 0
-    for src, info in zip(sources, infos):
-        if info["footage"]["frames"] != infos[ref]["footage"]["frames"]:
-            raise DataError(_footage_name(src), f"camera {src.name!r} has {info['footage']['frames']} frames but camera "
-                                                f"{sources[ref].name!r} has {infos[ref]['footage']['frames']} "
-                                                f"({_footage_name(sources[ref])}); the cameras must cover the same "
-                                                f"frames (trim them to one range)")
     notes: list[dict] = []
+    T = _session_frames(sources, infos, frames if frames is not None else settings.get("frames"), where, notes)
     cams = []
     for i, src in enumerate(sources):
         cam, infos[i] = _check_camera(src, infos[i]["footage"])
+        cam = _in_step(cam, src, T)
         note = cam.meta.pop("size_note", None)
         if note:
             notes.append({"what": "image size", "value": cam.name, "warning": True, "why": note})
@@ -804,7 +866,6 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
         raise DataError(miss.where, f"camera {miss.name!r} has no mattes but camera "
                                     f"{sources[have_mattes.index(True)].name!r} has; give mattes for every camera "
                                     f"or for none (then the footage is keyed)")
-    T = infos[0]["footage"]["frames"]
     if rate_hz is None:
         rate_hz = settings.get("rate_hz")
     if rate_hz is None:
@@ -861,7 +922,7 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
     # 3. write
     meta = {"import": {"source": str(source.resolve()), "manifest": "_manifest" in settings,
                        "cameras": {s.name: {"footage": _footage_name(s), "calibration": cam.meta.get("calibration_file"),
-                                            "plate": str(s.plate) if s.plate else None,
+                                            "plate": str(s.plate) if s.plate else None, "start": s.start,
                                             "mattes": bool(s.mattes), **_conform_record(cf)}
                                    for s, cam, cf in zip(sources, cams, conforms)},
                        "inferred": notes},
@@ -873,7 +934,7 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
         work = tmp / ".import-work"
         work.mkdir()
         for src, info, cf in zip(sources, infos, conforms):
-            footage_how[src.name] = _store_footage(s, src, info, rate_hz, work, cf)
+            footage_how[src.name] = _store_footage(s, src, info, rate_hz, work, cf, T)
             if src.plate is not None:
                 if info["plate"]["kind"] == "video":
                     rgb = _median_plate(src.plate, info["plate"]["frames"])
@@ -885,7 +946,7 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
             W, H = size
             with s.writer("mattes", (T, len(sources), H, W), np.uint8) as w:
                 for t in range(T):
-                    w[t] = np.stack([cf.matte(read_matte(src.mattes[t], cf.source))
+                    w[t] = np.stack([cf.matte(read_matte(src.mattes[src.start + t], cf.source))
                                      for src, cf in zip(sources, conforms)])
     session = open_session(session_path)
     (x0, x1), (y0, y1), (_, z1) = region
@@ -894,6 +955,7 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
               "volume": [[x0, x1], [y0, y1], [0.0, z1]], "volume_source": vol_info["source"], "rate_hz": rate_hz,
               "mattes": "imported" if all(have_mattes) else None,
               "plates": [s.name for s in sources if s.plate is not None],
+              "starts": {s.name: s.start for s in sources if s.start},
               "footage": footage_how, "inferred": notes, "warnings": [n for n in notes if n["warning"]],
               "conformed": {src.name: _conform_record(cf)["conformed"] for src, cf in zip(sources, conforms)
                             if not cf.identity}}
