@@ -726,3 +726,29 @@ def test_cameras_that_did_not_start_together_are_brought_into_step(synth, rec, t
     (rec / "cameras.toml").write_text(synced.replace("start = 2", "start = -1"))
     with pytest.raises(DataError, match=rf"cameras\.toml: camera '{op.name}': field 'start' must be a frame number"):
         import_recording(rec, tmp_path / "negative")
+
+
+def test_a_session_out_as_a_pose2sim_project_and_back(synth, tmp_path, capsys):
+    """``export-recording --layout pose2sim``: videos/, calibration/Calib.toml, plates/, mattes/ of
+    the static cameras (the operator cameras move: left out, said); imported again without a
+    manifest, the same cameras, footage and mattes."""
+    session, _ = synth
+    static = [c.name for c in session.cameras if c.kind == "static"]
+    out = tmp_path / "p2s"
+    assert main(["export-recording", str(session.path), str(out), "--layout", "pose2sim", "--mattes", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert info["cameras"] == static and info["layout"] == "pose2sim"
+    assert set(info["skipped_why"]) == set(session.camera_names) - set(static)
+    assert all("moves" in w for w in info["skipped_why"].values())
+    assert sorted(p.name for p in (out / "videos").iterdir()) == [f"{n}.avi" for n in static]
+    s, rep = import_recording(out, tmp_path / "back")
+    assert rep["cameras"] == static and rep["mattes"] == "imported" and rep["units"] == "m"
+    _same_cameras(s.cameras, [session.camera(n) for n in static])
+    for n in static:
+        for t in range(T):
+            assert np.array_equal(s.frame(t, n), session.frame(t, n))
+    want = np.stack([[session.matte(t, n) != 0 for n in static] for t in range(T)])
+    assert np.array_equal(s.mattes[...] != 0, want)
+    with pytest.raises(FileExistsError, match="exists and is not empty"):
+        export_recording(session, out, layout="pose2sim")
+    assert export_recording(session, out, layout="pose2sim", overwrite=True)["cameras"] == static

@@ -326,7 +326,7 @@ def test_the_proxy_gif_process_is_not_waited_on_for_ever(monkeypatch, tmp_path):
     parent = os.getpid()
     made_here = []
 
-    def fake_follow(session, path, proxies, n_frames, progress=True, matches=None):
+    def fake_follow(session, path, proxies, n_frames, progress=True, matches=None, on_frame=None):
         if os.getpid() != parent:
             time.sleep(120)          # a child that never answers
         made_here.append(n_frames)
@@ -342,6 +342,38 @@ def test_the_proxy_gif_process_is_not_waited_on_for_ever(monkeypatch, tmp_path):
     assert anim.proc is not None
     assert anim.result() == (tmp_path / "p.gif", 3, 5) and made_here == [5]
     assert time.perf_counter() - t0 < 30 and not anim.proc.is_alive()
+
+
+def test_a_gif_process_that_stops_rendering_is_not_waited_on(monkeypatch, tmp_path):
+    """The child says when it has rendered each frame; one that renders a frame and then
+    hangs (as a forked child once did inside VTK's first Render()) is stopped after
+    ``stall_s``, long before ``timeout_s``, and the GIF is made here."""
+    import os
+    import time
+
+    import workbench.render.offscreen as offscreen
+    from workbench import report
+
+    parent = os.getpid()
+    made_here = []
+
+    def fake_follow(session, path, proxies, n_frames, progress=True, matches=None, on_frame=None):
+        if os.getpid() != parent:
+            on_frame(0, n_frames)
+            time.sleep(120)          # rendered one frame, then hung
+        made_here.append(n_frames)
+        return path, 3, n_frames
+
+    monkeypatch.setattr(report, "follow_animation", fake_follow)
+    monkeypatch.setattr(offscreen, "gl_used", lambda: False)
+    monkeypatch.setattr(report, "_may_fork", lambda: True)
+    monkeypatch.setattr(report._Animation, "stall_s", 2.0)
+    t0 = time.perf_counter()
+    anim = report._Animation(None, tmp_path / "p.gif", None, 5, None)
+    assert anim.proc is not None and anim.timeout_s == 900.0
+    assert anim._answer() == ("error", "no frame rendered in 2 s (hung)")
+    assert 1.5 < time.perf_counter() - t0 < 30
+    assert anim.result() == (tmp_path / "p.gif", 3, 5) and made_here == [5] and not anim.proc.is_alive()
 
 
 def test_the_gif_process_forks_beside_daemon_threads_only():

@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import shutil
+import time
 from pathlib import Path
 
 import numpy as np
@@ -249,11 +250,16 @@ class _Animation:
     running — a Dask batch renders in its session threads, and a lock another thread holds at
     the fork would stay held in the child — and it has not rendered yet:
     :func:`~workbench.render.offscreen.gl_used`), else made here when :meth:`result` is called.
-    A child that fails, dies or takes longer than ``timeout_s`` is not trusted: it is stopped,
-    the log says why, and the GIF is made again here (where an error is raised as it would be
-    serially)."""
+    A child that fails, dies, takes longer than ``timeout_s`` or renders no frame for
+    ``stall_s`` (it says when it has rendered each) is not trusted: it is stopped, the log
+    says why, and the GIF is made again here (where an error is raised as it would be
+    serially). A forked child can hang for good: once in a test run (session 17), the child
+    waited for ever on a lock inside VTK's first ``Render()``, some state of the parent's
+    inherited in a state no thread of the child would release; the stall limit bounds what
+    that costs."""
 
     timeout_s = 900.0
+    stall_s = 120.0
 
     def __init__(self, session, path: Path, proxies, n_frames, matches):
         import multiprocessing as mp
@@ -264,6 +270,7 @@ class _Animation:
         self.matches = matches
         self.track_id = best_tracks(matches, 1)[0] if matches is not None and len(matches.track_ids) else None
         self.proc = self.conn = None
+        self.started = time.time()
         if "fork" in mp.get_all_start_methods() and _may_fork() and not gl_used():
             ctx = mp.get_context("fork")
             self.conn, child = ctx.Pipe(duplex=False)
@@ -283,14 +290,7 @@ class _Animation:
         if self.proc is not None:
             import logging
 
-            got = None
-            try:
-                if self.conn.poll(self.timeout_s):
-                    got = self.conn.recv()
-                else:
-                    got = ("error", f"no answer in {self.timeout_s:.0f} s")
-            except EOFError:
-                got = ("error", "the process ended without an answer")
+            got = self._answer()
             if self.proc.is_alive() and got[0] != "ok":
                 self.proc.terminate()
             self.proc.join()
@@ -304,6 +304,28 @@ class _Animation:
                                                 why, self.proc.exitcode)
         session, path, proxies, n_frames = self.args
         return follow_animation(session, path, proxies, n_frames, matches=self.matches)
+
+
+    def _answer(self) -> tuple:
+        """The child's answer (``("ok", tid, n)`` or ``("error", why)``), its frame messages
+        read on the way; an error when it stalls or runs out of time."""
+        deadline = self.started + self.timeout_s
+        last = self.started                  # when the child last said it rendered a frame
+        try:
+            while True:
+                while self.conn.poll(0):
+                    msg = self.conn.recv()
+                    if msg[0] != "frame":
+                        return msg
+                    last = max(last, msg[2])
+                now = time.time()
+                if now >= deadline:
+                    return "error", f"no answer in {self.timeout_s:.0f} s"
+                if now >= last + self.stall_s:
+                    return "error", f"no frame rendered in {self.stall_s:.0f} s (hung)"
+                self.conn.poll(min(deadline, last + self.stall_s) - now)
+        except EOFError:
+            return "error", "the process ended without an answer"
 
 
 def _may_fork() -> bool:
@@ -320,7 +342,8 @@ def _may_fork() -> bool:
 
 def _animation_child(conn, session, path, proxies, n_frames, matches) -> None:
     try:
-        _, tid, n = follow_animation(session, path, proxies, n_frames, progress=False, matches=matches)
+        _, tid, n = follow_animation(session, path, proxies, n_frames, progress=False, matches=matches,
+                                     on_frame=lambda i, n: conn.send(("frame", i, time.time())))
         conn.send(("ok", int(tid), int(n)))
     except BaseException as e:  # noqa: BLE001 - the parent makes the GIF again and raises it there
         conn.send(("error", repr(e)))
@@ -330,7 +353,7 @@ def _animation_child(conn, session, path, proxies, n_frames, matches) -> None:
 
 def follow_animation(session, path: Path, proxies, n_frames: int | None, track_id: int | None = None,
                      size=(960, 540), distance_m: float = 9.0, progress: bool = True,
-                     matches=None) -> tuple[Path, int, int]:
+                     matches=None, on_frame=None) -> tuple[Path, int, int]:
     """A GIF of one track followed by a virtual camera, its proxy inside its CVH.
 
     Parameters
@@ -350,6 +373,8 @@ def follow_animation(session, path: Path, proxies, n_frames: int | None, track_i
     progress : bool
     matches : Matches, optional
         The session's matches, already loaded (default: loaded here).
+    on_frame : callable, optional
+        ``on_frame(i, n)`` after the i-th of the n frames is rendered.
 
     Returns
     -------
@@ -375,6 +400,8 @@ def follow_animation(session, path: Path, proxies, n_frames: int | None, track_i
         cam = orbit_camera([pos[f, 0], pos[f, 1], 0.9], distance_m, -90.0, 12.0, size=size, fov_deg=35.0)
         img, _ = virtual_view(session, int(f), camera=cam, proxies=proxies, show_cvh=True)
         images.append(Image.fromarray(img))
+        if on_frame is not None:
+            on_frame(len(images) - 1, len(frames))
     step = (T - 1) / max(len(frames) - 1, 1)
     # one palette for the whole GIF (median cut over every frame at a quarter of its size),
     # each frame mapped to it without dithering: a third of the time of a palette per frame,

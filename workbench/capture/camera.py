@@ -259,6 +259,12 @@ class CameraSequence:
         return cls(name or cams[0].name, kind, np.stack([c.K for c in cams]), np.stack([c.dist for c in cams]),
                    np.stack([c.R for c in cams]), np.stack([c.t for c in cams]), tuple(cams[0].size))
 
+    def moving_fields(self, atol: float = 0.0) -> list[str]:
+        """The parameters (of ``K``, ``dist``, ``R``, ``t``) that change over the frames by more
+        than ``atol``; empty for a camera that holds still."""
+        return [k for k in ("K", "dist", "R", "t")
+                if not np.allclose(getattr(self, k), getattr(self, k)[:1], atol=atol, rtol=0)]
+
     @property
     def centres(self) -> np.ndarray:
         """Optical centres per frame, shape (T, 3)."""

@@ -465,7 +465,7 @@ def write_opencv_calibration(path: str | Path, camera: CameraSequence, per_frame
     camera.validate(str(path))
     T = len(camera)
     if per_frame is None:
-        per_frame = not all(np.array_equal(a, a[:1].repeat(T, axis=0)) for a in (camera.K, camera.dist, camera.R, camera.t))
+        per_frame = bool(camera.moving_fields())
     tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
     fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
     if not fs.isOpened():

@@ -4,7 +4,7 @@
 
     workbench import SOURCE SESSION [--units m|cm|mm] [--up AXIS] [--ground G] [--volume X0 X1 Y0 Y1 Z1]
                      [--rate HZ] [--min-views N] [--image-size WxH] [--frames N] [--overwrite] [--json]
-    workbench export-recording SESSION OUT [--mattes] [--overwrite] [--json]
+    workbench export-recording SESSION OUT [--layout workbench|pose2sim] [--mattes] [--overwrite] [--json]
 
 What ``import`` infers (up axis, units, ground, volume, frame rate) is said on stderr, one
 line each (``warning:`` first when it may well be wrong); ``--json`` prints
@@ -81,14 +81,15 @@ def _cmd_export_recording(args) -> int:
     from workbench.session.model import open_session
     from workbench.session.recording import export_recording
 
-    info = export_recording(open_session(args.session), args.out, mattes=args.mattes, overwrite=args.overwrite)
+    info = export_recording(open_session(args.session), args.out, mattes=args.mattes, overwrite=args.overwrite,
+                            layout=args.layout)
     if args.json:
         print(json.dumps(info))
         return 0
     print(f"wrote {len(info['cameras'])} cameras x {info['frames']} frames to {info['folder']} "
           f"({info['bytes'] / 1e6:.1f} MB: footage, calibrations, {'mattes, ' if info['mattes'] else ''}manifest)")
     if info["skipped"]:
-        print(f"  left out (no footage): {', '.join(info['skipped'])}")
+        print(f"  left out: {'; '.join(f'{n} ({w})' for n, w in info['skipped_why'].items())}")
     return 0
 
 
@@ -128,6 +129,9 @@ def add_recording_commands(sub) -> None:
                                                  "calibrations, manifest; no truth)")
     ex.add_argument("session")
     ex.add_argument("out", help="folder to create")
+    ex.add_argument("--layout", choices=("workbench", "pose2sim"), default="workbench",
+                    help="workbench: cameras.toml and a folder per camera; pose2sim: videos/, calibration/Calib.toml "
+                         "(static cameras only), plates/, mattes/ as Pose2Sim, anipose and FreeMoCap lay a project out")
     ex.add_argument("--mattes", action="store_true", help="also write the session's mattes (PNG per frame)")
     ex.add_argument("--overwrite", action="store_true", help="replace a previous export")
     ex.add_argument("--json", action="store_true")

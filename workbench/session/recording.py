@@ -969,16 +969,56 @@ def _toml_str(text: str) -> str:
     return '"' + str(text).replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-def export_recording(session, out: str | Path, mattes: bool = False, overwrite: bool = False) -> dict:
-    """Write a session as a recording folder: footage, plates, calibrations and a manifest, no truth.
+EXPORT_LAYOUTS = ("workbench", "pose2sim")
+"""Layouts :func:`export_recording` writes: a manifest and one folder per camera, or a
+Pose2Sim-style project (static cameras only)."""
 
-    ``<out>/cameras.toml`` and per camera with footage ``<out>/<camera>/video.avi`` (the
-    session's video as it is, or the ``frames`` array encoded), ``calibration.yml``
+
+def _write_footage(session, c: int, dst: Path) -> None:
+    """A camera's footage as a Motion-JPEG AVI at ``dst``: its video as it is, or its frames encoded."""
+    n = session.camera_names[c]
+    if session.has_video(n):
+        shutil.copyfile(session.footage_file(n), dst)
+        return
+    w = VideoWriters(dst.parent, [dst.stem], session.cameras[c].size, session.rate_hz)
+    try:
+        for t in range(session.n_frames):
+            w.write(session.frame(t, c)[None])
+    finally:
+        w.close()
+
+
+def _write_mattes(session, c: int, folder: Path) -> None:
+    import cv2
+
+    folder.mkdir(parents=True)
+    arr = session.mattes
+    for t in range(session.n_frames):
+        m = np.asarray(arr[t, c])
+        m = (m != 0).astype(np.uint8) * 255 if m.dtype == bool else m.astype(np.uint8)
+        cv2.imwrite(str(folder / f"{t:06d}.png"), m)
+
+
+def export_recording(session, out: str | Path, mattes: bool = False, overwrite: bool = False,
+                     layout: str = "workbench") -> dict:
+    """Write a session as a recording folder: footage, plates, calibrations, no truth.
+
+    ``layout="workbench"``: ``<out>/cameras.toml`` and per camera with footage
+    ``<out>/<camera>/video.avi`` (the session's video as it is, or the ``frames`` array
+    encoded), ``calibration.yml``
     (:func:`~workbench.session.calibration_io.write_opencv_calibration`: a static camera's
     top-level nodes, a moving camera's ``frames`` sequence), ``plate.png`` (when the session
     has one) and with ``mattes`` ``mattes/<frame>.png`` (the ``mattes`` array). The
-    calibration is the world frame's (metres, z up): the manifest says ``units = "m"``,
-    ``up = "z"``. Cameras without footage are left out (listed in the result).
+    manifest says ``units = "m"``, ``up = "z"``.
+
+    ``layout="pose2sim"``: a project as Pose2Sim, anipose and FreeMoCap lay it out:
+    ``videos/<camera>.avi``, one rig TOML ``calibration/Calib.toml``
+    (:func:`~workbench.session.rig_calibration.write_rig_toml`), ``plates/<camera>.png`` and
+    with ``mattes`` ``mattes/<camera>/<frame>.png``; ``import`` reads it without a manifest.
+    A rig TOML holds one pose per camera, so cameras that move are left out.
+
+    Either way the calibration is the world frame's (metres, z up). Cameras without
+    footage are left out (listed in the result).
 
     Parameters
     ----------
@@ -986,23 +1026,35 @@ def export_recording(session, out: str | Path, mattes: bool = False, overwrite: 
     out : str or path
         A new folder (or an empty one; with ``overwrite`` a previous export is replaced).
     mattes : bool
-        Also write the session's ``mattes``, named in the manifest.
+        Also write the session's ``mattes``.
     overwrite : bool
+    layout : {'workbench', 'pose2sim'}
 
     Returns
     -------
     dict
-        ``folder``, ``cameras`` written, ``skipped`` (no footage), ``frames``, ``bytes``.
+        ``folder``, ``layout``, ``cameras`` written, ``skipped`` (left out), ``skipped_why``
+        (camera -> why), ``frames``, ``bytes``, ``mattes``.
     """
+    from workbench.session.rig_calibration import write_rig_toml
+
     out = Path(out)
+    if layout not in EXPORT_LAYOUTS:
+        raise ValueError(f"layout is one of {', '.join(EXPORT_LAYOUTS)}; got {layout!r}")
+    marker = MANIFEST if layout == "workbench" else "calibration/Calib.toml"
     if out.exists() and out.is_dir() and any(out.iterdir()):
-        if not overwrite or not (out / MANIFEST).exists():
+        if not overwrite or not (out / marker).exists():
             raise FileExistsError(f"{out}: exists and is not empty" + ("" if overwrite else
                                   "; pass --overwrite (overwrite=True) to replace a previous export"))
-    names = [n for n in session.camera_names if session.has_footage(n)]
-    skipped = [n for n in session.camera_names if n not in names]
+    why = {n: "no footage" for n in session.camera_names if not session.has_footage(n)}
+    if layout == "pose2sim":
+        for cam in session.cameras:
+            if cam.name not in why and cam.moving_fields(atol=1e-12):
+                why[cam.name] = "it moves (a rig TOML holds one pose per camera)"
+    names = [n for n in session.camera_names if n not in why]
     if not names:
-        raise DataError(session.path, "the session has no footage (no videos, no 'frames' array) to export")
+        raise DataError(session.path, "the session has no camera to export (" +
+                        "; ".join(f"{n}: {w}" for n, w in why.items()) + ")")
     if mattes and session.mattes is None:
         raise KeyError(f"session {session.name!r} has no 'mattes' array to export")
     lines = ["# A recording exported by `workbench export-recording` (footage, plates, calibrations; no truth).",
@@ -1011,22 +1063,25 @@ def export_recording(session, out: str | Path, mattes: bool = False, overwrite: 
     if vol and vol.get("source") == "given":
         (x0, x1), (y0, y1), (_, z1) = vol["region"]
         lines.append(f"volume = [{x0!r}, {x1!r}, {y0!r}, {y1!r}, {z1!r}]")
-    total = 0
     with building_session(out) as tmp:
         tmp.mkdir()
+        if layout == "pose2sim":
+            for d in ("videos", "calibration"):
+                (tmp / d).mkdir()
+            write_rig_toml(tmp / "calibration" / "Calib.toml", [session.camera(n) for n in names])
         for n in names:
             c = session.camera_index(n)
+            if layout == "pose2sim":
+                _write_footage(session, c, tmp / "videos" / f"{n}.avi")
+                if session.has(plate_product(n)):
+                    (tmp / "plates").mkdir(exist_ok=True)
+                    shutil.copyfile(session.file(plate_product(n)), tmp / "plates" / f"{n}.png")
+                if mattes:
+                    _write_mattes(session, c, tmp / "mattes" / n)
+                continue
             d = tmp / n
             d.mkdir()
-            if session.has_video(n):
-                shutil.copyfile(session.footage_file(n), d / "video.avi")
-            else:
-                w = VideoWriters(d, ["video"], session.cameras[c].size, session.rate_hz)
-                try:
-                    for t in range(session.n_frames):
-                        w.write(session.frame(t, c)[None])
-                finally:
-                    w.close()
+            _write_footage(session, c, d / "video.avi")
             write_opencv_calibration(d / "calibration.yml", session.cameras[c])
             entry = ["", "[[camera]]", f"name = {_toml_str(n)}", f'footage = {_toml_str(n + "/video.avi")}',
                      f'calibration = {_toml_str(n + "/calibration.yml")}', f"kind = {_toml_str(session.cameras[c].kind)}"]
@@ -1034,17 +1089,11 @@ def export_recording(session, out: str | Path, mattes: bool = False, overwrite: 
                 shutil.copyfile(session.file(plate_product(n)), d / "plate.png")
                 entry.append(f'plate = {_toml_str(n + "/plate.png")}')
             if mattes:
-                import cv2
-
-                (d / "mattes").mkdir()
-                arr = session.mattes
-                for t in range(session.n_frames):
-                    m = np.asarray(arr[t, c])
-                    m = (m != 0).astype(np.uint8) * 255 if m.dtype == bool else m.astype(np.uint8)
-                    cv2.imwrite(str(d / "mattes" / f"{t:06d}.png"), m)
+                _write_mattes(session, c, d / "mattes")
                 entry.append(f'mattes = {_toml_str(n + "/mattes/*.png")}')
             lines += entry
-        (tmp / MANIFEST).write_text("\n".join(lines) + "\n", encoding="utf-8")
+        if layout == "workbench":
+            (tmp / MANIFEST).write_text("\n".join(lines) + "\n", encoding="utf-8")
         total = sum(p.stat().st_size for p in tmp.rglob("*") if p.is_file())
-    return {"folder": str(out), "cameras": names, "skipped": skipped, "frames": session.n_frames, "bytes": total,
-            "mattes": bool(mattes)}
+    return {"folder": str(out), "layout": layout, "cameras": names, "skipped": list(why), "skipped_why": why,
+            "frames": session.n_frames, "bytes": total, "mattes": bool(mattes)}

@@ -548,11 +548,10 @@ def write_rig_toml(path: str | Path, cameras: list[CameraSequence]) -> Path:
     path = Path(path)
     out = []
     for cam in cameras:
-        for k in ("K", "dist", "R", "t"):
-            a = np.asarray(getattr(cam, k))
-            if not np.allclose(a, a[:1], atol=1e-12, rtol=0):
-                raise ValueError(f"camera {cam.name!r} moves (its {k} changes over the frames); a rig TOML holds "
-                                 f"static cameras (write it with write_opencv_calibration)")
+        moving = cam.moving_fields(atol=1e-12)
+        if moving:
+            raise ValueError(f"camera {cam.name!r} moves (its {moving[0]} changes over the frames); a rig TOML holds "
+                             f"static cameras (write it with write_opencv_calibration)")
         rvec = cv2.Rodrigues(np.asarray(cam.R[0], float))[0].ravel()
         key = '"' + cam.name.replace("\\", "\\\\").replace('"', '\\"') + '"'
         out += [f"[{key}]", f"name = {key}", f"size = [ {int(cam.size[0])}, {int(cam.size[1])}]",
