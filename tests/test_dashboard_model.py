@@ -651,6 +651,11 @@ def test_3d_views_change_with_the_frame(model):
     a, b = m.scene_items(2), m.scene_items(9)
     ia, ib = render_overview(a, (160, 120)), render_overview(b, (160, 120))
     assert ia.shape == (120, 160, 3) and np.abs(ia.astype(int) - ib).sum() > 1000
+    # this process has rendered: a child forked from it must not (the demo's GIF child, forked
+    # after this test had rendered here unmarked, hung in VTK's first Render() in session 17)
+    from workbench.render.offscreen import gl_used
+
+    assert gl_used()
     assert not np.array_equal(render_pose(m.pose_items(t=2), (160, 120)), render_pose(m.pose_items(t=9), (160, 120)))
     xa, xb = scene_actors(a), scene_actors(b)
     assert set(xa) == {f"hull:{x['id']}" for x in a["meshes"]} | {f"proxy:{x['id']}" for x in a["proxies"]}

@@ -172,8 +172,11 @@ class Renderer3D:
         check_offscreen()
         import pyvista as pv
 
+        from workbench.render.offscreen import mark_gl_used
+
         self.size = tuple(int(v) for v in size)
         self.pv = pv
+        mark_gl_used()          # a child forked from here must not render (Mesa's state does not survive)
         self.pl = pv.Plotter(off_screen=True, window_size=self.size, lighting="light kit")
         self.pl.set_background((0.97, 0.97, 0.96))
         self.lock = threading.Lock()
