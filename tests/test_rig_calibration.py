@@ -138,7 +138,7 @@ def test_bad_rig_files_and_sizes(tmp_path):
                                         r"is missing"):
         read_rig_file(q)
     q.write_text(qca_text(RIG).replace('x="', 'x="nan', 1))
-    with pytest.raises(DataError, match=r"camera 'cam01': attribute 'x' of <transform> is not a number"):
+    with pytest.raises(DataError, match=r"camera 'cam01': attribute 'x' of <transform> 'nan.*' is not a number"):
         read_rig_file(q)
     q.write_text(qca_text(RIG).replace("</cameras>", "", 1))
     with pytest.raises(DataError, match=r"Calib.qca.txt: not a readable Qualisys calibration \(XML"):

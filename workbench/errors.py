@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["DataError", "ParameterError", "StaleError", "check_range", "check_pair"]
+__all__ = ["DataError", "ParameterError", "StaleError", "check_range", "check_pair", "finite_number"]
 
 
 class DataError(ValueError):
@@ -90,6 +90,29 @@ class StaleError(DataError):
     >>> str(StaleError("s/session.json", "product 'matches' was made from 'tracks' v1, now v2; run `workbench match s`"))
     "s/session.json: product 'matches' was made from 'tracks' v1, now v2; run `workbench match s`"
     """
+
+
+def finite_number(text: str, source, what: str) -> float:
+    """A number written as text in a file, finite, or a :class:`DataError` naming ``what``.
+
+    Examples
+    --------
+    >>> finite_number("2.5", "walk.bvh", "line 3: channel")
+    2.5
+    >>> finite_number("nan", "walk.bvh", "line 3: channel")
+    Traceback (most recent call last):
+    ...
+    workbench.errors.DataError: walk.bvh: line 3: channel is 'nan', not a finite number
+    """
+    import math
+
+    try:
+        v = float(text)
+    except (TypeError, ValueError):
+        raise DataError(source, f"{what} {text!r} is not a number") from None
+    if not math.isfinite(v):
+        raise DataError(source, f"{what} is {text!r}, not a finite number")
+    return v
 
 
 def check_range(source: str, field: str, value, *, lo=None, hi=None, lo_open: bool = False,

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from workbench.errors import DataError
+from workbench.errors import DataError, finite_number
 from workbench.library.body import Shape, Skeleton
 from workbench.library.mocap import Y_UP_TO_Z_UP, Clip
 
@@ -173,13 +173,7 @@ class _Tokens:
 
 
 def _number(text: str, path, line: int, what: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise DataError(path, f"line {line}: {what} {text!r} is not a number") from None
-    if not np.isfinite(v):
-        raise DataError(path, f"line {line}: {what} is {text!r}, not a finite number")
-    return v
+    return finite_number(text, path, f"line {line}: {what}")
 
 
 def _parse_hierarchy(tok: _Tokens, path, stop: str):

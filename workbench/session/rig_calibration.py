@@ -71,7 +71,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.capture.camera import Camera, CameraSequence
-from workbench.errors import DataError
+from workbench.errors import DataError, finite_number
 from workbench.session.calibration_io import _calibrated_size, _snap_rotation, natural_key, reduce_distortion
 
 __all__ = ["RigEntry", "is_rig_file", "read_rig_file", "rig_entry", "read_rig_calibration", "write_rig_toml",
@@ -232,13 +232,7 @@ def _attr(el, name: str, path: Path, where: str) -> float:
     v = el.get(name)
     if v is None:
         raise DataError(path, f"{where}: attribute '{name}' of <{el.tag}> is missing")
-    try:
-        x = float(v)
-    except ValueError:
-        raise DataError(path, f"{where}: attribute '{name}' of <{el.tag}> is not a number ({v!r})") from None
-    if not np.isfinite(x):
-        raise DataError(path, f"{where}: attribute '{name}' of <{el.tag}> is {v}")
-    return x
+    return finite_number(v, path, f"{where}: attribute '{name}' of <{el.tag}>")
 
 
 def _child(el, tag: str, path: Path, where: str):
