@@ -121,6 +121,22 @@ def test_bad_toml_names_the_file_table_and_field(tmp_path, edit, message):
         read_rig_calibration(p, "cam01", size=SIZE)
 
 
+def test_an_uncalibrated_camera_does_not_stop_the_others(tmp_path):
+    """Caliscope and anipose keep a table for a camera without extrinsics: the file still
+    serves the calibrated cameras, and asking for that one names what it lacks."""
+    p = tmp_path / "config.toml"
+    text = pose2sim_toml(RIG, ["cam_0", "cam_1", "cam_2"])
+    start = text.index("[cam_2]")
+    text = text[:start] + text[start:].replace("translation = ", "# translation = ", 1)
+    p.write_text(text)
+    assert np.allclose(read_rig_calibration(p, "cam_0").t, RIG[0].t[0], atol=1e-12)
+    with pytest.raises(DataError, match=r"config.toml: table \[cam_2\]: field 'translation' is missing"):
+        read_rig_calibration(p, "cam_2")
+    with pytest.raises(DataError, match=r"table \[cam_2\]: field 'translation' is missing"):
+        read_rig_file(p)
+    assert [e.error is None for e in read_rig_file(p, strict=False)] == [True, True, False]
+
+
 def test_bad_rig_files_and_sizes(tmp_path):
     p = tmp_path / "Calib.toml"
     p.write_text(pose2sim_toml(RIG, ["cam01", "cam02", "cam03"]))

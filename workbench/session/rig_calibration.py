@@ -123,6 +123,10 @@ class RigEntry:
         How messages name the field that gives the size.
     fields : dict
         How messages name the fields of ``K``, ``dist``, ``R`` and ``t``.
+    error : DataError or None
+        Why the camera cannot be read (then ``K`` ... ``t`` are None): raised when it is the
+        camera asked for, so a file whose other cameras are incomplete (Caliscope and anipose
+        keep uncalibrated cameras' tables) still serves the ones that are calibrated.
     """
 
     key: str
@@ -136,6 +140,7 @@ class RigEntry:
     where: str
     size_field: str = "field 'size'"
     fields: dict = _field(default_factory=lambda: dict(_TOML_FIELDS))
+    error: DataError | None = None
 
 
 def _easymocap_pair(path: str | Path) -> tuple[Path, Path] | None:
@@ -222,7 +227,15 @@ def _read_toml(path: Path) -> list[RigEntry]:
         raise DataError(path, f"not valid TOML ({e})") from None
     except UnicodeDecodeError:
         raise DataError(path, "not a text file (TOML is UTF-8)") from None
-    return [_toml_entry(k, v, path) for k, v in doc.items() if isinstance(v, dict) and "matrix" in v]
+    out = []
+    for k, v in doc.items():
+        if isinstance(v, dict) and "matrix" in v:
+            try:
+                out.append(_toml_entry(k, v, path))
+            except DataError as err:
+                name = v.get("name", k) if isinstance(v.get("name", k), str) and v.get("name", k) else k
+                out.append(RigEntry(k, name, None, None, None, None, None, None, f"table [{k}]", error=err))
+    return out
 
 
 # ------------------------------------------------------------------ Qualisys
@@ -360,13 +373,16 @@ def _read_easymocap(intri: Path, extri: Path) -> list[RigEntry]:
 # ------------------------------------------------------------------ reading
 
 
-def read_rig_file(path: str | Path) -> list[RigEntry]:
+def read_rig_file(path: str | Path, strict: bool = True) -> list[RigEntry]:
     """Every camera of a rig calibration file, in the file's order.
 
     Parameters
     ----------
     path : str or path
-        A ``.toml`` (Pose2Sim, anipose, FreeMoCap, Caliscope) or ``.qca.txt`` (Qualisys) file.
+        A ``.toml`` (Pose2Sim, anipose, FreeMoCap, Caliscope), EasyMocap ``intri.yml`` /
+        ``extri.yml`` or ``.qca.txt`` (Qualisys) file.
+    strict : bool
+        Raise the first camera's error (else it is kept in its entry's ``error``).
 
     Returns
     -------
@@ -396,6 +412,10 @@ def read_rig_file(path: str | Path) -> list[RigEntry]:
         if e.name in seen:
             raise DataError(path, f"{e.where}: camera name {e.name!r} is also {seen[e.name]}'s")
         seen[e.name] = e.where
+    if strict:
+        for e in entries:
+            if e.error is not None:
+                raise e.error
     return entries
 
 
@@ -472,7 +492,9 @@ def read_rig_calibration(path: str | Path, name: str, n_frames: int | None = Non
         Naming the file, the camera and the field.
     """
     path = Path(path)
-    e = rig_entry(read_rig_file(path), name, path, entry)
+    e = rig_entry(read_rig_file(path, strict=False), name, path, entry)
+    if e.error is not None:
+        raise e.error
     if e.size is None and size is None:
         raise DataError(path, f"{e.where}: no image size ({e.size_field}) and the footage's is not known")
     note = None
