@@ -298,3 +298,31 @@ def test_only_the_generator_the_evaluation_and_the_app_import_synth(workbench_gr
                  for e in edges if e.target.split(".")[:2] == ["workbench", "synth"] and not may_import_synth(e.source))
     assert not bad, ("only workbench/synth/, workbench/evaluate/, workbench/cli.py and workbench/demo.py may import "
                      "workbench.synth:\n" + "\n".join(bad))
+
+
+def _calls(node) -> set[str]:
+    """Names of what a function calls (``f()`` -> f, ``x.f()`` -> f)."""
+    out = set()
+    for n in ast.walk(node):
+        if isinstance(n, ast.Call):
+            f = n.func
+            out.add(f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", ""))
+    return out
+
+
+def test_every_place_that_makes_a_plotter_marks_the_process():
+    """A process that has rendered must not fork a child that renders (Mesa's GL state does
+    not survive a fork; :func:`workbench.render.offscreen.gl_used` is how the executor and the
+    demo's GIF know). So every function that makes a PyVista ``Plotter`` calls
+    ``mark_gl_used``: the one that did not (the dashboard's renderer) hung a forked child."""
+    bad = []
+    for path in sorted((ROOT / "workbench").rglob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for fn in ast.walk(tree):
+            if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                calls = _calls(fn)
+                if "Plotter" in calls and "mark_gl_used" not in calls:
+                    bad.append(f"{path.relative_to(ROOT)}:{fn.lineno} {fn.name}")
+    found = sum("Plotter(" in p.read_text(encoding="utf-8") for p in (ROOT / "workbench").rglob("*.py"))
+    assert found >= 3, found                    # the scan sees the plotters (offscreen, camera view, dashboard)
+    assert not bad, "functions that make a Plotter without mark_gl_used():\n" + "\n".join(bad)
