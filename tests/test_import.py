@@ -752,3 +752,53 @@ def test_a_session_out_as_a_pose2sim_project_and_back(synth, tmp_path, capsys):
     with pytest.raises(FileExistsError, match="exists and is not empty"):
         export_recording(session, out, layout="pose2sim")
     assert export_recording(session, out, layout="pose2sim", overwrite=True)["cameras"] == static
+
+
+def test_a_fisheye_camera_is_undistorted_to_a_pinhole_one(synth, tmp_path):
+    """A rig TOML with ``fisheye = true`` (anipose's GoPro cameras): the footage is made here by
+    viewing the source camera's through a fisheye lens; imported, the session's pinhole camera
+    and its undistorted footage agree with the source camera's view of the same rays."""
+    session, _ = synth
+    static = [session.camera(c.name) for c in session.cameras if c.kind == "static"][:3]
+    D = np.array([-0.06, 0.01, 0.0, 0.0])
+    root = tmp_path / "fish"
+    (root / "videos").mkdir(parents=True)
+    W, H = static[0].size
+
+    def source_pixels_of(K_from, dist_from, fisheye, cam):
+        """Pixels in the source camera of each pixel of an image of camera (K_from, dist)."""
+        u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+        px = np.stack([u.ravel(), v.ravel()], 1).reshape(-1, 1, 2)
+        xy = (cv2.fisheye.undistortPoints(px, K_from, dist_from) if fisheye
+              else cv2.undistortPoints(px, K_from, dist_from)).reshape(-1, 2)
+        X = np.concatenate([xy, np.ones((len(xy), 1))], 1)
+        p = cv2.projectPoints(X, np.zeros(3), np.zeros(3), cam.K[0], cam.dist[0])[0].reshape(H, W, 2)
+        return p[..., 0].astype(np.float32), p[..., 1].astype(np.float32)
+
+    for cam in static:
+        mx, my = source_pixels_of(cam.K[0], D.reshape(4, 1), True, cam)
+        w = cv2.VideoWriter(str(root / "videos" / f"{cam.name}.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 25.0, (W, H))
+        for t in range(T):
+            w.write(cv2.remap(session.frame(t, cam.name), mx, my, cv2.INTER_LINEAR)[..., ::-1])
+        w.release()
+    text = pose2sim_toml(static, [c.name for c in static]).replace("fisheye = false", "fisheye = true")
+    for cam in static:                              # the fisheye's own four coefficients
+        d = cam.dist[0]
+        text = text.replace(f"distortions = [ {float(d[0])!r}, {float(d[1])!r}, {float(d[2])!r}, {float(d[3])!r}]",
+                            "distortions = [ " + ", ".join(repr(float(x)) for x in D) + "]", 1)
+    (root / "calibration").mkdir()
+    (root / "calibration" / "Calib.toml").write_text(text)
+    s, rep = import_recording(root, tmp_path / "s")
+    assert rep["footage"][static[0].name] == "re-encoded as Motion-JPEG, undistorted (fisheye)"
+    assert [n["value"] for n in rep["inferred"] if n["what"] == "lens"] == [c.name for c in static]
+    for cam in static:
+        got = s.camera(cam.name)
+        assert np.allclose(got.R, cam.R) and np.allclose(got.t, cam.t) and not got.dist.any()
+        assert "fisheye" in s.meta["import"]["cameras"][cam.name]
+        # the session's footage is the source camera's view through the session's pinhole camera
+        mx, my = source_pixels_of(got.K[0], np.zeros(5), False, cam)
+        want = cv2.remap(session.frame(1, cam.name), mx, my, cv2.INTER_LINEAR)
+        inside = (mx > 2) & (mx < W - 3) & (my > 2) & (my < H - 3)
+        diff = np.abs(s.frame(1, cam.name).astype(int) - want)[inside]
+        # (the fisheye sees wider than the source: rays outside it are black in the footage made here)
+        assert inside.mean() > 0.75 and diff.mean() < 4.0, (cam.name, inside.mean(), diff.mean())

@@ -103,7 +103,10 @@ def test_a_qualisys_calibration(tmp_path):
     (lambda s: s.replace("matrix = [ [ ", "matrix = [ [ nan, ", 1),
      r"table \[cam01\]: field 'matrix' must be 3 x 3 numbers"),
     (lambda s: s.replace("0.0, 1.0]]", "0.0, nan]]", 1), r"table \[cam01\]: field 'matrix' holds a NaN"),
-    (lambda s: s.replace("fisheye = false", "fisheye = true", 1), r"table \[cam01\]: field 'fisheye' is true"),
+    (lambda s: s.replace("fisheye = false", 'fisheye = "yes"', 1), r"table \[cam01\]: field 'fisheye' must be true or "
+                                                                   r"false"),
+    (lambda s: s.replace("fisheye = false", "fisheye = true", 1).replace("distortions = [ ", "distortions = [ 0.0, ", 1),
+     r"table \[cam01\]: field 'distortions' has 5 numbers; a fisheye camera \(OpenCV's cv2.fisheye model\) has 4"),
     (lambda s: s.replace("distortions = [ ", "distortions = [ 0.0, 0.0, ", 1),
      r"table \[cam01\]: field 'distortions' has 6 numbers; expected 4, 5, 8, 12 or 14"),
     (lambda s: s.replace("rotation = [ ", "rotation = [ 0.0, ", 1),
@@ -119,6 +122,49 @@ def test_bad_toml_names_the_file_table_and_field(tmp_path, edit, message):
     p.write_text(edit(pose2sim_toml(RIG, ["cam01", "cam02", "cam03"])))
     with pytest.raises(DataError, match=message):
         read_rig_calibration(p, "cam01", size=SIZE)
+
+
+def test_a_fisheye_camera_reads_as_the_pinhole_camera_it_is_undistorted_to(tmp_path):
+    """anipose writes fisheye = true for GoPro-like lenses: the camera is read as the pinhole
+    camera of its undistortion (the pose the same, no distortion), the remap in its meta."""
+    from workbench.session.fisheye import Undistort
+
+    p = tmp_path / "calibration.toml"
+    p.write_text(pose2sim_toml(RIG, ["cam_0", "cam_1", "cam_2"], ["A", "B", "C"]).replace("fisheye = false",
+                                                                                          "fisheye = true"))
+    cam = read_rig_calibration(p, "B")
+    ud = cam.meta["fisheye"]
+    assert isinstance(ud, Undistort) and np.allclose(ud.K_fisheye, RIG[1].K[0]) and np.allclose(ud.D, RIG[1].dist[0, :4])
+    assert np.allclose(cam.K[0], ud.K) and not cam.dist.any() and np.allclose(cam.R, RIG[1].R)
+    # a point seen by the pinhole camera at pixel p is where the undistortion takes the fisheye's pixel
+    X = np.array([[0.4, -0.3, 6.0]])                          # camera frame
+    p_pin = (cam.K[0] @ X[0])[:2] / X[0, 2]
+    q = ud.project(X)[0]
+    img = np.zeros((SIZE[1], SIZE[0]), np.float32)
+    img[int(round(q[1])), int(round(q[0]))] = 1000.0
+    out = ud.image(cv2.GaussianBlur(img, (0, 0), 1.5))
+    y, x = np.unravel_index(np.argmax(out), out.shape)
+    assert abs(x - p_pin[0]) <= 1.5 and abs(y - p_pin[1]) <= 1.5, ((x, y), p_pin)
+
+
+def test_caliscope_nested_tables(tmp_path):
+    """Caliscope's camera_array.toml: [cameras.0], [cameras.1] ... with a 3 x 3 rotation, extra
+    fields, and ignore = true for a camera the calibration left out."""
+    rows = []
+    for i, cam in enumerate(RIG):
+        K, d, R, t = (np.asarray(a, float).tolist() for a in (cam.K[0], cam.dist[0], cam.R[0], cam.t[0]))
+        rows += [f"[cameras.{i}]", f"cam_id = {i}", "rotation_count = 0", "error = 0.3", "grid_count = 20",
+                 f"ignore = {'true' if i == 2 else 'false'}", f"size = [{SIZE[0]}, {SIZE[1]}]", f"matrix = {K}",
+                 f"distortions = {d}", f"translation = {t}", f"rotation = {R}",
+                 "verified_resolutions = [[640, 480], [1280, 720]]", ""]
+    p = tmp_path / "camera_array.toml"
+    p.write_text("\n".join(rows))
+    assert [(e.key, e.where) for e in read_rig_file(p, strict=False)] == [("0", "table [cameras.0]"),
+                                                                          ("1", "table [cameras.1]"),
+                                                                          ("2", "table [cameras.2]")]
+    assert np.allclose(_project(read_rig_calibration(p, "1"), POINTS), _project(RIG[1], POINTS), atol=1e-9)
+    with pytest.raises(DataError, match=r"table \[cameras.2\]: field 'ignore' is true"):
+        read_rig_calibration(p, "2")
 
 
 def test_an_uncalibrated_camera_does_not_stop_the_others(tmp_path):

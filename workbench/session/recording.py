@@ -96,6 +96,7 @@ from workbench.session.calibration_io import (
     write_opencv_calibration,
 )
 from workbench.session.conform import Conform, common_size
+from workbench.session.fisheye import Undistort
 from workbench.session.matte_import import (
     _open_image,
     building_session,
@@ -713,8 +714,35 @@ def png_bytes(rgb: np.ndarray) -> bytes:
     return buf.tobytes()
 
 
+@dataclass(frozen=True)
+class _ImageMap:
+    """A camera's images on their way into the session: undistorted (a fisheye camera,
+    :class:`~workbench.session.fisheye.Undistort`), then conformed to the session's size."""
+
+    conform: Conform
+    undistort: Undistort | None = None
+
+    @property
+    def identity(self) -> bool:
+        return self.undistort is None and self.conform.identity
+
+    @property
+    def source(self) -> tuple:
+        return self.conform.source
+
+    @property
+    def size(self) -> tuple:
+        return self.conform.size
+
+    def image(self, img: np.ndarray) -> np.ndarray:
+        return self.conform.image(img if self.undistort is None else self.undistort.image(img))
+
+    def matte(self, m: np.ndarray) -> np.ndarray:
+        return self.conform.matte(m if self.undistort is None else self.undistort.matte(m))
+
+
 def _store_footage(session, src: CameraSource, info: dict, rate_hz: float, workdir: Path,
-                   conform: Conform | None = None, frames: int | None = None) -> str:
+                   conform: _ImageMap | Conform | None = None, frames: int | None = None) -> str:
     """Put ``frames`` frames of one camera's footage from its ``start`` on (default all of them)
     into the session as its video product (through ``conform`` when it changes the images);
     return how."""
@@ -749,7 +777,8 @@ def _store_footage(session, src: CameraSource, info: dict, rate_hz: float, workd
     session.put_file(video_product(src.name), paths[0], suffix=".avi")
     paths[0].unlink(missing_ok=True)
     return ("re-encoded as Motion-JPEG" + ("" if whole else f", frames {src.start}..{src.start + T - 1}")
-            + ("" if conform.identity else
+            + (", undistorted (fisheye)" if getattr(conform, "undistort", None) is not None else "")
+            + ("" if tuple(conform.size) == tuple(fi["size"]) else
                f" at {conform.size[0]}x{conform.size[1]} (from {fi['size'][0]}x{fi['size'][1]})"))
 
 
@@ -835,13 +864,20 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
     infos = [{"footage": _probe_footage(src)} for src in sources]
     notes: list[dict] = []
     T = _session_frames(sources, infos, frames if frames is not None else settings.get("frames"), where, notes)
-    cams = []
+    cams, undistorts = [], []
     for i, src in enumerate(sources):
         cam, infos[i] = _check_camera(src, infos[i]["footage"])
         cam = _in_step(cam, src, T)
         note = cam.meta.pop("size_note", None)
         if note:
             notes.append({"what": "image size", "value": cam.name, "warning": True, "why": note})
+        ud = cam.meta.pop("fisheye", None)
+        if ud is not None:
+            notes.append({"what": "lens", "value": cam.name, "warning": False,
+                          "why": f"camera {cam.name!r} has a fisheye lens ({cam.meta.get('calibration_file')}): its "
+                                 f"footage, plate and mattes are undistorted to a pinhole camera of focal "
+                                 f"{ud.K[0, 0]:.1f} px (from {ud.K_fisheye[0, 0]:.1f}), the corners of its view cut"})
+        undistorts.append(ud)
         cams.append(cam)
     units = _format_units(cams, units, notes)
     # one image size: the cameras of another size scaled and centre-cropped to it
@@ -852,6 +888,7 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
     else:
         size = common_size([i["footage"]["size"] for i in infos])
     conforms = [Conform.to(i["footage"]["size"], size) for i in infos]
+    maps = [_ImageMap(cf, ud) for cf, ud in zip(conforms, undistorts)]
     for i, (cf, src) in enumerate(zip(conforms, sources)):
         if not cf.identity:
             cams[i] = cf.camera(cams[i])
@@ -923,8 +960,9 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
     meta = {"import": {"source": str(source.resolve()), "manifest": "_manifest" in settings,
                        "cameras": {s.name: {"footage": _footage_name(s), "calibration": cam.meta.get("calibration_file"),
                                             "plate": str(s.plate) if s.plate else None, "start": s.start,
-                                            "mattes": bool(s.mattes), **_conform_record(cf)}
-                                   for s, cam, cf in zip(sources, cams, conforms)},
+                                            "mattes": bool(s.mattes), **_conform_record(cf),
+                                            **({"fisheye": ud.as_dict()} if ud is not None else {})}
+                                   for s, cam, cf, ud in zip(sources, cams, conforms, undistorts)},
                        "inferred": notes},
             "world": world.as_dict(),
             "capture_volume": {"region": [list(r) for r in region], "min_views": min_views, **vol_info}}
@@ -933,7 +971,7 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
         s = create_session(tmp, world_cams, name=name or session_path.name, rate_hz=rate_hz, n_frames=T, meta=meta)
         work = tmp / ".import-work"
         work.mkdir()
-        for src, info, cf in zip(sources, infos, conforms):
+        for src, info, cf in zip(sources, infos, maps):
             footage_how[src.name] = _store_footage(s, src, info, rate_hz, work, cf, T)
             if src.plate is not None:
                 if info["plate"]["kind"] == "video":
@@ -947,7 +985,7 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
             with s.writer("mattes", (T, len(sources), H, W), np.uint8) as w:
                 for t in range(T):
                     w[t] = np.stack([cf.matte(read_matte(src.mattes[src.start + t], cf.source))
-                                     for src, cf in zip(sources, conforms)])
+                                     for src, cf in zip(sources, maps)])
     session = open_session(session_path)
     (x0, x1), (y0, y1), (_, z1) = region
     report = {"session": str(session_path), "cameras": [c.name for c in world_cams], "frames": T,

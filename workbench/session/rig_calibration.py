@@ -19,7 +19,11 @@ FileStorage file per camera (:mod:`~workbench.session.calibration_io`):
     adjusted = false
 
 The translation is in the calibration's units: metres for Pose2Sim, the board's unit
-(often millimetres) for anipose; ``import`` infers them when they are not given.
+(often millimetres) for anipose; ``import`` infers them when they are not given. A camera
+with ``fisheye = true`` (OpenCV's ``cv2.fisheye`` model, four coefficients) is read as the
+pinhole camera its images are undistorted to (:mod:`~workbench.session.fisheye`). Tables may
+be nested (Caliscope's ``[cameras.0]``): every table with a ``matrix`` is a camera, its key
+the last part of its name.
 
 **EasyMocap's ``intri.yml`` and ``extri.yml``** (ZJU-MoCap, EasyMocap, EasyVolcap; OpenCV
 FileStorage, side by side in one folder; either names the pair): ``names``, a sequence of
@@ -123,6 +127,9 @@ class RigEntry:
         How messages name the field that gives the size.
     fields : dict
         How messages name the fields of ``K``, ``dist``, ``R`` and ``t``.
+    fisheye : bool
+        ``dist`` is OpenCV's ``cv2.fisheye`` k1 .. k4 (the camera is read as the pinhole camera
+        its images are undistorted to, :mod:`~workbench.session.fisheye`).
     error : DataError or None
         Why the camera cannot be read (then ``K`` ... ``t`` are None): raised when it is the
         camera asked for, so a file whose other cameras are incomplete (Caliscope and anipose
@@ -141,6 +148,7 @@ class RigEntry:
     size_field: str = "field 'size'"
     fields: dict = _field(default_factory=lambda: dict(_TOML_FIELDS))
     error: DataError | None = None
+    fisheye: bool = False
 
 
 def _easymocap_pair(path: str | Path) -> tuple[Path, Path] | None:
@@ -181,16 +189,28 @@ def _numbers(v, shape: tuple, path: Path, where: str, field: str) -> np.ndarray:
     return a
 
 
-def _toml_entry(key: str, tab: dict, path: Path) -> RigEntry:
+def _camera_tables(doc: dict, prefix: str = ""):
+    """(dotted table name, key, table) of every table with a ``matrix``, nested ones too."""
+    for k, v in doc.items():
+        if isinstance(v, dict):
+            if "matrix" in v:
+                yield prefix + k, k, v
+            else:
+                yield from _camera_tables(v, prefix + k + ".")
+
+
+def _toml_entry(key: str, tab: dict, path: Path, table: str | None = None) -> RigEntry:
     import cv2
 
-    where = f"table [{key}]"
+    where = f"table [{table or key}]"
+    if tab.get("ignore", False) is True:
+        raise DataError(path, f"{where}: field 'ignore' is true (the calibration left this camera out)")
     for key_ in ("matrix", "distortions", "rotation", "translation"):
         if key_ not in tab:
             raise DataError(path, f"{where}: field '{key_}' is missing")
-    if tab.get("fisheye", False):
-        raise DataError(path, f"{where}: field 'fisheye' is true; the workbench's camera model is the pinhole with "
-                              f"OpenCV's k1, k2, p1, p2, k3 distortion (undistort the footage, or calibrate it so)")
+    fisheye = tab.get("fisheye", False)
+    if not isinstance(fisheye, bool):
+        raise DataError(path, f"{where}: field 'fisheye' must be true or false, got {fisheye!r}")
     name = tab.get("name", key)
     if not isinstance(name, str) or not name:
         raise DataError(path, f"{where}: field 'name' must be a string")
@@ -198,6 +218,9 @@ def _toml_entry(key: str, tab: dict, path: Path) -> RigEntry:
     if not np.allclose(K[2], (0.0, 0.0, 1.0)):
         raise DataError(path, f"{where}: field 'matrix': bottom row is {K[2].tolist()}, a camera matrix has [0, 0, 1]")
     d = _numbers(tab["distortions"], (), path, where, "distortions").ravel()
+    if fisheye and d.size != 4:
+        raise DataError(path, f"{where}: field 'distortions' has {d.size} numbers; a fisheye camera (OpenCV's "
+                              f"cv2.fisheye model) has 4")
     if d.size not in (4, 5, 8, 12, 14):
         raise DataError(path, f"{where}: field 'distortions' has {d.size} numbers; expected 4, 5, 8, 12 or 14")
     rot = _numbers(tab["rotation"], (), path, where, "rotation")
@@ -217,7 +240,7 @@ def _toml_entry(key: str, tab: dict, path: Path) -> RigEntry:
             raise DataError(path, f"{where}: field 'size' must be two positive whole numbers (width, height), "
                                   f"got {tab['size']!r}")
         size = (int(s[0]), int(s[1]))
-    return RigEntry(key, name, K, d, R, t, size, None, where)
+    return RigEntry(key, name, K, d, R, t, size, None, where, fisheye=fisheye)
 
 
 def _read_toml(path: Path) -> list[RigEntry]:
@@ -228,13 +251,12 @@ def _read_toml(path: Path) -> list[RigEntry]:
     except UnicodeDecodeError:
         raise DataError(path, "not a text file (TOML is UTF-8)") from None
     out = []
-    for k, v in doc.items():
-        if isinstance(v, dict) and "matrix" in v:
-            try:
-                out.append(_toml_entry(k, v, path))
-            except DataError as err:
-                name = v.get("name", k) if isinstance(v.get("name", k), str) and v.get("name", k) else k
-                out.append(RigEntry(k, name, None, None, None, None, None, None, f"table [{k}]", error=err))
+    for table, k, v in _camera_tables(doc):
+        try:
+            out.append(_toml_entry(k, v, path, table))
+        except DataError as err:
+            name = v.get("name", k) if isinstance(v.get("name", k), str) and v.get("name", k) else k
+            out.append(RigEntry(k, name, None, None, None, None, None, None, f"table [{table}]", error=err))
     return out
 
 
@@ -392,8 +414,8 @@ def read_rig_file(path: str | Path, strict: bool = True) -> list[RigEntry]:
     ------
     DataError
         Naming the file, the camera and the field: unreadable file, missing field, a
-        matrix of the wrong shape, NaN, a fisheye camera, no camera at all, two cameras of
-        one name.
+        matrix of the wrong shape, NaN, a fisheye camera without four coefficients, no camera
+        at all, two cameras of one name.
     """
     path = Path(path)
     pair = _easymocap_pair(path)
@@ -484,7 +506,9 @@ def read_rig_calibration(path: str | Path, name: str, n_frames: int | None = Non
     CameraSequence
         K (T, 3, 3) pixels, dist (T, 5), R (T, 3, 3), t (T, 3) in the file's units; ``meta``
         holds ``calibration_file``, ``calibration_name`` (the file's camera), ``units`` when
-        the format fixes them and ``size_note`` when the footage is a macroblock short.
+        the format fixes them, ``size_note`` when the footage is a macroblock short and
+        ``fisheye`` (an :class:`~workbench.session.fisheye.Undistort`) for a fisheye camera:
+        then the camera is the pinhole camera its images must be undistorted to.
 
     Raises
     ------
@@ -509,9 +533,17 @@ def read_rig_calibration(path: str | Path, name: str, n_frames: int | None = Non
         note = _renamed(note, rename) if note else None
     else:
         W, H = e.size
-    d = reduce_distortion(e.dist, e.K, (W, H), path, f"{e.where}: distortions") if e.K[0, 0] > 0 and e.K[1, 1] > 0 \
-        else np.concatenate([e.dist, np.zeros(5)])[:5]
-    cam = Camera(e.K, d, e.R, e.t, (W, H), name)
+    ud = None
+    if e.fisheye and e.K[0, 0] > 0 and e.K[1, 1] > 0:
+        from workbench.session.fisheye import Undistort
+
+        ud = Undistort.of(e.K, e.dist, (W, H))
+        K, d = ud.K, np.zeros(5)
+    else:
+        K = e.K
+        d = reduce_distortion(e.dist, e.K, (W, H), path, f"{e.where}: distortions") if e.K[0, 0] > 0 and \
+            e.K[1, 1] > 0 else np.concatenate([e.dist, np.zeros(5)])[:5]
+    cam = Camera(K, d, e.R, e.t, (W, H), name)
     try:
         cam.validate(str(path))
     except DataError as err:
@@ -525,7 +557,9 @@ def read_rig_calibration(path: str | Path, name: str, n_frames: int | None = Non
         meta["units"] = e.units
     if note:
         meta["size_note"] = note
-    return CameraSequence(name, kind or "static", np.repeat(e.K[None], T, 0), np.repeat(d[None], T, 0),
+    if ud is not None:
+        meta["fisheye"] = ud
+    return CameraSequence(name, kind or "static", np.repeat(K[None], T, 0), np.repeat(d[None], T, 0),
                           np.repeat(e.R[None], T, 0), np.repeat(e.t[None], T, 0), (W, H), meta=meta)
 
 
