@@ -335,7 +335,7 @@ def test_bad_inputs_name_the_file_and_write_nothing(rec, tmp_path):
     _nothing_written(target)
 
 
-def test_capture_volume_room_and_pitch():
+def test_capture_volume_room_and_pitch(monkeypatch):
     """A 6 x 5 m room seen by 4 corner cameras at 2.4 m: the volume is the room, not the world."""
     room = [Camera.look_at([x, y, 2.4], [0, 0, 0.8], 450, (640, 480), name=f"c{i}")
             for i, (x, y) in enumerate([(-3, -2.5), (3, -2.5), (3, 2.5), (-3, 2.5)])]
@@ -347,6 +347,20 @@ def test_capture_volume_room_and_pitch():
                                                        name=c.name)], name=c.name) for c in room]
     (X0, X1), (Y0, Y1), _ = capture_volume(big, min_views=3)[0]
     assert 20 < X1 - X0 < 200 and 20 < Y1 - Y0 < 200
+    # a studio's cameras on one wall at 2.2 m, looking across the room nearly level (as a real
+    # EasyMocap rig's six do): the floor they see runs to the horizon; the volume stops at
+    # twice the rig's span (10 m at least) from the cameras
+    wall = [CameraSequence.from_cameras([Camera.look_at([-2.6, y, 2.2], [4.0, y * 0.5, 0.9], 1600, (1920, 1080),
+                                                        name=f"w{i}")], name=f"w{i}")
+            for i, y in enumerate([-1.5, -0.5, 0.5, 1.5])]
+    (x0, x1), (y0, y1), _ = capture_volume(wall, min_views=3)[0]
+    info = capture_volume(wall, min_views=3)[1]
+    assert info["reach_m"] == 10.0 and -3.0 < x0 and x1 < 8.0 and y1 - y0 < 20.0, ((x0, x1), (y0, y1))
+    import workbench.session.world as world
+
+    monkeypatch.setattr(world, "RIG_REACH_FACTOR", 1e6)     # without the rig's bound: to the horizon
+    (_, X1), _, _ = capture_volume(wall, min_views=3)[0]
+    assert X1 > 50.0, X1
 
 
 def test_reconstruct_an_imported_session_without_truth(synth, tmp_path, capsys):

@@ -257,6 +257,15 @@ tall (22 px at 1080): farther away (the stands behind a pitch, the far end of a 
 body covers too few pixels to carve."""
 
 
+RIG_REACH_FACTOR = 2.0
+RIG_REACH_MIN_M = 10.0
+"""An inferred volume reaches at most ``max(RIG_REACH_MIN_M, RIG_REACH_FACTOR x span)`` from a
+camera, ``span`` the largest distance between two camera centres: cameras that look across a
+room (a studio's ring at 2 m) see its floor continue past the walls to the horizon, which the
+calibration cannot know; a real EasyMocap studio rig of six cameras on one wall (span 3.9 m)
+inferred a 140 x 160 m volume without it (session 17). A stadium's cameras span 100-200 m."""
+
+
 def _seen_counts(cameras, xs: np.ndarray, ys: np.ndarray, height: float) -> np.ndarray:
     """Cameras (per frame: any frame) seeing the bottom or top of each vertical column, near
     enough that a person there is :data:`MIN_PERSON_FRACTION` of the image height."""
@@ -286,8 +295,9 @@ def capture_volume(cameras: list[CameraSequence], min_views: int = 3, height: fl
     ``height``) of the column above it projects into the image (any frame of a moving
     camera), near enough that a person there would be at least
     :data:`MIN_PERSON_FRACTION` of the image height. The count is taken on a grid over the
-    region the image grid's rays reach (cut where a person would be too small, and at most
-    ``reach`` metres from a camera), then twice again on finer grids over the cells that
+    region the image grid's rays reach (cut where a person would be too small, at most
+    ``reach`` metres from a camera, and at most :data:`RIG_REACH_FACTOR` times the rig's span,
+    :data:`RIG_REACH_MIN_M` at least), then twice again on finer grids over the cells that
     reached ``min_views``; the box of those cells, one cell wider, is the volume (its edges
     to 1/200 of its size, from a room to a stadium).
 
@@ -308,13 +318,17 @@ def capture_volume(cameras: list[CameraSequence], min_views: int = 3, height: fl
     region : ((x0, x1), (y0, y1), (z0, z1))
         Metres.
     info : dict
-        ``area_m2`` seen by ``min_views`` cameras and ``max_views``.
+        ``area_m2`` seen by ``min_views`` cameras, ``max_views`` and ``reach_m`` (the distance
+        from a camera the volume was looked for in).
 
     Raises
     ------
     DataError
         When no ground is seen by ``min_views`` cameras.
     """
+    centres = np.array([cam.at(0).centre for cam in cameras])
+    span = float(np.linalg.norm(centres[:, None] - centres[None], axis=-1).max()) if len(centres) > 1 else 0.0
+    reach = min(float(reach), max(RIG_REACH_MIN_M, RIG_REACH_FACTOR * span))
     pts = []
     for cam in cameras:
         c = cam.at(0)
@@ -353,5 +367,5 @@ def capture_volume(cameras: list[CameraSequence], min_views: int = 3, height: fl
         hi = np.array([xs[ix.max()] + step, ys[iy.max()] + step])
         region = ((float(lo[0]), float(hi[0])), (float(lo[1]), float(hi[1])), (0.0, float(height)))
         info = {"area_m2": round(float(good.sum()) * step * step, 3), "max_views": int(counts.max()),
-                "grid_m": round(step, 4)}
+                "grid_m": round(step, 4), "reach_m": round(reach, 3)}
     return region, info
