@@ -816,3 +816,25 @@ def test_a_fisheye_camera_is_undistorted_to_a_pinhole_one(synth, tmp_path):
         diff = np.abs(s.frame(1, cam.name).astype(int) - want)[inside]
         # (the fisheye sees wider than the source: rays outside it are black in the footage made here)
         assert inside.mean() > 0.75 and diff.mean() < 4.0, (cam.name, inside.mean(), diff.mean())
+
+
+def test_a_dry_run_checks_everything_and_writes_nothing(synth, rec, tmp_path, capsys):
+    """``import --dry-run``: the same report as the import (cameras, frames, units, volume,
+    what each camera's footage would go through), nothing written; a bad file fails it the same."""
+    target = tmp_path / "never"
+    assert main(["import", str(rec), str(target), "--dry-run", "--json"]) == 0
+    out = capsys.readouterr()
+    dry = json.loads(out.out.strip().splitlines()[-1])
+    assert dry["dry_run"] is True and dry["session"] is None and not target.exists()
+    assert "volume inferred" in out.err
+    _, real = import_recording(rec, tmp_path / "real")
+    assert real["dry_run"] is False
+    for k in ("cameras", "frames", "image_size", "units", "up", "volume", "rate_hz", "footage", "plates", "mattes"):
+        assert dry[k] == real[k], k
+    assert main(["import", str(rec), str(target), "--dry-run"]) == 0
+    text = capsys.readouterr().out
+    assert "would import 6 cameras x 3 frames" in text and "(dry run: nothing written)" in text
+    assert "cam00: footage to be copied (Motion-JPEG)" in text and not target.exists()
+    (rec / "cam01" / "calibration.yml").write_text("%YAML:1.0\ncamera_matrix: [1, 2\n")
+    assert main(["import", str(rec), str(target), "--dry-run"]) == 2
+    assert "cam01/calibration.yml" in capsys.readouterr().err and not target.exists()

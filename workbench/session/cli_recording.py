@@ -3,7 +3,8 @@
 ::
 
     workbench import SOURCE SESSION [--units m|cm|mm] [--up AXIS] [--ground G] [--volume X0 X1 Y0 Y1 Z1]
-                     [--rate HZ] [--min-views N] [--image-size WxH] [--frames N] [--overwrite] [--json]
+                     [--rate HZ] [--min-views N] [--image-size WxH] [--frames N] [--dry-run] [--overwrite]
+                     [--json]
     workbench export-recording SESSION OUT [--layout workbench|pose2sim] [--mattes] [--overwrite] [--json]
 
 What ``import`` infers (up axis, units, ground, volume, frame rate) is said on stderr, one
@@ -59,19 +60,25 @@ def _cmd_import(args) -> int:
     _, report = import_recording(args.source, args.session, units=args.units, up=args.up, ground=args.ground,
                                  volume=args.volume, rate_hz=args.rate, min_views=args.min_views,
                                  image_size=args.image_size, frames=args.frames, overwrite=args.overwrite,
-                                 log=lambda line: print(line, file=sys.stderr))
+                                 log=lambda line: print(line, file=sys.stderr), dry_run=args.dry_run)
     report["seconds"] = round(time.perf_counter() - t0, 2)
     if args.json:
         print(json.dumps(report))
         return 0
     (x0, x1), (y0, y1), (_, z1) = report["volume"]
-    print(f"imported {len(report['cameras'])} cameras x {report['frames']} frames "
-          f"({report['image_size'][0]}x{report['image_size'][1]}, {report['rate_hz']:g} Hz) into {report['session']} "
-          f"in {report['seconds']:.1f} s")
+    into = "(dry run: nothing written)" if report["dry_run"] else f"into {report['session']}"
+    print(f"{'would import' if report['dry_run'] else 'imported'} {len(report['cameras'])} cameras x "
+          f"{report['frames']} frames ({report['image_size'][0]}x{report['image_size'][1]}, {report['rate_hz']:g} Hz) "
+          f"{into} in {report['seconds']:.1f} s")
     print(f"  calibration in {report['units']}, up {report['up']}; capture volume ({report['volume_source']}) "
           f"x {x0:.2f}..{x1:.2f}, y {y0:.2f}..{y1:.2f}, z 0..{z1:.2f} m")
     if report["plates"]:
         print(f"  plates: {', '.join(report['plates'])}")
+    if report["starts"]:
+        print(f"  in step from footage frames: {', '.join(f'{n} {s}' for n, s in report['starts'].items())}")
+    if report["dry_run"]:
+        for n, how in report["footage"].items():
+            print(f"  {n}: footage {how.replace('copied', 'to be copied').replace('re-encoded', 'to be re-encoded')}")
     if report["mattes"]:
         print("  mattes imported (reconstruct carves them; --keying keys the footage instead)")
     return 0
@@ -122,6 +129,8 @@ def add_recording_commands(sub) -> None:
                     help="the session's length, frames (default: the manifest's, else as long as every camera has "
                          "footage from its start)")
     im.add_argument("--overwrite", action="store_true", help="replace an existing session")
+    im.add_argument("--dry-run", action="store_true", dest="dry_run",
+                    help="check every file and say what would be imported and inferred; write nothing")
     im.add_argument("--json", action="store_true", help="print the import summary as JSON (last line)")
     im.set_defaults(func=_cmd_import)
 

@@ -751,11 +751,10 @@ def _store_footage(session, src: CameraSource, info: dict, rate_hz: float, workd
     fi = info["footage"]
     conform = conform or Conform.to(fi["size"], fi["size"])
     T = fi["frames"] - src.start if frames is None else int(frames)
-    whole = src.start == 0 and T == fi["frames"]
-    if (not isinstance(src.footage, list) and src.footage.suffix.lower() == ".avi" and fi["fourcc"] == "MJPG"
-            and fi["header_frames"] == fi["frames"] and conform.identity and whole):
+    copy, how = _footage_how(src, fi, conform, T)
+    if copy:
         session.put_file(video_product(src.name), src.footage, suffix=".avi")
-        return "copied (Motion-JPEG)"
+        return how
     w = VideoWriters(workdir, [src.name], conform.size, rate_hz)
     try:
         if isinstance(src.footage, list):
@@ -776,17 +775,27 @@ def _store_footage(session, src: CameraSource, info: dict, rate_hz: float, workd
         paths = w.close()
     session.put_file(video_product(src.name), paths[0], suffix=".avi")
     paths[0].unlink(missing_ok=True)
-    return ("re-encoded as Motion-JPEG" + ("" if whole else f", frames {src.start}..{src.start + T - 1}")
-            + (", undistorted (fisheye)" if getattr(conform, "undistort", None) is not None else "")
-            + ("" if tuple(conform.size) == tuple(fi["size"]) else
-               f" at {conform.size[0]}x{conform.size[1]} (from {fi['size'][0]}x{fi['size'][1]})"))
+    return how
+
+
+def _footage_how(src: CameraSource, fi: dict, conform, T: int) -> tuple[bool, str]:
+    """Whether a camera's footage goes into the session as it is (a Motion-JPEG AVI of the
+    session's frames that no map changes), and the sentence that says how it goes in."""
+    whole = src.start == 0 and T == fi["frames"]
+    if (not isinstance(src.footage, list) and src.footage.suffix.lower() == ".avi" and fi["fourcc"] == "MJPG"
+            and fi["header_frames"] == fi["frames"] and conform.identity and whole):
+        return True, "copied (Motion-JPEG)"
+    return False, ("re-encoded as Motion-JPEG" + ("" if whole else f", frames {src.start}..{src.start + T - 1}")
+                   + (", undistorted (fisheye)" if getattr(conform, "undistort", None) is not None else "")
+                   + ("" if tuple(conform.size) == tuple(fi["size"]) else
+                      f" at {conform.size[0]}x{conform.size[1]} (from {fi['size'][0]}x{fi['size'][1]})"))
 
 
 def import_recording(source: str | Path, session_path: str | Path, *, units: str | None = None,
                      up: str | None = None, ground: float | None = None, volume=None,
                      rate_hz: float | None = None, min_views: int | None = None, height: float = 2.5,
                      image_size=None, frames: int | None = None, name: str | None = None, overwrite: bool = False,
-                     log=None):
+                     log=None, dry_run: bool = False):
     """Make a session from a recording folder: footage, plates, calibrations (layout above).
 
     Parameters
@@ -821,6 +830,10 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
     overwrite : bool
     log : callable, optional
         Called with one line per note (what was inferred, warnings).
+    dry_run : bool
+        Check every file and infer everything, then stop before writing: the session is
+        None, the report says what the import would do (``dry_run`` True); ``session_path``
+        is not looked at.
 
     Returns
     -------
@@ -843,7 +856,8 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
     log = log or (lambda line: None)
     if not source.is_dir():
         raise DataError(source, "recording folder does not exist")
-    check_new_session(session_path, overwrite)
+    if not dry_run:
+        check_new_session(session_path, overwrite)
     if (source / MANIFEST).is_file():
         settings, sources = read_manifest(source)
     else:
@@ -888,7 +902,6 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
     else:
         size = common_size([i["footage"]["size"] for i in infos])
     conforms = [Conform.to(i["footage"]["size"], size) for i in infos]
-    maps = [_ImageMap(cf, ud) for cf, ud in zip(conforms, undistorts)]
     for i, (cf, src) in enumerate(zip(conforms, sources)):
         if not cf.identity:
             cams[i] = cf.camera(cams[i])
@@ -956,6 +969,11 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
                              f"picture or clip of the empty scene as the camera's plate"})
     for n in notes:
         log(_note_line(n))
+    maps = [_ImageMap(cf, ud) for cf, ud in zip(conforms, undistorts)]
+    if dry_run:
+        plan = {src.name: _footage_how(src, info["footage"], m, T)[1] for src, info, m in zip(sources, infos, maps)}
+        return None, _import_report(None, world_cams, T, size, world, region, vol_info, rate_hz, have_mattes,
+                                    sources, plan, notes, conforms)
     # 3. write
     meta = {"import": {"source": str(source.resolve()), "manifest": "_manifest" in settings,
                        "cameras": {s.name: {"footage": _footage_name(s), "calibration": cam.meta.get("calibration_file"),
@@ -987,17 +1005,24 @@ def import_recording(source: str | Path, session_path: str | Path, *, units: str
                     w[t] = np.stack([cf.matte(read_matte(src.mattes[src.start + t], cf.source))
                                      for src, cf in zip(sources, maps)])
     session = open_session(session_path)
+    return session, _import_report(session_path, world_cams, T, size, world, region, vol_info, rate_hz, have_mattes,
+                                   sources, footage_how, notes, conforms)
+
+
+def _import_report(session_path, world_cams, T, size, world, region, vol_info, rate_hz, have_mattes, sources,
+                   footage_how, notes, conforms) -> dict:
+    """:func:`import_recording`'s report (``session`` None and ``dry_run`` True for a dry run)."""
     (x0, x1), (y0, y1), (_, z1) = region
-    report = {"session": str(session_path), "cameras": [c.name for c in world_cams], "frames": T,
-              "image_size": list(size), "units": world.units, "up": world.up,
-              "volume": [[x0, x1], [y0, y1], [0.0, z1]], "volume_source": vol_info["source"], "rate_hz": rate_hz,
-              "mattes": "imported" if all(have_mattes) else None,
-              "plates": [s.name for s in sources if s.plate is not None],
-              "starts": {s.name: s.start for s in sources if s.start},
-              "footage": footage_how, "inferred": notes, "warnings": [n for n in notes if n["warning"]],
-              "conformed": {src.name: _conform_record(cf)["conformed"] for src, cf in zip(sources, conforms)
-                            if not cf.identity}}
-    return session, report
+    return {"session": None if session_path is None else str(session_path), "dry_run": session_path is None,
+            "cameras": [c.name for c in world_cams], "frames": T,
+            "image_size": list(size), "units": world.units, "up": world.up,
+            "volume": [[x0, x1], [y0, y1], [0.0, z1]], "volume_source": vol_info["source"], "rate_hz": rate_hz,
+            "mattes": "imported" if all(have_mattes) else None,
+            "plates": [s.name for s in sources if s.plate is not None],
+            "starts": {s.name: s.start for s in sources if s.start},
+            "footage": footage_how, "inferred": notes, "warnings": [n for n in notes if n["warning"]],
+            "conformed": {src.name: _conform_record(cf)["conformed"] for src, cf in zip(sources, conforms)
+                          if not cf.identity}}
 
 
 # ------------------------------------------------------------------ export
