@@ -723,6 +723,8 @@ def test_cameras_that_did_not_start_together_are_brought_into_step(synth, rec, t
     for t in range(T):
         assert np.abs(s.frame(t, op.name).astype(int) - session.frame(t, op.name)).mean() < 3.0
     assert rep["footage"][op.name] == "re-encoded as Motion-JPEG, frames 2..4"
+    assert main(["info", str(tmp_path / "synced")]) == 0
+    assert f"    {op.name}: calibration calibration.yml; from footage frame 2; no plate" in capsys.readouterr().out
     # the session's length, by the manifest or the command line
     assert main(["import", str(rec), str(tmp_path / "two"), "--frames", "2", "--json"]) == 0
     rep2 = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
@@ -768,7 +770,7 @@ def test_a_session_out_as_a_pose2sim_project_and_back(synth, tmp_path, capsys):
     assert export_recording(session, out, layout="pose2sim", overwrite=True)["cameras"] == static
 
 
-def test_a_fisheye_camera_is_undistorted_to_a_pinhole_one(synth, tmp_path):
+def test_a_fisheye_camera_is_undistorted_to_a_pinhole_one(synth, tmp_path, capsys):
     """A rig TOML with ``fisheye = true`` (anipose's GoPro cameras): the footage is made here by
     viewing the source camera's through a fisheye lens; imported, the session's pinhole camera
     and its undistorted footage agree with the source camera's view of the same rays."""
@@ -816,6 +818,11 @@ def test_a_fisheye_camera_is_undistorted_to_a_pinhole_one(synth, tmp_path):
         diff = np.abs(s.frame(1, cam.name).astype(int) - want)[inside]
         # (the fisheye sees wider than the source: rays outside it are black in the footage made here)
         assert inside.mean() > 0.75 and diff.mean() < 4.0, (cam.name, inside.mean(), diff.mean())
+    # `workbench info` says where the session came from and what the import did to each camera
+    assert main(["info", str(tmp_path / "s")]) == 0
+    text = capsys.readouterr().out
+    assert f"imported from {root.resolve()} (its folders): calibration in m, up z" in text
+    assert f"    {static[0].name}: calibration Calib.toml; fisheye, undistorted (focal {static[0].K[0, 0, 0]:.1f} -> " in text
 
 
 def test_a_dry_run_checks_everything_and_writes_nothing(synth, rec, tmp_path, capsys):

@@ -138,6 +138,32 @@ def _cmd_synth(args) -> int:
     return 0
 
 
+def _print_import(imp: dict) -> None:
+    """The lines of ``workbench info`` about an imported session's origin."""
+    how = "its cameras.toml" if imp.get("manifest") else "its folders"
+    print(f"  imported from {imp.get('source')} ({how}): calibration in {imp.get('units')}, up {imp.get('up')}")
+    if imp.get("volume"):
+        (x0, x1), (y0, y1), (z0, z1) = imp["volume"]
+        print(f"  capture volume ({imp.get('volume_source')}): x {x0:.2f}..{x1:.2f}, y {y0:.2f}..{y1:.2f}, "
+              f"z {z0:.2f}..{z1:.2f} m")
+    for name, c in imp.get("cameras", {}).items():
+        parts = [f"calibration {Path(str(c.get('calibration'))).name}"]
+        if c.get("start"):
+            parts.append(f"from footage frame {c['start']}")
+        if c.get("conformed"):
+            w, h = c["conformed"]["from"]
+            parts.append(f"conformed from {w}x{h} ({c['conformed']['kept']:.1%} kept)")
+        if c.get("fisheye"):
+            parts.append(f"fisheye, undistorted (focal {c['fisheye']['K_fisheye'][0][0]:.1f} -> "
+                         f"{c['fisheye']['K'][0][0]:.1f} px)")
+        parts.append("plate" if c.get("plate") else "no plate")
+        if c.get("mattes"):
+            parts.append("mattes")
+        print(f"    {name}: {'; '.join(parts)}")
+    for w in imp.get("warnings", []):
+        print(f"  import warning: {w}")
+
+
 def _print_info(info: dict) -> None:
     print(f"session {info['name']} at {info['path']}")
     print(f"  {info['frames']} frames at {info['rate_hz']:g} Hz ({info['duration_s']:.1f} s), "
@@ -161,6 +187,8 @@ def _print_info(info: dict) -> None:
     if info.get("unusable_windows"):
         for w in info["unusable_windows"]:
             print(f"  unusable: camera {w['camera']} frames {w['start']}-{w['stop'] - 1} ({w['kind']})")
+    if info.get("import"):
+        _print_import(info["import"])
     print(f"  arrays: {', '.join(info['arrays'])}")
     if info.get("products"):
         print(f"  products: {', '.join(info['products'])}")

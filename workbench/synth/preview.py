@@ -159,7 +159,9 @@ def _check_meta(session) -> None:
 
 
 def summary(session) -> dict:
-    """What ``workbench info`` prints: cameras, frames, players, actions, noise.
+    """What ``workbench info`` prints: cameras, frames, players, actions, noise; for an imported
+    session, where it came from (``import``: source, units, up axis, volume, per camera its
+    calibration file and what the import did to its images, the import's warnings).
 
     Returns
     -------
@@ -197,6 +199,13 @@ def summary(session) -> dict:
     for key in ("noise", "scene", "rig"):
         if key in meta:
             out[key] = meta[key]
+    imp = meta.get("import")
+    if imp:
+        world, vol = meta.get("world", {}), meta.get("capture_volume", {})
+        out["import"] = {"source": imp.get("source"), "manifest": imp.get("manifest"),
+                         "units": world.get("units"), "up": world.get("up"), "volume": vol.get("region"),
+                         "volume_source": vol.get("source"), "cameras": imp.get("cameras", {}),
+                         "warnings": [n["why"] for n in imp.get("inferred", []) if n.get("warning")]}
     if "unusable" in meta:
         out["unusable_windows"] = meta["unusable"]
     if "views_min" in truth:
