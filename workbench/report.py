@@ -305,7 +305,6 @@ class _Animation:
         session, path, proxies, n_frames = self.args
         return follow_animation(session, path, proxies, n_frames, matches=self.matches)
 
-
     def _answer(self) -> tuple:
         """The child's answer (``("ok", tid, n)`` or ``("error", why)``), its frame messages
         read on the way; an error when it stalls or runs out of time."""

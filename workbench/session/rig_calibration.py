@@ -66,17 +66,26 @@ Examples
 
 from __future__ import annotations
 
+import hashlib
 import re
 import tomllib
 from dataclasses import dataclass
 from dataclasses import field as _field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
 from workbench.capture.camera import Camera, CameraSequence
 from workbench.errors import DataError, finite_number
-from workbench.session.calibration_io import _calibrated_size, _snap_rotation, natural_key, reduce_distortion
+from workbench.session.calibration_io import (
+    _calibrated_size,
+    _matrix,
+    _open_read,
+    _snap_rotation,
+    natural_key,
+    reduce_distortion,
+)
 
 __all__ = ["RigEntry", "is_rig_file", "read_rig_file", "rig_entry", "read_rig_calibration", "write_rig_toml",
            "RIG_SUFFIXES"]
@@ -255,7 +264,8 @@ def _read_toml(path: Path) -> list[RigEntry]:
         try:
             out.append(_toml_entry(k, v, path, table))
         except DataError as err:
-            name = v.get("name", k) if isinstance(v.get("name", k), str) and v.get("name", k) else k
+            name = v.get("name")
+            name = name if isinstance(name, str) and name else k
             out.append(RigEntry(k, name, None, None, None, None, None, None, f"table [{table}]", error=err))
     return out
 
@@ -328,8 +338,6 @@ def _easymocap_names(fs, path: Path) -> list[str]:
 
 
 def _easymocap_matrix(fs, key: str, path: Path, where: str, shapes: tuple, required: bool = True):
-    from workbench.session.calibration_io import _matrix
-
     node = fs.getNode(key)
     if node.empty() or node.isNone():
         if required:
@@ -350,8 +358,6 @@ def _easymocap_matrix(fs, key: str, path: Path, where: str, shapes: tuple, requi
 
 def _read_easymocap(intri: Path, extri: Path) -> list[RigEntry]:
     import cv2
-
-    from workbench.session.calibration_io import _open_read
 
     for p in (intri, extri):
         if not p.is_file():
@@ -421,10 +427,8 @@ def read_rig_file(path: str | Path, strict: bool = True) -> list[RigEntry]:
     pair = _easymocap_pair(path)
     if pair is None and not path.is_file():
         raise DataError(path, "calibration file does not exist")
-    if pair is not None:
-        entries = _read_easymocap(*pair)
-    else:
-        entries = _read_qca(path) if str(path).lower().endswith(".qca.txt") else _read_toml(path)
+    stamp = tuple(hashlib.sha1(p.read_bytes()).hexdigest() for p in (pair or (path,)) if p.is_file())
+    entries = list(_parsed(str(path), stamp))
     if not entries:
         what = ("" if pair or path.name.lower().endswith(".qca.txt")
                 else " (a table with 'matrix', 'distortions', 'rotation', 'translation')")
@@ -437,8 +441,19 @@ def read_rig_file(path: str | Path, strict: bool = True) -> list[RigEntry]:
     if strict:
         for e in entries:
             if e.error is not None:
-                raise e.error
+                raise DataError(e.error.source, e.error.problem)     # a new one: the entry is cached
     return entries
+
+
+@lru_cache(maxsize=8)
+def _parsed(path: str, stamp: tuple) -> tuple[RigEntry, ...]:
+    """A rig file's entries, parsed once per content (``stamp``: its files' SHA-1): ``import``
+    reads one camera of it at a time."""
+    p = Path(path)
+    pair = _easymocap_pair(p)
+    if pair is not None:
+        return tuple(_read_easymocap(*pair))
+    return tuple(_read_qca(p) if path.lower().endswith(".qca.txt") else _read_toml(p))
 
 
 def _normal(name: str) -> str:
@@ -518,7 +533,7 @@ def read_rig_calibration(path: str | Path, name: str, n_frames: int | None = Non
     path = Path(path)
     e = rig_entry(read_rig_file(path, strict=False), name, path, entry)
     if e.error is not None:
-        raise e.error
+        raise DataError(e.error.source, e.error.problem)
     if e.size is None and size is None:
         raise DataError(path, f"{e.where}: no image size ({e.size_field}) and the footage's is not known")
     note = None
